@@ -1,0 +1,283 @@
+"""Camera profiles (calibration + bird's-eye view) as JSON files, and the fused remap."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import ClearlaneError
+from .calibration import Calibration, distort_normalized
+from .view import BirdsEyeView, apply_homography, metric_aspect
+
+BUNDLED = ("udacity", "tusimple")
+
+
+@dataclass(frozen=True)
+class CameraProfile:
+    """Everything clearlane knows about one camera: intrinsics, distortion, bird's-eye view.
+
+    Attributes:
+        name: short name, e.g. "udacity".
+        calibration: intrinsics and distortion at ``calibration.image_size``.
+        view: undistorted image -> bird's-eye mapping at the same image size.
+        notes: free-form provenance (how the view was derived, what data).
+    """
+
+    name: str
+    calibration: Calibration
+    view: BirdsEyeView
+    notes: dict = field(default_factory=dict)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.calibration.image_size
+
+    def for_image_size(self, size: tuple[int, int], *, source: str = "frame") -> CameraProfile:
+        """This profile for frames of ``size`` = (width, height).
+
+        Same aspect ratio: scaled exactly (intrinsics and view both scale with the image).
+        Another aspect ratio means another crop or sensor mode, which no scaling fixes.
+
+        Raises:
+            ClearlaneError: the aspect ratio differs.
+        """
+        w0, h0 = self.image_size
+        w, h = size
+        if (w, h) == (w0, h0):
+            return self
+        if abs(w / h - w0 / h0) > 0.01:
+            raise ClearlaneError(
+                f"{source}: size {w}x{h} does not match camera profile '{self.name}' "
+                f"({w0}x{h0}, another aspect ratio); calibrate this camera or pass --camera"
+            )
+        s = (w / w0, h / h0)
+        return CameraProfile(
+            self.name, self.calibration.scaled_to(size), self.view.scaled_image(s), self.notes
+        )
+
+    # -- files -------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        c, v = self.calibration, self.view
+        return {
+            "format": "clearlane.camera/1",
+            "name": self.name,
+            "image_size": list(c.image_size),
+            "calibration": {
+                "camera_matrix": c.camera_matrix.tolist(),
+                "dist_coeffs": c.dist_coeffs.tolist(),
+                "rms_px": None if not np.isfinite(c.rms_px) else c.rms_px,
+                "boards_used": c.boards_used,
+            },
+            "view": {
+                "homography": v.homography.tolist(),
+                "size_px": list(v.size_px),
+                "m_per_px": list(v.m_per_px),
+                "vehicle_x_px": v.vehicle_x_px,
+            },
+            "notes": self.notes,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        tmp = path.with_name(path.name + ".part")
+        tmp.write_text(json.dumps(self.to_dict(), indent=2))
+        tmp.replace(path)  # never leave a half-written profile under the real name
+        return path
+
+    @classmethod
+    def from_dict(cls, d: dict, *, source: str = "profile") -> CameraProfile:
+        def need(obj: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
+            if not isinstance(obj, dict) or key not in obj:
+                raise ClearlaneError(f"{source}: missing field '{key}'; re-create the profile")
+            try:
+                arr = np.asarray(obj[key], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ClearlaneError(f"{source}: field '{key}' is not numeric") from None
+            if arr.shape != shape:
+                raise ClearlaneError(f"{source}: field '{key}' has shape {arr.shape}, need {shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ClearlaneError(f"{source}: field '{key}' holds NaN or infinity")
+            return arr
+
+        if not isinstance(d, dict):
+            raise ClearlaneError(f"{source}: not a camera profile (expected a JSON object)")
+        size = need(d, "image_size", (2,))
+        cal, view = d.get("calibration"), d.get("view")
+        if cal is None or view is None:
+            raise ClearlaneError(f"{source}: needs both 'calibration' and 'view' sections")
+        k = need(cal, "camera_matrix", (3, 3))
+        dist = need(cal, "dist_coeffs", (5,))
+        h = need(view, "homography", (3, 3))
+        vsize = need(view, "size_px", (2,))
+        mpp = need(view, "m_per_px", (2,))
+        vx = need(view, "vehicle_x_px", ())
+        if np.any(size <= 0) or np.any(vsize <= 0) or np.any(mpp <= 0):
+            raise ClearlaneError(f"{source}: sizes and scales must be positive")
+        if abs(np.linalg.det(h)) < 1e-12:
+            raise ClearlaneError(f"{source}: the view homography is singular")
+        rms = cal.get("rms_px")
+        calib = Calibration(
+            k,
+            dist,
+            (int(size[0]), int(size[1])),
+            float("nan") if rms is None else float(rms),
+            int(cal.get("boards_used", 0)),
+        )
+        bev = BirdsEyeView(
+            h, (int(vsize[0]), int(vsize[1])), (float(mpp[0]), float(mpp[1])), float(vx)
+        )
+        return cls(str(d.get("name", Path(source).stem)), calib, bev, dict(d.get("notes", {})))
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> CameraProfile:
+        """A bundled profile by name (``udacity``, ``tusimple``) or a JSON file.
+
+        Raises:
+            ClearlaneError: missing file, bad JSON, missing fields or NaN.
+        """
+        p = Path(name_or_path)
+        if str(name_or_path) in BUNDLED and not p.exists():
+            ref = resources.files("clearlane") / "data" / "profiles" / f"{name_or_path}.json"
+            text, source = ref.read_text(), f"bundled profile '{name_or_path}'"
+        else:
+            if not p.is_file():
+                raise ClearlaneError(
+                    f"{p}: no such camera profile; use one of {', '.join(BUNDLED)} or a JSON "
+                    "file written by 'clearlane calibrate'"
+                )
+            text, source = p.read_text(), str(p)
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ClearlaneError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
+        return cls.from_dict(d, source=source)
+
+
+def profile_from_road_points(
+    calibration: Calibration,
+    road_points_px: np.ndarray,
+    *,
+    name: str,
+    lane_width_m: float = 3.66,
+    size_px: tuple[int, int] = (480, 480),
+    lane_columns_px: tuple[float, float] = (160.0, 320.0),
+    notes: dict | None = None,
+) -> CameraProfile:
+    """A profile from four points on the lane lines of a straight, flat road.
+
+    Args:
+        calibration: the camera's calibration.
+        road_points_px: (4, 2) raw (distorted) image points: near-left, far-left, far-right,
+            near-right, on the two lines of one lane. They are undistorted first.
+        lane_width_m: real width between those lines (US highway: 12 ft = 3.66 m).
+        size_px: bird's-eye (width, height); the far points land on row 0, the near ones on
+            the last row.
+        lane_columns_px: bird's-eye columns of the left and right line.
+
+    The across-road scale comes from the lane width; the along-road scale from the
+    intrinsics via :func:`~clearlane.camera.view.metric_aspect`.
+    """
+    pts = np.asarray(road_points_px, np.float64).reshape(4, 2)
+    k, dist = calibration.camera_matrix, calibration.dist_coeffs
+    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), k, dist, P=k).reshape(4, 2)
+    (xl, xr), (w, h) = lane_columns_px, size_px
+    dst = np.array([[xl, h - 1], [xl, 0], [xr, 0], [xr, h - 1]], np.float64)
+    mx = lane_width_m / (xr - xl)
+    hom = cv2.getPerspectiveTransform(und.astype(np.float32), dst.astype(np.float32))
+    my = mx * metric_aspect(k, hom.astype(np.float64))
+    view = BirdsEyeView.from_quad(und, dst, size_px=size_px, m_per_px=(mx, my), camera_matrix=k)
+    info = {
+        "road_points_px": pts.tolist(),
+        "lane_width_m": lane_width_m,
+        "view_length_m": round(my * h, 2),
+        "view_width_m": round(mx * w, 2),
+    }
+    return CameraProfile(name, calibration, view, {**info, **(notes or {})})
+
+
+class BirdsEyeMapper:
+    """Undistortion and IPM fused into one ``cv2.remap``; maps are built once per camera.
+
+    Also maps points between the distorted input image and the bird's-eye view, which the
+    annotator and the TuSimple export need.
+
+    Args:
+        profile: a profile already scaled to the frame size (see
+            :meth:`CameraProfile.for_image_size`).
+    """
+
+    def __init__(self, profile: CameraProfile) -> None:
+        self.profile = profile
+        self.view = profile.view
+        self._k = profile.calibration.camera_matrix
+        self._k_inv = np.linalg.inv(self._k)
+        self._dist = profile.calibration.dist_coeffs
+        self._h_inv = self.view.inverse
+        w, h = self.view.size_px
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        src = self.bev_to_image(np.column_stack([u.ravel(), v.ravel()])).reshape(h, w, 2)
+        # Fixed-point maps make remap ~2x faster than float maps at equal output.
+        self._map1, self._map2 = cv2.convertMaps(
+            src[..., 0].astype(np.float32), src[..., 1].astype(np.float32), cv2.CV_16SC2
+        )
+        iw, ih = profile.image_size
+        inside = (
+            (src[..., 0] >= 0)
+            & (src[..., 0] <= iw - 1)
+            & (src[..., 1] >= 0)
+            & (src[..., 1] <= ih - 1)
+        )
+        self.valid = inside.astype(np.uint8) * 255
+
+    def valid_mask(self, *, margin_px: int = 0) -> np.ndarray:
+        """uint8 {0, 255} mask of bird's-eye pixels that come from inside the frame.
+
+        ``margin_px`` erodes it: filters see the black outside as a dark neighbour and would
+        answer at the border.
+        """
+        if margin_px <= 0:
+            return self.valid.copy()
+        k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * margin_px + 1, 2 * margin_px + 1))
+        return cv2.erode(self.valid, k, borderType=cv2.BORDER_REPLICATE)
+
+    def warp(self, image: np.ndarray) -> np.ndarray:
+        """Bird's-eye image (H_bev, W_bev, C) of a raw (distorted) frame, one remap."""
+        return cv2.remap(
+            image, self._map1, self._map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+        )
+
+    def warp_column_spans(self, image: np.ndarray, spans: list[tuple[int, int]]) -> np.ndarray:
+        """Only the bird's-eye columns ``x0:x1`` of each span, side by side in one image.
+
+        Tracking narrows the work to bands around the predicted lines (Sect. 3.2.6).
+        """
+        m1 = np.hstack([self._map1[:, a:b] for a, b in spans])
+        m2 = np.hstack([self._map2[:, a:b] for a, b in spans])
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+    def bev_to_image(self, points: np.ndarray) -> np.ndarray:
+        """(N, 2) bird's-eye px -> (N, 2) raw image px (distortion applied, Eq. 23-26)."""
+        und = apply_homography(self._h_inv, points)
+        norm = und @ self._k_inv[:2, :2].T + self._k_inv[:2, 2]
+        dist = distort_normalized(norm, self._dist)
+        return dist @ self._k[:2, :2].T + self._k[:2, 2]
+
+    def image_to_bev(self, points: np.ndarray) -> np.ndarray:
+        """(N, 2) raw image px -> (N, 2) bird's-eye px (distortion removed first)."""
+        p = np.asarray(points, np.float64).reshape(-1, 1, 2)
+        und = cv2.undistortPoints(p, self._k, self._dist, P=self._k).reshape(-1, 2)
+        return apply_homography(self.view.homography, und)
+
+    def horizon_row(self) -> float:
+        """Image row (undistorted) where the road plane meets the horizon."""
+        # The line at infinity of the bird's-eye plane maps to the horizon: H^-1 row 3 = 0.
+        h = self._h_inv
+        # A bird's-eye point far ahead (very negative v) approaches the horizon.
+        far = apply_homography(h, np.array([[self.view.vehicle_x_px, -1e7]]))
+        return float(far[0, 1])

@@ -1,0 +1,319 @@
+"""The ``clearlane`` command: thin subcommands over the public API."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from . import __version__
+from .camera.calibration import calibrate_camera, list_images
+from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
+from .camera.view import BirdsEyeView
+from .errors import ClearlaneError
+
+app = typer.Typer(
+    name="clearlane",
+    help="Find and track lane markers in car-camera images and video.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+eval_app = typer.Typer(help="Score clearlane against labelled data.", no_args_is_help=True)
+app.add_typer(eval_app, name="eval")
+
+
+def _parse_pair(text: str, what: str, cast=int) -> tuple:
+    try:
+        a, b = (cast(v) for v in text.lower().replace(",", "x").split("x"))
+    except ValueError:
+        raise ClearlaneError(f"{what} '{text}': expected AxB, e.g. 9x6") from None
+    if a <= 0 or b <= 0:
+        raise ClearlaneError(f"{what} '{text}': both numbers must be positive")
+    return a, b
+
+
+def _parse_points(text: str) -> np.ndarray:
+    try:
+        pts = np.array([[float(v) for v in p.split(",")] for p in text.replace(";", " ").split()])
+    except ValueError:
+        pts = np.empty(0)
+    if pts.shape != (4, 2):
+        raise ClearlaneError(
+            f"--road-points '{text}': need 4 points 'x,y x,y x,y x,y' "
+            "(near-left, far-left, far-right, near-right on one lane's lines)"
+        )
+    return pts
+
+
+def _progress(total: int | None, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="frame", disable=None, dynamic_ncols=True)
+
+
+@app.callback(invoke_without_command=True)
+def _root(
+    version: Annotated[bool, typer.Option("--version", help="Print the version.")] = False,
+) -> None:
+    if version:
+        typer.echo(f"clearlane {__version__}")
+        raise typer.Exit()
+
+
+@app.command()
+def calibrate(
+    images: Annotated[list[Path], typer.Argument(help="Chessboard photos, or folders of them.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Profile JSON to write.")] = Path(
+        "camera.json"
+    ),
+    pattern: Annotated[str, typer.Option(help="Inner corners COLSxROWS.")] = "9x6",
+    square_size: Annotated[float, typer.Option(help="Square side in metres.")] = 0.025,
+    road_points: Annotated[
+        str | None,
+        typer.Option(
+            help="Bird's-eye view from 4 road points 'x,y x,y x,y x,y' on one lane's lines of a "
+            "straight road in a raw frame: near-left, far-left, far-right, near-right."
+        ),
+    ] = None,
+    lane_width: Annotated[float, typer.Option(help="Real width between those lines, m.")] = 3.66,
+    pitch_deg: Annotated[
+        float, typer.Option(help="Without --road-points: camera pitch, degrees down.")
+    ] = 2.0,
+    yaw_deg: Annotated[float, typer.Option(help="... camera yaw, degrees right.")] = 0.0,
+    height_m: Annotated[float, typer.Option(help="... camera height above the road, m.")] = 1.3,
+    bev_size: Annotated[str, typer.Option(help="Bird's-eye image WIDTHxHEIGHT.")] = "480x480",
+    name: Annotated[str | None, typer.Option(help="Profile name (default: file stem).")] = None,
+) -> None:
+    """Calibrate a camera from chessboard photos and write a camera profile.
+
+    The view is taken from --road-points when given (recommended), else from the camera's
+    pitch, yaw and height (Eq. 20-22) over a road patch 11 m wide and 6-36 m ahead.
+    """
+    cols_rows = _parse_pair(pattern, "--pattern")
+    size = _parse_pair(bev_size, "--bev-size")
+    files = list_images(images)
+    if not files:
+        raise ClearlaneError("no images found in the given paths")
+    report = calibrate_camera(files, pattern=cols_rows, square_size_m=square_size)
+    for s in report.skipped:
+        typer.echo(f"skipped (board not found): {s}", err=True)
+    cal = report.calibration
+    nm = name or output.stem
+    if road_points:
+        prof = profile_from_road_points(
+            cal, _parse_points(road_points), name=nm, lane_width_m=lane_width, size_px=size
+        )
+    else:
+        view = BirdsEyeView.from_extrinsics(
+            cal.camera_matrix,
+            pitch_rad=np.radians(pitch_deg),
+            yaw_rad=np.radians(yaw_deg),
+            height_m=height_m,
+            size_px=size,
+        )
+        prof = CameraProfile(
+            nm,
+            cal,
+            view,
+            {
+                "view": "extrinsics",
+                "pitch_deg": pitch_deg,
+                "yaw_deg": yaw_deg,
+                "height_m": height_m,
+            },
+        )
+    output.parent.mkdir(parents=True, exist_ok=True)
+    prof.save(output)
+    k = cal.camera_matrix
+    typer.echo(
+        f"{len(report.used)} boards used, {len(report.skipped)} skipped; "
+        f"RMS reprojection error {cal.rms_px:.3f} px"
+    )
+    typer.echo(
+        f"fx {k[0, 0]:.1f} fy {k[1, 1]:.1f} cx {k[0, 2]:.1f} cy {k[1, 2]:.1f}  "
+        f"dist {np.round(cal.dist_coeffs, 4).tolist()}"
+    )
+    typer.echo(f"wrote {output}")
+
+
+@app.command()
+def view(
+    profile: Annotated[str, typer.Argument(help="Profile name or JSON file.")],
+    road_points: Annotated[
+        str, typer.Option(help="4 road points 'x,y x,y x,y x,y' (see calibrate).")
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Profile JSON to write.")],
+    lane_width: Annotated[float, typer.Option(help="Width between those lines, m.")] = 3.66,
+    bev_size: Annotated[str, typer.Option(help="Bird's-eye WIDTHxHEIGHT.")] = "480x480",
+) -> None:
+    """Set a profile's bird's-eye view from four points on a straight lane's lines."""
+    prof = CameraProfile.load(profile)
+    new = profile_from_road_points(
+        prof.calibration,
+        _parse_points(road_points),
+        name=prof.name,
+        lane_width_m=lane_width,
+        size_px=_parse_pair(bev_size, "--bev-size"),
+    )
+    new.save(output)
+    typer.echo(
+        f"wrote {output}: view {new.notes['view_width_m']} m wide, "
+        f"{new.notes['view_length_m']} m long"
+    )
+
+
+@app.command()
+def detect(
+    input: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video.")],
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "-o", "--output", help="Output folder (default ./clearlane-out/<input name>)."
+        ),
+    ] = None,
+    method: Annotated[str, typer.Option(help="progressive | basic")] = "progressive",
+    camera: Annotated[
+        str, typer.Option(help=f"Profile: {' | '.join(BUNDLED)} | FILE.json")
+    ] = "udacity",
+    no_track: Annotated[
+        bool,
+        typer.Option("--no-track", help="Search every frame from scratch (no Kalman tracking)."),
+    ] = False,
+    jsonl: Annotated[
+        Path | None, typer.Option(help="JSON lines path (default OUT/lanes.jsonl).")
+    ] = None,
+    debug: Annotated[bool, typer.Option(help="Add bird's-eye and binary panels.")] = False,
+    no_video: Annotated[
+        bool, typer.Option("--no-video", help="Video input: write JSON lines only.")
+    ] = False,
+) -> None:
+    """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
+    from .runner import detect_to_outputs
+
+    summary = detect_to_outputs(
+        input,
+        output,
+        method=method,
+        camera=camera,
+        track=not no_track,
+        jsonl=jsonl,
+        debug=debug,
+        video=not no_video,
+        progress=_progress,
+    )
+    _print_summary(summary)
+
+
+def _print_summary(s: dict) -> None:
+    typer.echo(
+        f"\n{s['frames']} frames, both lanes found in {s['found']} "
+        f"({100 * s['found_rate']:.1f} %), {s['fps_processing']:.0f} frames/s detection "
+        f"({s['fps_wall']:.0f} frames/s end to end)"
+    )
+    stages = s["stage_ms"]
+    typer.echo("  ".join(f"{k} {v:.2f} ms" for k, v in stages.items()))
+    for k, v in s["outputs"].items():
+        typer.echo(f"{k}: {v}")
+
+
+@eval_app.command("lanes")
+def eval_lanes(
+    gt: Annotated[Path, typer.Option(help="TuSimple label file (JSON lines).")],
+    root: Annotated[Path, typer.Option(help="Folder the labels' raw_file paths are under.")],
+    camera: Annotated[str, typer.Option(help="Camera profile.")] = "tusimple",
+    method: Annotated[str, typer.Option(help="progressive | basic")] = "progressive",
+    save_pred: Annotated[
+        Path | None, typer.Option(help="Write predictions in TuSimple's format.")
+    ] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the scores as JSON.")
+    ] = None,
+) -> None:
+    """Score lane detection on TuSimple-format labels (accuracy, FP, FN; all and ego lanes)."""
+    from tqdm import tqdm
+
+    from .evaluate import evaluate_lanes
+    from .pipeline import LanePipeline
+
+    pipe = LanePipeline(camera, method=method, track=False)
+    res = evaluate_lanes(
+        gt, root, pipe, progress=lambda it: tqdm(it, desc="frames", unit="frame", disable=None)
+    )
+    for f in res.per_frame:
+        typer.echo(
+            f"{f['raw_file']:<40} acc {f['accuracy']:.3f}  ego {f['ego_accuracy']:.3f}"
+            f"  {f['status']}"
+        )
+    s = res.summary()
+    typer.echo(f"\n{s['frames']} frames  lanes found {100 * s['found_rate']:.0f} %")
+    for key in ("all_lanes", "ego_lanes"):
+        v = s[key]
+        typer.echo(
+            f"{key:<10} accuracy {100 * v['accuracy']:.2f} %  FP {v['fp']:.3f}  FN {v['fn']:.3f}"
+        )
+    if save_pred:
+        save_pred.parent.mkdir(parents=True, exist_ok=True)
+        save_pred.write_text("".join(json.dumps(p) + "\n" for p in res.predictions))
+        typer.echo(f"predictions: {save_pred}")
+    if json_out:
+        json_out.write_text(json.dumps({**s, "per_frame": res.per_frame}, indent=2))
+
+
+@app.command()
+def demo(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path(
+        "clearlane-demo"
+    ),
+) -> None:
+    """Run lane detection on the bundled Udacity samples (clip and frames)."""
+    from importlib import resources
+
+    from .runner import detect_to_outputs
+
+    samples = Path(str(resources.files("clearlane") / "data" / "samples"))
+    clip = samples / "udacity_clip.mp4"
+    frames = samples / "frames"
+    typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
+    for src, sub in ((clip, "clip"), (frames, "frames")):
+        typer.echo(f"\n== {src.name}")
+        s = detect_to_outputs(
+            src,
+            output / sub,
+            method="progressive",
+            camera="udacity",
+            track=src.is_file(),
+            jsonl=None,
+            debug=True,
+            video=True,
+            progress=_progress,
+        )
+        _print_summary(s)
+    typer.echo(f"\ndemo outputs in {output.resolve()}")
+
+
+def main() -> None:
+    """Console entry point: one-line errors, exit code 2; Ctrl-C exits 130."""
+    try:
+        app(standalone_mode=False)
+    except ClearlaneError as e:
+        typer.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+    except Exception as e:  # click's usage errors and friends
+        import click
+
+        if isinstance(e, click.exceptions.Exit):
+            sys.exit(e.exit_code)
+        if isinstance(e, click.ClickException):
+            e.show()
+            sys.exit(e.exit_code)
+        if isinstance(e, click.exceptions.Abort):
+            sys.exit(130)
+        raise

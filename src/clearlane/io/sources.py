@@ -1,0 +1,195 @@
+"""Frame sources (an image, a folder of images, a video) and image normalisation."""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..camera.calibration import IMAGE_SUFFIXES
+from ..errors import ClearlaneError
+
+VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded frame.
+
+    Attributes:
+        index: 0-based position in the source.
+        image: (H, W, 3) uint8 BGR.
+        name: file name for images, ``<video stem>_<index>`` for video frames.
+    """
+
+    index: int
+    image: np.ndarray
+    name: str
+
+
+def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
+    """Normalise any decoded image to (H, W, 3) uint8 BGR.
+
+    Grayscale is replicated, alpha dropped, 16-bit scaled by 1/257 (65535 -> 255) and float
+    images in [0, 1] scaled by 255.
+
+    Raises:
+        ClearlaneError: an array that is not an image.
+    """
+    a = np.asarray(image)
+    if a.ndim == 2:
+        a = a[..., None]
+    if a.ndim != 3 or a.shape[2] not in (1, 3, 4) or min(a.shape[:2]) < 2:
+        raise ClearlaneError(f"{source}: shape {a.shape} is not an image (need HxW, HxWx3 or x4)")
+    if a.dtype == np.uint16:
+        a = (a.astype(np.uint32) * 255 // 65535).astype(np.uint8)
+    elif a.dtype.kind == "f":
+        a = np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    elif a.dtype != np.uint8:
+        raise ClearlaneError(f"{source}: pixel type {a.dtype} not supported (use 8 or 16 bit)")
+    if a.shape[2] == 1:
+        a = np.repeat(a, 3, axis=2)
+    elif a.shape[2] == 4:
+        a = a[..., :3]
+    return np.ascontiguousarray(a)
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """Read an image file as (H, W, 3) uint8 BGR, whatever its depth and channels.
+
+    Raises:
+        ClearlaneError: missing, unreadable or not an image.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ClearlaneError(f"{p}: no such file")
+    data = np.fromfile(str(p), np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if img is None:
+        raise ClearlaneError(f"{p}: not a readable image (corrupt, empty or not an image)")
+    return to_bgr8(img, source=str(p))
+
+
+def is_video(path: Path) -> bool:
+    return path.suffix.lower() in VIDEO_SUFFIXES
+
+
+class VideoReader:
+    """Decodes a video with PyAV on a background thread (frame-threaded decoder).
+
+    Iterating yields :class:`Frame` in order; decoding runs ahead by up to ``buffer`` frames
+    so it overlaps with processing on the main thread.
+
+    Raises:
+        ClearlaneError: not a video, no video stream, or a corrupt stream.
+    """
+
+    def __init__(self, path: str | Path, *, buffer: int = 8) -> None:
+        import av
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ClearlaneError(f"{self.path}: no such file")
+        try:
+            self._container = av.open(str(self.path))
+        except (av.FFmpegError, ValueError) as e:
+            raise ClearlaneError(f"{self.path}: not a readable video ({e})") from None
+        if not self._container.streams.video:
+            self._container.close()
+            raise ClearlaneError(f"{self.path}: has no video stream")
+        self._stream = self._container.streams.video[0]
+        self._stream.thread_type = "AUTO"
+        rate = self._stream.average_rate or self._stream.guessed_rate
+        self.fps = float(rate) if rate else 25.0
+        self.frame_count = int(self._stream.frames or 0)
+        self.size = (self._stream.codec_context.width, self._stream.codec_context.height)
+        self._buffer = buffer
+
+    def close(self) -> None:
+        self._container.close()
+
+    def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
+        import av
+
+        try:
+            for i, frame in enumerate(self._container.decode(self._stream)):
+                yuv = frame.to_ndarray(format="yuv420p")
+                # I420 -> BGR in OpenCV is ~2x cheaper than PyAV's own bgr24 conversion.
+                bgr = cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420)
+                while not stop.is_set():
+                    try:
+                        out.put(Frame(i, bgr, f"{self.path.stem}_{i:06d}"), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+        except av.FFmpegError as e:
+            out.put(ClearlaneError(f"{self.path}: decoding failed ({e})"))
+        except Exception as e:  # pragma: no cover - surfaced on the main thread
+            out.put(e)
+        out.put(None)
+
+    def __iter__(self) -> Iterator[Frame]:
+        q: queue.Queue = queue.Queue(maxsize=self._buffer)
+        stop = threading.Event()
+        worker = threading.Thread(target=self._decode, args=(q, stop), daemon=True)
+        worker.start()
+        try:
+            while True:
+                item = q.get()
+                if item is None:
+                    return
+                if isinstance(item, Exception):
+                    raise item
+                yield item
+        finally:
+            stop.set()
+            worker.join(timeout=5)
+            self._container.close()
+
+
+def iter_frames(path: str | Path) -> Iterator[Frame]:
+    """Frames of an image file, a folder of images (sorted by name) or a video.
+
+    Raises:
+        ClearlaneError: missing path, empty folder, unreadable file, unknown kind.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise ClearlaneError(f"{p}: no such file or folder")
+    if p.is_dir():
+        files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        for i, f in enumerate(files):
+            yield Frame(i, read_image(f), f.stem)
+    elif is_video(p):
+        yield from VideoReader(p)
+    elif p.suffix.lower() in IMAGE_SUFFIXES:
+        yield Frame(0, read_image(p), p.stem)
+    else:
+        raise ClearlaneError(
+            f"{p}: unknown input kind '{p.suffix}'; give an image, a folder or a video "
+            f"({', '.join(VIDEO_SUFFIXES)})"
+        )
+
+
+def count_frames(path: str | Path) -> int | None:
+    """Number of frames, when cheap to know (for progress bars)."""
+    p = Path(path)
+    if p.is_dir():
+        return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+    if p.is_file() and is_video(p):
+        try:
+            reader = VideoReader(p)
+        except ClearlaneError:
+            return None
+        reader.close()
+        return reader.frame_count or None
+    return 1

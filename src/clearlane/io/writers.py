@@ -1,0 +1,144 @@
+"""Output writers: H.264 video on a thread, JSON lines, images.
+
+Every writer writes to ``<name>.part`` and renames to the real name only on a successful
+``close()``, so a failed run never leaves a file that looks complete.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import ClearlaneError
+
+
+def _part(path: Path) -> Path:
+    return path.with_name(path.name + ".part")
+
+
+def check_not_input(out: Path, *inputs: Path) -> None:
+    """Refuse to write over an input file."""
+    for i in inputs:
+        if i.exists() and out.exists() and out.resolve() == i.resolve():
+            raise ClearlaneError(f"{out}: is an input; choose another output path")
+
+
+class JsonlWriter:
+    """One JSON object per line, flushed per frame."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(_part(self.path), "w", encoding="utf-8")
+        self.count = 0
+
+    def write(self, record: dict) -> None:
+        self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
+        self.count += 1
+
+    def close(self, *, complete: bool = True) -> None:
+        if self._fh.closed:
+            return
+        self._fh.close()
+        if complete:
+            _part(self.path).replace(self.path)
+
+    def __enter__(self) -> JsonlWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(complete=exc_type is None)
+
+
+class VideoWriter:
+    """H.264 (libx264 inside PyAV) mp4 writer; encoding runs on a background thread.
+
+    Args:
+        path: output .mp4.
+        fps: frame rate.
+        crf: x264 quality (lower is better and bigger; 23 is x264's default).
+    """
+
+    def __init__(self, path: str | Path, *, fps: float, crf: int = 23, buffer: int = 16) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fps = fps
+        self.crf = crf
+        self._q: queue.Queue = queue.Queue(maxsize=buffer)
+        self._error: BaseException | None = None
+        self._thread: threading.Thread | None = None
+        self.count = 0
+
+    def _run(self, first: np.ndarray) -> None:
+        from fractions import Fraction
+
+        import av
+
+        try:
+            h, w = first.shape[:2]
+            container = av.open(str(_part(self.path)), mode="w", format="mp4")
+            stream = container.add_stream(
+                "libx264", rate=Fraction(self.fps).limit_denominator(1001)
+            )
+            stream.width, stream.height = w - w % 2, h - h % 2
+            stream.pix_fmt = "yuv420p"
+            stream.options = {"crf": str(self.crf), "preset": "veryfast"}
+            frame = first
+            while frame is not None:
+                frame = frame[: stream.height, : stream.width]
+                vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="bgr24")
+                for packet in stream.encode(vf):
+                    container.mux(packet)
+                frame = self._q.get()
+            for packet in stream.encode():
+                container.mux(packet)
+            container.close()
+        except BaseException as e:
+            self._error = e
+            while self._q.get() is not None:  # drain so the producer never blocks
+                pass
+
+    def write(self, image: np.ndarray) -> None:
+        if self._error is not None:
+            raise ClearlaneError(f"{self.path}: video encoding failed ({self._error})")
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, args=(image.copy(),), daemon=True)
+            self._thread.start()
+        else:
+            self._q.put(image)
+        self.count += 1
+
+    def close(self, *, complete: bool = True) -> None:
+        if self._thread is None:
+            return
+        self._q.put(None)
+        self._thread.join()
+        self._thread = None
+        if self._error is not None:
+            raise ClearlaneError(f"{self.path}: video encoding failed ({self._error})")
+        if complete:
+            _part(self.path).replace(self.path)
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(complete=exc_type is None)
+
+
+def write_image(path: str | Path, image: np.ndarray) -> Path:
+    """Write an image atomically (temporary name, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, buf = cv2.imencode(path.suffix or ".png", image)
+    if not ok:
+        raise ClearlaneError(f"{path}: cannot encode an image with this extension")
+    tmp = _part(path)
+    buf.tofile(str(tmp))
+    tmp.replace(path)
+    return path

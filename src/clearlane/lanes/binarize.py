@@ -1,0 +1,145 @@
+"""Marking pixels from a bird's-eye image (chapter Sect. 3.2.3-3.2.4).
+
+All functions are pure and work at bird's-eye resolution, where a 15 cm marking is a few
+pixels wide and near-vertical, so horizontal 1-D kernels do most of the work cheaply.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def lab_b(image_bgr: np.ndarray) -> np.ndarray:
+    """The LAB 'b' channel (uint8, 128 = neutral): yellow paint is well above 128."""
+    return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2LAB)[..., 2]
+
+
+def top_hat(channel: np.ndarray, *, kernel_px: int) -> np.ndarray:
+    """White top-hat ``src - open(src)`` (Eq. 27-28) with a horizontal 1 x ``kernel_px`` line.
+
+    Keeps what is narrower than the kernel and brighter than its surroundings: markings,
+    not sunlit concrete or sky. The kernel must exceed a marking's width but stay well under
+    a lane's; a line kernel suffices because markings run vertically in the bird's-eye view
+    (and costs a fifth of a square one).
+    """
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (int(kernel_px) | 1, 1))
+    return cv2.morphologyEx(channel, cv2.MORPH_TOPHAT, kernel)
+
+
+def cross_threshold(
+    channel: np.ndarray, *, arm_px: int, gap_px: int, margin: int, vertical: bool = True
+) -> np.ndarray:
+    """The cross-kernel adaptive threshold of Sect. 3.2.4.
+
+    Means over four arms (left, right, up, down) of ``arm_px`` pixels each, starting
+    ``gap_px`` away from the centre. A pixel passes when it exceeds *both* horizontal arms,
+    or *both* vertical arms, by ``margin``. Unlike a plain adaptive threshold (one
+    neighbourhood mean), the edge of a large bright area fails because one of its arms is
+    just as bright; a marking, dark on both sides, passes.
+
+    Args:
+        channel: (H, W) uint8.
+        arm_px: length of each arm; longer arms average more road but reach neighbours.
+        gap_px: skipped pixels next to the centre, about half a marking width.
+        margin: intensity excess needed, in channel levels.
+        vertical: also accept pixels brighter than both vertical arms. The chapter's
+            cross works on the camera image, where markings are slanted; in a bird's-eye
+            view they are vertical, and the vertical arms then only add horizontal
+            structures (car bumpers, shadow edges), so the detector turns them off.
+
+    Returns:
+        (H, W) uint8 mask in {0, 255}.
+    """
+    h, w = channel.shape
+    off = gap_px + arm_px // 2 + 1
+    # Arm means are centred box means read ``off`` pixels away: pad once, then slice views
+    # (all uint8 OpenCV ops, no int16 temporaries: this runs on every frame).
+    horiz = cv2.copyMakeBorder(cv2.blur(channel, (arm_px, 1)), 0, 0, off, off, cv2.BORDER_REPLICATE)
+    t = cv2.subtract(channel, margin)  # saturating: dark pixels never pass
+    horiz_ok = cv2.min(
+        cv2.compare(t, horiz[:, :w], cv2.CMP_GT), cv2.compare(t, horiz[:, 2 * off :], cv2.CMP_GT)
+    )
+    if not vertical:
+        return horiz_ok
+    vert = cv2.copyMakeBorder(cv2.blur(channel, (1, arm_px)), off, off, 0, 0, cv2.BORDER_REPLICATE)
+    vert_ok = cv2.min(
+        cv2.compare(t, vert[:h], cv2.CMP_GT), cv2.compare(t, vert[2 * off :], cv2.CMP_GT)
+    )
+    return cv2.max(horiz_ok, vert_ok)
+
+
+def percentile_u8(channel: np.ndarray, q: float) -> int:
+    """The ``q``-th percentile (0-100) of a uint8 image from its histogram (~20x cheaper
+    than ``np.percentile``, which sorts)."""
+    hist = cv2.calcHist([channel], [0], None, [256], [0, 256]).ravel()
+    cdf = np.cumsum(hist)
+    return int(np.searchsorted(cdf, q / 100.0 * cdf[-1]))
+
+
+def binarize(
+    bev_bgr: np.ndarray,
+    *,
+    tophat_px: int = 31,
+    white_tophat_min: int = 30,
+    white_tophat_floor: int = 10,
+    white_percentile: float = 96.0,
+    yellow_b_min: int = 148,
+    yellow_tophat_min: int = 8,
+    cross_arm_px: int = 9,
+    cross_gap_px: int = 4,
+    cross_margin: float = 0.4,
+    cross_vertical: bool = False,
+    vertical_open_px: int = 0,
+    vertical_smooth_px: int = 0,
+) -> np.ndarray:
+    """Combined binary of white and yellow markings.
+
+    White: top-hat of the RGB R channel (white and yellow paint are both bright in R) and
+    the cross threshold on R. The top-hat threshold adapts per image: the
+    ``white_percentile`` of the response, clamped to [``white_tophat_floor``,
+    ``white_tophat_min``]. Fresh paint on asphalt then needs the full contrast, while faint
+    dashes on bright concrete (where no pixel reaches it) are still kept; the cross test's
+    margin is ``cross_margin`` times that threshold. Yellow: LAB b above ``yellow_b_min`` and
+    a small b top-hat, so a yellowish verge does not pass as a line. With
+    ``vertical_open_px`` > 0 the result is opened with a vertical line of that length, which
+    keeps near-vertical markings and drops the diagonal streaks that vehicles in
+    neighbouring lanes smear into a bird's-eye view. ``vertical_smooth_px`` averages the
+    white top-hat over that many rows before thresholding.
+
+    Args:
+        bev_bgr: (H, W, 3) uint8 bird's-eye image, BGR.
+
+    Returns:
+        (H, W) uint8 in {0, 255}.
+    """
+    red = np.ascontiguousarray(bev_bgr[..., 2])
+    th_red = top_hat(red, kernel_px=tophat_px)
+    if vertical_smooth_px > 1:
+        # Markings are coherent along the bird's-eye vertical, road texture is not:
+        # averaging k rows raises a faint line's contrast over texture by about sqrt(k).
+        th_red = cv2.blur(th_red, (1, int(vertical_smooth_px)))
+    level = int(
+        np.clip(percentile_u8(th_red, white_percentile), white_tophat_floor, white_tophat_min)
+    )
+    _, white = cv2.threshold(th_red, level, 255, cv2.THRESH_BINARY)
+    white = cv2.min(
+        white,
+        cross_threshold(
+            red,
+            arm_px=cross_arm_px,
+            gap_px=cross_gap_px,
+            margin=max(1, int(round(cross_margin * level))),
+            vertical=cross_vertical,
+        ),
+    )
+    b = np.ascontiguousarray(lab_b(bev_bgr))
+    _, yellow = cv2.threshold(b, yellow_b_min, 255, cv2.THRESH_BINARY)
+    _, yellow_th = cv2.threshold(
+        top_hat(b, kernel_px=tophat_px), yellow_tophat_min, 255, cv2.THRESH_BINARY
+    )
+    out = cv2.max(white, cv2.min(yellow, yellow_th))
+    if vertical_open_px > 1:
+        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (1, int(vertical_open_px)))
+        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, kernel)
+    return out

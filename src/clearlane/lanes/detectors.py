@@ -1,0 +1,404 @@
+"""The two lane detectors of the chapter: basic (Sect. 3.1) and progressive (Sect. 3.2).
+
+Both are small classes holding only per-camera state (remap maps); ``__call__`` takes an
+image and returns a :class:`~clearlane.types.Lanes` with fits in bird's-eye pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from ..camera.profile import BirdsEyeMapper, CameraProfile
+from ..timing import StageTimer
+from ..types import FitFailure, LaneFit, Lanes, Origin
+from .binarize import binarize
+from .geometry import GateConfig, check_pair, lane_metrics
+from .search import (
+    MarkingPixels,
+    band_search,
+    fit_lane,
+    fit_lane_pair,
+    histogram_bases,
+    sliding_window_search,
+)
+
+
+@dataclass(frozen=True)
+class ThresholdConfig:
+    """Options of :func:`~clearlane.lanes.binarize.binarize` (see there)."""
+
+    tophat_px: int = 31
+    white_tophat_min: int = 30
+    white_tophat_floor: int = 10
+    white_percentile: float = 96.0
+    yellow_b_min: int = 148
+    yellow_tophat_min: int = 8
+    cross_arm_px: int = 9
+    cross_gap_px: int = 4
+    cross_margin: float = 0.4
+    cross_vertical: bool = False
+    vertical_open_px: int = 7
+    vertical_smooth_px: int = 0
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Window and band search options.
+
+    Attributes:
+        n_windows: sliding windows per line (the chapter's 9).
+        margin_px: half-width of a window; wider recovers faster after a miss but admits
+            neighbouring markings.
+        recenter_min: pixels a window needs before it recentres.
+        band_margin_px: half-width of the band around a tracked prediction; narrower is
+            faster and ignores more clutter but loses a line that moves fast.
+        min_pixels: fewest pixels for a fit.
+        min_span: fewest rows for a fit, as a fraction of the bird's-eye height.
+        joint_fit: fit both lines with a shared shape (see ``fit_lane_pair``); off, each
+            line is fitted alone as in the chapter.
+    """
+
+    n_windows: int = 9
+    margin_px: int = 40
+    recenter_min: int = 30
+    band_margin_px: int = 28
+    min_pixels: int = 150
+    min_span: float = 0.35
+    joint_fit: bool = True
+
+
+def side_confidence(fit: LaneFit | None) -> float:
+    """0..1 from support and residual: 800 well-fitting pixels is full confidence."""
+    if fit is None:
+        return 0.0
+    return float(min(1.0, fit.support / 800.0) * np.exp(-fit.rmse_px / 10.0))
+
+
+def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lanes:
+    """Fill in metric geometry and image-space polylines from the bird's-eye fits."""
+    view = mapper.view
+    ys = np.linspace(0, view.size_px[1] - 1, n_points)
+
+    def polyline(fit: LaneFit | None) -> np.ndarray | None:
+        if fit is None:
+            return None
+        return mapper.bev_to_image(np.column_stack([fit.x_at(ys), ys])).astype(np.float32)
+
+    curv = offset = width = None
+    if lanes.left is not None and lanes.right is not None:
+        curv, offset, width = lane_metrics(lanes.left, lanes.right, view)
+    return replace(
+        lanes,
+        curvature_m=curv,
+        offset_m=offset,
+        width_m=width,
+        left_image=polyline(lanes.left),
+        right_image=polyline(lanes.right),
+    )
+
+
+@dataclass
+class ProgressiveDetector:
+    """Undistort+IPM, colour/top-hat/cross thresholds, window or band search, 2nd-order fits.
+
+    Args:
+        profile: camera profile at the frame size.
+        threshold, search, gate: stage options.
+        lane_width_m: expected lane width; bounds the histogram's peak search.
+
+    Example:
+        >>> det = ProgressiveDetector(CameraProfile.load("udacity"))  # doctest: +SKIP
+        >>> lanes = det(frame_bgr)                                     # doctest: +SKIP
+    """
+
+    profile: CameraProfile
+    threshold: ThresholdConfig = field(default_factory=ThresholdConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
+    gate: GateConfig = field(default_factory=GateConfig)
+    lane_width_m: float = 3.66
+
+    def __post_init__(self) -> None:
+        self.mapper = BirdsEyeMapper(self.profile)
+        self.view = self.mapper.view
+        self._lane_px = self.lane_width_m / self.view.m_per_px[0]
+        self._thr = vars(self.threshold)
+        self._border = (
+            max(
+                self.threshold.tophat_px // 2,
+                self.threshold.cross_gap_px + self.threshold.cross_arm_px,
+            )
+            // 2
+            + 2
+        )
+        self._valid = self.mapper.valid_mask(margin_px=self._border)
+
+    def _binarize(self, top: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        return cv2.min(binarize(top, **self._thr), valid)
+
+    def warp(self, image: np.ndarray) -> np.ndarray:
+        return self.mapper.warp(image)
+
+    def binary(self, image: np.ndarray) -> np.ndarray:
+        """The combined binary in bird's-eye pixels, for debugging views."""
+        return self._binarize(self.warp(image), self._valid)
+
+    def _fit(self, pixels: MarkingPixels, idx: np.ndarray) -> LaneFit | FitFailure:
+        s = self.search
+        return fit_lane(
+            pixels.xs[idx],
+            pixels.ys[idx],
+            image_height=pixels.shape[0],
+            min_pixels=s.min_pixels,
+            min_span=s.min_span,
+        )
+
+    def _fit_sides(
+        self, sides: list[tuple[MarkingPixels, np.ndarray]]
+    ) -> tuple[LaneFit | FitFailure, ...]:
+        s = self.search
+        h = self.view.size_px[1]
+        if s.joint_fit:
+            (pl, il), (pr, ir) = sides
+            return fit_lane_pair(
+                (pl.xs[il], pl.ys[il]),
+                (pr.xs[ir], pr.ys[ir]),
+                image_height=h,
+                min_pixels=s.min_pixels,
+                min_span=s.min_span,
+            )
+        return tuple(self._fit(p, i) for p, i in sides)
+
+    def _full_search(self, pixels: MarkingPixels) -> tuple[LaneFit | FitFailure, ...]:
+        s = self.search
+        bases = histogram_bases(pixels, center_x=self.view.vehicle_x_px, lane_px=self._lane_px)
+        empty = np.empty(0, np.int64)
+        sides = [
+            (
+                pixels,
+                empty
+                if base is None
+                else sliding_window_search(
+                    pixels,
+                    base,
+                    n_windows=s.n_windows,
+                    margin_px=s.margin_px,
+                    recenter_min=s.recenter_min,
+                ),
+            )
+            for base in bases
+        ]
+        return self._fit_sides(sides)
+
+    def _band_fits(
+        self, image: np.ndarray, prior: tuple[LaneFit, LaneFit], t: StageTimer
+    ) -> tuple[LaneFit | FitFailure, ...]:
+        """Warp, threshold and search only column strips around the predicted lines.
+
+        Both strips are remapped side by side into one image, so each stage runs once.
+        """
+        w, h = self.view.size_px
+        m = self.search.band_margin_px
+        ys = np.linspace(0, h - 1, 16)
+        # Pad beyond the band so top-hat and cross-kernel edge effects stay outside it.
+        pad = m + self.threshold.cross_gap_px + self.threshold.cross_arm_px + 4
+        spans = []
+        for p in prior:
+            xs = p.x_at(ys)
+            spans.append(
+                (
+                    int(np.clip(np.floor(xs.min()) - pad, 0, w)),
+                    int(np.clip(np.ceil(xs.max()) + pad, 0, w)),
+                )
+            )
+        if any(x1 - x0 < 2 * pad for x0, x1 in spans):
+            return (FitFailure("prediction left the view"),) * 2
+        with t("warp"):
+            strips = self.mapper.warp_column_spans(image, spans)
+        with t("threshold"):
+            valid = np.hstack([self._valid[:, a:b] for a, b in spans])
+            binary = self._binarize(strips, valid)
+        with t("search"):
+            sides, start = [], 0
+            for p, (x0, x1) in zip(prior, spans):
+                pixels = MarkingPixels(
+                    binary[:, start : start + x1 - x0], x_offset=x0, shape=(h, w)
+                )
+                sides.append((pixels, band_search(pixels, p, margin_px=m)))
+                start += x1 - x0
+            return self._fit_sides(sides)
+
+    def __call__(
+        self,
+        image: np.ndarray,
+        *,
+        prior: tuple[LaneFit, LaneFit] | None = None,
+        frame_index: int = 0,
+    ) -> Lanes:
+        """Detect lanes in one BGR frame.
+
+        Args:
+            image: (H, W, 3) uint8 BGR at the profile's size.
+            prior: predicted (left, right) from a tracker: search only a band around them,
+                falling back to the full window search when the band finds too little or
+                the pair fails the sanity gate.
+        """
+        t = StageTimer()
+        origin, status = Origin.SEARCH, ""
+        fits: tuple[LaneFit | FitFailure, ...] = ()
+        if prior is not None:
+            fits = self._band_fits(image, prior, t)
+            if all(fits) and check_pair(fits[0], fits[1], self.view, self.gate).ok:
+                origin = Origin.PRIOR
+            else:
+                status = "band search failed; full search. "
+                fits = ()
+        if not fits:
+            with t("warp"):
+                top = self.mapper.warp(image)
+            with t("threshold"):
+                binary = self._binarize(top, self._valid)
+            with t("search"):
+                fits = self._full_search(MarkingPixels(binary))
+        left, right = (f if f else None for f in fits)
+        reasons = [f"{side}: {f.reason}" for side, f in zip(("left", "right"), fits) if not f]
+        conf = 0.5 * (side_confidence(left) + side_confidence(right))
+        if left is not None and right is not None:
+            verdict = check_pair(left, right, self.view, self.gate)
+            if not verdict.ok:
+                conf *= 0.5
+                reasons.append(verdict.reason)
+        if left is None and right is None:
+            origin = Origin.NONE
+        lanes = Lanes(
+            frame_index,
+            left,
+            right,
+            origin,
+            confidence=conf,
+            timings_ms=t.ms,
+            status=(status + "; ".join(reasons)).strip(),
+        )
+        return lanes
+
+
+@dataclass
+class HoughDetector:
+    """The basic detector (Sect. 3.1): gray, Gaussian, Canny, ROI, probabilistic Hough.
+
+    Works at ``scale`` of the input (edges of a 720p frame at half size are plenty for
+    straight lines and 4x cheaper). Segments are split into left and right by slope sign
+    and side of the image centre; each side's segments give one length-weighted line,
+    which is then expressed in the bird's-eye view so both detectors answer alike.
+
+    Args:
+        profile: camera profile at the frame size.
+        roi_top: top of the trapezoidal region of interest as a fraction of the height.
+        canny: Canny's hysteresis thresholds.
+        min_slope: |dy/dx| below this is not a lane line (horizon, shadows, cars).
+    """
+
+    profile: CameraProfile
+    scale: float = 0.5
+    roi_top: float = 0.62
+    blur_px: int = 5
+    canny: tuple[int, int] = (50, 150)
+    hough_threshold: int = 15
+    min_line_px: int = 15
+    max_gap_px: int = 20
+    min_slope: float = 0.45
+
+    def __post_init__(self) -> None:
+        self.mapper = BirdsEyeMapper(self.profile)
+        self.view = self.mapper.view
+        w, h = self.profile.image_size
+        sw, sh = int(round(w * self.scale)), int(round(h * self.scale))
+        self._small = (sw, sh)
+        self._y0 = int(sh * self.roi_top)
+        mask = np.zeros((sh - self._y0, sw), np.uint8)
+        top = 0.0
+        poly = np.array(
+            [
+                [0.02 * sw, sh - self._y0],
+                [0.45 * sw, top],
+                [0.55 * sw, top],
+                [0.98 * sw, sh - self._y0],
+            ],
+            np.int32,
+        )
+        cv2.fillPoly(mask, [poly], 255)
+        self._mask = mask
+
+    def segments(self, image: np.ndarray) -> np.ndarray:
+        """(N, 4) Hough segments x1, y1, x2, y2 in full-resolution pixels."""
+        small = cv2.resize(
+            image[int(image.shape[0] * self.roi_top) :],
+            None,
+            fx=self.scale,
+            fy=self.scale,
+            interpolation=cv2.INTER_AREA,
+        )
+        gray = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
+        gray = cv2.GaussianBlur(gray, (self.blur_px, self.blur_px), 0)
+        edges = cv2.Canny(gray, *self.canny)
+        mask = self._mask[: edges.shape[0], : edges.shape[1]]
+        edges &= mask
+        lines = cv2.HoughLinesP(
+            edges,
+            1,
+            np.pi / 180,
+            self.hough_threshold,
+            minLineLength=self.min_line_px,
+            maxLineGap=self.max_gap_px,
+        )
+        if lines is None:
+            return np.empty((0, 4), np.float64)
+        seg = lines.reshape(-1, 4).astype(np.float64) / self.scale
+        seg[:, [1, 3]] += int(image.shape[0] * self.roi_top)
+        return seg
+
+    def _side_line(self, seg: np.ndarray) -> LaneFit | None:
+        if len(seg) == 0:
+            return None
+        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        xs = np.concatenate([seg[:, 0], seg[:, 2]])
+        ys = np.concatenate([seg[:, 1], seg[:, 3]])
+        w = np.concatenate([length, length])
+        m, q = np.polyfit(ys, xs, 1, w=np.sqrt(w))  # x = m y + q in the image
+        h = self.profile.image_size[1]
+        y_img = np.linspace(h * self.roi_top + 10, h - 1, 12)
+        bev = self.mapper.image_to_bev(np.column_stack([m * y_img + q, y_img]))
+        line = np.polyfit(bev[:, 1], bev[:, 0], 1)
+        coeffs = np.array([0.0, line[0], line[1]])
+        y_span = (float(bev[:, 1].min()), float(bev[:, 1].max()))
+        resid = xs - (m * ys + q)
+        return LaneFit(coeffs, y_span, int(length.sum()), float(np.sqrt(np.mean(resid**2))))
+
+    def __call__(self, image: np.ndarray, *, prior=None, frame_index: int = 0) -> Lanes:
+        """Detect one straight line per side; ``prior`` is accepted and ignored."""
+        t = StageTimer()
+        with t("edges+hough"):
+            seg = self.segments(image)
+        with t("group"):
+            dx = seg[:, 2] - seg[:, 0]
+            slope = (seg[:, 3] - seg[:, 1]) / np.where(np.abs(dx) < 1e-6, 1e-6, dx)
+            mid_x = 0.5 * (seg[:, 0] + seg[:, 2])
+            cx = self.profile.image_size[0] / 2
+            left = self._side_line(seg[(slope < -self.min_slope) & (mid_x < cx)])
+            right = self._side_line(seg[(slope > self.min_slope) & (mid_x > cx)])
+        conf = 0.5 * (
+            min(1.0, (left.support if left else 0) / 300)
+            + min(1.0, (right.support if right else 0) / 300)
+        )
+        origin = Origin.NONE if left is None and right is None else Origin.SEARCH
+        status = ""
+        if left is not None and right is not None:
+            verdict = check_pair(left, right, self.view, GateConfig())
+            if not verdict.ok:
+                conf *= 0.5
+                status = verdict.reason
+        return Lanes(
+            frame_index, left, right, origin, confidence=conf, timings_ms=t.ms, status=status
+        )

@@ -1,0 +1,67 @@
+"""Lanes sampled on fixed image rows (TuSimple's ``h_samples``), for export and scoring."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera.profile import BirdsEyeMapper
+from ..types import LaneFit, Lanes
+
+ABSENT = -2
+
+
+def sample_rows(
+    fit: LaneFit,
+    mapper: BirdsEyeMapper,
+    rows_px: np.ndarray,
+    *,
+    extend_factor: float = 3.0,
+    image_width: int,
+) -> np.ndarray:
+    """x in image pixels of a bird's-eye fit at the given image rows; -2 where absent.
+
+    Inside the bird's-eye view the quadratic is used; beyond its far end the line goes on
+    along its tangent at the far row, up to ``extend_factor`` view lengths further ahead
+    (a quadratic fitted over 15-30 m diverges if extrapolated; the tangent does not).
+
+    Args:
+        fit: the line in bird's-eye pixels.
+        rows_px: (N,) image rows.
+        extend_factor: how far past the view to extend, in view lengths.
+        image_width: points outside [0, width) are absent.
+    """
+    h = mapper.view.size_px[1]
+    ys_in = np.linspace(h - 1, 0, 64)
+    x_in = fit.x_at(ys_in)
+    slope = fit.coeffs[1]  # dx/dy at y = 0
+    ys_out = np.linspace(0, -extend_factor * h, 64)[1:]
+    x_out = x_in[-1] + slope * ys_out
+    bev = np.column_stack([np.r_[x_in, x_out], np.r_[ys_in, ys_out]])
+    img = mapper.bev_to_image(bev)
+    # image rows fall monotonically as bird's-eye rows go far; interpolate x on rising rows
+    yi, xi = img[::-1, 1], img[::-1, 0]
+    keep = np.r_[True, np.diff(yi) > 0]
+    yi, xi = yi[keep], xi[keep]
+    rows = np.asarray(rows_px, float)
+    x = np.interp(rows, yi, xi, left=np.nan, right=np.nan)
+    inside = np.isfinite(x) & (x >= 0) & (x < image_width) & (rows >= yi[0]) & (rows <= yi[-1])
+    return np.where(inside, np.round(x), ABSENT)
+
+
+def lanes_to_rows(
+    lanes: Lanes,
+    mapper: BirdsEyeMapper,
+    rows_px: np.ndarray,
+    *,
+    image_width: int,
+    extend_factor: float = 3.0,
+) -> list[list[int]]:
+    """The frame's lines (left then right, those present) as TuSimple lane lists."""
+    out = []
+    for fit in (lanes.left, lanes.right):
+        if fit is not None:
+            xs = sample_rows(
+                fit, mapper, rows_px, image_width=image_width, extend_factor=extend_factor
+            )
+            out.append([int(v) for v in xs])
+    return out

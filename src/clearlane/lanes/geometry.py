@@ -1,0 +1,82 @@
+"""Metric lane geometry and the sanity gate that decides whether a pair of lines is a lane."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera.view import BirdsEyeView
+from ..types import LaneFit
+
+
+@dataclass(frozen=True)
+class GateConfig:
+    """Limits for trusting a left/right pair.
+
+    Attributes:
+        width_m: allowed lane width at the near end; real lanes are 2.7-4.6 m.
+        max_width_spread_m: near-parallel test: largest minus smallest width along the view.
+        max_curvature_diff_per_m: agreeing curvature: |1/R_left - 1/R_right| limit, 1/m
+            (0.002 lets a 500 m curve pair with a straight line, not a 200 m one).
+    """
+
+    width_m: tuple[float, float] = (2.5, 5.0)
+    max_width_spread_m: float = 0.9
+    max_curvature_diff_per_m: float = 0.004
+
+
+@dataclass(frozen=True)
+class GateResult:
+    ok: bool
+    reason: str
+    width_m: float
+
+
+def curvature_per_m(fit: LaneFit, view: BirdsEyeView, y_px: float) -> float:
+    """Signed curvature 1/R (1/m) of a bird's-eye fit at row ``y_px``.
+
+    With ``x_m = s_x x``, ``y_m = s_y y`` the metric quadratic has ``A = a s_x / s_y**2`` and
+    ``B = b s_x / s_y``; curvature is ``2A / (1 + (2A y_m + B)**2)**1.5``.
+    """
+    sx, sy = view.m_per_px
+    a, b, _ = fit.coeffs
+    am, bm = a * sx / sy**2, b * sx / sy
+    slope = 2 * am * (y_px * sy) + bm
+    return float(2 * am / (1 + slope**2) ** 1.5)
+
+
+def lane_metrics(left: LaneFit, right: LaneFit, view: BirdsEyeView) -> tuple[float, float, float]:
+    """(radius of curvature m, vehicle offset m, lane width m) at the near end of the view.
+
+    The offset is + when the camera is right of the lane centre. The radius is signed
+    neither way: it is the magnitude for the mean curvature of both sides (inf if straight).
+    """
+    y = float(view.size_px[1] - 1)
+    sx = view.m_per_px[0]
+    xl, xr = float(left.x_at(y)), float(right.x_at(y))
+    k = 0.5 * (curvature_per_m(left, view, y) + curvature_per_m(right, view, y))
+    radius = float("inf") if abs(k) < 1e-9 else 1.0 / abs(k)
+    return radius, (view.vehicle_x_px - 0.5 * (xl + xr)) * sx, (xr - xl) * sx
+
+
+def check_pair(
+    left: LaneFit, right: LaneFit, view: BirdsEyeView, config: GateConfig = GateConfig()
+) -> GateResult:
+    """The sanity gate: width in metres, near-parallel sides, agreeing curvature."""
+    h = view.size_px[1]
+    sx = view.m_per_px[0]
+    ys = np.linspace(0, h - 1, 8)
+    widths = (right.x_at(ys) - left.x_at(ys)) * sx
+    near = float(widths[-1])
+    lo, hi = config.width_m
+    if not lo <= near <= hi:
+        return GateResult(False, f"width {near:.2f} m outside {lo}-{hi} m", near)
+    spread = float(widths.max() - widths.min())
+    if spread > config.max_width_spread_m:
+        return GateResult(False, f"not parallel: width varies by {spread:.2f} m", near)
+    y_mid = 0.5 * h
+    dk = abs(curvature_per_m(left, view, y_mid) - curvature_per_m(right, view, y_mid))
+    if dk > config.max_curvature_diff_per_m:
+        return GateResult(False, f"curvatures disagree by {dk:.4f} 1/m", near)
+    return GateResult(True, "ok", near)

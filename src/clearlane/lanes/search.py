@@ -1,0 +1,282 @@
+"""Finding a lane line's pixels and fitting it (chapter Sect. 3.2.5, Eq. 29-32)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..types import FitFailure, LaneFit
+
+
+class MarkingPixels:
+    """The (x, y) of a binary image's set pixels, sorted by row so row bands are slices.
+
+    ``cv2.findNonZero`` returns row-major order (4x faster than ``np.nonzero``); windows then
+    cost two ``searchsorted``.
+    """
+
+    __slots__ = ("shape", "xs", "ys")
+
+    def __init__(
+        self, binary: np.ndarray, *, x_offset: int = 0, shape: tuple[int, int] | None = None
+    ) -> None:
+        """``binary`` may be a column strip of a larger image: its columns start at
+        ``x_offset`` of an image of ``shape`` (H, W)."""
+        self.shape = shape or binary.shape
+        pts = cv2.findNonZero(binary)
+        if pts is None:
+            self.xs = self.ys = np.empty(0, np.int32)
+        else:
+            pts = pts.reshape(-1, 2)
+            self.xs, self.ys = pts[:, 0] + np.int32(x_offset), pts[:, 1]
+
+    def rows(self, y0: int, y1: int) -> slice:
+        return slice(int(np.searchsorted(self.ys, y0)), int(np.searchsorted(self.ys, y1)))
+
+
+def histogram_bases(
+    pixels: MarkingPixels, *, center_x: float, lane_px: float, lower_fraction: float = 0.5
+) -> tuple[int | None, int | None]:
+    """Starting columns of the left and right line from a column histogram (Sect. 3.2.5).
+
+    The lower ``lower_fraction`` of the image is summed first (its far end is stretched by
+    the warp); when a side has nothing there, as between dashes, the whole height is. Sides
+    are told apart by the sign of ``d = P_x - l_center`` (Eq. 32), and each side's
+    histogram is weighted by a Gaussian around where the ego line should be (half a lane
+    from the centre, sigma half a lane), so a neighbouring lane's stronger line does not win.
+    Of the three tallest peaks per side, the pair spaced most like one lane is chosen.
+
+    Returns:
+        (left_x, right_x); None for a side with no marking pixels.
+    """
+    h, w = pixels.shape
+    cols = np.arange(w, dtype=np.float32)
+    prior_l = np.exp(-0.5 * ((cols - (center_x - lane_px / 2)) / (lane_px / 2)) ** 2)
+    prior_r = np.exp(-0.5 * ((cols - (center_x + lane_px / 2)) / (lane_px / 2)) ** 2)
+    c = int(round(np.clip(center_x, 1, w - 1)))
+    smooth = np.ones(9, np.float32)
+
+    def hist(y0: int) -> np.ndarray:
+        sl = pixels.rows(y0, h)
+        counts = np.bincount(pixels.xs[sl], minlength=w)[:w].astype(np.float32)
+        return np.convolve(counts, smooth, mode="same")
+
+    lower, full = hist(int(h * (1 - lower_fraction))), None
+    cands: list[list[tuple[int, float]]] = []
+    for lo, hi, prior in ((0, c, prior_l), (c, w, prior_r)):
+        part = lower[lo:hi]
+        if part.max() <= 0:
+            full = hist(0) if full is None else full
+            part = full[lo:hi]
+        cands.append([(lo + x, v) for x, v in _peaks(part * prior[lo:hi], k=3, gap=15)])
+    (left, right) = cands
+    if not left or not right:
+        return (left[0][0] if left else None), (right[0][0] if right else None)
+    # The pair whose spacing is most like a lane wins, not each side's tallest peak: a
+    # vehicle's bright flank next to a faint dashed line otherwise takes the left line.
+    best, best_score = (left[0][0], right[0][0]), -1.0
+    for xl, vl in left:
+        for xr, vr in right:
+            spacing = (xr - xl) / lane_px
+            score = np.sqrt(vl * vr) * np.exp(-0.5 * ((spacing - 1.0) / 0.15) ** 2)
+            if score > best_score:
+                best, best_score = (xl, xr), score
+    return best
+
+
+def _peaks(values: np.ndarray, *, k: int, gap: int) -> list[tuple[int, float]]:
+    """Up to ``k`` (index, value) local maxima at least ``gap`` apart, tallest first."""
+    v = values.astype(np.float64).copy()
+    out = []
+    for _ in range(k):
+        i = int(np.argmax(v))
+        if v[i] <= 0:
+            break
+        out.append((i, float(values[i])))
+        v[max(0, i - gap) : i + gap + 1] = 0
+    return out
+
+
+def sliding_window_search(
+    pixels: MarkingPixels,
+    base_x: int,
+    *,
+    n_windows: int = 9,
+    margin_px: int = 40,
+    recenter_min: int = 30,
+) -> np.ndarray:
+    """Indices of the marking pixels collected by stacked windows, bottom to top (Eq. 29).
+
+    Each window is ``2 * margin_px`` wide; it recentres on the mean x of its pixels when it
+    holds at least ``recenter_min`` (Sect. 3.2.5). Wider windows recover faster on sharp
+    curves but admit neighbouring markings and noise.
+    """
+    h, _ = pixels.shape
+    win_h = h / n_windows
+    x = float(base_x)
+    step = 0.0
+    found: list[np.ndarray] = []
+    for i in range(n_windows):
+        y1 = int(round(h - i * win_h))
+        y0 = int(round(h - (i + 1) * win_h))
+        sl = pixels.rows(y0, y1)
+        xs = pixels.xs[sl]
+        inside = np.flatnonzero(np.abs(xs - x) < margin_px)
+        if inside.size:
+            found.append(inside + sl.start)
+        if inside.size >= recenter_min:
+            new_x = float(xs[inside].mean())
+            step = new_x - x
+            x = new_x
+        else:
+            # follow the last trend through gaps between dashes
+            x += step
+    return np.concatenate(found) if found else np.empty(0, np.int64)
+
+
+def band_search(pixels: MarkingPixels, prior: LaneFit, *, margin_px: int = 30) -> np.ndarray:
+    """Indices of marking pixels within ``margin_px`` of a predicted line (Sect. 3.2.6).
+
+    Used when the previous frame was trusted: one vectorised test, no windows.
+    """
+    return np.flatnonzero(np.abs(pixels.xs - np.polyval(prior.coeffs, pixels.ys)) < margin_px)
+
+
+def fit_lane(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    *,
+    image_height: int,
+    min_pixels: int = 150,
+    min_span: float = 0.35,
+) -> LaneFit | FitFailure:
+    """Least-squares ``x = a y^2 + b y + c`` (Eq. 30-31 with x and y swapped, 2nd order).
+
+    Args:
+        xs, ys: (N,) pixel coordinates.
+        image_height: rows of the bird's-eye image; the span check is relative to it.
+        min_pixels: fewer pixels is a failure (a fit through a few specks is noise).
+        min_span: the pixels must cover at least this fraction of the rows, or the
+            quadratic term is unconstrained.
+
+    Returns:
+        A :class:`LaneFit`, or a falsy :class:`FitFailure` saying why.
+    """
+    n = int(xs.size)
+    if n < min_pixels:
+        return FitFailure(f"{n} pixels < {min_pixels}", n)
+    y = ys.astype(np.float64)
+    y_lo, y_hi = float(y.min()), float(y.max())
+    if (y_hi - y_lo) < min_span * image_height:
+        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the image", n)
+    # Normal equations on centred, scaled rows: well conditioned, and ~10x cheaper than
+    # np.polyfit's SVD for three unknowns on every frame.
+    y_mid = 0.5 * image_height
+    t = (y - y_mid) / y_mid
+    x = xs.astype(np.float64)
+    t2 = t * t
+    s1, s2, s3, s4 = t.sum(), t2.sum(), (t2 * t).sum(), (t2 * t2).sum()
+    gram = np.array([[s4, s3, s2], [s3, s2, s1], [s2, s1, float(n)]])
+    rhs = np.array([(x * t2).sum(), (x * t).sum(), x.sum()])
+    try:
+        at, bt, ct = np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        return FitFailure("degenerate rows", n)
+    resid = x - ((at * t + bt) * t + ct)
+    a, b, c = at / y_mid**2, bt / y_mid, ct
+    coeffs = np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c])
+    return LaneFit(coeffs, (y_lo, y_hi), n, float(np.sqrt(np.mean(resid**2))))
+
+
+def fit_lane_pair(
+    left: tuple[np.ndarray, np.ndarray],
+    right: tuple[np.ndarray, np.ndarray],
+    *,
+    image_height: int,
+    min_pixels: int = 150,
+    min_span: float = 0.35,
+    min_side_pixels: int = 25,
+    robust_iterations: int = 2,
+    huber_px: float = 4.0,
+) -> tuple[LaneFit | FitFailure, LaneFit | FitFailure]:
+    """Fit both lines with one shape: ``x = a y^2 + b y + c_side``.
+
+    The lines of a lane are parallel in the bird's-eye view, so they share the curvature
+    and heading terms (a, b) and differ only in the offset c. One least-squares problem
+    over both sides' pixels lets a sparse dashed line borrow its shape from a solid one; a
+    side then needs only ``min_side_pixels`` of its own, while the pair together must meet
+    ``min_pixels`` and ``min_span``. Exact for straight lanes; for a curve of radius R the
+    shared shape is off by about (lane width / R) of the curvature, under 1 % at R = 400 m.
+
+    Texture and stray specks are down-weighted by ``robust_iterations`` rounds of Huber
+    reweighting (residuals beyond ``huber_px`` count linearly, not squared): a window
+    collects every bright pixel near the line, and plain least squares lets a blob of road
+    texture at the near end bend the whole quadratic.
+
+    Args:
+        left, right: (xs, ys) pixel coordinates of each side.
+
+    Returns:
+        (left_fit, right_fit); a side below ``min_side_pixels`` is a FitFailure and the
+        other side is then fitted alone (:func:`fit_lane`).
+    """
+    (xl, yl), (xr, yr) = left, right
+    nl, nr = int(xl.size), int(xr.size)
+    if nl < min_side_pixels or nr < min_side_pixels:
+        fl = fit_lane(xl, yl, image_height=image_height, min_pixels=min_pixels, min_span=min_span)
+        fr = fit_lane(xr, yr, image_height=image_height, min_pixels=min_pixels, min_span=min_span)
+        if nl < min_side_pixels:
+            fl = FitFailure(f"{nl} pixels < {min_side_pixels}", nl)
+        if nr < min_side_pixels:
+            fr = FitFailure(f"{nr} pixels < {min_side_pixels}", nr)
+        return fl, fr
+    n = nl + nr
+    y = np.r_[yl, yr].astype(np.float64)
+    y_lo, y_hi = float(y.min()), float(y.max())
+    if n < min_pixels:
+        f = FitFailure(f"{n} pixels < {min_pixels}", n)
+        return f, f
+    if (y_hi - y_lo) < min_span * image_height:
+        f = FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the image", n)
+        return f, f
+    y_mid = 0.5 * image_height
+    t = (y - y_mid) / y_mid
+    x = np.r_[xl, xr].astype(np.float64)
+    is_l = np.r_[np.ones(nl), np.zeros(nr)]
+    design = np.column_stack([t * t, t, is_l, 1.0 - is_l])
+    try:
+        sol = _robust_lstsq(design, x, iterations=robust_iterations, scale_px=huber_px)
+    except np.linalg.LinAlgError:
+        f = FitFailure("degenerate rows", n)
+        return f, f
+    at, bt, cl, cr = sol
+    resid = x - design @ sol
+    a, b = at / y_mid**2, bt / y_mid
+    fits = []
+    for c_side, mask, ys_side in ((cl, is_l > 0, yl), (cr, is_l == 0, yr)):
+        coeffs = np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c_side])
+        span = (float(ys_side.min()), float(ys_side.max()))
+        fits.append(
+            LaneFit(coeffs, span, int(mask.sum()), float(np.sqrt(np.mean(resid[mask] ** 2))))
+        )
+    return fits[0], fits[1]
+
+
+def _robust_lstsq(
+    design: np.ndarray, x: np.ndarray, *, iterations: int, scale_px: float
+) -> np.ndarray:
+    """Least squares, then ``iterations`` rounds of Huber-weighted least squares.
+
+    Solved by normal equations: the design has 4 well-scaled columns (rows are normalised
+    to [-1, 1]), so the 4x4 Gram matrix is well conditioned, and it is several times
+    cheaper than an SVD on every frame.
+    """
+    w = np.ones_like(x)
+    sol = np.zeros(design.shape[1])
+    for i in range(iterations + 1):
+        if i:
+            r = np.abs(x - design @ sol)
+            w = np.minimum(1.0, scale_px / np.maximum(r, 1e-9))
+        dw = design * w[:, None]
+        sol = np.linalg.solve(dw.T @ design, dw.T @ x)
+    return sol

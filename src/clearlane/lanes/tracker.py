@@ -1,0 +1,128 @@
+"""Video tracking: Kalman-smoothed lines, a trusted prior for the next frame, coasting."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..camera.view import BirdsEyeView
+from ..types import LaneFit, Lanes, Origin
+from .geometry import GateConfig, check_pair
+from .kalman import LineKalman
+
+
+class LaneTracker:
+    """Takes each frame's detected :class:`Lanes` and returns the tracked ones.
+
+    After a trusted frame (both sides measured and the pair passing the sanity gate),
+    :meth:`prior` offers the prediction so the detector searches only a band around it.
+    A side that is missing, or jumps more than ``max_jump_px`` from its prediction, coasts
+    on the prediction; after ``max_coast`` frames without a trusted pair the lane is
+    reported lost (origin NONE) and the filters restart.
+
+    Args:
+        view: the bird's-eye view the fits live in.
+        gate: sanity-gate limits.
+        max_coast: frames to coast; more rides out longer dropouts but keeps showing a
+            lane that may have gone.
+        max_jump_px: innovation beyond which a measurement is treated as an outlier.
+        q_px: Kalman process noise (px per frame).
+    """
+
+    def __init__(
+        self,
+        view: BirdsEyeView,
+        *,
+        gate: GateConfig = GateConfig(),
+        max_coast: int = 5,
+        max_jump_px: float = 45.0,
+        q_px: float = 3.0,
+    ) -> None:
+        self.view = view
+        self.gate = gate
+        self.max_coast = max_coast
+        self.max_jump_px = max_jump_px
+        h = view.size_px[1]
+        self._filters = (
+            LineKalman((0.0, h / 2, h - 1.0), q_px=q_px),
+            LineKalman((0.0, h / 2, h - 1.0), q_px=q_px),
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        for f in self._filters:
+            f.reset()
+        self.coasting = 0
+        self.trusted = False
+
+    def _current(self, i: int, support: int = 0, rmse: float = 0.0) -> LaneFit | None:
+        f = self._filters[i]
+        if not f.initialised:
+            return None
+        return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), support, rmse)
+
+    def prior(self) -> tuple[LaneFit, LaneFit] | None:
+        """The predicted pair when the last frame was trusted, else None (search afresh)."""
+        if not self.trusted:
+            return None
+        left, right = self._current(0), self._current(1)
+        return None if left is None or right is None else (left, right)
+
+    def update(self, lanes: Lanes) -> Lanes:
+        """Fold one frame's detection into the track; returns the tracked result."""
+        for f in self._filters:
+            f.predict()
+        measured = [lanes.left, lanes.right]
+        tracking = self.coasting == 0 and all(f.initialised for f in self._filters)
+        for i, fit in enumerate(measured):
+            if (
+                fit is not None
+                and tracking
+                and self._filters[i].innovation_px(fit) > self.max_jump_px
+            ):
+                measured[i] = None
+        pair_ok = (
+            measured[0] is not None
+            and measured[1] is not None
+            and check_pair(measured[0], measured[1], self.view, self.gate).ok
+        )
+        if pair_ok or (tracking and any(m is not None for m in measured)):
+            # Either a clean pair, or one side confirms a live track: update what we have.
+            for i, fit in enumerate(measured):
+                if fit is not None:
+                    self._filters[i].update(fit)
+            self.coasting = 0
+        else:
+            self.coasting += 1
+        if self.coasting > self.max_coast or not any(f.initialised for f in self._filters):
+            self.reset()
+            return replace(
+                lanes,
+                left=None,
+                right=None,
+                origin=Origin.NONE,
+                confidence=0.0,
+                status=(lanes.status + " lane lost").strip(),
+            )
+        left = self._current(0, *(_stats(measured[0])))
+        right = self._current(1, *(_stats(measured[1])))
+        self.trusted = (
+            pair_ok
+            and left is not None
+            and right is not None
+            and check_pair(left, right, self.view, self.gate).ok
+        )
+        if self.coasting:
+            origin, conf = Origin.PREDICTED, 0.6**self.coasting
+        else:
+            origin = lanes.origin if lanes.origin is not Origin.NONE else Origin.PREDICTED
+            n_meas = sum(m is not None for m in measured)
+            conf = lanes.confidence * (1.0 if n_meas == 2 else 0.6)
+        return replace(
+            lanes, left=left, right=right, origin=origin, confidence=float(np.clip(conf, 0.0, 1.0))
+        )
+
+
+def _stats(fit: LaneFit | None) -> tuple[int, float]:
+    return (0, 0.0) if fit is None else (fit.support, fit.rmse_px)

@@ -1,0 +1,131 @@
+"""The shared vocabulary: every stage takes or returns these frozen dataclasses.
+
+Coordinates: image pixels are (x, y) with y down; bird's-eye pixels likewise, row 0 being the
+far end of the road patch and the last row the near end. A lane line is ``x = f(y)`` because
+markings are near-vertical in the bird's-eye view (the chapter fits y = f(x), Eq. 30, in the
+rotated frame; the roles are the same).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+
+class Origin(StrEnum):
+    """Where a frame's lanes came from."""
+
+    SEARCH = "search"  # full histogram + sliding-window search
+    PRIOR = "prior"  # band search around the tracker's prediction
+    PREDICTED = "predicted"  # no usable measurement: the tracker coasted
+    NONE = "none"  # nothing trusted
+
+
+@dataclass(frozen=True)
+class LaneFit:
+    """A 2nd-order fit ``x = a*y**2 + b*y + c`` in bird's-eye pixels (chapter Sect. 3.2.5).
+
+    Attributes:
+        coeffs: (3,) float64, highest power first, as ``np.polyfit``.
+        y_span_px: (y_min, y_max) rows that had support.
+        support: number of marking pixels behind the fit.
+        rmse_px: root-mean-square horizontal residual of those pixels.
+    """
+
+    coeffs: np.ndarray
+    y_span_px: tuple[float, float]
+    support: int
+    rmse_px: float
+
+    def x_at(self, y_px: np.ndarray | float) -> np.ndarray:
+        """x (bird's-eye px) of the line at rows ``y_px``."""
+        return np.polyval(self.coeffs, y_px)
+
+    def __bool__(self) -> bool:
+        return True
+
+
+@dataclass(frozen=True)
+class FitFailure:
+    """A fit that did not happen; falsy, and it says why (scikit-image's habit)."""
+
+    reason: str
+    support: int = 0
+
+    def __bool__(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
+class Lanes:
+    """One frame's answer: what the detector, tracker, annotator and scorer exchange.
+
+    Attributes:
+        frame_index: 0-based index in the source.
+        left, right: fits in bird's-eye pixels, or None when that side is not known.
+        left_image, right_image: (N, 2) float32 polylines of the same lines in the input
+            image's pixels (distortion applied back), or None.
+        origin: how the fits were obtained.
+        curvature_m: radius of curvature at the vehicle (mean of both sides), metres.
+        offset_m: signed offset of the camera from the lane centre, + when right of centre.
+        width_m: lane width at the near end of the bird's-eye view, metres.
+        confidence: 0..1; 0 when ``origin`` is NONE.
+        timings_ms: wall time per stage for this frame.
+        status: why the frame came out as it did (gate verdict, fit failures), for humans.
+    """
+
+    frame_index: int
+    left: LaneFit | None
+    right: LaneFit | None
+    origin: Origin
+    curvature_m: float | None = None
+    offset_m: float | None = None
+    width_m: float | None = None
+    confidence: float = 0.0
+    left_image: np.ndarray | None = None
+    right_image: np.ndarray | None = None
+    timings_ms: Mapping[str, float] = field(default_factory=dict)
+    status: str = ""
+
+    @property
+    def found(self) -> bool:
+        """Both lines known (measured or predicted)."""
+        return self.left is not None and self.right is not None
+
+    def to_record(self) -> dict:
+        """A JSON-ready dict: one line of the ``--jsonl`` output."""
+
+        def fit(f: LaneFit | None) -> dict | None:
+            if f is None:
+                return None
+            return {
+                "coeffs_bev": [float(v) for v in f.coeffs],
+                "y_span_px": [float(v) for v in f.y_span_px],
+                "support": int(f.support),
+                "rmse_px": round(float(f.rmse_px), 3),
+            }
+
+        def poly(p: np.ndarray | None) -> list | None:
+            return None if p is None else np.round(p, 1).tolist()
+
+        def num(v: float | None, nd: int) -> float | None:
+            return None if v is None or not np.isfinite(v) else round(float(v), nd)
+
+        return {
+            "frame": self.frame_index,
+            "found": self.found,
+            "origin": self.origin.value,
+            "confidence": round(float(self.confidence), 3),
+            "curvature_m": num(self.curvature_m, 1),
+            "offset_m": num(self.offset_m, 3),
+            "width_m": num(self.width_m, 3),
+            "left": fit(self.left),
+            "right": fit(self.right),
+            "left_image_px": poly(self.left_image),
+            "right_image_px": poly(self.right_image),
+            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+            "status": self.status,
+        }
