@@ -168,3 +168,16 @@ def distort_normalized(xy: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
     return np.stack([xd, yd], axis=-1)
+
+
+def undistort_pixels(points_px: np.ndarray, camera_matrix: np.ndarray,
+                     dist_coeffs: np.ndarray) -> np.ndarray:
+    """(N, 2) raw pixels -> (N, 2) undistorted pixels (the inverse of Eq. 23-26).
+
+    Iterates to convergence: ``cv2.undistortPoints``' fixed 5 iterations leave errors of
+    several pixels near the corners of a strongly distorted lens (k1 = -0.25 here).
+    """
+    p = np.asarray(points_px, np.float64).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+    und = cv2.undistortPointsIter(p, camera_matrix, dist_coeffs, None, camera_matrix, criteria)
+    return und.reshape(-1, 2)

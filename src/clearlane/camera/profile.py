@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 from ..errors import ClearlaneError
-from .calibration import Calibration, distort_normalized
+from .calibration import Calibration, distort_normalized, undistort_pixels
 from .view import BirdsEyeView, apply_homography, metric_aspect
 
 BUNDLED = ("udacity", "tusimple")
@@ -185,7 +185,7 @@ def profile_from_road_points(
     """
     pts = np.asarray(road_points_px, np.float64).reshape(4, 2)
     k, dist = calibration.camera_matrix, calibration.dist_coeffs
-    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), k, dist, P=k).reshape(4, 2)
+    und = undistort_pixels(pts, k, dist)
     (xl, xr), (w, h) = lane_columns_px, size_px
     dst = np.array([[xl, h - 1], [xl, 0], [xr, 0], [xr, h - 1]], np.float64)
     mx = lane_width_m / (xr - xl)
@@ -270,8 +270,7 @@ class BirdsEyeMapper:
 
     def image_to_bev(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) raw image px -> (N, 2) bird's-eye px (distortion removed first)."""
-        p = np.asarray(points, np.float64).reshape(-1, 1, 2)
-        und = cv2.undistortPoints(p, self._k, self._dist, P=self._k).reshape(-1, 2)
+        und = undistort_pixels(points, self._k, self._dist)
         return apply_homography(self.view.homography, und)
 
     def horizon_row(self) -> float:

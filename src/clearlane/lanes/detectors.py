@@ -288,75 +288,71 @@ class ProgressiveDetector:
 class HoughDetector:
     """The basic detector (Sect. 3.1): gray, Gaussian, Canny, ROI, probabilistic Hough.
 
-    Works at ``scale`` of the input (edges of a 720p frame at half size are plenty for
-    straight lines and 4x cheaper). Segments are split into left and right by slope sign
-    and side of the image centre; each side's segments give one length-weighted line,
-    which is then expressed in the bird's-eye view so both detectors answer alike.
+    The region of interest is the road patch of the camera profile's bird's-eye view within
+    ``roi_lanes`` lane widths of the camera's axis, projected into the image (a trapezoid;
+    for the Udacity camera its top is at about 0.63 H, the chapter's "below 0.4 H" rule). Edges are found at ``scale`` of the input (straight lines
+    need no full resolution and it is 4x cheaper). Segments are split into left and right
+    by slope sign and side of the image centre; each side's segments give one
+    length-weighted line, expressed in the bird's-eye view so both detectors answer alike.
 
     Args:
         profile: camera profile at the frame size.
-        roi_top: top of the trapezoidal region of interest as a fraction of the height.
         canny: Canny's hysteresis thresholds.
         min_slope: |dy/dx| below this is not a lane line (horizon, shadows, cars).
     """
 
     profile: CameraProfile
     scale: float = 0.5
-    roi_top: float = 0.62
     blur_px: int = 5
     canny: tuple[int, int] = (50, 150)
     hough_threshold: int = 15
     min_line_px: int = 15
     max_gap_px: int = 20
     min_slope: float = 0.45
+    roi_lanes: float = 1.0
+    lane_width_m: float = 3.66
 
     def __post_init__(self) -> None:
         self.mapper = BirdsEyeMapper(self.profile)
         self.view = self.mapper.view
         w, h = self.profile.image_size
-        sw, sh = int(round(w * self.scale)), int(round(h * self.scale))
-        self._small = (sw, sh)
-        self._y0 = int(sh * self.roi_top)
-        mask = np.zeros((sh - self._y0, sw), np.uint8)
-        top = 0.0
-        poly = np.array(
-            [
-                [0.02 * sw, sh - self._y0],
-                [0.45 * sw, top],
-                [0.55 * sw, top],
-                [0.98 * sw, sh - self._y0],
-            ],
-            np.int32,
-        )
-        cv2.fillPoly(mask, [poly], 255)
-        self._mask = mask
+        bh = self.view.size_px[1]
+        # ROI: the bird's-eye patch within ``roi_lanes`` lane widths of the camera's axis
+        half = self.roi_lanes * self.lane_width_m / self.view.m_per_px[0]
+        x0, x1 = self.view.vehicle_x_px - half, self.view.vehicle_x_px + half
+        edge = np.linspace(0, 1, 16)
+        border = np.vstack([
+            np.column_stack([x0 + edge * (x1 - x0), np.zeros(16)]),
+            np.column_stack([np.full(16, x1), edge * (bh - 1)]),
+            np.column_stack([x1 - edge * (x1 - x0), np.full(16, bh - 1.0)]),
+            np.column_stack([np.full(16, x0), (1 - edge) * (bh - 1)]),
+        ])
+        poly = self.mapper.bev_to_image(border)
+        mask = np.zeros((h, w), np.uint8)
+        cv2.fillPoly(mask, [np.round(poly).astype(np.int32)], 255)
+        rows = np.flatnonzero(mask.any(axis=1))
+        if rows.size == 0:
+            raise ValueError("the camera profile's bird's-eye view is not inside the image")
+        self._y0, self._y1 = int(rows[0]), int(rows[-1]) + 1
+        crop = mask[self._y0:self._y1]
+        self._mask = cv2.resize(crop, None, fx=self.scale, fy=self.scale,
+                                interpolation=cv2.INTER_NEAREST)
+        self.roi_top = self._y0 / h
 
     def segments(self, image: np.ndarray) -> np.ndarray:
         """(N, 4) Hough segments x1, y1, x2, y2 in full-resolution pixels."""
-        small = cv2.resize(
-            image[int(image.shape[0] * self.roi_top) :],
-            None,
-            fx=self.scale,
-            fy=self.scale,
-            interpolation=cv2.INTER_AREA,
-        )
+        small = cv2.resize(image[self._y0:self._y1], (self._mask.shape[1], self._mask.shape[0]),
+                           interpolation=cv2.INTER_AREA)
         gray = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
         gray = cv2.GaussianBlur(gray, (self.blur_px, self.blur_px), 0)
-        edges = cv2.Canny(gray, *self.canny)
-        mask = self._mask[: edges.shape[0], : edges.shape[1]]
-        edges &= mask
-        lines = cv2.HoughLinesP(
-            edges,
-            1,
-            np.pi / 180,
-            self.hough_threshold,
-            minLineLength=self.min_line_px,
-            maxLineGap=self.max_gap_px,
-        )
+        edges = cv2.min(cv2.Canny(gray, *self.canny), self._mask)
+        lines = cv2.HoughLinesP(edges, 1, np.pi / 180, self.hough_threshold,
+                                minLineLength=self.min_line_px, maxLineGap=self.max_gap_px)
         if lines is None:
             return np.empty((0, 4), np.float64)
-        seg = lines.reshape(-1, 4).astype(np.float64) / self.scale
-        seg[:, [1, 3]] += int(image.shape[0] * self.roi_top)
+        seg = lines.reshape(-1, 4).astype(np.float64)
+        seg[:, [0, 2]] *= image.shape[1] / self._mask.shape[1]
+        seg[:, [1, 3]] = seg[:, [1, 3]] * (self._y1 - self._y0) / self._mask.shape[0] + self._y0
         return seg
 
     def _side_line(self, seg: np.ndarray) -> LaneFit | None:
@@ -367,8 +363,7 @@ class HoughDetector:
         ys = np.concatenate([seg[:, 1], seg[:, 3]])
         w = np.concatenate([length, length])
         m, q = np.polyfit(ys, xs, 1, w=np.sqrt(w))  # x = m y + q in the image
-        h = self.profile.image_size[1]
-        y_img = np.linspace(h * self.roi_top + 10, h - 1, 12)
+        y_img = np.linspace(self._y0 + 5, self._y1 - 1, 12)
         bev = self.mapper.image_to_bev(np.column_stack([m * y_img + q, y_img]))
         line = np.polyfit(bev[:, 1], bev[:, 0], 1)
         coeffs = np.array([0.0, line[0], line[1]])
@@ -385,13 +380,11 @@ class HoughDetector:
             dx = seg[:, 2] - seg[:, 0]
             slope = (seg[:, 3] - seg[:, 1]) / np.where(np.abs(dx) < 1e-6, 1e-6, dx)
             mid_x = 0.5 * (seg[:, 0] + seg[:, 2])
-            cx = self.profile.image_size[0] / 2
+            cx = self.profile.calibration.camera_matrix[0, 2]
             left = self._side_line(seg[(slope < -self.min_slope) & (mid_x < cx)])
             right = self._side_line(seg[(slope > self.min_slope) & (mid_x > cx)])
-        conf = 0.5 * (
-            min(1.0, (left.support if left else 0) / 300)
-            + min(1.0, (right.support if right else 0) / 300)
-        )
+        conf = 0.5 * (min(1.0, (left.support if left else 0) / 300)
+                      + min(1.0, (right.support if right else 0) / 300))
         origin = Origin.NONE if left is None and right is None else Origin.SEARCH
         status = ""
         if left is not None and right is not None:
@@ -399,6 +392,5 @@ class HoughDetector:
             if not verdict.ok:
                 conf *= 0.5
                 status = verdict.reason
-        return Lanes(
-            frame_index, left, right, origin, confidence=conf, timings_ms=t.ms, status=status
-        )
+        return Lanes(frame_index, left, right, origin, confidence=conf, timings_ms=t.ms,
+                     status=status)

@@ -196,8 +196,8 @@ def fit_lane_pair(
     min_pixels: int = 150,
     min_span: float = 0.35,
     min_side_pixels: int = 25,
-    robust_iterations: int = 2,
-    huber_px: float = 4.0,
+    robust_iterations: int = 3,
+    robust_px: float = 4.0,
 ) -> tuple[LaneFit | FitFailure, LaneFit | FitFailure]:
     """Fit both lines with one shape: ``x = a y^2 + b y + c_side``.
 
@@ -208,10 +208,10 @@ def fit_lane_pair(
     ``min_pixels`` and ``min_span``. Exact for straight lanes; for a curve of radius R the
     shared shape is off by about (lane width / R) of the curvature, under 1 % at R = 400 m.
 
-    Texture and stray specks are down-weighted by ``robust_iterations`` rounds of Huber
-    reweighting (residuals beyond ``huber_px`` count linearly, not squared): a window
-    collects every bright pixel near the line, and plain least squares lets a blob of road
-    texture at the near end bend the whole quadratic.
+    Texture and stray specks are down-weighted by ``robust_iterations`` rounds of Cauchy
+    reweighting (weight ``1 / (1 + (r / robust_px)^2)``, so a pixel 12 px off counts a
+    tenth): a window collects every bright pixel near the line, and plain least squares
+    lets a blob of road texture at the near end bend the whole quadratic.
 
     Args:
         left, right: (xs, ys) pixel coordinates of each side.
@@ -245,7 +245,7 @@ def fit_lane_pair(
     is_l = np.r_[np.ones(nl), np.zeros(nr)]
     design = np.column_stack([t * t, t, is_l, 1.0 - is_l])
     try:
-        sol = _robust_lstsq(design, x, iterations=robust_iterations, scale_px=huber_px)
+        sol = _robust_lstsq(design, x, iterations=robust_iterations, scale_px=robust_px)
     except np.linalg.LinAlgError:
         f = FitFailure("degenerate rows", n)
         return f, f
@@ -265,7 +265,7 @@ def fit_lane_pair(
 def _robust_lstsq(
     design: np.ndarray, x: np.ndarray, *, iterations: int, scale_px: float
 ) -> np.ndarray:
-    """Least squares, then ``iterations`` rounds of Huber-weighted least squares.
+    """Least squares, then ``iterations`` rounds of Cauchy-weighted least squares.
 
     Solved by normal equations: the design has 4 well-scaled columns (rows are normalised
     to [-1, 1]), so the 4x4 Gram matrix is well conditioned, and it is several times
@@ -276,7 +276,7 @@ def _robust_lstsq(
     for i in range(iterations + 1):
         if i:
             r = np.abs(x - design @ sol)
-            w = np.minimum(1.0, scale_px / np.maximum(r, 1e-9))
+            w = 1.0 / (1.0 + (r / scale_px) ** 2)
         dw = design * w[:, None]
         sol = np.linalg.solve(dw.T @ design, dw.T @ x)
     return sol

@@ -1,0 +1,153 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synthetic import synthetic_profile
+
+from clearlane.camera.calibration import Calibration, distort_normalized
+from clearlane.camera.profile import BirdsEyeMapper, CameraProfile
+from clearlane.camera.view import (
+    BirdsEyeView,
+    apply_homography,
+    image_to_road_eq20,
+    metric_aspect,
+    road_to_image_homography,
+)
+from clearlane.errors import ClearlaneError
+
+K = np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]])
+
+
+@pytest.mark.parametrize("pitch_deg", [1.0, 4.0, 12.0])
+@pytest.mark.parametrize("yaw_deg", [-5.0, 0.0, 3.0])
+def test_homography_agrees_with_the_chapters_eq20(pitch_deg, yaw_deg):
+    pitch, yaw = np.radians(pitch_deg), np.radians(yaw_deg)
+    road = np.array([[-1.8, 8.0], [1.8, 8.0], [0.5, 25.0], [-3.0, 40.0]])
+    img = apply_homography(road_to_image_homography(K, pitch_rad=pitch, yaw_rad=yaw,
+                                                    height_m=1.4), road)
+    back = image_to_road_eq20(img, K, pitch_rad=pitch, yaw_rad=yaw, height_m=1.4)
+    np.testing.assert_allclose(back, road, atol=1e-9)
+
+
+def test_extrinsic_view_is_metric():
+    view = BirdsEyeView.from_extrinsics(K, pitch_rad=0.05, yaw_rad=0.0, height_m=1.5,
+                                        x_range_m=(-4, 4), y_range_m=(5, 25), size_px=(400, 500))
+    assert view.m_per_px == pytest.approx((0.02, 0.04))
+    assert view.vehicle_x_px == pytest.approx(200.0)
+    h = road_to_image_homography(K, pitch_rad=0.05, yaw_rad=0.0, height_m=1.5)
+    # road point (1 m right, 15 m ahead) -> bird's-eye (250, 250)
+    img = apply_homography(h, np.array([[1.0, 15.0]]))
+    np.testing.assert_allclose(apply_homography(view.homography, img), [[250.0, 250.0]],
+                               atol=1e-6)
+    assert metric_aspect(K, view.homography) == pytest.approx(2.0, rel=1e-9)
+
+
+def test_distortion_matches_opencv():
+    import cv2
+
+    dist = np.array([-0.25, 0.05, 0.001, -0.0005, 0.01])
+    pts = np.random.default_rng(0).uniform(-0.6, 0.6, (50, 2))
+    ours = distort_normalized(pts, dist)
+    obj = np.column_stack([pts, np.ones(50)]).astype(np.float64)
+    ref, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), np.eye(3), dist)
+    np.testing.assert_allclose(ours, ref.reshape(-1, 2), atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def udacity():
+    return CameraProfile.load("udacity")
+
+
+def test_image_bev_round_trip_with_distortion(udacity):
+    m = BirdsEyeMapper(udacity)
+    bev = np.column_stack([np.linspace(20, 460, 30), np.linspace(10, 470, 30)])
+    back = m.image_to_bev(m.bev_to_image(bev))
+    np.testing.assert_allclose(back, bev, atol=1e-3)
+
+
+def test_warp_samples_where_bev_to_image_says(udacity):
+    m = BirdsEyeMapper(udacity)
+    img = np.zeros((720, 1280, 3), np.uint8)
+    u, v = np.meshgrid(np.arange(1280), np.arange(720))
+    img[..., 0] = (u // 5) % 256  # a coordinate-coded image
+    img[..., 1] = (v // 3) % 256
+    top = m.warp(img)
+    for p in [(100, 100), (240, 300), (400, 450)]:
+        x, y = m.bev_to_image(np.array([p], float))[0]
+        assert abs(int(top[p[1], p[0], 0]) - (x // 5) % 256) <= 1
+        assert abs(int(top[p[1], p[0], 1]) - (y // 3) % 256) <= 1
+
+
+def test_straight_road_lines_come_out_vertical_and_parallel(shared_data, udacity):
+    from clearlane.io.sources import read_image
+    from clearlane.lanes.detectors import ProgressiveDetector
+
+    det = ProgressiveDetector(udacity)
+    for name in ("straight_lines1", "straight_lines2"):
+        lanes = det(read_image(shared_data / "udacity" / "test_images" / f"{name}.jpg"))
+        for fit in (lanes.left, lanes.right):
+            xs = fit.x_at(np.array([0.0, 479.0]))
+            assert abs(xs[1] - xs[0]) < 12  # < 28 cm drift over 32 m: vertical
+        widths = lanes.right.x_at(np.arange(0, 480, 60.0)) - lanes.left.x_at(np.arange(0, 480,
+                                                                                      60.0))
+        assert np.ptp(widths) * udacity.view.m_per_px[0] < 0.25  # parallel within 25 cm
+
+
+def test_scaled_profile_is_exact(udacity):
+    half = udacity.for_image_size((640, 360))
+    full_m, half_m = BirdsEyeMapper(udacity), BirdsEyeMapper(half)
+    bev = np.array([[100.0, 50.0], [300.0, 400.0]])
+    np.testing.assert_allclose(half_m.bev_to_image(bev), full_m.bev_to_image(bev) / 2, atol=1e-9)
+
+
+def test_other_aspect_ratio_is_refused(udacity):
+    with pytest.raises(ClearlaneError, match="aspect ratio"):
+        udacity.for_image_size((1280, 1024))
+
+
+def test_profile_round_trips_through_json(tmp_path, udacity):
+    p = udacity.save(tmp_path / "cam.json")
+    again = CameraProfile.load(p)
+    np.testing.assert_array_equal(again.view.homography, udacity.view.homography)
+    np.testing.assert_array_equal(again.calibration.dist_coeffs, udacity.calibration.dist_coeffs)
+    assert again.image_size == udacity.image_size
+    assert not (tmp_path / "cam.json.part").exists()
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda d: d["calibration"].pop("camera_matrix"), "missing field 'camera_matrix'"),
+        (lambda d: d["view"].__setitem__("m_per_px", [float("nan"), 0.1]), "NaN"),
+        (lambda d: d["view"].__setitem__("homography", [[1, 0], [0, 1]]), "shape"),
+        (lambda d: d.pop("view"), "needs both"),
+        (lambda d: d["view"].__setitem__("homography", [[0] * 3] * 3), "singular"),
+    ],
+)
+def test_bad_profiles_are_refused_with_the_field_named(tmp_path, udacity, edit, match):
+    d = udacity.to_dict()
+    edit(d)
+    import json
+
+    f = tmp_path / "bad.json"
+    f.write_text(json.dumps(d).replace("NaN", "NaN"))
+    with pytest.raises(ClearlaneError, match=match):
+        CameraProfile.load(f)
+
+
+def test_unknown_profile_lists_the_bundled_ones():
+    with pytest.raises(ClearlaneError, match="udacity, tusimple"):
+        CameraProfile.load("nope.json")
+
+
+def test_synthetic_profile_maps_the_road_centre_to_the_vehicle_column():
+    prof = synthetic_profile()
+    m = BirdsEyeMapper(prof)
+    # the principal point's column in the image is straight ahead
+    bev = m.image_to_bev(np.array([[prof.calibration.camera_matrix[0, 2], 600.0]]))
+    assert bev[0, 0] == pytest.approx(prof.view.vehicle_x_px, abs=1e-6)
+
+
+def test_ideal_calibration_has_no_distortion():
+    cal = Calibration.ideal((640, 480), 500.0)
+    assert not cal.dist_coeffs.any() and cal.camera_matrix[0, 2] == pytest.approx(319.5)

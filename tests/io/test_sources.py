@@ -1,0 +1,76 @@
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from clearlane.errors import ClearlaneError
+from clearlane.io.sources import VideoReader, iter_frames, read_image, to_bgr8
+from clearlane.io.writers import JsonlWriter, VideoWriter
+
+
+def test_grey_rgba_16bit_and_float_become_bgr8():
+    g = np.full((4, 5), 7, np.uint8)
+    assert to_bgr8(g).shape == (4, 5, 3)
+    rgba = np.zeros((4, 5, 4), np.uint8)
+    rgba[..., 3] = 255
+    assert to_bgr8(rgba).shape == (4, 5, 3)
+    deep = np.full((4, 5, 3), 65535, np.uint16)
+    assert to_bgr8(deep).max() == 255 and to_bgr8(deep).dtype == np.uint8
+    assert to_bgr8(np.ones((4, 5, 3), np.float32)).max() == 255
+
+
+@pytest.mark.parametrize("shape", [(5,), (4, 5, 2), (1, 1, 3)])
+def test_non_images_are_refused(shape):
+    with pytest.raises(ClearlaneError, match="not an image"):
+        to_bgr8(np.zeros(shape, np.uint8))
+
+
+def test_read_image_names_the_file(tmp_path):
+    bad = tmp_path / "broken.jpg"
+    bad.write_bytes(b"\xff\xd8\xff not really a jpeg")
+    with pytest.raises(ClearlaneError, match="broken.jpg: not a readable image"):
+        read_image(bad)
+    with pytest.raises(ClearlaneError, match="no such file"):
+        read_image(tmp_path / "missing.png")
+
+
+def test_16bit_png_reads_as_8bit(tmp_path):
+    img = (np.arange(60, dtype=np.uint16).reshape(3, 4, 5)[..., :3] * 1000)
+    cv2.imwrite(str(tmp_path / "deep.png"), img)
+    out = read_image(tmp_path / "deep.png")
+    assert out.dtype == np.uint8 and out.shape == (3, 4, 3)
+
+
+def test_empty_folder_and_unknown_kind(tmp_path):
+    with pytest.raises(ClearlaneError, match="holds no images"):
+        list(iter_frames(tmp_path))
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(ClearlaneError, match="unknown input kind"):
+        list(iter_frames(tmp_path / "notes.txt"))
+
+
+def test_video_round_trip(tmp_path):
+    path = tmp_path / "v.mp4"
+    with VideoWriter(path, fps=25) as w:
+        for i in range(12):
+            w.write(np.full((64, 96, 3), i * 20, np.uint8))
+    assert path.exists() and not (tmp_path / "v.mp4.part").exists()
+    frames = list(VideoReader(path))
+    assert len(frames) == 12 and frames[0].image.shape == (64, 96, 3)
+    assert abs(int(frames[5].image.mean()) - 100) < 6
+
+
+def test_corrupt_video_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"\x00" * 2048)
+    with pytest.raises(ClearlaneError, match="bad.mp4"):
+        list(VideoReader(bad))
+
+
+def test_failed_writers_leave_no_complete_looking_file(tmp_path):
+    with pytest.raises(RuntimeError), JsonlWriter(tmp_path / "l.jsonl") as w:
+        w.write({"frame": 0})
+        raise RuntimeError("boom")
+    assert not (tmp_path / "l.jsonl").exists()
+    assert (tmp_path / "l.jsonl.part").exists()

@@ -1,0 +1,124 @@
+"""Synthetic roads with known polynomials, and golden checks on real bundled frames."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synthetic import render_road, synthetic_profile
+
+from clearlane.io.sources import iter_frames, read_image
+from clearlane.lanes.detectors import HoughDetector, ProgressiveDetector, SearchConfig
+from clearlane.pipeline import LanePipeline
+from clearlane.types import Origin
+
+# Stated tolerance: the recovered line stays within 2 bird's-eye px (4.6 cm) of the true
+# one at every row, which bounds the coefficients through the (invertible) Vandermonde map.
+TOLERANCE_PX = 2.0
+ROWS = np.linspace(0, 479, 25)
+
+
+def max_error(coeffs: np.ndarray, truth: np.ndarray) -> float:
+    return float(np.abs(np.polyval(coeffs, ROWS) - np.polyval(truth, ROWS)).max())
+
+
+@pytest.fixture(scope="module")
+def detector() -> ProgressiveDetector:
+    return ProgressiveDetector(synthetic_profile())
+
+
+ROADS = {
+    "straight": {},
+    "curved_left": {"curvature": -3e-4},
+    "curved_right": {"curvature": 3e-4, "heading": 0.05},
+    "dashed": {"dashed": True},
+    "shadows": {"shadows": True, "dashed": True, "curvature": 2e-4},
+    "off_centre": {"offset_px": 35.0},
+}
+
+
+@pytest.mark.parametrize("joint_fit", [True, False])
+@pytest.mark.parametrize("name", list(ROADS))
+def test_progressive_recovers_known_polynomials(detector, name, joint_fit):
+    road = render_road(seed=7, **ROADS[name])
+    det = ProgressiveDetector(synthetic_profile(), search=SearchConfig(joint_fit=joint_fit))
+    lanes = det(road.image)
+    assert lanes.left is not None and lanes.right is not None, lanes.status
+    assert max_error(lanes.left.coeffs, road.left) < TOLERANCE_PX
+    assert max_error(lanes.right.coeffs, road.right) < TOLERANCE_PX
+    assert abs(lanes.left.coeffs[0] - road.left[0]) < 2e-5
+
+
+def test_curvature_and_offset_follow_the_geometry():
+    pipe = LanePipeline(synthetic_profile(), track=False)
+    straight = pipe.process(render_road().image)
+    curved = pipe.process(render_road(curvature=3e-4).image)
+    shifted = pipe.process(render_road(offset_px=40.0).image)
+    assert straight.curvature_m > 5000
+    assert 100 < curved.curvature_m < 3000
+    assert abs(straight.offset_m) < 0.05
+    # lane moved right -> the camera sits left of the lane centre -> negative offset
+    assert shifted.offset_m == pytest.approx(-40.0 * pipe.camera.view.m_per_px[0], abs=0.05)
+    assert straight.width_m == pytest.approx(3.66, abs=0.05)
+
+
+def test_empty_road_reports_no_lane(detector):
+    blank = np.full((720, 1280, 3), 90, np.uint8)
+    lanes = detector(blank)
+    assert lanes.origin is Origin.NONE
+    assert lanes.left is None and lanes.right is None
+    assert lanes.confidence == 0.0
+    assert "pixels" in lanes.status
+
+
+def test_band_search_with_a_good_prior_stays_on_the_prior(detector):
+    road = render_road(curvature=1e-4)
+    first = detector(road.image)
+    second = detector(road.image, prior=(first.left, first.right))
+    assert second.origin is Origin.PRIOR
+    assert max_error(second.left.coeffs, road.left) < TOLERANCE_PX
+
+
+def test_band_search_falls_back_when_the_prior_is_wrong(detector):
+    road = render_road()
+    first = detector(road.image)
+    wrong = tuple(type(f)(f.coeffs + np.array([0, 0, 150.0]), f.y_span_px, f.support, f.rmse_px)
+                  for f in (first.left, first.right))
+    again = detector(road.image, prior=wrong)
+    assert again.origin is Origin.SEARCH
+    assert "band search failed" in again.status
+    assert max_error(again.left.coeffs, road.left) < TOLERANCE_PX
+
+
+def test_hough_finds_straight_lines():
+    road = render_road()
+    lanes = HoughDetector(synthetic_profile())(road.image)
+    assert lanes.found
+    assert max_error(lanes.left.coeffs, road.left) < 6.0
+    assert max_error(lanes.right.coeffs, road.right) < 6.0
+
+
+def test_timings_cover_every_stage(detector):
+    lanes = LanePipeline(synthetic_profile()).process(render_road().image)
+    assert {"warp", "threshold", "search", "track", "describe"} <= set(lanes.timings_ms)
+    assert all(v >= 0 for v in lanes.timings_ms.values())
+
+
+@pytest.mark.parametrize("name", ["straight_lines1", "test2", "test5"])
+def test_bundled_frames_golden(samples, name):
+    """Real frames: both lines, a plausible lane width, the car near the centre."""
+    lanes = LanePipeline("udacity", track=False).process(read_image(samples / "frames" /
+                                                                    f"{name}.jpg"))
+    assert lanes.found, lanes.status
+    assert 3.0 <= lanes.width_m <= 4.5
+    assert abs(lanes.offset_m) < 0.6
+    assert lanes.left_image.shape == (24, 2)
+
+
+def test_bundled_clip_tracks_every_frame(samples):
+    pipe = LanePipeline("udacity")
+    results = [lanes for _, lanes in pipe.run(iter_frames(samples / "udacity_clip.mp4"))]
+    assert len(results) == 60
+    assert all(r.found for r in results)
+    assert sum(r.origin is Origin.PRIOR for r in results) > 50
+    offsets = np.array([r.offset_m for r in results])
+    assert np.median(np.abs(np.diff(offsets))) < 0.05  # < 5 cm frame-to-frame jitter

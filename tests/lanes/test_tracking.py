@@ -1,0 +1,105 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synthetic import synthetic_profile
+
+from clearlane.lanes.kalman import LineKalman
+from clearlane.lanes.tracker import LaneTracker
+from clearlane.types import LaneFit, Lanes, Origin
+
+ROWS = (0.0, 240.0, 479.0)
+
+
+def fit(c, a=0.0, b=0.0, rmse=1.0, support=800):
+    return LaneFit(np.array([a, b, c]), (0.0, 479.0), support, rmse)
+
+
+def test_kalman_converges_exactly_on_exact_constant_input():
+    kf = LineKalman(ROWS)
+    kf.update(fit(100.0))
+    for _ in range(30):
+        kf.predict()
+        kf.update(fit(160.0, a=1e-4))
+    np.testing.assert_allclose(kf.coeffs(), [1e-4, 0, 160.0], atol=1e-3)
+
+
+def test_kalman_averages_noise_on_constant_input():
+    kf = LineKalman(ROWS, q_px=0.3)
+    rng = np.random.default_rng(0)
+    truth = np.array([1e-4, -0.05, 160.0])
+    for _ in range(60):
+        kf.predict()
+        noisy = truth + np.array([0, 0, rng.normal(0, 2.0)])
+        kf.update(LaneFit(noisy, (0, 479), 800, 2.0))
+    err = np.abs(np.polyval(kf.coeffs(), np.array(ROWS)) - np.polyval(truth, np.array(ROWS)))
+    assert err.max() < 1.0
+
+
+def test_kalman_coasts_and_its_uncertainty_grows():
+    kf = LineKalman(ROWS)
+    for _ in range(10):
+        kf.predict()
+        kf.update(fit(160.0))
+    before_state, before_var = kf.state.copy(), np.trace(kf.cov)
+    for _ in range(5):
+        kf.predict()
+    np.testing.assert_allclose(kf.state, before_state)  # random walk: coasting keeps the line
+    assert np.trace(kf.cov) > before_var
+
+
+def test_kalman_covariance_stays_symmetric_positive_definite():
+    kf = LineKalman(ROWS)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        kf.predict()
+        if rng.random() < 0.7:
+            kf.update(fit(160 + rng.normal(0, 5), rmse=rng.uniform(0.5, 10),
+                          support=int(rng.integers(30, 3000))))
+        np.testing.assert_allclose(kf.cov, kf.cov.T, atol=1e-9)
+        assert np.all(np.linalg.eigvalsh(kf.cov) > 0)
+
+
+@pytest.fixture
+def tracker():
+    return LaneTracker(synthetic_profile().view, max_coast=3)
+
+
+def lanes(i, left, right, origin=Origin.SEARCH):
+    return Lanes(i, left, right, origin, confidence=0.9)
+
+
+def test_tracker_offers_a_prior_only_after_a_trusted_frame(tracker):
+    assert tracker.prior() is None
+    out = tracker.update(lanes(0, fit(160), fit(320)))
+    assert out.origin is Origin.SEARCH
+    prior = tracker.prior()
+    assert prior is not None and abs(prior[0].x_at(479.0) - 160) < 1e-6
+
+
+def test_tracker_coasts_then_reports_the_lane_lost(tracker):
+    tracker.update(lanes(0, fit(160), fit(320)))
+    seen = [tracker.update(lanes(i, None, None, Origin.NONE)) for i in range(1, 6)]
+    assert [s.origin for s in seen[:3]] == [Origin.PREDICTED] * 3
+    assert seen[0].confidence > seen[2].confidence > 0
+    assert seen[3].origin is Origin.NONE and seen[3].left is None
+    assert tracker.prior() is None
+
+
+def test_tracker_rejects_a_sudden_jump(tracker):
+    for i in range(5):
+        tracker.update(lanes(i, fit(160), fit(320)))
+    out = tracker.update(lanes(5, fit(260), fit(320)))  # left jumps 100 px (2.3 m)
+    assert abs(out.left.x_at(479.0) - 160) < 5
+
+
+def test_tracker_never_mutates_its_input(tracker):
+    given = lanes(0, fit(160), fit(320))
+    tracker.update(given)
+    assert given.origin is Origin.SEARCH and given.left.coeffs[2] == 160
+
+
+def test_reset_forgets_the_track(tracker):
+    tracker.update(lanes(0, fit(160), fit(320)))
+    tracker.reset()
+    assert tracker.prior() is None

@@ -1,0 +1,88 @@
+"""Seeded synthetic roads with known lane polynomials, rendered through a known camera."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from clearlane.camera.calibration import Calibration
+from clearlane.camera.profile import CameraProfile
+from clearlane.camera.view import BirdsEyeView
+
+IMAGE_SIZE = (1280, 720)
+
+
+def synthetic_profile() -> CameraProfile:
+    """An ideal 1280x720 camera 1.5 m above the road, pitched 3 degrees down."""
+    cal = Calibration.ideal(IMAGE_SIZE, focal_px=1000.0)
+    view = BirdsEyeView.from_extrinsics(
+        cal.camera_matrix, pitch_rad=np.radians(3.0), yaw_rad=0.0, height_m=1.5,
+        x_range_m=(-5.5, 5.5), y_range_m=(6.0, 36.0), size_px=(480, 480),
+    )
+    return CameraProfile("synthetic", cal, view, {})
+
+
+@dataclass(frozen=True)
+class Road:
+    """Ground truth of a rendered road, in bird's-eye pixels of :func:`synthetic_profile`."""
+
+    image: np.ndarray
+    left: np.ndarray  # (3,) coeffs x = a y^2 + b y + c
+    right: np.ndarray
+
+
+def render_road(
+    *,
+    curvature: float = 0.0,
+    heading: float = 0.0,
+    offset_px: float = 0.0,
+    dashed: bool = False,
+    shadows: bool = False,
+    seed: int = 0,
+) -> Road:
+    """A camera frame of a road whose lines are known quadratics in the bird's-eye view.
+
+    Args:
+        curvature: the shared ``a`` of both lines (bird's-eye px^-1).
+        heading: the shared ``b``.
+        offset_px: lateral shift of the lane from the view's centre.
+        dashed: right line dashed (3 m on, 9 m off) instead of solid.
+        shadows: dark bands across the road (a tree line's shadow).
+    """
+    rng = np.random.default_rng(seed)
+    prof = synthetic_profile()
+    w, h = prof.view.size_px
+    scale = 4  # render the bird's-eye view 4x finer, then let the camera projection sample it
+    mx, my = prof.view.m_per_px
+    lane_px = 3.66 / mx
+    centre = prof.view.vehicle_x_px + offset_px
+    y_mid = h / 2
+    # x = a (y - y_mid)^2 + b (y - y_mid) + c, expanded to raw rows
+    def coeffs(c):
+        a, b = curvature, heading
+        return np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c])
+
+    left, right = coeffs(centre - lane_px / 2), coeffs(centre + lane_px / 2)
+    big = np.full((h * scale, w * scale, 3), 0, np.uint8)
+    base = rng.normal(95, 6, (h * scale // 4, w * scale // 4)).clip(0, 255).astype(np.uint8)
+    big[:] = cv2.resize(base, (w * scale, h * scale))[..., None]
+    ys = np.arange(h * scale) / scale
+    half_w = 0.075 / mx * scale  # 15 cm paint
+    for line, is_dashed in ((left, False), (right, dashed)):
+        xs = np.polyval(line, ys) * scale
+        for row, x in enumerate(xs):
+            if is_dashed and ((h - ys[row]) * my) % 12.0 > 3.0:
+                continue
+            x0, x1 = int(round(x - half_w)), int(round(x + half_w))
+            big[row, max(x0, 0):max(x1, 0)] = (225, 225, 225) if line is right else (40, 200, 230)
+    if shadows:
+        for y0 in rng.uniform(0, h * scale * 0.8, 3):
+            band = slice(int(y0), int(y0 + rng.uniform(0.1, 0.2) * h * scale))
+            big[band] = (big[band] * 0.45).astype(np.uint8)
+    up = np.diag([1.0 / scale, 1.0 / scale, 1.0])  # big px -> bird's-eye px
+    h_img = np.linalg.inv(prof.view.homography) @ up
+    image = cv2.warpPerspective(big, h_img, IMAGE_SIZE, flags=cv2.INTER_AREA,
+                                borderValue=(200, 170, 140))
+    return Road(image, left, right)
