@@ -18,8 +18,13 @@ def synthetic_profile() -> CameraProfile:
     """An ideal 1280x720 camera 1.5 m above the road, pitched 3 degrees down."""
     cal = Calibration.ideal(IMAGE_SIZE, focal_px=1000.0)
     view = BirdsEyeView.from_extrinsics(
-        cal.camera_matrix, pitch_rad=np.radians(3.0), yaw_rad=0.0, height_m=1.5,
-        x_range_m=(-5.5, 5.5), y_range_m=(6.0, 36.0), size_px=(480, 480),
+        cal.camera_matrix,
+        pitch_rad=np.radians(3.0),
+        yaw_rad=0.0,
+        height_m=1.5,
+        x_range_m=(-5.5, 5.5),
+        y_range_m=(6.0, 36.0),
+        size_px=(480, 480),
     )
     return CameraProfile("synthetic", cal, view, {})
 
@@ -59,6 +64,7 @@ def render_road(
     lane_px = 3.66 / mx
     centre = prof.view.vehicle_x_px + offset_px
     y_mid = h / 2
+
     # x = a (y - y_mid)^2 + b (y - y_mid) + c, expanded to raw rows
     def coeffs(c):
         a, b = curvature, heading
@@ -76,13 +82,14 @@ def render_road(
             if is_dashed and ((h - ys[row]) * my) % 12.0 > 3.0:
                 continue
             x0, x1 = int(round(x - half_w)), int(round(x + half_w))
-            big[row, max(x0, 0):max(x1, 0)] = (225, 225, 225) if line is right else (40, 200, 230)
+            big[row, max(x0, 0) : max(x1, 0)] = (225, 225, 225) if line is right else (40, 200, 230)
     if shadows:
         for y0 in rng.uniform(0, h * scale * 0.8, 3):
             band = slice(int(y0), int(y0 + rng.uniform(0.1, 0.2) * h * scale))
             big[band] = (big[band] * 0.45).astype(np.uint8)
     up = np.diag([1.0 / scale, 1.0 / scale, 1.0])  # big px -> bird's-eye px
     h_img = np.linalg.inv(prof.view.homography) @ up
-    image = cv2.warpPerspective(big, h_img, IMAGE_SIZE, flags=cv2.INTER_AREA,
-                                borderValue=(200, 170, 140))
+    image = cv2.warpPerspective(
+        big, h_img, IMAGE_SIZE, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
+    )
     return Road(image, left, right)

@@ -16,7 +16,7 @@ def render_board(path, k, dist, rvec, tvec, pattern=(9, 6), size=(960, 720)):
     for r in range(rows + 1):
         for c in range(cols + 1):
             if (r + c) % 2 == 0:
-                board[sq + r * sq: sq + (r + 1) * sq, sq + c * sq: sq + (c + 1) * sq] = 0
+                board[sq + r * sq : sq + (r + 1) * sq, sq + c * sq : sq + (c + 1) * sq] = 0
     w, h = size
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     und = cv2.undistortPoints(np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2), k, dist)
@@ -28,9 +28,13 @@ def render_board(path, k, dist, rvec, tvec, pattern=(9, 6), size=(960, 720)):
     pts = (rays * t[:, None] - tvec) @ r_mat
     bx = (pts[:, 0] + 1) * sq  # inner corner (0, 0) sits one square in from the border square
     by = (pts[:, 1] + 1) * sq
-    img = cv2.remap(board, (bx + sq).reshape(h, w).astype(np.float32),
-                    (by + sq).reshape(h, w).astype(np.float32), cv2.INTER_LINEAR,
-                    borderValue=255)
+    img = cv2.remap(
+        board,
+        (bx + sq).reshape(h, w).astype(np.float32),
+        (by + sq).reshape(h, w).astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderValue=255,
+    )
     cv2.imwrite(str(path), img)
 
 
@@ -42,16 +46,18 @@ def boards(tmp_path_factory):
     rng = np.random.default_rng(0)
     for i in range(8):
         rvec = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4), rng.uniform(-0.2, 0.2)])
-        tvec = np.array([-4.0 + rng.uniform(-1, 1), -2.5 + rng.uniform(-1, 1),
-                         14.0 + rng.uniform(-2, 2)])
+        tvec = np.array(
+            [-4.0 + rng.uniform(-1, 1), -2.5 + rng.uniform(-1, 1), 14.0 + rng.uniform(-2, 2)]
+        )
         render_board(folder / f"b{i}.png", k, dist, rvec, tvec)
-    (folder / "blank.png").write_bytes(cv2.imencode(".png", np.full((720, 960), 200,
-                                                                    np.uint8))[1].tobytes())
+    (folder / "blank.png").write_bytes(
+        cv2.imencode(".png", np.full((720, 960), 200, np.uint8))[1].tobytes()
+    )
     return folder, k, dist
 
 
 def test_calibration_recovers_known_intrinsics(boards):
-    folder, k, dist = boards
+    folder, _, _ = boards
     rep = calibrate_camera(list_images(folder), pattern=(9, 6))
     cal = rep.calibration
     assert rep.skipped == (str(folder / "blank.png"),)

@@ -2,7 +2,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import synthetic_profile
 
 from clearlane.camera.calibration import Calibration, distort_normalized
 from clearlane.camera.profile import BirdsEyeMapper, CameraProfile
@@ -14,6 +13,7 @@ from clearlane.camera.view import (
     road_to_image_homography,
 )
 from clearlane.errors import ClearlaneError
+from synthetic import synthetic_profile
 
 K = np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]])
 
@@ -23,22 +23,29 @@ K = np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]])
 def test_homography_agrees_with_the_chapters_eq20(pitch_deg, yaw_deg):
     pitch, yaw = np.radians(pitch_deg), np.radians(yaw_deg)
     road = np.array([[-1.8, 8.0], [1.8, 8.0], [0.5, 25.0], [-3.0, 40.0]])
-    img = apply_homography(road_to_image_homography(K, pitch_rad=pitch, yaw_rad=yaw,
-                                                    height_m=1.4), road)
+    img = apply_homography(
+        road_to_image_homography(K, pitch_rad=pitch, yaw_rad=yaw, height_m=1.4), road
+    )
     back = image_to_road_eq20(img, K, pitch_rad=pitch, yaw_rad=yaw, height_m=1.4)
     np.testing.assert_allclose(back, road, atol=1e-9)
 
 
 def test_extrinsic_view_is_metric():
-    view = BirdsEyeView.from_extrinsics(K, pitch_rad=0.05, yaw_rad=0.0, height_m=1.5,
-                                        x_range_m=(-4, 4), y_range_m=(5, 25), size_px=(400, 500))
+    view = BirdsEyeView.from_extrinsics(
+        K,
+        pitch_rad=0.05,
+        yaw_rad=0.0,
+        height_m=1.5,
+        x_range_m=(-4, 4),
+        y_range_m=(5, 25),
+        size_px=(400, 500),
+    )
     assert view.m_per_px == pytest.approx((0.02, 0.04))
     assert view.vehicle_x_px == pytest.approx(200.0)
     h = road_to_image_homography(K, pitch_rad=0.05, yaw_rad=0.0, height_m=1.5)
     # road point (1 m right, 15 m ahead) -> bird's-eye (250, 250)
     img = apply_homography(h, np.array([[1.0, 15.0]]))
-    np.testing.assert_allclose(apply_homography(view.homography, img), [[250.0, 250.0]],
-                               atol=1e-6)
+    np.testing.assert_allclose(apply_homography(view.homography, img), [[250.0, 250.0]], atol=1e-6)
     assert metric_aspect(K, view.homography) == pytest.approx(2.0, rel=1e-9)
 
 
@@ -88,8 +95,9 @@ def test_straight_road_lines_come_out_vertical_and_parallel(shared_data, udacity
         for fit in (lanes.left, lanes.right):
             xs = fit.x_at(np.array([0.0, 479.0]))
             assert abs(xs[1] - xs[0]) < 12  # < 28 cm drift over 32 m: vertical
-        widths = lanes.right.x_at(np.arange(0, 480, 60.0)) - lanes.left.x_at(np.arange(0, 480,
-                                                                                      60.0))
+        widths = lanes.right.x_at(np.arange(0, 480, 60.0)) - lanes.left.x_at(
+            np.arange(0, 480, 60.0)
+        )
         assert np.ptp(widths) * udacity.view.m_per_px[0] < 0.25  # parallel within 25 cm
 
 

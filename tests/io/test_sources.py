@@ -29,14 +29,14 @@ def test_non_images_are_refused(shape):
 def test_read_image_names_the_file(tmp_path):
     bad = tmp_path / "broken.jpg"
     bad.write_bytes(b"\xff\xd8\xff not really a jpeg")
-    with pytest.raises(ClearlaneError, match="broken.jpg: not a readable image"):
+    with pytest.raises(ClearlaneError, match=r"broken\.jpg: not a readable image"):
         read_image(bad)
     with pytest.raises(ClearlaneError, match="no such file"):
         read_image(tmp_path / "missing.png")
 
 
 def test_16bit_png_reads_as_8bit(tmp_path):
-    img = (np.arange(60, dtype=np.uint16).reshape(3, 4, 5)[..., :3] * 1000)
+    img = np.arange(60, dtype=np.uint16).reshape(3, 4, 5)[..., :3] * 1000
     cv2.imwrite(str(tmp_path / "deep.png"), img)
     out = read_image(tmp_path / "deep.png")
     assert out.dtype == np.uint8 and out.shape == (3, 4, 3)
@@ -64,7 +64,7 @@ def test_video_round_trip(tmp_path):
 def test_corrupt_video_is_a_clear_error(tmp_path):
     bad = tmp_path / "bad.mp4"
     bad.write_bytes(b"\x00" * 2048)
-    with pytest.raises(ClearlaneError, match="bad.mp4"):
+    with pytest.raises(ClearlaneError, match=r"bad\.mp4"):
         list(VideoReader(bad))
 
 

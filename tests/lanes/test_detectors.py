@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import render_road, synthetic_profile
 
 from clearlane.io.sources import iter_frames, read_image
 from clearlane.lanes.detectors import HoughDetector, ProgressiveDetector, SearchConfig
 from clearlane.pipeline import LanePipeline
 from clearlane.types import Origin
+from synthetic import render_road, synthetic_profile
 
 # Stated tolerance: the recovered line stays within 2 bird's-eye px (4.6 cm) of the true
 # one at every row, which bounds the coefficients through the (invertible) Vandermonde map.
@@ -81,8 +81,10 @@ def test_band_search_with_a_good_prior_stays_on_the_prior(detector):
 def test_band_search_falls_back_when_the_prior_is_wrong(detector):
     road = render_road()
     first = detector(road.image)
-    wrong = tuple(type(f)(f.coeffs + np.array([0, 0, 150.0]), f.y_span_px, f.support, f.rmse_px)
-                  for f in (first.left, first.right))
+    wrong = tuple(
+        type(f)(f.coeffs + np.array([0, 0, 150.0]), f.y_span_px, f.support, f.rmse_px)
+        for f in (first.left, first.right)
+    )
     again = detector(road.image, prior=wrong)
     assert again.origin is Origin.SEARCH
     assert "band search failed" in again.status
@@ -106,8 +108,9 @@ def test_timings_cover_every_stage(detector):
 @pytest.mark.parametrize("name", ["straight_lines1", "test2", "test5"])
 def test_bundled_frames_golden(samples, name):
     """Real frames: both lines, a plausible lane width, the car near the centre."""
-    lanes = LanePipeline("udacity", track=False).process(read_image(samples / "frames" /
-                                                                    f"{name}.jpg"))
+    lanes = LanePipeline("udacity", track=False).process(
+        read_image(samples / "frames" / f"{name}.jpg")
+    )
     assert lanes.found, lanes.status
     assert 3.0 <= lanes.width_m <= 4.5
     assert abs(lanes.offset_m) < 0.6

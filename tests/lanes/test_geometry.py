@@ -2,10 +2,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import synthetic_profile
 
 from clearlane.lanes.geometry import check_pair, curvature_per_m, lane_metrics
 from clearlane.types import LaneFit
+from synthetic import synthetic_profile
 
 VIEW = synthetic_profile().view
 MX, MY = VIEW.m_per_px

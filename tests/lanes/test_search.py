@@ -69,7 +69,7 @@ def test_pair_fit_resists_outliers():
 def binary_with_lines(xs=(160, 320), width=5, h=480, w=480):
     img = np.zeros((h, w), np.uint8)
     for x in xs:
-        img[:, x - width // 2: x + width // 2 + 1] = 255
+        img[:, x - width // 2 : x + width // 2 + 1] = 255
     return img
 
 

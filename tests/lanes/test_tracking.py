@@ -2,11 +2,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import synthetic_profile
 
 from clearlane.lanes.kalman import LineKalman
 from clearlane.lanes.tracker import LaneTracker
 from clearlane.types import LaneFit, Lanes, Origin
+from synthetic import synthetic_profile
 
 ROWS = (0.0, 240.0, 479.0)
 
@@ -54,8 +54,13 @@ def test_kalman_covariance_stays_symmetric_positive_definite():
     for _ in range(200):
         kf.predict()
         if rng.random() < 0.7:
-            kf.update(fit(160 + rng.normal(0, 5), rmse=rng.uniform(0.5, 10),
-                          support=int(rng.integers(30, 3000))))
+            kf.update(
+                fit(
+                    160 + rng.normal(0, 5),
+                    rmse=rng.uniform(0.5, 10),
+                    support=int(rng.integers(30, 3000)),
+                )
+            )
         np.testing.assert_allclose(kf.cov, kf.cov.T, atol=1e-9)
         assert np.all(np.linalg.eigvalsh(kf.cov) > 0)
 

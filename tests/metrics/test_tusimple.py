@@ -37,7 +37,8 @@ def test_threshold_widens_with_the_lane_angle():
     shifted = [[x + 35 if x >= 0 else x for x in steep[0]]]  # 35 px < 20 / cos(atan(2)) = 44.7
     assert score_frame(shifted, steep, ROWS).accuracy == 1.0
     assert lane_angle(np.array(steep[0], float), np.array(ROWS, float)) == pytest.approx(
-        np.arctan(-2.0), abs=0.01)
+        np.arctan(-2.0), abs=0.01
+    )
 
 
 def test_threshold_scales_with_image_width():

@@ -170,8 +170,9 @@ def distort_normalized(xy: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
     return np.stack([xd, yd], axis=-1)
 
 
-def undistort_pixels(points_px: np.ndarray, camera_matrix: np.ndarray,
-                     dist_coeffs: np.ndarray) -> np.ndarray:
+def undistort_pixels(
+    points_px: np.ndarray, camera_matrix: np.ndarray, dist_coeffs: np.ndarray
+) -> np.ndarray:
     """(N, 2) raw pixels -> (N, 2) undistorted pixels (the inverse of Eq. 23-26).
 
     Iterates to convergence: ``cv2.undistortPoints``' fixed 5 iterations leave errors of

@@ -290,8 +290,9 @@ class HoughDetector:
 
     The region of interest is the road patch of the camera profile's bird's-eye view within
     ``roi_lanes`` lane widths of the camera's axis, projected into the image (a trapezoid;
-    for the Udacity camera its top is at about 0.63 H, the chapter's "below 0.4 H" rule). Edges are found at ``scale`` of the input (straight lines
-    need no full resolution and it is 4x cheaper). Segments are split into left and right
+    for the Udacity camera its top is at about 0.63 H, the chapter's "below 0.4 H" rule).
+    Edges are found at ``scale`` of the input (straight lines need no full resolution and
+    it is 4x cheaper). Segments are split into left and right
     by slope sign and side of the image centre; each side's segments give one
     length-weighted line, expressed in the bird's-eye view so both detectors answer alike.
 
@@ -321,12 +322,14 @@ class HoughDetector:
         half = self.roi_lanes * self.lane_width_m / self.view.m_per_px[0]
         x0, x1 = self.view.vehicle_x_px - half, self.view.vehicle_x_px + half
         edge = np.linspace(0, 1, 16)
-        border = np.vstack([
-            np.column_stack([x0 + edge * (x1 - x0), np.zeros(16)]),
-            np.column_stack([np.full(16, x1), edge * (bh - 1)]),
-            np.column_stack([x1 - edge * (x1 - x0), np.full(16, bh - 1.0)]),
-            np.column_stack([np.full(16, x0), (1 - edge) * (bh - 1)]),
-        ])
+        border = np.vstack(
+            [
+                np.column_stack([x0 + edge * (x1 - x0), np.zeros(16)]),
+                np.column_stack([np.full(16, x1), edge * (bh - 1)]),
+                np.column_stack([x1 - edge * (x1 - x0), np.full(16, bh - 1.0)]),
+                np.column_stack([np.full(16, x0), (1 - edge) * (bh - 1)]),
+            ]
+        )
         poly = self.mapper.bev_to_image(border)
         mask = np.zeros((h, w), np.uint8)
         cv2.fillPoly(mask, [np.round(poly).astype(np.int32)], 255)
@@ -334,20 +337,30 @@ class HoughDetector:
         if rows.size == 0:
             raise ValueError("the camera profile's bird's-eye view is not inside the image")
         self._y0, self._y1 = int(rows[0]), int(rows[-1]) + 1
-        crop = mask[self._y0:self._y1]
-        self._mask = cv2.resize(crop, None, fx=self.scale, fy=self.scale,
-                                interpolation=cv2.INTER_NEAREST)
+        crop = mask[self._y0 : self._y1]
+        self._mask = cv2.resize(
+            crop, None, fx=self.scale, fy=self.scale, interpolation=cv2.INTER_NEAREST
+        )
         self.roi_top = self._y0 / h
 
     def segments(self, image: np.ndarray) -> np.ndarray:
         """(N, 4) Hough segments x1, y1, x2, y2 in full-resolution pixels."""
-        small = cv2.resize(image[self._y0:self._y1], (self._mask.shape[1], self._mask.shape[0]),
-                           interpolation=cv2.INTER_AREA)
+        small = cv2.resize(
+            image[self._y0 : self._y1],
+            (self._mask.shape[1], self._mask.shape[0]),
+            interpolation=cv2.INTER_AREA,
+        )
         gray = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
         gray = cv2.GaussianBlur(gray, (self.blur_px, self.blur_px), 0)
         edges = cv2.min(cv2.Canny(gray, *self.canny), self._mask)
-        lines = cv2.HoughLinesP(edges, 1, np.pi / 180, self.hough_threshold,
-                                minLineLength=self.min_line_px, maxLineGap=self.max_gap_px)
+        lines = cv2.HoughLinesP(
+            edges,
+            1,
+            np.pi / 180,
+            self.hough_threshold,
+            minLineLength=self.min_line_px,
+            maxLineGap=self.max_gap_px,
+        )
         if lines is None:
             return np.empty((0, 4), np.float64)
         seg = lines.reshape(-1, 4).astype(np.float64)
@@ -383,8 +396,10 @@ class HoughDetector:
             cx = self.profile.calibration.camera_matrix[0, 2]
             left = self._side_line(seg[(slope < -self.min_slope) & (mid_x < cx)])
             right = self._side_line(seg[(slope > self.min_slope) & (mid_x > cx)])
-        conf = 0.5 * (min(1.0, (left.support if left else 0) / 300)
-                      + min(1.0, (right.support if right else 0) / 300))
+        conf = 0.5 * (
+            min(1.0, (left.support if left else 0) / 300)
+            + min(1.0, (right.support if right else 0) / 300)
+        )
         origin = Origin.NONE if left is None and right is None else Origin.SEARCH
         status = ""
         if left is not None and right is not None:
@@ -392,5 +407,6 @@ class HoughDetector:
             if not verdict.ok:
                 conf *= 0.5
                 status = verdict.reason
-        return Lanes(frame_index, left, right, origin, confidence=conf, timings_ms=t.ms,
-                     status=status)
+        return Lanes(
+            frame_index, left, right, origin, confidence=conf, timings_ms=t.ms, status=status
+        )

@@ -1,0 +1,3 @@
+from clearlane.cli import main
+
+main()

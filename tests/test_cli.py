@@ -1,0 +1,219 @@
+"""The command line end to end, and every bad input: one line, non-zero exit, no traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.run(
+        [sys.executable, "-m", "clearlane", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=300,
+    )
+
+
+def assert_one_line_error(res: subprocess.CompletedProcess, *needles: str) -> None:
+    assert res.returncode == 2, res.stderr
+    err = res.stderr.strip()
+    assert "Traceback" not in err
+    last = err.splitlines()[-1]
+    assert last.startswith("error: ")
+    for n in needles:
+        assert n in last, last
+
+
+def test_help_lists_every_command():
+    res = run("--help")
+    assert res.returncode == 0
+    for cmd in ("calibrate", "view", "detect", "demo", "eval"):
+        assert cmd in res.stdout
+
+
+def test_detect_bundled_clip_end_to_end(samples, tmp_path):
+    out = tmp_path / "out"
+    res = run("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), "--debug")
+    assert res.returncode == 0, res.stderr
+    records = [json.loads(line) for line in (out / "lanes.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in records] == list(range(60))
+    assert sum(r["found"] for r in records) >= 57
+    assert {"offset_m", "curvature_m", "confidence", "origin", "timings_ms"} <= set(records[0])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 60 and summary["found"] >= 57
+    import av
+
+    with av.open(str(out / "annotated.mp4")) as c:
+        stream = c.streams.video[0]
+        assert stream.codec_context.name == "h264"
+        assert sum(1 for _ in c.decode(stream)) == 60
+    assert "frames/s" in res.stdout
+    assert not list(out.glob("*.part"))
+
+
+def test_detect_images_and_no_track_and_basic(samples, tmp_path):
+    out = tmp_path / "imgs"
+    res = run(
+        "detect",
+        str(samples / "frames"),
+        "-o",
+        str(out),
+        "--method",
+        "basic",
+        "--no-track",
+        "--jsonl",
+        str(tmp_path / "l.jsonl"),
+    )
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in out.glob("*_lanes.jpg")) == [
+        "straight_lines1_lanes.jpg",
+        "test2_lanes.jpg",
+        "test5_lanes.jpg",
+    ]
+    assert len((tmp_path / "l.jsonl").read_text().splitlines()) == 3
+
+
+def test_demo_writes_its_outputs(tmp_path):
+    res = run("demo", "-o", str(tmp_path / "demo"))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "demo" / "clip" / "annotated.mp4").exists()
+    assert len(list((tmp_path / "demo" / "frames").glob("*_lanes.jpg"))) == 3
+
+
+def test_eval_lanes_writes_tusimple_predictions(tmp_path, shared_data):
+    root = shared_data / "tusimple" / "sample512"
+    pred = tmp_path / "pred.json"
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(root / "label_data.json"),
+        "--root",
+        str(root),
+        "--save-pred",
+        str(pred),
+        "--json",
+        str(tmp_path / "s.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    lines = [json.loads(x) for x in pred.read_text().splitlines()]
+    assert len(lines) == 10
+    assert {"lanes", "h_samples", "raw_file", "run_time"} <= set(lines[0])
+    assert all(len(lane) == len(lines[0]["h_samples"]) for lane in lines[0]["lanes"])
+    scores = json.loads((tmp_path / "s.json").read_text())
+    assert 0.0 <= scores["ego_lanes"]["accuracy"] <= 1.0
+
+
+def test_calibrate_cli_refuses_without_boards(tmp_path):
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"{i}.png"), np.full((100, 120), 128, np.uint8))
+    res = run("calibrate", str(tmp_path), "-o", str(tmp_path / "cam.json"))
+    assert_one_line_error(res, "found in 0 of 3")
+    assert not (tmp_path / "cam.json").exists()
+
+
+def test_calibrate_cli_on_udacity_boards(tmp_path, shared_data):
+    res = run(
+        "calibrate",
+        str(shared_data / "udacity" / "camera_cal"),
+        "-o",
+        str(tmp_path / "cam.json"),
+        "--road-points",
+        "204,719 583,460 700,460 1120,719",
+    )
+    assert res.returncode == 0, res.stderr
+    assert "skipped" in res.stderr and "RMS" in res.stdout
+    prof = json.loads((tmp_path / "cam.json").read_text())
+    assert prof["calibration"]["rms_px"] < 1.5
+
+
+@pytest.fixture
+def bad_inputs(tmp_path):
+    d = {}
+    d["missing"] = tmp_path / "nope.mp4"
+    (tmp_path / "corrupt.jpg").write_bytes(b"\xff\xd8garbage")
+    d["corrupt_image"] = tmp_path / "corrupt.jpg"
+    (tmp_path / "corrupt.mp4").write_bytes(os.urandom(4096))
+    d["corrupt_video"] = tmp_path / "corrupt.mp4"
+    (tmp_path / "notes.txt").write_text("not an image")
+    d["non_image"] = tmp_path / "notes.txt"
+    cv2.imwrite(str(tmp_path / "square.png"), np.zeros((600, 600, 3), np.uint8))
+    d["wrong_aspect"] = tmp_path / "square.png"
+    return d
+
+
+@pytest.mark.parametrize(
+    ("case", "needles"),
+    [
+        ("missing", ["nope.mp4", "no such file"]),
+        ("corrupt_image", ["corrupt.jpg", "not a readable image"]),
+        ("corrupt_video", ["corrupt.mp4"]),
+        ("non_image", ["notes.txt", "unknown input kind"]),
+        ("wrong_aspect", ["square", "aspect ratio", "--camera"]),
+    ],
+)
+def test_bad_inputs_fail_cleanly(bad_inputs, tmp_path, case, needles):
+    out = tmp_path / "out"
+    res = run("detect", str(bad_inputs[case]), "-o", str(out))
+    assert_one_line_error(res, *needles)
+    assert not (out / "lanes.jsonl").exists()
+    assert not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("kind", ["gray", "rgba", "16bit", "half_size"])
+def test_odd_but_valid_images_are_handled(samples, tmp_path, kind):
+    img = cv2.imread(str(samples / "frames" / "test2.jpg"))
+    if kind == "gray":
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    elif kind == "rgba":
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2BGRA)
+    elif kind == "16bit":
+        img = img.astype(np.uint16) * 257
+    else:
+        img = cv2.resize(img, (640, 360), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(tmp_path / "f.png"), img)
+    res = run("detect", str(tmp_path / "f.png"), "-o", str(tmp_path / "out"))
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((tmp_path / "out" / "lanes.jsonl").read_text())
+    if kind != "gray":  # grey loses the yellow line's colour; finding it is not promised
+        assert rec["found"]
+        assert 3.0 <= rec["width_m"] <= 4.5
+
+
+def test_bad_profile_is_named(tmp_path, samples):
+    (tmp_path / "cam.json").write_text('{"image_size": [1280, 720], "calibration": {}}')
+    res = run(
+        "detect",
+        str(samples / "frames" / "test2.jpg"),
+        "--camera",
+        str(tmp_path / "cam.json"),
+        "-o",
+        str(tmp_path / "o"),
+    )
+    assert_one_line_error(res, "cam.json")
+
+
+def test_inputs_are_never_overwritten(tmp_path, samples):
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    src = samples / "frames" / "test2.jpg"
+    (frames / "test2.jpg").write_bytes(src.read_bytes())
+    res = run("detect", str(frames), "-o", str(frames))
+    assert_one_line_error(res, "input folder")
+    assert (frames / "test2.jpg").read_bytes() == src.read_bytes()
+
+
+def test_unknown_method_lists_the_known_ones(samples, tmp_path):
+    res = run("detect", str(samples / "frames"), "--method", "magic", "-o", str(tmp_path / "o"))
+    assert_one_line_error(res, "progressive, basic")
