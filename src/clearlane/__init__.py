@@ -1,5 +1,7 @@
 """clearlane: lane-marker detection and tracking for car-camera video, robust to rain.
 
+Lanes (chapter Sect. 3), synthetic rain (Sect. 2.1) and image metrics (Sect. 4).
+
 >>> import clearlane as cl
 >>> pipe = cl.LanePipeline("udacity")                       # doctest: +SKIP
 >>> lanes = pipe.process(cl.read_image("frame.jpg"))         # doctest: +SKIP
@@ -10,7 +12,7 @@ from .camera.calibration import Calibration, CalibrationReport, calibrate_camera
 from .camera.profile import BirdsEyeMapper, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView, image_to_road_eq20, road_to_image_homography
 from .errors import ClearlaneError
-from .evaluate import LaneEvalResult, evaluate_lanes
+from .evaluate import DerainEvalResult, LaneEvalResult, evaluate_derain, evaluate_lanes
 from .io.sources import Frame, VideoReader, iter_frames, read_image
 from .io.writers import JsonlWriter, VideoWriter
 from .lanes.binarize import binarize, cross_threshold, lab_b, top_hat
@@ -19,8 +21,12 @@ from .lanes.geometry import GateConfig, check_pair, lane_metrics
 from .lanes.kalman import LineKalman
 from .lanes.search import fit_lane, fit_lane_pair
 from .lanes.tracker import LaneTracker
+from .metrics.image import mse, psnr, rgb2y, ssim
 from .metrics.tusimple import LaneScore, score_frame
 from .pipeline import LanePipeline
+from .rain.dataset import RainPairs, load_clean_frames
+from .rain.model import PRESETS, RainParams, RainSample, RainVideo, preset, synthesize
+from .rain.spectrum import anisotropy, directional_energy, dominant_angle_deg
 from .runner import detect_to_outputs
 from .types import FitFailure, LaneFit, Lanes, Origin
 from .viz.annotate import annotate
@@ -28,12 +34,14 @@ from .viz.annotate import annotate
 __version__ = "0.1.0"
 
 __all__ = [
+    "PRESETS",
     "BirdsEyeMapper",
     "BirdsEyeView",
     "Calibration",
     "CalibrationReport",
     "CameraProfile",
     "ClearlaneError",
+    "DerainEvalResult",
     "FitFailure",
     "Frame",
     "GateConfig",
@@ -48,16 +56,24 @@ __all__ = [
     "LineKalman",
     "Origin",
     "ProgressiveDetector",
+    "RainPairs",
+    "RainParams",
+    "RainSample",
+    "RainVideo",
     "SearchConfig",
     "ThresholdConfig",
     "VideoReader",
     "VideoWriter",
+    "anisotropy",
     "annotate",
     "binarize",
     "calibrate_camera",
     "check_pair",
     "cross_threshold",
     "detect_to_outputs",
+    "directional_energy",
+    "dominant_angle_deg",
+    "evaluate_derain",
     "evaluate_lanes",
     "fit_lane",
     "fit_lane_pair",
@@ -65,9 +81,16 @@ __all__ = [
     "iter_frames",
     "lab_b",
     "lane_metrics",
+    "load_clean_frames",
+    "mse",
+    "preset",
     "profile_from_road_points",
+    "psnr",
     "read_image",
+    "rgb2y",
     "road_to_image_homography",
     "score_frame",
+    "ssim",
+    "synthesize",
     "top_hat",
 ]

@@ -265,6 +265,117 @@ def eval_lanes(
 
 
 @app.command()
+def synth(
+    input: Annotated[Path, typer.Argument(help="A clean image, folder of images, or video.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
+    preset: Annotated[str, typer.Option(help="light | moderate | heavy | storm")] = "moderate",
+    seed: Annotated[int, typer.Option(help="Seed: the same seed gives the same rain.")] = 0,
+    density: Annotated[float | None, typer.Option(help="Override: streaks per megapixel.")] = None,
+    angle: Annotated[float | None, typer.Option(help="Override: degrees from vertical.")] = None,
+    fog: Annotated[float | None, typer.Option(help="Override: alpha_0 of Eq. 7, 0..1.")] = None,
+    save_layers: Annotated[
+        bool, typer.Option(help="Also write clean and rain-layer images.")
+    ] = False,
+) -> None:
+    """Add synthetic rain (chapter Eq. 1-7) to images or a video; parameters go to
+    OUT/rain_params.json."""
+    from .rain.synth_io import synthesize_path
+
+    overrides = {
+        k: v for k, v in (("density", density), ("angle_deg", angle), ("fog", fog)) if v is not None
+    }
+    info = synthesize_path(
+        input,
+        output,
+        preset=preset,
+        seed=seed,
+        overrides=overrides,
+        save_layers=save_layers,
+        progress=_progress,
+    )
+    typer.echo(f"{info['frames']} frames with '{preset}' rain (seed {seed}) -> {output}")
+    typer.echo(f"parameters: {output / 'rain_params.json'}")
+
+
+@eval_app.command("derain")
+def eval_derain(
+    pred: Annotated[Path, typer.Option(help="Folder of derained (or rainy) images.")],
+    gt: Annotated[Path, typer.Option(help="Folder of clean ground truth, same file names.")],
+    y_channel: Annotated[
+        bool,
+        typer.Option(
+            "--y-channel/--rgb",
+            help="PSNR/SSIM on BT.601 Y (as papers report) or on RGB (Eq. 33-34).",
+        ),
+    ] = True,
+    crop_border: Annotated[int, typer.Option(help="Pixels to ignore at each border.")] = 0,
+    strict: Annotated[
+        bool, typer.Option(help="Refuse pairs of different sizes instead of skipping them.")
+    ] = False,
+    csv: Annotated[Path | None, typer.Option(help="Write per-image rows as CSV.")] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the result as JSON.")
+    ] = None,
+    plot: Annotated[Path | None, typer.Option(help="Save a PNG of PSNR per image.")] = None,
+) -> None:
+    """Score deraining: PSNR, SSIM, MSE per image and mean."""
+    from tqdm import tqdm
+
+    from .evaluate import evaluate_derain
+
+    res = evaluate_derain(
+        pred,
+        gt,
+        y_channel=y_channel,
+        crop_border=crop_border,
+        strict=strict,
+        progress=lambda it: tqdm(it, desc="pairs", disable=None),
+    )
+    for msg in res.skipped:
+        typer.echo(f"skipped: {msg}", err=True)
+    space = "Y" if y_channel else "RGB"
+    typer.echo(f"{'image':<12} {'PSNR ' + space:>10} {'SSIM ' + space:>10} {'MSE RGB':>10}")
+    for r in res.rows:
+        typer.echo(f"{r['name']:<12} {r['psnr']:>10.2f} {r['ssim']:>10.4f} {r['mse']:>10.2f}")
+    m = res.mean
+    typer.echo(
+        f"{'mean':<12} {m['psnr']:>10.2f} {m['ssim']:>10.4f} {m['mse']:>10.2f}   "
+        f"({len(res.rows)} pairs, {len(res.skipped)} skipped)"
+    )
+    if csv:
+        csv.parent.mkdir(parents=True, exist_ok=True)
+        lines = ["name,psnr,ssim,mse"] + [
+            f"{r['name']},{r['psnr']:.4f},{r['ssim']:.6f},{r['mse']:.4f}" for r in res.rows
+        ]
+        csv.write_text("\n".join(lines) + "\n")
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(
+            json.dumps(
+                {
+                    "channel": space,
+                    "crop_border": crop_border,
+                    "mean": m,
+                    "rows": res.rows,
+                    "skipped": res.skipped,
+                },
+                indent=2,
+            )
+        )
+    if plot:
+        from .viz.plots import bar_plot
+
+        bar_plot(
+            plot,
+            [r["name"] for r in res.rows],
+            [r["psnr"] for r in res.rows],
+            ylabel=f"PSNR {space} (dB)",
+            title=f"{pred.name} vs {gt.name}",
+        )
+        typer.echo(f"plot: {plot}")
+
+
+@app.command()
 def demo(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path(
         "clearlane-demo"

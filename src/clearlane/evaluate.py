@@ -124,3 +124,93 @@ def evaluate_lanes(
     return LaneEvalResult(
         mean_score(all_s), mean_score(ego_s), len(records), found / len(records), per_frame, preds
     )
+
+
+@dataclass(frozen=True)
+class DerainEvalResult:
+    """Per-image and mean image quality of predictions against ground truth."""
+
+    rows: list[dict]
+    skipped: list[str]
+    y_channel: bool
+    crop_border: int
+
+    @property
+    def mean(self) -> dict:
+        keys = ("psnr", "ssim", "mse")
+        return {k: float(np.mean([r[k] for r in self.rows])) for k in keys} if self.rows else {}
+
+
+def pair_images(
+    pred_dir: str | Path, gt_dir: str | Path
+) -> tuple[list[tuple[Path, Path]], list[str]]:
+    """Files of two folders paired by name stem (``1.png`` with ``1.jpg``)."""
+    from .camera.calibration import list_images
+
+    pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
+    for d in (pred_dir, gt_dir):
+        if not d.is_dir():
+            raise ClearlaneError(f"{d}: not a folder")
+    preds = {p.stem: p for p in list_images(pred_dir)}
+    gts = {p.stem: p for p in list_images(gt_dir)}
+    if not preds:
+        raise ClearlaneError(f"{pred_dir}: folder holds no images")
+    if not gts:
+        raise ClearlaneError(f"{gt_dir}: folder holds no images")
+
+    def key(s: str):
+        return (0, int(s), s) if s.isdigit() else (1, 0, s)
+
+    common = sorted(set(preds) & set(gts), key=key)
+    if not common:
+        raise ClearlaneError(f"no file names in common between {pred_dir} and {gt_dir}")
+    missing = sorted(set(preds) ^ set(gts), key=key)
+    return [(preds[k], gts[k]) for k in common], [f"{k}: only in one folder" for k in missing]
+
+
+def evaluate_derain(
+    pred_dir: str | Path,
+    gt_dir: str | Path,
+    *,
+    y_channel: bool = True,
+    crop_border: int = 0,
+    strict: bool = False,
+    progress: Callable | None = None,
+) -> DerainEvalResult:
+    """PSNR, SSIM and MSE of every predicted image against its ground truth.
+
+    Args:
+        y_channel: score PSNR/SSIM on BT.601 Y as papers do; False scores RGB (Eq. 33-34).
+        strict: refuse (raise) on a pair of different sizes instead of skipping it.
+
+    Raises:
+        ClearlaneError: missing or empty folders, nothing in common, or a size mismatch
+            under ``strict``.
+    """
+    from .metrics.image import mse, psnr, ssim
+
+    pairs, skipped = pair_images(pred_dir, gt_dir)
+    rows = []
+    it = progress(pairs) if progress else pairs
+    for p, g in it:
+        a, b = read_image(p), read_image(g)
+        if a.shape != b.shape:
+            msg = (
+                f"{p.name}: size {a.shape[1]}x{a.shape[0]} differs from {g} "
+                f"({b.shape[1]}x{b.shape[0]})"
+            )
+            if strict:
+                raise ClearlaneError(msg + "; drop --strict to skip such pairs")
+            skipped.append(msg)
+            continue
+        rows.append(
+            {
+                "name": p.stem,
+                "psnr": psnr(a, b, crop_border=crop_border, y_channel=y_channel),
+                "ssim": ssim(a, b, crop_border=crop_border, y_channel=y_channel),
+                "mse": mse(a, b),
+            }
+        )
+    if not rows:
+        raise ClearlaneError("no image pair could be scored: " + "; ".join(skipped[:3]))
+    return DerainEvalResult(rows, skipped, y_channel, crop_border)

@@ -1,0 +1,101 @@
+"""Image-quality metrics: the chapter's MSE/PSNR (Eq. 33-34) and the field's Y-channel
+PSNR/SSIM, so clearlane's numbers compare with published deraining results.
+
+Images are (H, W, 3) BGR as OpenCV reads them (or (H, W) single channel), uint8 or float
+in the 0..255 range. ``y_channel=True`` converts with ITU-R BT.601 in MATLAB's
+``rgb2ycbcr`` convention (Y in [16, 235]), which is how PReNet, RESCAN and Restormer report.
+Y is kept unrounded, as BasicSR computes it: that reproduces the published input figures of
+Rain100H (13.55 dB / 0.379) and Rain12 (30.14 dB / 0.855); rounding Y to 8 bits as MATLAB
+does for uint8 input moves them by up to 0.01 dB.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+# BT.601 luma for RGB in [0, 1], scaled to [16, 235] (MATLAB rgb2ycbcr)
+_Y_FROM_RGB = np.array([65.481, 128.553, 24.966])
+
+
+def rgb2y(image_bgr: np.ndarray, *, round_to_uint8: bool = False) -> np.ndarray:
+    """Y of YCbCr (BT.601, MATLAB convention): (H, W) float64 in [16, 235].
+
+    Args:
+        image_bgr: (H, W, 3) BGR, 0..255.
+        round_to_uint8: round as MATLAB's rgb2ycbcr does for uint8 images.
+    """
+    img = np.asarray(image_bgr, np.float64) / 255.0
+    y = img[..., ::-1] @ _Y_FROM_RGB + 16.0
+    return np.round(y) if round_to_uint8 else y
+
+
+def _prepare(
+    img: np.ndarray, ref: np.ndarray, crop_border: int, y_channel: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    a, b = np.asarray(img), np.asarray(ref)
+    if a.shape != b.shape:
+        raise ValueError(f"image shapes differ: {a.shape} vs {b.shape}")
+    if y_channel and a.ndim == 3 and a.shape[2] == 3:
+        a, b = rgb2y(a), rgb2y(b)
+    else:
+        a, b = a.astype(np.float64), b.astype(np.float64)
+    if crop_border:
+        c = int(crop_border)
+        a, b = a[c:-c, c:-c], b[c:-c, c:-c]
+    return a, b
+
+
+def mse(img: np.ndarray, ref: np.ndarray) -> float:
+    """Mean squared error over all pixels and channels (Eq. 33: sum / (M x N x 3))."""
+    a, b = _prepare(img, ref, 0, False)
+    return float(np.mean((a - b) ** 2))
+
+
+def psnr(
+    img: np.ndarray,
+    ref: np.ndarray,
+    *,
+    crop_border: int = 0,
+    y_channel: bool = False,
+    bit_depth: int = 8,
+) -> float:
+    """Peak signal-to-noise ratio in dB (Eq. 34: ``10 lg((2^n - 1)^2 / MSE)``); inf if equal."""
+    a, b = _prepare(img, ref, crop_border, y_channel)
+    err = float(np.mean((a - b) ** 2))
+    if err == 0:
+        return float("inf")
+    peak = float(2**bit_depth - 1)
+    return float(10.0 * np.log10(peak * peak / err))
+
+
+def _ssim_2d(a: np.ndarray, b: np.ndarray, data_range: float) -> float:
+    c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
+    g = cv2.getGaussianKernel(11, 1.5)
+    win = g @ g.T
+
+    def filt(x):
+        # 'valid' filtering as Wang et al.'s reference code: no padded border enters the mean
+        return cv2.filter2D(x, -1, win, borderType=cv2.BORDER_REFLECT)[5:-5, 5:-5]
+
+    mu_a, mu_b = filt(a), filt(b)
+    var_a = filt(a * a) - mu_a**2
+    var_b = filt(b * b) - mu_b**2
+    cov = filt(a * b) - mu_a * mu_b
+    num = (2 * mu_a * mu_b + c1) * (2 * cov + c2)
+    den = (mu_a**2 + mu_b**2 + c1) * (var_a + var_b + c2)
+    return float(np.mean(num / den))
+
+
+def ssim(
+    img: np.ndarray, ref: np.ndarray, *, crop_border: int = 0, y_channel: bool = False
+) -> float:
+    """Structural similarity (Wang et al. 2004): 11x11 Gaussian window, sigma 1.5,
+    K1 = 0.01, K2 = 0.03, L = 255, mean over the valid region; colour images average the
+    per-channel SSIM."""
+    a, b = _prepare(img, ref, crop_border, y_channel)
+    if min(a.shape[:2]) < 11:
+        raise ValueError(f"SSIM needs images of at least 11x11, got {a.shape[1]}x{a.shape[0]}")
+    if a.ndim == 2:
+        return _ssim_2d(a, b, 255.0)
+    return float(np.mean([_ssim_2d(a[..., c], b[..., c], 255.0) for c in range(a.shape[2])]))

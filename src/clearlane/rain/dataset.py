@@ -1,0 +1,149 @@
+"""Training pairs (rainy, clean, rain layer) drawn on the fly from clean frames.
+
+Item ``i`` depends only on ``(seed, i)``, so an epoch is reproducible, indices can be
+shuffled, and data-loader workers need no shared state. No PyTorch here: items are numpy
+arrays; the training code wraps this class.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from ..camera.calibration import IMAGE_SUFFIXES
+from ..errors import ClearlaneError
+from ..io.sources import VideoReader, is_video, read_image
+from .model import PRESETS, RainParams, synthesize
+
+
+def load_clean_frames(
+    sources: Sequence[str | Path],
+    *,
+    video_stride: int = 10,
+    max_frames: int = 2000,
+    max_width: int = 1280,
+) -> list[np.ndarray]:
+    """Clean BGR frames from image files, folders (recursively) and videos.
+
+    Every ``video_stride``-th video frame is kept (neighbours are near duplicates); frames
+    wider than ``max_width`` are downscaled.
+
+    Raises:
+        ClearlaneError: a missing source, or nothing found.
+    """
+    import cv2
+
+    frames: list[np.ndarray] = []
+
+    def add(img: np.ndarray) -> None:
+        if img.shape[1] > max_width:
+            s = max_width / img.shape[1]
+            img = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        frames.append(img)
+
+    for src in sources:
+        p = Path(src)
+        if not p.exists():
+            raise ClearlaneError(f"{p}: no such file or folder")
+        files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+        for f in files:
+            if len(frames) >= max_frames:
+                return frames
+            if f.suffix.lower() in IMAGE_SUFFIXES:
+                add(read_image(f))
+            elif is_video(f):
+                for fr in itertools.islice(VideoReader(f), 0, None, video_stride):
+                    add(fr.image)
+                    if len(frames) >= max_frames:
+                        return frames
+    if not frames:
+        raise ClearlaneError(f"no images or videos found in {', '.join(map(str, sources))}")
+    return frames
+
+
+class RainPairs:
+    """Random crops with synthetic rain, reproducible from a seed.
+
+    Args:
+        frames: clean (H, W, 3) uint8 BGR frames (see :func:`load_clean_frames`).
+        patch_px: square crop size.
+        length: items per epoch (``len``).
+        presets: rain presets to draw from; each item also jitters density (x0.6-1.4) and
+            angle (+-25 deg), so the network sees a continuum, not four points.
+        flips: random horizontal flips (rain angle mirrors with them).
+        jitter: brightness/contrast jitter amplitude of the clean crop (0.1 = +-10 %).
+        seed: the base seed.
+
+    ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
+    ``rainy``, ``clean``, ``rain`` (= rainy - clean exactly) and the ``params`` used.
+    """
+
+    def __init__(
+        self,
+        frames: Sequence[np.ndarray],
+        *,
+        patch_px: int = 128,
+        length: int = 1000,
+        presets: Sequence[str] = ("light", "moderate", "heavy", "storm"),
+        flips: bool = True,
+        jitter: float = 0.1,
+        seed: int = 0,
+    ) -> None:
+        if not frames:
+            raise ClearlaneError("RainPairs needs at least one clean frame")
+        small = [f.shape for f in frames if min(f.shape[:2]) < patch_px]
+        if small:
+            raise ClearlaneError(f"frame of shape {small[0]} is smaller than patch {patch_px}")
+        unknown = [p for p in presets if p not in PRESETS]
+        if unknown:
+            raise ClearlaneError(f"unknown rain preset '{unknown[0]}'; known: {', '.join(PRESETS)}")
+        self.frames = list(frames)
+        self.patch_px = patch_px
+        self.length = length
+        self.presets = tuple(presets)
+        self.flips = flips
+        self.jitter = jitter
+        self.seed = seed
+
+    def __len__(self) -> int:
+        return self.length
+
+    def params_for(self, rng: np.random.Generator, frame_width: int) -> RainParams:
+        base = PRESETS[self.presets[int(rng.integers(len(self.presets)))]]
+        return replace(
+            base,
+            density=base.density * float(rng.uniform(0.6, 1.4)),
+            angle_deg=float(np.clip(base.angle_deg + rng.uniform(-25, 25), -60, 60)),
+            # streak lengths follow the full frame's focal length, not the crop's width
+            focal_frac=base.focal_frac * frame_width / self.patch_px,
+        ).validate()
+
+    def __getitem__(self, index: int) -> dict:
+        if not 0 <= index < self.length:
+            raise IndexError(index)
+        rng = np.random.default_rng([self.seed, index])
+        frame = self.frames[int(rng.integers(len(self.frames)))]
+        h, w = frame.shape[:2]
+        p = self.patch_px
+        y, x = int(rng.integers(0, h - p + 1)), int(rng.integers(0, w - p + 1))
+        crop = frame[y : y + p, x : x + p]
+        if self.flips and rng.random() < 0.5:
+            crop = crop[:, ::-1]
+        if self.jitter:
+            gain = 1 + rng.uniform(-self.jitter, self.jitter)
+            bias = 255 * rng.uniform(-self.jitter, self.jitter) / 2
+            crop = np.clip(crop.astype(np.float32) * gain + bias, 0, 255).astype(np.uint8)
+        crop = np.ascontiguousarray(crop)
+        params = self.params_for(rng, w)
+        s = synthesize(crop, params, rng=rng)
+        clean = s.clean.astype(np.float32) / 255.0
+        return {
+            "rainy": s.rainy.astype(np.float32) / 255.0,
+            "clean": clean,
+            "rain": s.rain,
+            "params": params,
+        }

@@ -1,0 +1,76 @@
+"""The frequency-domain view of rain (chapter Eq. 3-5): directional spectral energy.
+
+A streak that is long along direction theta and narrow across it puts its spectral energy
+along the perpendicular direction (Eq. 4: a sum of blurred Gaussians G in frequency). Summing
+|F|^2 over a band of spatial frequencies per orientation therefore gives a curve that peaks
+at the streaks' orientation, and whose height grows with their number (the N of Eq. 4).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+
+@lru_cache(maxsize=8)
+def _polar_grid(h: int, w: int, lo: float, hi: float):
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.fftfreq(w)[None, :]
+    radius = np.hypot(fx, fy)
+    # spectral direction phi (from the u axis, y down) <-> streak angle from vertical = -phi
+    streak_deg = np.degrees(-np.arctan2(fy, fx) * np.ones_like(fx))
+    streak_deg = (streak_deg + 90.0) % 180.0 - 90.0  # [-90, 90)
+    band = (radius >= lo) & (radius <= hi)
+    window = np.outer(np.hanning(h), np.hanning(w))
+    return streak_deg[band], band, window
+
+
+def directional_energy(
+    layer: np.ndarray, *, n_bins: int = 180, band: tuple[float, float] = (0.04, 0.35)
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spectral energy per streak orientation.
+
+    Args:
+        layer: (H, W) or (H, W, C) rain layer or rainy image (float or uint8).
+        n_bins: orientation bins over [-90, 90) degrees.
+        band: spatial frequencies used, cycles per pixel; excludes the DC/low-frequency
+            scene content and the noisiest high frequencies.
+
+    Returns:
+        (bin centres in degrees from vertical, + leaning right; energy per bin, arbitrary
+        units proportional to |F|^2).
+    """
+    a = np.asarray(layer, np.float64)
+    if a.ndim == 3:
+        a = a.mean(axis=2)
+    h, w = a.shape
+    angles, mask, window = _polar_grid(h, w, band[0], band[1])
+    spec = np.abs(np.fft.fft2((a - a.mean()) * window)) ** 2
+    edges = np.linspace(-90.0, 90.0, n_bins + 1)
+    energy, _ = np.histogram(angles, bins=edges, weights=spec[mask])
+    return 0.5 * (edges[:-1] + edges[1:]), energy / (h * w)
+
+
+def dominant_angle_deg(layer: np.ndarray, **kwargs) -> float:
+    """The streak orientation (degrees from vertical) with the most spectral energy.
+
+    Smoothed over 5 bins circularly and refined by a parabola through the peak.
+    """
+    centres, energy = directional_energy(layer, **kwargs)
+    n = energy.size
+    k = np.ones(5) / 5
+    smooth = np.convolve(np.r_[energy[-2:], energy, energy[:2]], k, mode="valid")
+    i = int(np.argmax(smooth))
+    y0, y1, y2 = smooth[(i - 1) % n], smooth[i], smooth[(i + 1) % n]
+    denom = y0 - 2 * y1 + y2
+    shift = 0.5 * (y0 - y2) / denom if denom != 0 else 0.0
+    step = 180.0 / n
+    return float(((centres[i] + shift * step) + 90.0) % 180.0 - 90.0)
+
+
+def anisotropy(layer: np.ndarray, **kwargs) -> float:
+    """Peak-to-median ratio of the directional energy: ~1 for isotropic texture, large for
+    streaks sharing one orientation (a cheap rain cue)."""
+    _, energy = directional_energy(layer, **kwargs)
+    return float(energy.max() / max(np.median(energy), 1e-12))

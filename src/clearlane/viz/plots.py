@@ -1,0 +1,45 @@
+"""Plots as PNG files (matplotlib, headless)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def bar_plot(
+    path: str | Path,
+    names: Sequence[str],
+    values: Sequence[float],
+    *,
+    ylabel: str,
+    title: str,
+    mean_line: bool = True,
+) -> Path:
+    """A per-item bar chart with the mean drawn across, saved as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.12 * len(values) + 3), 3.6), dpi=120)
+    ax.bar(range(len(values)), values, color="#3b7dd8")
+    if mean_line and values:
+        m = sum(values) / len(values)
+        ax.axhline(m, color="#d84b3b", lw=1.5, label=f"mean {m:.2f}")
+        ax.legend(loc="lower right")
+    step = max(1, len(names) // 25)
+    ax.set_xticks(
+        range(0, len(names), step),
+        [names[i] for i in range(0, len(names), step)],
+        rotation=90,
+        fontsize=7,
+    )
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,86 @@
+from __future__ import annotations
+
+import glob
+import itertools
+
+import cv2
+import numpy as np
+import pytest
+
+from clearlane.metrics.image import mse, psnr, rgb2y, ssim
+
+
+def img(seed=0, shape=(64, 80, 3)):
+    return np.random.default_rng(seed).integers(0, 256, shape, dtype=np.uint8)
+
+
+def test_mse_and_psnr_follow_eq_33_34():
+    a = np.zeros((4, 5, 3), np.uint8)
+    b = a.copy()
+    b[0, 0, 0] = 60  # one channel value off by 60
+    assert mse(a, b) == pytest.approx(3600 / (4 * 5 * 3))
+    assert psnr(a, b) == pytest.approx(10 * np.log10(255**2 / (3600 / 60)))
+    assert psnr(a, a) == float("inf")
+
+
+def test_psnr_falls_as_noise_grows():
+    ref = img(1)
+    rng = np.random.default_rng(2)
+    values = [
+        psnr(np.clip(ref + rng.normal(0, s, ref.shape), 0, 255).astype(np.uint8), ref)
+        for s in (2, 5, 10, 20)
+    ]
+    assert all(a > b for a, b in itertools.pairwise(values))
+
+
+def test_y_channel_is_matlab_bt601():
+    white, black = np.full((1, 1, 3), 255, np.uint8), np.zeros((1, 1, 3), np.uint8)
+    assert rgb2y(white)[0, 0] == pytest.approx(235.0)
+    assert rgb2y(black)[0, 0] == pytest.approx(16.0)
+    red = np.array([[[0, 0, 255]]], np.uint8)  # BGR
+    assert rgb2y(red)[0, 0] == pytest.approx(16 + 65.481)
+
+
+def test_ssim_is_one_for_identical_and_symmetric():
+    a, b = img(3), img(4)
+    assert ssim(a, a) == pytest.approx(1.0)
+    assert ssim(a, b) == pytest.approx(ssim(b, a))
+    assert ssim(a, b) < 0.2
+
+
+def test_crop_border_ignores_the_border():
+    a = img(5)
+    b = a.copy()
+    b[:4] = 0
+    assert psnr(a, b, crop_border=4) == float("inf")
+
+
+def test_shapes_must_match():
+    with pytest.raises(ValueError, match="shapes differ"):
+        psnr(img(0), img(0, (64, 81, 3)))
+
+
+def test_matches_scikit_image():
+    skm = pytest.importorskip("skimage.metrics")
+    a, b = img(6, (96, 120, 3)), img(7, (96, 120, 3))
+    b = ((a.astype(int) * 3 + b) // 4).astype(np.uint8)  # correlated pair
+    assert psnr(a, b) == pytest.approx(skm.peak_signal_noise_ratio(b, a, data_range=255))
+    ya, yb = rgb2y(a), rgb2y(b)
+    ref = skm.structural_similarity(
+        ya, yb, data_range=255, gaussian_weights=True, sigma=1.5, use_sample_covariance=False
+    )
+    assert ssim(a, b, y_channel=True) == pytest.approx(ref, abs=2e-3)
+
+
+@pytest.mark.parametrize(
+    ("name", "want_psnr", "want_ssim"), [("rain100h", 13.55, 0.379), ("rain12", 30.14, 0.855)]
+)
+def test_published_input_figures(shared_data, name, want_psnr, want_ssim):
+    rainy = sorted(glob.glob(str(shared_data / "rain" / name / "rainy" / "*.png")))
+    p, s = [], []
+    for f in rainy:
+        a, b = cv2.imread(f), cv2.imread(f.replace("rainy", "clean"))
+        p.append(psnr(a, b, y_channel=True))
+        s.append(ssim(a, b, y_channel=True))
+    assert np.mean(p) == pytest.approx(want_psnr, abs=0.01)
+    assert np.mean(s) == pytest.approx(want_ssim, abs=0.01)

@@ -1,0 +1,151 @@
+"""`clearlane synth` and `clearlane eval derain` end to end, and their bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from test_cli import assert_one_line_error, run
+
+
+def test_synth_folder_is_reproducible_and_records_parameters(samples, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        res = run(
+            "synth",
+            str(samples / "frames"),
+            "-o",
+            str(out),
+            "--preset",
+            "heavy",
+            "--seed",
+            "7",
+            "--save-layers",
+        )
+        assert res.returncode == 0, res.stderr
+    names = sorted(p.name for p in a.glob("*.png"))
+    assert "test2.png" in names and "test2_rain.png" in names and "test2_clean.png" in names
+    assert (a / "test2.png").read_bytes() == (b / "test2.png").read_bytes()
+    rec = json.loads((a / "rain_params.json").read_text())
+    assert rec["preset"] == "heavy" and rec["seed"] == 7
+    assert rec["params"]["density"] == 20000
+    rainy = cv2.imread(str(a / "test2.png"))
+    clean = cv2.imread(str(samples / "frames" / "test2.jpg"))
+    assert rainy.shape == clean.shape and not np.array_equal(rainy, clean)
+
+
+def test_synth_video(samples, tmp_path):
+    res = run(
+        "synth",
+        str(samples / "udacity_clip.mp4"),
+        "-o",
+        str(tmp_path / "v"),
+        "--preset",
+        "light",
+        "--angle",
+        "-15",
+    )
+    assert res.returncode == 0, res.stderr
+    import av
+
+    with av.open(str(tmp_path / "v" / "rainy.mp4")) as c:
+        assert sum(1 for _ in c.decode(video=0)) == 60
+    rec = json.loads((tmp_path / "v" / "rain_params.json").read_text())
+    assert rec["params"]["angle_deg"] == -15 and len(rec["frames"]) == 60
+
+
+@pytest.mark.parametrize(
+    ("args", "needles"),
+    [
+        (["--density", "-3"], ["density"]),
+        (["--fog", "1.5"], ["fog"]),
+        (["--preset", "drizzle"], ["light, moderate, heavy, storm"]),
+    ],
+)
+def test_synth_refuses_bad_parameters(samples, tmp_path, args, needles):
+    res = run("synth", str(samples / "frames"), "-o", str(tmp_path / "o"), *args)
+    assert_one_line_error(res, *needles)
+
+
+def test_synth_unreadable_input(tmp_path):
+    (tmp_path / "x.jpg").write_bytes(b"nope")
+    assert_one_line_error(run("synth", str(tmp_path / "x.jpg"), "-o", str(tmp_path / "o")), "x.jpg")
+
+
+@pytest.fixture
+def pairs(tmp_path):
+    rng = np.random.default_rng(0)
+    pred, gt = tmp_path / "pred", tmp_path / "gt"
+    pred.mkdir()
+    gt.mkdir()
+    for i in range(3):
+        clean = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
+        noisy = np.clip(clean + rng.normal(0, 8, clean.shape), 0, 255).astype(np.uint8)
+        cv2.imwrite(str(gt / f"{i}.png"), clean)
+        cv2.imwrite(str(pred / f"{i}.png"), noisy)
+    cv2.imwrite(str(pred / "9.png"), np.zeros((40, 40, 3), np.uint8))
+    cv2.imwrite(str(gt / "9.png"), np.zeros((30, 40, 3), np.uint8))
+    return pred, gt
+
+
+def test_eval_derain_writes_table_csv_json_and_plot(pairs, tmp_path):
+    pred, gt = pairs
+    res = run(
+        "eval",
+        "derain",
+        "--pred",
+        str(pred),
+        "--gt",
+        str(gt),
+        "--csv",
+        str(tmp_path / "r.csv"),
+        "--json",
+        str(tmp_path / "r.json"),
+        "--plot",
+        str(tmp_path / "r.png"),
+    )
+    assert res.returncode == 0, res.stderr
+    assert "skipped: 9.png: size 40x40 differs" in res.stderr
+    assert "mean" in res.stdout
+    assert len((tmp_path / "r.csv").read_text().splitlines()) == 4
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["channel"] == "Y" and len(data["rows"]) == 3
+    assert 25 < data["mean"]["psnr"] < 40
+    assert cv2.imread(str(tmp_path / "r.png")) is not None
+
+
+def test_eval_derain_strict_refuses_size_mismatch(pairs):
+    pred, gt = pairs
+    assert_one_line_error(
+        run("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"), "9.png", "differs"
+    )
+
+
+def test_eval_derain_empty_folder(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    assert_one_line_error(
+        run("eval", "derain", "--pred", str(tmp_path / "a"), "--gt", str(tmp_path / "b")),
+        "holds no images",
+    )
+
+
+def test_eval_derain_on_rain12_reproduces_the_input_figure(shared_data, tmp_path):
+    root = shared_data / "rain" / "rain12"
+    res = run(
+        "eval",
+        "derain",
+        "--pred",
+        str(root / "rainy"),
+        "--gt",
+        str(root / "clean"),
+        "--json",
+        str(tmp_path / "r.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["mean"]["psnr"] == pytest.approx(
+        30.14, abs=0.01
+    )
