@@ -13,7 +13,6 @@ frames/s on a shared machine move by +-15 % between runs.
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import statistics
@@ -30,6 +29,7 @@ from clearlane.evaluate import evaluate_lanes
 from clearlane.io.sources import iter_frames
 from clearlane.pipeline import LanePipeline
 from clearlane.runner import detect_to_outputs
+from common import parse_args
 
 CLIPS = ("project_video_short.mp4", "project_video_shadow.mp4")
 
@@ -80,13 +80,7 @@ def fps_end_to_end(clip: Path, *, repeats: int) -> float:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
-    args = ap.parse_args()
+    args = parse_args(__doc__, repeats=3)
     if not (args.data / "udacity").is_dir():
         print(f"shared data not found at {args.data}; pass --data", file=sys.stderr)
         return 2

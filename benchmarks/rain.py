@@ -9,31 +9,24 @@ Rain100H and Rain12 (rainy against clean, no deraining: the published input figu
 
 from __future__ import annotations
 
-import argparse
 import glob
 import json
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 from clearlane.metrics.image import psnr, ssim
 from clearlane.rain.model import PRESETS, synthesize
+from common import parse_args
 
 PUBLISHED = {"rain100h": (13.55, 0.379), "rain12": (30.14, 0.855)}
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data"
-    )
-    ap.add_argument("--repeats", type=int, default=10)
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
-    args = ap.parse_args()
+    args = parse_args(__doc__, repeats=10)
     frame_path = args.data / "udacity" / "test_images" / "test1.jpg"
     if frame_path.exists():
         frame = cv2.imread(str(frame_path))
