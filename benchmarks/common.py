@@ -8,8 +8,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def parse_args(doc: str, *, repeats: int) -> argparse.Namespace:
-    """``--data`` (the shared data set), ``--repeats`` and ``--out`` (results folder)."""
+def parse_args(doc: str, *, repeats: int, models: bool = False) -> argparse.Namespace:
+    """``--data`` (the shared data set), ``--repeats``, ``--out`` (results folder) and, with
+    ``models``, ``--models`` (names or .onnx files)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument(
         "--data",
@@ -19,4 +20,11 @@ def parse_args(doc: str, *, repeats: int) -> argparse.Namespace:
     )
     ap.add_argument("--repeats", type=int, default=repeats, help="timing repeats (median)")
     ap.add_argument("--out", type=Path, default=HERE / "results", help="results folder")
+    if models:
+        ap.add_argument(
+            "--models",
+            nargs="*",
+            default=None,
+            help="bundled model names or .onnx files (default: all bundled)",
+        )
     return ap.parse_args()

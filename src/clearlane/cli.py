@@ -50,6 +50,11 @@ def _parse_points(text: str) -> np.ndarray:
     return pts
 
 
+def _chain(first, rest):
+    yield first
+    yield from rest
+
+
 def _progress(total: int | None, desc: str):
     from tqdm import tqdm
 
@@ -373,6 +378,131 @@ def eval_derain(
             title=f"{pred.name} vs {gt.name}",
         )
         typer.echo(f"plot: {plot}")
+
+
+@app.command()
+def train(
+    data: Annotated[
+        list[Path],
+        typer.Option(
+            help="Clean frames: image files, folders or videos (repeat). Never evaluation sets."
+        ),
+    ],
+    variant: Annotated[
+        str, typer.Option(help="Registered model, e.g. rrbc_fast, rrbc_lstm_d7.")
+    ] = "rrbc_fast",
+    out: Annotated[Path, typer.Option(help="Run folder.")] = Path("runs/rrbc"),
+    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
+    batch: Annotated[int, typer.Option(help="Batch size.")] = 8,
+    patch: Annotated[int, typer.Option(help="Square crop size, px.")] = 96,
+    lr: Annotated[float, typer.Option(help="Adam learning rate (cosine schedule).")] = 5e-4,
+    val_every: Annotated[int, typer.Option(help="Validate every N steps.")] = 250,
+    channels: Annotated[int | None, typer.Option(help="Override the variant's channels.")] = None,
+    stages: Annotated[int | None, typer.Option(help="Override the number of stages.")] = None,
+    ssim_weight: Annotated[float, typer.Option(help="SSIM term weight (ablation).")] = 0.0,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    resume: Annotated[bool, typer.Option(help="Continue from OUT/last.pt.")] = False,
+) -> None:
+    """Train an RRBC model on synthetic rain over clean frames (needs the 'train' extra)."""
+    try:
+        from .derain.train import TrainConfig
+        from .derain.train import train as run_training
+    except ImportError as e:
+        raise ClearlaneError(
+            f"training needs PyTorch: pip install 'clearlane[train]' ({e})"
+        ) from None
+    args = {k: v for k, v in (("channels", channels), ("stages", stages)) if v is not None}
+    cfg = TrainConfig(
+        variant=variant,
+        model_args=args,
+        data=tuple(map(str, data)),
+        out=str(out),
+        steps=steps,
+        batch=batch,
+        patch_px=patch,
+        lr=lr,
+        val_every=val_every,
+        ssim_weight=ssim_weight,
+        seed=seed,
+        threads=threads,
+    )
+    summary = run_training(cfg, resume=resume)
+    typer.echo(
+        f"best validation PSNR {summary['best_val_psnr']:.2f} dB after {steps} steps "
+        f"({summary['seconds'] / 60:.1f} min); checkpoints, curve.csv and curve.png in "
+        f"{out}"
+    )
+
+
+@app.command()
+def export(
+    checkpoint: Annotated[Path, typer.Argument(help="A .pt checkpoint from 'clearlane train'.")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--output", help="The .onnx file to write (metadata goes beside it as .json)."
+        ),
+    ],
+) -> None:
+    """Export a checkpoint to ONNX for the torch-free inference path."""
+    try:
+        from .derain.export import export_onnx, load_checkpoint
+    except ImportError as e:
+        raise ClearlaneError(
+            f"export needs PyTorch: pip install 'clearlane[train]' ({e})"
+        ) from None
+    model, ckpt = load_checkpoint(checkpoint)
+    meta = {k: v for k, v in ckpt["meta"].items() if k != "history"}
+    meta["trained_steps"] = ckpt["step"]
+    export_onnx(model, output, variant=ckpt["variant"], meta=meta)
+    typer.echo(f"wrote {output} and {output.with_suffix('.json')}")
+
+
+@app.command()
+def derain(
+    input: Annotated[Path, typer.Argument(help="A rainy image, folder of images, or video.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
+    model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = "rrbc_fast",
+    tile: Annotated[int, typer.Option(help="Tile size for large images, px.")] = 512,
+) -> None:
+    """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
+    from .camera.calibration import list_images
+    from .derain.infer import Derainer
+    from .io.sources import VideoReader, count_frames, is_video, iter_frames, read_raw
+    from .io.writers import VideoWriter, write_image
+
+    net = Derainer(model, tile_px=tile)
+    if input.is_dir() and output.resolve() == input.resolve():
+        raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
+    if is_video(input):
+        frames = iter_frames(input)
+        first = next(frames)  # fail on an unreadable video before writing anything
+        reader = VideoReader(input)
+        reader.close()
+        output.mkdir(parents=True, exist_ok=True)
+        bar = _progress(count_frames(input), input.name)
+        n = 0
+        with VideoWriter(output / "derained.mp4", fps=reader.fps) as vid:
+            for frame in _chain(first, frames):
+                vid.write(net(frame.image))
+                n += 1
+                bar.update(1)
+    else:
+        files = list_images(input)
+        if not files:
+            raise ClearlaneError(f"{input}: folder holds no images")
+        images = [(f, read_raw(f)) for f in files[:1]]  # the first is checked up front
+        output.mkdir(parents=True, exist_ok=True)
+        bar = _progress(len(files), input.name)
+        n = 0
+        for f in files:
+            img = images[0][1] if n == 0 else read_raw(f)
+            write_image(output / f"{f.stem}.png", net(img))  # PNG: lossless, 16-bit capable
+            n += 1
+            bar.update(1)
+    bar.close()
+    typer.echo(f"{n} frames derained with {net.path.name} -> {output}")
 
 
 @app.command()

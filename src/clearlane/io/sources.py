@@ -65,6 +65,11 @@ def read_image(path: str | Path) -> np.ndarray:
     Raises:
         ClearlaneError: missing, unreadable or not an image.
     """
+    return to_bgr8(read_raw(path), source=str(path))
+
+
+def read_raw(path: str | Path) -> np.ndarray:
+    """Read an image keeping its depth and channels (grey, BGR, BGRA; 8 or 16 bit)."""
     p = Path(path)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such file")
@@ -72,7 +77,7 @@ def read_image(path: str | Path) -> np.ndarray:
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if img is None:
         raise ClearlaneError(f"{p}: not a readable image (corrupt, empty or not an image)")
-    return to_bgr8(img, source=str(p))
+    return img
 
 
 def is_video(path: Path) -> bool:

@@ -76,6 +76,10 @@ class RainPairs:
             angle (+-25 deg), so the network sees a continuum, not four points.
         flips: random horizontal flips (rain angle mirrors with them).
         jitter: brightness/contrast jitter amplitude of the clean crop (0.1 = +-10 %).
+        fog: keep the presets' veil (alpha_0 of Eq. 7). Off by default: a veil is a global
+            property that a crop, and a network with a small receptive field, cannot tell
+            from a hazy but clear scene; a fast model trained with it learned to "defog"
+            everything (light rain fell from 43 to 26.5 dB PSNR).
         seed: the base seed.
 
     ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
@@ -91,6 +95,7 @@ class RainPairs:
         presets: Sequence[str] = ("light", "moderate", "heavy", "storm"),
         flips: bool = True,
         jitter: float = 0.1,
+        fog: bool = False,
         seed: int = 0,
     ) -> None:
         if not frames:
@@ -107,6 +112,7 @@ class RainPairs:
         self.presets = tuple(presets)
         self.flips = flips
         self.jitter = jitter
+        self.fog = fog
         self.seed = seed
 
     def __len__(self) -> int:
@@ -120,6 +126,7 @@ class RainPairs:
             angle_deg=float(np.clip(base.angle_deg + rng.uniform(-25, 25), -60, 60)),
             # streak lengths follow the full frame's focal length, not the crop's width
             focal_frac=base.focal_frac * frame_width / self.patch_px,
+            fog=base.fog if self.fog else 0.0,
         ).validate()
 
     def __getitem__(self, index: int) -> dict:

@@ -1,0 +1,109 @@
+"""The deraining table (issue 4; the chapter's Table 3, measured).
+
+    python benchmarks/derain.py [--data ../shared/data] [--models rrbc_fast rrbc_lstm_d7 ...]
+
+For every model (bundled names or .onnx files): PSNR on RGB and Y, SSIM on Y, on Rain12,
+Rain100H and a synthetic road split (heavy and moderate rain over frames the trainer held
+out), seconds per 480x320 image on onnxruntime, and the parameter count. The input row
+scores the rainy images themselves.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import statistics
+import sys
+import time
+
+import cv2
+import numpy as np
+
+from clearlane.derain.infer import Derainer, bundled_models
+from clearlane.io.sources import VideoReader
+from clearlane.metrics.image import psnr, ssim
+from clearlane.rain.model import synthesize
+from common import parse_args
+
+
+def rain_set(data, name):
+    files = sorted(glob.glob(str(data / "rain" / name / "rainy" / "*.png")))
+    return [(cv2.imread(f), cv2.imread(f.replace("rainy", "clean"))) for f in files]
+
+
+def road_split(data):
+    """Held-out road frames (the trainer's validation frames: the P1 clip's end) with rain."""
+    clip = data / "udacity" / "p1" / "test_videos" / "solidWhiteRight.mp4"
+    frames = [f.image for f in VideoReader(clip) if f.index >= 160 and f.index % 10 == 0]
+    pairs = []
+    for i, img in enumerate(frames):
+        small = cv2.resize(img, (480, 270), interpolation=cv2.INTER_AREA)
+        for k, preset in enumerate(("moderate", "heavy")):
+            pairs.append((synthesize(small, preset, seed=1000 + 10 * i + k).rainy, small))
+    return pairs
+
+
+def score(pairs, fn):
+    p_rgb, p_y, s_y, times = [], [], [], []
+    for rainy, clean in pairs:
+        t = time.perf_counter()
+        out = fn(rainy)
+        times.append(time.perf_counter() - t)
+        p_rgb.append(psnr(out, clean))
+        p_y.append(psnr(out, clean, y_channel=True))
+        s_y.append(ssim(out, clean, y_channel=True))
+    return {
+        "psnr_rgb": float(np.mean(p_rgb)),
+        "psnr_y": float(np.mean(p_y)),
+        "ssim_y": float(np.mean(s_y)),
+        "seconds": statistics.median(times),
+    }
+
+
+def main() -> int:
+    args = parse_args(__doc__, repeats=3, models=True)
+    names = args.models or list(bundled_models())
+    if not (args.data / "rain").is_dir():
+        print(f"shared data not found at {args.data}", file=sys.stderr)
+        return 2
+    sets = {
+        "rain12": rain_set(args.data, "rain12"),
+        "rain100h": rain_set(args.data, "rain100h"),
+        "road": road_split(args.data),
+    }
+    probe = np.random.default_rng(0).integers(0, 256, (320, 480, 3), dtype=np.uint8)
+    rows = {"input": {k: score(v, lambda x: x) for k, v in sets.items()}}
+    for name in names:
+        net = Derainer(name, tile_px=1024)
+        net(probe)
+        t = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            net(probe)
+            t.append(time.perf_counter() - t0)
+        rows[name] = {k: score(v, net) for k, v in sets.items()}
+        rows[name]["seconds_480x320"] = statistics.median(t)
+        rows[name]["parameters"] = net.meta.get("parameters")
+        rows[name]["trained_steps"] = net.meta.get("trained_steps")
+    print(
+        "| model | Rain12 PSNR RGB / Y / SSIM Y | Rain100H PSNR RGB / Y / SSIM Y | "
+        "road split PSNR RGB / Y / SSIM Y | s per 480x320 | params | steps |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name, r in rows.items():
+        cells = [
+            f"{r[k]['psnr_rgb']:.2f} / {r[k]['psnr_y']:.2f} / {r[k]['ssim_y']:.3f}"
+            for k in ("rain12", "rain100h", "road")
+        ]
+        sec = f"{r['seconds_480x320']:.3f}" if "seconds_480x320" in r else "-"
+        print(
+            f"| {name} | {' | '.join(cells)} | {sec} | {r.get('parameters', '-')} | "
+            f"{r.get('trained_steps', '-')} |"
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "derain.json").write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""Checkpoints and ONNX export of RRBC models (needs PyTorch and onnx)."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import torch
+
+from .model import RRBC, count_parameters, create_model
+
+FORMAT = "clearlane.rrbc/1"
+
+
+class _DerainedOnly(torch.nn.Module):
+    """Export wrapper: only B = O - R_M leaves the graph."""
+
+    def __init__(self, model: RRBC) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, rainy: torch.Tensor) -> torch.Tensor:
+        return self.model(rainy)[0].clamp(0.0, 1.0)
+
+
+def save_checkpoint(
+    path: str | Path, model: RRBC, *, variant: str, meta: dict, optimizer=None, step: int = 0
+) -> Path:
+    """Weights plus the metadata that travels with them (variant, arguments, data, steps)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "variant": variant,
+        "config": model.config,
+        "step": step,
+        "meta": meta,
+        "state_dict": model.state_dict(),
+    }
+    if optimizer is not None:
+        payload["optimizer"] = optimizer.state_dict()
+    tmp = path.with_name(path.name + ".part")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> tuple[RRBC, dict]:
+    """The model (eval mode) and the checkpoint dict; clear errors for bad files."""
+    from ..errors import ClearlaneError
+
+    p = Path(path)
+    if not p.is_file():
+        raise ClearlaneError(f"{p}: no such checkpoint")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+    except Exception as e:  # torch raises many kinds for a damaged file
+        raise ClearlaneError(f"{p}: not a readable checkpoint ({type(e).__name__})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise ClearlaneError(f"{p}: not a clearlane RRBC checkpoint")
+    model = create_model(ckpt["variant"], **ckpt["config"])
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval(), ckpt
+
+
+def export_onnx(
+    model: RRBC,
+    path: str | Path,
+    *,
+    variant: str,
+    meta: dict,
+    sample_size: tuple[int, int] = (128, 128),
+) -> Path:
+    """Write ``path`` (.onnx, dynamic batch/height/width) and ``path.json`` metadata.
+
+    The graph takes (N, 3, H, W) float32 RGB in 0..1 and returns the derained image, clamped.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    w, h = sample_size
+    x = torch.rand(1, 3, h, w)
+    wrapper = _DerainedOnly(model.eval())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            wrapper,
+            (x,),
+            str(path),
+            input_names=["rainy"],
+            output_names=["derained"],
+            dynamic_axes={"rainy": {0: "n", 2: "h", 3: "w"}, "derained": {0: "n", 2: "h", 3: "w"}},
+            opset_version=17,
+            dynamo=False,
+        )
+    info = {
+        "format": FORMAT,
+        "variant": variant,
+        "config": model.config,
+        "parameters": count_parameters(model),
+        "input": {
+            "layout": "NCHW",
+            "colour_order": "RGB",
+            "value_range": [0.0, 1.0],
+            "dtype": "float32",
+        },
+        "receptive_field_px": model.receptive_field,
+        **meta,
+    }
+    path.with_suffix(".json").write_text(json.dumps(info, indent=2))
+    return path

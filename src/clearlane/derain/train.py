@@ -1,0 +1,217 @@
+"""Training RRBC on synthetic rain over clean road frames (needs PyTorch)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..errors import ClearlaneError
+from ..rain.dataset import RainPairs, load_clean_frames
+from .export import load_checkpoint, save_checkpoint
+from .model import count_parameters, create_model, stagewise_loss
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a run depends on; saved beside its checkpoints.
+
+    Attributes:
+        variant: registered model name; ``model_args`` override its defaults.
+        data: clean frames (image files, folders, videos). Never evaluation sets.
+        patch_px, batch, steps: crop size, batch size and optimiser steps.
+        lr, lr_min: Adam learning rate, cosine-annealed to ``lr_min``.
+        val_every: steps between validations (an "epoch"); ``val_items`` crops are drawn
+            from held-out frames (the last ``val_fraction`` of them) with fixed seeds.
+        ssim_weight: weight of the optional SSIM term (an ablation of Eq. 8).
+        fog: train on rain with the presets' veil too (see ``RainPairs``).
+    """
+
+    variant: str = "rrbc_fast"
+    model_args: dict = field(default_factory=dict)
+    data: tuple[str, ...] = ()
+    out: str = "runs/rrbc"
+    patch_px: int = 96
+    batch: int = 8
+    steps: int = 2000
+    lr: float = 1e-3
+    lr_min: float = 1e-5
+    val_every: int = 250
+    val_items: int = 48
+    val_fraction: float = 0.1
+    video_stride: int = 8
+    ssim_weight: float = 0.0
+    fog: bool = False
+    seed: int = 0
+    threads: int = 2
+
+
+def _batch(ds: RainPairs, indices: np.ndarray) -> tuple[torch.Tensor, ...]:
+    items = [ds[int(i)] for i in indices]
+
+    def stack(k: str) -> torch.Tensor:
+        # BGR (H, W, 3) -> RGB (N, 3, H, W): the exported model takes RGB, as papers do
+        return torch.from_numpy(
+            np.stack([it[k][..., ::-1] for it in items]).transpose(0, 3, 1, 2).copy()
+        )
+
+    return stack("rainy"), stack("clean"), stack("rain")
+
+
+def _psnr(a: torch.Tensor, b: torch.Tensor) -> float:
+    mse = torch.mean((a.clamp(0, 1) - b) ** 2, dim=(1, 2, 3))
+    return float(torch.mean(10 * torch.log10(1.0 / mse.clamp_min(1e-10))))
+
+
+def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -> dict:
+    """Train, validate every ``val_every`` steps, checkpoint, and write the curve.
+
+    Writes ``out/last.pt``, ``out/best.pt`` (by validation PSNR), ``out/config.json``,
+    ``out/curve.csv`` and ``out/curve.png``.
+
+    Returns:
+        A summary: steps, best validation PSNR, seconds, parameters.
+    """
+    from tqdm import tqdm
+
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(config.threads)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not config.data:
+        raise ClearlaneError("no training data: pass clean frames or videos (--data)")
+    frames = load_clean_frames(config.data, video_stride=config.video_stride)
+    if len(frames) < 2:
+        raise ClearlaneError("need at least two clean frames to hold one out for validation")
+    n_val = max(1, int(round(len(frames) * config.val_fraction)))
+    train_ds = RainPairs(
+        frames[:-n_val],
+        patch_px=config.patch_px,
+        length=config.steps * config.batch,
+        seed=config.seed,
+    )
+    val_ds = RainPairs(
+        frames[-n_val:],
+        patch_px=config.patch_px,
+        length=config.val_items,
+        seed=10_000 + config.seed,
+        flips=False,
+        jitter=0.0,
+    )
+    model = create_model(config.variant, **config.model_args)
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    start, best, history = 0, -math.inf, []
+    if resume and (out / "last.pt").exists():
+        model, ckpt = load_checkpoint(out / "last.pt")
+        opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+        if "optimizer" in ckpt:
+            opt.load_state_dict(ckpt["optimizer"])
+        start = int(ckpt["step"])
+        best = float(ckpt["meta"].get("best_val_psnr", -math.inf))
+        history = list(ckpt["meta"].get("history", []))
+    (out / "config.json").write_text(json.dumps(asdict(config), indent=2))
+    val = _batch(val_ds, np.arange(len(val_ds)))
+    order = np.random.default_rng(config.seed).permutation(len(train_ds))
+    t0 = time.perf_counter()
+    bar = tqdm(
+        range(start, config.steps),
+        initial=start,
+        total=config.steps,
+        desc="train",
+        disable=None if progress else True,
+        dynamic_ncols=True,
+    )
+    running = []
+    for step in bar:
+        lr = config.lr_min + 0.5 * (config.lr - config.lr_min) * (
+            1 + math.cos(math.pi * step / config.steps)
+        )
+        for g in opt.param_groups:
+            g["lr"] = lr
+        model.train()
+        rainy, clean, rain = _batch(
+            train_ds, order[step * config.batch : (step + 1) * config.batch]
+        )
+        derained, rains = model(rainy)
+        loss = stagewise_loss(
+            rains, rain, ssim_weight=config.ssim_weight, derained=derained, clean=clean
+        )
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        running.append(_psnr(derained.detach(), clean))
+        bar.set_postfix(loss=f"{loss.item():.4f}", psnr=f"{np.mean(running[-50:]):.2f}")
+        if (step + 1) % config.val_every == 0 or step + 1 == config.steps:
+            model.eval()
+            with torch.no_grad():
+                v_psnr = _psnr(model(val[0])[0], val[1])
+            in_psnr = _psnr(val[0], val[1])
+            history.append(
+                {
+                    "step": step + 1,
+                    "loss": float(loss.item()),
+                    "train_psnr": float(np.mean(running[-config.val_every :])),
+                    "val_psnr": v_psnr,
+                    "val_input_psnr": in_psnr,
+                    "lr": lr,
+                }
+            )
+            meta = {
+                "history": history,
+                "best_val_psnr": max(best, v_psnr),
+                "train_config": asdict(config),
+                "frames": len(frames),
+            }
+            save_checkpoint(
+                out / "last.pt",
+                model,
+                variant=config.variant,
+                meta=meta,
+                optimizer=opt,
+                step=step + 1,
+            )
+            if v_psnr > best:
+                best = v_psnr
+                save_checkpoint(
+                    out / "best.pt", model, variant=config.variant, meta=meta, step=step + 1
+                )
+            _write_curve(out, history)
+    bar.close()
+    return {
+        "steps": config.steps,
+        "best_val_psnr": best,
+        "seconds": time.perf_counter() - t0,
+        "parameters": count_parameters(model),
+        "out": str(out),
+    }
+
+
+def _write_curve(out: Path, history: list[dict]) -> None:
+    with open(out / "curve.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(history[0]))
+        w.writeheader()
+        w.writerows(history)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=110)
+    steps = [h["step"] for h in history]
+    ax.plot(steps, [h["train_psnr"] for h in history], label="train PSNR")
+    ax.plot(steps, [h["val_psnr"] for h in history], label="validation PSNR")
+    ax.plot(steps, [h["val_input_psnr"] for h in history], "--", label="validation input")
+    ax.set_xlabel("step")
+    ax.set_ylabel("PSNR RGB (dB)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "curve.png")
+    plt.close(fig)

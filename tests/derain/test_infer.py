@@ -1,0 +1,92 @@
+"""The torch-free inference path with the shipped weights."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from clearlane.derain.infer import Derainer, bundled_models
+from clearlane.errors import ClearlaneError
+
+
+@pytest.fixture(scope="module")
+def net():
+    if "rrbc_fast" not in bundled_models():
+        pytest.skip("no bundled rrbc_fast weights")
+    return Derainer("rrbc_fast", tile_px=128)
+
+
+def test_inference_needs_no_torch():
+    code = (
+        "import sys, numpy as np; from clearlane.derain.infer import Derainer; "
+        "Derainer('rrbc_fast')(np.zeros((40, 50, 3), np.uint8)); "
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_shipped_weights_metadata_is_complete():
+    for name, path in bundled_models().items():
+        meta = json.loads(path.with_suffix(".json").read_text())
+        assert meta["variant"] == name
+        for key in ("config", "parameters", "input", "train_config", "trained_steps"):
+            assert key in meta, key
+        assert meta["input"]["colour_order"] == "RGB"
+        assert meta["input"]["value_range"] == [0.0, 1.0]
+
+
+@pytest.mark.parametrize("shape", [(37, 53, 3), (8, 9, 3), (300, 410, 3)])
+def test_size_and_dtype_are_kept(net, shape):
+    img = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
+    out = net(img)
+    assert out.shape == img.shape and out.dtype == np.uint8
+
+
+def test_tiles_approximate_one_pass(net, samples):
+    import cv2
+
+    img = cv2.resize(cv2.imread(str(samples / "frames" / "test2.jpg")), (410, 300))
+    whole = Derainer(net.path)(img).astype(int)  # one pass
+    tiled = net(img).astype(int)  # 128 px tiles: SE's global pooling sees less
+    assert np.abs(whole - tiled).mean() < 1.0
+    assert (np.abs(whole - tiled) > 20).mean() < 1e-3
+
+
+@pytest.mark.parametrize("kind", ["grey", "bgra", "uint16"])
+def test_grey_alpha_and_16bit(net, kind):
+    rng = np.random.default_rng(2)
+    if kind == "grey":
+        img = rng.integers(0, 256, (40, 60), dtype=np.uint8)
+    elif kind == "bgra":
+        img = rng.integers(0, 256, (40, 60, 4), dtype=np.uint8)
+    else:
+        img = rng.integers(0, 65536, (40, 60, 3), dtype=np.uint16)
+    out = net(img)
+    assert out.shape == img.shape and out.dtype == img.dtype
+    if kind == "bgra":
+        assert np.array_equal(out[..., 3], img[..., 3])
+
+
+def test_unknown_model_lists_the_bundled_ones():
+    with pytest.raises(ClearlaneError, match="bundled"):
+        Derainer("rrbc_nonexistent")
+
+
+def test_corrupt_weights_are_a_clear_error(tmp_path):
+    (tmp_path / "m.onnx").write_bytes(b"garbage")
+    (tmp_path / "m.json").write_text("{}")
+    with pytest.raises(ClearlaneError, match="not a loadable ONNX model"):
+        Derainer(tmp_path / "m.onnx")
+    (tmp_path / "n.onnx").write_bytes(b"garbage")
+    with pytest.raises(ClearlaneError, match="metadata missing"):
+        Derainer(tmp_path / "n.onnx")
+
+
+def test_float_images_are_refused(net):
+    with pytest.raises(ClearlaneError, match="uint8 or uint16"):
+        net(np.zeros((10, 10, 3), np.float32))

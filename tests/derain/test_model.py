@@ -1,0 +1,142 @@
+"""RRBC variants at tiny width on CPU: shapes, gradients, learning, ONNX parity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from clearlane.derain.model import (  # noqa: E402
+    RRBC,
+    count_parameters,
+    create_model,
+    dilations_for_depth,
+    list_models,
+    stagewise_loss,
+)
+from clearlane.errors import ClearlaneError  # noqa: E402
+
+TINY = {"channels": 6, "stages": 2}
+
+
+def test_table2_dilations():
+    assert dilations_for_depth(7) == [1, 2, 4, 8, 16, 1]
+    assert dilations_for_depth(5) == [1, 2, 4, 1]
+    with pytest.raises(ValueError):
+        dilations_for_depth(3)
+
+
+def test_registry_has_the_chapters_variants_and_the_fast_one():
+    assert {"rrbc_gru_d7", "rrbc_lstm_d5", "rrbc_lstm_d7", "rrbc_none_d7", "rrbc_fast"} <= set(
+        list_models()
+    )
+    with pytest.raises(ClearlaneError, match="rrbc_lstm_d7"):
+        create_model("rrbc_transformer")
+
+
+@pytest.mark.parametrize("name", list_models())
+def test_every_variant_runs_forward_and_backward(name):
+    torch.manual_seed(0)
+    model = create_model(name, **TINY)
+    x = torch.rand(2, 3, 37, 45)  # odd sizes: fully convolutional, no padding to a multiple
+    derained, rains = model(x)
+    assert derained.shape == x.shape and len(rains) == model.stages
+    target = torch.rand_like(x) * 0.1
+    loss = stagewise_loss(rains, target)
+    loss.backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert torch.isfinite(derained).all()
+
+
+def test_untrained_model_is_the_identity():
+    model = create_model("rrbc_lstm_d5", **TINY).eval()
+    x = torch.rand(1, 3, 24, 24)
+    with torch.no_grad():
+        assert torch.equal(model(x)[0], x)
+
+
+def test_recurrence_carries_state_across_stages():
+    torch.manual_seed(1)
+    model = create_model("rrbc_lstm_d5", channels=6, stages=3)
+    for p in model.decode.parameters():
+        torch.nn.init.normal_(p, std=0.1)
+    _, rains = model(torch.rand(1, 3, 20, 20))
+    assert not torch.allclose(rains[1], rains[2])
+
+
+def test_a_few_steps_lower_the_loss_on_a_fixed_batch():
+    torch.manual_seed(2)
+    model = create_model("rrbc_fast", channels=12)
+    # smooth backgrounds and thin vertical streaks: the streaks are learnable, as in real rain
+    clean = torch.nn.functional.interpolate(
+        torch.rand(4, 3, 4, 4) * 0.6, size=(32, 32), mode="bilinear", align_corners=False
+    )
+    rain = torch.zeros(4, 3, 32, 32)
+    cols = torch.randint(0, 32, (4, 6))
+    for i in range(4):
+        rain[i, :, 4:28, cols[i]] = 0.35
+    rainy = (clean + rain).clamp(0, 1)
+    target = rainy - clean
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(120):
+        _, rains = model(rainy)
+        loss = stagewise_loss(rains, target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0]
+
+
+def test_ssim_term_is_an_option():
+    model = create_model("rrbc_fast", channels=4)
+    x = torch.rand(1, 3, 32, 32)
+    derained, rains = model(x)
+    plain = stagewise_loss(rains, torch.zeros_like(x))
+    with_ssim = stagewise_loss(
+        rains, torch.zeros_like(x), ssim_weight=1.0, derained=derained, clean=x * 0.5
+    )
+    assert with_ssim > plain
+
+
+def test_onnx_export_matches_torch(tmp_path):
+    pytest.importorskip("onnxruntime")
+    from clearlane.derain.export import export_onnx
+    from clearlane.derain.infer import Derainer
+
+    torch.manual_seed(3)
+    model = create_model("rrbc_lstm_d5", channels=6, stages=2)
+    for p in model.decode.parameters():
+        torch.nn.init.normal_(p, std=0.05)
+    path = export_onnx(model, tmp_path / "m.onnx", variant="rrbc_lstm_d5", meta={"note": "t"})
+    net = Derainer(path)
+    x = np.random.default_rng(0).random((40, 56, 3), dtype=np.float32)
+    ours = net.derain_float(x)
+    with torch.no_grad():
+        ref = model(torch.from_numpy(x.transpose(2, 0, 1)[None].copy()))[0].clamp(0, 1)
+    diff = np.abs(ours - ref[0].numpy().transpose(1, 2, 0))
+    # float32 kernels differ between the runtimes: a quarter of a grey level at most
+    assert diff.max() < 1e-3 and diff.mean() < 1e-5
+    assert net.meta["parameters"] == count_parameters(model)
+
+
+def test_checkpoint_round_trip(tmp_path):
+    from clearlane.derain.export import load_checkpoint, save_checkpoint
+
+    model = create_model("rrbc_gru_d7", **TINY)
+    save_checkpoint(tmp_path / "c.pt", model, variant="rrbc_gru_d7", meta={"data": "x"}, step=5)
+    again, ckpt = load_checkpoint(tmp_path / "c.pt")
+    assert isinstance(again, RRBC) and ckpt["step"] == 5
+    for a, b in zip(model.state_dict().values(), again.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
+    from clearlane.derain.export import load_checkpoint
+
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ClearlaneError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "bad.pt")

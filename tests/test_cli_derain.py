@@ -1,0 +1,102 @@
+"""`clearlane derain`, `train` and `export` end to end."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from clearlane.derain.infer import bundled_models
+from test_cli import assert_one_line_error, run
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _weights():
+    if "rrbc_fast" not in bundled_models():
+        pytest.skip("no bundled rrbc_fast weights")
+
+
+def test_derain_folder_keeps_names_and_sizes(samples, tmp_path):
+    src = tmp_path / "in"
+    src.mkdir()
+    img = cv2.resize(cv2.imread(str(samples / "frames" / "test2.jpg")), (320, 180))
+    cv2.imwrite(str(src / "a.png"), img)
+    cv2.imwrite(str(src / "g.png"), cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+    res = run("derain", str(src), "-o", str(tmp_path / "out"))
+    assert res.returncode == 0, res.stderr
+    a = cv2.imread(str(tmp_path / "out" / "a.png"), cv2.IMREAD_UNCHANGED)
+    g = cv2.imread(str(tmp_path / "out" / "g.png"), cv2.IMREAD_UNCHANGED)
+    assert a.shape == img.shape and g.shape == img.shape[:2]
+
+
+def test_derain_video(samples, tmp_path):
+    import av
+
+    clip = tmp_path / "c.mp4"
+    with av.open(str(samples / "udacity_clip.mp4")) as c, av.open(str(clip), "w") as o:
+        s = o.add_stream("libx264", rate=25)
+        s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
+        for i, f in enumerate(c.decode(video=0)):
+            if i == 5:
+                break
+            for p in s.encode(f.reformat(320, 180)):
+                o.mux(p)
+        for p in s.encode():
+            o.mux(p)
+    res = run("derain", str(clip), "-o", str(tmp_path / "v"))
+    assert res.returncode == 0, res.stderr
+    with av.open(str(tmp_path / "v" / "derained.mp4")) as c:
+        assert sum(1 for _ in c.decode(video=0)) == 5
+
+
+def test_derain_bad_model_and_input(tmp_path, samples):
+    assert_one_line_error(
+        run("derain", str(samples / "frames"), "-o", str(tmp_path / "o"), "--model", "rrbc_nope"),
+        "unknown model",
+        "rrbc_fast",
+    )
+    (tmp_path / "x.png").write_bytes(b"nope")
+    assert_one_line_error(
+        run("derain", str(tmp_path / "x.png"), "-o", str(tmp_path / "o")), "x.png"
+    )
+
+
+def test_train_then_export_then_derain(tmp_path, samples):
+    pytest.importorskip("torch")
+    run_dir = tmp_path / "run"
+    res = run(
+        "train",
+        "--data",
+        str(samples / "frames"),
+        "--variant",
+        "rrbc_fast",
+        "--out",
+        str(run_dir),
+        "--steps",
+        "6",
+        "--batch",
+        "2",
+        "--patch",
+        "48",
+        "--val-every",
+        "3",
+    )
+    assert res.returncode == 0, res.stderr
+    for f in ("last.pt", "best.pt", "curve.csv", "curve.png", "config.json"):
+        assert (run_dir / f).exists(), f
+    assert len((run_dir / "curve.csv").read_text().splitlines()) == 3
+    onnx = tmp_path / "m.onnx"
+    res = run("export", str(run_dir / "best.pt"), "-o", str(onnx))
+    assert res.returncode == 0, res.stderr
+    img = np.random.default_rng(0).integers(0, 256, (50, 70, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "r.png"), img)
+    res = run("derain", str(tmp_path / "r.png"), "-o", str(tmp_path / "d"), "--model", str(onnx))
+    assert res.returncode == 0, res.stderr
+    assert cv2.imread(str(tmp_path / "d" / "r.png")).shape == img.shape
+
+
+def test_train_refuses_missing_data(tmp_path):
+    pytest.importorskip("torch")
+    assert_one_line_error(
+        run("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "r")), "no such file"
+    )
