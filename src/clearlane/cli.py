@@ -50,11 +50,6 @@ def _parse_points(text: str) -> np.ndarray:
     return pts
 
 
-def _chain(first, rest):
-    yield first
-    yield from rest
-
-
 def _progress(total: int | None, desc: str):
     from tqdm import tqdm
 
@@ -464,40 +459,37 @@ def derain(
     input: Annotated[Path, typer.Argument(help="A rainy image, folder of images, or video.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
     model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = "rrbc_fast",
-    tile: Annotated[int, typer.Option(help="Tile size for large images, px.")] = 512,
+    tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .camera.calibration import list_images
     from .derain.infer import Derainer
-    from .io.sources import VideoReader, count_frames, is_video, iter_frames, read_raw
+    from .io.sources import count_frames, is_video, open_frames, read_raw, video_fps
     from .io.writers import VideoWriter, write_image
 
     net = Derainer(model, tile_px=tile)
-    if input.is_dir() and output.resolve() == input.resolve():
-        raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
+    n = 0
     if is_video(input):
-        frames = iter_frames(input)
-        first = next(frames)  # fail on an unreadable video before writing anything
-        reader = VideoReader(input)
-        reader.close()
+        frames = open_frames(input, output)
         output.mkdir(parents=True, exist_ok=True)
         bar = _progress(count_frames(input), input.name)
-        n = 0
-        with VideoWriter(output / "derained.mp4", fps=reader.fps) as vid:
-            for frame in _chain(first, frames):
+        with VideoWriter(output / "derained.mp4", fps=video_fps(input)) as vid:
+            for frame in frames:
                 vid.write(net(frame.image))
                 n += 1
                 bar.update(1)
     else:
+        # images are read raw, not through open_frames: grey, alpha and 16 bit are kept
+        if input.is_dir() and output.resolve() == input.resolve():
+            raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
         files = list_images(input)
         if not files:
             raise ClearlaneError(f"{input}: folder holds no images")
-        images = [(f, read_raw(f)) for f in files[:1]]  # the first is checked up front
+        first = read_raw(files[0])  # a bad input fails before any output exists
         output.mkdir(parents=True, exist_ok=True)
         bar = _progress(len(files), input.name)
-        n = 0
         for f in files:
-            img = images[0][1] if n == 0 else read_raw(f)
+            img = first if n == 0 else read_raw(f)
             write_image(output / f"{f.stem}.png", net(img))  # PNG: lossless, 16-bit capable
             n += 1
             bar.update(1)

@@ -8,18 +8,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import ClearlaneError
-from .io.sources import count_frames, is_video, iter_frames
+from .io.sources import count_frames, is_video, open_frames, video_fps
 from .io.writers import JsonlWriter, VideoWriter, write_image
 from .pipeline import LanePipeline
 from .viz.annotate import annotate, debug_mosaic
-
-
-def _video_fps(path: Path) -> float:
-    from .io.sources import VideoReader
-
-    reader = VideoReader(path)
-    reader.close()
-    return reader.fps
 
 
 def detect_to_outputs(
@@ -50,17 +42,14 @@ def detect_to_outputs(
     out = Path(output) if output is not None else Path("clearlane-out") / src.stem
     if out.exists() and not out.is_dir():
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
-    if src.is_dir() and out.resolve() == src.resolve():
-        raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
     pipe = LanePipeline(camera, method=method, track=track)
-    frames = iter_frames(src)
-    first = next(frames)  # fail on an unreadable input before creating any output
+    frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
     jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
     writer = JsonlWriter(jsonl_path)
     vid = None
     if is_video(src) and video:
-        vid = VideoWriter(out / "annotated.mp4", fps=_video_fps(src))
+        vid = VideoWriter(out / "annotated.mp4", fps=video_fps(src))
     bar = progress(count_frames(src), src.name) if progress else None
     n = found = 0
     stage: dict[str, float] = {}
@@ -69,12 +58,8 @@ def detect_to_outputs(
     outputs: dict[str, str] = {}
     complete = False
 
-    def all_frames():
-        yield first
-        yield from frames
-
     try:
-        for frame in all_frames():
+        for frame in frames:
             t0 = time.perf_counter()
             lanes = pipe.process(frame.image, frame.index, source=f"{src}: {frame.name}")
             proc_s += time.perf_counter() - t0

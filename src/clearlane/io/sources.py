@@ -198,3 +198,30 @@ def count_frames(path: str | Path) -> int | None:
         reader.close()
         return reader.frame_count or None
     return 1
+
+
+def video_fps(path: str | Path) -> float:
+    """Frame rate of a video (25 when the container does not say)."""
+    reader = VideoReader(path)
+    reader.close()
+    return reader.fps
+
+
+def open_frames(path: str | Path, output: str | Path | None = None) -> Iterator[Frame]:
+    """:func:`iter_frames`, but the first frame is decoded now, so a bad input fails before
+    any output exists; and an output folder that is the input folder is refused.
+
+    Raises:
+        ClearlaneError: as :func:`iter_frames`, or ``output`` is the input folder.
+    """
+    src = Path(path)
+    if output is not None and src.is_dir() and Path(output).resolve() == src.resolve():
+        raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
+    frames = iter_frames(src)
+    first = next(frames)
+
+    def chained() -> Iterator[Frame]:
+        yield first
+        yield from frames
+
+    return chained()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ClearlaneError
-from ..io.sources import VideoReader, count_frames, is_video, iter_frames
+from ..io.sources import count_frames, is_video, open_frames, video_fps
 from ..io.writers import VideoWriter, write_image
 from .model import RainVideo, preset, synthesize
 
@@ -36,10 +36,7 @@ def synthesize_path(
     """
     params = _preset(preset, overrides or {})
     src, out = Path(input), Path(output)
-    if src.is_dir() and out.resolve() == src.resolve():
-        raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
-    frames = iter_frames(src)
-    first = next(frames)
+    frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
     bar = progress(count_frames(src), src.name) if progress else None
     record = {
@@ -51,16 +48,10 @@ def synthesize_path(
     }
     n = 0
 
-    def all_frames():
-        yield first
-        yield from frames
-
     if is_video(src):
-        reader = VideoReader(src)
-        reader.close()
         rain = RainVideo(params, seed=seed)
-        with VideoWriter(out / "rainy.mp4", fps=reader.fps) as vid:
-            for frame in all_frames():
+        with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
+            for frame in frames:
                 s = rain(frame.image)
                 vid.write(s.rainy)
                 record["frames"].append(
@@ -70,7 +61,7 @@ def synthesize_path(
                 if bar is not None:
                     bar.update(1)
     else:
-        for k, frame in enumerate(all_frames()):
+        for k, frame in enumerate(frames):
             s = synthesize(frame.image, params, seed=seed + k)
             write_image(out / f"{frame.name}.png", s.rainy)
             if save_layers:
