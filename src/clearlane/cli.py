@@ -216,7 +216,13 @@ def _print_summary(s: dict) -> None:
         f"({s['fps_wall']:.0f} frames/s end to end)"
     )
     stages = s["stage_ms"]
-    typer.echo("  ".join(f"{k} {v:.2f} ms" for k, v in stages.items()))
+    typer.echo(
+        "per stage: "
+        + "  ".join(
+            f"{k} {v:.2f} ms ({1000 / v:,.0f}/s)" if v > 0 else f"{k} 0 ms"
+            for k, v in stages.items()
+        )
+    )
     for k, v in s["outputs"].items():
         typer.echo(f"{k}: {v}")
 
