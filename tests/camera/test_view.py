@@ -159,3 +159,11 @@ def test_synthetic_profile_maps_the_road_centre_to_the_vehicle_column():
 def test_ideal_calibration_has_no_distortion():
     cal = Calibration.ideal((640, 480), 500.0)
     assert not cal.dist_coeffs.any() and cal.camera_matrix[0, 2] == pytest.approx(319.5)
+
+
+def test_horizon_of_the_synthetic_camera():
+    prof = synthetic_profile()
+    k = prof.calibration.camera_matrix
+    # pitched 3 degrees down: the horizon sits f * tan(3 deg) above the principal point
+    expected = k[1, 2] - k[1, 1] * np.tan(np.radians(3.0))
+    assert BirdsEyeMapper(prof).horizon_row() == pytest.approx(expected, abs=0.5)

@@ -274,9 +274,7 @@ class BirdsEyeMapper:
         return apply_homography(self.view.homography, und)
 
     def horizon_row(self) -> float:
-        """Image row (undistorted) where the road plane meets the horizon."""
-        # The line at infinity of the bird's-eye plane maps to the horizon: H^-1 row 3 = 0.
-        h = self._h_inv
-        # A bird's-eye point far ahead (very negative v) approaches the horizon.
-        far = apply_homography(h, np.array([[self.view.vehicle_x_px, -1e7]]))
+        """Image row (undistorted) where the road plane meets the horizon: the image of a
+        bird's-eye point very far ahead (row -> -inf)."""
+        far = apply_homography(self._h_inv, np.array([[self.view.vehicle_x_px, -1e7]]))
         return float(far[0, 1])

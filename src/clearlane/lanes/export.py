@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.profile import BirdsEyeMapper
+from ..metrics.tusimple import ABSENT
 from ..types import LaneFit, Lanes
-
-ABSENT = -2
 
 
 def sample_rows(
