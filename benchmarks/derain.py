@@ -61,7 +61,7 @@ def score(pairs, fn):
 
 
 def main() -> int:
-    args = parse_args(__doc__, repeats=3, models=True)
+    args = parse_args(__doc__, repeats=5, models=True)
     names = args.models or list(bundled_models())
     if not (args.data / "rain").is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
@@ -72,6 +72,7 @@ def main() -> int:
         "road": road_split(args.data),
     }
     probe = np.random.default_rng(0).integers(0, 256, (320, 480, 3), dtype=np.uint8)
+    bev = np.random.default_rng(1).integers(0, 256, (360, 640, 3), dtype=np.uint8)
     rows = {"input": {k: score(v, lambda x: x) for k, v in sets.items()}}
     for name in names:
         net = Derainer(name, tile_px=1024)
@@ -81,21 +82,29 @@ def main() -> int:
             t0 = time.perf_counter()
             net(probe)
             t.append(time.perf_counter() - t0)
+        t_bev = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            net(bev)
+            t_bev.append(time.perf_counter() - t0)
         rows[name] = {k: score(v, net) for k, v in sets.items()}
         rows[name]["seconds_480x320"] = statistics.median(t)
+        rows[name]["seconds_640x360"] = statistics.median(t_bev)
         rows[name]["parameters"] = net.meta.get("parameters")
         rows[name]["trained_steps"] = net.meta.get("trained_steps")
     print(
         "| model | Rain12 PSNR RGB / Y / SSIM Y | Rain100H PSNR RGB / Y / SSIM Y | "
-        "road split PSNR RGB / Y / SSIM Y | s per 480x320 | params | steps |"
+        "road split PSNR RGB / Y / SSIM Y | s per 480x320 | s per 640x360 | params | steps |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for name, r in rows.items():
         cells = [
             f"{r[k]['psnr_rgb']:.2f} / {r[k]['psnr_y']:.2f} / {r[k]['ssim_y']:.3f}"
             for k in ("rain12", "rain100h", "road")
         ]
-        sec = f"{r['seconds_480x320']:.3f}" if "seconds_480x320" in r else "-"
+        sec = " | ".join(
+            f"{r[k]:.3f}" if k in r else "-" for k in ("seconds_480x320", "seconds_640x360")
+        )
         print(
             f"| {name} | {' | '.join(cells)} | {sec} | {r.get('parameters', '-')} | "
             f"{r.get('trained_steps', '-')} |"
