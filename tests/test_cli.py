@@ -84,6 +84,14 @@ def test_detect_images_and_no_track_and_basic(samples, tmp_path):
     assert len((tmp_path / "l.jsonl").read_text().splitlines()) == 3
 
 
+def test_folder_images_are_independent_unless_a_sequence(samples, tmp_path):
+    res = run("detect", str(samples / "frames"), "-o", str(tmp_path / "a"))
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["tracking"] is False
+    res = run("detect", str(samples / "frames"), "-o", str(tmp_path / "b"), "--sequence")
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["tracking"] is True
+
+
 def test_demo_writes_its_outputs(tmp_path):
     res = run("demo", "-o", str(tmp_path / "demo"))
     assert res.returncode == 0, res.stderr

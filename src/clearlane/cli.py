@@ -191,16 +191,28 @@ def detect(
     no_video: Annotated[
         bool, typer.Option("--no-video", help="Video input: write JSON lines only.")
     ] = False,
+    sequence: Annotated[
+        bool,
+        typer.Option(
+            "--sequence",
+            help="A folder holds consecutive frames of one drive: track across them "
+            "(by default folder images are independent; videos are always tracked).",
+        ),
+    ] = False,
 ) -> None:
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
+    from .io.sources import is_video
     from .runner import detect_to_outputs
+
+    # Tracking assumes frame-to-frame continuity: true of a video, not of a folder of photos.
+    track = not no_track and (is_video(input) or sequence)
 
     summary = detect_to_outputs(
         input,
         output,
         method=method,
         camera=camera,
-        track=not no_track,
+        track=track,
         jsonl=jsonl,
         debug=debug,
         video=not no_video,
