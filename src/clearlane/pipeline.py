@@ -27,7 +27,8 @@ class LanePipeline:
             size with the same aspect ratio use the profile scaled exactly.
         method: ``progressive`` (Sect. 3.2) or ``basic`` (Sect. 3.1).
         track: Kalman tracking with band search around the prediction (Sect. 3.2.6); off,
-            every frame is searched from scratch and reported as measured.
+            every frame is searched from scratch and reported as measured. Tracking
+            assumes consecutive frames: for unrelated images pass False (or ``reset()``).
         detector_options: keyword options for the detector class.
 
     Example:
