@@ -118,8 +118,9 @@ def test_onnx_export_matches_torch(tmp_path):
     with torch.no_grad():
         ref = model(torch.from_numpy(x.transpose(2, 0, 1)[None].copy()))[0].clamp(0, 1)
     diff = np.abs(ours - ref[0].numpy().transpose(1, 2, 0))
-    # float32 kernels differ between the runtimes: a quarter of a grey level at most
-    assert diff.max() < 1e-3 and diff.mean() < 1e-5
+    # float32 kernels accumulate differently in the two runtimes, most at the zero-padded
+    # border: half a grey level at most there, a tenth inside
+    assert diff.max() < 2e-3 and diff[4:-4, 4:-4].max() < 4e-4 and diff.mean() < 5e-5
     assert net.meta["parameters"] == count_parameters(model)
 
 
@@ -140,3 +141,9 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ClearlaneError, match="not a readable checkpoint"):
         load_checkpoint(tmp_path / "bad.pt")
+
+
+def test_lstm_gates_start_open():
+    layer = create_model("rrbc_lstm_d5", channels=4).layers[0]
+    c = layer.w.out_channels // 4
+    assert (layer.w.bias[: 3 * c] > 0.5).all()

@@ -68,6 +68,11 @@ class LSTMLayer(nn.Module):
         super().__init__()
         self.w = nn.Conv2d(cin, 4 * cout, 3, padding=dilation, dilation=dilation)
         self.u = nn.Conv2d(cout, 4 * cout, 3, padding=1, bias=False)
+        # Start with the forget, input and output gates open (bias +1): with sigmoids near
+        # 0.5 the layer's output and its gradients are small, and training sat on a plateau
+        # for ~120 steps on a toy problem instead of ~35.
+        with torch.no_grad():
+            self.w.bias[: 3 * cout] += 1.0
 
     def forward(self, x, state):
         gates = self.w(x)
