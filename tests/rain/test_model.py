@@ -157,3 +157,8 @@ def test_video_rain_changes_every_frame_under_a_steady_wind():
 def test_wrong_image_type_is_refused():
     with pytest.raises(ClearlaneError, match="uint8"):
         synthesize(np.zeros((10, 10), np.uint8))
+
+
+def test_unknown_parameter_name_is_a_clear_error():
+    with pytest.raises(ClearlaneError, match="rain parameters"):
+        preset("heavy", wind_kmh=30)

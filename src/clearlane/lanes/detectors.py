@@ -312,6 +312,7 @@ class HoughDetector:
     min_slope: float = 0.45
     roi_lanes: float = 1.0
     lane_width_m: float = 3.66
+    gate: GateConfig = field(default_factory=GateConfig)
 
     def __post_init__(self) -> None:
         self.mapper = BirdsEyeMapper(self.profile)
@@ -403,7 +404,7 @@ class HoughDetector:
         origin = Origin.NONE if left is None and right is None else Origin.SEARCH
         status = ""
         if left is not None and right is not None:
-            verdict = check_pair(left, right, self.view, GateConfig())
+            verdict = check_pair(left, right, self.view, self.gate)
             if not verdict.ok:
                 conf *= 0.5
                 status = verdict.reason

@@ -114,7 +114,10 @@ def preset(name: str, **overrides) -> RainParams:
     """A named preset, optionally with fields overridden; unknown names list the known ones."""
     if name not in PRESETS:
         raise ClearlaneError(f"unknown rain preset '{name}'; known: {', '.join(PRESETS)}")
-    return replace(PRESETS[name], **overrides).validate()
+    try:
+        return replace(PRESETS[name], **overrides).validate()
+    except TypeError as e:  # an unknown field name
+        raise ClearlaneError(f"rain parameters: {e}") from None
 
 
 @dataclass(frozen=True)
@@ -138,8 +141,8 @@ class RainSample:
     layer_depths_m: tuple[float, ...] = field(default=())
 
 
-def _layer_geometry(params: RainParams, width_px: int, rng: np.random.Generator):
-    """Per layer: depth z, drop diameter a, width b (px), length l (px), share of streaks."""
+def _layer_geometry(params: RainParams, width_px: int) -> list[tuple[float, float, float]]:
+    """Per layer: representative depth z (m), focal length f (px), share of all streaks."""
     near, far = params.depth_m
     edges = np.geomspace(near, far, params.layers + 1)
     f = params.focal_frac * width_px
@@ -177,7 +180,7 @@ def render_rain_layers(
     depths = []
     theta0 = np.radians(params.angle_deg)
     margin = int(0.15 * max(w, h))
-    for i, (z, f, share) in enumerate(_layer_geometry(params, w, rng)):
+    for i, (z, f, share) in enumerate(_layer_geometry(params, w)):
         depths.append(z)
         n = rng.poisson(n_total * share)
         if n == 0:

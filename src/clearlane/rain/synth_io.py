@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, video_fps
 from ..io.writers import VideoWriter, write_image
-from .model import RainVideo, preset, synthesize
+from .model import RainVideo, synthesize
+from .model import preset as rain_preset
 
 
 def synthesize_path(
@@ -34,7 +33,7 @@ def synthesize_path(
     Raises:
         ClearlaneError: unreadable input, bad parameters, or an output inside the input.
     """
-    params = _preset(preset, overrides or {})
+    params = rain_preset(preset, **(overrides or {}))
     src, out = Path(input), Path(output)
     frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
@@ -76,11 +75,3 @@ def synthesize_path(
         bar.close()
     (out / "rain_params.json").write_text(json.dumps(record, indent=2))
     return {"frames": n, "params": params}
-
-
-def _preset(name: str, overrides: dict):
-    base = preset(name)
-    try:
-        return replace(base, **overrides).validate()
-    except TypeError as e:
-        raise ClearlaneError(f"rain parameters: {e}") from None
