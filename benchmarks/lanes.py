@@ -28,7 +28,7 @@ from clearlane.camera.calibration import calibrate_camera, list_images
 from clearlane.evaluate import evaluate_lanes
 from clearlane.io.sources import iter_frames
 from clearlane.pipeline import LanePipeline
-from clearlane.runner import detect_to_outputs
+from clearlane.runner import run_to_outputs
 from common import parse_args
 
 CLIPS = ("project_video_short.mp4", "project_video_shadow.mp4")
@@ -47,7 +47,7 @@ def udacity_accuracy(data: Path) -> dict:
     for clip in CLIPS:
         for track in (True, False):
             pipe = LanePipeline("udacity", track=track)
-            res = [lanes for _, lanes in pipe.run(iter_frames(data / "udacity" / "clips" / clip))]
+            res = [r.lanes for r in pipe.run(iter_frames(data / "udacity" / "clips" / clip))]
             off = np.array([r.offset_m if r.offset_m is not None else np.nan for r in res])
             d = np.abs(np.diff(off))
             out[f"{clip}{'' if track else ' (no track)'}"] = {
@@ -74,7 +74,7 @@ def fps_end_to_end(clip: Path, *, repeats: int) -> float:
     runs = []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
-            s = detect_to_outputs(clip, Path(tmp), video=False)
+            s = run_to_outputs(clip, Path(tmp), video=False)
         runs.append(s["fps_wall"])
     return statistics.median(runs)
 

@@ -29,7 +29,7 @@ EXPECTED = {
     "iter_frames",
     "read_image",
     "score_frame",
-    "detect_to_outputs",
+    "run_to_outputs",
 }
 
 

@@ -38,7 +38,7 @@ def assert_one_line_error(res: subprocess.CompletedProcess, *needles: str) -> No
 def test_help_lists_every_command():
     res = run("--help")
     assert res.returncode == 0
-    for cmd in ("calibrate", "view", "detect", "demo", "eval"):
+    for cmd in ("calibrate", "view", "detect", "run", "demo", "eval", "derain", "train"):
         assert cmd in res.stdout
 
 
@@ -95,7 +95,10 @@ def test_folder_images_are_independent_unless_a_sequence(samples, tmp_path):
 def test_demo_writes_its_outputs(tmp_path):
     res = run("demo", "-o", str(tmp_path / "demo"))
     assert res.returncode == 0, res.stderr
-    assert (tmp_path / "demo" / "clip" / "annotated.mp4").exists()
+    clip = tmp_path / "demo" / "rainy_clip"
+    assert (clip / "annotated.mp4").exists() and (clip / "report" / "index.html").exists()
+    summary = json.loads((clip / "summary.json").read_text())
+    assert summary["frames"] == 60 and summary["derained_frames"] > 0
     assert len(list((tmp_path / "demo" / "frames").glob("*_lanes.jpg"))) == 3
 
 

@@ -11,6 +11,7 @@ Lanes (chapter Sect. 3), synthetic rain (Sect. 2.1) and image metrics (Sect. 4).
 from .camera.calibration import Calibration, CalibrationReport, calibrate_camera
 from .camera.profile import BirdsEyeMapper, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView, image_to_road_eq20, road_to_image_homography
+from .derain.infer import Derainer
 from .errors import ClearlaneError
 from .evaluate import DerainEvalResult, LaneEvalResult, evaluate_derain, evaluate_lanes
 from .io.sources import Frame, VideoReader, iter_frames, read_image
@@ -23,11 +24,12 @@ from .lanes.search import fit_lane, fit_lane_pair
 from .lanes.tracker import LaneTracker
 from .metrics.image import mse, psnr, rgb2y, ssim
 from .metrics.tusimple import LaneScore, score_frame
-from .pipeline import LanePipeline
+from .pipeline import FrameResult, LanePipeline, derain_box
 from .rain.dataset import RainPairs, load_clean_frames
 from .rain.model import PRESETS, RainParams, RainSample, RainVideo, preset, synthesize
+from .rain.score import RainGate, RainScorer, rain_features
 from .rain.spectrum import anisotropy, directional_energy, dominant_angle_deg
-from .runner import detect_to_outputs
+from .runner import run_to_outputs
 from .types import FitFailure, LaneFit, Lanes, Origin
 from .viz.annotate import annotate
 
@@ -42,8 +44,10 @@ __all__ = [
     "CameraProfile",
     "ClearlaneError",
     "DerainEvalResult",
+    "Derainer",
     "FitFailure",
     "Frame",
+    "FrameResult",
     "GateConfig",
     "HoughDetector",
     "JsonlWriter",
@@ -56,9 +60,11 @@ __all__ = [
     "LineKalman",
     "Origin",
     "ProgressiveDetector",
+    "RainGate",
     "RainPairs",
     "RainParams",
     "RainSample",
+    "RainScorer",
     "RainVideo",
     "SearchConfig",
     "ThresholdConfig",
@@ -70,7 +76,7 @@ __all__ = [
     "calibrate_camera",
     "check_pair",
     "cross_threshold",
-    "detect_to_outputs",
+    "derain_box",
     "directional_energy",
     "dominant_angle_deg",
     "evaluate_derain",
@@ -86,9 +92,11 @@ __all__ = [
     "preset",
     "profile_from_road_points",
     "psnr",
+    "rain_features",
     "read_image",
     "rgb2y",
     "road_to_image_homography",
+    "run_to_outputs",
     "score_frame",
     "ssim",
     "synthesize",

@@ -167,47 +167,71 @@ def view(
     )
 
 
+DERAIN_HELP = (
+    "none | auto (derain only frames the rain score calls rainy) | a bundled model "
+    "(rrbc_fast, ...) | FILE.onnx"
+)
+
+
+def _pipeline(camera, method, track, derain, auto_model, region, scale, rain_every):
+    from .pipeline import LanePipeline
+
+    return LanePipeline(
+        camera,
+        method=method,
+        track=track,
+        derain=derain,
+        derain_model=auto_model,
+        derain_region=region,
+        derain_scale=scale,
+        rain_every=rain_every,
+    )
+
+
+# Options shared by `detect` and `run`.
+InputArg = Annotated[Path, typer.Argument(help="An image, a folder of images, or a video.")]
+OutputOpt = Annotated[
+    Path | None,
+    typer.Option("-o", "--output", help="Output folder (default ./clearlane-out/<input name>)."),
+]
+MethodOpt = Annotated[str, typer.Option(help="progressive | basic")]
+CameraOpt = Annotated[str, typer.Option(help=f"Profile: {' | '.join(BUNDLED)} | FILE.json")]
+NoTrackOpt = Annotated[
+    bool, typer.Option("--no-track", help="Search every frame from scratch (no Kalman tracking).")
+]
+JsonlOpt = Annotated[Path | None, typer.Option(help="JSON lines path (default OUT/lanes.jsonl).")]
+SequenceOpt = Annotated[
+    bool,
+    typer.Option(
+        "--sequence",
+        help="A folder holds consecutive frames of one drive: track across them "
+        "(by default folder images are independent; videos are always tracked).",
+    ),
+]
+
+
 @app.command()
 def detect(
-    input: Annotated[Path, typer.Argument(help="An image, a folder of images, or a video.")],
-    output: Annotated[
-        Path | None,
-        typer.Option(
-            "-o", "--output", help="Output folder (default ./clearlane-out/<input name>)."
-        ),
-    ] = None,
-    method: Annotated[str, typer.Option(help="progressive | basic")] = "progressive",
-    camera: Annotated[
-        str, typer.Option(help=f"Profile: {' | '.join(BUNDLED)} | FILE.json")
-    ] = "udacity",
-    no_track: Annotated[
-        bool,
-        typer.Option("--no-track", help="Search every frame from scratch (no Kalman tracking)."),
-    ] = False,
-    jsonl: Annotated[
-        Path | None, typer.Option(help="JSON lines path (default OUT/lanes.jsonl).")
-    ] = None,
+    input: InputArg,
+    output: OutputOpt = None,
+    method: MethodOpt = "progressive",
+    camera: CameraOpt = "udacity",
+    no_track: NoTrackOpt = False,
+    jsonl: JsonlOpt = None,
     debug: Annotated[bool, typer.Option(help="Add bird's-eye and binary panels.")] = False,
     no_video: Annotated[
         bool, typer.Option("--no-video", help="Video input: write JSON lines only.")
     ] = False,
-    sequence: Annotated[
-        bool,
-        typer.Option(
-            "--sequence",
-            help="A folder holds consecutive frames of one drive: track across them "
-            "(by default folder images are independent; videos are always tracked).",
-        ),
-    ] = False,
+    sequence: SequenceOpt = False,
 ) -> None:
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
     from .io.sources import is_video
-    from .runner import detect_to_outputs
+    from .runner import run_to_outputs
 
     # Tracking assumes frame-to-frame continuity: true of a video, not of a folder of photos.
     track = not no_track and (is_video(input) or sequence)
 
-    summary = detect_to_outputs(
+    summary = run_to_outputs(
         input,
         output,
         method=method,
@@ -221,12 +245,65 @@ def detect(
     _print_summary(summary)
 
 
+@app.command()
+def run(
+    input: InputArg,
+    output: OutputOpt = None,
+    derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "auto",
+    model: Annotated[
+        str, typer.Option(help="The model --derain auto uses (bundled name or .onnx).")
+    ] = "rrbc_fast",
+    region: Annotated[
+        str, typer.Option(help="road: derain only what the detector reads | full: whole frame")
+    ] = "road",
+    scale: Annotated[
+        float,
+        typer.Option(help="Run the derainer at this fraction of the camera's resolution."),
+    ] = 0.5,
+    rain_every: Annotated[
+        int, typer.Option(help="--derain auto on video: score the rain every N frames.")
+    ] = 30,
+    camera: CameraOpt = "udacity",
+    method: MethodOpt = "progressive",
+    no_track: NoTrackOpt = False,
+    sequence: SequenceOpt = False,
+    compare: Annotated[
+        bool,
+        typer.Option("--compare/--lanes-only", help="Video/images as input | derained | lanes."),
+    ] = True,
+    report: Annotated[
+        bool, typer.Option("--report/--no-report", help="Write report/ (plots, index.html).")
+    ] = True,
+    jsonl: JsonlOpt = None,
+) -> None:
+    """The main job: frames -> derain -> detect -> track; writes the annotated (side by side)
+    video or images, JSON lines, summary.json and a report folder with plots and HTML."""
+    from .io.sources import is_video
+    from .runner import run_to_outputs
+
+    track = not no_track and (is_video(input) or sequence)
+    pipe = _pipeline(camera, method, track, derain, model, region, scale, rain_every)
+    summary = run_to_outputs(
+        input,
+        output,
+        pipeline=pipe,
+        jsonl=jsonl,
+        compare=compare and pipe.derainer is not None,
+        report=report,
+        progress=_progress,
+    )
+    _print_summary(summary)
+
+
 def _print_summary(s: dict) -> None:
+    derained = f", {s['derained_frames']} derained ({s['derain']})" if s.get("derain") else ""
     typer.echo(
         f"\n{s['frames']} frames, both lanes found in {s['found']} "
-        f"({100 * s['found_rate']:.1f} %), {s['fps_processing']:.0f} frames/s detection "
-        f"({s['fps_wall']:.0f} frames/s end to end)"
+        f"({100 * s['found_rate']:.1f} %){derained}, {s['fps_processing']:.0f} frames/s "
+        f"processing ({s['fps_wall']:.0f} frames/s end to end)"
     )
+    for w in s.get("warnings", []):
+        typer.echo(f"warning: {w}")
     stages = s["stage_ms"]
     typer.echo(
         "per stage: "
@@ -251,16 +328,29 @@ def eval_lanes(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write the scores as JSON.")
     ] = None,
+    derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "none",
+    model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = "rrbc_fast",
+    region: Annotated[str, typer.Option(help="road | full")] = "road",
+    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = 0.5,
+    rain: Annotated[
+        str | None,
+        typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).")] = 0,
 ) -> None:
-    """Score lane detection on TuSimple-format labels (accuracy, FP, FN; all and ego lanes)."""
+    """Score lane detection on TuSimple-format labels (accuracy, FP, FN; all and ego lanes),
+    optionally with synthetic rain added and deraining first: one scorer for the pipeline."""
     from tqdm import tqdm
 
-    from .evaluate import evaluate_lanes
-    from .pipeline import LanePipeline
+    from .evaluate import evaluate_lanes, rain_transform
 
-    pipe = LanePipeline(camera, method=method, track=False)
+    pipe = _pipeline(camera, method, False, derain, model, region, scale, 1)
     res = evaluate_lanes(
-        gt, root, pipe, progress=lambda it: tqdm(it, desc="frames", unit="frame", disable=None)
+        gt,
+        root,
+        pipe,
+        transform=rain_transform(rain, seed=seed) if rain else None,
+        progress=lambda it: tqdm(it, desc="frames", unit="frame", disable=None),
     )
     for f in res.per_frame:
         typer.echo(
@@ -269,6 +359,10 @@ def eval_lanes(
         )
     s = res.summary()
     typer.echo(f"\n{s['frames']} frames  lanes found {100 * s['found_rate']:.0f} %")
+    if s["psnr_y_db"] is not None:
+        typer.echo(f"PSNR-Y of what the detector read (road box) {s['psnr_y_db']:.2f} dB")
+    if pipe.derainer is not None:
+        typer.echo(f"derained {100 * s['derained_rate']:.0f} % of the frames")
     for key in ("all_lanes", "ego_lanes"):
         v = s[key]
         typer.echo(
@@ -520,37 +614,50 @@ def demo(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path(
         "clearlane-demo"
     ),
+    preset: Annotated[str, typer.Option(help="Rain added to the clip.")] = "heavy",
 ) -> None:
-    """Run lane detection on the bundled Udacity samples (clip and frames)."""
+    """The main job on the bundled Udacity samples: the clip with synthetic rain -> derain
+    (auto) -> detect -> track, written side by side with JSON lines and a report; then the
+    clean sample frames."""
     from importlib import resources
 
-    from .runner import detect_to_outputs
+    from .rain.synth_io import synthesize_path
+    from .runner import run_to_outputs
 
     samples = Path(str(resources.files("clearlane") / "data" / "samples"))
     clip = samples / "udacity_clip.mp4"
     frames = samples / "frames"
     typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
-    for src, sub in ((clip, "clip"), (frames, "frames")):
-        typer.echo(f"\n== {src.name}")
-        s = detect_to_outputs(
-            src,
-            output / sub,
-            method="progressive",
-            camera="udacity",
-            track=src.is_file(),
-            jsonl=None,
-            debug=True,
-            video=True,
-            progress=_progress,
-        )
-        _print_summary(s)
-    typer.echo(f"\ndemo outputs in {output.resolve()}")
+    typer.echo(f"\n== {clip.name} with synthetic '{preset}' rain")
+    synthesize_path(clip, output / "rainy", preset=preset, seed=0, progress=_progress)
+    pipe = _pipeline("udacity", "progressive", True, "auto", "rrbc_fast", "road", 0.5, 30)
+    s = run_to_outputs(
+        output / "rainy" / "rainy.mp4",
+        output / "rainy_clip",
+        pipeline=pipe,
+        compare=True,
+        report=True,
+        progress=_progress,
+    )
+    _print_summary(s)
+    typer.echo(f"\n== {frames.name} (clean)")
+    pipe = _pipeline("udacity", "progressive", False, "auto", "rrbc_fast", "road", 0.5, 1)
+    s = run_to_outputs(
+        frames, output / "frames", pipeline=pipe, debug=True, report=True, progress=_progress
+    )
+    _print_summary(s)
+    typer.echo(f"\ndemo outputs in {output.resolve()}; open rainy_clip/report/index.html")
 
 
 def main() -> None:
     """Console entry point: one-line errors, exit code 2; Ctrl-C exits 130."""
     try:
-        app(standalone_mode=False)
+        # Outside standalone mode typer turns Ctrl-C and typer.Exit into a returned code.
+        rc = app(standalone_mode=False)
+        if isinstance(rc, int) and rc:
+            if rc == 130:
+                typer.echo("interrupted; outputs are valid up to the last frame written", err=True)
+            sys.exit(rc)
     except ClearlaneError as e:
         typer.echo(f"error: {e}", err=True)
         sys.exit(2)

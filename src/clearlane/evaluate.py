@@ -13,6 +13,7 @@ import numpy as np
 from .errors import ClearlaneError
 from .io.sources import read_image
 from .lanes.export import lanes_to_rows
+from .metrics.image import psnr
 from .metrics.tusimple import LaneScore, ego_lane_indices, mean_score, score_frame
 from .pipeline import LanePipeline
 
@@ -27,11 +28,15 @@ class LaneEvalResult:
     found_rate: float
     per_frame: list[dict] = field(default_factory=list)
     predictions: list[dict] = field(default_factory=list)
+    psnr_y_db: float | None = None
+    derained_rate: float = 0.0
 
     def summary(self) -> dict:
         return {
             "frames": self.frames,
             "found_rate": round(self.found_rate, 4),
+            "derained_rate": round(self.derained_rate, 4),
+            "psnr_y_db": None if self.psnr_y_db is None else round(self.psnr_y_db, 3),
             "all_lanes": {
                 k: round(getattr(self.all_lanes, k), 4) for k in ("accuracy", "fp", "fn")
             },
@@ -62,6 +67,19 @@ def read_labels(path: str | Path) -> list[dict]:
     return records
 
 
+def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int], np.ndarray]:
+    """``f(image, k)``: ``image`` with synthetic rain of ``preset``, seed ``seed + k``."""
+    from .rain.model import preset as rain_preset
+    from .rain.model import synthesize
+
+    params = rain_preset(preset)  # fails now on an unknown name, not at the first frame
+
+    def add_rain(image: np.ndarray, k: int) -> np.ndarray:
+        return synthesize(image, params, seed=seed + k).rainy
+
+    return add_rain
+
+
 def evaluate_lanes(
     labels: str | Path,
     root: str | Path,
@@ -76,22 +94,29 @@ def evaluate_lanes(
         labels: TuSimple label file; ``raw_file`` paths are relative to ``root``.
         pipeline: the lane pipeline (its tracker is reset per frame).
         transform: optional ``f(image, index) -> image`` applied before detection (for
-            example synthetic rain), so one scorer measures the whole pipeline.
+            example :func:`rain_transform`), so one scorer measures the whole pipeline.
+            With it, ``psnr_y_db`` is the mean Y-PSNR against the clean frame of what the
+            detector read (the rainy or derained frame), over the road box it reads.
         progress: optional wrapper around the record iterator (e.g. tqdm).
     """
     records = read_labels(labels)
     root = Path(root)
-    all_s, ego_s, per_frame, preds = [], [], [], []
-    found = 0
+    all_s, ego_s, per_frame, preds, psnrs = [], [], [], [], []
+    found = derained_n = 0
     it = progress(records) if progress else records
     for i, rec in enumerate(it):
-        img = read_image(root / rec["raw_file"])
+        clean = img = read_image(root / rec["raw_file"])
         if transform is not None:
             img = transform(img, i)
         h, w = img.shape[:2]
         pipeline.reset()
         t0 = time.perf_counter()
-        lanes = pipeline.process(img, i, source=str(rec["raw_file"]))
+        lanes, derained = pipeline.process_frame(img, i, source=str(rec["raw_file"]))
+        derained_n += lanes.derained
+        if transform is not None:
+            x0, y0, x1, y1 = pipeline.road_box((w, h))
+            seen = derained if derained is not None else img
+            psnrs.append(psnr(seen[y0:y1, x0:x1], clean[y0:y1, x0:x1], y_channel=True))
         det = pipeline.detector_for((w, h))
         rows = np.asarray(rec["h_samples"], float)
         pred = lanes_to_rows(lanes, det.mapper, rows, image_width=w)
@@ -122,7 +147,14 @@ def evaluate_lanes(
             }
         )
     return LaneEvalResult(
-        mean_score(all_s), mean_score(ego_s), len(records), found / len(records), per_frame, preds
+        mean_score(all_s),
+        mean_score(ego_s),
+        len(records),
+        found / len(records),
+        per_frame,
+        preds,
+        psnr_y_db=float(np.mean(psnrs)) if psnrs else None,
+        derained_rate=derained_n / len(records),
     )
 
 

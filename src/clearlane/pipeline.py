@@ -1,21 +1,73 @@
-"""The one place the stages meet: frames -> detect -> track -> described lanes."""
+"""The one place the stages meet: frames -> (derain) -> detect -> track -> described lanes."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 
 from .camera.profile import CameraProfile
+from .derain.infer import Derainer
 from .errors import ClearlaneError
 from .io.sources import Frame
 from .lanes.detectors import HoughDetector, ProgressiveDetector, describe
 from .lanes.tracker import LaneTracker
+from .rain.score import RainGate
 from .timing import StageTimer
 from .types import Lanes
 
 METHODS = ("progressive", "basic")
+DERAIN_REGIONS = ("road", "full")
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What :meth:`LanePipeline.run` yields per frame.
+
+    Attributes:
+        frame: the decoded input frame.
+        lanes: the lane result (with ``rain_score`` / ``derained`` and per-stage timings).
+        derained: the (H, W, 3) uint8 BGR image the detector read when deraining ran on
+            this frame (only its road box differs from the input with ``region="road"``),
+            else None.
+    """
+
+    frame: Frame
+    lanes: Lanes
+    derained: np.ndarray | None = None
+
+
+def derain_box(
+    derainer: Derainer,
+    image: np.ndarray,
+    box: tuple[int, int, int, int] | None = None,
+    *,
+    scale: float = 1.0,
+) -> np.ndarray:
+    """Derain the ``box`` (x0, y0, x1, y1) of a BGR frame, the rest copied unchanged.
+
+    With ``scale`` != 1 the network runs on the box resized by ``scale`` and the rain layer
+    it removes (input - output, Eq. 9) is resized back and subtracted at full size. Below 1
+    it saves time: the bird's-eye view samples the road coarser than the camera does. Above
+    1 it brings a downscaled frame back to the pixel scale the network was trained at.
+    """
+    x0, y0, x1, y1 = box if box is not None else (0, 0, image.shape[1], image.shape[0])
+    crop = image[y0:y1, x0:x1]
+    if abs(scale - 1.0) < 1e-3:
+        clean = derainer(crop)
+    else:
+        h, w = crop.shape[:2]
+        size = (max(8, round(w * scale)), max(8, round(h * scale)))
+        down = cv2.INTER_AREA
+        resized = cv2.resize(crop, size, interpolation=down if scale < 1 else cv2.INTER_LINEAR)
+        rain = resized.astype(np.float32) - derainer(resized).astype(np.float32)
+        rain = cv2.resize(rain, (w, h), interpolation=cv2.INTER_LINEAR if scale < 1 else down)
+        clean = np.clip(crop.astype(np.float32) - rain + 0.5, 0, 255).astype(np.uint8)
+    out = image.copy()
+    out[y0:y1, x0:x1] = clean
+    return out
 
 
 @dataclass
@@ -30,23 +82,60 @@ class LanePipeline:
             every frame is searched from scratch and reported as measured. Tracking
             assumes consecutive frames: for unrelated images pass False (or ``reset()``).
         detector_options: keyword options for the detector class.
+        derain: None / ``"none"`` (detect the frames as they are), a model (bundled name,
+            ``.onnx`` path or a :class:`Derainer`) to derain every frame first, or
+            ``"auto"``: derain only frames a :class:`RainGate` calls rainy.
+        derain_model: the model ``"auto"`` uses.
+        derain_region: ``"road"`` derains only the box the bird's-eye view reads,
+            ``"full"`` the whole frame.
+        derain_scale: run the network at this fraction of the camera's native resolution.
+            0.5 by default: at equal lane accuracy on the rain benchmark it is 3x faster
+            than 1.0 (``benchmarks/run_speed.py``). The resolution is the profile's
+            image size (see :func:`derain_box`); a frame smaller than the
+            profile, say TuSimple's 0.4-scale copies, is enlarged to it first: at 0.4 scale
+            lane dashes are as thin as rain streaks and the network removes them (TuSimple
+            clean, ego accuracy 0.727 -> 0.568 when derained at 0.4 scale; 0.637 at native).
+        rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
+            ~8 ms, so every 30th frame (about a second) keeps auto's cost on dry video small.
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP
-        >>> for frame, lanes in pipe.run(iter_frames("clip.mp4")):   # doctest: +SKIP
-        ...     print(lanes.offset_m)
+        >>> for r in pipe.run(iter_frames("clip.mp4")):              # doctest: +SKIP
+        ...     print(r.lanes.offset_m)
+        >>> rainy = LanePipeline("udacity", derain="auto")           # doctest: +SKIP
     """
 
     camera: CameraProfile | str = "udacity"
     method: str = "progressive"
     track: bool = True
     detector_options: dict = field(default_factory=dict)
+    derain: str | Derainer | None = None
+    derain_model: str = "rrbc_fast"
+    derain_region: str = "road"
+    derain_scale: float = 0.5
+    rain_every: int = 30
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ClearlaneError(f"unknown method '{self.method}'; use one of {', '.join(METHODS)}")
+        if self.derain_region not in DERAIN_REGIONS:
+            raise ClearlaneError(
+                f"unknown derain region '{self.derain_region}'; use {' or '.join(DERAIN_REGIONS)}"
+            )
+        if not 0.1 <= self.derain_scale <= 1.0:
+            raise ClearlaneError(f"derain scale {self.derain_scale}: use a value in 0.1..1")
         if not isinstance(self.camera, CameraProfile):
             self.camera = CameraProfile.load(self.camera)
+        self.gate: RainGate | None = None
+        self.derainer: Derainer | None = None
+        if isinstance(self.derain, Derainer):
+            self.derainer = self.derain
+        elif self.derain == "auto":
+            self.derainer = Derainer(self.derain_model)
+            self.gate = RainGate(every=self.rain_every)
+        elif self.derain not in (None, "none", ""):
+            self.derainer = Derainer(self.derain)
+        self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
         self._detectors: dict[tuple[int, int], ProgressiveDetector | HoughDetector] = {}
         self._size: tuple[int, int] | None = None
         self.tracker: LaneTracker | None = None
@@ -60,28 +149,70 @@ class LanePipeline:
         return self._detectors[size]
 
     def reset(self) -> None:
-        """Forget the track (call between unrelated clips)."""
+        """Forget the track and the rain decision (call between unrelated clips)."""
         if self.tracker is not None:
             self.tracker.reset()
+        if self.gate is not None:
+            self.gate.reset()
+
+    def road_box(self, size: tuple[int, int]) -> tuple[int, int, int, int]:
+        """The image box the detector reads at frame ``size`` (whole frame for ``full`` or
+        the basic detector, whose region of interest is the profile's road too)."""
+        if size not in self._boxes:
+            det = self.detector_for(size)
+            mapper = getattr(det, "mapper", None)
+            if self.derain_region == "full" or mapper is None:
+                self._boxes[size] = (0, 0, *size)
+            else:
+                margin = self.derainer.margin_px if self.derainer else 0
+                self._boxes[size] = mapper.source_box(margin_px=margin)
+        return self._boxes[size]
 
     def process(self, image: np.ndarray, frame_index: int = 0, *, source: str = "frame") -> Lanes:
         """Lanes of one (H, W, 3) uint8 BGR frame, tracked against the previous ones."""
+        return self.process_frame(image, frame_index, source=source)[0]
+
+    def process_frame(
+        self, image: np.ndarray, frame_index: int = 0, *, source: str = "frame"
+    ) -> tuple[Lanes, np.ndarray | None]:
+        """(lanes, the derained image or None) of one (H, W, 3) uint8 BGR frame."""
         size = (image.shape[1], image.shape[0])
         det = self.detector_for(size, source=source)
         if size != self._size:
             self._size = size
             self.tracker = LaneTracker(det.view) if self.track else None
+        pre, t = StageTimer(), StageTimer()
+        score, derained = None, None
+        if self.derainer is not None:
+            rainy = True
+            if self.gate is not None:
+                with pre("rain_score"):
+                    rainy, score = self.gate(image)
+            if rainy:
+                native = self.derain_scale * self.camera.image_size[0] / size[0]
+                with pre("derain"):
+                    derained = derain_box(
+                        self.derainer, image, self.road_box(size), scale=min(native, 4.0)
+                    )
         prior = self.tracker.prior() if (self.tracker and self.method == "progressive") else None
-        lanes = det(image, prior=prior, frame_index=frame_index)
-        t = StageTimer()
+        lanes = det(
+            derained if derained is not None else image, prior=prior, frame_index=frame_index
+        )
         with t("track"):
             if self.tracker is not None:
                 lanes = self.tracker.update(lanes)
         with t("describe"):
             lanes = describe(lanes, det.mapper)
-        return replace(lanes, timings_ms={**lanes.timings_ms, **t.ms})
+        lanes = replace(
+            lanes,
+            timings_ms={**pre.ms, **lanes.timings_ms, **t.ms},
+            rain_score=score,
+            derained=derained is not None,
+        )
+        return lanes, derained
 
-    def run(self, frames: Iterable[Frame]) -> Iterator[tuple[Frame, Lanes]]:
-        """Generator of (frame, lanes) in frame order."""
+    def run(self, frames: Iterable[Frame]) -> Iterator[FrameResult]:
+        """Generator of :class:`FrameResult` in frame order."""
         for frame in frames:
-            yield frame, self.process(frame.image, frame.index, source=frame.name)
+            lanes, derained = self.process_frame(frame.image, frame.index, source=frame.name)
+            yield FrameResult(frame, lanes, derained)

@@ -1,4 +1,4 @@
-"""Running the lane pipeline over an input path and writing every output a user opens."""
+"""Running the pipeline over an input path and writing every output a user opens."""
 
 from __future__ import annotations
 
@@ -7,31 +7,49 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import cv2
+
 from .errors import ClearlaneError
 from .io.sources import count_frames, is_video, open_frames, video_fps
 from .io.writers import JsonlWriter, VideoWriter, write_image
 from .pipeline import LanePipeline
-from .viz.annotate import annotate, debug_mosaic
+from .viz.annotate import annotate, debug_mosaic, side_by_side
+from .viz.report import write_report
+
+_TIMELINE_KEYS = ("frame", "curvature_m", "offset_m", "confidence", "rain_score", "derained")
 
 
-def detect_to_outputs(
+def run_to_outputs(
     input: str | Path,
     output: str | Path | None = None,
     *,
+    pipeline: LanePipeline | None = None,
     method: str = "progressive",
     camera: str = "udacity",
     track: bool = True,
+    derain: str | None = None,
     jsonl: str | Path | None = None,
     debug: bool = False,
     video: bool = True,
+    compare: bool = False,
+    report: bool = False,
     progress: Callable | None = None,
 ) -> dict:
-    """Detect lanes in an image, folder or video and write the outputs.
+    """Run lanes (optionally deraining first) on an image, folder or video; write outputs.
 
     Outputs in ``output`` (default ``./clearlane-out/<input name>``): ``annotated.mp4`` for a
-    video or ``<name>_lanes.jpg`` per image, ``lanes.jsonl`` (one record per frame) and
-    ``summary.json``. Files are written under a temporary name and renamed when complete;
-    Ctrl-C finalises what was written so far (valid JSON lines, a playable video).
+    video or ``<name>_lanes.jpg`` per image, ``lanes.jsonl`` (one record per frame),
+    ``summary.json`` and, with ``report``, ``report/index.html`` with its plots.
+
+    Args:
+        pipeline: a configured :class:`LanePipeline`; otherwise one is built from
+            ``camera``, ``method``, ``track`` and ``derain``.
+        compare: write rainy | derained | lanes side by side instead of the lanes alone.
+        debug: add the bird's-eye and binary panels.
+
+    Files are written under a temporary name and renamed when complete. Ctrl-C, or a frame
+    that fails to decode, finalises what was written so far (valid JSON lines, a playable
+    video, the summary says where it stopped); a decoding failure is then raised.
 
     Returns:
         The summary: frames, lanes found, frames/s, mean ms per stage, output paths.
@@ -42,7 +60,9 @@ def detect_to_outputs(
     out = Path(output) if output is not None else Path("clearlane-out") / src.stem
     if out.exists() and not out.is_dir():
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
-    pipe = LanePipeline(camera, method=method, track=track)
+    pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
+    if pipe.gate is not None and not is_video(src) and not pipe.track:
+        pipe.gate.every = 1  # unrelated images: each one gets its own rain decision
     frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
     jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
@@ -51,43 +71,78 @@ def detect_to_outputs(
     if is_video(src) and video:
         vid = VideoWriter(out / "annotated.mp4", fps=video_fps(src))
     bar = progress(count_frames(src), src.name) if progress else None
-    n = found = 0
+    n = found = derained_frames = 0
     stage: dict[str, float] = {}
     proc_s = 0.0
     t_wall = time.perf_counter()
     outputs: dict[str, str] = {}
+    timeline: list[dict] = []
+    warnings: list[str] = []
+    video_size = None
+    failure: ClearlaneError | None = None
     complete = False
 
     try:
-        for frame in frames:
-            t0 = time.perf_counter()
-            lanes = pipe.process(frame.image, frame.index, source=f"{src}: {frame.name}")
-            proc_s += time.perf_counter() - t0
-            n += 1
-            found += lanes.found
-            for k, v in lanes.timings_ms.items():
-                stage[k] = stage.get(k, 0.0) + v
-            rec = lanes.to_record()
-            rec["name"] = frame.name
-            writer.write(rec)
-            if vid is not None or not is_video(src):
-                img = annotate(frame.image, lanes)
+        try:
+            for frame in frames:
+                t0 = time.perf_counter()
+                lanes, derained = pipe.process_frame(
+                    frame.image, frame.index, source=f"{src}: {frame.name}"
+                )
+                proc_s += time.perf_counter() - t0
+                n += 1
+                found += lanes.found
+                derained_frames += lanes.derained
+                for k, v in lanes.timings_ms.items():
+                    stage[k] = stage.get(k, 0.0) + v
+                rec = lanes.to_record()
+                rec["name"] = frame.name
+                writer.write(rec)
+                timeline.append({k: rec[k] for k in _TIMELINE_KEYS})
+                if vid is None and is_video(src):
+                    if bar is not None:
+                        bar.update(1)
+                    continue
+                seen = derained if derained is not None else frame.image
+                img = annotate(seen, lanes)
                 if debug:
-                    det = pipe.detector_for((frame.image.shape[1], frame.image.shape[0]))
+                    det = pipe.detector_for((seen.shape[1], seen.shape[0]))
                     if hasattr(det, "binary"):
-                        img = debug_mosaic(
-                            img, det.warp(frame.image), det.binary(frame.image), lanes
-                        )
+                        img = debug_mosaic(img, det.warp(seen), det.binary(seen), lanes)
+                if compare:
+                    img = side_by_side(
+                        [frame.image, seen, img],
+                        ["input", "derained" if derained is not None else "not derained", "lanes"],
+                        height_px=min(360, frame.image.shape[0]),
+                    )
                 if vid is not None:
+                    if video_size is None:
+                        video_size = (img.shape[1], img.shape[0])
+                    elif (img.shape[1], img.shape[0]) != video_size:
+                        # one H.264 stream has one size; later frames are scaled to the first
+                        if not any("resolution" in w for w in warnings):
+                            warnings.append(
+                                f"resolution changed at frame {frame.index} "
+                                f"({frame.image.shape[1]}x{frame.image.shape[0]}); the video "
+                                "shows it scaled to the first frame's size"
+                            )
+                        img = cv2.resize(img, video_size, interpolation=cv2.INTER_AREA)
                     vid.write(img)
                 else:
                     p = write_image(out / f"{frame.name}_lanes.jpg", img)
                     outputs.setdefault("images", str(p.parent))
-            if bar is not None:
-                bar.update(1)
+                if bar is not None:
+                    bar.update(1)
+        except ClearlaneError as e:
+            if n == 0:
+                raise
+            # keep what was processed: the outputs are valid up to the last good frame
+            failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
+            warnings.append(f"stopped after frame {n - 1}: {e}")
         complete = True
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
+        warnings.append(f"interrupted after {n} frames")
         raise
     finally:
         if bar is not None:
@@ -95,23 +150,41 @@ def detect_to_outputs(
         writer.close(complete=complete)
         if vid is not None:
             vid.close(complete=complete)
+        if complete:
+            summary = _summary(
+                src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
+            )
+            outputs["jsonl"] = str(jsonl_path)
+            if vid is not None and vid.count:
+                outputs["video"] = str(vid.path)
+            summary["outputs"] = outputs
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+            outputs["summary"] = str(out / "summary.json")
+            if report:
+                outputs["report"] = str(write_report(out / "report", summary, timeline))
+    if failure is not None:
+        raise failure
+    return summary
+
+
+def _summary(src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings) -> dict:
     wall = time.perf_counter() - t_wall
-    outputs["jsonl"] = str(jsonl_path)
-    if vid is not None:
-        outputs["video"] = str(vid.path)
-    summary = {
+    derain = None
+    if pipe.derainer is not None:
+        derain = ("auto: " if pipe.gate is not None else "") + pipe.derainer.path.stem
+        derain += f" ({pipe.derain_region}, scale {pipe.derain_scale:g})"
+    return {
         "input": str(src),
-        "method": method,
+        "method": pipe.method,
         "camera": pipe.camera.name,
-        "tracking": track,
+        "tracking": pipe.track,
+        "derain": derain,
         "frames": n,
         "found": found,
         "found_rate": found / n if n else 0.0,
+        "derained_frames": derained_frames,
         "fps_processing": n / proc_s if proc_s else 0.0,
         "fps_wall": n / wall if wall else 0.0,
-        "stage_ms": {k: v / n for k, v in stage.items()},
-        "outputs": outputs,
+        "stage_ms": {k: v / n for k, v in stage.items()} if n else {},
+        "warnings": warnings,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    outputs["summary"] = str(out / "summary.json")
-    return summary

@@ -75,6 +75,8 @@ class Lanes:
         confidence: 0..1; 0 when ``origin`` is NONE.
         timings_ms: wall time per stage for this frame.
         status: why the frame came out as it did (gate verdict, fit failures), for humans.
+        rain_score: P(rain) of this frame when ``--derain auto`` scored it, else None.
+        derained: whether the detector read a derained frame.
     """
 
     frame_index: int
@@ -89,6 +91,8 @@ class Lanes:
     right_image: np.ndarray | None = None
     timings_ms: Mapping[str, float] = field(default_factory=dict)
     status: str = ""
+    rain_score: float | None = None
+    derained: bool = False
 
     @property
     def found(self) -> bool:
@@ -128,4 +132,6 @@ class Lanes:
             "right_image_px": poly(self.right_image),
             "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
             "status": self.status,
+            "rain_score": num(self.rain_score, 3),
+            "derained": self.derained,
         }

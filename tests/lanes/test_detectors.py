@@ -119,7 +119,7 @@ def test_bundled_frames_golden(samples, name):
 
 def test_bundled_clip_tracks_every_frame(samples):
     pipe = LanePipeline("udacity")
-    results = [lanes for _, lanes in pipe.run(iter_frames(samples / "udacity_clip.mp4"))]
+    results = [r.lanes for r in pipe.run(iter_frames(samples / "udacity_clip.mp4"))]
     assert len(results) == 60
     assert all(r.found for r in results)
     assert sum(r.origin is Origin.PRIOR for r in results) > 50

@@ -234,6 +234,7 @@ class BirdsEyeMapper:
             & (src[..., 1] <= ih - 1)
         )
         self.valid = inside.astype(np.uint8) * 255
+        self._source = src.astype(np.float32)
 
     def valid_mask(self, *, margin_px: int = 0) -> np.ndarray:
         """uint8 {0, 255} mask of bird's-eye pixels that come from inside the frame.
@@ -272,6 +273,19 @@ class BirdsEyeMapper:
         """(N, 2) raw image px -> (N, 2) bird's-eye px (distortion removed first)."""
         und = undistort_pixels(points, self._k, self._dist)
         return apply_homography(self.view.homography, und)
+
+    def source_box(self, *, margin_px: int = 0) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1), the smallest rectangle of the input image the bird's-eye view
+        reads (x1, y1 exclusive), grown by ``margin_px`` and clipped to the frame. Deraining
+        only this box is what the detector needs (Udacity: the 1280x260 below the horizon).
+        """
+        iw, ih = self.profile.image_size
+        xy = self._source[self.valid.astype(bool)]
+        if xy.size == 0:
+            return 0, 0, iw, ih
+        x0, y0 = np.floor(xy.min(0)).astype(int) - margin_px
+        x1, y1 = np.ceil(xy.max(0)).astype(int) + 1 + margin_px
+        return max(0, int(x0)), max(0, int(y0)), min(iw, int(x1)), min(ih, int(y1))
 
     def horizon_row(self) -> float:
         """Image row (undistorted) where the road plane meets the horizon: the image of a

@@ -14,7 +14,7 @@ import numpy as np
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 
-VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
+VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".ts", ".mts", ".m2ts")
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,7 @@ class VideoReader:
     def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
         import av
 
+        i = -1
         try:
             for i, frame in enumerate(self._container.decode(self._stream)):
                 yuv = frame.to_ndarray(format="yuv420p")
@@ -135,7 +136,7 @@ class VideoReader:
                 if stop.is_set():
                     return
         except av.FFmpegError as e:
-            out.put(ClearlaneError(f"{self.path}: decoding failed ({e})"))
+            out.put(ClearlaneError(f"{self.path}: frame {i + 1} failed to decode ({e})"))
         except Exception as e:  # pragma: no cover - surfaced on the main thread
             out.put(e)
         out.put(None)
@@ -218,7 +219,9 @@ def open_frames(path: str | Path, output: str | Path | None = None) -> Iterator[
     if output is not None and src.is_dir() and Path(output).resolve() == src.resolve():
         raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
     frames = iter_frames(src)
-    first = next(frames)
+    first = next(frames, None)
+    if first is None:
+        raise ClearlaneError(f"{src}: holds no frames (an empty or zero-length video)")
 
     def chained() -> Iterator[Frame]:
         yield first

@@ -68,7 +68,23 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
         (12, 3 * y),
         scale,
     )
+    if lanes.derained or lanes.rain_score is not None:
+        rain = f"rain score {lanes.rain_score:.2f}  " if lanes.rain_score is not None else ""
+        _text(out, rain + ("derained" if lanes.derained else "not derained"), (12, 4 * y), scale)
     return out
+
+
+def side_by_side(
+    panels: list[np.ndarray], labels: list[str], *, height_px: int = 360
+) -> np.ndarray:
+    """Frames next to each other at one height, each labelled (rainy | derained | lanes)."""
+    out = []
+    for img, label in zip(panels, labels):
+        h, w = img.shape[:2]
+        p = cv2.resize(img, (round(w * height_px / h), height_px), interpolation=cv2.INTER_AREA)
+        _text(p, label, (10, height_px - 12), max(0.5, height_px / 600))
+        out.append(p)
+    return np.hstack(out)
 
 
 def debug_mosaic(

@@ -1,0 +1,327 @@
+"""Lanes in rain, measured (issue 5; replaces the chapter's Google Vision test, Table 4).
+
+    python benchmarks/rain_lanes.py [--data ../shared/data] [--models rrbc_fast ...] [--seeds 3]
+
+1. Labelled frames get synthetic rain at every preset with fixed seeds, then lane accuracy
+   (TuSimple rules, ego lanes), the lane-found rate and the Y-PSNR against the clean frame of
+   what the detector read (over the road box it reads) for: clean, rainy, rainy -> derained
+   with each model (road box at the camera's full resolution; rrbc_fast also at half
+   resolution, the default, and on the full frame), and rainy -> auto (rrbc_fast, road box,
+   half resolution; each frame scored). Data: the TuSimple sample (10 labelled frames, seeds 0, 100, 200, ...), and
+   Udacity frames (the 8 test images and every 15th frame of both clips) whose reference lanes
+   are the progressive detector's own answer on the clean frame, so "clean" is 100 % there by
+   construction and the rows measure what rain and deraining change.
+2. Real rain without ground truth (real-rain/rainy_highway.mp4, tracked): lane-found rate,
+   mean confidence and offset jitter, with and without deraining. That camera has no
+   calibration: its profile is an ideal pinhole (focal 1000 px ASSUMED) with the view from
+   four road points read off frame 40 (the user's-own-camera route of the README).
+3. The rain score behind ``--derain auto``: how often it calls clean and rainy frames
+   rainy, on sets it was not fitted on.
+
+Writes results/rain_lanes.json and results/rain_lanes.png (accuracy against rain intensity,
+a line per condition).
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from clearlane.camera.calibration import Calibration
+from clearlane.camera.profile import profile_from_road_points
+from clearlane.derain.infer import Derainer, bundled_models
+from clearlane.evaluate import evaluate_lanes
+from clearlane.io.sources import iter_frames, read_image
+from clearlane.io.writers import write_image
+from clearlane.lanes.export import lanes_to_rows
+from clearlane.pipeline import LanePipeline
+from clearlane.rain.model import PRESETS, synthesize
+from clearlane.rain.score import RainScorer
+from common import parse_args
+
+HIGHWAY_POINTS = [[430, 715], [607, 545], [734, 545], [1022, 715]]
+
+
+def udacity_labels(data: Path, root: Path) -> Path:
+    """Write the Udacity frames and TuSimple-format reference labels (the detector's answer
+    on the clean frame) under ``root``."""
+    u = data / "udacity"
+    frames = [(f"test_{p.stem}", read_image(p)) for p in sorted((u / "test_images").glob("*.jpg"))]
+    for clip in sorted((u / "clips").glob("*.mp4")):
+        frames += [(f.name, f.image) for f in iter_frames(clip) if f.index % 15 == 0]
+    pipe = LanePipeline("udacity", track=False)
+    lines = []
+    for name, img in frames:
+        h, w = img.shape[:2]
+        lanes = pipe.process(img)
+        if not lanes.found:
+            continue
+        rows = np.arange(round(0.64 * h / 10) * 10, h, 10, dtype=float)
+        pred = lanes_to_rows(lanes, pipe.detector_for((w, h)).mapper, rows, image_width=w)
+        write_image(root / f"{name}.png", img)
+        lines.append(
+            json.dumps({"raw_file": f"{name}.png", "lanes": pred, "h_samples": rows.tolist()})
+        )
+    path = root / "labels.json"
+    path.write_text("\n".join(lines) + "\n")
+    print(f"udacity: {len(lines)} of {len(frames)} frames have a clean reference", file=sys.stderr)
+    return path
+
+
+def conditions(models: list[str]) -> list[tuple[str, dict]]:
+    """(name, LanePipeline options) of every deraining condition."""
+    out = [("rainy", {})]
+    for m in models:
+        out.append((f"{m}", {"derain": m, "derain_scale": 1.0}))
+        if m == "rrbc_fast":
+            out.append((f"{m} x0.5", {"derain": m, "derain_scale": 0.5}))
+            out.append((f"{m} full", {"derain": m, "derain_region": "full", "derain_scale": 1.0}))
+    out.append(("auto (x0.5)", {"derain": "auto", "rain_every": 1}))
+    return out
+
+
+def score_set(labels, root, camera, presets, seeds, models, derainers) -> dict:
+    records = [json.loads(line) for line in Path(labels).read_text().splitlines() if line]
+    clean_imgs = [read_image(Path(root) / r["raw_file"]) for r in records]
+    n = len(records)
+    table: dict[str, dict] = {}
+
+    def evaluate(opts: dict, transform) -> dict:
+        opts = dict(opts)
+        if opts.get("derain") in derainers:
+            opts["derain"] = derainers[opts["derain"]]
+        pipe = LanePipeline(camera, track=False, **opts)
+        if pipe.gate is not None:
+            pipe.gate.every = 1
+        t0 = time.perf_counter()
+        ev = evaluate_lanes(labels, root, pipe, transform=transform)
+        s = ev.summary()
+        return {
+            "ego_accuracy": s["ego_lanes"]["accuracy"],
+            "all_accuracy": s["all_lanes"]["accuracy"],
+            "found_rate": s["found_rate"],
+            "derained_rate": s["derained_rate"],
+            "psnr_y_db": s["psnr_y_db"],
+            "s_per_frame": (time.perf_counter() - t0) / ev.frames,
+        }
+
+    table["clean"] = {"none": evaluate({}, None)}
+    table["clean"]["auto (x0.5)"] = evaluate({"derain": "auto"}, None)
+    table["clean"]["rrbc_fast"] = evaluate({"derain": "rrbc_fast", "derain_scale": 1.0}, None)
+    for preset in presets:
+        row = {}
+        for seed in seeds:
+            cache = {
+                i: synthesize(img, preset, seed=seed + i).rainy for i, img in enumerate(clean_imgs)
+            }
+
+            def transform(img, i, cache=cache):
+                return cache[i]
+
+            for name, opts in conditions(models):
+                r = evaluate(opts, transform)
+                row.setdefault(name, []).append(r)
+        table[preset] = {
+            name: {k: float(np.mean([r[k] for r in rs])) for k in rs[0]} for name, rs in row.items()
+        }
+        print(
+            f"  {preset:<9} "
+            + "  ".join(f"{k} {v['ego_accuracy']:.3f}" for k, v in table[preset].items()),
+            file=sys.stderr,
+        )
+    return {"frames": n, "seeds": list(seeds), "table": table}
+
+
+def highway_profile(data: Path):
+    cal = Calibration.ideal((1436, 720), focal_px=1000.0)
+    return profile_from_road_points(
+        cal,
+        np.array(HIGHWAY_POINTS, float),
+        name="rainy_highway",
+        notes={"source": "ideal pinhole, focal 1000 px ASSUMED; road points from frame 40"},
+    )
+
+
+def real_rain(data: Path, derainers: dict) -> dict:
+    clip = data / "real-rain" / "rainy_highway.mp4"
+    frames = list(iter_frames(clip))
+    prof = highway_profile(data)
+    out = {}
+    for name, opts in [
+        ("none", {}),
+        *[(m, {"derain": m}) for m in derainers],
+        ("auto", {"derain": "auto"}),
+    ]:
+        if opts.get("derain") in derainers:
+            opts = {**opts, "derain": derainers[opts["derain"]]}
+        pipe = LanePipeline(prof, **opts)
+        res = [r.lanes for r in pipe.run(frames)]
+        found = [r.found for r in res]
+        offs = np.array([r.offset_m if r.found else np.nan for r in res])
+        d = np.abs(np.diff(offs))
+        d = d[np.isfinite(d)] * 100
+        out[name] = {
+            "found_rate": float(np.mean(found)),
+            "confidence": float(np.mean([r.confidence for r in res])),
+            "jitter_cm_median": float(np.median(d)) if d.size else None,
+            "jitter_cm_p95": float(np.percentile(d, 95)) if d.size else None,
+            "derained_rate": float(np.mean([r.derained for r in res])),
+        }
+        print(f"  highway {name:<12} {out[name]}", file=sys.stderr)
+    return {"frames": len(frames), "conditions": out}
+
+
+def rain_score_accuracy(data: Path, tusimple_imgs, udacity_imgs) -> dict:
+    scorer = RainScorer.load()
+
+    def called_rainy(imgs) -> float:
+        return float(np.mean([scorer(i) >= scorer.threshold for i in imgs]))
+
+    def folder(name, kind):
+        return [
+            read_image(p) for p in sorted(glob.glob(str(data / "rain" / name / kind / "*.png")))
+        ]
+
+    out = {"clean": {}, "rainy": {}}
+    out["clean"]["tusimple"] = called_rainy(tusimple_imgs)
+    out["clean"]["udacity (fitted on)"] = called_rainy(udacity_imgs)
+    for name in ("rain12", "rain100h"):
+        out["clean"][name] = called_rainy(folder(name, "clean"))
+        out["rainy"][name] = called_rainy(folder(name, "rainy"))
+    for preset in PRESETS:
+        out["rainy"][f"tusimple {preset}"] = called_rainy(
+            [synthesize(img, preset, seed=i).rainy for i, img in enumerate(tusimple_imgs)]
+        )
+    ntu = sorted(
+        glob.glob(str(data / "real-rain" / "nturain-moving" / "**" / "*.*"), recursive=True)
+    )
+    out["rainy"]["nturain (real)"] = called_rainy([read_image(p) for p in ntu])
+    hwy = [
+        f.image for f in iter_frames(data / "real-rain" / "rainy_highway.mp4") if f.index % 5 == 0
+    ]
+    out["wet highway (real, streaks faint)"] = called_rainy(hwy)
+    clean = list(out["clean"].values())
+    rainy = list(out["rainy"].values())
+    out["balanced_accuracy"] = float(0.5 * (1 - np.mean(clean)) + 0.5 * np.mean(rainy))
+    return out
+
+
+def plot(path: Path, sets: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(sets), figsize=(6 * len(sets), 4.2), dpi=110)
+    axes = np.atleast_1d(axes)
+    for ax, (name, res) in zip(axes, sets.items()):
+        table = res["table"]
+        levels = [k for k in table if k != "clean"]
+        conds = list(table[levels[0]])
+        clean = table["clean"]["none"]["ego_accuracy"]
+        for c in conds:
+            ys = [clean] + [table[lv][c]["ego_accuracy"] for lv in levels]
+            ax.plot(range(len(ys)), ys, "o-", label=c, lw=1.5)
+        ax.set_xticks(range(len(levels) + 1), ["clean", *levels])
+        ax.set_ylabel("ego-lane accuracy")
+        ax.set_title(f"{name} ({res['frames']} frames x {len(res['seeds'])} seeds)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main() -> None:
+    args = parse_args(__doc__, repeats=1, models=True)
+    data = args.data
+    if not (data / "tusimple").is_dir():
+        sys.exit(f"{data}: shared data not found (pass --data)")
+    models = args.models or list(bundled_models())
+    derainers = {m: Derainer(m) for m in models}
+    seeds = [100 * k for k in range(3)]
+    result: dict = {"models": models}
+    tu_root = data / "tusimple" / "sample512"
+    print("tusimple", file=sys.stderr)
+    result["tusimple"] = score_set(
+        tu_root / "label_data.json", tu_root, "tusimple", list(PRESETS), seeds, models, derainers
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        labels = udacity_labels(data, Path(tmp))
+        print("udacity", file=sys.stderr)
+        result["udacity"] = score_set(
+            labels, tmp, "udacity", list(PRESETS), seeds[:1], models, derainers
+        )
+        ud_imgs = [read_image(p) for p in sorted(Path(tmp).glob("*.png"))]
+    print("real rain", file=sys.stderr)
+    result["real_rain"] = real_rain(data, derainers)
+    tu_imgs = [
+        read_image(tu_root / json.loads(line)["raw_file"])
+        for line in (tu_root / "label_data.json").read_text().splitlines()
+        if line
+    ]
+    result["rain_score"] = rain_score_accuracy(data, tu_imgs, ud_imgs)
+
+    goals = {}
+    for name in ("tusimple", "udacity"):
+        t = result[name]["table"]
+        clean, rainy = t["clean"]["none"]["ego_accuracy"], t["heavy"]["rainy"]["ego_accuracy"]
+        lost = clean - rainy
+        for c in t["heavy"]:
+            if c == "rainy":
+                continue
+            won = t["heavy"][c]["ego_accuracy"] - rainy
+            goals[f"{name} heavy: {c} wins back (share of the loss)"] = (
+                won / lost if lost > 1e-9 else None
+            )
+        goals[f"{name} clean: auto accuracy change"] = (
+            t["clean"]["auto (x0.5)"]["ego_accuracy"] - t["clean"]["none"]["ego_accuracy"]
+        )
+    result["goals"] = goals
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "rain_lanes.json").write_text(json.dumps(result, indent=2))
+    plot(args.out / "rain_lanes.png", {k: result[k] for k in ("tusimple", "udacity")})
+
+    for name in ("tusimple", "udacity"):
+        t = result[name]["table"]
+        print(f"\n## {name}: ego-lane accuracy / found rate / PSNR-Y (dB) of the detector's input")
+        conds = list(t["heavy"])
+        print(f"{'':<10}" + "".join(f"{c:>22}" for c in conds))
+        for level in t:
+            cells = []
+            for c in conds:
+                r = t[level].get(c) or (t[level].get("none") if c == "rainy" else None)
+                if r is None:
+                    cells.append(f"{'-':>22}")
+                    continue
+                p = "-" if r["psnr_y_db"] is None else f"{r['psnr_y_db']:.1f}"
+                cells.append(f"{r['ego_accuracy']:.3f}/{r['found_rate']:.2f}/{p:>5}".rjust(22))
+            print(f"{level:<10}" + "".join(cells))
+    print("\n## real rain (rainy_highway.mp4, tracked)")
+    for k, v in result["real_rain"]["conditions"].items():
+        print(
+            f"{k:<12} found {v['found_rate']:.3f}  conf {v['confidence']:.3f}  jitter "
+            f"{v['jitter_cm_median']:.2f}/{v['jitter_cm_p95']:.2f} cm  "
+            f"derained {v['derained_rate']:.2f}"
+        )
+    print("\n## rain score: share of frames called rainy")
+    rs = result["rain_score"]
+    for kind in ("clean", "rainy"):
+        for k, v in rs[kind].items():
+            print(f"{kind:<6} {k:<28} {v:.2f}")
+    print(f"wet highway (real, streaks faint)    {rs['wet highway (real, streaks faint)']:.2f}")
+    print(f"balanced accuracy {rs['balanced_accuracy']:.3f}")
+    print("\n## goals")
+    for k, v in goals.items():
+        print(f"{k}: {'n/a' if v is None else f'{v:.3f}'}")
+    print(f"\nresults: {args.out / 'rain_lanes.json'}, plot {args.out / 'rain_lanes.png'}")
+
+
+if __name__ == "__main__":
+    main()

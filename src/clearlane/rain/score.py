@@ -1,0 +1,223 @@
+"""A cheap "is it raining?" score, so ``--derain auto`` runs the network only when it pays.
+
+Rain streaks (chapter Eq. 1-5) are thin, bright, elongated and share one orientation; the
+scene's edges are fewer, wider and point every way. Both show in the Hessian of a lightly
+blurred grey image: a bright line of width ~2 px has a strongly negative second derivative
+across it and ~0 along it, and the doubled-angle orientations of many streaks add up
+coherently. Four numbers describe a frame (ridge energy, ridge density, orientation coherence,
+the spectral anisotropy of Eq. 3-5), and a logistic regression fitted on synthetic rain over
+clean road frames (``scripts/fit_rain_score.py``; never the evaluation sets) turns them
+into a probability. It costs ~2 ms per frame at 640 px width; :class:`RainGate` scores a video
+only every few frames and switches with hysteresis, because rain does not come and go per
+frame.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import ClearlaneError
+from .spectrum import anisotropy
+
+FEATURES = (
+    "log_ridge_energy",
+    "log_ridge_density",
+    "coherence",
+    "log_anisotropy",
+    "log_bright_dark",
+    "log_fine_coarse",
+)
+WIDTH_PX = 640
+MIN_LOG_DENSITY = float(np.log(1e-3))  # under 0.1 % of pixels on a bright line
+
+
+def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
+    """The four rain cues of one frame (see the module docstring).
+
+    Args:
+        image: (H, W, 3) uint8 BGR or (H, W) grey, any size; resized to ``width_px`` wide
+            so the streak scale the features see does not depend on the camera.
+
+    Returns:
+        (6,) float64 in the order of ``FEATURES``.
+    """
+    a = np.asarray(image)
+    grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
+    h, w = grey.shape
+    if w != width_px:
+        size = (width_px, max(2, round(h * width_px / w)))
+        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+    g = grey.astype(np.float32) * (1 / 255)
+    fine = cv2.GaussianBlur(g, (5, 5), 1.0)
+    bright, dark, c2, s2 = _ridges(fine)
+    coarse_bright = _ridges(cv2.GaussianBlur(g, (0, 0), 2.5))[0]
+    energy = float(bright.mean())
+    density = float((bright > 0.02).mean())
+    # doubled angle of the across-line direction; equal orientations add, crossing ones cancel
+    norm = np.maximum(cv2.sqrt(c2 * c2 + s2 * s2), 1e-9)
+    total = float(bright.sum())
+    coherence = (
+        float(np.hypot((bright * c2 / norm).sum(), (bright * s2 / norm).sum()) / total)
+        if total > 0
+        else 0.0
+    )
+    small = cv2.resize(fine, (g.shape[1] // 2, g.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    return np.array(
+        [
+            np.log(energy + 1e-6),
+            np.log(density + 1e-4),
+            coherence,
+            # >= 1 by definition (peak over median); a flat image has 0 / 0
+            np.log(max(anisotropy(small, n_bins=36, band=(0.1, 0.45)), 1.0)),
+            # rain adds bright lines only; scene texture has as many dark ones
+            np.log((energy + 1e-5) / (float(dark.mean()) + 1e-5)),
+            # and they are thin: strong at the fine scale, weak at the coarse one
+            np.log((energy + 1e-5) / (6.25 * float(coarse_bright.mean()) + 1e-5)),
+        ]
+    )
+
+
+def _ridges(g: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Bright-line and dark-line strength from the Hessian eigenvalues, plus the doubled-angle
+    components (cos, sin) of the across-line direction."""
+    gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3)
+    gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3)
+    gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3)
+    half_trace = 0.5 * (gxx + gyy)
+    root = cv2.sqrt(0.25 * (gxx - gyy) ** 2 + gxy**2)
+    low, high = half_trace - root, half_trace + root  # eigenvalues, low <= high
+    # a bright line: strongly negative across, flat along; a dark line the mirror image
+    bright = np.maximum(-low - np.abs(high), 0)
+    dark = np.maximum(high - np.abs(low), 0)
+    return bright, dark, gxx - gyy, 2 * gxy
+
+
+@dataclass(frozen=True)
+class RainScorer:
+    """Logistic regression over :func:`rain_features`: ``p = sigmoid(w . z + b)`` with
+    ``z`` the features standardised by the training mean and std.
+
+    Load the bundled coefficients with ``RainScorer.load()``; ``scripts/fit_rain_score.py``
+    refits them.
+    """
+
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    weights: tuple[float, ...]
+    bias: float
+    threshold: float = 0.5
+    info: dict | None = None
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> RainScorer:
+        p = (
+            Path(path)
+            if path is not None
+            else Path(str(resources.files("clearlane") / "data" / "rain_score.json"))
+        )
+        try:
+            d = json.loads(p.read_text())
+            return cls(
+                tuple(d["mean"]),
+                tuple(d["std"]),
+                tuple(d["weights"]),
+                float(d["bias"]),
+                float(d.get("threshold", 0.5)),
+                d.get("info"),
+            )
+        except FileNotFoundError:
+            raise ClearlaneError(f"{p}: rain-score coefficients missing") from None
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            raise ClearlaneError(f"{p}: not a rain-score coefficient file") from None
+
+    def probability(self, features: np.ndarray) -> np.ndarray:
+        """P(rain) for (6,) or (N, 6) features."""
+        f = np.asarray(features, np.float64)
+        # far outside the training range a linear model extrapolates wildly: clip
+        z = np.clip((f - np.asarray(self.mean)) / np.asarray(self.std), -4.0, 4.0)
+        p = 1.0 / (1.0 + np.exp(-(z @ np.asarray(self.weights) + self.bias)))
+        # no bright lines at all (a flat, dark or blank frame): no streaks, so no rain
+        return np.where(f[..., 1] < MIN_LOG_DENSITY, 0.0, p)
+
+    def __call__(self, image: np.ndarray) -> float:
+        """P(rain) of one frame, 0..1."""
+        return float(self.probability(rain_features(image)))
+
+
+def fit_logistic(
+    features: np.ndarray, labels: np.ndarray, *, l2: float = 1e-2, iters: int = 50
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Newton's method for L2-regularised logistic regression on standardised features.
+
+    Returns:
+        (mean, std, weights, bias).
+    """
+    x = np.asarray(features, np.float64)
+    y = np.asarray(labels, np.float64)
+    mean, std = x.mean(0), np.maximum(x.std(0), 1e-9)
+    z = np.column_stack([(x - mean) / std, np.ones(len(x))])
+    beta = np.zeros(z.shape[1])
+    reg = np.full(z.shape[1], l2)
+    reg[-1] = 0.0  # the bias is not shrunk
+    for _ in range(iters):
+        p = 1 / (1 + np.exp(-(z @ beta)))
+        grad = z.T @ (p - y) + reg * beta
+        hess = (z * (p * (1 - p))[:, None]).T @ z + np.diag(reg)
+        step = np.linalg.solve(hess, grad)
+        beta -= step
+        if np.abs(step).max() < 1e-8:
+            break
+    return mean, std, beta[:-1], float(beta[-1])
+
+
+class RainGate:
+    """The ``auto`` decision for a stream: derain this frame or not.
+
+    Scores the first frame and then every ``every``-th frame, and switches on above ``on``
+    and off below ``off`` (hysteresis), so a borderline clip does not flicker between
+    derained and raw frames. ``every=1`` scores every frame (unrelated images).
+
+    Attributes:
+        last_score: the most recent probability (None before the first frame).
+        rainy: the current decision.
+    """
+
+    def __init__(
+        self,
+        scorer: RainScorer | None = None,
+        *,
+        every: int = 10,
+        on: float = 0.6,
+        off: float = 0.4,
+    ) -> None:
+        if not 0 <= off <= on <= 1:
+            raise ClearlaneError(f"rain gate thresholds need 0 <= off <= on <= 1 (got {off}, {on})")
+        self.scorer = scorer or RainScorer.load()
+        self.every = max(1, int(every))
+        self.on, self.off = on, off
+        self.reset()
+
+    def reset(self) -> None:
+        self._count = 0
+        self.last_score: float | None = None
+        self.rainy = False
+
+    def __call__(self, image: np.ndarray) -> tuple[bool, float | None]:
+        """(derain this frame?, the score if this frame was scored else None)."""
+        scored = None
+        if self._count % self.every == 0:
+            scored = self.last_score = self.scorer(image)
+            if self._count == 0:
+                self.rainy = scored >= self.scorer.threshold
+            elif self.rainy and scored < self.off:
+                self.rainy = False
+            elif not self.rainy and scored > self.on:
+                self.rainy = True
+        self._count += 1
+        return self.rainy, scored

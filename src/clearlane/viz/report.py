@@ -1,0 +1,150 @@
+"""A run's report folder: plots over time, time per stage, and an HTML page that links them."""
+
+from __future__ import annotations
+
+import html
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .plots import bar_plot
+
+
+def timeline_plot(path: str | Path, records: Sequence[dict]) -> Path:
+    """Curvature radius, offset, confidence and rain score against the frame index
+    (four stacked panels sharing the x axis); frames without lanes leave gaps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def series(key: str) -> np.ndarray:
+        return np.array([np.nan if r.get(key) is None else r[key] for r in records], float)
+
+    frames = np.array([r["frame"] for r in records])
+    rows = [
+        ("curvature_m", "curve radius (m)", True),
+        ("offset_m", "offset from centre (m)", False),
+        ("confidence", "confidence", False),
+    ]
+    if any(r.get("rain_score") is not None for r in records):
+        rows.append(("rain_score", "rain score", False))
+    fig, axes = plt.subplots(len(rows), 1, figsize=(9, 1.9 * len(rows) + 0.6), dpi=110, sharex=True)
+    for ax, (key, label, log) in zip(axes, rows):
+        y = series(key)
+        style = "o" if key == "rain_score" else "-"
+        ax.plot(frames, y, style, ms=3, lw=1.2, color="#3b7dd8")
+        if key == "confidence":
+            derained = np.array([bool(r.get("derained")) for r in records])
+            if derained.any():
+                ax.fill_between(
+                    frames, 0, 1, where=derained, color="#d8a03b", alpha=0.2, label="derained"
+                )
+                ax.legend(loc="lower right", fontsize=8)
+            ax.set_ylim(0, 1.05)
+        if key == "rain_score":
+            ax.set_ylim(-0.05, 1.05)
+        if log and np.isfinite(y).any():
+            ax.set_yscale("log")
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("frame")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> Path:
+    """Write ``timeline.png``, ``stages.png`` and ``index.html`` into ``folder``.
+
+    Args:
+        summary: the run summary (frames, found rate, frames/s, stage_ms, outputs).
+        records: the per-frame JSON-lines records.
+
+    Returns:
+        The HTML page's path.
+    """
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = []
+    if records:
+        figures.append(("Lanes over time", timeline_plot(out / "timeline.png", records)))
+    stages = summary.get("stage_ms", {})
+    if stages:
+        figures.append(
+            (
+                "Mean time per stage",
+                bar_plot(
+                    out / "stages.png",
+                    list(stages),
+                    [float(v) for v in stages.values()],
+                    ylabel="ms per frame",
+                    title="Where the time goes",
+                    mean_line=False,
+                ),
+            )
+        )
+    rows = [
+        ("input", summary.get("input")),
+        ("frames", summary.get("frames")),
+        ("both lanes found", f"{100 * summary.get('found_rate', 0):.1f} %"),
+        ("derained frames", summary.get("derained_frames", 0)),
+        ("deraining", summary.get("derain") or "none"),
+        ("camera / method", f"{summary.get('camera')} / {summary.get('method')}"),
+        ("frames/s (processing)", f"{summary.get('fps_processing', 0):.1f}"),
+        ("frames/s (end to end)", f"{summary.get('fps_wall', 0):.1f}"),
+    ]
+    if summary.get("warnings"):
+        rows.append(("warnings", "; ".join(summary["warnings"])))
+    links = []
+    for key, value in summary.get("outputs", {}).items():
+        p = Path(value)
+        try:
+            rel = p.resolve().relative_to(out.resolve().parent)
+            href = "../" + rel.as_posix()
+        except ValueError:
+            href = p.resolve().as_uri()
+        links.append(f'<li><a href="{html.escape(href)}">{html.escape(key)}</a></li>')
+    video = summary.get("outputs", {}).get("video")
+    player = (
+        f'<video src="../{html.escape(Path(video).name)}" controls width="960"></video>'
+        if video
+        else ""
+    )
+    table = "\n".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
+    )
+    imgs = "\n".join(
+        f'<h2>{html.escape(t)}</h2><img src="{html.escape(p.name)}" alt="{html.escape(t)}">'
+        for t, p in figures
+    )
+    stage_rows = "\n".join(
+        f"<tr><td>{html.escape(k)}</td><td>{v:.2f}</td></tr>" for k, v in stages.items()
+    )
+    raw = html.escape(json.dumps(summary, indent=2))
+    page = f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>clearlane report</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1000px; color: #222 }}
+table {{ border-collapse: collapse; margin: 1em 0 }}
+th, td {{ border-bottom: 1px solid #ddd; padding: 4px 12px; text-align: left }}
+img, video {{ max-width: 100% }}
+</style></head><body>
+<h1>clearlane run</h1>
+<table>{table}</table>
+{player}
+{imgs}
+<h2>Stages (ms per frame)</h2>
+<table><tr><th>stage</th><th>ms</th></tr>{stage_rows}</table>
+<h2>Files</h2><ul>{"".join(links)}</ul>
+<details><summary>summary.json</summary><pre>{raw}</pre></details>
+</body></html>
+"""
+    page_path = out / "index.html"
+    page_path.write_text(page, encoding="utf-8")
+    return page_path

@@ -1,0 +1,84 @@
+"""The rain score behind ``--derain auto``: features, the fit, the gate."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from clearlane.errors import ClearlaneError
+from clearlane.io.sources import read_image
+from clearlane.rain.model import synthesize
+from clearlane.rain.score import FEATURES, RainGate, RainScorer, fit_logistic, rain_features
+
+
+def test_features_are_finite_and_independent_of_size(samples):
+    img = read_image(samples / "frames" / "test2.jpg")
+    f = rain_features(img)
+    assert f.shape == (len(FEATURES),) and np.isfinite(f).all()
+    half = img[::2, ::2]
+    # the frame is resized to one width first, so a smaller copy reads about the same
+    assert np.allclose(rain_features(half), f, atol=0.35)
+
+
+def test_rain_raises_the_score_on_the_bundled_frames(samples):
+    scorer = RainScorer.load()
+    for path in sorted((samples / "frames").glob("*.jpg")):
+        img = read_image(path)
+        clean = scorer(img)
+        rainy = scorer(synthesize(img, "heavy", seed=3).rainy)
+        assert rainy > 0.5 > clean, (path.name, clean, rainy)
+
+
+def test_flat_image_is_not_rain():
+    assert RainScorer.load()(np.full((360, 640, 3), 128, np.uint8)) < 0.5
+
+
+def test_fit_logistic_separates_and_recovers_the_direction():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 3))
+    w_true = np.array([2.0, -1.0, 0.0])
+    y = (x @ w_true + 0.3 + 0.2 * rng.normal(size=400) > 0).astype(float)
+    mean, std, w, b = fit_logistic(x, y)
+    p = 1 / (1 + np.exp(-(((x - mean) / std) @ w + b)))
+    assert ((p > 0.5) == y).mean() > 0.95
+    cos = w @ w_true / np.linalg.norm(w) / np.linalg.norm(w_true)
+    assert cos > 0.95
+
+
+class FakeScorer:
+    threshold = 0.5
+
+    def __init__(self, scores):
+        self.scores = list(scores)
+        self.calls = 0
+
+    def __call__(self, image):
+        self.calls += 1
+        return self.scores.pop(0)
+
+
+def test_gate_scores_every_nth_frame_with_hysteresis():
+    fake = FakeScorer([0.55, 0.45, 0.35, 0.65])
+    gate = RainGate(fake, every=3, on=0.6, off=0.4)
+    decisions = [gate(None) for _ in range(12)]
+    assert fake.calls == 4  # frames 0, 3, 6, 9
+    rainy = [d[0] for d in decisions]
+    # 0.55 -> on (first frame: threshold); 0.45 stays on (above off); 0.35 -> off; 0.65 -> on
+    assert rainy == [True] * 6 + [False] * 3 + [True] * 3
+    assert [d[1] for d in decisions][:4] == [0.55, None, None, 0.45]
+
+
+def test_gate_rejects_crossed_thresholds():
+    with pytest.raises(ClearlaneError, match="off <= on"):
+        RainGate(FakeScorer([]), on=0.3, off=0.6)
+
+
+def test_bad_coefficient_file_is_named(tmp_path):
+    p = tmp_path / "score.json"
+    p.write_text(json.dumps({"mean": [0]}))
+    with pytest.raises(ClearlaneError, match=r"score\.json"):
+        RainScorer.load(p)
+    with pytest.raises(ClearlaneError, match="missing"):
+        RainScorer.load(tmp_path / "nope.json")

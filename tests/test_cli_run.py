@@ -1,0 +1,192 @@
+"""`clearlane run` end to end, `eval lanes` with rain and deraining, and the awkward videos:
+a resolution change, zero frames, a corrupt tail, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import av
+import numpy as np
+import pytest
+
+from test_cli import assert_one_line_error, run
+
+
+def write_video(path, sizes, *, fmt="mp4", options=None, seed=0):
+    """Encode noise frames; ``sizes`` lists (w, h) per frame."""
+    rng = np.random.default_rng(seed)
+    c = av.open(str(path), "w", format=fmt, options=options or {})
+    s = c.add_stream("libx264", rate=25)
+    s.width, s.height = sizes[0]
+    s.pix_fmt = "yuv420p"
+    for w, h in sizes:
+        img = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
+        for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    return path
+
+
+def decoded_frames(path) -> int:
+    with av.open(str(path)) as c:
+        return sum(1 for _ in c.decode(video=0))
+
+
+def read_jsonl(path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_run_on_rainy_clip_writes_side_by_side_jsonl_and_report(samples, tmp_path):
+    rainy = tmp_path / "rain"
+    res = run("synth", str(samples / "udacity_clip.mp4"), "-o", str(rainy), "--preset", "heavy")
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "out"
+    res = run("run", str(rainy / "rainy.mp4"), "-o", str(out), "--rain-every", "5")
+    assert res.returncode == 0, res.stderr
+    records = read_jsonl(out / "lanes.jsonl")
+    assert [r["frame"] for r in records] == list(range(60))
+    assert sum(r["derained"] for r in records) >= 55  # auto called the heavy rain rainy
+    assert sum(r["found"] for r in records) >= 55
+    scored = [r["rain_score"] for r in records if r["rain_score"] is not None]
+    assert len(scored) == 12  # every 5th frame
+    with av.open(str(out / "annotated.mp4")) as c:
+        st = c.streams.video[0]
+        assert st.codec_context.width == 3 * 640  # input | derained | lanes at 360 px high
+        assert sum(1 for _ in c.decode(st)) == 60
+    page = (out / "report" / "index.html").read_text()
+    assert "timeline.png" in page and "stages.png" in page and "annotated.mp4" in page
+    assert (out / "report" / "timeline.png").stat().st_size > 1000
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["derained_frames"] >= 55 and "derain" in summary["stage_ms"]
+
+
+def test_run_auto_on_clean_images_derains_nothing(samples, tmp_path):
+    out = tmp_path / "o"
+    res = run("run", str(samples / "frames"), "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    records = read_jsonl(out / "lanes.jsonl")
+    assert len(records) == 3 and not any(r["derained"] for r in records)
+    assert all(r["rain_score"] is not None for r in records)  # unrelated images: each scored
+
+
+def test_resolution_change_is_handled(tmp_path):
+    # MPEG-TS can be concatenated: one file whose frames change size midway
+    a = write_video(tmp_path / "a.ts", [(640, 360)] * 6, fmt="mpegts")
+    b = write_video(tmp_path / "b.ts", [(320, 180)] * 6, fmt="mpegts", seed=1)
+    both = tmp_path / "both.ts"
+    both.write_bytes(a.read_bytes() + b.read_bytes())
+    out = tmp_path / "o"
+    res = run("run", str(both), "-o", str(out), "--derain", "none")
+    assert res.returncode == 0, res.stderr
+    assert "resolution changed at frame 6" in res.stdout
+    assert len(read_jsonl(out / "lanes.jsonl")) == 12
+    assert decoded_frames(out / "annotated.mp4") == 12
+
+
+def test_video_with_no_frames_is_refused(tmp_path):
+    path = tmp_path / "empty.mp4"
+    c = av.open(str(path), "w", format="mp4")
+    s = c.add_stream("libx264", rate=25)
+    s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
+    c.start_encoding()
+    c.close()
+    res = run("run", str(path), "-o", str(tmp_path / "o"))
+    assert_one_line_error(res, "empty.mp4")
+    assert not (tmp_path / "o" / "lanes.jsonl").exists()
+
+
+def test_corrupt_tail_keeps_what_was_processed_and_names_the_frame(tmp_path):
+    path = write_video(tmp_path / "clip.mp4", [(320, 180)] * 30, options={"movflags": "faststart"})
+    data = bytearray(path.read_bytes())
+    cut = int(len(data) * 0.8)
+    data[cut:] = np.random.default_rng(0).integers(0, 255, len(data) - cut, np.uint8).tobytes()
+    path.write_bytes(bytes(data))
+    out = tmp_path / "o"
+    res = run("run", str(path), "-o", str(out), "--derain", "none")
+    assert_one_line_error(res, "clip.mp4", "failed to decode", "frame")
+    records = read_jsonl(out / "lanes.jsonl")
+    assert 10 < len(records) < 30
+    assert decoded_frames(out / "annotated.mp4") == len(records)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == len(records) and "stopped" in summary["warnings"][0]
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_ctrl_c_leaves_valid_outputs(samples, tmp_path):
+    out = tmp_path / "o"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "clearlane",
+            "run",
+            str(samples / "udacity_clip.mp4"),
+            "-o",
+            str(out),
+            "--derain",
+            "rrbc_fast",
+            "--region",
+            "full",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # a shell's background jobs inherit SIGINT ignored, and Python then keeps it so
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.time() + 120
+    while not (out / "lanes.jsonl.part").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert b"Traceback" not in err
+    records = read_jsonl(out / "lanes.jsonl")
+    assert 0 < len(records) < 60
+    assert [r["frame"] for r in records] == list(range(len(records)))
+    assert decoded_frames(out / "annotated.mp4") == len(records)
+
+
+def test_eval_lanes_with_rain_and_deraining(shared_data, tmp_path):
+    root = shared_data / "tusimple" / "sample512"
+    common = ["eval", "lanes", "--gt", str(root / "label_data.json"), "--root", str(root)]
+    res = run(*common, "--rain", "heavy", "--seed", "1", "--json", str(tmp_path / "r.json"))
+    assert res.returncode == 0, res.stderr
+    res = run(
+        *common,
+        "--rain",
+        "heavy",
+        "--seed",
+        "1",
+        "--derain",
+        "rrbc_fast",
+        "--json",
+        str(tmp_path / "d.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    rainy, derained = (json.loads((tmp_path / n).read_text()) for n in ("r.json", "d.json"))
+    assert derained["derained_rate"] == 1.0 and rainy["derained_rate"] == 0.0
+    assert derained["psnr_y_db"] > rainy["psnr_y_db"]  # the detector read a cleaner road
+
+
+def test_eval_lanes_unknown_rain_preset(shared_data, tmp_path):
+    root = shared_data / "tusimple" / "sample512"
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(root / "label_data.json"),
+        "--root",
+        str(root),
+        "--rain",
+        "drizzle",
+    )
+    assert_one_line_error(res, "drizzle")

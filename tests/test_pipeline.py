@@ -1,0 +1,96 @@
+"""Deraining inside the lane pipeline: the road box, scaled deraining, auto, the generator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clearlane.camera.profile import BirdsEyeMapper, CameraProfile
+from clearlane.derain.infer import Derainer
+from clearlane.errors import ClearlaneError
+from clearlane.io.sources import iter_frames, read_image
+from clearlane.pipeline import FrameResult, LanePipeline, derain_box
+from clearlane.rain.model import synthesize
+
+
+@pytest.fixture(scope="module")
+def net():
+    return Derainer("rrbc_fast")
+
+
+@pytest.fixture(scope="module")
+def frame(samples):
+    return read_image(samples / "frames" / "test2.jpg")
+
+
+def test_source_box_holds_every_pixel_the_view_reads():
+    mapper = BirdsEyeMapper(CameraProfile.load("udacity"))
+    x0, y0, x1, y1 = mapper.source_box()
+    w, h = mapper.profile.image_size
+    assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h
+    xy = mapper._source[mapper.valid.astype(bool)]
+    assert (xy[:, 0] >= x0).all() and (xy[:, 0] < x1).all()
+    assert (xy[:, 1] >= y0).all() and (xy[:, 1] < y1).all()
+    # the road is below the horizon: the box skips the sky
+    assert y0 > mapper.horizon_row()
+    grown = mapper.source_box(margin_px=10)
+    assert grown[1] == y0 - 10 and grown[3] == min(h, y1 + 10)
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_derain_box_changes_only_the_box(net, frame, scale):
+    rainy = synthesize(frame, "heavy", seed=1).rainy
+    box = (100, 400, 900, 700)
+    out = derain_box(net, rainy, box, scale=scale)
+    assert out.shape == rainy.shape and out.dtype == np.uint8
+    mask = np.zeros(rainy.shape[:2], bool)
+    mask[400:700, 100:900] = True
+    assert np.array_equal(out[~mask], rainy[~mask])
+    assert np.abs(out[mask].astype(int) - rainy[mask]).mean() > 0.5
+
+
+def test_half_scale_deraining_still_moves_towards_clean(net, frame):
+    rainy = synthesize(frame, "heavy", seed=2).rainy
+    err = np.abs(rainy.astype(int) - frame).mean()
+    half = derain_box(net, rainy, scale=0.5)
+    assert np.abs(half.astype(int) - frame).mean() < err
+
+
+def test_pipeline_with_derain_reports_it(frame):
+    rainy = synthesize(frame, "heavy", seed=0).rainy
+    pipe = LanePipeline("udacity", track=False, derain="rrbc_fast")
+    lanes, derained = pipe.process_frame(rainy)
+    assert lanes.derained and derained is not None
+    assert "derain" in lanes.timings_ms and "warp" in lanes.timings_ms
+    y0 = pipe.road_box((rainy.shape[1], rainy.shape[0]))[1]
+    assert np.array_equal(derained[:y0], rainy[:y0])  # the sky is left alone
+    rec = lanes.to_record()
+    assert rec["derained"] is True and rec["rain_score"] is None
+
+
+def test_auto_derains_rain_and_leaves_clean_frames(frame):
+    pipe = LanePipeline("udacity", track=False, derain="auto", rain_every=1)
+    clean = pipe.process(frame)
+    pipe.reset()
+    rainy = pipe.process(synthesize(frame, "heavy", seed=0).rainy)
+    assert not clean.derained and clean.rain_score < 0.5
+    assert rainy.derained and rainy.rain_score > 0.5
+    assert "rain_score" in clean.timings_ms and "derain" not in clean.timings_ms
+
+
+def test_run_is_a_generator_of_frame_results_in_order(samples):
+    pipe = LanePipeline("udacity")
+    gen = pipe.run(iter_frames(samples / "udacity_clip.mp4"))
+    first = next(gen)
+    assert isinstance(first, FrameResult) and first.derained is None
+    rest = [r.frame.index for r in gen]
+    assert rest == list(range(1, 60))
+
+
+def test_bad_derain_options_are_refused():
+    with pytest.raises(ClearlaneError, match="road or full"):
+        LanePipeline("udacity", derain="rrbc_fast", derain_region="sky")
+    with pytest.raises(ClearlaneError, match="scale"):
+        LanePipeline("udacity", derain="rrbc_fast", derain_scale=3.0)
+    with pytest.raises(ClearlaneError, match="unknown model"):
+        LanePipeline("udacity", derain="no_such_model")

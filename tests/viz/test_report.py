@@ -1,0 +1,60 @@
+"""The report folder and the side-by-side panel."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from clearlane.viz.annotate import side_by_side
+from clearlane.viz.report import write_report
+
+
+def records(n: int) -> list[dict]:
+    out = []
+    for i in range(n):
+        found = i % 7 != 3  # some frames without lanes leave gaps
+        out.append(
+            {
+                "frame": i,
+                "curvature_m": 800.0 + 10 * i if found else None,
+                "offset_m": 0.1 * np.sin(i / 5) if found else None,
+                "confidence": 0.8 if found else 0.0,
+                "rain_score": 0.9 if i % 10 == 0 else None,
+                "derained": i > 5,
+            }
+        )
+    return out
+
+
+def test_report_writes_plots_and_a_page_that_links_them(tmp_path):
+    out = tmp_path / "run"
+    (out / "annotated.mp4").parent.mkdir(parents=True)
+    summary = {
+        "input": "<road>.mp4",
+        "frames": 30,
+        "found_rate": 0.86,
+        "derain": "auto: rrbc_fast (road, scale 1)",
+        "stage_ms": {"derain": 80.0, "warp": 0.9, "threshold": 1.2},
+        "outputs": {"video": str(out / "annotated.mp4"), "jsonl": str(out / "lanes.jsonl")},
+        "warnings": ["resolution changed at frame 12"],
+    }
+    page = write_report(out / "report", summary, records(30))
+    html = page.read_text()
+    for name in ("timeline.png", "stages.png"):
+        assert (out / "report" / name).stat().st_size > 2000
+        assert f'src="{name}"' in html
+    assert "&lt;road&gt;.mp4" in html and "<road>" not in html  # escaped
+    assert 'href="../annotated.mp4"' in html and 'href="../lanes.jsonl"' in html
+    assert "resolution changed at frame 12" in html and "86.0 %" in html
+
+
+def test_report_without_frames_still_writes_a_page(tmp_path):
+    page = write_report(tmp_path / "r", {"frames": 0, "outputs": {}}, [])
+    assert page.exists() and not (tmp_path / "r" / "timeline.png").exists()
+
+
+def test_side_by_side_scales_each_panel_to_one_height():
+    a = np.zeros((720, 1280, 3), np.uint8)
+    b = np.zeros((360, 640, 3), np.uint8)
+    out = side_by_side([a, b, a], ["input", "derained", "lanes"], height_px=180)
+    assert out.shape == (180, 3 * 320, 3)
+    assert out[150:, :100].any()  # the label is drawn
