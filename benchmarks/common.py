@@ -22,6 +22,11 @@ def parse_args(doc: str, *, repeats: int, models: bool = False) -> argparse.Name
     ap.add_argument("--out", type=Path, default=HERE / "results", help="results folder")
     if models:
         ap.add_argument(
+            "--record",
+            action="store_true",
+            help="store the measured figures in each model's metadata JSON",
+        )
+        ap.add_argument(
             "--models",
             nargs="*",
             default=None,

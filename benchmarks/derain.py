@@ -92,6 +92,20 @@ def main() -> int:
         rows[name]["seconds_640x360"] = statistics.median(t_bev)
         rows[name]["parameters"] = net.meta.get("parameters")
         rows[name]["trained_steps"] = net.meta.get("trained_steps")
+        if args.record:
+            meta_path = net.path.with_suffix(".json")
+            meta = json.loads(meta_path.read_text())
+            meta["measured"] = {
+                "by": "benchmarks/derain.py (PSNR/SSIM on BT.601 Y unless named rgb)",
+                **{
+                    k: {m: round(v, 4) for m, v in rows[name][k].items() if m != "seconds"}
+                    for k in sets
+                },
+                "input": {k: round(rows["input"][k]["psnr_y"], 4) for k in sets},
+                "seconds_480x320": round(rows[name]["seconds_480x320"], 4),
+                "seconds_640x360": round(rows[name]["seconds_640x360"], 4),
+            }
+            meta_path.write_text(json.dumps(meta, indent=2) + "\n")
     print(
         "| model | Rain12 PSNR RGB / Y / SSIM Y | Rain100H PSNR RGB / Y / SSIM Y | "
         "road split PSNR RGB / Y / SSIM Y | s per 480x320 | s per 640x360 | params | steps |"

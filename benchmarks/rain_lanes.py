@@ -7,10 +7,11 @@
    what the detector read (over the road box it reads) for: clean, rainy, rainy -> derained
    with each model (road box at the camera's full resolution; rrbc_fast also at half
    resolution, the default, and on the full frame), and rainy -> auto (rrbc_fast, road box,
-   half resolution; each frame scored). Data: the TuSimple sample (10 labelled frames, seeds 0, 100, 200, ...), and
-   Udacity frames (the 8 test images and every 15th frame of both clips) whose reference lanes
-   are the progressive detector's own answer on the clean frame, so "clean" is 100 % there by
-   construction and the rows measure what rain and deraining change.
+   half resolution; each frame scored). Data: the TuSimple sample (10 labelled frames, seeds
+   0, 100, 200), and Udacity frames (the 8 test images and every 15th frame of both clips)
+   whose reference lanes are the progressive detector's own answer on the clean frame, so
+   "clean" is 100 % there by construction and the rows measure what rain and deraining
+   change.
 2. Real rain without ground truth (real-rain/rainy_highway.mp4, tracked): lane-found rate,
    mean confidence and offset jitter, with and without deraining. That camera has no
    calibration: its profile is an ideal pinhole (focal 1000 px ASSUMED) with the view from
@@ -45,6 +46,8 @@ from clearlane.rain.model import PRESETS, synthesize
 from clearlane.rain.score import RainScorer
 from common import parse_args
 
+DEFAULT_SCALE = LanePipeline.__dataclass_fields__["derain_scale"].default
+AUTO = f"auto (x{DEFAULT_SCALE})"
 HIGHWAY_POINTS = [[430, 715], [607, 545], [734, 545], [1022, 715]]
 
 
@@ -78,11 +81,14 @@ def conditions(models: list[str]) -> list[tuple[str, dict]]:
     """(name, LanePipeline options) of every deraining condition."""
     out = [("rainy", {})]
     for m in models:
+        if m != "rrbc_fast":  # the slow models at the default scale only
+            out.append((f"{m} x{DEFAULT_SCALE}", {"derain": m}))
+            continue
         out.append((f"{m}", {"derain": m, "derain_scale": 1.0}))
-        if m == "rrbc_fast":
-            out.append((f"{m} x0.5", {"derain": m, "derain_scale": 0.5}))
-            out.append((f"{m} full", {"derain": m, "derain_region": "full", "derain_scale": 1.0}))
-    out.append(("auto (x0.5)", {"derain": "auto", "rain_every": 1}))
+        out.append((f"{m} x0.7", {"derain": m, "derain_scale": 0.7}))
+        out.append((f"{m} x0.5", {"derain": m, "derain_scale": 0.5}))
+        out.append((f"{m} full", {"derain": m, "derain_region": "full", "derain_scale": 1.0}))
+    out.append((AUTO, {"derain": "auto", "rain_every": 1}))
     return out
 
 
@@ -111,9 +117,10 @@ def score_set(labels, root, camera, presets, seeds, models, derainers) -> dict:
             "s_per_frame": (time.perf_counter() - t0) / ev.frames,
         }
 
+    # every condition on the clean frames too: what deraining costs when it is dry
     table["clean"] = {"none": evaluate({}, None)}
-    table["clean"]["auto (x0.5)"] = evaluate({"derain": "auto"}, None)
-    table["clean"]["rrbc_fast"] = evaluate({"derain": "rrbc_fast", "derain_scale": 1.0}, None)
+    for name, opts in conditions(models)[1:]:
+        table["clean"][name] = evaluate(opts, None)
     for preset in presets:
         row = {}
         for seed in seeds:
@@ -155,7 +162,8 @@ def real_rain(data: Path, derainers: dict) -> dict:
     out = {}
     for name, opts in [
         ("none", {}),
-        *[(m, {"derain": m}) for m in derainers],
+        # the slow models take ~1 s a frame here: the labelled sets only
+        *[(m, {"derain": m}) for m in derainers if m == "rrbc_fast"],
         ("auto", {"derain": "auto"}),
     ]:
         if opts.get("derain") in derainers:
@@ -224,9 +232,9 @@ def plot(path: Path, sets: dict) -> None:
         table = res["table"]
         levels = [k for k in table if k != "clean"]
         conds = list(table[levels[0]])
-        clean = table["clean"]["none"]["ego_accuracy"]
         for c in conds:
-            ys = [clean] + [table[lv][c]["ego_accuracy"] for lv in levels]
+            dry = table["clean"].get(c, table["clean"]["none"])["ego_accuracy"]
+            ys = [dry] + [table[lv][c]["ego_accuracy"] for lv in levels]
             ax.plot(range(len(ys)), ys, "o-", label=c, lw=1.5)
         ax.set_xticks(range(len(levels) + 1), ["clean", *levels])
         ax.set_ylabel("ego-lane accuracy")
@@ -281,7 +289,7 @@ def main() -> None:
                 won / lost if lost > 1e-9 else None
             )
         goals[f"{name} clean: auto accuracy change"] = (
-            t["clean"]["auto (x0.5)"]["ego_accuracy"] - t["clean"]["none"]["ego_accuracy"]
+            t["clean"][AUTO]["ego_accuracy"] - t["clean"]["none"]["ego_accuracy"]
         )
     result["goals"] = goals
     args.out.mkdir(parents=True, exist_ok=True)

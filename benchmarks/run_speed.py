@@ -30,6 +30,7 @@ from clearlane.runner import run_to_outputs
 from common import parse_args
 
 N_FRAMES = 120
+DEFAULT_SCALE = LanePipeline.__dataclass_fields__["derain_scale"].default
 
 
 def timed(pipe_factory, frames, repeats: int) -> dict:
@@ -67,8 +68,22 @@ def main() -> None:
             file=sys.stderr,
         )
 
-    add("detect only", lambda: LanePipeline("udacity"))
-    add("auto, clean clip (score every 30)", lambda: LanePipeline("udacity", derain="auto"))
+    # auto's cost on a dry clip is a few per cent, under this machine's run-to-run noise:
+    # alternate the two so both see the same conditions, and take medians of many runs
+    base_runs, auto_runs = [], []
+    for _ in range(4 * args.repeats):
+        base_runs.append(timed(lambda: LanePipeline("udacity"), frames, 1))
+        auto_runs.append(timed(lambda: LanePipeline("udacity", derain="auto"), frames, 1))
+    for name, runs in (
+        ("detect only", base_runs),
+        ("auto, clean clip (score every 30)", auto_runs),
+    ):
+        rows[name] = {
+            "fps": statistics.median(r["fps"] for r in runs),
+            "fps_runs": [round(r["fps"], 1) for r in runs],
+            "stage_ms": runs[-1]["stage_ms"],
+        }
+        print(f"{name:<34} {rows[name]['fps']:8.1f} frames/s", file=sys.stderr)
     for m, d in derainers.items():
         reps = args.repeats if m == "rrbc_fast" else 1
         add(
@@ -77,6 +92,11 @@ def main() -> None:
             reps,
         )
         if m == "rrbc_fast":
+            add(
+                f"{m} road x0.7 + detect",
+                lambda d=d: LanePipeline("udacity", derain=d, derain_scale=0.7),
+                reps,
+            )
             add(
                 f"{m} road x0.5 + detect",
                 lambda d=d: LanePipeline("udacity", derain=d, derain_scale=0.5),
@@ -98,7 +118,10 @@ def main() -> None:
                 vid.write(f.image)
         for name, pipe in (
             ("detect only", lambda: LanePipeline("udacity")),
-            ("rrbc_fast road x0.5 + detect", lambda: LanePipeline("udacity", derain="rrbc_fast")),
+            (
+                f"rrbc_fast road x{DEFAULT_SCALE} + detect",
+                lambda: LanePipeline("udacity", derain="rrbc_fast"),
+            ),
         ):
             runs = []
             for _ in range(args.repeats):
@@ -115,6 +138,11 @@ def main() -> None:
         "in_memory": rows,
         "end_to_end_jsonl": e2e,
         "auto_clean_speed_cost": 1 - auto / base,
+        # the same from the stage timings: the rain score's share of auto's time per frame
+        "auto_clean_score_share": rows["auto, clean clip (score every 30)"]["stage_ms"].get(
+            "rain_score", 0.0
+        )
+        / sum(rows["auto, clean clip (score every 30)"]["stage_ms"].values()),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "run_speed.json").write_text(json.dumps(result, indent=2))
@@ -125,7 +153,11 @@ def main() -> None:
         print(f"{name:<34} {r['fps']:8.1f}   {where}")
     for name, r in e2e.items():
         print(f"{'mp4 -> JSON lines: ' + name:<34} {r['fps']:8.1f}")
-    print(f"auto on a clean clip costs {100 * result['auto_clean_speed_cost']:.1f} % of the speed")
+    print(
+        f"auto on a clean clip costs {100 * result['auto_clean_speed_cost']:.1f} % of the speed "
+        f"(median of {len(base_runs)} alternating runs); the rain score is "
+        f"{100 * result['auto_clean_score_share']:.1f} % of its time per frame"
+    )
 
 
 if __name__ == "__main__":

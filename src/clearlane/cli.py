@@ -259,7 +259,7 @@ def run(
     scale: Annotated[
         float,
         typer.Option(help="Run the derainer at this fraction of the camera's resolution."),
-    ] = 0.5,
+    ] = 0.7,
     rain_every: Annotated[
         int, typer.Option(help="--derain auto on video: score the rain every N frames.")
     ] = 30,
@@ -331,7 +331,7 @@ def eval_lanes(
     derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "none",
     model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = "rrbc_fast",
     region: Annotated[str, typer.Option(help="road | full")] = "road",
-    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = 0.5,
+    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = 0.7,
     rain: Annotated[
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
@@ -507,6 +507,10 @@ def train(
     channels: Annotated[int | None, typer.Option(help="Override the variant's channels.")] = None,
     stages: Annotated[int | None, typer.Option(help="Override the number of stages.")] = None,
     ssim_weight: Annotated[float, typer.Option(help="SSIM term weight (ablation).")] = 0.0,
+    scale_min: Annotated[
+        float,
+        typer.Option(help="Shrink training frames by a random factor down to this (1: off)."),
+    ] = 1.0,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
     threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/last.pt.")] = False,
@@ -531,6 +535,7 @@ def train(
         lr=lr,
         val_every=val_every,
         ssim_weight=ssim_weight,
+        scale_min=scale_min,
         seed=seed,
         threads=threads,
     )
@@ -630,7 +635,7 @@ def demo(
     typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
     typer.echo(f"\n== {clip.name} with synthetic '{preset}' rain")
     synthesize_path(clip, output / "rainy", preset=preset, seed=0, progress=_progress)
-    pipe = _pipeline("udacity", "progressive", True, "auto", "rrbc_fast", "road", 0.5, 30)
+    pipe = _pipeline("udacity", "progressive", True, "auto", "rrbc_fast", "road", 0.7, 30)
     s = run_to_outputs(
         output / "rainy" / "rainy.mp4",
         output / "rainy_clip",
@@ -641,7 +646,7 @@ def demo(
     )
     _print_summary(s)
     typer.echo(f"\n== {frames.name} (clean)")
-    pipe = _pipeline("udacity", "progressive", False, "auto", "rrbc_fast", "road", 0.5, 1)
+    pipe = _pipeline("udacity", "progressive", False, "auto", "rrbc_fast", "road", 0.7, 1)
     s = run_to_outputs(
         frames, output / "frames", pipeline=pipe, debug=True, report=True, progress=_progress
     )

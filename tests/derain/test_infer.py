@@ -34,10 +34,29 @@ def test_shipped_weights_metadata_is_complete():
     for name, path in bundled_models().items():
         meta = json.loads(path.with_suffix(".json").read_text())
         assert meta["variant"] == name
-        for key in ("config", "parameters", "input", "train_config", "trained_steps"):
+        for key in ("config", "parameters", "input", "train_config", "trained_steps", "measured"):
             assert key in meta, key
         assert meta["input"]["colour_order"] == "RGB"
         assert meta["input"]["value_range"] == [0.0, 1.0]
+        measured = meta["measured"]  # written by benchmarks/derain.py --record
+        for split in ("rain12", "rain100h", "road"):
+            assert {"psnr_rgb", "psnr_y", "ssim_y"} <= set(measured[split])
+        # a shipped model must beat doing nothing on held-out road frames
+        assert measured["road"]["psnr_y"] > measured["input"]["road"]
+
+
+def test_shipped_models_remove_synthetic_rain(samples):
+    import cv2
+
+    from clearlane.metrics.image import psnr
+    from clearlane.rain.model import synthesize
+
+    clean = cv2.imread(str(samples / "frames" / "test5.jpg"))[420:676, 500:756]
+    rainy = synthesize(clean, "heavy", seed=11).rainy
+    before = psnr(rainy, clean, y_channel=True)
+    for name in bundled_models():
+        after = psnr(Derainer(name)(rainy), clean, y_channel=True)
+        assert after > before + 0.5, (name, before, after)
 
 
 @pytest.mark.parametrize("shape", [(37, 53, 3), (8, 9, 3), (300, 410, 3)])

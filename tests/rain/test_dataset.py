@@ -45,3 +45,24 @@ def test_bad_dataset_arguments(frames, tmp_path):
         load_clean_frames([tmp_path])
     with pytest.raises(IndexError):
         RainPairs(frames, length=3)[3]
+
+
+def test_scale_augmentation_keeps_the_patch_and_the_pair_exact():
+    rng = np.random.default_rng(5)
+    frames = [rng.integers(0, 255, (300, 400, 3), dtype=np.uint8)]
+    ds = RainPairs(frames, patch_px=64, length=8, scale_min=0.4, seed=1)
+    for i in range(8):
+        item = ds[i]
+        assert item["rainy"].shape == item["clean"].shape == (64, 64, 3)
+        assert np.allclose(item["rainy"] - item["clean"], item["rain"], atol=1e-6)
+    again = RainPairs(frames, patch_px=64, length=8, scale_min=0.4, seed=1)
+    assert np.array_equal(ds[3]["rainy"], again[3]["rainy"])
+    # shrunk crops hold more of the frame: their texture is finer than the full-scale crops'
+    full = RainPairs(frames, patch_px=64, length=8, seed=1)
+    assert not np.array_equal(ds[3]["clean"], full[3]["clean"])
+
+
+def test_scale_min_out_of_range_is_refused():
+    frames = [np.zeros((100, 100, 3), np.uint8)]
+    with pytest.raises(ClearlaneError, match="scale_min"):
+        RainPairs(frames, patch_px=32, scale_min=0.0)

@@ -50,7 +50,7 @@ class Derainer:
     """
 
     def __init__(
-        self, model: str | Path = "rrbc_fast", *, threads: int | None = None, tile_px: int = 512
+        self, model: str | Path = "rrbc_fast", *, threads: int | None = None, tile_px: int = 1280
     ) -> None:
         import onnxruntime as ort
 

@@ -31,6 +31,7 @@ class TrainConfig:
             from held-out frames (the last ``val_fraction`` of them) with fixed seeds.
         ssim_weight: weight of the optional SSIM term (an ablation of Eq. 8).
         fog: train on rain with the presets' veil too (see ``RainPairs``).
+        scale_min: random downscaling of the frames down to this factor (see ``RainPairs``).
     """
 
     variant: str = "rrbc_fast"
@@ -48,6 +49,7 @@ class TrainConfig:
     video_stride: int = 8
     ssim_weight: float = 0.0
     fog: bool = False
+    scale_min: float = 1.0
     seed: int = 0
     threads: int = 2
 
@@ -94,6 +96,8 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         frames[:-n_val],
         patch_px=config.patch_px,
         length=config.steps * config.batch,
+        fog=config.fog,
+        scale_min=config.scale_min,
         seed=config.seed,
     )
     val_ds = RainPairs(
@@ -103,6 +107,8 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         seed=10_000 + config.seed,
         flips=False,
         jitter=0.0,
+        fog=config.fog,
+        scale_min=config.scale_min,
     )
     model = create_model(config.variant, **config.model_args)
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)

@@ -80,6 +80,10 @@ class RainPairs:
             property that a crop, and a network with a small receptive field, cannot tell
             from a hazy but clear scene; a fast model trained with it learned to "defog"
             everything (light rain fell from 43 to 26.5 dB PSNR).
+        scale_min: each crop is taken from the frame shrunk by a random factor in
+            ``[scale_min, 1]`` (and its rain drawn for that smaller camera), so the network
+            also sees lane dashes as thin as streaks on a low-resolution camera and learns
+            to keep them. 1 disables it.
         seed: the base seed.
 
     ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
@@ -96,6 +100,7 @@ class RainPairs:
         flips: bool = True,
         jitter: float = 0.1,
         fog: bool = False,
+        scale_min: float = 1.0,
         seed: int = 0,
     ) -> None:
         if not frames:
@@ -113,6 +118,9 @@ class RainPairs:
         self.flips = flips
         self.jitter = jitter
         self.fog = fog
+        if not 0.1 <= scale_min <= 1.0:
+            raise ClearlaneError(f"scale_min {scale_min}: use a value in 0.1..1")
+        self.scale_min = scale_min
         self.seed = seed
 
     def __len__(self) -> int:
@@ -136,8 +144,15 @@ class RainPairs:
         frame = self.frames[int(rng.integers(len(self.frames)))]
         h, w = frame.shape[:2]
         p = self.patch_px
-        y, x = int(rng.integers(0, h - p + 1)), int(rng.integers(0, w - p + 1))
-        crop = frame[y : y + p, x : x + p]
+        k = 1.0 if self.scale_min >= 1.0 else float(rng.uniform(self.scale_min, 1.0))
+        src = min(round(p / k), h, w)  # the crop that shrinks to p
+        y, x = int(rng.integers(0, h - src + 1)), int(rng.integers(0, w - src + 1))
+        crop = frame[y : y + src, x : x + src]
+        if src != p:
+            import cv2
+
+            crop = cv2.resize(crop, (p, p), interpolation=cv2.INTER_AREA)
+            w = round(w * p / src)
         if self.flips and rng.random() < 0.5:
             crop = crop[:, ::-1]
         if self.jitter:

@@ -38,7 +38,7 @@ MIN_LOG_DENSITY = float(np.log(1e-3))  # under 0.1 % of pixels on a bright line
 
 
 def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
-    """The four rain cues of one frame (see the module docstring).
+    """The six rain cues of one frame (see the module docstring).
 
     Args:
         image: (H, W, 3) uint8 BGR or (H, W) grey, any size; resized to ``width_px`` wide
@@ -55,17 +55,15 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
         grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
     g = grey.astype(np.float32) * (1 / 255)
     fine = cv2.GaussianBlur(g, (5, 5), 1.0)
-    bright, dark, c2, s2 = _ridges(fine)
+    bright, dark, c2, s2, norm = _ridges(fine)
     coarse_bright = _ridges(cv2.GaussianBlur(g, (0, 0), 2.5))[0]
     energy = float(bright.mean())
-    density = float((bright > 0.02).mean())
+    density = float(cv2.countNonZero(cv2.compare(bright, 0.02, cv2.CMP_GT))) / bright.size
     # doubled angle of the across-line direction; equal orientations add, crossing ones cancel
-    norm = np.maximum(cv2.sqrt(c2 * c2 + s2 * s2), 1e-9)
     total = float(bright.sum())
+    weight = cv2.divide(bright, cv2.max(norm, 1e-9)).ravel()
     coherence = (
-        float(np.hypot((bright * c2 / norm).sum(), (bright * s2 / norm).sum()) / total)
-        if total > 0
-        else 0.0
+        float(np.hypot(weight @ c2.ravel(), weight @ s2.ravel()) / total) if total > 0 else 0.0
     )
     small = cv2.resize(fine, (g.shape[1] // 2, g.shape[0] // 2), interpolation=cv2.INTER_AREA)
     return np.array(
@@ -84,18 +82,22 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
 
 
 def _ridges(g: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Bright-line and dark-line strength from the Hessian eigenvalues, plus the doubled-angle
-    components (cos, sin) of the across-line direction."""
+    """Bright-line and dark-line strength from the Hessian eigenvalues, the doubled-angle
+    components (cos, sin) of the across-line direction and their magnitude (OpenCV
+    arithmetic: numpy's temporaries made this the score's main cost)."""
     gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3)
     gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3)
     gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3)
-    half_trace = 0.5 * (gxx + gyy)
-    root = cv2.sqrt(0.25 * (gxx - gyy) ** 2 + gxy**2)
-    low, high = half_trace - root, half_trace + root  # eigenvalues, low <= high
+    c2 = cv2.subtract(gxx, gyy)
+    s2 = cv2.add(gxy, gxy)
+    norm = cv2.magnitude(c2, s2)
+    half_trace = cv2.addWeighted(gxx, 0.5, gyy, 0.5, 0)
+    low = cv2.scaleAdd(norm, -0.5, half_trace)  # eigenvalues, low <= high
+    high = cv2.scaleAdd(norm, 0.5, half_trace)
     # a bright line: strongly negative across, flat along; a dark line the mirror image
-    bright = np.maximum(-low - np.abs(high), 0)
-    dark = np.maximum(high - np.abs(low), 0)
-    return bright, dark, gxx - gyy, 2 * gxy
+    bright = cv2.max(cv2.subtract(-low, np.abs(high)), 0)
+    dark = cv2.max(cv2.subtract(high, np.abs(low)), 0)
+    return bright, dark, c2, s2, norm
 
 
 @dataclass(frozen=True)
