@@ -3,7 +3,7 @@
     python benchmarks/run_speed.py [--data ../shared/data] [--models rrbc_fast ...] [--repeats 3]
 
 On udacity/clips/project_video_short.mp4 (1280x720), the first 120 frames:
-- in memory (decoded frames): detect only; auto on the clean clip (the rain score every 30
+- in memory (decoded frames): detect only; auto on the clean clip (the rain score every 60
   frames, no deraining: what auto costs when it is dry); each model deraining every frame's
   road box (full resolution and, for rrbc_fast, half resolution) and, for rrbc_fast, the
   full frame; then detect. Frames/s and mean ms per stage.
@@ -76,7 +76,7 @@ def main() -> None:
         auto_runs.append(timed(lambda: LanePipeline("udacity", derain="auto"), frames, 1))
     for name, runs in (
         ("detect only", base_runs),
-        ("auto, clean clip (score every 30)", auto_runs),
+        ("auto, clean clip (score every 60)", auto_runs),
     ):
         rows[name] = {
             "fps": statistics.median(r["fps"] for r in runs),
@@ -131,7 +131,7 @@ def main() -> None:
             print(f"end to end {name:<23} {e2e[name]['fps']:8.1f} frames/s", file=sys.stderr)
 
     base = rows["detect only"]["fps"]
-    auto = rows["auto, clean clip (score every 30)"]["fps"]
+    auto = rows["auto, clean clip (score every 60)"]["fps"]
     result = {
         "clip": str(clip),
         "frames": len(frames),
@@ -139,10 +139,10 @@ def main() -> None:
         "end_to_end_jsonl": e2e,
         "auto_clean_speed_cost": 1 - auto / base,
         # the same from the stage timings: the rain score's share of auto's time per frame
-        "auto_clean_score_share": rows["auto, clean clip (score every 30)"]["stage_ms"].get(
+        "auto_clean_score_share": rows["auto, clean clip (score every 60)"]["stage_ms"].get(
             "rain_score", 0.0
         )
-        / sum(rows["auto, clean clip (score every 30)"]["stage_ms"].values()),
+        / sum(rows["auto, clean clip (score every 60)"]["stage_ms"].values()),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "run_speed.json").write_text(json.dumps(result, indent=2))

@@ -262,7 +262,7 @@ def run(
     ] = 0.7,
     rain_every: Annotated[
         int, typer.Option(help="--derain auto on video: score the rain every N frames.")
-    ] = 30,
+    ] = 60,
     camera: CameraOpt = "udacity",
     method: MethodOpt = "progressive",
     no_track: NoTrackOpt = False,
@@ -635,7 +635,7 @@ def demo(
     typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
     typer.echo(f"\n== {clip.name} with synthetic '{preset}' rain")
     synthesize_path(clip, output / "rainy", preset=preset, seed=0, progress=_progress)
-    pipe = _pipeline("udacity", "progressive", True, "auto", "rrbc_fast", "road", 0.7, 30)
+    pipe = _pipeline("udacity", "progressive", True, "auto", "rrbc_fast", "road", 0.7, 60)
     s = run_to_outputs(
         output / "rainy" / "rainy.mp4",
         output / "rainy_clip",

@@ -97,7 +97,7 @@ class LanePipeline:
             lane dashes are as thin as rain streaks and the network removes them (TuSimple
             clean, ego accuracy 0.727 -> 0.568 when derained at 0.4 scale; 0.637 at native).
         rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
-            ~8 ms, so every 30th frame (about a second) keeps auto's cost on dry video small.
+            6-13 ms, so every 60th frame (about two seconds) keeps auto under 10 % on dry video.
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP
@@ -114,7 +114,7 @@ class LanePipeline:
     derain_model: str = "rrbc_fast"
     derain_region: str = "road"
     derain_scale: float = 0.7
-    rain_every: int = 30
+    rain_every: int = 60
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
