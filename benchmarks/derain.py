@@ -23,7 +23,7 @@ from clearlane.derain.infer import Derainer, bundled_models
 from clearlane.io.sources import VideoReader
 from clearlane.metrics.image import psnr, ssim
 from clearlane.rain.model import synthesize
-from common import parse_args
+from common import median_seconds, parse_args
 
 
 def rain_set(data, name):
@@ -76,20 +76,11 @@ def main() -> int:
     rows = {"input": {k: score(v, lambda x: x) for k, v in sets.items()}}
     for name in names:
         net = Derainer(name, tile_px=1024)
-        net(probe)
-        t = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            net(probe)
-            t.append(time.perf_counter() - t0)
-        t_bev = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            net(bev)
-            t_bev.append(time.perf_counter() - t0)
+        sec_probe = median_seconds(lambda net=net: net(probe), args.repeats)
+        sec_bev = median_seconds(lambda net=net: net(bev), args.repeats)
         rows[name] = {k: score(v, net) for k, v in sets.items()}
-        rows[name]["seconds_480x320"] = statistics.median(t)
-        rows[name]["seconds_640x360"] = statistics.median(t_bev)
+        rows[name]["seconds_480x320"] = sec_probe
+        rows[name]["seconds_640x360"] = sec_bev
         rows[name]["parameters"] = net.meta.get("parameters")
         rows[name]["trained_steps"] = net.meta.get("trained_steps")
         if args.record:

@@ -15,9 +15,7 @@ Writes results/derain_variants.json.
 from __future__ import annotations
 
 import json
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +23,7 @@ import numpy as np
 from clearlane.derain.export import export_onnx
 from clearlane.derain.infer import Derainer
 from clearlane.derain.model import count_parameters, create_model, list_models
-from common import parse_args
+from common import median_seconds, parse_args
 
 
 def main() -> None:
@@ -41,17 +39,12 @@ def main() -> None:
             path = Path(tmp) / f"{name}_{len(rows)}.onnx"
             export_onnx(model, path, variant=name, meta={"model_args": kw})
             net = Derainer(path)
-            net(probe)
-            times = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                net(probe)
-                times.append(time.perf_counter() - t0)
+            seconds = median_seconds(lambda net=net: net(probe), args.repeats)
             rows[label] = {
                 "config": model.config,
                 "parameters": count_parameters(model),
                 "receptive_field_px": model.receptive_field,
-                "seconds_480x320": statistics.median(times),
+                "seconds_480x320": seconds,
             }
     print("| variant | recurrence | depth | channels | stages | params | s per 480x320 |")
     print("|---|---|---|---|---|---|---|")

@@ -88,7 +88,7 @@ def conditions(models: list[str]) -> list[tuple[str, dict]]:
         out.append((f"{m} x0.7", {"derain": m, "derain_scale": 0.7}))
         out.append((f"{m} x0.5", {"derain": m, "derain_scale": 0.5}))
         out.append((f"{m} full", {"derain": m, "derain_region": "full", "derain_scale": 1.0}))
-    out.append((AUTO, {"derain": "auto", "rain_every": 1}))
+    out.append((AUTO, {"derain": "auto"}))
     return out
 
 
@@ -102,9 +102,8 @@ def score_set(labels, root, camera, presets, seeds, models, derainers) -> dict:
         opts = dict(opts)
         if opts.get("derain") in derainers:
             opts["derain"] = derainers[opts["derain"]]
-        pipe = LanePipeline(camera, track=False, **opts)
-        if pipe.gate is not None:
-            pipe.gate.every = 1
+        # unrelated frames: each gets its own rain decision
+        pipe = LanePipeline(camera, track=False, **{"rain_every": 1, **opts})
         t0 = time.perf_counter()
         ev = evaluate_lanes(labels, root, pipe, transform=transform)
         s = ev.summary()

@@ -61,14 +61,15 @@ def run_to_outputs(
     if out.exists() and not out.is_dir():
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
     pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
-    if pipe.gate is not None and not is_video(src) and not pipe.track:
+    video_in = is_video(src)
+    if pipe.gate is not None and not video_in and not pipe.track:
         pipe.gate.every = 1  # unrelated images: each one gets its own rain decision
     frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
     jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
     writer = JsonlWriter(jsonl_path)
     vid = None
-    if is_video(src) and video:
+    if video_in and video:
         vid = VideoWriter(out / "annotated.mp4", fps=video_fps(src))
     bar = progress(count_frames(src), src.name) if progress else None
     n = found = derained_frames = 0
@@ -99,7 +100,7 @@ def run_to_outputs(
                 rec["name"] = frame.name
                 writer.write(rec)
                 timeline.append({k: rec[k] for k in _TIMELINE_KEYS})
-                if vid is None and is_video(src):
+                if vid is None and video_in:
                     if bar is not None:
                         bar.update(1)
                     continue

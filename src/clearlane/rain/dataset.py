@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..camera.calibration import IMAGE_SUFFIXES
@@ -35,8 +36,6 @@ def load_clean_frames(
     Raises:
         ClearlaneError: a missing source, or nothing found.
     """
-    import cv2
-
     frames: list[np.ndarray] = []
 
     def add(img: np.ndarray) -> None:
@@ -149,8 +148,6 @@ class RainPairs:
         y, x = int(rng.integers(0, h - src + 1)), int(rng.integers(0, w - src + 1))
         crop = frame[y : y + src, x : x + src]
         if src != p:
-            import cv2
-
             crop = cv2.resize(crop, (p, p), interpolation=cv2.INTER_AREA)
             w = round(w * p / src)
         if self.flips and rng.random() < 0.5:
