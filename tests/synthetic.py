@@ -44,6 +44,7 @@ def render_road(
     heading: float = 0.0,
     offset_px: float = 0.0,
     dashed: bool = False,
+    dots: bool = False,
     shadows: bool = False,
     seed: int = 0,
 ) -> Road:
@@ -54,6 +55,8 @@ def render_road(
         heading: the shared ``b``.
         offset_px: lateral shift of the lane from the view's centre.
         dashed: right line dashed (3 m on, 9 m off) instead of solid.
+        dots: right line of raised pavement markers instead (10 cm dots every 1.2 m, as
+            Botts' dots on Californian highways).
         shadows: dark bands across the road (a tree line's shadow).
     """
     rng = np.random.default_rng(seed)
@@ -80,6 +83,11 @@ def render_road(
         xs = np.polyval(line, ys) * scale
         for row, x in enumerate(xs):
             if is_dashed and ((h - ys[row]) * my) % 12.0 > 3.0:
+                continue
+            if line is right and dots:
+                if ((h - ys[row]) * my) % 1.2 < 0.1:
+                    r = 0.05 / mx * scale
+                    big[row, int(round(x - r)) : int(round(x + r))] = (235, 235, 235)
                 continue
             x0, x1 = int(round(x - half_w)), int(round(x + half_w))
             big[row, max(x0, 0) : max(x1, 0)] = (225, 225, 225) if line is right else (40, 200, 230)

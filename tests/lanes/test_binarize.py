@@ -3,7 +3,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clearlane.lanes.binarize import binarize, cross_threshold, lab_b, percentile_u8, top_hat
+from clearlane.lanes.binarize import (
+    binarize,
+    cross_threshold,
+    lab_b,
+    percentile_u8,
+    raised_dots,
+    top_hat,
+)
 
 
 def road(h=200, w=300, level=90):
@@ -64,3 +71,33 @@ def test_binarize_is_deterministic_and_does_not_touch_its_input():
     copy = img.copy()
     assert np.array_equal(binarize(img), binarize(img))
     assert np.array_equal(img, copy)
+
+
+def test_raised_dots_keeps_rows_of_small_blobs_and_drops_the_rest():
+    mask = np.zeros((200, 120), np.uint8)
+    for y in range(20, 200, 30):  # a row of 3x3 dots 30 rows apart
+        mask[y : y + 3, 40:43] = 255
+    mask[100:103, 90:93] = 255  # a lone speck
+    mask[50:53, 70:82] = 255  # a blob too wide for a dot (and another 30 rows below)
+    mask[80:83, 70:82] = 255
+    mask[150, 10] = mask[180, 10] = 255  # aligned, but single pixels
+    out = raised_dots(mask, max_px=5, stretch_px=13, align_px=3, spacing_px=(8, 80))
+    assert out.dtype == np.uint8 and set(np.unique(out)) <= {0, 255}
+    # every dot is drawn, stretched to 13 rows around it
+    for y in range(20, 200, 30):
+        assert out[max(0, y - 6) : y + 9, 40:43].all()
+    assert not out[:, 60:].any()  # the speck and the wide blobs
+    assert not out[:, :20].any()  # the single pixels
+    assert not raised_dots(np.zeros_like(mask)).any()
+
+
+def test_binarize_puts_back_the_dots_the_vertical_opening_drops():
+    img = np.full((240, 160, 3), 90, np.uint8)
+    img[:, 30:36] = 225  # a painted line survives the opening
+    for y in range(10, 240, 24):
+        img[y : y + 3, 110:113] = 235  # dots 3 rows tall: shorter than the opening
+    kw = {"vertical_open_px": 7}
+    with_dots, without = binarize(img, **kw), binarize(img, dot_contrast=0, **kw)
+    assert with_dots[:, 32].all() and without[:, 32].all()
+    assert not without[:, 100:].any()
+    assert with_dots[10:13, 111].all() and with_dots[:, 100:].sum() > 10 * 9 * 255

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from clearlane.io.sources import iter_frames, read_image
-from clearlane.lanes.detectors import HoughDetector, ProgressiveDetector, SearchConfig
+from clearlane.lanes.detectors import (
+    HoughDetector,
+    ProgressiveDetector,
+    SearchConfig,
+    ThresholdConfig,
+)
 from clearlane.pipeline import LanePipeline
 from clearlane.types import Origin
 from synthetic import render_road, synthetic_profile
@@ -46,6 +51,23 @@ def test_progressive_recovers_known_polynomials(detector, name, joint_fit):
     assert max_error(lanes.left.coeffs, road.left) < TOLERANCE_PX
     assert max_error(lanes.right.coeffs, road.right) < TOLERANCE_PX
     assert abs(lanes.left.coeffs[0] - road.left[0]) < 2e-5
+
+
+@pytest.mark.parametrize("road", [{}, {"curvature": 2e-4}, {"offset_px": 30.0}])
+def test_a_line_of_raised_markers_alone_is_recovered(road):
+    # joint_fit off: the dotted side must stand on its own pixels, not borrow the shape
+    road = render_road(seed=3, dots=True, **road)
+    search = SearchConfig(joint_fit=False)
+    det = ProgressiveDetector(synthetic_profile(), search=search)
+    without = ProgressiveDetector(
+        synthetic_profile(), search=search, threshold=ThresholdConfig(dot_contrast=0)
+    )
+    lanes, plain = det(road.image), without(road.image)
+    assert lanes.right is not None, lanes.status
+    assert max_error(lanes.right.coeffs, road.right) < TOLERANCE_PX
+    assert max_error(lanes.left.coeffs, road.left) < TOLERANCE_PX
+    # the vertical opening alone keeps a fraction of the dots and misplaces the line
+    assert lanes.right.support > 3 * plain.right.support
 
 
 def test_curvature_and_offset_follow_the_geometry():

@@ -42,6 +42,9 @@ class ThresholdConfig:
     cross_vertical: bool = False
     vertical_open_px: int = 7
     vertical_smooth_px: int = 0
+    dot_contrast: float = 1.5
+    dot_max_px: int = 5
+    dot_stretch_px: int = 13
 
 
 @dataclass(frozen=True)
