@@ -96,6 +96,12 @@ class LanePipeline:
             profile, say TuSimple's 0.4-scale copies, is enlarged to it first: at 0.4 scale
             lane dashes are as thin as rain streaks and the network removes them (TuSimple
             clean, ego accuracy 0.727 -> 0.568 when derained at 0.4 scale; 0.637 at native).
+        rain_lag: a score (after a clip's first) runs on a worker thread and takes effect
+            this many frames later (see :class:`RainGate`); 0 scores in line.
+        derain_check: ``auto`` also detects on the raw frame when it derains, and keeps
+            the more confident of the two results (``Lanes.derained`` says which won): the
+            rain score calls some clean frames rainy, and deraining a clean frame can thin
+            its dashes.
         rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
             6-13 ms, so every 60th frame (about two seconds) keeps auto under 10 % on dry video.
 
@@ -115,6 +121,8 @@ class LanePipeline:
     derain_region: str = "road"
     derain_scale: float = 0.7
     rain_every: int = 60
+    rain_lag: int = 3
+    derain_check: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -133,7 +141,7 @@ class LanePipeline:
             self.derainer = self.derain
         elif self.derain == "auto":
             self.derainer = Derainer(self.derain_model)
-            self.gate = RainGate(every=self.rain_every)
+            self.gate = RainGate(every=self.rain_every, lag=self.rain_lag)
         elif self.derain not in (None, "none", ""):
             self.derainer = Derainer(self.derain)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
@@ -199,6 +207,13 @@ class LanePipeline:
         lanes = det(
             derained if derained is not None else image, prior=prior, frame_index=frame_index
         )
+        if derained is not None and self.gate is not None and self.derain_check:
+            # the score errs both ways; detection costs a few ms against the network's tens,
+            # so auto also reads the raw frame and keeps whichever lanes are more confident
+            with pre("derain_check"):
+                raw = det(image, prior=prior, frame_index=frame_index)
+            if raw.confidence > lanes.confidence:
+                lanes, derained = raw, None
         with t("track"):
             if self.tracker is not None:
                 lanes = self.tracker.update(lanes)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -54,8 +55,11 @@ class FakeScorer:
         self.scores = list(scores)
         self.calls = 0
 
+        self.threads = []
+
     def __call__(self, image):
         self.calls += 1
+        self.threads.append(threading.current_thread().name)
         return self.scores.pop(0)
 
 
@@ -68,6 +72,22 @@ def test_gate_scores_every_nth_frame_with_hysteresis():
     # 0.55 -> on (first frame: threshold); 0.45 stays on (above off); 0.35 -> off; 0.65 -> on
     assert rainy == [True] * 6 + [False] * 3 + [True] * 3
     assert [d[1] for d in decisions][:4] == [0.55, None, None, 0.45]
+
+
+def test_gate_with_lag_applies_each_score_lag_frames_late_off_the_main_thread():
+    fake = FakeScorer([0.55, 0.45, 0.35, 0.65])
+    gate = RainGate(fake, every=3, on=0.6, off=0.4, lag=2)
+    decisions = [gate(None) for _ in range(12)]
+    # frame 0 is scored at once; the scores of frames 3, 6, 9 take effect at 5, 8, 11
+    assert [d[0] for d in decisions] == [True] * 8 + [False] * 3 + [True]
+    assert [d[1] for d in decisions] == [0.55] + [None] * 4 + [0.45] + [None] * 2 + [0.35] + [
+        None
+    ] * 2 + [0.65]
+    assert fake.threads[0] == threading.current_thread().name
+    assert all(t.startswith("rain-score") for t in fake.threads[1:])
+    gate.reset()  # a new clip: its first frame is scored at once again
+    gate.scorer = FakeScorer([0.2])
+    assert gate(None) == (False, 0.2)
 
 
 def test_gate_rejects_crossed_thresholds():

@@ -15,6 +15,7 @@ frame.
 from __future__ import annotations
 
 import json
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -185,6 +186,12 @@ class RainGate:
     and off below ``off`` (hysteresis), so a borderline clip does not flicker between
     derained and raw frames. ``every=1`` scores every frame (unrelated images).
 
+    With ``lag`` > 0 the score of frame k (after the first) runs on a worker thread while
+    frames k .. k + lag - 1 are processed, and takes effect at frame k + lag: OpenCV
+    releases the GIL, so on a machine with a spare core the score costs the stream almost
+    nothing, and the decision is still the same for every run (it waits for the score at
+    frame k + lag if it is not ready).
+
     Attributes:
         last_score: the most recent probability (None before the first frame).
         rainy: the current decision.
@@ -197,29 +204,51 @@ class RainGate:
         every: int = 10,
         on: float = 0.6,
         off: float = 0.4,
+        lag: int = 0,
     ) -> None:
         if not 0 <= off <= on <= 1:
             raise ClearlaneError(f"rain gate thresholds need 0 <= off <= on <= 1 (got {off}, {on})")
         self.scorer = scorer or RainScorer.load()
         self.every = max(1, int(every))
         self.on, self.off = on, off
+        self.lag = max(0, int(lag))
+        self._pool = None
         self.reset()
 
     def reset(self) -> None:
         self._count = 0
+        self._pending: tuple[int, Future] | None = None  # (frame it applies at, score)
         self.last_score: float | None = None
         self.rainy = False
 
+    def _decide(self, score: float, first: bool) -> None:
+        self.last_score = score
+        if first:
+            self.rainy = score >= self.scorer.threshold
+        elif self.rainy and score < self.off:
+            self.rainy = False
+        elif not self.rainy and score > self.on:
+            self.rainy = True
+
     def __call__(self, image: np.ndarray) -> tuple[bool, float | None]:
-        """(derain this frame?, the score if this frame was scored else None)."""
+        """(derain this frame?, the score if one took effect at this frame else None).
+
+        ``image`` must not be modified before the score that reads it takes effect.
+        """
         scored = None
-        if self._count % self.every == 0:
-            scored = self.last_score = self.scorer(image)
-            if self._count == 0:
-                self.rainy = scored >= self.scorer.threshold
-            elif self.rainy and scored < self.off:
-                self.rainy = False
-            elif not self.rainy and scored > self.on:
-                self.rainy = True
+        n = self._count
+        if self._pending is not None and self._pending[0] == n:
+            scored = self._pending[1].result()
+            self._pending = None
+            self._decide(scored, first=False)
+        if n % self.every == 0:
+            lag = min(self.lag, self.every - 1)
+            if n == 0 or lag == 0:
+                scored = self.scorer(image)
+                self._decide(scored, first=n == 0)
+            else:
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(1, thread_name_prefix="rain-score")
+                self._pending = (n + lag, self._pool.submit(self.scorer, image))
         self._count += 1
         return self.rainy, scored
