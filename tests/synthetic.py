@@ -46,6 +46,7 @@ def render_road(
     dashed: bool = False,
     dots: bool = False,
     shadows: bool = False,
+    right_grey: int = 225,
     seed: int = 0,
 ) -> Road:
     """A camera frame of a road whose lines are known quadratics in the bird's-eye view.
@@ -58,6 +59,7 @@ def render_road(
         dots: right line of raised pavement markers instead (10 cm dots every 1.2 m, as
             Botts' dots on Californian highways).
         shadows: dark bands across the road (a tree line's shadow).
+        right_grey: grey level of the right line's paint (the road is ~95).
     """
     rng = np.random.default_rng(seed)
     prof = synthetic_profile()
@@ -90,7 +92,8 @@ def render_road(
                     big[row, int(round(x - r)) : int(round(x + r))] = (235, 235, 235)
                 continue
             x0, x1 = int(round(x - half_w)), int(round(x + half_w))
-            big[row, max(x0, 0) : max(x1, 0)] = (225, 225, 225) if line is right else (40, 200, 230)
+            paint = (right_grey,) * 3 if line is right else (40, 200, 230)
+            big[row, max(x0, 0) : max(x1, 0)] = paint
     if shadows:
         for y0 in rng.uniform(0, h * scale * 0.8, 3):
             band = slice(int(y0), int(y0 + rng.uniform(0.1, 0.2) * h * scale))

@@ -101,3 +101,14 @@ def test_binarize_puts_back_the_dots_the_vertical_opening_drops():
     assert with_dots[:, 32].all() and without[:, 32].all()
     assert not without[:, 100:].any()
     assert with_dots[10:13, 111].all() and with_dots[:, 100:].sum() > 10 * 9 * 255
+
+
+def test_strong_paint_raises_the_white_threshold_over_faint_ridges():
+    img = np.full((200, 300, 3), 100, np.uint8)
+    img[:, 60:66] = 230  # fresh paint, +130
+    img[:, 200:204] = 112  # a faint ridge, +12: a concrete joint's bright shoulder
+    raised = binarize(img, white_tophat_floor=10, white_tophat_min=60)
+    sensitive = binarize(img, white_tophat_floor=10, white_tophat_min=60, white_peak_fraction=0)
+    assert raised[:, 62].all() and sensitive[:, 62].all()
+    assert not raised[:, 195:210].any()
+    assert sensitive[:, 201].all()

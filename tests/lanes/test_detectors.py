@@ -70,6 +70,15 @@ def test_a_line_of_raised_markers_alone_is_recovered(road):
     assert lanes.right.support > 3 * plain.right.support
 
 
+def test_a_faint_line_beside_strong_paint_is_found_by_the_sensitive_retry():
+    # bright yellow on the left raises the white threshold above a faint dashed right line
+    road = render_road(seed=3, dashed=True, right_grey=110)
+    lanes = ProgressiveDetector(synthetic_profile())(road.image)
+    assert "sensitive threshold" in lanes.status
+    assert max_error(lanes.right.coeffs, road.right) < TOLERANCE_PX
+    assert max_error(lanes.left.coeffs, road.left) < TOLERANCE_PX
+
+
 def test_curvature_and_offset_follow_the_geometry():
     pipe = LanePipeline(synthetic_profile(), track=False)
     straight = pipe.process(render_road().image)

@@ -56,6 +56,26 @@ def test_pair_fit_shares_shape_and_lets_a_sparse_side_borrow_it():
     assert not fit_lane(xr, yr, image_height=480)
 
 
+def test_pair_fit_lets_two_well_supported_sides_keep_their_own_shapes():
+    # lines that converge in the view (its pitch is off for this frame): a shared shape
+    # would put one of them up to 20 px off at the far end
+    left_true = np.array([0.0, 0.02, 150.0])
+    right_true = np.array([0.0, -0.02, 330.0])
+    xl, yl = quadratic_points(left_true, n=1200, noise=1.0, seed=7, y0=10)
+    xr, yr = quadratic_points(right_true, n=1000, noise=1.0, seed=8, y0=10)
+    xs, ys = quadratic_points(right_true, n=300, noise=1.0, seed=9, y0=10)  # sparse
+    rows = np.linspace(0, 479, 20)
+    left, right = fit_lane_pair((xl, yl), (xr, yr), image_height=480)
+    for fit, true in ((left, left_true), (right, right_true)):
+        assert np.abs(fit.x_at(rows) - np.polyval(true, rows)).max() < 1.5
+    _, shared = fit_lane_pair((xl, yl), (xr, yr), image_height=480, own_shape_pixels=0)
+    assert np.abs(shared.x_at(rows) - np.polyval(right_true, rows)).max() > 5
+    # a sparse side still takes the shared shape
+    _, sparse = fit_lane_pair((xl, yl), (xs, ys), image_height=480)
+    _, joint = fit_lane_pair((xl, yl), (xs, ys), image_height=480, own_shape_pixels=0)
+    assert np.allclose(sparse.coeffs, joint.coeffs)
+
+
 def test_pair_fit_resists_outliers():
     shape = np.array([0.0, 0.0, 0.0])
     xl, yl = quadratic_points(shape + [0, 0, 160], n=500, seed=4)

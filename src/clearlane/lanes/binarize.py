@@ -69,12 +69,15 @@ def cross_threshold(
     return cv2.max(horiz_ok, vert_ok)
 
 
-def percentile_u8(channel: np.ndarray, q: float) -> int:
+def percentile_u8(channel: np.ndarray, q: float | tuple[float, ...]) -> int | tuple[int, ...]:
     """The ``q``-th percentile (0-100) of a uint8 image from its histogram (~20x cheaper
-    than ``np.percentile``, which sorts)."""
+    than ``np.percentile``, which sorts); a tuple of ``q`` gives a tuple, from one
+    histogram."""
     hist = cv2.calcHist([channel], [0], None, [256], [0, 256]).ravel()
     cdf = np.cumsum(hist)
-    return int(np.searchsorted(cdf, q / 100.0 * cdf[-1]))
+    qs = np.atleast_1d(np.asarray(q, float))
+    out = tuple(int(v) for v in np.searchsorted(cdf, qs / 100.0 * cdf[-1]))
+    return out if isinstance(q, tuple) else out[0]
 
 
 def binarize(
@@ -84,6 +87,8 @@ def binarize(
     white_tophat_min: int = 30,
     white_tophat_floor: int = 10,
     white_percentile: float = 96.0,
+    white_peak_percentile: float = 99.9,
+    white_peak_fraction: float = 0.4,
     yellow_b_min: int = 148,
     yellow_tophat_min: int = 8,
     cross_arm_px: int = 9,
@@ -100,18 +105,20 @@ def binarize(
 
     White: top-hat of the RGB R channel (white and yellow paint are both bright in R) and
     the cross threshold on R. The top-hat threshold adapts per image: the
-    ``white_percentile`` of the response, clamped to [``white_tophat_floor``,
-    ``white_tophat_min``]. Fresh paint on asphalt then needs the full contrast, while faint
-    dashes on bright concrete (where no pixel reaches it) are still kept; the cross test's
-    margin is ``cross_margin`` times that threshold. Yellow: LAB b above ``yellow_b_min`` and
+    ``white_percentile`` of the response, or ``white_peak_fraction`` of its
+    ``white_peak_percentile`` when that is higher (a few strong dashes in view), clamped
+    to [``white_tophat_floor``, ``white_tophat_min``]. Fresh paint on asphalt then needs
+    the full contrast, while faint dashes on bright concrete (where no pixel reaches it)
+    are still kept; the cross test's margin is ``cross_margin`` times that threshold.
+    ``white_peak_fraction=0`` is the most sensitive setting (the detector retries with it
+    when a side finds too little). Yellow: LAB b above ``yellow_b_min`` and
     a small b top-hat, so a yellowish verge does not pass as a line. With
     ``vertical_open_px`` > 0 the result is opened with a vertical line of that length, which
     keeps near-vertical markings and drops the diagonal streaks that vehicles in
     neighbouring lanes smear into a bird's-eye view. ``vertical_smooth_px`` averages the
     white top-hat over that many rows before thresholding. With the opening on and
     ``dot_contrast`` > 0, the compact blobs it removed whose top-hat exceeds
-    ``dot_contrast`` times the white threshold come back (see :func:`raised_dots`; TuSimple
-    ego-lane accuracy 0.727 -> 0.81 on the shared 10-frame sample, Udacity unchanged).
+    ``dot_contrast`` times the percentile threshold come back (see :func:`raised_dots`).
 
     Args:
         bev_bgr: (H, W, 3) uint8 bird's-eye image, BGR.
@@ -125,8 +132,12 @@ def binarize(
         # Markings are coherent along the bird's-eye vertical, road texture is not:
         # averaging k rows raises a faint line's contrast over texture by about sqrt(k).
         th_red = cv2.blur(th_red, (1, int(vertical_smooth_px)))
+    typical, peak = percentile_u8(th_red, (white_percentile, white_peak_percentile))
+    dot_level = int(np.clip(typical, white_tophat_floor, white_tophat_min))
+    # strong paint in view raises the bar: the faint shoulders of concrete joints, which
+    # the floor lets through, then fail, while the paint still passes with room to spare
     level = int(
-        np.clip(percentile_u8(th_red, white_percentile), white_tophat_floor, white_tophat_min)
+        np.clip(max(typical, white_peak_fraction * peak), white_tophat_floor, white_tophat_min)
     )
     _, white = cv2.threshold(th_red, level, 255, cv2.THRESH_BINARY)
     white = cv2.min(
@@ -151,7 +162,7 @@ def binarize(
         if dot_contrast > 0:
             # the opening also drops raised pavement markers (Botts' dots), which are all
             # that marks many Californian lanes: put the compact, high-contrast ones back
-            _, strong = cv2.threshold(th_red, int(dot_contrast * level), 255, cv2.THRESH_BINARY)
+            _, strong = cv2.threshold(th_red, int(dot_contrast * dot_level), 255, cv2.THRESH_BINARY)
             dropped = cv2.min(cv2.subtract(out, opened), strong)
             opened = cv2.max(
                 opened, raised_dots(dropped, max_px=dot_max_px, stretch_px=dot_stretch_px)

@@ -34,6 +34,8 @@ class ThresholdConfig:
     white_tophat_min: int = 30
     white_tophat_floor: int = 10
     white_percentile: float = 96.0
+    white_peak_percentile: float = 99.9
+    white_peak_fraction: float = 0.4
     yellow_b_min: int = 148
     yellow_tophat_min: int = 8
     cross_arm_px: int = 9
@@ -62,6 +64,8 @@ class SearchConfig:
         min_span: fewest rows for a fit, as a fraction of the bird's-eye height.
         joint_fit: fit both lines with a shared shape (see ``fit_lane_pair``); off, each
             line is fitted alone as in the chapter.
+        own_shape_pixels, own_shape_span: with ``joint_fit``, a side with this much
+            support keeps its own shape (see ``fit_lane_pair``).
     """
 
     n_windows: int = 9
@@ -71,6 +75,8 @@ class SearchConfig:
     min_pixels: int = 150
     min_span: float = 0.35
     joint_fit: bool = True
+    own_shape_pixels: int = 800
+    own_shape_span: float = 0.8
 
 
 def side_confidence(fit: LaneFit | None) -> float:
@@ -138,8 +144,15 @@ class ProgressiveDetector:
         )
         self._valid = self.mapper.valid_mask(margin_px=self._border)
 
-    def _binarize(self, top: np.ndarray, valid: np.ndarray) -> np.ndarray:
-        return cv2.min(binarize(top, **self._thr), valid)
+    def _binarize(
+        self, top: np.ndarray, valid: np.ndarray, *, sensitive: bool = False, dots: bool = True
+    ) -> np.ndarray:
+        thr = self._thr
+        if sensitive or not dots:
+            thr = {**thr, "white_peak_fraction": 0.0} if sensitive else dict(thr)
+            if not dots:
+                thr["dot_contrast"] = 0.0
+        return cv2.min(binarize(top, **thr), valid)
 
     def warp(self, image: np.ndarray) -> np.ndarray:
         return self.mapper.warp(image)
@@ -147,6 +160,9 @@ class ProgressiveDetector:
     def binary(self, image: np.ndarray) -> np.ndarray:
         """The combined binary in bird's-eye pixels, for debugging views."""
         return self._binarize(self.warp(image), self._valid)
+
+    def _passes(self, fits: tuple[LaneFit | FitFailure, ...]) -> bool:
+        return all(fits) and check_pair(fits[0], fits[1], self.view, self.gate).ok
 
     def _fit(self, pixels: MarkingPixels, idx: np.ndarray) -> LaneFit | FitFailure:
         s = self.search
@@ -159,7 +175,7 @@ class ProgressiveDetector:
         )
 
     def _fit_sides(
-        self, sides: list[tuple[MarkingPixels, np.ndarray]]
+        self, sides: list[tuple[MarkingPixels, np.ndarray]], *, own_shape: bool = True
     ) -> tuple[LaneFit | FitFailure, ...]:
         s = self.search
         h = self.view.size_px[1]
@@ -171,6 +187,8 @@ class ProgressiveDetector:
                 image_height=h,
                 min_pixels=s.min_pixels,
                 min_span=s.min_span,
+                own_shape_pixels=s.own_shape_pixels if own_shape else 0,
+                own_shape_span=s.own_shape_span,
             )
         return tuple(self._fit(p, i) for p, i in sides)
 
@@ -222,7 +240,10 @@ class ProgressiveDetector:
             strips = self.mapper.warp_column_spans(image, spans)
         with t("threshold"):
             valid = np.hstack([self._valid[:, a:b] for a, b in spans])
-            binary = self._binarize(strips, valid)
+            # no marker search and no per-side shapes here: a tracked line of dots that
+            # the band misses falls back to the full search, which has both; on painted
+            # lines they cost 0.5 ms a frame and the shared shape jitters less
+            binary = self._binarize(strips, valid, dots=False)
         with t("search"):
             sides, start = [], 0
             for p, (x0, x1) in zip(prior, spans):
@@ -231,7 +252,7 @@ class ProgressiveDetector:
                 )
                 sides.append((pixels, band_search(pixels, p, margin_px=m)))
                 start += x1 - x0
-            return self._fit_sides(sides)
+            return self._fit_sides(sides, own_shape=False)
 
     def __call__(
         self,
@@ -265,6 +286,15 @@ class ProgressiveDetector:
                 binary = self._binarize(top, self._valid)
             with t("search"):
                 fits = self._full_search(MarkingPixels(binary))
+            if self.threshold.white_peak_fraction > 0 and not self._passes(fits):
+                # strong paint on one side set a bar the other side's faint marking missed
+                with t("threshold"):
+                    binary = self._binarize(top, self._valid, sensitive=True)
+                with t("search"):
+                    retry = self._full_search(MarkingPixels(binary))
+                if (self._passes(retry), sum(map(bool, retry))) > (False, sum(map(bool, fits))):
+                    fits = retry
+                    status += "sensitive threshold. "
         left, right = (f if f else None for f in fits)
         reasons = [f"{side}: {f.reason}" for side, f in zip(("left", "right"), fits) if not f]
         conf = 0.5 * (side_confidence(left) + side_confidence(right))

@@ -198,6 +198,8 @@ def fit_lane_pair(
     min_side_pixels: int = 25,
     robust_iterations: int = 3,
     robust_px: float = 4.0,
+    own_shape_pixels: int = 800,
+    own_shape_span: float = 0.8,
 ) -> tuple[LaneFit | FitFailure, LaneFit | FitFailure]:
     """Fit both lines with one shape: ``x = a y^2 + b y + c_side``.
 
@@ -207,6 +209,9 @@ def fit_lane_pair(
     side then needs only ``min_side_pixels`` of its own, while the pair together must meet
     ``min_pixels`` and ``min_span``. Exact for straight lanes; for a curve of radius R the
     shared shape is off by about (lane width / R) of the curvature, under 1 % at R = 400 m.
+    The lines are parallel only when the view's pitch matches the frame's (a slope, a
+    braking car), so a side with ``own_shape_pixels`` of its own over ``own_shape_span`` of
+    the rows keeps its own shape from the same robust fit (0 turns that off).
 
     Texture and stray specks are down-weighted by ``robust_iterations`` rounds of Cauchy
     reweighting (weight ``1 / (1 + (r / robust_px)^2)``, so a pixel 12 px off counts a
@@ -245,27 +250,40 @@ def fit_lane_pair(
     is_l = np.r_[np.ones(nl), np.zeros(nr)]
     design = np.column_stack([t * t, t, is_l, 1.0 - is_l])
     try:
-        sol = _robust_lstsq(design, x, iterations=robust_iterations, scale_px=robust_px)
+        sol, weight = _robust_lstsq(design, x, iterations=robust_iterations, scale_px=robust_px)
     except np.linalg.LinAlgError:
         f = FitFailure("degenerate rows", n)
         return f, f
     at, bt, cl, cr = sol
     resid = x - design @ sol
-    a, b = at / y_mid**2, bt / y_mid
     fits = []
     for c_side, mask, ys_side in ((cl, is_l > 0, yl), (cr, is_l == 0, yr)):
-        coeffs = np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c_side])
         span = (float(ys_side.min()), float(ys_side.max()))
-        fits.append(
-            LaneFit(coeffs, span, int(mask.sum()), float(np.sqrt(np.mean(resid[mask] ** 2))))
-        )
+        shape = (at, bt, c_side)
+        r = resid[mask]
+        if (
+            own_shape_pixels
+            and mask.sum() >= own_shape_pixels
+            and (span[1] - span[0]) >= own_shape_span * image_height
+        ):
+            # a well-supported side needs no borrowed shape, and the two lines are only
+            # parallel if the view's pitch is right for this frame
+            # one solve, with the joint fit's robust weights: outliers stay down-weighted
+            own = np.column_stack([t[mask] ** 2, t[mask], np.ones(int(mask.sum()))])
+            ow = own * weight[mask, None]
+            shape = tuple(np.linalg.solve(ow.T @ own, ow.T @ x[mask]))
+            r = x[mask] - own @ np.asarray(shape)
+        a, b, c = shape[0] / y_mid**2, shape[1] / y_mid, shape[2]
+        coeffs = np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c])
+        fits.append(LaneFit(coeffs, span, int(mask.sum()), float(np.sqrt(np.mean(r**2)))))
     return fits[0], fits[1]
 
 
 def _robust_lstsq(
     design: np.ndarray, x: np.ndarray, *, iterations: int, scale_px: float
-) -> np.ndarray:
-    """Least squares, then ``iterations`` rounds of Cauchy-weighted least squares.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares, then ``iterations`` rounds of Cauchy-weighted least squares; returns
+    the solution and the last weights.
 
     Solved by normal equations: the design has 4 well-scaled columns (rows are normalised
     to [-1, 1]), so the 4x4 Gram matrix is well conditioned, and it is several times
@@ -279,4 +297,4 @@ def _robust_lstsq(
             w = 1.0 / (1.0 + (r / scale_px) ** 2)
         dw = design * w[:, None]
         sol = np.linalg.solve(dw.T @ design, dw.T @ x)
-    return sol
+    return sol, w
