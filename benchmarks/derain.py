@@ -60,6 +60,14 @@ def score(pairs, fn):
     }
 
 
+def quality_cells(row: dict) -> list[str]:
+    """'PSNR RGB / PSNR Y / SSIM Y' of a result row, per set (Rain12, Rain100H, road)."""
+    return [
+        f"{row[k]['psnr_rgb']:.2f} / {row[k]['psnr_y']:.2f} / {row[k]['ssim_y']:.3f}"
+        for k in ("rain12", "rain100h", "road")
+    ]
+
+
 def main() -> int:
     args = parse_args(__doc__, repeats=5, models=True)
     names = args.models or list(bundled_models())
@@ -103,10 +111,7 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|")
     for name, r in rows.items():
-        cells = [
-            f"{r[k]['psnr_rgb']:.2f} / {r[k]['psnr_y']:.2f} / {r[k]['ssim_y']:.3f}"
-            for k in ("rain12", "rain100h", "road")
-        ]
+        cells = quality_cells(r)
         sec = " | ".join(
             f"{r[k]:.3f}" if k in r else "-" for k in ("seconds_480x320", "seconds_640x360")
         )

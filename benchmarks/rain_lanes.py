@@ -5,9 +5,10 @@
 1. Labelled frames get synthetic rain at every preset with fixed seeds, then lane accuracy
    (TuSimple rules, ego lanes), the lane-found rate and the Y-PSNR against the clean frame of
    what the detector read (over the road box it reads) for: clean, rainy, rainy -> derained
-   with each model (road box at the camera's full resolution; rrbc_fast also at half
-   resolution, the default, and on the full frame), and rainy -> auto (rrbc_fast, road box,
-   half resolution; each frame scored). Data: the TuSimple sample (10 labelled frames, seeds
+   with each model (the slow ones at the default x0.7 of the camera's resolution; rrbc_fast
+   at x1, x0.7 and x0.5 on the road box and x1 on the full frame), and rainy -> auto
+   (rrbc_fast, road box, x0.7; each frame scored; where it derains, the more confident of
+   the raw and derained frames' lanes is kept). Data: the TuSimple sample (10 labelled frames, seeds
    0, 100, 200), and Udacity frames (the 8 test images and every 15th frame of both clips)
    whose reference lanes are the progressive detector's own answer on the clean frame, so
    "clean" is 100 % there by construction and the rows measure what rain and deraining

@@ -3,12 +3,13 @@
     python benchmarks/run_speed.py [--data ../shared/data] [--models rrbc_fast ...] [--repeats 3]
 
 On udacity/clips/project_video_short.mp4 (1280x720), the first 120 frames:
-- in memory (decoded frames): detect only; auto on the clean clip (the rain score every 60
-  frames, no deraining: what auto costs when it is dry); each model deraining every frame's
-  road box (full resolution and, for rrbc_fast, half resolution) and, for rrbc_fast, the
-  full frame; then detect. Frames/s and mean ms per stage.
+- in memory (decoded frames): detect only; auto on the clean clip (the rain score on the
+  first frame and every 60th, off the main thread after the first; no deraining: what auto
+  costs when it is dry); each model deraining every frame's road box (full resolution and,
+  for rrbc_fast, x0.7 (the default) and x0.5) and, for rrbc_fast, the full frame; then
+  detect. Frames/s and mean ms per stage.
 - end to end from the mp4 to JSON lines (decoding and encoding on their threads) for detect
-  only and rrbc_fast (road, x0.5, the default) + detect.
+  only and rrbc_fast (road, x0.7, the default) + detect.
 
 Writes results/run_speed.json.
 """

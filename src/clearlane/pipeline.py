@@ -88,14 +88,13 @@ class LanePipeline:
         derain_model: the model ``"auto"`` uses.
         derain_region: ``"road"`` derains only the box the bird's-eye view reads,
             ``"full"`` the whole frame.
-        derain_scale: run the network at this fraction of the camera's native resolution.
-            0.7 by default: on the rain benchmark it is as accurate as 1.0 or better and
-            twice as fast (0.5 is 3x faster but loses accuracy on TuSimple). The resolution
-            is the profile's
-            image size (see :func:`derain_box`); a frame smaller than the
-            profile, say TuSimple's 0.4-scale copies, is enlarged to it first: at 0.4 scale
-            lane dashes are as thin as rain streaks and the network removes them (TuSimple
-            clean, ego accuracy 0.727 -> 0.568 when derained at 0.4 scale; 0.637 at native).
+        derain_scale: run the network at this fraction of the camera's native resolution
+            (the profile's image size; see :func:`derain_box`). 0.7 by default: on Udacity's
+            heavy rain it wins back more of the lost accuracy than 1.0 or 0.5, at twice the
+            speed of 1.0. A frame smaller than the profile, say TuSimple's 0.4-scale
+            copies, is enlarged towards it: at 0.4 scale lane dashes are as thin as rain
+            streaks (TuSimple clean ego accuracy 0.950 raw, 0.949 derained at x0.7 of
+            native, 0.911 at x0.28, which is 0.7 of the frame's own size).
         rain_lag: a score (after a clip's first) runs on a worker thread and takes effect
             this many frames later (see :class:`RainGate`); 0 scores in line.
         derain_check: ``auto`` also detects on the raw frame when it derains, and keeps
@@ -121,7 +120,7 @@ class LanePipeline:
     derain_region: str = "road"
     derain_scale: float = 0.7
     rain_every: int = 60
-    rain_lag: int = 3
+    rain_lag: int = 10
     derain_check: bool = True
 
     def __post_init__(self) -> None:
