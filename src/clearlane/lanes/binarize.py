@@ -196,7 +196,8 @@ def raised_dots(
         (H, W) uint8 in {0, 255}.
     """
     # 16-bit labels label 3x faster; an image holds at most one 8-connected blob per 2x2
-    ltype = cv2.CV_16U if mask.size // 4 < 65535 else cv2.CV_32S
+    rows, cols = mask.shape
+    ltype = cv2.CV_16U if ((rows + 1) // 2) * ((cols + 1) // 2) < 65535 else cv2.CV_32S
     _, _, stats, centres = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
     x, y, w, h, area = stats.T
     small = np.flatnonzero((w <= max_px) & (h <= max_px) & (area >= 3))
@@ -204,11 +205,21 @@ def raised_dots(
     out = np.zeros_like(mask)
     if small.size < 2:
         return out
-    cx, cy = centres[small, 0], centres[small, 1]
-    dx = np.abs(cx[:, None] - cx[None, :])
-    dy = np.abs(cy[:, None] - cy[None, :])
-    lo, hi = spacing_px
-    aligned = small[((dx <= align_px) & (dy >= lo) & (dy <= hi)).any(axis=1)]
+    cx, cy = np.round(centres[small]).astype(np.intp).T
+    # "another centre within align_px columns, lo..hi rows ahead or behind", as two
+    # dilations of the centre map (cost independent of the number of blobs; a pairwise test
+    # took 0.2 s on a frame of rain specks)
+    lo, hi = (int(round(v)) for v in spacing_px)
+    a = int(align_px)
+    centre_map = np.zeros_like(mask)
+    centre_map[cy, cx] = 255
+    kernel = np.ones((hi - lo + 1, 2 * a + 1), np.uint8)
+    ahead = cv2.dilate(centre_map, kernel, anchor=(a, 0))  # rows y .. y + hi - lo
+    behind = cv2.dilate(centre_map, kernel, anchor=(a, hi - lo))  # rows y - hi + lo .. y
+    near = np.zeros_like(mask)
+    near[: rows - lo] = ahead[lo:]
+    near[lo:] |= behind[: rows - lo]
+    aligned = small[near[cy, cx] > 0]
     # a loop over tens of boxes is cheaper than relabelling the whole image
     half = int(stretch_px) // 2
     for k in aligned:

@@ -147,11 +147,11 @@ class ProgressiveDetector:
     def _binarize(
         self, top: np.ndarray, valid: np.ndarray, *, sensitive: bool = False, dots: bool = True
     ) -> np.ndarray:
-        thr = self._thr
-        if sensitive or not dots:
-            thr = {**thr, "white_peak_fraction": 0.0} if sensitive else dict(thr)
-            if not dots:
-                thr["dot_contrast"] = 0.0
+        thr = dict(self._thr)
+        if sensitive:
+            thr["white_peak_fraction"] = 0.0
+        if not dots:
+            thr["dot_contrast"] = 0.0
         return cv2.min(binarize(top, **thr), valid)
 
     def warp(self, image: np.ndarray) -> np.ndarray:
