@@ -8,8 +8,9 @@
    with each model (the slow ones at the default x0.7 of the camera's resolution; rrbc_fast
    at x1, x0.7 and x0.5 on the road box and x1 on the full frame), and rainy -> auto
    (rrbc_fast, road box, x0.7; each frame scored; where it derains, the more confident of
-   the raw and derained frames' lanes is kept). Data: the TuSimple sample (10 labelled frames, seeds
-   0, 100, 200), and Udacity frames (the 8 test images and every 15th frame of both clips)
+   the raw and derained frames' lanes is kept). Data: the TuSimple sample (10 labelled frames, 9
+   seeds 0, 100, ..., 800: with 3, the heavy row's win-back moved from 0.06 to 0.60 between
+   two seed sets), and Udacity frames (the 8 test images and every 15th frame of both clips)
    whose reference lanes are the progressive detector's own answer on the clean frame, so
    "clean" is 100 % there by construction and the rows measure what rain and deraining
    change.
@@ -253,7 +254,7 @@ def main() -> None:
         sys.exit(f"{data}: shared data not found (pass --data)")
     models = args.models or list(bundled_models())
     derainers = {m: Derainer(m) for m in models}
-    seeds = [100 * k for k in range(3)]
+    seeds = [100 * k for k in range(9)]
     result: dict = {"models": models}
     tu_root = data / "tusimple" / "sample512"
     print("tusimple", file=sys.stderr)
