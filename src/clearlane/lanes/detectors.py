@@ -133,7 +133,14 @@ class ProgressiveDetector:
         self.mapper = BirdsEyeMapper(self.profile)
         self.view = self.mapper.view
         self._lane_px = self.lane_width_m / self.view.m_per_px[0]
-        self._thr = vars(self.threshold)
+        thr = vars(self.threshold)
+        # binarize options per use, built once: the band search skips the marker search,
+        # the retry drops the raised bar
+        self._thr = {
+            "full": thr,
+            "band": {**thr, "dot_contrast": 0.0},
+            "sensitive": {**thr, "white_peak_fraction": 0.0},
+        }
         self._border = (
             max(
                 self.threshold.tophat_px // 2,
@@ -144,15 +151,8 @@ class ProgressiveDetector:
         )
         self._valid = self.mapper.valid_mask(margin_px=self._border)
 
-    def _binarize(
-        self, top: np.ndarray, valid: np.ndarray, *, sensitive: bool = False, dots: bool = True
-    ) -> np.ndarray:
-        thr = dict(self._thr)
-        if sensitive:
-            thr["white_peak_fraction"] = 0.0
-        if not dots:
-            thr["dot_contrast"] = 0.0
-        return cv2.min(binarize(top, **thr), valid)
+    def _binarize(self, top: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
+        return cv2.min(binarize(top, **self._thr[use]), valid)
 
     def warp(self, image: np.ndarray) -> np.ndarray:
         return self.mapper.warp(image)
@@ -243,7 +243,7 @@ class ProgressiveDetector:
             # no marker search and no per-side shapes here: a tracked line of dots that
             # the band misses falls back to the full search, which has both; on painted
             # lines they cost 0.5 ms a frame and the shared shape jitters less
-            binary = self._binarize(strips, valid, dots=False)
+            binary = self._binarize(strips, valid, "band")
         with t("search"):
             sides, start = [], 0
             for p, (x0, x1) in zip(prior, spans):
@@ -289,7 +289,7 @@ class ProgressiveDetector:
             if self.threshold.white_peak_fraction > 0 and not self._passes(fits):
                 # strong paint on one side set a bar the other side's faint marking missed
                 with t("threshold"):
-                    binary = self._binarize(top, self._valid, sensitive=True)
+                    binary = self._binarize(top, self._valid, "sensitive")
                 with t("search"):
                     retry = self._full_search(MarkingPixels(binary))
                 if (self._passes(retry), sum(map(bool, retry))) > (False, sum(map(bool, fits))):

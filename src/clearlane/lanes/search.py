@@ -183,8 +183,7 @@ def fit_lane(
     except np.linalg.LinAlgError:
         return FitFailure("degenerate rows", n)
     resid = x - ((at * t + bt) * t + ct)
-    a, b, c = at / y_mid**2, bt / y_mid, ct
-    coeffs = np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c])
+    coeffs = _raw_coeffs(at, bt, ct, y_mid)
     return LaneFit(coeffs, (y_lo, y_hi), n, float(np.sqrt(np.mean(resid**2))))
 
 
@@ -257,26 +256,32 @@ def fit_lane_pair(
     at, bt, cl, cr = sol
     resid = x - design @ sol
     fits = []
-    for c_side, mask, ys_side in ((cl, is_l > 0, yl), (cr, is_l == 0, yr)):
+    # each side's rows are a slice (left pixels first) and its offset column is 2 or 3
+    for col, c_side, rows, ys_side in ((2, cl, slice(0, nl), yl), (3, cr, slice(nl, n), yr)):
+        n_side = rows.stop - rows.start
         span = (float(ys_side.min()), float(ys_side.max()))
         shape = (at, bt, c_side)
-        r = resid[mask]
+        r = resid[rows]
         if (
             own_shape_pixels
-            and mask.sum() >= own_shape_pixels
+            and n_side >= own_shape_pixels
             and (span[1] - span[0]) >= own_shape_span * image_height
         ):
-            # a well-supported side needs no borrowed shape, and the two lines are only
-            # parallel if the view's pitch is right for this frame
-            # one solve, with the joint fit's robust weights: outliers stay down-weighted
-            own = np.column_stack([t[mask] ** 2, t[mask], np.ones(int(mask.sum()))])
-            ow = own * weight[mask, None]
-            shape = tuple(np.linalg.solve(ow.T @ own, ow.T @ x[mask]))
-            r = x[mask] - own @ np.asarray(shape)
-        a, b, c = shape[0] / y_mid**2, shape[1] / y_mid, shape[2]
-        coeffs = np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + c])
-        fits.append(LaneFit(coeffs, span, int(mask.sum()), float(np.sqrt(np.mean(r**2)))))
+            # its own shape: one solve with the joint fit's robust weights, so the
+            # outliers that fit down-weighted stay down-weighted
+            own = design[rows][:, [0, 1, col]]
+            ow = own * weight[rows, None]
+            shape = tuple(np.linalg.solve(ow.T @ own, ow.T @ x[rows]))
+            r = x[rows] - own @ np.asarray(shape)
+        coeffs = _raw_coeffs(*shape, y_mid)
+        fits.append(LaneFit(coeffs, span, n_side, float(np.sqrt(np.mean(r**2)))))
     return fits[0], fits[1]
+
+
+def _raw_coeffs(at: float, bt: float, ct: float, y_mid: float) -> np.ndarray:
+    """``x = at t^2 + bt t + ct`` with ``t = (y - y_mid) / y_mid`` as ``x = a y^2 + b y + c``."""
+    a, b = at / y_mid**2, bt / y_mid
+    return np.array([a, b - 2 * a * y_mid, a * y_mid**2 - b * y_mid + ct])
 
 
 def _robust_lstsq(
