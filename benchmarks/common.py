@@ -11,9 +11,15 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def parse_args(doc: str, *, repeats: int, models: bool = False) -> argparse.Namespace:
+def parse_args(
+    doc: str,
+    *,
+    repeats: int,
+    models: bool = False,
+    extra: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> argparse.Namespace:
     """``--data`` (the shared data set), ``--repeats``, ``--out`` (results folder) and, with
-    ``models``, ``--models`` (names or .onnx files)."""
+    ``models``, ``--models`` (names or .onnx files); ``extra(parser)`` adds a script's own."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument(
         "--data",
@@ -35,6 +41,8 @@ def parse_args(doc: str, *, repeats: int, models: bool = False) -> argparse.Name
             default=None,
             help="bundled model names or .onnx files (default: all bundled)",
         )
+    if extra is not None:
+        extra(ap)
     return ap.parse_args()
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from clearlane.derain.export import export_onnx, load_checkpoint
 from clearlane.derain.infer import Derainer
 from clearlane.derain.train import TrainConfig, train
-from common import HERE, median_seconds
+from common import median_seconds, parse_args
 from derain import quality_cells, rain_set, road_split, score
 
 VARIANTS = {
@@ -38,14 +38,13 @@ VARIANTS = {
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=HERE.parents[1] / "shared" / "data")
-    ap.add_argument("--runs", type=Path, default=Path("runs/budget"))
-    ap.add_argument("--steps", type=int, default=800)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--variants", nargs="*", default=list(VARIANTS))
-    ap.add_argument("--out", type=Path, default=HERE / "results")
-    args = ap.parse_args()
+    def extra(ap: argparse.ArgumentParser) -> None:
+        ap.add_argument("--runs", type=Path, default=Path("runs/budget"), help="run folders")
+        ap.add_argument("--steps", type=int, default=800, help="training steps, every variant")
+        ap.add_argument("--threads", type=int, default=1, help="torch threads")
+        ap.add_argument("--variants", nargs="*", default=list(VARIANTS))
+
+    args = parse_args(__doc__, repeats=3, extra=extra)
     udacity = args.data / "udacity"
     if not udacity.is_dir() or not (args.data / "rain").is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
@@ -94,7 +93,7 @@ def main() -> int:
             best_step=ckpt["step"],
             best_val_psnr=ckpt["meta"]["best_val_psnr"],
             train_minutes=minutes,
-            seconds_480x320=median_seconds(lambda net=net: net(probe), 3),
+            seconds_480x320=median_seconds(lambda net=net: net(probe), args.repeats),
         )
         print(name, json.dumps({k: rows[name][k]["psnr_y"] for k in sets}), flush=True)
     print(
