@@ -12,7 +12,8 @@ import numpy as np
 
 def lab_b(image_bgr: np.ndarray) -> np.ndarray:
     """The LAB 'b' channel (uint8, 128 = neutral): yellow paint is well above 128."""
-    return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2LAB)[..., 2]
+    # extractChannel returns a contiguous plane, which the OpenCV ops after it need
+    return cv2.extractChannel(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2LAB), 2)
 
 
 def top_hat(channel: np.ndarray, *, kernel_px: int) -> np.ndarray:
@@ -126,7 +127,7 @@ def binarize(
     Returns:
         (H, W) uint8 in {0, 255}.
     """
-    red = np.ascontiguousarray(bev_bgr[..., 2])
+    red = cv2.extractChannel(bev_bgr, 2)
     th_red = top_hat(red, kernel_px=tophat_px)
     if vertical_smooth_px > 1:
         # Markings are coherent along the bird's-eye vertical, road texture is not:
@@ -150,7 +151,7 @@ def binarize(
             vertical=cross_vertical,
         ),
     )
-    b = np.ascontiguousarray(lab_b(bev_bgr))
+    b = lab_b(bev_bgr)
     _, yellow = cv2.threshold(b, yellow_b_min, 255, cv2.THRESH_BINARY)
     _, yellow_th = cv2.threshold(
         top_hat(b, kernel_px=tophat_px), yellow_tophat_min, 255, cv2.THRESH_BINARY
