@@ -85,6 +85,16 @@ def test_warp_samples_where_bev_to_image_says(udacity):
         assert abs(int(top[p[1], p[0], 1]) - (y // 3) % 256) <= 1
 
 
+@pytest.mark.parametrize("row_step", [1, 2, 3])
+def test_column_spans_are_the_full_warps_columns_and_rows(udacity, row_step):
+    m = BirdsEyeMapper(udacity)
+    img = np.random.default_rng(0).integers(0, 256, (720, 1280, 3), dtype=np.uint8)
+    spans = [(30, 130), (300, 420)]
+    strips = m.warp_column_spans(img, spans, row_step=row_step)
+    full = m.warp(img)[::row_step]
+    np.testing.assert_array_equal(strips, np.hstack([full[:, a:b] for a, b in spans]))
+
+
 def test_straight_road_lines_come_out_vertical_and_parallel(shared_data, udacity):
     from clearlane.io.sources import read_image
     from clearlane.lanes.detectors import ProgressiveDetector

@@ -109,6 +109,24 @@ def test_band_search_with_a_good_prior_stays_on_the_prior(detector):
     assert max_error(second.left.coeffs, road.left) < TOLERANCE_PX
 
 
+@pytest.mark.parametrize("name", ["curved_left", "dashed", "shadows"])
+def test_band_search_on_every_other_row_agrees_with_every_row(name):
+    road = render_road(seed=5, **ROADS[name])
+    results = {}
+    for step in (1, 2):
+        det = ProgressiveDetector(synthetic_profile(), search=SearchConfig(band_row_step=step))
+        first = det(road.image)
+        results[step] = det(road.image, prior=(first.left, first.right))
+        assert results[step].origin is Origin.PRIOR, results[step].status
+        assert max_error(results[step].left.coeffs, road.left) < TOLERANCE_PX
+        assert max_error(results[step].right.coeffs, road.right) < TOLERANCE_PX
+    # support is counted in full-resolution pixels either way, so confidence holds
+    for side in ("left", "right"):
+        one, two = getattr(results[1], side).support, getattr(results[2], side).support
+        assert abs(two - one) < 0.1 * one
+    assert abs(results[2].confidence - results[1].confidence) < 0.05
+
+
 def test_band_search_falls_back_when_the_prior_is_wrong(detector):
     road = render_road()
     first = detector(road.image)

@@ -115,3 +115,12 @@ def test_marking_pixels_strip_offset_maps_back():
     px = MarkingPixels(strip, x_offset=150, shape=img.shape)
     assert px.shape == img.shape
     assert set(np.unique(px.xs)) == set(range(198, 203))
+
+
+def test_marking_pixels_of_a_row_subsampled_strip_are_in_full_rows():
+    img = binary_with_lines((200,))
+    px = MarkingPixels(np.ascontiguousarray(img[::2]), shape=img.shape, row_step=2)
+    full = MarkingPixels(img)
+    assert px.shape == img.shape
+    assert set(np.unique(px.ys)) == set(np.unique(full.ys[full.ys % 2 == 0]))
+    assert np.all(np.diff(px.ys) >= 0)  # still sorted by row: windows stay slices

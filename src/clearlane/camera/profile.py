@@ -226,6 +226,7 @@ class BirdsEyeMapper:
         self._map1, self._map2 = cv2.convertMaps(
             src[..., 0].astype(np.float32), src[..., 1].astype(np.float32), cv2.CV_16SC2
         )
+        self._row_maps = {1: (self._map1, self._map2)}
         iw, ih = profile.image_size
         inside = (
             (src[..., 0] >= 0)
@@ -253,13 +254,21 @@ class BirdsEyeMapper:
             image, self._map1, self._map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
         )
 
-    def warp_column_spans(self, image: np.ndarray, spans: list[tuple[int, int]]) -> np.ndarray:
-        """Only the bird's-eye columns ``x0:x1`` of each span, side by side in one image.
+    def warp_column_spans(
+        self, image: np.ndarray, spans: list[tuple[int, int]], *, row_step: int = 1
+    ) -> np.ndarray:
+        """Only the bird's-eye columns ``x0:x1`` of each span, side by side in one image,
+        and only every ``row_step``-th row (rows 0, step, 2 step, ...).
 
         Tracking narrows the work to bands around the predicted lines (Sect. 3.2.6).
         """
-        m1 = np.hstack([self._map1[:, a:b] for a, b in spans])
-        m2 = np.hstack([self._map2[:, a:b] for a, b in spans])
+        if row_step not in self._row_maps:
+            self._row_maps[row_step] = tuple(
+                np.ascontiguousarray(m[::row_step]) for m in (self._map1, self._map2)
+            )
+        map1, map2 = self._row_maps[row_step]
+        m1 = np.hstack([map1[:, a:b] for a, b in spans])
+        m2 = np.hstack([map2[:, a:b] for a, b in spans])
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def bev_to_image(self, points: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ from ..types import FitFailure, LaneFit, Lanes, Origin
 from .binarize import binarize
 from .geometry import GateConfig, check_pair, lane_metrics
 from .search import (
+    MIN_SIDE_PIXELS,
     MarkingPixels,
     band_search,
     fit_lane,
@@ -66,6 +67,10 @@ class SearchConfig:
             line is fitted alone as in the chapter.
         own_shape_pixels, own_shape_span: with ``joint_fit``, a side with this much
             support keeps its own shape (see ``fit_lane_pair``).
+        band_row_step: the band search reads every n-th bird's-eye row. Markings run
+            along the rows and the prediction already fixes the shape, so half the rows
+            fit as well and cost half the warp, threshold and search; pixel counts
+            (support, ``min_pixels``) stay in full-resolution pixels.
     """
 
     n_windows: int = 9
@@ -77,6 +82,7 @@ class SearchConfig:
     joint_fit: bool = True
     own_shape_pixels: int = 800
     own_shape_span: float = 0.8
+    band_row_step: int = 2
 
 
 def side_confidence(fit: LaneFit | None) -> float:
@@ -134,11 +140,17 @@ class ProgressiveDetector:
         self.view = self.mapper.view
         self._lane_px = self.lane_width_m / self.view.m_per_px[0]
         thr = vars(self.threshold)
-        # binarize options per use, built once: the band search skips the marker search,
-        # the retry drops the raised bar
+        step = self.search.band_row_step
+        # binarize options per use, built once: the band search skips the marker search
+        # and opens over the same length of road at its row step, the retry drops the
+        # raised bar
         self._thr = {
             "full": thr,
-            "band": {**thr, "dot_contrast": 0.0},
+            "band": {
+                **thr,
+                "dot_contrast": 0.0,
+                "vertical_open_px": -(-self.threshold.vertical_open_px // step),
+            },
             "sensitive": {**thr, "white_peak_fraction": 0.0},
         }
         self._border = (
@@ -150,6 +162,7 @@ class ProgressiveDetector:
             + 2
         )
         self._valid = self.mapper.valid_mask(margin_px=self._border)
+        self._valid_band = np.ascontiguousarray(self._valid[::step])
 
     def _binarize(self, top: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
         return cv2.min(binarize(top, **self._thr[use]), valid)
@@ -164,33 +177,46 @@ class ProgressiveDetector:
     def _passes(self, fits: tuple[LaneFit | FitFailure, ...]) -> bool:
         return all(fits) and check_pair(fits[0], fits[1], self.view, self.gate).ok
 
-    def _fit(self, pixels: MarkingPixels, idx: np.ndarray) -> LaneFit | FitFailure:
+    def _fit(
+        self, pixels: MarkingPixels, idx: np.ndarray, row_step: int = 1
+    ) -> LaneFit | FitFailure:
         s = self.search
         return fit_lane(
             pixels.xs[idx],
             pixels.ys[idx],
             image_height=pixels.shape[0],
-            min_pixels=s.min_pixels,
+            min_pixels=-(-s.min_pixels // row_step),
             min_span=s.min_span,
         )
 
     def _fit_sides(
-        self, sides: list[tuple[MarkingPixels, np.ndarray]], *, own_shape: bool = True
+        self,
+        sides: list[tuple[MarkingPixels, np.ndarray]],
+        *,
+        own_shape: bool = True,
+        row_step: int = 1,
     ) -> tuple[LaneFit | FitFailure, ...]:
+        """Fit both sides; with ``row_step`` > 1 the pixels sample every n-th row, and
+        counts are scaled to full-resolution pixels on the way in and out."""
         s = self.search
         h = self.view.size_px[1]
         if s.joint_fit:
             (pl, il), (pr, ir) = sides
-            return fit_lane_pair(
+            fits = fit_lane_pair(
                 (pl.xs[il], pl.ys[il]),
                 (pr.xs[ir], pr.ys[ir]),
                 image_height=h,
-                min_pixels=s.min_pixels,
+                min_pixels=-(-s.min_pixels // row_step),
                 min_span=s.min_span,
+                min_side_pixels=-(-MIN_SIDE_PIXELS // row_step),
                 own_shape_pixels=s.own_shape_pixels if own_shape else 0,
                 own_shape_span=s.own_shape_span,
             )
-        return tuple(self._fit(p, i) for p, i in sides)
+        else:
+            fits = tuple(self._fit(p, i, row_step) for p, i in sides)
+        if row_step == 1:
+            return fits
+        return tuple(replace(f, support=f.support * row_step) for f in fits)
 
     def _full_search(self, pixels: MarkingPixels) -> tuple[LaneFit | FitFailure, ...]:
         s = self.search
@@ -222,6 +248,7 @@ class ProgressiveDetector:
         """
         w, h = self.view.size_px
         m = self.search.band_margin_px
+        step = self.search.band_row_step
         ys = np.linspace(0, h - 1, 16)
         # Pad beyond the band so top-hat and cross-kernel edge effects stay outside it.
         pad = m + self.threshold.cross_gap_px + self.threshold.cross_arm_px + 4
@@ -237,9 +264,9 @@ class ProgressiveDetector:
         if any(x1 - x0 < 2 * pad for x0, x1 in spans):
             return (FitFailure("prediction left the view"),) * 2
         with t("warp"):
-            strips = self.mapper.warp_column_spans(image, spans)
+            strips = self.mapper.warp_column_spans(image, spans, row_step=step)
         with t("threshold"):
-            valid = np.hstack([self._valid[:, a:b] for a, b in spans])
+            valid = np.hstack([self._valid_band[:, a:b] for a, b in spans])
             # no marker search and no per-side shapes here: a tracked line of dots that
             # the band misses falls back to the full search, which has both; on painted
             # lines they cost 0.5 ms a frame and the shared shape jitters less
@@ -248,11 +275,11 @@ class ProgressiveDetector:
             sides, start = [], 0
             for p, (x0, x1) in zip(prior, spans):
                 pixels = MarkingPixels(
-                    binary[:, start : start + x1 - x0], x_offset=x0, shape=(h, w)
+                    binary[:, start : start + x1 - x0], x_offset=x0, shape=(h, w), row_step=step
                 )
                 sides.append((pixels, band_search(pixels, p, margin_px=m)))
                 start += x1 - x0
-            return self._fit_sides(sides, own_shape=False)
+            return self._fit_sides(sides, own_shape=False, row_step=step)
 
     def __call__(
         self,

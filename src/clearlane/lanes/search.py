@@ -7,6 +7,9 @@ import numpy as np
 
 from ..types import FitFailure, LaneFit
 
+#: fewest pixels a side needs of its own in a joint fit (see :func:`fit_lane_pair`)
+MIN_SIDE_PIXELS = 25
+
 
 class MarkingPixels:
     """The (x, y) of a binary image's set pixels, sorted by row so row bands are slices.
@@ -18,10 +21,15 @@ class MarkingPixels:
     __slots__ = ("shape", "xs", "ys")
 
     def __init__(
-        self, binary: np.ndarray, *, x_offset: int = 0, shape: tuple[int, int] | None = None
+        self,
+        binary: np.ndarray,
+        *,
+        x_offset: int = 0,
+        shape: tuple[int, int] | None = None,
+        row_step: int = 1,
     ) -> None:
-        """``binary`` may be a column strip of a larger image: its columns start at
-        ``x_offset`` of an image of ``shape`` (H, W)."""
+        """``binary`` may be a column strip of a larger image of ``shape`` (H, W): its
+        columns start at ``x_offset`` and its rows are every ``row_step``-th row of it."""
         self.shape = shape or binary.shape
         pts = cv2.findNonZero(binary)
         if pts is None:
@@ -29,6 +37,8 @@ class MarkingPixels:
         else:
             pts = pts.reshape(-1, 2)
             self.xs, self.ys = pts[:, 0] + np.int32(x_offset), pts[:, 1]
+            if row_step != 1:
+                self.ys = self.ys * np.int32(row_step)
 
     def rows(self, y0: int, y1: int) -> slice:
         return slice(int(np.searchsorted(self.ys, y0)), int(np.searchsorted(self.ys, y1)))
@@ -194,7 +204,7 @@ def fit_lane_pair(
     image_height: int,
     min_pixels: int = 150,
     min_span: float = 0.35,
-    min_side_pixels: int = 25,
+    min_side_pixels: int = MIN_SIDE_PIXELS,
     robust_iterations: int = 3,
     robust_px: float = 4.0,
     own_shape_pixels: int = 800,
