@@ -49,6 +49,14 @@ def test_derain_box_changes_only_the_box(net, frame, scale):
     assert np.abs(out[mask].astype(int) - rainy[mask]).mean() > 0.5
 
 
+def test_derain_box_at_full_scale_is_the_derained_crop(net, frame):
+    rainy = synthesize(frame, "heavy", seed=3).rainy
+    box = (100, 400, 900, 700)
+    out = derain_box(net, rainy, box)
+    ref = net(rainy[400:700, 100:900])
+    assert np.abs(out[400:700, 100:900].astype(int) - ref).max() <= 1  # rounding only
+
+
 def test_half_scale_deraining_still_moves_towards_clean(net, frame):
     rainy = synthesize(frame, "heavy", seed=2).rainy
     err = np.abs(rainy.astype(int) - frame).mean()

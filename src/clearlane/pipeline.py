@@ -54,17 +54,18 @@ def derain_box(
     1 it brings a downscaled frame back to the pixel scale the network was trained at.
     """
     x0, y0, x1, y1 = box if box is not None else (0, 0, image.shape[1], image.shape[0])
-    crop = image[y0:y1, x0:x1]
+    crop = np.ascontiguousarray(image[y0:y1, x0:x1])
+    h, w = crop.shape[:2]
     if abs(scale - 1.0) < 1e-3:
-        clean = derainer(crop)
+        rain = derainer.rain_layer(crop)
     else:
-        h, w = crop.shape[:2]
         size = (max(8, round(w * scale)), max(8, round(h * scale)))
         down = cv2.INTER_AREA
         resized = cv2.resize(crop, size, interpolation=down if scale < 1 else cv2.INTER_LINEAR)
-        rain = resized.astype(np.float32) - derainer(resized).astype(np.float32)
+        rain = derainer.rain_layer(resized)
         rain = cv2.resize(rain, (w, h), interpolation=cv2.INTER_LINEAR if scale < 1 else down)
-        clean = np.clip(crop.astype(np.float32) - rain + 0.5, 0, 255).astype(np.uint8)
+    # saturating, rounding uint8 result in one pass
+    clean = cv2.addWeighted(crop, 1.0, rain, -255.0, 0.0, dtype=cv2.CV_8U)
     out = image.copy()
     out[y0:y1, x0:x1] = clean
     return out

@@ -76,6 +76,27 @@ def test_tiles_approximate_one_pass(net, samples):
     assert (np.abs(whole - tiled) > 20).mean() < 1e-3
 
 
+@pytest.mark.parametrize("tile_px", [1280, 128])  # one blob pass; tiles with margins
+@pytest.mark.parametrize("shape", [(200, 300, 3), (20, 30, 3)])  # the second is padded
+def test_rain_layer_is_the_input_minus_the_derained_image(samples, tile_px, shape):
+    import cv2
+
+    from clearlane.rain.model import synthesize
+
+    clean = cv2.resize(cv2.imread(str(samples / "frames" / "test5.jpg")), shape[1::-1])
+    rainy = synthesize(clean, "heavy", seed=4).rainy
+    model = Derainer("rrbc_fast", tile_px=tile_px)
+    rain = model.rain_layer(rainy)
+    assert rain.shape == rainy.shape and rain.dtype == np.float32
+    derained = model(rainy).astype(np.float32)
+    # the same network output, rounded (and clipped to 0..255) in one and not the other
+    inside = (derained > 0) & (derained < 255)
+    assert inside.mean() > 0.9
+    assert np.abs(rain * 255 - (rainy - derained))[inside].max() <= 0.51
+    with pytest.raises(ClearlaneError, match="uint8 BGR"):
+        model.rain_layer(rainy[..., 0])
+
+
 @pytest.mark.parametrize("kind", ["grey", "bgra", "uint16"])
 def test_grey_alpha_and_16bit(net, kind):
     rng = np.random.default_rng(2)

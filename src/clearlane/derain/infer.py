@@ -6,6 +6,7 @@ import json
 from importlib import resources
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..errors import ClearlaneError
@@ -103,6 +104,34 @@ class Derainer:
                 res = self._run(tile.transpose(2, 0, 1)[None].astype(np.float32))[0]
                 out[y:y1, x:x1] = res.transpose(1, 2, 0)[m : m + y1 - y, m : m + x1 - x]
         return out
+
+    def rain_layer(self, image_bgr: np.ndarray) -> np.ndarray:
+        """The rain layer ``R = O - B`` (Eq. 6, 9) the model removes from an image.
+
+        The lane pipeline's path: it resizes and subtracts the layer itself, so no
+        derained uint8 image is rounded in between, and an image that fits one pass goes
+        to the network as one ``blobFromImage`` (layout, scale and colour order in one
+        copy; a sixth of a 896x197 crop's deraining time went to numpy conversions).
+
+        Args:
+            image_bgr: (H, W, 3) uint8 BGR.
+
+        Returns:
+            (H, W, 3) float32 BGR in units of full scale (``image / 255 - derained / 255``).
+        """
+        a = np.asarray(image_bgr)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise ClearlaneError(f"rain_layer needs (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}")
+        h, w = a.shape[:2]
+        if 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
+            blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
+            rain = (blob - self._run(blob))[0]
+            return cv2.merge(list(rain[::-1] if self.rgb else rain))
+        x = a.astype(np.float32) / 255.0
+        if self.rgb:
+            x = np.ascontiguousarray(x[..., ::-1])
+        rain = x - self.derain_float(x)
+        return np.ascontiguousarray(rain[..., ::-1] if self.rgb else rain)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         """Derain an image, keeping its size, dtype and channels.
