@@ -127,6 +127,11 @@ def test_band_search_on_every_other_row_agrees_with_every_row(name):
     assert abs(results[2].confidence - results[1].confidence) < 0.05
 
 
+def test_a_row_step_below_one_is_refused():
+    with pytest.raises(ValueError, match="band_row_step"):
+        ProgressiveDetector(synthetic_profile(), search=SearchConfig(band_row_step=0))
+
+
 def test_band_search_falls_back_when_the_prior_is_wrong(detector):
     road = render_road()
     first = detector(road.image)

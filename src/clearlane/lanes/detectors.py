@@ -141,6 +141,8 @@ class ProgressiveDetector:
         self._lane_px = self.lane_width_m / self.view.m_per_px[0]
         thr = vars(self.threshold)
         step = self.search.band_row_step
+        if step < 1:
+            raise ValueError(f"band_row_step {step}: use 1 (every row) or more")
         # binarize options per use, built once: the band search skips the marker search
         # and opens over the same length of road at its row step, the retry drops the
         # raised bar
