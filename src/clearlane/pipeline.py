@@ -90,12 +90,13 @@ class LanePipeline:
         derain_region: ``"road"`` derains only the box the bird's-eye view reads,
             ``"full"`` the whole frame.
         derain_scale: run the network at this fraction of the camera's native resolution
-            (the profile's image size; see :func:`derain_box`). 0.7 by default: on Udacity's
-            heavy rain it wins back more of the lost accuracy than 1.0 or 0.5, at twice the
-            speed of 1.0. A frame smaller than the profile, say TuSimple's 0.4-scale
-            copies, is enlarged towards it: at 0.4 scale lane dashes are as thin as rain
-            streaks (TuSimple clean ego accuracy 0.950 raw, 0.949 derained at x0.7 of
-            native, 0.911 at x0.28, which is 0.7 of the frame's own size).
+            (the profile's image size; see :func:`derain_box`). 0.7 by default: in heavy
+            rain it wins back more of the lost accuracy than 1.0 (TuSimple 0.68 against
+            0.43 of the loss, Udacity 0.76 against 0.72; 0.5 is close: 0.67 and 0.84), at
+            twice the speed of 1.0. A frame smaller than the profile, say TuSimple's
+            0.4-scale copies, is enlarged towards it: at 0.4 scale lane dashes are as thin
+            as rain streaks (with the earlier weights, TuSimple clean ego accuracy was
+            0.949 derained at x0.7 of native and 0.911 at x0.28, 0.7 of the frame's size).
         rain_lag: a score (after a clip's first) runs on a worker thread and takes effect
             this many frames later (see :class:`RainGate`); 0 scores in line.
         derain_check: ``auto`` also detects on the raw frame when it derains, and keeps
