@@ -57,7 +57,7 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
     g = grey.astype(np.float32) * (1 / 255)
     fine = cv2.GaussianBlur(g, (5, 5), 1.0)
     bright, dark, c2, s2, norm = _ridges(fine)
-    coarse_bright = _ridges(cv2.GaussianBlur(g, (0, 0), 2.5))[0]
+    coarse_bright = _ridges(cv2.GaussianBlur(g, (0, 0), 2.5), with_dark=False)[0]
     energy = float(bright.mean())
     density = float(cv2.countNonZero(cv2.compare(bright, 0.02, cv2.CMP_GT))) / bright.size
     # doubled angle of the across-line direction; equal orientations add, crossing ones cancel
@@ -82,22 +82,22 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
     )
 
 
-def _ridges(g: np.ndarray) -> tuple[np.ndarray, ...]:
+def _ridges(g: np.ndarray, *, with_dark: bool = True) -> tuple[np.ndarray | None, ...]:
     """Bright-line and dark-line strength from the Hessian eigenvalues, the doubled-angle
     components (cos, sin) of the across-line direction and their magnitude (OpenCV
-    arithmetic: numpy's temporaries made this the score's main cost)."""
+    arithmetic: numpy's temporaries made this the score's main cost). ``with_dark=False``
+    skips the dark-line map (None in its place)."""
     gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3)
     gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3)
     gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3)
     c2 = cv2.subtract(gxx, gyy)
     s2 = cv2.add(gxy, gxy)
-    norm = cv2.magnitude(c2, s2)
-    half_trace = cv2.addWeighted(gxx, 0.5, gyy, 0.5, 0)
-    low = cv2.scaleAdd(norm, -0.5, half_trace)  # eigenvalues, low <= high
-    high = cv2.scaleAdd(norm, 0.5, half_trace)
-    # a bright line: strongly negative across, flat along; a dark line the mirror image
-    bright = cv2.max(cv2.subtract(-low, np.abs(high)), 0)
-    dark = cv2.max(cv2.subtract(high, np.abs(low)), 0)
+    norm = cv2.magnitude(c2, s2)  # high - low, the eigenvalues' spread
+    # A bright line is strongly negative across and flat along: max(-low - |high|, 0) with
+    # low, high = (trace -+ norm) / 2, which is min(norm, max(-trace, 0)) (both eigenvalues
+    # negative: norm; else -trace, clipped at 0); a dark line is the mirror image.
+    bright = cv2.min(norm, cv2.max(cv2.addWeighted(gxx, -1.0, gyy, -1.0, 0), 0))
+    dark = cv2.min(norm, cv2.max(cv2.add(gxx, gyy), 0)) if with_dark else None
     return bright, dark, c2, s2, norm
 
 
