@@ -104,7 +104,7 @@ class LanePipeline:
             rain score calls some clean frames rainy, and deraining a clean frame can thin
             its dashes.
         rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
-            6-13 ms, so every 60th frame (about two seconds) keeps auto under 10 % on dry video.
+            7-10 ms, so every 60th frame (about two seconds) keeps auto under 10 % on dry video.
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP

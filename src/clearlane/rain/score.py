@@ -7,9 +7,9 @@ across it and ~0 along it, and the doubled-angle orientations of many streaks ad
 coherently. Four numbers describe a frame (ridge energy, ridge density, orientation coherence,
 the spectral anisotropy of Eq. 3-5), and a logistic regression fitted on synthetic rain over
 clean road frames (``scripts/fit_rain_score.py``; never the evaluation sets) turns them
-into a probability. It costs ~2 ms per frame at 640 px width; :class:`RainGate` scores a video
-only every few frames and switches with hysteresis, because rain does not come and go per
-frame.
+into a probability. It costs ~8 ms per 1280x720 frame (resized to 640 px wide) on two CPU
+cores; :class:`RainGate` scores a video only every few frames and switches with hysteresis,
+because rain does not come and go per frame.
 """
 
 from __future__ import annotations

@@ -73,4 +73,8 @@ def anisotropy(layer: np.ndarray, **kwargs) -> float:
     """Peak-to-median ratio of the directional energy: ~1 for isotropic texture, large for
     streaks sharing one orientation (a cheap rain cue)."""
     _, energy = directional_energy(layer, **kwargs)
-    return float(energy.max() / max(np.median(energy), 1e-12))
+    # the median of a few dozen bins by sorting: np.median imports numpy.ma on first use,
+    # 7 ms that a clip's first rain score paid
+    s = np.sort(energy)
+    median = 0.5 * (s[(s.size - 1) // 2] + s[s.size // 2])
+    return float(energy.max() / max(median, 1e-12))
