@@ -104,7 +104,8 @@ class LanePipeline:
             rain score calls some clean frames rainy, and deraining a clean frame can thin
             its dashes.
         rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
-            7-10 ms, so every 60th frame (about two seconds) keeps auto under 10 % on dry video.
+            7-10 ms, so every 60th frame (about two seconds) costs 9-14 % of the speed of dry
+            video detected at 450 frames/s on two cores (it was 7 % at 300).
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP
