@@ -102,3 +102,21 @@ def test_bad_coefficient_file_is_named(tmp_path):
         RainScorer.load(p)
     with pytest.raises(ClearlaneError, match="missing"):
         RainScorer.load(tmp_path / "nope.json")
+
+
+def test_ridge_strengths_follow_the_hessian_eigenvalues():
+    import cv2
+
+    from clearlane.rain.score import _ridges
+
+    g = cv2.GaussianBlur(np.random.default_rng(5).random((40, 60), dtype=np.float32), (5, 5), 1)
+    bright, dark, *_ = _ridges(g)
+    gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3).astype(float)
+    gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3).astype(float)
+    gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3).astype(float)
+    hessian = np.stack([np.stack([gxx, gxy], -1), np.stack([gxy, gyy], -1)], -2)
+    low, high = np.moveaxis(np.linalg.eigvalsh(hessian), -1, 0)
+    # a bright line: strongly negative across, flat along; a dark line the mirror image
+    np.testing.assert_allclose(bright, np.maximum(-low - np.abs(high), 0), atol=1e-5)
+    np.testing.assert_allclose(dark, np.maximum(high - np.abs(low), 0), atol=1e-5)
+    assert _ridges(g, with_dark=False)[1] is None
