@@ -179,16 +179,13 @@ class ProgressiveDetector:
     def _passes(self, fits: tuple[LaneFit | FitFailure, ...]) -> bool:
         return all(fits) and check_pair(fits[0], fits[1], self.view, self.gate).ok
 
-    def _fit(
-        self, pixels: MarkingPixels, idx: np.ndarray, row_step: int = 1
-    ) -> LaneFit | FitFailure:
-        s = self.search
+    def _fit(self, pixels: MarkingPixels, idx: np.ndarray, min_pixels: int) -> LaneFit | FitFailure:
         return fit_lane(
             pixels.xs[idx],
             pixels.ys[idx],
             image_height=pixels.shape[0],
-            min_pixels=-(-s.min_pixels // row_step),
-            min_span=s.min_span,
+            min_pixels=min_pixels,
+            min_span=self.search.min_span,
         )
 
     def _fit_sides(
@@ -202,20 +199,21 @@ class ProgressiveDetector:
         counts are scaled to full-resolution pixels on the way in and out."""
         s = self.search
         h = self.view.size_px[1]
+        min_pixels = -(-s.min_pixels // row_step)  # ceil: counts of the sampled rows
         if s.joint_fit:
             (pl, il), (pr, ir) = sides
             fits = fit_lane_pair(
                 (pl.xs[il], pl.ys[il]),
                 (pr.xs[ir], pr.ys[ir]),
                 image_height=h,
-                min_pixels=-(-s.min_pixels // row_step),
+                min_pixels=min_pixels,
                 min_span=s.min_span,
                 min_side_pixels=-(-MIN_SIDE_PIXELS // row_step),
                 own_shape_pixels=s.own_shape_pixels if own_shape else 0,
                 own_shape_span=s.own_shape_span,
             )
         else:
-            fits = tuple(self._fit(p, i, row_step) for p, i in sides)
+            fits = tuple(self._fit(p, i, min_pixels) for p, i in sides)
         if row_step == 1:
             return fits
         return tuple(replace(f, support=f.support * row_step) for f in fits)
@@ -303,7 +301,7 @@ class ProgressiveDetector:
         fits: tuple[LaneFit | FitFailure, ...] = ()
         if prior is not None:
             fits = self._band_fits(image, prior, t)
-            if all(fits) and check_pair(fits[0], fits[1], self.view, self.gate).ok:
+            if self._passes(fits):
                 origin = Origin.PRIOR
             else:
                 status = "band search failed; full search. "
