@@ -127,6 +127,21 @@ def test_corrupt_weights_are_a_clear_error(tmp_path):
         Derainer(tmp_path / "n.onnx")
 
 
+def test_a_lazy_derainer_loads_its_session_on_the_first_image(tmp_path, samples):
+    import cv2
+
+    net = Derainer("rrbc_fast", lazy=True)
+    assert net._session is None
+    img = cv2.imread(str(samples / "frames" / "test5.jpg"))[420:484, 500:564]
+    assert np.array_equal(net(img), Derainer("rrbc_fast")(img))
+    assert net._session is not None
+    (tmp_path / "m.onnx").write_bytes(b"garbage")
+    (tmp_path / "m.json").write_text("{}")
+    late = Derainer(tmp_path / "m.onnx", lazy=True)  # metadata is read now, the model later
+    with pytest.raises(ClearlaneError, match="not a loadable ONNX model"):
+        late(img)
+
+
 def test_float_images_are_refused(net):
     with pytest.raises(ClearlaneError, match="uint8 or uint16"):
         net(np.zeros((10, 10, 3), np.float32))

@@ -45,16 +45,24 @@ class Derainer:
         model: a bundled model name or an ``.onnx`` file (its ``.json`` metadata beside it).
         threads: onnxruntime intra-op threads (default: all cores).
         tile_px: tile side; larger is faster per pixel, smaller bounds memory.
+        lazy: build the onnxruntime session on the first image instead of now (a corrupt
+            model file is then reported there). ``--derain auto`` uses it: the session's
+            thread pool spins on the second core as soon as it exists, which slowed the
+            detector's setup on a dry clip's first frame by 20-30 ms, and a dry clip never
+            needs the network.
 
     Raises:
         ClearlaneError: missing or corrupt model or metadata.
     """
 
     def __init__(
-        self, model: str | Path = "rrbc_fast", *, threads: int | None = None, tile_px: int = 1280
+        self,
+        model: str | Path = "rrbc_fast",
+        *,
+        threads: int | None = None,
+        tile_px: int = 1280,
+        lazy: bool = False,
     ) -> None:
-        import onnxruntime as ort
-
         self.path = resolve_model(model)
         meta_path = self.path.with_suffix(".json")
         try:
@@ -63,20 +71,31 @@ class Derainer:
             raise ClearlaneError(f"{meta_path}: metadata missing beside the model") from None
         except json.JSONDecodeError:
             raise ClearlaneError(f"{meta_path}: metadata is not valid JSON") from None
+        self.threads = threads
+        self.margin_px = int(self.meta.get("receptive_field_px", 64)) // 2 + 4
+        self.tile_px = max(tile_px, 4 * self.margin_px)
+        self.rgb = self.meta.get("input", {}).get("colour_order", "RGB") == "RGB"
+        self._session = None if lazy else self._load()
+
+    @property
+    def session(self):
+        """The onnxruntime ``InferenceSession`` (built on first use when ``lazy``)."""
+        if self._session is None:
+            self._session = self._load()
+        return self._session
+
+    def _load(self):
+        import onnxruntime as ort
+
         so = ort.SessionOptions()
-        if threads:
-            so.intra_op_num_threads = threads
+        if self.threads:
+            so.intra_op_num_threads = self.threads
         try:
-            self.session = ort.InferenceSession(
-                str(self.path), so, providers=["CPUExecutionProvider"]
-            )
+            return ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types
             raise ClearlaneError(
                 f"{self.path}: not a loadable ONNX model ({type(e).__name__})"
             ) from None
-        self.margin_px = int(self.meta.get("receptive_field_px", 64)) // 2 + 4
-        self.tile_px = max(tile_px, 4 * self.margin_px)
-        self.rgb = self.meta.get("input", {}).get("colour_order", "RGB") == "RGB"
 
     def _run(self, x: np.ndarray) -> np.ndarray:
         return self.session.run(None, {"rainy": x})[0]
