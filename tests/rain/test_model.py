@@ -162,3 +162,19 @@ def test_wrong_image_type_is_refused():
 def test_unknown_parameter_name_is_a_clear_error():
     with pytest.raises(ClearlaneError, match="rain parameters"):
         preset("heavy", wind_kmh=30)
+
+
+@pytest.mark.parametrize(
+    ("shape", "n_bins", "band"), [((180, 320), 36, (0.1, 0.45)), ((37, 53), 180, (0.04, 0.35))]
+)
+def test_directional_energy_bins_the_power_spectrum_like_numpy(shape, n_bins, band):
+    from clearlane.rain.spectrum import _polar_grid
+
+    a = np.random.default_rng(3).random(shape)
+    centres, energy = directional_energy(a, n_bins=n_bins, band=band)
+    angles, mask, window = _polar_grid(*shape, *band)
+    spec = np.abs(np.fft.fft2((a - a.mean()) * window)) ** 2
+    edges = np.linspace(-90.0, 90.0, n_bins + 1)
+    expected = np.histogram(angles, bins=edges, weights=spec[mask])[0] / a.size
+    np.testing.assert_allclose(energy, expected, rtol=1e-9)
+    np.testing.assert_allclose(centres, 0.5 * (edges[:-1] + edges[1:]))

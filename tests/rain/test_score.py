@@ -120,3 +120,23 @@ def test_ridge_strengths_follow_the_hessian_eigenvalues():
     np.testing.assert_allclose(bright, np.maximum(-low - np.abs(high), 0), atol=1e-5)
     np.testing.assert_allclose(dark, np.maximum(high - np.abs(low), 0), atol=1e-5)
     assert _ridges(g, with_dark=False)[1] is None
+
+
+def test_features_do_not_depend_on_the_reused_buffers_or_the_thread():
+    from concurrent.futures import ThreadPoolExecutor
+
+    import cv2
+
+    from clearlane.rain.score import _ridges
+
+    rng = np.random.default_rng(8)
+    images = [rng.integers(0, 255, (h, 2 * h, 3), dtype=np.uint8) for h in (90, 320, 90)]
+    alone = [rain_features(im) for im in images]  # sizes change between calls
+    with ThreadPoolExecutor(3) as pool:
+        threaded = list(pool.map(rain_features, images * 4))
+    np.testing.assert_array_equal(np.array(threaded), np.array(alone * 4))
+    g = cv2.GaussianBlur(rng.random((40, 60), dtype=np.float32), (5, 5), 1)
+    bufs: dict = {}
+    into = _ridges(g, out=lambda name: bufs.setdefault(name, np.empty_like(g)))
+    for a, b in zip(into, _ridges(g), strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -15,6 +15,8 @@ because rain does not come and go per frame.
 from __future__ import annotations
 
 import json
+import threading
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
@@ -54,19 +56,26 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
     if w != width_px:
         size = (width_px, max(2, round(h * width_px / w)))
         grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
-    g = grey.astype(np.float32) * (1 / 255)
-    fine = cv2.GaussianBlur(g, (5, 5), 1.0)
-    bright, dark, c2, s2, norm = _ridges(fine)
-    coarse_bright = _ridges(cv2.GaussianBlur(g, (0, 0), 2.5), with_dark=False)[0]
+
+    def out(name: str) -> np.ndarray:
+        return _SCRATCH(name, grey.shape)
+
+    g = np.multiply(grey, np.float32(1 / 255), out=out("g"), dtype=np.float32)
+    fine = cv2.GaussianBlur(g, (5, 5), 1.0, dst=out("fine"))
+    bright, dark, c2, s2, norm = _ridges(fine, out=out)
     energy = float(bright.mean())
+    dark_energy = float(dark.mean())
     density = float(cv2.countNonZero(cv2.compare(bright, 0.02, cv2.CMP_GT))) / bright.size
     # doubled angle of the across-line direction; equal orientations add, crossing ones cancel
     total = float(bright.sum())
-    weight = cv2.divide(bright, cv2.max(norm, 1e-9)).ravel()
+    weight = cv2.divide(bright, cv2.max(norm, 1e-9, dst=norm), dst=norm).ravel()
     coherence = (
         float(np.hypot(weight @ c2.ravel(), weight @ s2.ravel()) / total) if total > 0 else 0.0
     )
     small = cv2.resize(fine, (g.shape[1] // 2, g.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    # the fine scale's maps are read: the coarse scale reuses their buffers
+    coarse = cv2.GaussianBlur(g, (0, 0), 2.5, dst=out("fine"))
+    coarse_energy = float(_ridges(coarse, with_dark=False, out=out)[0].mean())
     return np.array(
         [
             np.log(energy + 1e-6),
@@ -75,29 +84,58 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
             # >= 1 by definition (peak over median); a flat image has 0 / 0
             np.log(max(anisotropy(small, n_bins=36, band=(0.1, 0.45)), 1.0)),
             # rain adds bright lines only; scene texture has as many dark ones
-            np.log((energy + 1e-5) / (float(dark.mean()) + 1e-5)),
+            np.log((energy + 1e-5) / (dark_energy + 1e-5)),
             # and they are thin: strong at the fine scale, weak at the coarse one
-            np.log((energy + 1e-5) / (6.25 * float(coarse_bright.mean()) + 1e-5)),
+            np.log((energy + 1e-5) / (6.25 * coarse_energy + 1e-5)),
         ]
     )
 
 
-def _ridges(g: np.ndarray, *, with_dark: bool = True) -> tuple[np.ndarray | None, ...]:
+class _Scratch(threading.local):
+    """Float32 work images kept per thread between scores. Fresh 640x360 maps for each
+    operation cost more than the arithmetic: the allocator hands freed megabytes back to
+    the OS and the next score faults them in again (2.7 of the fine Hessian's 2.8 ms)."""
+
+    def __init__(self) -> None:
+        self.maps: dict[str, np.ndarray] = {}
+
+    def __call__(self, name: str, shape: tuple[int, int]) -> np.ndarray:
+        a = self.maps.get(name)
+        if a is None or a.shape != shape:
+            a = self.maps[name] = np.empty(shape, np.float32)
+        return a
+
+
+_SCRATCH = _Scratch()
+
+
+def _no_buffer(name: str) -> None:
+    return None
+
+
+def _ridges(
+    g: np.ndarray, *, with_dark: bool = True, out: Callable[[str], np.ndarray | None] = _no_buffer
+) -> tuple[np.ndarray | None, ...]:
     """Bright-line and dark-line strength from the Hessian eigenvalues, the doubled-angle
     components (cos, sin) of the across-line direction and their magnitude (OpenCV
     arithmetic: numpy's temporaries made this the score's main cost). ``with_dark=False``
-    skips the dark-line map (None in its place)."""
-    gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3)
-    gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3)
-    gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3)
-    c2 = cv2.subtract(gxx, gyy)
-    s2 = cv2.add(gxy, gxy)
-    norm = cv2.magnitude(c2, s2)  # high - low, the eigenvalues' spread
+    skips the dark-line map (None in its place). ``out(name)`` gives a float32 buffer shaped
+    like ``g`` to write into (the maps returned are those buffers) or None to allocate."""
+    gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, dst=out("gxx"), ksize=3)
+    gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, dst=out("gyy"), ksize=3)
+    gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, dst=out("gxy"), ksize=3)
+    c2 = cv2.subtract(gxx, gyy, dst=out("c2"))
+    s2 = cv2.add(gxy, gxy, dst=gxy)
+    norm = cv2.magnitude(c2, s2, magnitude=out("norm"))  # high - low, the eigenvalues' spread
     # A bright line is strongly negative across and flat along: max(-low - |high|, 0) with
     # low, high = (trace -+ norm) / 2, which is min(norm, max(-trace, 0)) (both eigenvalues
     # negative: norm; else -trace, clipped at 0); a dark line is the mirror image.
-    bright = cv2.min(norm, cv2.max(cv2.addWeighted(gxx, -1.0, gyy, -1.0, 0), 0))
-    dark = cv2.min(norm, cv2.max(cv2.add(gxx, gyy), 0)) if with_dark else None
+    bright = cv2.addWeighted(gxx, -1.0, gyy, -1.0, 0, dst=out("bright"))
+    bright = cv2.min(norm, cv2.max(bright, 0, dst=bright), dst=bright)
+    dark = None
+    if with_dark:
+        dark = cv2.add(gxx, gyy, dst=gxx)
+        dark = cv2.min(norm, cv2.max(dark, 0, dst=dark), dst=dark)
     return bright, dark, c2, s2, norm
 
 
