@@ -4,10 +4,9 @@
 
 On udacity/clips/project_video_short.mp4 (1280x720), the first 120 frames:
 - in memory (decoded frames): detect only; auto on the clean clip (the rain score on the
-  first frame and every 60th, off the main thread after the first; no deraining: what auto
-  costs when it is dry); each model deraining every frame's road box (full resolution and,
-  for rrbc_fast, x0.7 (the default) and x0.5) and, for rrbc_fast, the full frame; then
-  detect. Frames/s and mean ms per stage.
+  first frame and every 60th; no deraining: what auto costs when it is dry); each model
+  deraining every frame's road box (full resolution and, for rrbc_fast, x0.7 (the default)
+  and x0.5) and, for rrbc_fast, the full frame; then detect. Frames/s and mean ms per stage.
 - end to end from the mp4 to JSON lines (decoding and encoding on their threads) for detect
   only and rrbc_fast (road, x0.7, the default) + detect.
 
@@ -139,6 +138,10 @@ def main() -> None:
         "in_memory": rows,
         "end_to_end_jsonl": e2e,
         "auto_clean_speed_cost": 1 - auto / base,
+        # each auto run against the detect-only run beside it: the machine's drift between
+        # runs (263-434 frames/s for the same detect-only run here) cancels in the pairs
+        "auto_clean_speed_cost_paired": 1
+        - statistics.median(a["fps"] / b["fps"] for a, b in zip(auto_runs, base_runs, strict=True)),
         # the same from the stage timings: the rain score's share of auto's time per frame
         "auto_clean_score_share": rows["auto, clean clip (score every 60)"]["stage_ms"].get(
             "rain_score", 0.0
@@ -156,8 +159,9 @@ def main() -> None:
         print(f"{'mp4 -> JSON lines: ' + name:<34} {r['fps']:8.1f}")
     print(
         f"auto on a clean clip costs {100 * result['auto_clean_speed_cost']:.1f} % of the speed "
-        f"(median of {len(base_runs)} alternating runs); the rain score is "
-        f"{100 * result['auto_clean_score_share']:.1f} % of its time per frame"
+        f"(medians of {len(base_runs)} alternating runs; "
+        f"{100 * result['auto_clean_speed_cost_paired']:.1f} % as the median of paired runs); "
+        f"the rain score is {100 * result['auto_clean_score_share']:.1f} % of its time per frame"
     )
 
 

@@ -86,6 +86,14 @@ def test_auto_derains_rain_and_leaves_clean_frames(frame):
     assert "rain_score" in clean.timings_ms and "derain" not in clean.timings_ms
 
 
+def test_auto_loads_the_network_only_when_a_frame_is_rainy(frame):
+    pipe = LanePipeline("udacity", track=False, derain="auto", rain_every=1)
+    pipe.process(frame)
+    assert pipe.derainer._session is None
+    pipe.process(synthesize(frame, "heavy", seed=0).rainy)
+    assert pipe.derainer._session is not None
+
+
 def test_run_is_a_generator_of_frame_results_in_order(samples):
     pipe = LanePipeline("udacity")
     gen = pipe.run(iter_frames(samples / "udacity_clip.mp4"))

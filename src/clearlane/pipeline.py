@@ -97,15 +97,18 @@ class LanePipeline:
             0.4-scale copies, is enlarged towards it: at 0.4 scale lane dashes are as thin
             as rain streaks (with the earlier weights, TuSimple clean ego accuracy was
             0.949 derained at x0.7 of native and 0.911 at x0.28, 0.7 of the frame's size).
-        rain_lag: a score (after a clip's first) runs on a worker thread and takes effect
-            this many frames later (see :class:`RainGate`); 0 scores in line.
+        rain_lag: with N > 0, a score after a clip's first runs on a worker thread and
+            takes effect N frames later (see :class:`RainGate`); 0 (default) scores in
+            line. On two cores the worker costs the main thread more than the score
+            itself (12 against 6.5 ms on the frames around it, at 450 frames/s: both
+            cores already run OpenCV's threads); it is meant for machines with cores to spare.
         derain_check: ``auto`` also detects on the raw frame when it derains, and keeps
             the more confident of the two results (``Lanes.derained`` says which won): the
             rain score calls some clean frames rainy, and deraining a clean frame can thin
             its dashes.
         rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
-            7-10 ms, so every 60th frame (about two seconds) costs 9-14 % of the speed of dry
-            video detected at 450 frames/s on two cores (it was 7 % at 300).
+            5-6 ms, so every 60th frame (about two seconds) costs 6-7 % of the speed of dry
+            video detected at 450 frames/s on two cores.
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP
@@ -123,7 +126,7 @@ class LanePipeline:
     derain_region: str = "road"
     derain_scale: float = 0.7
     rain_every: int = 60
-    rain_lag: int = 10
+    rain_lag: int = 0
     derain_check: bool = True
 
     def __post_init__(self) -> None:
@@ -142,7 +145,7 @@ class LanePipeline:
         if isinstance(self.derain, Derainer):
             self.derainer = self.derain
         elif self.derain == "auto":
-            self.derainer = Derainer(self.derain_model)
+            self.derainer = Derainer(self.derain_model, lazy=True)
             self.gate = RainGate(every=self.rain_every, lag=self.rain_lag)
         elif self.derain not in (None, "none", ""):
             self.derainer = Derainer(self.derain)
