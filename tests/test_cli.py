@@ -42,6 +42,16 @@ def test_help_lists_every_command():
         assert cmd in res.stdout
 
 
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [(["run", "x.mp4", "--no-such-option"], "No such option"), (["detect"], "Missing argument")],
+)
+def test_usage_errors_are_a_message_not_a_traceback(args, needle):
+    res = run(*args)
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and needle in res.stderr
+
+
 def test_detect_bundled_clip_end_to_end(samples, tmp_path):
     out = tmp_path / "out"
     res = run("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), "--debug")
