@@ -94,7 +94,8 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
 class _Scratch(threading.local):
     """Float32 work images kept per thread between scores. Fresh 640x360 maps for each
     operation cost more than the arithmetic: the allocator hands freed megabytes back to
-    the OS and the next score faults them in again (2.7 of the fine Hessian's 2.8 ms)."""
+    the OS and the next score faults them in again (reused, the fine Hessian takes
+    0.8-1.1 instead of 2.2-2.7 ms; the whole score 4.4 instead of 8)."""
 
     def __init__(self) -> None:
         self.maps: dict[str, np.ndarray] = {}
