@@ -669,8 +669,6 @@ def main() -> None:
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         sys.exit(130)
-    except typer.Exit as e:
-        sys.exit(e.exit_code)
     except typer.Abort:
         sys.exit(130)
     except Exception as e:
