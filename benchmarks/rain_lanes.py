@@ -18,16 +18,20 @@
    mean confidence and offset jitter, with and without deraining. That camera has no
    calibration: its profile is an ideal pinhole (focal 1000 px ASSUMED) with the view from
    four road points read off frame 40 (the user's-own-camera route of the README).
-3. The rain score behind ``--derain auto``: how often it calls clean and rainy frames
-   rainy, on sets it was not fitted on.
+(The rain score behind ``--derain auto`` is measured by benchmarks/rain_score.py.)
 
-Writes results/rain_lanes.json and results/rain_lanes.png (accuracy against rain intensity,
-a line per condition).
+``--look texture`` (or any look of clearlane.rain.looks) draws that look's light, moderate
+and heavy presets instead of the chapter's streak presets: with a model trained without the
+look (``--models runs/X/model.onnx --auto-model runs/X/model.onnx``) that is the
+leave-one-look-out test of "rain we did not make". ``--quick`` keeps only the rainy, the
+first model at x0.7 and the auto conditions, 3 TuSimple seeds, and skips the real clip.
+
+Writes results/rain_lanes[_LOOK].json and results/rain_lanes[_LOOK].png (accuracy against
+rain intensity, a line per condition).
 """
 
 from __future__ import annotations
 
-import glob
 import json
 import sys
 import tempfile
@@ -44,8 +48,8 @@ from clearlane.io.sources import iter_frames, read_image
 from clearlane.io.writers import write_image
 from clearlane.lanes.export import lanes_to_rows
 from clearlane.pipeline import LanePipeline
+from clearlane.rain.looks import LOOKS, apply_looks, look_preset
 from clearlane.rain.model import PRESETS, synthesize
-from clearlane.rain.score import RainScorer
 from common import parse_args
 
 DEFAULT_SCALE = LanePipeline.__dataclass_fields__["derain_scale"].default
@@ -79,9 +83,13 @@ def udacity_labels(data: Path, root: Path) -> Path:
     return path
 
 
-def conditions(models: list[str]) -> list[tuple[str, dict]]:
+def conditions(models: list[str], quick: bool = False, auto_model=None):
     """(name, LanePipeline options) of every deraining condition."""
     out = [("rainy", {})]
+    auto = {"derain": "auto", **({"derain_model": str(auto_model)} if auto_model else {})}
+    if quick:
+        name = Path(models[0]).stem
+        return [*out, (f"{name} x{DEFAULT_SCALE}", {"derain": models[0]}), (AUTO, auto)]
     for m in models:
         if m != "rrbc_fast":  # the slow models at the default scale only
             out.append((f"{m} x{DEFAULT_SCALE}", {"derain": m}))
@@ -90,11 +98,19 @@ def conditions(models: list[str]) -> list[tuple[str, dict]]:
         out.append((f"{m} x0.7", {"derain": m, "derain_scale": 0.7}))
         out.append((f"{m} x0.5", {"derain": m, "derain_scale": 0.5}))
         out.append((f"{m} full", {"derain": m, "derain_region": "full", "derain_scale": 1.0}))
-    out.append((AUTO, {"derain": "auto"}))
+    out.append((AUTO, auto))
     return out
 
 
-def score_set(labels, root, camera, presets, seeds, models, derainers) -> dict:
+def rain_of(look: str, level: str, img: np.ndarray, seed: int) -> np.ndarray:
+    if look == "streaks":
+        return synthesize(img, level, seed=seed).rainy
+    f = img.astype(np.float32) / 255
+    rainy, _ = apply_looks(f, [look_preset(look, level)], np.random.default_rng(seed))
+    return np.round(rainy * 255).astype(np.uint8)
+
+
+def score_set(labels, root, camera, presets, seeds, models, derainers, conds, look) -> dict:
     records = [json.loads(line) for line in Path(labels).read_text().splitlines() if line]
     clean_imgs = [read_image(Path(root) / r["raw_file"]) for r in records]
     n = len(records)
@@ -120,19 +136,17 @@ def score_set(labels, root, camera, presets, seeds, models, derainers) -> dict:
 
     # every condition on the clean frames too: what deraining costs when it is dry
     table["clean"] = {"none": evaluate({}, None)}
-    for name, opts in conditions(models)[1:]:
+    for name, opts in conds[1:]:
         table["clean"][name] = evaluate(opts, None)
     for preset in presets:
         row = {}
         for seed in seeds:
-            cache = {
-                i: synthesize(img, preset, seed=seed + i).rainy for i, img in enumerate(clean_imgs)
-            }
+            cache = {i: rain_of(look, preset, img, seed + i) for i, img in enumerate(clean_imgs)}
 
             def transform(img, i, cache=cache):
                 return cache[i]
 
-            for name, opts in conditions(models):
+            for name, opts in conds:
                 r = evaluate(opts, transform)
                 row.setdefault(name, []).append(r)
         table[preset] = {
@@ -186,41 +200,6 @@ def real_rain(data: Path, derainers: dict) -> dict:
     return {"frames": len(frames), "conditions": out}
 
 
-def rain_score_accuracy(data: Path, tusimple_imgs, udacity_imgs) -> dict:
-    scorer = RainScorer.load()
-
-    def called_rainy(imgs) -> float:
-        return float(np.mean([scorer(i) >= scorer.threshold for i in imgs]))
-
-    def folder(name, kind):
-        return [
-            read_image(p) for p in sorted(glob.glob(str(data / "rain" / name / kind / "*.png")))
-        ]
-
-    out = {"clean": {}, "rainy": {}}
-    out["clean"]["tusimple"] = called_rainy(tusimple_imgs)
-    out["clean"]["udacity (fitted on)"] = called_rainy(udacity_imgs)
-    for name in ("rain12", "rain100h"):
-        out["clean"][name] = called_rainy(folder(name, "clean"))
-        out["rainy"][name] = called_rainy(folder(name, "rainy"))
-    for preset in PRESETS:
-        out["rainy"][f"tusimple {preset}"] = called_rainy(
-            [synthesize(img, preset, seed=i).rainy for i, img in enumerate(tusimple_imgs)]
-        )
-    ntu = sorted(
-        glob.glob(str(data / "real-rain" / "nturain-moving" / "**" / "*.*"), recursive=True)
-    )
-    out["rainy"]["nturain (real)"] = called_rainy([read_image(p) for p in ntu])
-    hwy = [
-        f.image for f in iter_frames(data / "real-rain" / "rainy_highway.mp4") if f.index % 5 == 0
-    ]
-    out["wet highway (real, streaks faint)"] = called_rainy(hwy)
-    clean = list(out["clean"].values())
-    rainy = list(out["rainy"].values())
-    out["balanced_accuracy"] = float(0.5 * (1 - np.mean(clean)) + 0.5 * np.mean(rainy))
-    return out
-
-
 def plot(path: Path, sets: dict) -> None:
     import matplotlib
 
@@ -248,34 +227,43 @@ def plot(path: Path, sets: dict) -> None:
 
 
 def main() -> None:
-    args = parse_args(__doc__, repeats=1, models=True)
+    def extra(ap):
+        ap.add_argument("--look", default="streaks", choices=["streaks", *LOOKS])
+        ap.add_argument("--quick", action="store_true", help="3 conditions, 3 seeds, no clip")
+        ap.add_argument("--auto-model", help="the model auto uses (default: the bundled one)")
+
+    args = parse_args(__doc__, repeats=1, models=True, extra=extra)
     data = args.data
     if not (data / "tusimple").is_dir():
         sys.exit(f"{data}: shared data not found (pass --data)")
     models = args.models or list(bundled_models())
     derainers = {m: Derainer(m) for m in models}
-    seeds = [100 * k for k in range(9)]
-    result: dict = {"models": models}
+    seeds = [100 * k for k in range(3 if args.quick else 9)]
+    levels = list(PRESETS) if args.look == "streaks" else list(LOOKS[args.look].PRESETS)
+    conds = conditions(models, args.quick, args.auto_model)
+    result: dict = {"models": models, "look": args.look, "auto_model": args.auto_model}
     tu_root = data / "tusimple" / "sample512"
     print("tusimple", file=sys.stderr)
     result["tusimple"] = score_set(
-        tu_root / "label_data.json", tu_root, "tusimple", list(PRESETS), seeds, models, derainers
+        tu_root / "label_data.json",
+        tu_root,
+        "tusimple",
+        levels,
+        seeds,
+        models,
+        derainers,
+        conds,
+        args.look,
     )
     with tempfile.TemporaryDirectory() as tmp:
         labels = udacity_labels(data, Path(tmp))
         print("udacity", file=sys.stderr)
         result["udacity"] = score_set(
-            labels, tmp, "udacity", list(PRESETS), seeds[:1], models, derainers
+            labels, tmp, "udacity", levels, seeds[:1], models, derainers, conds, args.look
         )
-        ud_imgs = [read_image(p) for p in sorted(Path(tmp).glob("*.png"))]
-    print("real rain", file=sys.stderr)
-    result["real_rain"] = real_rain(data, derainers)
-    tu_imgs = [
-        read_image(tu_root / json.loads(line)["raw_file"])
-        for line in (tu_root / "label_data.json").read_text().splitlines()
-        if line
-    ]
-    result["rain_score"] = rain_score_accuracy(data, tu_imgs, ud_imgs)
+    if not args.quick:
+        print("real rain", file=sys.stderr)
+        result["real_rain"] = real_rain(data, derainers)
 
     goals = {}
     for name in ("tusimple", "udacity"):
@@ -294,8 +282,13 @@ def main() -> None:
         )
     result["goals"] = goals
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "rain_lanes.json").write_text(json.dumps(result, indent=2))
-    plot(args.out / "rain_lanes.png", {k: result[k] for k in ("tusimple", "udacity")})
+    stem = (
+        "rain_lanes"
+        if args.look == "streaks" and not args.quick
+        else (f"rain_lanes_{args.look}" + ("_quick" if args.quick else ""))
+    )
+    (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2))
+    plot(args.out / f"{stem}.png", {k: result[k] for k in ("tusimple", "udacity")})
 
     for name in ("tusimple", "udacity"):
         t = result[name]["table"]
@@ -312,24 +305,18 @@ def main() -> None:
                 p = "-" if r["psnr_y_db"] is None else f"{r['psnr_y_db']:.1f}"
                 cells.append(f"{r['ego_accuracy']:.3f}/{r['found_rate']:.2f}/{p:>5}".rjust(22))
             print(f"{level:<10}" + "".join(cells))
-    print("\n## real rain (rainy_highway.mp4, tracked)")
-    for k, v in result["real_rain"]["conditions"].items():
-        print(
-            f"{k:<12} found {v['found_rate']:.3f}  conf {v['confidence']:.3f}  jitter "
-            f"{v['jitter_cm_median']:.2f}/{v['jitter_cm_p95']:.2f} cm  "
-            f"derained {v['derained_rate']:.2f}"
-        )
-    print("\n## rain score: share of frames called rainy")
-    rs = result["rain_score"]
-    for kind in ("clean", "rainy"):
-        for k, v in rs[kind].items():
-            print(f"{kind:<6} {k:<28} {v:.2f}")
-    print(f"wet highway (real, streaks faint)    {rs['wet highway (real, streaks faint)']:.2f}")
-    print(f"balanced accuracy {rs['balanced_accuracy']:.3f}")
+    if "real_rain" in result:
+        print("\n## real rain (rainy_highway.mp4, tracked)")
+        for k, v in result["real_rain"]["conditions"].items():
+            print(
+                f"{k:<12} found {v['found_rate']:.3f}  conf {v['confidence']:.3f}  jitter "
+                f"{v['jitter_cm_median']:.2f}/{v['jitter_cm_p95']:.2f} cm  "
+                f"derained {v['derained_rate']:.2f}"
+            )
     print("\n## goals")
     for k, v in goals.items():
         print(f"{k}: {'n/a' if v is None else f'{v:.3f}'}")
-    print(f"\nresults: {args.out / 'rain_lanes.json'}, plot {args.out / 'rain_lanes.png'}")
+    print(f"\nresults: {args.out / (stem + '.json')}, plot {args.out / (stem + '.png')}")
 
 
 if __name__ == "__main__":

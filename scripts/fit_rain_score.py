@@ -1,13 +1,15 @@
 """Fit the ``--derain auto`` rain score (clearlane.rain.score) and write its coefficients.
 
-Training data: clean Udacity road frames (../shared/data/udacity; clips, test images,
-project-1 frames), every frame twice: as it is (label 0, with brightness, sensor-noise and
-JPEG-recompression jitter so that noise is not mistaken for rain) and with synthetic rain
-(label 1) from a random preset with jittered density and angle. No evaluation set (Rain12,
-Rain100H, TuSimple, real-rain) is read here; benchmarks/rain_lanes.py measures the score on
-those.
+Training data: the dry photographs of ``../shared/data/clean/`` (959 driving frames from
+other cameras and cities, urban and natural scenes; never the Udacity frames, the
+evaluation sets or the real-rain clips, which benchmarks/rain_score.py measures on). Every
+photograph counts twice: dry (label 0), with brightness, sharpening, sensor-noise and JPEG
+jitter and the mix's scene looks (wet road, motion blur, low light) so that none of them
+is taken for rain; and rainy (label 1), with a random draw of the look mix
+(clearlane.rain.looks.LookMix) that always holds streaks or streak texture. ``--exclude-look``
+leaves one look out, so that the benchmark can score it on rain it was not fitted on.
 
-    python scripts/fit_rain_score.py [--data DIR] [-o src/clearlane/data/rain_score.json]
+    python scripts/fit_rain_score.py [--data DIR] [--exclude-look texture] [-o FILE]
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from clearlane.rain.dataset import load_clean_frames
-from clearlane.rain.model import PRESETS, preset, synthesize
+from clearlane.rain.looks import SCENE_LOOKS, LookMix, apply_looks
 from clearlane.rain.score import FEATURES, fit_logistic, rain_features
 
 
@@ -39,42 +41,36 @@ def jitter_clean(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
-def thick_rain(img: np.ndarray, params, rng: np.random.Generator) -> np.ndarray:
-    """Rain rendered on a smaller copy and enlarged: wider, softer streaks, as close-up or
-    motion-blurred real rain looks (the presets alone draw thin ones)."""
-    h, w = img.shape[:2]
-    k = float(rng.uniform(0.3, 0.7))
-    small = cv2.resize(img, (round(w * k), round(h * k)), interpolation=cv2.INTER_AREA)
-    s = synthesize(small, params, rng=rng)
-    layer = cv2.resize(s.rainy.astype(np.float32) - small, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.clip(img + layer, 0, 255).astype(np.uint8)
+def to_uint8(img: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(img, 0, 1) * 255).astype(np.uint8)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", type=Path, default=Path("../shared/data/udacity"))
+    ap.add_argument("--data", type=Path, default=Path("../shared/data/clean"))
     ap.add_argument("-o", "--output", type=Path, default=Path("src/clearlane/data/rain_score.json"))
+    ap.add_argument("--exclude-look", action="append", default=[], help="a look never drawn")
+    ap.add_argument("--repeats", type=int, default=2, help="rainy versions per photograph")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    d = args.data
-    sources = [d / "clips", d / "test_images", d / "p1" / "test_images", d / "p1" / "test_videos"]
-    frames = load_clean_frames([s for s in sources if s.exists()], video_stride=3, max_frames=400)
+    frames = load_clean_frames([args.data], max_frames=5000)
     rng = np.random.default_rng(args.seed)
-    names = list(PRESETS)
+    mix = LookMix(exclude=tuple(args.exclude_look))
+    scene_only = LookMix(
+        probabilities=tuple((n, p) for n, p in mix.probabilities if n in SCENE_LOOKS)
+    )
     x, y = [], []
-    for img in tqdm(frames, desc="frames", unit="frame"):
-        x.append(rain_features(jitter_clean(img, rng)))
-        y.append(0)
-        name = names[int(rng.integers(len(names)))]
-        base = PRESETS[name]
-        p = preset(
-            name,
-            density=base.density * float(rng.uniform(0.6, 1.4)),
-            angle_deg=float(np.clip(base.angle_deg + rng.uniform(-25, 25), -60, 60)),
-        )
-        rainy = thick_rain(img, p, rng) if rng.random() < 0.5 else synthesize(img, p, rng=rng).rainy
-        x.append(rain_features(jitter_clean(rainy, rng) if rng.random() < 0.5 else rainy))
-        y.append(1)
+    for img in tqdm(frames, desc="photographs", unit="img"):
+        f = img.astype(np.float32) / 255
+        for _ in range(args.repeats):
+            looks = scene_only.draw(rng)  # no primary rain: the mix has none to add
+            dry, _ = apply_looks(f, looks, rng) if looks else (f, f)
+            x.append(rain_features(jitter_clean(to_uint8(dry), rng)))
+            y.append(0)
+            rainy, _ = apply_looks(f, mix.draw(rng), rng)
+            rainy = to_uint8(rainy)
+            x.append(rain_features(jitter_clean(rainy, rng) if rng.random() < 0.5 else rainy))
+            y.append(1)
     x, y = np.array(x), np.array(y)
     mean, std, w, b = fit_logistic(x, y)
     z = (x - mean) / std
@@ -88,8 +84,9 @@ def main() -> None:
         "bias": b,
         "threshold": 0.5,
         "info": {
-            "fitted_on": "clean Udacity frames (jittered) vs the same with synthetic rain, "
-            "presets " + ", ".join(names),
+            "fitted_on": f"{args.data} (dry, jittered, scene looks) vs the same with the look mix",
+            "looks": list(mix.names),
+            "excluded_looks": list(args.exclude_look),
             "frames": len(frames),
             "train_accuracy": round(acc, 4),
             "script": "scripts/fit_rain_score.py",

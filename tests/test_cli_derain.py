@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import numpy as np
 import pytest
@@ -93,6 +95,70 @@ def test_train_then_export_then_derain(tmp_path, samples):
     res = run("derain", str(tmp_path / "r.png"), "-o", str(tmp_path / "d"), "--model", str(onnx))
     assert res.returncode == 0, res.stderr
     assert cv2.imread(str(tmp_path / "d" / "r.png")).shape == img.shape
+    meta = json.loads(onnx.with_suffix(".json").read_text())
+    # the mix is the default, and the sources travel with the weights
+    assert meta["train_config"]["mix"] is True
+    assert meta["sources"][0]["path"] == str(samples / "frames")
+    assert "MIT" in next(iter(meta["sources"][0]["licences"]))
+
+
+def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, samples):
+    pytest.importorskip("torch")
+    from clearlane.derain.infer import bundled_models
+
+    res = run(
+        "train",
+        "--data",
+        str(samples / "frames"),
+        "-o",
+        str(tmp_path / "r"),
+        "--steps",
+        "2",
+        "--batch",
+        "2",
+        "--patch",
+        "48",
+        "--val-every",
+        "2",
+        "--init",
+        str(bundled_models()["rrbc_fast"]),
+        "--exclude-look",
+        "texture",
+    )
+    assert res.returncode == 0, res.stderr
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert cfg["exclude_looks"] == ["texture"] and cfg["init"].endswith("rrbc_fast.onnx")
+    curve = (tmp_path / "r" / "curve.csv").read_text().splitlines()
+    # warm: after two small steps the shipped weights already beat the rainy input
+    row = dict(zip(curve[0].split(","), curve[1].split(",")))
+    assert float(row["val_psnr"]) > float(row["val_input_psnr"])
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--exclude-look", "hail"], "unknown rain look"),
+        (["--init", "nowhere.onnx"], "no such model file"),
+    ],
+)
+def test_train_refuses_bad_options_and_leaves_no_folder(tmp_path, samples, args, needle):
+    pytest.importorskip("torch")
+    out = tmp_path / "r"
+    res = run("train", "--data", str(samples / "frames"), "-o", str(out), *args)
+    assert_one_line_error(res, needle)
+    assert not out.exists()
+
+
+def test_train_refuses_an_empty_or_unreadable_background_folder(tmp_path):
+    pytest.importorskip("torch")
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "a.jpg").write_bytes(b"junk")
+    for folder, needle in (("empty", "no images"), ("bad", "a.jpg")):
+        out = tmp_path / f"r_{folder}"
+        res = run("train", "--data", str(tmp_path / folder), "-o", str(out))
+        assert_one_line_error(res, needle)
+        assert not out.exists()
 
 
 def test_train_refuses_missing_data(tmp_path):

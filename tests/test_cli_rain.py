@@ -149,3 +149,77 @@ def test_eval_derain_on_rain12_reproduces_the_input_figure(shared_data, tmp_path
     assert json.loads((tmp_path / "r.json").read_text())["mean"]["psnr"] == pytest.approx(
         30.14, abs=0.01
     )
+
+
+@pytest.mark.parametrize("look", ["texture", "veil", "drops", "spray", "low_light", "mix"])
+def test_synth_draws_other_looks_and_records_them(samples, tmp_path, look):
+    out = tmp_path / look
+    res = run(
+        "synth",
+        str(samples / "frames" / "test2.jpg"),
+        "-o",
+        str(out),
+        "--look",
+        look,
+        "--preset",
+        "heavy",
+        "--seed",
+        "3",
+    )
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((out / "rain_params.json").read_text())
+    assert rec["look"] == look
+    if look == "mix":
+        assert rec["frames"][0]["looks"]  # the draw is on record
+    else:
+        assert rec["params"]["look"] == look
+    rainy = cv2.imread(str(out / "test2.png"))
+    clean = cv2.imread(str(samples / "frames" / "test2.jpg"))
+    assert rainy.shape == clean.shape and not np.array_equal(rainy, clean)
+
+
+def test_synth_param_overrides_a_looks_field(samples, tmp_path):
+    res = run(
+        "synth",
+        str(samples / "frames" / "test2.jpg"),
+        "-o",
+        str(tmp_path / "o"),
+        "--look",
+        "texture",
+        "--param",
+        "layers=5",
+        "--param",
+        "coverage=[0.1, 0.2]",
+    )
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((tmp_path / "o" / "rain_params.json").read_text())
+    assert rec["params"]["layers"] == 5 and rec["params"]["coverage"] == [0.1, 0.2]
+
+
+@pytest.mark.parametrize(
+    ("args", "needles"),
+    [
+        (["--look", "hail"], ["unknown rain look", "texture"]),
+        (["--look", "veil", "--preset", "storm"], ["light, moderate, heavy"]),
+        (["--look", "texture", "--param", "layers=50"], ["layers 50"]),
+        (["--look", "veil", "--param", "strength=x"], ["JSON"]),
+        (["--look", "veil", "--param", "strength"], ["KEY=VALUE"]),
+        (["--look", "veil", "--param", "depth=1"], ["no field 'depth'"]),
+        (["--look", "veil", "--density", "100"], ["--param"]),
+    ],
+)
+def test_synth_refuses_bad_looks(samples, tmp_path, args, needles):
+    res = run("synth", str(samples / "frames"), "-o", str(tmp_path / "o"), *args)
+    assert_one_line_error(res, *needles)
+
+
+def test_models_lists_the_shipped_models_with_the_default_marked():
+    res = run("models", "--json")
+    assert res.returncode == 0, res.stderr
+    cards = json.loads(res.stdout)
+    assert cards and all("name" in c for c in cards)
+    assert [c["name"] for c in cards if c["default"]] == ["rrbc_fast"]
+    for c in cards:
+        assert c["parameters"] > 0 and c["ms_640x360"] > 0 and c["trained_steps"] > 0
+    table = run("models")
+    assert table.returncode == 0 and "* rrbc_fast" in table.stdout

@@ -14,6 +14,7 @@ from . import __version__
 from .camera.calibration import calibrate_camera, list_images
 from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
+from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
 
 app = typer.Typer(
@@ -252,7 +253,7 @@ def run(
     derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "auto",
     model: Annotated[
         str, typer.Option(help="The model --derain auto uses (bundled name or .onnx).")
-    ] = "rrbc_fast",
+    ] = DEFAULT_MODEL,
     region: Annotated[
         str, typer.Option(help="road: derain only what the detector reads | full: whole frame")
     ] = "road",
@@ -329,7 +330,7 @@ def eval_lanes(
         Path | None, typer.Option("--json", help="Write the scores as JSON.")
     ] = None,
     derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "none",
-    model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = "rrbc_fast",
+    model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = DEFAULT_MODEL,
     region: Annotated[str, typer.Option(help="road | full")] = "road",
     scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = 0.7,
     rain: Annotated[
@@ -380,7 +381,24 @@ def eval_lanes(
 def synth(
     input: Annotated[Path, typer.Argument(help="A clean image, folder of images, or video.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
-    preset: Annotated[str, typer.Option(help="light | moderate | heavy | storm")] = "moderate",
+    look: Annotated[
+        str,
+        typer.Option(
+            help="streaks (the chapter's Eq. 1-7) | texture (streak texture, as public "
+            "benchmarks draw it) | veil | drops | spray | wet_road | motion_blur | low_light "
+            "| mix (a random draw of all, as in training)."
+        ),
+    ] = "streaks",
+    preset: Annotated[
+        str, typer.Option(help="light | moderate | heavy (| storm for streaks).")
+    ] = "moderate",
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Override a look's field, KEY=VALUE (repeat); VALUE is JSON, e.g. "
+            "coverage=[0.1,0.2]. `clearlane synth --look texture --param layers=5`."
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed: the same seed gives the same rain.")] = 0,
     density: Annotated[float | None, typer.Option(help="Override: streaks per megapixel.")] = None,
     angle: Annotated[float | None, typer.Option(help="Override: degrees from vertical.")] = None,
@@ -389,23 +407,41 @@ def synth(
         bool, typer.Option(help="Also write clean and rain-layer images.")
     ] = False,
 ) -> None:
-    """Add synthetic rain (chapter Eq. 1-7) to images or a video; parameters go to
-    OUT/rain_params.json."""
+    """Add synthetic rain (the chapter's Eq. 1-7 or another look) to images or a video;
+    parameters go to OUT/rain_params.json."""
     from .rain.synth_io import synthesize_path
 
     overrides = {
         k: v for k, v in (("density", density), ("angle_deg", angle), ("fog", fog)) if v is not None
     }
+    if overrides and look != "streaks":
+        raise ClearlaneError(
+            "--density, --angle and --fog are the chapter streaks' fields; "
+            f"for look '{look}' use --param KEY=VALUE"
+        )
+    for item in param or ():
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ClearlaneError(f"--param {item!r}: use KEY=VALUE, e.g. layers=4")
+        try:
+            v = json.loads(value)
+        except ValueError:
+            raise ClearlaneError(
+                f"--param {item!r}: VALUE must be JSON (a number or [a, b])"
+            ) from None
+        overrides[key] = tuple(v) if isinstance(v, list) else v
     info = synthesize_path(
         input,
         output,
         preset=preset,
+        look=look,
         seed=seed,
         overrides=overrides,
         save_layers=save_layers,
         progress=_progress,
     )
-    typer.echo(f"{info['frames']} frames with '{preset}' rain (seed {seed}) -> {output}")
+    what = "a random mix of looks" if look == "mix" else f"'{preset}' {look}"
+    typer.echo(f"{info['frames']} frames with {what} (seed {seed}) -> {output}")
     typer.echo(f"parameters: {output / 'rain_params.json'}")
 
 
@@ -498,7 +534,9 @@ def train(
     variant: Annotated[
         str, typer.Option(help="Registered model, e.g. rrbc_fast, rrbc_lstm_d7.")
     ] = "rrbc_fast",
-    out: Annotated[Path, typer.Option(help="Run folder.")] = Path("runs/rrbc"),
+    out: Annotated[Path, typer.Option("-o", "--output", "--out", help="Run folder.")] = Path(
+        "runs/rrbc"
+    ),
     steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
     batch: Annotated[int, typer.Option(help="Batch size.")] = 8,
     patch: Annotated[int, typer.Option(help="Square crop size, px.")] = 96,
@@ -511,6 +549,22 @@ def train(
         float,
         typer.Option(help="Shrink training frames by a random factor down to this (1: off)."),
     ] = 1.0,
+    mix: Annotated[
+        bool,
+        typer.Option(
+            "--mix/--no-mix",
+            help="Draw rain from the mix of looks (texture, veil, drops, spray, wet road, "
+            "motion blur, low light and the chapter's streaks) instead of streaks alone.",
+        ),
+    ] = True,
+    exclude_look: Annotated[
+        list[str] | None,
+        typer.Option(help="A look the mix never draws (repeat); for leave-one-look-out."),
+    ] = None,
+    init: Annotated[
+        Path | None,
+        typer.Option(help="Warm start from a checkpoint (.pt) or exported model (.onnx)."),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
     threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/last.pt.")] = False,
@@ -536,9 +590,18 @@ def train(
         val_every=val_every,
         ssim_weight=ssim_weight,
         scale_min=scale_min,
+        mix=mix,
+        exclude_looks=tuple(exclude_look or ()),
+        init=str(init) if init else "",
         seed=seed,
         threads=threads,
     )
+    if init is not None and not init.is_file():
+        raise ClearlaneError(f"{init}: no such model file for --init")
+    if exclude_look:
+        from .rain.looks import LookMix
+
+        LookMix(exclude=tuple(exclude_look))  # unknown names: one-line error before loading
     summary = run_training(cfg, resume=resume)
     typer.echo(
         f"best validation PSNR {summary['best_val_psnr']:.2f} dB after {steps} steps "
@@ -572,10 +635,41 @@ def export(
 
 
 @app.command()
+def models(
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print a JSON list of objects instead of a table.")
+    ] = False,
+) -> None:
+    """List the shipped deraining models: size, speed, training data and measured figures
+    (the default, used by `run` and `--derain auto`, is marked *)."""
+    from .derain.infer import model_cards
+
+    cards = model_cards()
+    if as_json:
+        typer.echo(json.dumps(cards, indent=2))
+        return
+
+    def fig(card, name):
+        v = card["measured"].get(name, {}).get("psnr_y")
+        return f"{v:.2f}" if isinstance(v, int | float) else "-"
+
+    head = f"  {'name':<14} {'variant':<13} {'params':>7} {'ms/640x360':>10} {'steps':>6}"
+    typer.echo(f"{head} {'Rain12':>7} {'Rain100H':>8}  training rain")
+    for c in cards:
+        ms = f"{c['ms_640x360']:.0f}" if c["ms_640x360"] is not None else "-"
+        typer.echo(
+            f"{'*' if c['default'] else ' '} {c['name']:<14} {c['variant'] or '-':<13} "
+            f"{c['parameters'] or 0:>7} {ms:>10} {c['trained_steps'] or 0:>6} "
+            f"{fig(c, 'rain12'):>7} {fig(c, 'rain100h'):>8}  {c['looks']}"
+        )
+    typer.echo("PSNR in dB on the Y channel (benchmarks/derain.py); * the default.")
+
+
+@app.command()
 def derain(
     input: Annotated[Path, typer.Argument(help="A rainy image, folder of images, or video.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
-    model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = "rrbc_fast",
+    model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = DEFAULT_MODEL,
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
@@ -635,7 +729,7 @@ def demo(
     typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
     typer.echo(f"\n== {clip.name} with synthetic '{preset}' rain")
     synthesize_path(clip, output / "rainy", preset=preset, seed=0, progress=_progress)
-    pipe = _pipeline("udacity", "progressive", True, "auto", "rrbc_fast", "road", 0.7, 60)
+    pipe = _pipeline("udacity", "progressive", True, "auto", DEFAULT_MODEL, "road", 0.7, 60)
     s = run_to_outputs(
         output / "rainy" / "rainy.mp4",
         output / "rainy_clip",
@@ -646,7 +740,7 @@ def demo(
     )
     _print_summary(s)
     typer.echo(f"\n== {frames.name} (clean)")
-    pipe = _pipeline("udacity", "progressive", False, "auto", "rrbc_fast", "road", 0.7, 1)
+    pipe = _pipeline("udacity", "progressive", False, "auto", DEFAULT_MODEL, "road", 0.7, 1)
     s = run_to_outputs(
         frames, output / "frames", pipeline=pipe, debug=True, report=True, progress=_progress
     )

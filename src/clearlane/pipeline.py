@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from .camera.profile import CameraProfile
-from .derain.infer import Derainer
+from .derain.infer import DEFAULT_MODEL, Derainer
 from .errors import ClearlaneError
 from .io.sources import Frame
 from .lanes.detectors import HoughDetector, ProgressiveDetector, describe
@@ -122,7 +122,7 @@ class LanePipeline:
     track: bool = True
     detector_options: dict = field(default_factory=dict)
     derain: str | Derainer | None = None
-    derain_model: str = "rrbc_fast"
+    derain_model: str = DEFAULT_MODEL
     derain_region: str = "road"
     derain_scale: float = 0.7
     rain_every: int = 60

@@ -147,3 +147,37 @@ def test_lstm_gates_start_open():
     layer = create_model("rrbc_lstm_d5", channels=4).layers[0]
     c = layer.w.out_channels // 4
     assert (layer.w.bias[: 3 * c] > 0.5).all()
+
+
+def test_a_crafted_checkpoint_cannot_run_code(tmp_path):
+    """weights_only loading: a pickle that calls a function on load is refused, not run."""
+    import pickle
+
+    from clearlane.derain.export import load_checkpoint
+
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    with open(tmp_path / "evil.pt", "wb") as fh:
+        pickle.dump({"format": "clearlane.rrbc/1", "x": Payload()}, fh)
+    with pytest.raises(ClearlaneError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "evil.pt")
+    assert not marker.exists()
+
+
+def test_onnx_weights_warm_start_a_model(tmp_path):
+    from clearlane.derain.export import export_onnx, load_onnx_weights
+
+    torch.manual_seed(1)
+    model = create_model("rrbc_fast")
+    for p in model.parameters():
+        torch.nn.init.normal_(p, std=0.1)
+    path = export_onnx(model, tmp_path / "m.onnx", variant="rrbc_fast", meta={})
+    again = load_onnx_weights(create_model("rrbc_fast"), path)
+    for (k, a), b in zip(model.state_dict().items(), again.state_dict().values()):
+        assert torch.equal(a, b), k
+    with pytest.raises(ClearlaneError, match="do not fit"):
+        load_onnx_weights(create_model("rrbc_fast", channels=8), path)

@@ -54,7 +54,8 @@ def load_checkpoint(path: str | Path) -> tuple[RRBC, dict]:
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such checkpoint")
     try:
-        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+        # weights_only: a crafted pickle must not run code; ours hold tensors and plain data
+        ckpt = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many kinds for a damaged file
         raise ClearlaneError(f"{p}: not a readable checkpoint ({type(e).__name__})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
@@ -62,6 +63,38 @@ def load_checkpoint(path: str | Path) -> tuple[RRBC, dict]:
     model = create_model(ckpt["variant"], **ckpt["config"])
     model.load_state_dict(ckpt["state_dict"])
     return model.eval(), ckpt
+
+
+def load_onnx_weights(model: RRBC, path: str | Path) -> RRBC:
+    """Copy an exported model's weights into ``model`` (the same variant and arguments): a
+    warm start from the shipped ``.onnx`` files, which carry no checkpoint.
+
+    Raises:
+        ClearlaneError: unreadable file, or weights that do not fit ``model``.
+    """
+    import onnx
+    from onnx import numpy_helper
+
+    from ..errors import ClearlaneError
+
+    p = Path(path)
+    try:
+        graph = onnx.load(str(p)).graph
+    except Exception as e:
+        raise ClearlaneError(f"{p}: not a readable ONNX model ({type(e).__name__})") from None
+    found = {
+        i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
+        for i in graph.initializer
+    }
+    own = model.state_dict()
+    missing = [k for k in own if k not in found or found[k].shape != own[k].shape]
+    if missing:
+        raise ClearlaneError(
+            f"{p}: weights do not fit this model (first mismatch: {missing[0]}); "
+            "use the same variant and model arguments"
+        )
+    model.load_state_dict({k: found[k] for k in own})
+    return model
 
 
 def export_onnx(

@@ -11,6 +11,9 @@ import numpy as np
 
 from ..errors import ClearlaneError
 
+#: The model ``run`` and ``--derain auto`` use unless told otherwise.
+DEFAULT_MODEL = "rrbc_fast"
+
 
 def bundled_models() -> dict[str, Path]:
     """Shipped ONNX models by name (``rrbc_fast``, ``rrbc_lstm_d7``, ...)."""
@@ -184,3 +187,57 @@ class Derainer:
 def derain_image(image: np.ndarray, model: str | Path = "rrbc_fast") -> np.ndarray:
     """One-off convenience: load ``model`` and derain ``image``."""
     return Derainer(model)(image)
+
+
+def model_card(path: str | Path) -> dict:
+    """What a model's metadata JSON (beside its ``.onnx``) says, as plain fields.
+
+    Returns:
+        ``name``, ``variant``, ``parameters``, ``ms_640x360`` (measured on 2 CPU cores),
+        ``receptive_field_px``, ``trained_steps``, ``training_data`` (paths),
+        ``training_sources`` (with licences, where recorded), ``looks`` (the training rain),
+        ``measured`` (PSNR/SSIM per benchmark set), ``default``. Fields the metadata lacks or
+        holds with the wrong type are None, so a damaged file still lists.
+    """
+    p = Path(path)
+    meta: dict = {}
+    try:
+        loaded = json.loads(p.with_suffix(".json").read_text())
+        meta = loaded if isinstance(loaded, dict) else {}
+    except (OSError, ValueError, RecursionError):
+        pass
+
+    def get(d, key, kind):
+        v = d.get(key) if isinstance(d, dict) else None
+        return v if isinstance(v, kind) and not isinstance(v, bool) else None
+
+    measured = get(meta, "measured", dict) or {}
+    tc = get(meta, "train_config", dict) or {}
+    seconds = get(measured, "seconds_640x360", int | float)
+    sets = {
+        k: {m: v for m, v in d.items() if isinstance(v, int | float)}
+        for k, d in measured.items()
+        if isinstance(d, dict) and k != "input"
+    }
+    looks = "mix" if tc.get("mix") is True else "streaks"
+    excluded = get(tc, "exclude_looks", list) or []
+    return {
+        "name": p.stem,
+        "variant": get(meta, "variant", str),
+        "parameters": get(meta, "parameters", int),
+        "ms_640x360": round(seconds * 1000, 1) if seconds is not None else None,
+        "receptive_field_px": get(meta, "receptive_field_px", int),
+        "trained_steps": get(meta, "trained_steps", int),
+        "training_data": get(tc, "data", list),
+        "training_sources": get(meta, "sources", list),
+        "looks": looks + (f" without {', '.join(map(str, excluded))}" if excluded else ""),
+        "measured": sets,
+        "input_psnr": get(measured, "input", dict),
+        "default": p.stem == DEFAULT_MODEL,
+    }
+
+
+def model_cards() -> list[dict]:
+    """:func:`model_card` of every shipped model, the default first."""
+    cards = [model_card(p) for p in bundled_models().values()]
+    return sorted(cards, key=lambda c: (not c["default"], c["name"]))

@@ -13,8 +13,9 @@ import numpy as np
 import torch
 
 from ..errors import ClearlaneError
-from ..rain.dataset import RainPairs, load_clean_frames
-from .export import load_checkpoint, save_checkpoint
+from ..rain.dataset import RainPairs, load_clean_frames, training_sources
+from ..rain.looks import LookMix
+from .export import load_checkpoint, load_onnx_weights, save_checkpoint
 from .model import count_parameters, create_model, stagewise_loss
 
 
@@ -32,6 +33,12 @@ class TrainConfig:
         ssim_weight: weight of the optional SSIM term (an ablation of Eq. 8).
         fog: train on rain with the presets' veil too (see ``RainPairs``).
         scale_min: random downscaling of the frames down to this factor (see ``RainPairs``).
+        mix: draw rain from the mix of looks (:class:`~clearlane.rain.looks.LookMix`)
+            instead of the chapter's presets alone.
+        exclude_looks: looks the mix never draws (leave-one-look-out validation).
+        init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
+            of the same variant); empty for a fresh start.
+        max_frames: at most this many clean frames are loaded.
     """
 
     variant: str = "rrbc_fast"
@@ -50,6 +57,10 @@ class TrainConfig:
     ssim_weight: float = 0.0
     fog: bool = False
     scale_min: float = 1.0
+    mix: bool = False
+    exclude_looks: tuple[str, ...] = ()
+    init: str = ""
+    max_frames: int = 2000
     seed: int = 0
     threads: int = 2
 
@@ -85,23 +96,31 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
     if not config.data:
         raise ClearlaneError("no training data: pass clean frames or videos (--data)")
-    frames = load_clean_frames(config.data, video_stride=config.video_stride)
+    frames = load_clean_frames(
+        config.data, video_stride=config.video_stride, max_frames=config.max_frames
+    )
     if len(frames) < 2:
         raise ClearlaneError("need at least two clean frames to hold one out for validation")
     n_val = max(1, int(round(len(frames) * config.val_fraction)))
+    # a seeded split: folders load in name order, so a tail would hold out one source only
+    split = np.random.default_rng(config.seed).permutation(len(frames))
+    val_frames = [frames[i] for i in split[:n_val]]
+    frames_train = [frames[i] for i in split[n_val:]]
+    mix = LookMix(exclude=tuple(config.exclude_looks)) if config.mix else None
+    out.mkdir(parents=True, exist_ok=True)  # only once the data is known to be usable
     train_ds = RainPairs(
-        frames[:-n_val],
+        frames_train,
         patch_px=config.patch_px,
         length=config.steps * config.batch,
         fog=config.fog,
         scale_min=config.scale_min,
+        looks=mix,
         seed=config.seed,
     )
     val_ds = RainPairs(
-        frames[-n_val:],
+        val_frames,
         patch_px=config.patch_px,
         length=config.val_items,
         seed=10_000 + config.seed,
@@ -109,8 +128,14 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         jitter=0.0,
         fog=config.fog,
         scale_min=config.scale_min,
+        looks=mix,
     )
     model = create_model(config.variant, **config.model_args)
+    if config.init and not (resume and (out / "last.pt").exists()):
+        if config.init.endswith(".onnx"):
+            load_onnx_weights(model, config.init)
+        else:
+            model.load_state_dict(load_checkpoint(config.init)[0].state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     start, best, history = 0, -math.inf, []
     if resume and (out / "last.pt").exists():
@@ -121,6 +146,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         start = int(ckpt["step"])
         best = float(ckpt["meta"].get("best_val_psnr", -math.inf))
         history = list(ckpt["meta"].get("history", []))
+    sources = training_sources(config.data)
     (out / "config.json").write_text(json.dumps(asdict(config), indent=2))
     val = _batch(val_ds, np.arange(len(val_ds)))
     order = np.random.default_rng(config.seed).permutation(len(train_ds))
@@ -174,6 +200,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
                 "best_val_psnr": max(best, v_psnr),
                 "train_config": asdict(config),
                 "frames": len(frames),
+                "sources": sources,
             }
             save_checkpoint(
                 out / "last.pt",

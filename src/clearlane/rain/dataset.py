@@ -18,6 +18,7 @@ import numpy as np
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import VideoReader, is_video, read_image
+from .looks import LookMix, apply_looks
 from .model import PRESETS, RainParams, synthesize
 
 
@@ -64,6 +65,35 @@ def load_clean_frames(
     return frames
 
 
+def training_sources(sources: Sequence[str | Path]) -> list[dict]:
+    """What a model was trained on, for its metadata: per source folder or file, the image
+    count and, where a ``MANIFEST.tsv`` (columns ``file``, ``kind``, ``licence``) sits in
+    it, the count per licence; elsewhere the licence is read from a ``LICENSE*`` file's
+    first line beside or above the source, if any."""
+    import csv
+    from collections import Counter
+
+    out = []
+    for src in sources:
+        p = Path(src)
+        entry: dict = {"path": str(p)}
+        manifest = p / "MANIFEST.tsv" if p.is_dir() else None
+        if manifest is not None and manifest.is_file():
+            with open(manifest, newline="") as fh:
+                rows = list(csv.DictReader(fh, delimiter="\t"))
+            entry["images"] = len(rows)
+            entry["licences"] = dict(Counter(r.get("licence", "unstated") for r in rows))
+        else:
+            for d in [p if p.is_dir() else p.parent, *p.resolve().parents][:4]:
+                lic = sorted(d.glob("LICENSE*")) if d.is_dir() else []
+                if lic:
+                    first = lic[0].read_text(errors="replace").strip().splitlines()
+                    entry["licences"] = {first[0] if first else lic[0].name: None}
+                    break
+        out.append(entry)
+    return out
+
+
 class RainPairs:
     """Random crops with synthetic rain, reproducible from a seed.
 
@@ -83,6 +113,8 @@ class RainPairs:
             ``[scale_min, 1]`` (and its rain drawn for that smaller camera), so the network
             also sees lane dashes as thin as streaks on a low-resolution camera and learns
             to keep them. 1 disables it.
+        looks: draw every item's rain from this mix of looks (:class:`LookMix`) instead
+            of the chapter's presets alone; ``presets`` and ``fog`` then do not apply.
         seed: the base seed.
 
     ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
@@ -100,6 +132,7 @@ class RainPairs:
         jitter: float = 0.1,
         fog: bool = False,
         scale_min: float = 1.0,
+        looks: LookMix | None = None,
         seed: int = 0,
     ) -> None:
         if not frames:
@@ -120,6 +153,7 @@ class RainPairs:
         if not 0.1 <= scale_min <= 1.0:
             raise ClearlaneError(f"scale_min {scale_min}: use a value in 0.1..1")
         self.scale_min = scale_min
+        self.looks = looks
         self.seed = seed
 
     def __len__(self) -> int:
@@ -149,7 +183,7 @@ class RainPairs:
         crop = frame[y : y + src, x : x + src]
         if src != p:
             crop = cv2.resize(crop, (p, p), interpolation=cv2.INTER_AREA)
-            w = round(w * p / src)
+            w, h, x, y = (round(v * p / src) for v in (w, h, x, y))
         if self.flips and rng.random() < 0.5:
             crop = crop[:, ::-1]
         if self.jitter:
@@ -157,6 +191,14 @@ class RainPairs:
             bias = 255 * rng.uniform(-self.jitter, self.jitter) / 2
             crop = np.clip(crop.astype(np.float32) * gain + bias, 0, 255).astype(np.uint8)
         crop = np.ascontiguousarray(crop)
+        if self.looks is not None:
+            looks = self.looks.draw(rng)
+            clean = crop.astype(np.float32) * np.float32(1 / 255)
+            rainy, clean = apply_looks(clean, looks, rng, frame=(x, y, w, h))
+            # uint8 like a camera's frame, and so that rain == rainy - clean exactly
+            rainy = np.round(rainy * 255).astype(np.float32) / 255
+            clean = np.round(clean * 255).astype(np.float32) / 255
+            return {"rainy": rainy, "clean": clean, "rain": rainy - clean, "params": looks}
         params = self.params_for(rng, w)
         s = synthesize(crop, params, rng=rng)
         clean = s.clean.astype(np.float32) / 255.0

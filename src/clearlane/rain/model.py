@@ -130,7 +130,8 @@ class RainSample:
         rain: (H, W, 3) float32, ``rainy/255 - clean/255``: the layer R of O = B + R (Eq. 6)
             that the deraining network learns (Eq. 8), exact so ``clean + rain == rainy``.
         alphas: (n_layers, H, W) float32 per-pixel opacities alpha_i of Eq. 7.
-        params: what was used, angle included.
+        params: what was used, angle included (a look object, or a list of them for the
+            mix, for looks other than the chapter's streaks).
     """
 
     rainy: np.ndarray
@@ -249,8 +250,9 @@ def compose(background: np.ndarray, alphas: np.ndarray, params: RainParams) -> n
 
 def synthesize(
     clean: np.ndarray,
-    params: RainParams | str = "moderate",
+    params=None,
     *,
+    look: str = "streaks",
     seed: int | None = 0,
     rng: np.random.Generator | None = None,
 ) -> RainSample:
@@ -258,8 +260,17 @@ def synthesize(
 
     Args:
         clean: (H, W, 3) uint8 BGR background B.
-        params: a :class:`RainParams` or a preset name.
+        params: for the chapter's streaks a :class:`RainParams` or a preset name
+            (``moderate`` when omitted); for another look its preset name or an instance
+            of its class (:mod:`clearlane.rain.looks`), which also works with ``look``
+            left at its default.
+        look: ``streaks`` (Eq. 1-7), one of :data:`clearlane.rain.looks.LOOKS`, or ``mix``
+            (a random draw of :class:`~clearlane.rain.looks.LookMix`; ``params`` unused).
         seed: makes the output exactly reproducible (ignored when ``rng`` is given).
+
+    Looks other than the chapter's streaks return ``alphas`` of shape (0, H, W) and their
+    look object(s) as ``params``; a scene look (wet road, motion blur, low light) changes
+    ``clean`` too, since the derainer must keep it.
 
     Example:
         >>> img = np.full((72, 128, 3), 100, np.uint8)
@@ -267,13 +278,31 @@ def synthesize(
         >>> bool((s.rainy.astype(int) - s.clean).any())
         True
     """
-    p = preset(params) if isinstance(params, str) else params.validate()
+    from . import looks as lk
+
     img = np.asarray(clean)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise ClearlaneError(
             f"synthesize needs an (H, W, 3) uint8 image, got {img.shape} {img.dtype}"
         )
     g = rng if rng is not None else np.random.default_rng(seed)
+    if look == "mix" or (look != "streaks") or not isinstance(params, RainParams | str | None):
+        if look == "mix":
+            chosen = lk.LookMix().draw(g)
+        elif isinstance(params, str | None):
+            chosen = [lk.look_preset(look, params or "moderate")]
+        else:
+            chosen = [params.validate()]
+        f = img.astype(np.float32) * np.float32(1 / 255)
+        rainy_f, clean_f = lk.apply_looks(f, chosen, g)
+        rainy, target = (
+            cv2.convertScaleAbs(rainy_f, alpha=255.0),
+            cv2.convertScaleAbs(clean_f, alpha=255.0),
+        )
+        rain = rainy.astype(np.float32) * np.float32(1 / 255) - target * np.float32(1 / 255)
+        empty = np.zeros((0, *img.shape[:2]), np.float32)
+        return RainSample(rainy, target, rain, empty, chosen if look == "mix" else chosen[0])
+    p = preset(params or "moderate") if isinstance(params, str | None) else params.validate()
     h, w = img.shape[:2]
     alphas, depths = render_rain_layers((w, h), p, g)
     b = img.astype(np.float32) * np.float32(1 / 255)

@@ -218,6 +218,96 @@ def fit_logistic(
     return mean, std, beta[:-1], float(beta[-1])
 
 
+def net_input(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
+    """The learned score's input: grey, ``width_px`` wide, zero mean and unit deviation
+    (so exposure does not matter): (H', width_px) float32."""
+    a = np.asarray(image)
+    grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
+    h, w = grey.shape
+    if w != width_px:
+        size = (width_px, max(2, round(h * width_px / w)))
+        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+    g = grey.astype(np.float32) * np.float32(1 / 255)
+    mean, sd = cv2.meanStdDev(g)
+    return (g - np.float32(mean[0, 0])) * np.float32(1 / max(float(sd[0, 0]), 0.02))
+
+
+class RainNetScorer:
+    """The learned rain score: a small CNN (``clearlane.rain.score_net``) run in onnxruntime
+    on one thread, P(rain) = sigmoid(logit). About 3 ms per 640x360 frame.
+
+    Load the bundled network with ``RainNetScorer.load()``; ``scripts/train_rain_net.py``
+    trains it. The session is built on the first frame, so constructing a gate is free.
+
+    Attributes:
+        threshold: P(rain) at and above which a frame counts as rainy.
+        info: what it was trained on and how it measured (the JSON beside the model).
+    """
+
+    def __init__(self, path: str | Path, *, threshold: float = 0.5, info: dict | None = None):
+        self.path = Path(path)
+        self.threshold = float(threshold)
+        self.info = info
+        self._session = None
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> RainNetScorer:
+        p = Path(path) if path is not None else bundled_rain_net()
+        if p is None or not p.is_file():
+            raise ClearlaneError(f"{p}: rain-score network missing")
+        meta: dict = {}
+        side = p.with_suffix(".json")
+        if side.is_file():
+            try:
+                loaded = json.loads(side.read_text())
+                meta = loaded if isinstance(loaded, dict) else {}
+            except (ValueError, RecursionError):
+                raise ClearlaneError(f"{side}: not a rain-score metadata file") from None
+        t = meta.get("threshold", 0.5)
+        if not isinstance(t, int | float) or isinstance(t, bool) or not 0 < t < 1:
+            raise ClearlaneError(f"{side}: threshold must be a number in (0, 1)")
+        return cls(p, threshold=float(t), info=meta.get("info"))
+
+    def _run(self, x: np.ndarray) -> float:
+        if self._session is None:
+            import onnxruntime as ort
+
+            opts = ort.SessionOptions()
+            # one thread and no spinning: the score must not take the second core from
+            # OpenCV's detector threads between frames
+            opts.intra_op_num_threads = 1
+            opts.inter_op_num_threads = 1
+            opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+            try:
+                self._session = ort.InferenceSession(
+                    str(self.path), opts, providers=["CPUExecutionProvider"]
+                )
+            except Exception as e:
+                raise ClearlaneError(
+                    f"{self.path}: not a loadable rain-score network ({type(e).__name__})"
+                ) from None
+        out = self._session.run(None, {"grey": x[None, None]})[0]
+        return float(np.asarray(out).reshape(-1)[0])
+
+    def logit(self, image: np.ndarray) -> float:
+        return self._run(net_input(image))
+
+    def __call__(self, image: np.ndarray) -> float:
+        """P(rain) of one frame, 0..1."""
+        z = self.logit(image)
+        return float(1.0 / (1.0 + np.exp(-np.clip(z, -50, 50))))
+
+
+def bundled_rain_net() -> Path | None:
+    p = Path(str(resources.files("clearlane") / "data" / "rain_net.onnx"))
+    return p if p.is_file() else None
+
+
+def default_scorer() -> RainNetScorer | RainScorer:
+    """The learned score where it ships, else the logistic one over the six cues."""
+    return RainNetScorer.load() if bundled_rain_net() is not None else RainScorer.load()
+
+
 class RainGate:
     """The ``auto`` decision for a stream: derain this frame or not.
 
@@ -238,7 +328,7 @@ class RainGate:
 
     def __init__(
         self,
-        scorer: RainScorer | None = None,
+        scorer: RainScorer | RainNetScorer | None = None,
         *,
         every: int = 10,
         on: float = 0.6,
@@ -247,7 +337,7 @@ class RainGate:
     ) -> None:
         if not 0 <= off <= on <= 1:
             raise ClearlaneError(f"rain gate thresholds need 0 <= off <= on <= 1 (got {off}, {on})")
-        self.scorer = scorer or RainScorer.load()
+        self.scorer = scorer or default_scorer()
         self.every = max(1, int(every))
         self.on, self.off = on, off
         self.lag = max(0, int(lag))

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, video_fps
 from ..io.writers import VideoWriter, write_image
+from .looks import LookMix, apply_looks, look_preset, look_to_dict
 from .model import RainVideo, synthesize
-from .model import preset as rain_preset
 
 
 def synthesize_path(
@@ -19,6 +20,7 @@ def synthesize_path(
     output: str | Path,
     *,
     preset: str = "moderate",
+    look: str = "streaks",
     seed: int = 0,
     overrides: dict | None = None,
     save_layers: bool = False,
@@ -33,21 +35,40 @@ def synthesize_path(
     Raises:
         ClearlaneError: unreadable input, bad parameters, or an output inside the input.
     """
-    params = rain_preset(preset, **(overrides or {}))
+    if look == "mix":
+        if overrides:
+            raise ClearlaneError("the mix draws its own parameters: drop the overrides")
+        params = None
+    else:
+        params = look_preset(look, preset, **(overrides or {}))
     src, out = Path(input), Path(output)
     frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
     bar = progress(count_frames(src), src.name) if progress else None
     record = {
         "input": str(src),
-        "preset": preset,
+        "look": look,
+        "preset": preset if look != "mix" else None,
         "seed": seed,
-        "params": params.to_dict(),
+        "params": look_to_dict(params) if params is not None else None,
         "frames": [],
     }
     n = 0
 
-    if is_video(src):
+    if is_video(src) and look != "streaks":
+        rng = np.random.default_rng(seed)
+        chosen = LookMix().draw(rng) if params is None else [params]
+        record["looks"] = [look_to_dict(lk) for lk in chosen]
+        with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
+            for frame in frames:
+                f = frame.image.astype(np.float32) * np.float32(1 / 255)
+                rainy, _ = apply_looks(f, chosen, rng)
+                vid.write(np.round(rainy * 255).astype(np.uint8))
+                record["frames"].append({"index": frame.index})
+                n += 1
+                if bar is not None:
+                    bar.update(1)
+    elif is_video(src):
         rain = RainVideo(params, seed=seed)
         with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
             for frame in frames:
@@ -61,13 +82,16 @@ def synthesize_path(
                     bar.update(1)
     else:
         for k, frame in enumerate(frames):
-            s = synthesize(frame.image, params, seed=seed + k)
+            s = synthesize(frame.image, params, look=look, seed=seed + k)
             write_image(out / f"{frame.name}.png", s.rainy)
             if save_layers:
                 write_image(out / f"{frame.name}_clean.png", s.clean)
                 layer = np.clip(np.abs(s.rain) * 255 * 2, 0, 255).astype(np.uint8)
                 write_image(out / f"{frame.name}_rain.png", layer)
-            record["frames"].append({"name": frame.name, "seed": seed + k})
+            entry = {"name": frame.name, "seed": seed + k}
+            if look == "mix":
+                entry["looks"] = [look_to_dict(lk) for lk in s.params]
+            record["frames"].append(entry)
             n += 1
             if bar is not None:
                 bar.update(1)

@@ -1,0 +1,149 @@
+"""The rain score behind ``--derain auto``, measured on sets it was not fitted on (issue 12).
+
+    python benchmarks/rain_score.py [--data ../shared/data] [--score FILE.json]
+
+Balanced accuracy (the mean of the share of rainy images called rainy and the share of
+clean ones called clean) on four pairs, none of them read by ``scripts/fit_rain_score.py``:
+
+- Rain12: its rainy against its clean images;
+- Rain100H: the same;
+- the TuSimple sample: clean against the same frames with rain of the look the score was
+  fitted without (``info.excluded_looks`` of the score file; the chapter's heavy streaks
+  when none was excluded);
+- NTURain's real rain from a moving car against dry road frames (the Udacity test images,
+  the P1 frames and every 10th frame of the Udacity clips; the score is fitted on
+  ``clean/`` only, so these are unseen).
+
+And the cost on dry video: the share of frames of three dry clips (Udacity's project clips,
+the P1 clip) with P(rain) over the threshold (every 5th frame scored), and the share that
+``RainGate`` with ``run``'s defaults would derain.
+
+Writes results/rain_score.json.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from clearlane.io.sources import iter_frames, read_image
+from clearlane.rain.looks import apply_looks, look_preset
+from clearlane.rain.score import RainGate, RainScorer
+from common import parse_args
+
+DRY_CLIPS = (
+    "udacity/clips/project_video_short.mp4",
+    "udacity/clips/project_video_shadow.mp4",
+    "udacity/p1/test_videos/solidWhiteRight.mp4",
+)
+
+
+def _pngs(folder: Path) -> list[np.ndarray]:
+    return [read_image(p) for p in sorted(glob.glob(str(folder / "*.png")))]
+
+
+def dry_road_frames(data: Path) -> list[np.ndarray]:
+    u = data / "udacity"
+    imgs = [read_image(p) for p in sorted((u / "test_images").glob("*.jpg"))]
+    imgs += [read_image(p) for p in sorted((u / "p1" / "test_images").glob("*.jpg"))]
+    for clip in sorted((u / "clips").glob("*.mp4")):
+        imgs += [f.image for f in iter_frames(clip) if f.index % 10 == 0]
+    return imgs
+
+
+def with_look(imgs: list[np.ndarray], look: str, seed: int = 0) -> list[np.ndarray]:
+    lk = look_preset(look, "heavy")
+    out = []
+    for i, img in enumerate(imgs):
+        rainy, _ = apply_looks(img.astype(np.float32) / 255, [lk], np.random.default_rng(seed + i))
+        out.append(np.round(rainy * 255).astype(np.uint8))
+    return out
+
+
+def measure(data: Path, scorer: RainScorer) -> dict:
+    def share(imgs) -> float:
+        return float(np.mean([scorer(i) >= scorer.threshold for i in imgs]))
+
+    def pair(rainy, clean) -> dict:
+        r, c = share(rainy), share(clean)
+        return {"rainy_called_rainy": r, "clean_called_rainy": c, "balanced": 0.5 * (r + 1 - c)}
+
+    info = scorer.info or {}
+    excluded = info.get("excluded_looks") or []
+    left_out = excluded[0] if excluded else "streaks"
+    label = f"left-out look '{left_out}'" if excluded else "heavy streaks (a look it was fitted on)"
+    tu = [
+        read_image(data / "tusimple" / "sample512" / p)
+        for p in sorted(
+            json.loads(line)["raw_file"]
+            for line in (data / "tusimple" / "sample512" / "label_data.json")
+            .read_text()
+            .split("\n")
+            if line.strip()
+        )
+    ]
+    ntu = [
+        read_image(p)
+        for p in sorted(
+            glob.glob(str(data / "real-rain" / "nturain-moving" / "**" / "*.*"), recursive=True)
+        )
+        if Path(p).suffix.lower() in (".png", ".jpg", ".jpeg")
+    ]
+    sets = {
+        "rain12": pair(_pngs(data / "rain/rain12/rainy"), _pngs(data / "rain/rain12/clean")),
+        "rain100h": pair(_pngs(data / "rain/rain100h/rainy"), _pngs(data / "rain/rain100h/clean")),
+        f"tusimple vs {label}": pair(with_look(tu, left_out), tu),
+        "nturain vs dry road frames": pair(ntu, dry_road_frames(data)),
+    }
+    video = {}
+    for rel in DRY_CLIPS:
+        path = data / rel
+        if not path.exists():
+            continue
+        frames = [f.image for f in iter_frames(path)]
+        gate = RainGate(scorer, every=60)
+        derained = sum(gate(f)[0] for f in frames)
+        video[Path(rel).name] = {
+            "frames": len(frames),
+            "called_rainy": share(frames[::5]),
+            "gate_derains": derained / len(frames),
+        }
+    dry = [v["called_rainy"] for v in video.values()]
+    return {
+        "score": info.get("fitted_on", ""),
+        "left_out_look": left_out,
+        "sets": sets,
+        "balanced_accuracy": float(np.mean([s["balanced"] for s in sets.values()])),
+        "dry_video": video,
+        "dry_video_called_rainy": float(np.mean(dry)) if dry else None,
+    }
+
+
+def main() -> None:
+    args = parse_args(
+        __doc__,
+        repeats=1,
+        extra=lambda ap: ap.add_argument("--score", type=Path, help="coefficients to measure"),
+    )
+    scorer = RainScorer.load(args.score)
+    result = measure(args.data, scorer)
+    for name, s in result["sets"].items():
+        print(
+            f"{name:<40} rainy->rainy {s['rainy_called_rainy']:.3f}  "
+            f"clean->rainy {s['clean_called_rainy']:.3f}  balanced {s['balanced']:.3f}"
+        )
+    print(f"balanced accuracy (mean of the four) {result['balanced_accuracy']:.3f}")
+    for name, v in result["dry_video"].items():
+        print(f"dry {name:<28} called rainy {v['called_rainy']:.3f}  gate {v['gate_derains']:.3f}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    name = "rain_score.json" if args.score is None else f"rain_score_{args.score.stem}.json"
+    (args.out / name).write_text(json.dumps(result, indent=2) + "\n")
+    print(f"-> {args.out / name}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""Train the learned rain score (clearlane.rain.score_net) and write it for shipping.
+
+Data: the dry photographs of ``../shared/data/clean/`` only (never the Udacity frames, the
+evaluation sets or the real-rain clips: benchmarks/rain_score.py measures on those). A
+seeded tenth is held out and scored at the end. ``--exclude-look`` leaves looks out of the
+rainy side, so that the benchmark can test on a look the score never saw.
+
+    python scripts/train_rain_net.py [--data DIR] [--exclude-look texture] [-o FILE.onnx]
+
+Writes FILE.onnx and FILE.json (threshold, training data and licences, held-out accuracy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from clearlane.rain.dataset import load_clean_frames, training_sources
+from clearlane.rain.looks import LookMix
+from clearlane.rain.score_net import accuracy, export_rain_net, render_pool, train_rain_net
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=Path("../shared/data/clean"))
+    ap.add_argument("-o", "--output", type=Path, default=Path("src/clearlane/data/rain_net.onnx"))
+    ap.add_argument("--exclude-look", action="append", default=[], help="a look never drawn")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=2, help="rainy and dry versions per photo")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    frames = load_clean_frames([args.data], max_frames=5000)
+    order = np.random.default_rng(args.seed).permutation(len(frames))
+    n_val = max(1, len(frames) // 10)
+    val = [frames[i] for i in order[:n_val]]
+    train = [frames[i] for i in order[n_val:]]
+    mix = LookMix(exclude=tuple(args.exclude_look))
+    xs, ys = render_pool(train, mix, repeats=args.repeats, seed=args.seed)
+    vx, vy = render_pool(val, mix, repeats=1, seed=args.seed + 1)
+    model, curve = train_rain_net(xs, ys, steps=args.steps, seed=args.seed, threads=args.threads)
+    held_out = accuracy(model, vx, vy)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    export_rain_net(model, args.output)
+    info = {
+        "threshold": 0.5,
+        "info": {
+            "model": "clearlane.rain.score_net.RainNet",
+            "parameters": sum(p.numel() for p in model.parameters()),
+            "fitted_on": f"{args.data}: dry (scene looks, camera jitter) vs the look mix",
+            "looks": list(mix.names),
+            "excluded_looks": list(args.exclude_look),
+            "sources": training_sources([args.data]),
+            "photographs": len(train),
+            "held_out_photographs": len(val),
+            "held_out_accuracy": round(held_out, 4),
+            "steps": args.steps,
+            "final_loss": curve[-1]["loss"] if curve else None,
+            "minutes": round((time.perf_counter() - t0) / 60, 1),
+            "torch": torch.__version__,
+            "script": "scripts/train_rain_net.py",
+        },
+    }
+    args.output.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+    print(f"held-out accuracy {held_out:.4f} ({len(vx)} inputs) -> {args.output}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""The learned rain score: training, export, and the torch-free scorer agreeing with torch."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from clearlane.errors import ClearlaneError
+from clearlane.rain.looks import LookMix
+from clearlane.rain.score import RainNetScorer, bundled_rain_net, default_scorer, net_input
+
+torch = pytest.importorskip("torch")
+
+from clearlane.rain.score_net import (  # noqa: E402
+    RainNet,
+    accuracy,
+    export_rain_net,
+    render_pool,
+    train_rain_net,
+)
+
+
+def scenes(n, seed=0, h=240, w=320):
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        base = rng.integers(30, 220, (h // 16, w // 16, 3), dtype=np.uint8)
+        img = cv2.resize(base, (w, h), interpolation=cv2.INTER_CUBIC)
+        out.append(cv2.GaussianBlur(img, (0, 0), 2))
+    return out
+
+
+def test_net_input_is_standardised_and_scale_free():
+    img = scenes(1)[0]
+    x = net_input(img)
+    assert x.shape == (480, 640) and x.dtype == np.float32
+    assert abs(float(x.mean())) < 1e-3 and abs(float(x.std()) - 1) < 1e-2
+    brighter = np.clip(img.astype(int) * 0.5 + 40, 0, 255).astype(np.uint8)
+    assert np.allclose(net_input(brighter), x, atol=0.1)  # exposure drops out
+
+
+def test_a_short_training_learns_streak_texture_and_onnx_agrees(tmp_path):
+    torch.set_num_threads(1)
+    mix = LookMix(probabilities=(("texture", 1.0),))
+    xs, ys = render_pool(scenes(24), mix, repeats=1, seed=1, progress=False)
+    assert ys.tolist() == [0, 1] * 24
+    model, curve = train_rain_net(xs, ys, steps=150, batch=16, crop=(128, 128), progress=False)
+    assert curve[-1]["loss"] < curve[0]["loss"]
+    vx, vy = render_pool(scenes(10, seed=9), mix, repeats=1, seed=2, progress=False)
+    assert accuracy(model, vx, vy) >= 0.8
+    path = export_rain_net(model, tmp_path / "net.onnx")
+    (tmp_path / "net.json").write_text(json.dumps({"threshold": 0.5, "info": {"x": 1}}))
+    scorer = RainNetScorer.load(path)
+    img = scenes(1, seed=4)[0]
+    with torch.no_grad():
+        ref = float(torch.sigmoid(model(torch.from_numpy(net_input(img))[None, None]))[0])
+    assert scorer(img) == pytest.approx(ref, abs=1e-4)
+    assert scorer.info == {"x": 1}
+
+
+def test_rain_net_is_fully_convolutional():
+    m = RainNet().eval()
+    with torch.no_grad():
+        for h, w in ((64, 64), (181, 640), (97, 333)):
+            assert m(torch.zeros(2, 1, h, w)).shape == (2,)
+
+
+def test_bad_score_files_are_clear_errors(tmp_path):
+    with pytest.raises(ClearlaneError, match="missing"):
+        RainNetScorer.load(tmp_path / "none.onnx")
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ClearlaneError, match="not a loadable"):
+        RainNetScorer.load(bad)(np.zeros((40, 60, 3), np.uint8))
+    (tmp_path / "bad.json").write_text('{"threshold": "high"}')
+    with pytest.raises(ClearlaneError, match="threshold"):
+        RainNetScorer.load(bad)
+
+
+def test_the_shipped_scorer_is_the_learned_one_when_bundled():
+    s = default_scorer()
+    assert isinstance(s, RainNetScorer) == (bundled_rain_net() is not None)
