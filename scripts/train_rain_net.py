@@ -33,6 +33,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeats", type=int, default=2, help="rainy and dry versions per photo")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--channels", default="8,16,24,32", help="per stride-2 layer")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     t0 = time.perf_counter()
@@ -44,7 +45,10 @@ def main() -> None:
     mix = LookMix(exclude=tuple(args.exclude_look))
     xs, ys = render_pool(train, mix, repeats=args.repeats, seed=args.seed)
     vx, vy = render_pool(val, mix, repeats=1, seed=args.seed + 1)
-    model, curve = train_rain_net(xs, ys, steps=args.steps, seed=args.seed, threads=args.threads)
+    channels = tuple(int(c) for c in args.channels.split(","))
+    model, curve = train_rain_net(
+        xs, ys, steps=args.steps, channels=channels, seed=args.seed, threads=args.threads
+    )
     held_out = accuracy(model, vx, vy)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     export_rain_net(model, args.output)
@@ -53,6 +57,7 @@ def main() -> None:
         "info": {
             "model": "clearlane.rain.score_net.RainNet",
             "parameters": sum(p.numel() for p in model.parameters()),
+            "channels": list(channels),
             "fitted_on": f"{args.data}: dry (scene looks, camera jitter) vs the look mix",
             "looks": list(mix.names),
             "excluded_looks": list(args.exclude_look),

@@ -181,15 +181,14 @@ def bad_inputs(tmp_path):
         ("corrupt_image", ["corrupt.jpg", "not a readable image"]),
         ("corrupt_video", ["corrupt.mp4"]),
         ("non_image", ["notes.txt", "unknown input kind"]),
-        ("wrong_aspect", ["square", "aspect ratio", "--camera"]),
+        ("wrong_aspect", ["square", "aspect ratio", "--camera auto"]),
     ],
 )
 def test_bad_inputs_fail_cleanly(bad_inputs, tmp_path, case, needles):
     out = tmp_path / "out"
-    res = run("detect", str(bad_inputs[case]), "-o", str(out))
+    res = run("detect", str(bad_inputs[case]), "-o", str(out), "--camera", "udacity")
     assert_one_line_error(res, *needles)
-    assert not (out / "lanes.jsonl").exists()
-    assert not (out / "summary.json").exists()
+    assert not out.exists()  # a refused run leaves nothing behind
 
 
 @pytest.mark.parametrize("kind", ["gray", "rgba", "16bit", "half_size"])
@@ -204,7 +203,8 @@ def test_odd_but_valid_images_are_handled(samples, tmp_path, kind):
     else:
         img = cv2.resize(img, (640, 360), interpolation=cv2.INTER_AREA)
     cv2.imwrite(str(tmp_path / "f.png"), img)
-    res = run("detect", str(tmp_path / "f.png"), "-o", str(tmp_path / "out"))
+    # the Udacity camera's own frame: its profile, so that the width check means something
+    res = run("detect", str(tmp_path / "f.png"), "-o", str(tmp_path / "out"), "--camera", "udacity")
     assert res.returncode == 0, res.stderr
     rec = json.loads((tmp_path / "out" / "lanes.jsonl").read_text())
     if kind != "gray":  # grey loses the yellow line's colour; finding it is not promised

@@ -109,7 +109,8 @@ def test_corrupt_tail_keeps_what_was_processed_and_names_the_frame(tmp_path):
     data[cut:] = np.random.default_rng(0).integers(0, 255, len(data) - cut, np.uint8).tobytes()
     path.write_bytes(bytes(data))
     out = tmp_path / "o"
-    res = run("run", str(path), "-o", str(out), "--derain", "none")
+    # noise frames have no road to set a view up from: a profile, as a user would give
+    res = run("run", str(path), "-o", str(out), "--derain", "none", "--camera", "udacity")
     assert_one_line_error(res, "clip.mp4", "failed to decode", "frame")
     records = read_jsonl(out / "lanes.jsonl")
     assert 10 < len(records) < 30

@@ -16,6 +16,7 @@ from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
+from .types import LANE_WIDTH_M
 
 app = typer.Typer(
     name="clearlane",
@@ -81,7 +82,9 @@ def calibrate(
             "straight road in a raw frame: near-left, far-left, far-right, near-right."
         ),
     ] = None,
-    lane_width: Annotated[float, typer.Option(help="Real width between those lines, m.")] = 3.66,
+    lane_width: Annotated[
+        float, typer.Option(help="Real width between those lines, m.")
+    ] = LANE_WIDTH_M,
     pitch_deg: Annotated[
         float, typer.Option(help="Without --road-points: camera pitch, degrees down.")
     ] = 2.0,
@@ -149,7 +152,7 @@ def view(
         str, typer.Option(help="4 road points 'x,y x,y x,y x,y' (see calibrate).")
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Profile JSON to write.")],
-    lane_width: Annotated[float, typer.Option(help="Width between those lines, m.")] = 3.66,
+    lane_width: Annotated[float, typer.Option(help="Width between those lines, m.")] = LANE_WIDTH_M,
     bev_size: Annotated[str, typer.Option(help="Bird's-eye WIDTHxHEIGHT.")] = "480x480",
 ) -> None:
     """Set a profile's bird's-eye view from four points on a straight lane's lines."""
@@ -196,7 +199,41 @@ OutputOpt = Annotated[
     typer.Option("-o", "--output", help="Output folder (default ./clearlane-out/<input name>)."),
 ]
 MethodOpt = Annotated[str, typer.Option(help="progressive | basic")]
-CameraOpt = Annotated[str, typer.Option(help=f"Profile: {' | '.join(BUNDLED)} | FILE.json")]
+CameraOpt = Annotated[
+    str,
+    typer.Option(
+        help="auto: set the view up from the footage (vanishing point, hood, lane width; "
+        f"writes OUT/camera.json, reusable here) | {' | '.join(BUNDLED)} | FILE.json"
+    ),
+]
+FocalOpt = Annotated[
+    float | None, typer.Option(help="--camera auto: the focal length in pixels, if known.")
+]
+HfovOpt = Annotated[
+    float | None,
+    typer.Option(help="--camera auto: the horizontal field of view, degrees (default 60)."),
+]
+LaneWidthOpt = Annotated[
+    float,
+    typer.Option(help="--camera auto: the lane width that sets the metric scale, m."),
+]
+
+
+def _camera(camera: str, source: Path, focal_px, hfov_deg, lane_width_m, *, images=None):
+    """(profile or name, the estimate or None); ``auto`` sets the view up from ``source``
+    (or from ``images``, a list of frames) and says what it found on stderr."""
+    if camera != "auto":
+        if focal_px is not None or hfov_deg is not None:
+            raise ClearlaneError("--focal-px and --hfov-deg go with --camera auto")
+        return camera, None
+    from .camera.auto import auto_profile, estimate_camera
+
+    kw = {"focal_px": focal_px, "hfov_deg": hfov_deg, "lane_width_m": lane_width_m}
+    est = estimate_camera(images, **kw) if images is not None else auto_profile(source, **kw)
+    typer.echo(est.describe(), err=True)
+    return est.profile, est
+
+
 NoTrackOpt = Annotated[
     bool, typer.Option("--no-track", help="Search every frame from scratch (no Kalman tracking).")
 ]
@@ -216,7 +253,10 @@ def detect(
     input: InputArg,
     output: OutputOpt = None,
     method: MethodOpt = "progressive",
-    camera: CameraOpt = "udacity",
+    camera: CameraOpt = "auto",
+    focal_px: FocalOpt = None,
+    hfov_deg: HfovOpt = None,
+    lane_width: LaneWidthOpt = LANE_WIDTH_M,
     no_track: NoTrackOpt = False,
     jsonl: JsonlOpt = None,
     debug: Annotated[bool, typer.Option(help="Add bird's-eye and binary panels.")] = False,
@@ -227,16 +267,18 @@ def detect(
 ) -> None:
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
     from .io.sources import is_video
-    from .runner import run_to_outputs
+    from .runner import output_folder, run_to_outputs
 
     # Tracking assumes frame-to-frame continuity: true of a video, not of a folder of photos.
     track = not no_track and (is_video(input) or sequence)
-
+    output_folder(input, output)  # refuse a bad input or output before setting up
+    profile, estimate = _camera(camera, input, focal_px, hfov_deg, lane_width)
     summary = run_to_outputs(
         input,
         output,
         method=method,
-        camera=camera,
+        camera=profile,
+        camera_estimate=estimate,
         track=track,
         jsonl=jsonl,
         debug=debug,
@@ -264,7 +306,10 @@ def run(
     rain_every: Annotated[
         int, typer.Option(help="--derain auto on video: score the rain every N frames.")
     ] = 60,
-    camera: CameraOpt = "udacity",
+    camera: CameraOpt = "auto",
+    focal_px: FocalOpt = None,
+    hfov_deg: HfovOpt = None,
+    lane_width: LaneWidthOpt = LANE_WIDTH_M,
     method: MethodOpt = "progressive",
     no_track: NoTrackOpt = False,
     sequence: SequenceOpt = False,
@@ -280,14 +325,17 @@ def run(
     """The main job: frames -> derain -> detect -> track; writes the annotated (side by side)
     video or images, JSON lines, summary.json and a report folder with plots and HTML."""
     from .io.sources import is_video
-    from .runner import run_to_outputs
+    from .runner import output_folder, run_to_outputs
 
     track = not no_track and (is_video(input) or sequence)
-    pipe = _pipeline(camera, method, track, derain, model, region, scale, rain_every)
+    output_folder(input, output)
+    profile, estimate = _camera(camera, input, focal_px, hfov_deg, lane_width)
+    pipe = _pipeline(profile, method, track, derain, model, region, scale, rain_every)
     summary = run_to_outputs(
         input,
         output,
         pipeline=pipe,
+        camera_estimate=estimate,
         jsonl=jsonl,
         compare=compare and pipe.derainer is not None,
         report=report,
@@ -321,7 +369,13 @@ def _print_summary(s: dict) -> None:
 def eval_lanes(
     gt: Annotated[Path, typer.Option(help="TuSimple label file (JSON lines).")],
     root: Annotated[Path, typer.Option(help="Folder the labels' raw_file paths are under.")],
-    camera: Annotated[str, typer.Option(help="Camera profile.")] = "tusimple",
+    camera: Annotated[
+        str,
+        typer.Option(help="Camera profile, or auto: set up from the labelled frames alone."),
+    ] = "tusimple",
+    focal_px: FocalOpt = None,
+    hfov_deg: HfovOpt = None,
+    lane_width: LaneWidthOpt = LANE_WIDTH_M,
     method: Annotated[str, typer.Option(help="progressive | basic")] = "progressive",
     save_pred: Annotated[
         Path | None, typer.Option(help="Write predictions in TuSimple's format.")
@@ -345,7 +399,13 @@ def eval_lanes(
 
     from .evaluate import evaluate_lanes, rain_transform
 
-    pipe = _pipeline(camera, method, False, derain, model, region, scale, 1)
+    images = None
+    if camera == "auto":
+        from .evaluate import label_images
+
+        images = label_images(gt, root, limit=12)
+    profile, _ = _camera(camera, root, focal_px, hfov_deg, lane_width, images=images)
+    pipe = _pipeline(profile, method, False, derain, model, region, scale, 1)
     res = evaluate_lanes(
         gt,
         root,
@@ -629,7 +689,14 @@ def export(
         ) from None
     model, ckpt = load_checkpoint(checkpoint)
     meta = {k: v for k, v in ckpt["meta"].items() if k != "history"}
-    meta["trained_steps"] = ckpt["step"]
+    # steps in all: a warm start's earlier steps count too (its own run is in warm_start)
+    from .derain.train import warm_start_record
+
+    tc = meta.get("train_config") if isinstance(meta.get("train_config"), dict) else {}
+    meta["warm_start"] = meta.get("warm_start") or warm_start_record(str(tc.get("init") or ""))
+    prior = (meta["warm_start"] or {}).get("trained_steps") or 0
+    meta["steps_this_run"] = ckpt["step"]
+    meta["trained_steps"] = ckpt["step"] + (prior if isinstance(prior, int) else 0)
     export_onnx(model, output, variant=ckpt["variant"], meta=meta)
     typer.echo(f"wrote {output} and {output.with_suffix('.json')}")
 

@@ -67,6 +67,14 @@ def read_labels(path: str | Path) -> list[dict]:
     return records
 
 
+def label_images(labels: str | Path, root: str | Path, *, limit: int = 12) -> list[np.ndarray]:
+    """Up to ``limit`` of the labelled frames, evenly chosen: what ``--camera auto`` sets
+    the view up from when scoring (the labels themselves are not read)."""
+    records = read_labels(labels)
+    idx = np.unique(np.linspace(0, len(records) - 1, min(limit, len(records))).round())
+    return [read_image(Path(root) / records[int(i)]["raw_file"]) for i in idx]
+
+
 def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int], np.ndarray]:
     """``f(image, k)``: ``image`` with synthetic rain of ``preset``, seed ``seed + k``."""
     from .rain.model import preset as rain_preset

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import cv2
+import numpy as np
 
+from .camera.profile import CameraProfile
 from .errors import ClearlaneError
 from .io.sources import count_frames, is_video, open_frames, video_fps
 from .io.writers import JsonlWriter, VideoWriter, write_image
@@ -19,13 +22,31 @@ from .viz.report import write_report
 _TIMELINE_KEYS = ("frame", "curvature_m", "offset_m", "confidence", "rain_score", "derained")
 
 
+def output_folder(input: str | Path, output: str | Path | None) -> Path:
+    """The output folder a run on ``input`` writes (default ``./clearlane-out/<stem>``),
+    checked before any work: the input exists, the output is not a file or the input folder.
+
+    Raises:
+        ClearlaneError: with what to do.
+    """
+    src = Path(input)
+    if not src.exists():
+        raise ClearlaneError(f"{src}: no such file or folder")
+    out = Path(output) if output is not None else Path("clearlane-out") / src.stem
+    if out.exists() and not out.is_dir():
+        raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
+    if src.is_dir() and out.resolve() == src.resolve():
+        raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
+    return out
+
+
 def run_to_outputs(
     input: str | Path,
     output: str | Path | None = None,
     *,
     pipeline: LanePipeline | None = None,
     method: str = "progressive",
-    camera: str = "udacity",
+    camera: str | CameraProfile = "udacity",
     track: bool = True,
     derain: str | None = None,
     jsonl: str | Path | None = None,
@@ -33,6 +54,7 @@ def run_to_outputs(
     video: bool = True,
     compare: bool = False,
     report: bool = False,
+    camera_estimate=None,
     progress: Callable | None = None,
 ) -> dict:
     """Run lanes (optionally deraining first) on an image, folder or video; write outputs.
@@ -46,6 +68,9 @@ def run_to_outputs(
             ``camera``, ``method``, ``track`` and ``derain``.
         compare: write rainy | derained | lanes side by side instead of the lanes alone.
         debug: add the bird's-eye and binary panels.
+        camera_estimate: the :class:`~clearlane.camera.auto.CameraEstimate` the profile
+            came from, if ``--camera auto``: written to ``camera.json`` (a profile the next
+            run can take with ``--camera``) and into the summary.
 
     Files are written under a temporary name and renamed when complete. Ctrl-C, or a frame
     that fails to decode, finalises what was written so far (valid JSON lines, a playable
@@ -55,17 +80,19 @@ def run_to_outputs(
         The summary: frames, lanes found, frames/s, mean ms per stage, output paths.
     """
     src = Path(input)
-    if not src.exists():
-        raise ClearlaneError(f"{src}: no such file or folder")
-    out = Path(output) if output is not None else Path("clearlane-out") / src.stem
-    if out.exists() and not out.is_dir():
-        raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
+    out = output_folder(src, output)
     pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
     video_in = is_video(src)
     if pipe.gate is not None and not video_in and not pipe.track:
         pipe.gate.every = 1  # unrelated images: each one gets its own rain decision
     frames = open_frames(src, out)
+    first = next(frames)
+    # a profile that cannot serve this frame size is refused before anything is written
+    pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=str(src))
+    frames = itertools.chain([first], frames)
     out.mkdir(parents=True, exist_ok=True)
+    if camera_estimate is not None:
+        outputs_camera = camera_estimate.profile.save(out / "camera.json")
     jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
     writer = JsonlWriter(jsonl_path)
     vid = None
@@ -78,7 +105,15 @@ def run_to_outputs(
     t_wall = time.perf_counter()
     outputs: dict[str, str] = {}
     timeline: list[dict] = []
+    widths: list[float] = []
     warnings: list[str] = []
+    if camera_estimate is not None:
+        outputs["camera"] = str(outputs_camera)
+        if camera_estimate.confidence < 0.4:
+            warnings.append(
+                f"camera auto is unsure (confidence {camera_estimate.confidence:.2f}): check "
+                "the lanes, or give --camera, --focal-px or --hfov-deg"
+            )
     video_size = None
     failure: ClearlaneError | None = None
     complete = False
@@ -93,6 +128,8 @@ def run_to_outputs(
                 proc_s += time.perf_counter() - t0
                 n += 1
                 found += lanes.found
+                if lanes.found and lanes.width_m is not None:
+                    widths.append(lanes.width_m)
                 derained_frames += lanes.derained
                 for k, v in lanes.timings_ms.items():
                     stage[k] = stage.get(k, 0.0) + v
@@ -152,9 +189,13 @@ def run_to_outputs(
         if vid is not None:
             vid.close(complete=complete)
         if complete:
+            warnings += plausibility_warnings(widths, pipe.camera.name)
             summary = _summary(
                 src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
             )
+            summary["median_width_m"] = float(np.median(widths)) if widths else None
+            if camera_estimate is not None:
+                summary["camera_auto"] = camera_estimate.to_dict()
             outputs["jsonl"] = str(jsonl_path)
             if vid is not None and vid.count:
                 outputs["video"] = str(vid.path)
@@ -166,6 +207,25 @@ def run_to_outputs(
     if failure is not None:
         raise failure
     return summary
+
+
+#: Lane widths a driving lane has; a median outside says the view does not fit the camera.
+PLAUSIBLE_WIDTH_M = (2.7, 4.3)
+
+
+def plausibility_warnings(widths: list[float], camera: str) -> list[str]:
+    """A warning when the lanes a profile gives cannot be right (median width outside
+    :data:`PLAUSIBLE_WIDTH_M`): the profile is for another camera or mounting."""
+    if len(widths) < 5:
+        return []
+    med = float(np.median(widths))
+    lo, hi = PLAUSIBLE_WIDTH_M
+    if lo <= med <= hi:
+        return []
+    return [
+        f"implausible lanes: median lane width {med:.2f} m (real lanes are {lo}-{hi} m); "
+        f"camera profile '{camera}' may be for another camera: try --camera auto"
+    ]
 
 
 def _summary(src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings) -> dict:

@@ -14,6 +14,10 @@ from enum import StrEnum
 
 import numpy as np
 
+#: The standard lane width: a 12 ft US highway lane. The metric scale and the detector's
+#: expectations default to it.
+LANE_WIDTH_M = 3.66
+
 
 class Origin(StrEnum):
     """Where a frame's lanes came from."""

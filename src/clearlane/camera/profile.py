@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from ..errors import ClearlaneError
+from ..types import LANE_WIDTH_M
 from .calibration import Calibration, distort_normalized, undistort_pixels
 from .view import BirdsEyeView, apply_homography, metric_aspect
 
@@ -53,7 +54,8 @@ class CameraProfile:
         if abs(w / h - w0 / h0) > 0.01:
             raise ClearlaneError(
                 f"{source}: size {w}x{h} does not match camera profile '{self.name}' "
-                f"({w0}x{h0}, another aspect ratio); calibrate this camera or pass --camera"
+                f"({w0}x{h0}, another aspect ratio); use --camera auto to set the view up "
+                "from the footage, or calibrate this camera"
             )
         s = (w / w0, h / h0)
         return CameraProfile(
@@ -164,7 +166,7 @@ def profile_from_road_points(
     road_points_px: np.ndarray,
     *,
     name: str,
-    lane_width_m: float = 3.66,
+    lane_width_m: float = LANE_WIDTH_M,
     size_px: tuple[int, int] = (480, 480),
     lane_columns_px: tuple[float, float] = (160.0, 320.0),
     notes: dict | None = None,

@@ -131,6 +131,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         looks=mix,
     )
     model = create_model(config.variant, **config.model_args)
+    warm = warm_start_record(config.init)
     if config.init and not (resume and (out / "last.pt").exists()):
         if config.init.endswith(".onnx"):
             load_onnx_weights(model, config.init)
@@ -201,6 +202,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
                 "train_config": asdict(config),
                 "frames": len(frames),
                 "sources": sources,
+                "warm_start": warm,
             }
             save_checkpoint(
                 out / "last.pt",
@@ -224,6 +226,20 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         "parameters": count_parameters(model),
         "out": str(out),
     }
+
+
+def warm_start_record(init: str) -> dict | None:
+    """Where a warm start came from and how many steps those weights had had."""
+    if not init:
+        return None
+    prior = None
+    side = Path(init).with_suffix(".json")
+    try:
+        meta = json.loads(side.read_text()) if init.endswith(".onnx") else {}
+        prior = meta.get("trained_steps") if isinstance(meta, dict) else None
+    except (OSError, ValueError):
+        pass
+    return {"from": init, "trained_steps": prior if isinstance(prior, int) else None}
 
 
 def _write_curve(out: Path, history: list[dict]) -> None:

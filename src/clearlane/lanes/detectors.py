@@ -13,7 +13,7 @@ import numpy as np
 
 from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
-from ..types import FitFailure, LaneFit, Lanes, Origin
+from ..types import LANE_WIDTH_M, FitFailure, LaneFit, Lanes, Origin
 from .binarize import binarize
 from .geometry import GateConfig, check_pair, lane_metrics
 from .search import (
@@ -133,7 +133,7 @@ class ProgressiveDetector:
     threshold: ThresholdConfig = field(default_factory=ThresholdConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
     gate: GateConfig = field(default_factory=GateConfig)
-    lane_width_m: float = 3.66
+    lane_width_m: float = LANE_WIDTH_M
 
     def __post_init__(self) -> None:
         self.mapper = BirdsEyeMapper(self.profile)
@@ -371,7 +371,7 @@ class HoughDetector:
     max_gap_px: int = 20
     min_slope: float = 0.45
     roi_lanes: float = 1.0
-    lane_width_m: float = 3.66
+    lane_width_m: float = LANE_WIDTH_M
     gate: GateConfig = field(default_factory=GateConfig)
 
     def __post_init__(self) -> None:

@@ -121,6 +121,7 @@ def train_rain_net(
     batch: int = 32,
     crop: tuple[int, int] = (192, 320),
     lr: float = 2e-3,
+    channels: Sequence[int] = (8, 16, 24, 32),
     seed: int = 0,
     threads: int = 1,
     progress: bool = True,
@@ -131,7 +132,7 @@ def train_rain_net(
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     rng = np.random.default_rng(seed)
-    model = RainNet()
+    model = RainNet(channels)
     opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=1e-4)
     curve, running = [], []
     every = max(1, steps // 30)

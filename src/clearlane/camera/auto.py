@@ -1,0 +1,565 @@
+"""Setting up the view from the footage itself (``--camera auto``).
+
+Most users have footage from a camera nobody calibrated. A road scene still gives away
+most of the geometry the bird's-eye view needs (chapter Sect. 3.2.1, Eq. 20-22):
+
+1. **Vanishing point.** Lane lines, road edges and guard rails are parallel on the road,
+   so their images meet at the vanishing point of the road direction. Line segments
+   (Canny + probabilistic Hough) from frames spread through the clip vote in a RANSAC
+   that pairs a left-leaning with a right-leaning segment; the inliers refine it by least
+   squares.
+2. **Pitch and yaw** follow from it and the focal length ``f`` (principal point at the
+   centre, no roll): ``pitch = atan((c_y - v_y) / f)``, ``yaw = atan((c_x - v_x) cos(pitch)
+   / f)``, the inverse of the road direction's projection ``K R (0, 1, 0)``.
+3. **Focal length**: given (``focal_px``, or ``hfov_deg``), else an assumed typical
+   dashcam field of view of 60 degrees. Only the along-road scale (so curvature) depends
+   on it; lane positions, offsets and widths do not, to first order.
+4. **Hood**: rows at the bottom that do not change between frames are the car's bonnet;
+   the view stops above them.
+5. **Parallel lines.** With that view the detector runs on the sample frames; the pitch is
+   then nudged until the left and right lines come out parallel on the road (from the
+   lines' image points, so the search needs no new detection).
+6. **Metric scale**: the camera height is whatever makes the median lane width the
+   standard ``lane_width_m`` (3.66 m, a 12 ft US lane).
+
+The result is an ordinary :class:`~clearlane.camera.profile.CameraProfile` (ideal pinhole,
+view from extrinsics) plus what was estimated and how sure it is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from ..errors import ClearlaneError
+from ..types import LANE_WIDTH_M
+from .calibration import Calibration
+from .profile import CameraProfile
+from .view import BirdsEyeView, road_to_image_homography
+
+DEFAULT_HFOV_DEG = 60.0
+#: The height first assumed; the lane width then sets the real one.
+GUESS_HEIGHT_M = 1.5
+WORK_WIDTH_PX = 640
+#: Road length the view covers beyond its near edge, m: the bundled Udacity view's ~30 m;
+#: further out lane pixels blur and the 2nd-order fit bends to them.
+VIEW_LENGTH_M = 30.0
+
+
+@dataclass(frozen=True)
+class CameraEstimate:
+    """A view set up from footage, and how it was found.
+
+    Attributes:
+        profile: the camera profile to detect with.
+        vanishing_point_px: (x, y) of the road direction's vanishing point, input pixels.
+        hood_row_px: first image row of the static bonnet, or None if none was seen.
+        focal_px: focal length used; ``focal_source`` says where it came from.
+        pitch_deg, yaw_deg: camera angles (down and right positive).
+        height_m: camera height above the road implied by the lane width.
+        lane_width_m: the width the scale was set from (None: not enough lanes seen, the
+            assumed height stands).
+        frames: frames the estimate used; ``segments`` line segments voted.
+        vp_inlier_share: share of segment length that agrees with the vanishing point.
+        found_share: share of frames where the detector found both lines with this view.
+        parallel_spread: median |difference of the two lines' headings| on the road
+            (radians) after the final view; near 0 when the lines are parallel.
+        confidence: 0..1 summary of the three above.
+    """
+
+    profile: CameraProfile
+    vanishing_point_px: tuple[float, float]
+    hood_row_px: int | None
+    focal_px: float
+    focal_source: str
+    pitch_deg: float
+    yaw_deg: float
+    height_m: float
+    lane_width_m: float | None
+    frames: int
+    segments: int
+    vp_inlier_share: float
+    found_share: float
+    parallel_spread: float
+    confidence: float
+    notes: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "vanishing_point_px": [round(v, 1) for v in self.vanishing_point_px],
+            "horizon_row_px": round(self.vanishing_point_px[1], 1),
+            "hood_row_px": self.hood_row_px,
+            "focal_px": round(self.focal_px, 1),
+            "focal_source": self.focal_source,
+            "pitch_deg": round(self.pitch_deg, 3),
+            "yaw_deg": round(self.yaw_deg, 3),
+            "height_m": round(self.height_m, 3),
+            "lane_width_m": self.lane_width_m,
+            "frames": self.frames,
+            "segments": self.segments,
+            "vp_inlier_share": round(self.vp_inlier_share, 3),
+            "found_share": round(self.found_share, 3),
+            "parallel_spread_rad": round(self.parallel_spread, 4),
+            "confidence": round(self.confidence, 3),
+        }
+
+    def describe(self) -> str:
+        """A few lines for the terminal: what was estimated and how sure it is."""
+        vx, vy = self.vanishing_point_px
+        hood = "none seen" if self.hood_row_px is None else f"from row {self.hood_row_px}"
+        scale = (
+            f"height {self.height_m:.2f} m from a {self.lane_width_m} m lane"
+            if self.lane_width_m
+            else f"height {self.height_m:.2f} m ASSUMED (too few lanes to set the scale)"
+        )
+        level = "high" if self.confidence >= 0.7 else "medium" if self.confidence >= 0.4 else "LOW"
+        return (
+            f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
+            f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
+            f"hood {hood}; {scale}\n"
+            f"camera auto: confidence {self.confidence:.2f} ({level}): lanes in "
+            f"{100 * self.found_share:.0f} % of {self.frames} sample frames, "
+            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree"
+        )
+
+
+# -- vanishing point -----------------------------------------------------------------------
+
+
+def line_segments(
+    image: np.ndarray, *, top_frac: float = 0.3, bottom_px: int | None = None
+) -> np.ndarray:
+    """Line segments below ``top_frac`` of the height and above ``bottom_px``, in input px.
+
+    Returns:
+        (N, 4) float64 rows ``x1, y1, x2, y2``, steeper than 15 degrees from horizontal.
+    """
+    a = np.asarray(image)
+    grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
+    s = min(1.0, WORK_WIDTH_PX / grey.shape[1])
+    small = cv2.resize(grey, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else grey
+    # low thresholds: faint dashes on the far side must vote too (50/150 found one
+    # right-leaning segment on some Udacity frames)
+    edges = cv2.Canny(cv2.GaussianBlur(small, (5, 5), 0), 30, 100)
+    y0 = int(top_frac * small.shape[0])
+    y1 = small.shape[0] if bottom_px is None else min(small.shape[0], int(bottom_px * s))
+    edges[:y0] = 0
+    edges[y1:] = 0
+    found = cv2.HoughLinesP(
+        edges,
+        1,
+        np.pi / 180,
+        threshold=20,
+        minLineLength=max(10, small.shape[1] // 42),
+        maxLineGap=8,
+    )
+    if found is None:
+        return np.empty((0, 4))
+    seg = found[:, 0, :].astype(np.float64) / s
+    dx, dy = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
+    steep = np.abs(dy) > np.tan(np.radians(15)) * np.abs(dx)
+    not_vertical = np.abs(dx) > np.tan(np.radians(2)) * np.abs(dy)
+    return seg[steep & not_vertical]
+
+
+def _lines(seg: np.ndarray) -> np.ndarray:
+    """Homogeneous lines (a, b, c) with a^2 + b^2 = 1 through each segment."""
+    p = np.column_stack([seg[:, 0], seg[:, 1], np.ones(len(seg))])
+    q = np.column_stack([seg[:, 2], seg[:, 3], np.ones(len(seg))])
+    ln = np.cross(p, q)
+    return ln / np.hypot(ln[:, 0], ln[:, 1])[:, None]
+
+
+def vanishing_point(
+    seg: np.ndarray,
+    size: tuple[int, int],
+    *,
+    tol_deg: float = 1.5,
+    iterations: int = 400,
+    seed: int = 0,
+) -> tuple[np.ndarray, float]:
+    """Where the segments' lines meet (RANSAC, then least squares on the inliers).
+
+    A candidate comes from one left-leaning and one right-leaning segment; a segment agrees
+    when the direction from its midpoint to the candidate is within ``tol_deg`` of its own
+    and the candidate lies above it (lines converge ahead, up the image).
+
+    Returns:
+        ((2,) point in px, share of segment length that agrees).
+
+    Raises:
+        ClearlaneError: too few segments on either side.
+    """
+    w, h = size
+    dx, dy = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
+    length = np.hypot(dx, dy)
+    left = dx * dy < 0  # in image rows (down), a left lane line rises to the right
+    if left.sum() < 2 or (~left).sum() < 2:
+        raise ClearlaneError(
+            "cannot set up the view: too few road lines on both sides of the frame; pass a "
+            "camera profile (--camera) or frames that show the road ahead"
+        )
+    lines = _lines(seg)
+    mid = 0.5 * (seg[:, :2] + seg[:, 2:])
+    unit = np.column_stack([dx, dy]) / length[:, None]
+    cos_tol = math.cos(math.radians(tol_deg))
+    rng = np.random.default_rng(seed)
+    pl, pr = length[left] / length[left].sum(), length[~left] / length[~left].sum()
+    il, ir = np.flatnonzero(left), np.flatnonzero(~left)
+
+    def agree(p: np.ndarray) -> np.ndarray:
+        to = p[None, :] - mid
+        d = np.hypot(to[:, 0], to[:, 1])
+        cos = np.abs((to * unit).sum(1)) / np.maximum(d, 1e-9)
+        return (cos > cos_tol) & (p[1] < np.minimum(seg[:, 1], seg[:, 3]) + 2)
+
+    best, best_score = None, -1.0
+    for _ in range(iterations):
+        a, b = rng.choice(il, p=pl), rng.choice(ir, p=pr)
+        x = np.cross(lines[a], lines[b])
+        if abs(x[2]) < 1e-12:
+            continue
+        p = x[:2] / x[2]
+        if not (-0.5 * w < p[0] < 1.5 * w and -0.5 * h < p[1] < 0.9 * h):
+            continue
+        ok = agree(p)
+        # both sides must agree: one side's lines alone meet almost anywhere
+        score = float(length[ok & left].sum() + length[ok & ~left].sum())
+        if ok[left].any() and ok[~left].any() and score > best_score:
+            best, best_score = p, score
+    if best is None:
+        raise ClearlaneError(
+            "cannot set up the view: no vanishing point found; pass a camera profile (--camera)"
+        )
+    for _ in range(3):  # least squares on the inliers: minimise sum w (l . p)^2
+        ok = agree(best)
+        ln, wt = lines[ok], length[ok]
+        a_mat = (ln[:, :2] * wt[:, None]).T @ ln[:, :2]
+        b_vec = -(ln[:, :2] * wt[:, None]).T @ ln[:, 2]
+        if np.linalg.cond(a_mat) > 1e8:
+            break
+        best = np.linalg.solve(a_mat, b_vec)
+    share = float(length[agree(best)].sum() / length.sum())
+    return best, share
+
+
+# -- hood ----------------------------------------------------------------------------------
+
+
+def hood_row(frames: Sequence[np.ndarray], *, horizon_row: float) -> int | None:
+    """First row of a static band at the bottom (the bonnet), or None.
+
+    Road rows change from frame to frame as the car moves; the bonnet does not. Needs at
+    least four frames: a folder of stills of one camera works too.
+    """
+    if len(frames) < 4:
+        return None
+    h, w = frames[0].shape[:2]
+    s = min(1.0, 320 / w)
+    greys = np.stack(
+        [
+            cv2.resize(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), None, fx=s, fy=s).astype(np.float32)
+            for f in frames
+            if f.shape[:2] == (h, w)
+        ]
+    )
+    if len(greys) < 4:
+        return None
+    rows = greys.std(axis=0).mean(axis=1)  # temporal deviation, averaged along each row
+    top = int(np.clip(horizon_row * s, 0, len(rows) - 2)) + 1
+    band = rows[top : int(0.85 * len(rows))]
+    if band.size == 0:
+        return None
+    thr = 0.3 * float(np.median(band))
+    r = len(rows)
+    while r > top and rows[r - 1] < thr:
+        r -= 1
+    if r >= len(rows) - max(1, int(0.02 * len(rows))):  # under 2 % of the height: no hood
+        return None
+    return int(round(r / s))
+
+
+# -- the view ------------------------------------------------------------------------------
+
+
+def _profile(
+    size: tuple[int, int],
+    f: float,
+    pitch: float,
+    yaw: float,
+    height_m: float,
+    bottom_row: float,
+    *,
+    lane_width_m: float,
+    name: str,
+) -> CameraProfile:
+    """Ideal pinhole + a view from extrinsics: 3 lane widths across, from the nearest road
+    row the camera sees (above the bonnet) to VIEW_LENGTH_M further or the horizon's edge."""
+    h = size[1]
+    cal = Calibration.ideal(size, focal_px=f)
+    k = cal.camera_matrix
+    img_to_road = np.linalg.inv(
+        road_to_image_homography(k, pitch_rad=pitch, yaw_rad=yaw, height_m=height_m)
+    )
+
+    def ahead(row: float) -> float:
+        q = img_to_road @ np.array([k[0, 2], row, 1.0])
+        return float(q[1] / q[2]) if q[2] > 0 else math.inf
+
+    horizon = k[1, 2] - f * math.tan(pitch)
+    near = ahead(bottom_row - 0.01 * h)
+    if not math.isfinite(near) or near <= 0:
+        raise ClearlaneError(
+            "cannot set up the view: the estimated horizon is below the road; pass a camera "
+            "profile (--camera) or --focal-px"
+        )
+    scale = lane_width_m / LANE_WIDTH_M
+    far_limit = ahead(horizon + 0.06 * h)  # keep clear of the horizon, where pixels blur
+    far = min(near + VIEW_LENGTH_M * scale, far_limit if math.isfinite(far_limit) else 1e9)
+    near, far = near + 0.2 * scale, max(far, near + 5 * scale)
+    half = 1.5 * lane_width_m
+    view = BirdsEyeView.from_extrinsics(
+        k,
+        pitch_rad=pitch,
+        yaw_rad=yaw,
+        height_m=height_m,
+        x_range_m=(-half, half),
+        y_range_m=(near, far),
+        size_px=(480, 480),
+    )
+    return CameraProfile(name, cal, view, {})
+
+
+def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.ndarray]:
+    """Road headings dX/dY (left, right) of each frame's detected lines under a view."""
+    img_to_road = np.linalg.inv(
+        road_to_image_homography(k, pitch_rad=pitch, yaw_rad=yaw, height_m=height)
+    )
+    out = []
+    for left, right in estimate_lanes:
+        pair = []
+        for pts in (left, right):
+            q = np.column_stack([pts, np.ones(len(pts))]) @ img_to_road.T
+            ok = q[:, 2] > 1e-9
+            xy = q[ok, :2] / q[ok, 2:3]
+            if len(xy) < 4:
+                pair.append(np.nan)
+                continue
+            pair.append(np.polyfit(xy[:, 1], xy[:, 0], 1)[0])
+        out.append(pair)
+    a = np.array(out, float).reshape(-1, 2)
+    return a[:, 0], a[:, 1]
+
+
+def estimate_camera(
+    frames: Sequence[np.ndarray],
+    *,
+    focal_px: float | None = None,
+    hfov_deg: float | None = None,
+    lane_width_m: float = LANE_WIDTH_M,
+    name: str = "auto",
+) -> CameraEstimate:
+    """Set up a camera profile from frames of one camera (see the module docstring).
+
+    Args:
+        frames: (H, W, 3) uint8 BGR frames of one camera, all one size; a dozen spread
+            through a clip is plenty.
+        focal_px: the focal length if known; else from ``hfov_deg``; else 60 degrees.
+        lane_width_m: the lane width the metric scale is set from.
+
+    Raises:
+        ClearlaneError: no frames, mixed sizes, or too few road lines to set up.
+    """
+    from ..lanes.detectors import ProgressiveDetector, describe
+    from ..lanes.geometry import GateConfig
+
+    frames = [f for f in frames if f is not None]
+    if not frames:
+        raise ClearlaneError("cannot set up the view: no frames")
+    h, w = frames[0].shape[:2]
+    frames = [f for f in frames if f.shape[:2] == (h, w)]
+    if focal_px is not None and not (math.isfinite(focal_px) and focal_px > 0):
+        raise ClearlaneError(f"--focal-px {focal_px}: must be a positive number")
+    if hfov_deg is not None and not 10 <= hfov_deg <= 170:
+        raise ClearlaneError(f"--hfov-deg {hfov_deg}: use 10..170 degrees")
+    if not 1.5 <= lane_width_m <= 6:
+        raise ClearlaneError(f"--lane-width {lane_width_m}: use 1.5..6 m")
+    if focal_px is not None:
+        f, source = float(focal_px), "given"
+    else:
+        fov = hfov_deg if hfov_deg is not None else DEFAULT_HFOV_DEG
+        f = (w / 2) / math.tan(math.radians(fov) / 2)
+        source = f"{'given' if hfov_deg is not None else 'ASSUMED'} {fov:g} deg field of view"
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+
+    # 1. vanishing point, above a first guess of the bonnet (none)
+    def pool(segs: list[np.ndarray]) -> np.ndarray:
+        # no frame may outvote the rest: each keeps at most twice the median count
+        cap = max(60, 2 * int(np.median([len(s) for s in segs])))
+        return np.vstack([s[:cap] for s in segs])
+
+    pooled = pool([line_segments(fr) for fr in frames])
+    vp, vp_share = vanishing_point(pooled, (w, h))
+    hood = hood_row(frames, horizon_row=float(vp[1]))
+    if hood is not None:  # vote again without the bonnet's edges
+        pooled = pool([line_segments(fr, bottom_px=hood) for fr in frames])
+        vp, vp_share = vanishing_point(pooled, (w, h))
+    pitch = math.atan((cy - vp[1]) / f)
+    yaw = math.atan((cx - vp[0]) * math.cos(pitch) / f)
+    bottom = float(hood if hood is not None else h)
+
+    # 2. detect with that view, then make the lines parallel and straight ahead
+    lenient = GateConfig(width_m=(1.0, 10.0), max_width_spread_m=3.0)
+    k = Calibration.ideal((w, h), focal_px=f).camera_matrix
+
+    def detect(p, y, height):
+        prof = _profile((w, h), f, p, y, height, bottom, lane_width_m=lane_width_m, name=name)
+        det = ProgressiveDetector(prof, gate=lenient)
+        found = []
+        for fr in frames:
+            lanes = describe(det(fr), det.mapper)
+            if lanes.found and lanes.width_m:
+                found.append(lanes)
+        return prof, found
+
+    height = GUESS_HEIGHT_M
+    prof, found = detect(pitch, yaw, height)
+    spread = math.nan
+    for _ in range(2):
+        if len(found) < 3:
+            break
+        pts = [(ln.left_image, ln.right_image) for ln in found]
+        grid = np.radians(np.linspace(-3, 3, 61))
+
+        def cost(dp, pts=pts, pitch=pitch, yaw=yaw):
+            hl, hr = _headings(pts, k, pitch + dp, yaw, height)
+            d = np.abs(hl - hr)
+            return float(np.nanmedian(d)) if np.isfinite(d).any() else math.inf
+
+        costs = [cost(dp) for dp in grid]
+        dp = float(grid[int(np.argmin(costs))])
+        # The yaw stays the vanishing point's: every road-parallel edge votes there, while
+        # the detected lines lean whenever the car is not aligned with its lane (a lane
+        # change), which moved yaw by 2 degrees on the TuSimple sample.
+        pitch += dp
+        prof, found = detect(pitch, yaw, height)
+        if abs(dp) < math.radians(0.25):
+            break  # the detections barely move for less
+    if found:
+        hl, hr = _headings([(ln.left_image, ln.right_image) for ln in found], k, pitch, yaw, 1)
+        spread = float(np.nanmedian(np.abs(hl - hr)))
+
+    # 3. metric scale from the lane width
+    measured = None
+    if found:  # one frame is enough to set a scale; the confidence says how much to trust it
+        med = float(np.median([ln.width_m for ln in found]))
+        height *= lane_width_m / med
+        measured = lane_width_m
+        prof = _profile((w, h), f, pitch, yaw, height, bottom, lane_width_m=lane_width_m, name=name)
+    found_share = len(found) / len(frames)
+    par = 1.0 if not math.isfinite(spread) else max(0.0, 1.0 - spread / 0.05)
+    confidence = float(
+        np.clip(0.45 * found_share + 0.3 * min(1.0, vp_share / 0.5) + 0.25 * par, 0, 1)
+    )
+    if not found:
+        confidence = min(confidence, 0.3)
+    est = CameraEstimate(
+        profile=prof,
+        vanishing_point_px=(float(vp[0]), float(vp[1])),
+        hood_row_px=hood,
+        focal_px=f,
+        focal_source=source,
+        pitch_deg=math.degrees(pitch),
+        yaw_deg=math.degrees(yaw),
+        height_m=height,
+        lane_width_m=measured,
+        frames=len(frames),
+        segments=len(pooled),
+        vp_inlier_share=vp_share,
+        found_share=found_share,
+        parallel_spread=spread if math.isfinite(spread) else 0.0,
+        confidence=confidence,
+    )
+    notes = {"source": "clearlane camera auto (estimated from the footage)", **est.to_dict()}
+    return replace(est, profile=replace(prof, notes=notes))
+
+
+def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
+    """Up to ``n`` frames spread through a video (keyframes near evenly spaced times, so
+    only ``n`` frames are decoded), evenly chosen images of a folder, or one image.
+
+    Raises:
+        ClearlaneError: unreadable input (as :func:`~clearlane.io.sources.iter_frames`).
+    """
+    from pathlib import Path
+
+    from ..io.sources import IMAGE_SUFFIXES, is_video, iter_frames, read_image
+
+    p = Path(source)
+    if p.is_dir():
+        files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        idx = np.unique(np.linspace(0, len(files) - 1, min(n, len(files))).round().astype(int))
+        return [read_image(files[i]) for i in idx]
+    if not (p.is_file() and is_video(p)):
+        return [next(iter_frames(p)).image]
+    import av
+
+    try:
+        container = av.open(str(p))
+    except (av.FFmpegError, ValueError) as e:
+        raise ClearlaneError(f"{p}: not a readable video ({e})") from None
+    keys: list = []
+    try:
+        if not container.streams.video:
+            raise ClearlaneError(f"{p}: has no video stream")
+        stream = container.streams.video[0]
+        # keyframes only: the decoder skips the rest, so a long clip costs little
+        stream.codec_context.skip_frame = "NONKEY"
+        stride = 1
+        for i, frame in enumerate(container.decode(stream)):
+            if i % stride:
+                continue
+            keys.append(frame.to_ndarray(format="yuv420p"))
+            if len(keys) >= 4 * n:  # bounded memory: keep every other one, and thin later ones
+                keys, stride = keys[::2], stride * 2
+    except av.FFmpegError:
+        pass  # a damaged tail: the keyframes before it still serve
+    finally:
+        container.close()
+    idx = np.unique(np.linspace(0, len(keys) - 1, min(n, len(keys))).round().astype(int))
+    out = [cv2.cvtColor(keys[i], cv2.COLOR_YUV2BGR_I420) for i in idx] if keys else []
+    if len(out) < min(n, 6):
+        # few keyframes (a long GOP): decoding to spread-out frames would decode the whole
+        # clip, so take the first seconds as well, where the car has moved a few lengths
+        first = []
+        for f in iter_frames(p):
+            first.append(f.image)
+            if len(first) >= 72:
+                break
+        idx = np.unique(np.linspace(0, len(first) - 1, min(n, len(first))).round().astype(int))
+        out = out + [first[i] for i in idx]
+        out = [out[i] for i in np.linspace(0, len(out) - 1, min(n, len(out))).round().astype(int)]
+    return out
+
+
+def auto_profile(
+    source,
+    *,
+    focal_px: float | None = None,
+    hfov_deg: float | None = None,
+    lane_width_m: float = LANE_WIDTH_M,
+    frames: int = 12,
+) -> CameraEstimate:
+    """:func:`estimate_camera` on :func:`sample_frames` of a video, folder or image."""
+    return estimate_camera(
+        sample_frames(source, n=frames),
+        focal_px=focal_px,
+        hfov_deg=hfov_deg,
+        lane_width_m=lane_width_m,
+    )

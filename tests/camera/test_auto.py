@@ -1,0 +1,130 @@
+"""`--camera auto`: the view set up from footage recovers a known synthetic camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clearlane.camera.auto import (
+    estimate_camera,
+    hood_row,
+    line_segments,
+    sample_frames,
+    vanishing_point,
+)
+from clearlane.errors import ClearlaneError
+from clearlane.lanes.detectors import ProgressiveDetector, describe
+from synthetic import render_camera_road
+
+CAMERAS = [
+    # pitch, yaw (deg), focal (px), height (m), bonnet rows
+    (3.0, 0.0, 1000.0, 1.5, 0),
+    (5.0, 2.0, 900.0, 1.3, 60),
+    (1.5, -3.0, 1100.0, 1.8, 0),
+]
+
+
+def frames_of(pitch, yaw, focal, height, hood, n=8, **kw):
+    return [
+        render_camera_road(
+            pitch_deg=pitch,
+            yaw_deg=yaw,
+            focal_px=focal,
+            height_m=height,
+            hood_px=hood,
+            frame=i,
+            seed=1,
+            **kw,
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.mark.parametrize(("pitch", "yaw", "focal", "height", "hood"), CAMERAS)
+def test_a_known_camera_is_recovered(pitch, yaw, focal, height, hood):
+    """Tolerances: 0.3 deg pitch, 0.5 deg yaw, 5 % height, 2 % of the frame for the hood;
+    with the focal length given, as it is when the user knows it."""
+    est = estimate_camera(frames_of(pitch, yaw, focal, height, hood), focal_px=focal)
+    assert est.pitch_deg == pytest.approx(pitch, abs=0.3)
+    assert est.yaw_deg == pytest.approx(yaw, abs=0.5)
+    assert est.height_m == pytest.approx(height, rel=0.05)
+    if hood:
+        assert est.hood_row_px == pytest.approx(720 - hood, abs=0.02 * 720)
+    else:
+        assert est.hood_row_px is None
+    # the vanishing point is the image of the road direction: K R (0, 1, 0)
+    vy = 359.5 - focal * math.tan(math.radians(pitch))
+    assert est.vanishing_point_px[1] == pytest.approx(vy, abs=4)
+    assert est.confidence > 0.8 and est.found_share == 1.0
+
+
+def test_without_the_focal_length_lanes_still_come_out_right():
+    """An assumed field of view gets the angles a little wrong, but the view it builds
+    still measures the lane: width from the scale, offset near zero."""
+    frames = frames_of(4.0, 1.0, 1000.0, 1.4, 0)
+    est = estimate_camera(frames)  # assumes 60 degrees: f = 1108 px, not 1000
+    assert "ASSUMED" in est.focal_source
+    det = ProgressiveDetector(est.profile)
+    lanes = [describe(det(f), det.mapper) for f in frames]
+    assert all(ln.found for ln in lanes)
+    assert np.median([ln.width_m for ln in lanes]) == pytest.approx(3.66, abs=0.1)
+    assert abs(np.median([ln.offset_m for ln in lanes])) < 0.15
+
+
+def test_another_lane_width_sets_another_scale():
+    frames = frames_of(3.0, 0.0, 1000.0, 1.5, 0, lane_width_m=3.0)
+    est = estimate_camera(frames, focal_px=1000.0, lane_width_m=3.0)
+    assert est.height_m == pytest.approx(1.5, rel=0.05)
+
+
+def test_vanishing_point_of_exact_lines():
+    vp = np.array([600.0, 300.0])
+    segs = []
+    for ang in (-50, -35, -20, 20, 35, 50):
+        d = np.array([math.sin(math.radians(ang)), math.cos(math.radians(ang))])
+        a, b = vp + 200 * d, vp + 380 * d
+        segs.append([*a, *b])
+    found, share = vanishing_point(np.array(segs), (1280, 720))
+    assert np.allclose(found, vp, atol=1e-6) and share == pytest.approx(1.0)
+
+
+def test_one_sided_or_empty_scenes_are_refused():
+    one_side = np.array([[100, 700, 300, 500], [150, 700, 340, 520], [200, 690, 380, 530]], float)
+    with pytest.raises(ClearlaneError, match="too few road lines"):
+        vanishing_point(one_side, (1280, 720))
+    blank = [np.full((360, 640, 3), 90, np.uint8)] * 4
+    assert line_segments(blank[0]).shape == (0, 4)
+    with pytest.raises(ClearlaneError, match="--camera"):
+        estimate_camera(blank)
+    with pytest.raises(ClearlaneError, match="no frames"):
+        estimate_camera([])
+
+
+@pytest.mark.parametrize(
+    ("kw", "needle"),
+    [
+        ({"focal_px": -5.0}, "--focal-px"),
+        ({"hfov_deg": 200.0}, "--hfov-deg"),
+        ({"lane_width_m": 0.5}, "--lane-width"),
+    ],
+)
+def test_bad_options_are_one_line_errors(kw, needle):
+    with pytest.raises(ClearlaneError, match=needle):
+        estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0, n=1), **kw)
+
+
+def test_hood_needs_motion_to_be_seen():
+    still = [render_camera_road(hood_px=50, frame=0, seed=1)] * 6
+    assert hood_row(still, horizon_row=300.0) is None  # nothing moves: no static band to tell
+    moving = frames_of(3.0, 0.0, 1000.0, 1.5, 50, n=6)
+    assert hood_row(moving, horizon_row=307.0) == pytest.approx(670, abs=15)
+    assert hood_row(moving[:3], horizon_row=307.0) is None  # too few frames to tell
+
+
+def test_sample_frames_spreads_through_a_clip_and_a_folder(samples):
+    frames = sample_frames(samples / "udacity_clip.mp4", n=6)
+    assert 1 <= len(frames) <= 12 and frames[0].shape == (720, 1280, 3)
+    assert len({f.tobytes()[:4096] for f in frames}) > 1
+    assert len(sample_frames(samples / "frames", n=2)) == 2

@@ -1,0 +1,144 @@
+"""`--camera auto` through the CLI: set-up from the footage, camera.json, refusals."""
+
+from __future__ import annotations
+
+import json
+
+import av
+import numpy as np
+import pytest
+
+from synthetic import render_camera_road
+from test_cli import assert_one_line_error, run
+
+
+def write_road_clip(path, n=40, **camera):
+    c = av.open(str(path), "w", format="mp4")
+    s = c.add_stream("libx264", rate=25)
+    s.width, s.height, s.pix_fmt = 1280, 720, "yuv420p"
+    for i in range(n):
+        img = render_camera_road(frame=i, seed=2, **camera)
+        for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    return path
+
+
+@pytest.fixture(scope="module")
+def road_clip(tmp_path_factory):
+    return write_road_clip(
+        tmp_path_factory.mktemp("clip") / "road.mp4", pitch_deg=4.0, yaw_deg=1.0, height_m=1.4
+    )
+
+
+def test_detect_sets_up_the_view_by_default_and_writes_a_reusable_camera(road_clip, tmp_path):
+    out = tmp_path / "o"
+    res = run("detect", str(road_clip), "-o", str(out), "--no-video", "--focal-px", "1000")
+    assert res.returncode == 0, res.stderr
+    assert "camera auto: vanishing point" in res.stderr and "confidence" in res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    est = summary["camera_auto"]
+    assert est["pitch_deg"] == pytest.approx(4.0, abs=0.3)
+    assert est["height_m"] == pytest.approx(1.4, rel=0.05)
+    assert summary["found_rate"] > 0.95
+    assert summary["median_width_m"] == pytest.approx(3.66, abs=0.15)
+    assert not any("implausible" in w for w in summary["warnings"])
+    # camera.json is an ordinary profile: the next run takes it and gets the same lanes
+    again = tmp_path / "again"
+    res = run(
+        "detect",
+        str(road_clip),
+        "-o",
+        str(again),
+        "--no-video",
+        "--camera",
+        str(out / "camera.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    assert "camera auto" not in res.stderr
+    a = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    b = [json.loads(x) for x in (again / "lanes.jsonl").read_text().splitlines()]
+    assert [r["offset_m"] for r in a] == [r["offset_m"] for r in b]
+
+
+def test_a_profile_of_another_aspect_ratio_is_refused_with_the_hint_and_nothing_left(
+    road_clip, tmp_path
+):
+    import cv2
+
+    img = cv2.resize(render_camera_road(), (1436, 720))
+    cv2.imwrite(str(tmp_path / "wide.png"), img)
+    out = tmp_path / "o"
+    res = run("detect", str(tmp_path / "wide.png"), "-o", str(out), "--camera", "udacity")
+    assert_one_line_error(res, "another aspect ratio", "--camera auto")
+    assert not out.exists()  # no folder, no .part file
+
+
+def test_plausibility_of_lane_widths():
+    from clearlane.runner import plausibility_warnings
+
+    assert plausibility_warnings([3.6] * 10, "cam") == []
+    assert plausibility_warnings([4.6] * 3, "cam") == []  # too few to judge
+    (w,) = plausibility_warnings([4.52] * 10, "udacity")
+    assert "4.52 m" in w and "'udacity'" in w and "--camera auto" in w
+
+
+def test_the_udacity_profile_on_the_p1_camera_is_called_implausible(shared_data, tmp_path):
+    """The issue's case: another camera of the same aspect ratio, read with a scaled
+    profile, gave 4.52 m lanes and '97.7 % found' without a word."""
+    clip = shared_data / "udacity" / "p1" / "test_videos" / "solidWhiteRight.mp4"
+    out = tmp_path / "o"
+    res = run("detect", str(clip), "-o", str(out), "--no-video", "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("implausible" in w for w in summary["warnings"]), summary["warnings"]
+    assert "warning: implausible lanes" in res.stdout
+    auto = tmp_path / "auto"
+    res = run("detect", str(clip), "-o", str(auto), "--no-video")
+    summary = json.loads((auto / "summary.json").read_text())
+    assert summary["found_rate"] >= 0.9 and 3.4 <= summary["median_width_m"] <= 3.9
+    assert not summary["warnings"]
+
+
+def test_focal_options_need_camera_auto(road_clip, tmp_path):
+    res = run(
+        "detect",
+        str(road_clip),
+        "-o",
+        str(tmp_path / "o"),
+        "--camera",
+        "udacity",
+        "--hfov-deg",
+        "70",
+    )
+    assert_one_line_error(res, "--camera auto")
+
+
+def test_footage_without_road_lines_is_a_clear_error(tmp_path):
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "wall.png"), np.full((360, 640, 3), 120, np.uint8))
+    out = tmp_path / "o"
+    res = run("detect", str(tmp_path / "wall.png"), "-o", str(out))
+    assert_one_line_error(res, "cannot set up the view", "--camera")
+    assert not out.exists()
+
+
+def test_eval_lanes_with_camera_auto(shared_data):
+    root = shared_data / "tusimple" / "sample512"
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(root / "label_data.json"),
+        "--root",
+        str(root),
+        "--camera",
+        "auto",
+    )
+    assert res.returncode == 0, res.stderr
+    assert "camera auto: vanishing point" in res.stderr
+    ego = next(line for line in res.stdout.splitlines() if line.startswith("ego_lanes"))
+    assert float(ego.split("accuracy")[1].split("%")[0]) > 70.0
