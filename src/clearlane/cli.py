@@ -147,28 +147,62 @@ def calibrate(
 
 @app.command()
 def view(
-    profile: Annotated[str, typer.Argument(help="Profile name or JSON file.")],
-    road_points: Annotated[
-        str, typer.Option(help="4 road points 'x,y x,y x,y x,y' (see calibrate).")
+    profile: Annotated[str, typer.Argument(help="Profile name or JSON file (camera.json too).")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="A .json profile to write (with --road-points) or a .png/.jpg preview "
+            "(with --frame).",
+        ),
     ],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Profile JSON to write.")],
+    frame: Annotated[
+        Path | None,
+        typer.Option(help="A frame of the camera: draw the road area and the bird's-eye view."),
+    ] = None,
+    road_points: Annotated[
+        str | None, typer.Option(help="4 road points 'x,y x,y x,y x,y' (see calibrate).")
+    ] = None,
     lane_width: Annotated[float, typer.Option(help="Width between those lines, m.")] = LANE_WIDTH_M,
     bev_size: Annotated[str, typer.Option(help="Bird's-eye WIDTHxHEIGHT.")] = "480x480",
 ) -> None:
-    """Set a profile's bird's-eye view from four points on a straight lane's lines."""
+    """Check or change a profile's bird's-eye view: `view PROFILE --frame F.jpg -o
+    preview.png` draws the road area on the frame and the view beside it; `view PROFILE
+    --road-points "..." -o new.json` sets the view from four points on a straight lane."""
+    from .io.sources import read_image
+    from .io.writers import check_not_input, write_image
+
     prof = CameraProfile.load(profile)
-    new = profile_from_road_points(
-        prof.calibration,
-        _parse_points(road_points),
-        name=prof.name,
-        lane_width_m=lane_width,
-        size_px=_parse_pair(bev_size, "--bev-size"),
-    )
-    new.save(output)
-    typer.echo(
-        f"wrote {output}: view {new.notes['view_width_m']} m wide, "
-        f"{new.notes['view_length_m']} m long"
-    )
+    image_out = output.suffix.lower() in (".png", ".jpg", ".jpeg")
+    if not image_out and output.suffix.lower() != ".json":
+        raise ClearlaneError(f"{output}: write a .json profile or a .png/.jpg preview")
+    if image_out and frame is None:
+        raise ClearlaneError("a preview needs --frame F.jpg (a frame of this camera)")
+    if not image_out and road_points is None:
+        raise ClearlaneError("writing a profile needs --road-points (or -o preview.png --frame)")
+    check_not_input(output, *(p for p in (frame, Path(profile)) if p is not None))
+    if road_points is not None:
+        prof = profile_from_road_points(
+            prof.calibration,
+            _parse_points(road_points),
+            name=prof.name,
+            lane_width_m=lane_width,
+            size_px=_parse_pair(bev_size, "--bev-size"),
+        )
+    if not image_out:
+        prof.save(output)
+        typer.echo(
+            f"wrote {output}: view {prof.notes['view_width_m']} m wide, "
+            f"{prof.notes['view_length_m']} m long"
+        )
+    if frame is not None:
+        from .viz.annotate import view_preview
+
+        preview = view_preview(read_image(frame), prof)
+        target = output if image_out else output.with_name(output.stem + "_preview.png")
+        write_image(target, preview)
+        typer.echo(f"preview: {target}")
 
 
 DERAIN_HELP = (
@@ -193,7 +227,13 @@ def _pipeline(camera, method, track, derain, auto_model, region, scale, rain_eve
 
 
 # Options shared by `detect` and `run`.
-InputArg = Annotated[Path, typer.Argument(help="An image, a folder of images, or a video.")]
+InputArg = Annotated[
+    str,
+    typer.Argument(
+        help="An image, a folder of images, a video, or a live source: a webcam index (0), "
+        "/dev/videoN, or an rtsp:// or http(s):// URL."
+    ),
+]
 OutputOpt = Annotated[
     Path | None,
     typer.Option("-o", "--output", help="Output folder (default ./clearlane-out/<input name>)."),
@@ -617,6 +657,13 @@ def train(
             "motion blur, low light and the chapter's streaks) instead of streaks alone.",
         ),
     ] = True,
+    look: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="A look the mix draws (repeat); default: streaks, texture, wet_road, "
+            "motion_blur, low_light (what a derainer should remove or keep)."
+        ),
+    ] = None,
     exclude_look: Annotated[
         list[str] | None,
         typer.Option(help="A look the mix never draws (repeat); for leave-one-look-out."),
@@ -651,6 +698,7 @@ def train(
         ssim_weight=ssim_weight,
         scale_min=scale_min,
         mix=mix,
+        **({"looks": tuple(look)} if look else {}),
         exclude_looks=tuple(exclude_look or ()),
         init=str(init) if init else "",
         seed=seed,
@@ -658,10 +706,9 @@ def train(
     )
     if init is not None and not init.is_file():
         raise ClearlaneError(f"{init}: no such model file for --init")
-    if exclude_look:
-        from .rain.looks import LookMix
+    from .rain.looks import LookMix
 
-        LookMix(exclude=tuple(exclude_look))  # unknown names: one-line error before loading
+    LookMix.of(cfg.looks, exclude=cfg.exclude_looks)  # unknown names: an error before loading
     summary = run_training(cfg, resume=resume)
     typer.echo(
         f"best validation PSNR {summary['best_val_psnr']:.2f} dB after {steps} steps "

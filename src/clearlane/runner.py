@@ -13,7 +13,7 @@ import numpy as np
 
 from .camera.profile import CameraProfile
 from .errors import ClearlaneError
-from .io.sources import count_frames, is_video, open_frames, video_fps
+from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
 from .io.writers import JsonlWriter, VideoWriter, write_image
 from .pipeline import LanePipeline
 from .viz.annotate import annotate, debug_mosaic, side_by_side
@@ -29,6 +29,11 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
     Raises:
         ClearlaneError: with what to do.
     """
+    if is_stream(input):
+        out = Path(output) if output is not None else Path("clearlane-out") / stream_name(input)
+        if out.exists() and not out.is_dir():
+            raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
+        return out
     src = Path(input)
     if not src.exists():
         raise ClearlaneError(f"{src}: no such file or folder")
@@ -79,12 +84,14 @@ def run_to_outputs(
     Returns:
         The summary: frames, lanes found, frames/s, mean ms per stage, output paths.
     """
-    src = Path(input)
+    live = is_stream(input)
+    src = input if live else Path(input)
     out = output_folder(src, output)
     pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
     video_in = is_video(src)
     if pipe.gate is not None and not video_in and not pipe.track:
         pipe.gate.every = 1  # unrelated images: each one gets its own rain decision
+    fps = video_fps(src) if video_in else 25.0  # before the stream opens: one device, one user
     frames = open_frames(src, out)
     first = next(frames)
     # a profile that cannot serve this frame size is refused before anything is written
@@ -97,8 +104,8 @@ def run_to_outputs(
     writer = JsonlWriter(jsonl_path)
     vid = None
     if video_in and video:
-        vid = VideoWriter(out / "annotated.mp4", fps=video_fps(src))
-    bar = progress(count_frames(src), src.name) if progress else None
+        vid = VideoWriter(out / "annotated.mp4", fps=fps)
+    bar = progress(count_frames(src), stream_name(src) if live else src.name) if progress else None
     n = found = derained_frames = 0
     stage: dict[str, float] = {}
     proc_s = 0.0

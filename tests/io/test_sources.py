@@ -74,3 +74,30 @@ def test_failed_writers_leave_no_complete_looking_file(tmp_path):
         raise RuntimeError("boom")
     assert not (tmp_path / "l.jsonl").exists()
     assert (tmp_path / "l.jsonl.part").exists()
+
+
+def test_streams_are_told_from_paths():
+    from clearlane.io.sources import is_stream, is_video, stream_name
+
+    for s in (
+        "0",
+        "/dev/video2",
+        "rtsp://cam.local:554/live",
+        "http://127.0.0.1:8000/a.mp4",
+        "HTTPS://x/y",
+    ):
+        assert is_stream(s) and is_video(s), s
+    for s in ("clip.mp4", "frames/", "rtsp_notes.txt", "/dev/null", "0.mp4"):
+        assert not is_stream(s), s
+    assert stream_name("0") == "camera0"
+    assert stream_name("/dev/video3") == "video3"
+    assert stream_name("rtsp://user:pw@cam.local:554/live/main") == "cam.local_main"
+    assert stream_name("http://127.0.0.1:8000/clip.mp4?x=1") == "127.0.0.1_clip"
+
+
+def test_a_missing_stream_is_a_clear_error():
+    from clearlane.errors import ClearlaneError
+    from clearlane.io.sources import VideoReader
+
+    with pytest.raises(ClearlaneError, match="cannot open the stream"):
+        VideoReader("rtsp://127.0.0.1:1/none", timeout_s=2)

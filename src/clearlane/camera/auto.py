@@ -497,8 +497,16 @@ def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
     """
     from pathlib import Path
 
-    from ..io.sources import IMAGE_SUFFIXES, is_video, iter_frames, read_image
+    from ..io.sources import IMAGE_SUFFIXES, is_stream, is_video, iter_frames, read_image
 
+    if is_stream(source):  # live: the first seconds, then the stream is opened for the run
+        first = []
+        for f in iter_frames(source):
+            first.append(f.image)
+            if len(first) >= 72:
+                break
+        idx = np.unique(np.linspace(0, len(first) - 1, min(n, len(first))).round().astype(int))
+        return [first[i] for i in idx]
     p = Path(source)
     if p.is_dir():
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)

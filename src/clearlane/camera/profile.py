@@ -186,6 +186,11 @@ def profile_from_road_points(
     intrinsics via :func:`~clearlane.camera.view.metric_aspect`.
     """
     pts = np.asarray(road_points_px, np.float64).reshape(4, 2)
+    _check_road_points(pts, calibration.image_size)
+    if not (16 <= size_px[0] <= 4096 and 16 <= size_px[1] <= 4096):
+        raise ClearlaneError(f"bird's-eye size {size_px[0]}x{size_px[1]}: use 16..4096 px a side")
+    if not 1.5 <= lane_width_m <= 6:
+        raise ClearlaneError(f"lane width {lane_width_m} m: use 1.5..6 m")
     k, dist = calibration.camera_matrix, calibration.dist_coeffs
     und = undistort_pixels(pts, k, dist)
     (xl, xr), (w, h) = lane_columns_px, size_px
@@ -201,6 +206,25 @@ def profile_from_road_points(
         "view_width_m": round(mx * w, 2),
     }
     return CameraProfile(name, calibration, view, {**info, **(notes or {})})
+
+
+def _check_road_points(pts: np.ndarray, image_size: tuple[int, int]) -> None:
+    """Four finite, distinct points that make a lane: near-left, far-left, far-right,
+    near-right, the far pair above the near pair and each pair left to right."""
+    if not np.isfinite(pts).all():
+        raise ClearlaneError("road points hold NaN or infinity; give four x,y pixel positions")
+    w, h = image_size
+    if (pts < -w).any() or (pts[:, 0] > 2 * w).any() or (pts[:, 1] > 2 * h).any():
+        raise ClearlaneError(f"road points lie far outside the {w}x{h} frame")
+    nl, fl, fr, nr = pts
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)[np.triu_indices(4, 1)]
+    if (d < 2).any():
+        raise ClearlaneError("road points coincide; give four distinct points on the lane lines")
+    if not (nl[0] < nr[0] and fl[0] < fr[0] and max(fl[1], fr[1]) < min(nl[1], nr[1])):
+        raise ClearlaneError(
+            "road points must be near-left, far-left, far-right, near-right: the far pair "
+            "above the near pair, left of right"
+        )
 
 
 class BirdsEyeMapper:

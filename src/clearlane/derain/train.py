@@ -14,7 +14,7 @@ import torch
 
 from ..errors import ClearlaneError
 from ..rain.dataset import RainPairs, load_clean_frames, training_sources
-from ..rain.looks import LookMix
+from ..rain.looks import DERAIN_LOOKS, LookMix
 from .export import load_checkpoint, load_onnx_weights, save_checkpoint
 from .model import count_parameters, create_model, stagewise_loss
 
@@ -35,6 +35,8 @@ class TrainConfig:
         scale_min: random downscaling of the frames down to this factor (see ``RainPairs``).
         mix: draw rain from the mix of looks (:class:`~clearlane.rain.looks.LookMix`)
             instead of the chapter's presets alone.
+        looks: the looks the mix draws (default
+            :data:`~clearlane.rain.looks.DERAIN_LOOKS`).
         exclude_looks: looks the mix never draws (leave-one-look-out validation).
         init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
             of the same variant); empty for a fresh start.
@@ -58,6 +60,7 @@ class TrainConfig:
     fog: bool = False
     scale_min: float = 1.0
     mix: bool = False
+    looks: tuple[str, ...] = DERAIN_LOOKS
     exclude_looks: tuple[str, ...] = ()
     init: str = ""
     max_frames: int = 2000
@@ -108,7 +111,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     split = np.random.default_rng(config.seed).permutation(len(frames))
     val_frames = [frames[i] for i in split[:n_val]]
     frames_train = [frames[i] for i in split[n_val:]]
-    mix = LookMix(exclude=tuple(config.exclude_looks)) if config.mix else None
+    mix = LookMix.of(config.looks, exclude=config.exclude_looks) if config.mix else None
     out.mkdir(parents=True, exist_ok=True)  # only once the data is known to be usable
     train_ds = RainPairs(
         frames_train,

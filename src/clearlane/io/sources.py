@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import re
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -15,6 +16,34 @@ from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".ts", ".mts", ".m2ts")
+#: Live and remote sources: read through PyAV (FFmpeg), never looked up as files.
+STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
+
+
+def is_stream(source: str | Path) -> bool:
+    """A webcam index (``0``), a capture device (``/dev/video0``) or a URL
+    (``rtsp://``, ``http(s)://``, ...): opened by PyAV, not as a path."""
+    s = str(source)
+    return (
+        s.isdigit()
+        or re.fullmatch(r"/dev/video\d+", s) is not None
+        or re.match(rf"^({'|'.join(STREAM_SCHEMES)})://", s, re.IGNORECASE) is not None
+    )
+
+
+def stream_name(source: str | Path) -> str:
+    """A file-name-safe stem for a stream: ``camera0``, ``video0``, or the URL's host and
+    last path part (``127.0.0.1_clip``)."""
+    s = str(source)
+    if s.isdigit():
+        return f"camera{s}"
+    if s.startswith("/dev/"):
+        return Path(s).name
+    rest = s.split("://", 1)[-1].split("?", 1)[0]
+    host, _, path = rest.partition("/")
+    host = host.rsplit("@", 1)[-1].split(":", 1)[0]  # no credentials, no port
+    stem = Path(path).stem if path else "stream"
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", f"{host}_{stem}").strip("_") or "stream"
 
 
 @dataclass(frozen=True)
@@ -80,8 +109,9 @@ def read_raw(path: str | Path) -> np.ndarray:
     return img
 
 
-def is_video(path: Path) -> bool:
-    return path.suffix.lower() in VIDEO_SUFFIXES
+def is_video(path: str | Path) -> bool:
+    """A video file (by its suffix) or a live/remote stream."""
+    return is_stream(path) or Path(path).suffix.lower() in VIDEO_SUFFIXES
 
 
 class VideoReader:
@@ -94,19 +124,36 @@ class VideoReader:
         ClearlaneError: not a video, no video stream, or a corrupt stream.
     """
 
-    def __init__(self, path: str | Path, *, buffer: int = 8) -> None:
+    def __init__(self, path: str | Path, *, buffer: int = 8, timeout_s: float = 10.0) -> None:
         import av
 
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise ClearlaneError(f"{self.path}: no such file")
-        try:
-            self._container = av.open(str(self.path))
-        except (av.FFmpegError, ValueError) as e:
-            raise ClearlaneError(f"{self.path}: not a readable video ({e})") from None
+        self.live = is_stream(path)
+        self.path = Path(stream_name(path)) if self.live else Path(path)
+        self.label = str(path)  # what messages name: the URL or device as given
+        self._stem = stream_name(path) if self.live else self.path.stem
+        if self.live:
+            s = str(path)
+            device = "/dev/video" + s if s.isdigit() else s if s.startswith("/dev/") else None
+            try:
+                if device is not None:
+                    self._container = av.open(device, format="v4l2")
+                else:
+                    opts = {"rtsp_transport": "tcp"} if s.lower().startswith("rtsp") else {}
+                    self._container = av.open(s, options=opts, timeout=(timeout_s, timeout_s))
+            except (av.FFmpegError, ValueError, OSError) as e:
+                raise ClearlaneError(
+                    f"{s}: cannot open the stream ({e}); check the address or device"
+                ) from None
+        else:
+            if not self.path.is_file():
+                raise ClearlaneError(f"{self.path}: no such file")
+            try:
+                self._container = av.open(str(self.path))
+            except (av.FFmpegError, ValueError) as e:
+                raise ClearlaneError(f"{self.path}: not a readable video ({e})") from None
         if not self._container.streams.video:
             self._container.close()
-            raise ClearlaneError(f"{self.path}: has no video stream")
+            raise ClearlaneError(f"{self.label}: has no video stream")
         self._stream = self._container.streams.video[0]
         self._stream.thread_type = "AUTO"
         rate = self._stream.average_rate or self._stream.guessed_rate
@@ -129,14 +176,15 @@ class VideoReader:
                 bgr = cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420)
                 while not stop.is_set():
                     try:
-                        out.put(Frame(i, bgr, f"{self.path.stem}_{i:06d}"), timeout=0.1)
+                        out.put(Frame(i, bgr, f"{self._stem}_{i:06d}"), timeout=0.1)
                         break
                     except queue.Full:
                         continue
                 if stop.is_set():
                     return
-        except av.FFmpegError as e:
-            out.put(ClearlaneError(f"{self.path}: frame {i + 1} failed to decode ({e})"))
+        except (av.FFmpegError, OSError) as e:
+            what = "the stream broke off" if self.live else "failed to decode"
+            out.put(ClearlaneError(f"{self.label}: frame {i + 1} {what} ({e})"))
         except Exception as e:  # pragma: no cover - surfaced on the main thread
             out.put(e)
         out.put(None)
@@ -166,6 +214,9 @@ def iter_frames(path: str | Path) -> Iterator[Frame]:
     Raises:
         ClearlaneError: missing path, empty folder, unreadable file, unknown kind.
     """
+    if is_stream(path):
+        yield from VideoReader(path)
+        return
     p = Path(path)
     if not p.exists():
         raise ClearlaneError(f"{p}: no such file or folder")
@@ -187,7 +238,9 @@ def iter_frames(path: str | Path) -> Iterator[Frame]:
 
 
 def count_frames(path: str | Path) -> int | None:
-    """Number of frames, when cheap to know (for progress bars)."""
+    """Number of frames, when cheap to know (for progress bars); None for a stream."""
+    if is_stream(path):
+        return None
     p = Path(path)
     if p.is_dir():
         return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
@@ -215,8 +268,13 @@ def open_frames(path: str | Path, output: str | Path | None = None) -> Iterator[
     Raises:
         ClearlaneError: as :func:`iter_frames`, or ``output`` is the input folder.
     """
-    src = Path(path)
-    if output is not None and src.is_dir() and Path(output).resolve() == src.resolve():
+    src = path if is_stream(path) else Path(path)
+    if (
+        output is not None
+        and not is_stream(path)
+        and Path(src).is_dir()
+        and Path(output).resolve() == Path(src).resolve()
+    ):
         raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
     frames = iter_frames(src)
     first = next(frames, None)

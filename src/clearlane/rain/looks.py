@@ -680,6 +680,13 @@ def look_to_dict(look) -> dict:
     return {"look": name, **asdict(look)}
 
 
+#: What the derainer trains on by default: rain a streak remover can take away, and the
+#: scene looks it must leave alone. The veil, spray and lens drops are left out: with them
+#: (one in four draws held a veil) the fast model learned global edits and Rain12 fell
+#: below its input (29.98 against 30.14 dB after 1500 steps, where streaks alone give 31.9).
+DERAIN_LOOKS = ("streaks", "texture", "wet_road", "motion_blur", "low_light")
+
+
 @dataclass(frozen=True)
 class LookMix:
     """The training mix: each draw is one rain look (the chapter's streaks or textures), and
@@ -703,6 +710,17 @@ class LookMix:
         ("low_light", 0.15),
     )
     exclude: tuple[str, ...] = ()
+
+    @classmethod
+    def of(cls, looks, *, exclude=()) -> LookMix:
+        """The default probabilities, restricted to ``looks``."""
+        unknown = [n for n in looks if n not in ALL_LOOKS]
+        if unknown:
+            raise ClearlaneError(f"unknown rain look '{unknown[0]}'; known: {', '.join(ALL_LOOKS)}")
+        return cls(
+            probabilities=tuple((n, p) for n, p in cls().probabilities if n in looks),
+            exclude=tuple(exclude),
+        )
 
     def __post_init__(self) -> None:
         known = set(ALL_LOOKS)

@@ -108,3 +108,70 @@ def debug_mosaic(
     if side.shape[0] < h:
         side = np.vstack([side, np.zeros((h - side.shape[0], side.shape[1], 3), np.uint8)])
     return np.hstack([annotated, side])
+
+
+def view_preview(image: np.ndarray, profile, *, grid_m: float = 5.0) -> np.ndarray:
+    """A frame with the road area the bird's-eye view reads outlined, and that view beside
+    it with a metric grid: for checking a profile (or the ``--road-points`` behind it) on
+    a frame of the camera.
+
+    Args:
+        image: (H, W, 3) uint8 BGR frame of the camera, any size of the profile's aspect.
+        profile: a :class:`~clearlane.camera.profile.CameraProfile`.
+        grid_m: grid spacing along the road; across, the lines sit one standard lane
+            width apart, centred on the camera.
+
+    Returns:
+        (H, W + W_bev * H / H_bev, 3) uint8: the frame | the bird's-eye view.
+    """
+    from ..camera.profile import BirdsEyeMapper
+    from ..types import LANE_WIDTH_M
+
+    h, w = image.shape[:2]
+    prof = profile.for_image_size((w, h), source="preview frame")
+    mapper = BirdsEyeMapper(prof)
+    bw, bh = prof.view.size_px
+    mx, my = prof.view.m_per_px
+    left = image.copy()
+    edge = np.vstack(
+        [
+            np.column_stack([np.zeros(50), np.linspace(0, bh - 1, 50)]),
+            np.column_stack([np.linspace(0, bw - 1, 50), np.full(50, bh - 1)]),
+            np.column_stack([np.full(50, bw - 1), np.linspace(bh - 1, 0, 50)]),
+            np.column_stack([np.linspace(bw - 1, 0, 50), np.zeros(50)]),
+        ]
+    )
+    poly = mapper.bev_to_image(edge)
+    poly = poly[np.isfinite(poly).all(1)]
+    layer = left.copy()
+    cv2.fillPoly(layer, [poly.astype(np.int32)], (0, 200, 255))
+    cv2.addWeighted(layer, 0.25, left, 0.75, 0, dst=left)
+    cv2.polylines(left, [poly.astype(np.int32)], True, (0, 200, 255), 2, cv2.LINE_AA)
+    top = mapper.warp(image)
+    lane_px = LANE_WIDTH_M / mx
+    for k in range(-4, 5):  # lane-width columns around the camera's axis
+        x = prof.view.vehicle_x_px + (k + 0.5) * lane_px
+        if 0 <= x < bw:
+            cv2.line(top, (int(x), 0), (int(x), bh - 1), (255, 200, 0), 1, cv2.LINE_AA)
+            line = mapper.bev_to_image(
+                np.column_stack([np.full(20, x), np.linspace(0, bh - 1, 20)])
+            )
+            cv2.polylines(left, [line.astype(np.int32)], False, (255, 200, 0), 1, cv2.LINE_AA)
+    for j in range(1, int(bh * my / grid_m) + 1):
+        y = bh - 1 - j * grid_m / my
+        cv2.line(top, (0, int(y)), (bw - 1, int(y)), (200, 200, 200), 1, cv2.LINE_AA)
+        _text(top, f"+{j * grid_m:g} m", (4, int(y) - 4), 0.45)
+    scale = max(0.5, w / 1600)
+    notes = prof.notes or {}
+    _text(
+        left,
+        f"profile '{prof.name}': view {bw * mx:.1f} m wide, {bh * my:.1f} m long",
+        (12, int(30 * scale)),
+        scale,
+    )
+    if "confidence" in notes:
+        _text(
+            left, f"camera auto, confidence {notes['confidence']:.2f}", (12, int(60 * scale)), scale
+        )
+    right = cv2.resize(top, (round(bw * h / bh), h), interpolation=cv2.INTER_LINEAR)
+    return np.hstack([left, right])

@@ -1,0 +1,72 @@
+"""Live and remote sources: an mp4 served over HTTP on 127.0.0.1, read as a stream."""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import json
+import threading
+
+import av
+import pytest
+
+from test_cli import assert_one_line_error, run
+
+
+def faststart_copy(src, dst):
+    """The same packets with the index first, as a web server would offer a video."""
+    with (
+        av.open(str(src)) as i,
+        av.open(str(dst), "w", format="mp4", options={"movflags": "faststart"}) as o,
+    ):
+        s = i.streams.video[0]
+        out = o.add_stream_from_template(s)
+        for p in i.demux(s):
+            if p.dts is None:
+                continue
+            p.stream = out
+            o.mux(p)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory, samples):
+    root = tmp_path_factory.mktemp("www")
+    faststart_copy(samples / "udacity_clip.mp4", root / "clip.mp4")
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(root))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}"
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def test_detect_reads_an_http_url_as_a_stream_and_sets_the_view_up(server, tmp_path):
+    out = tmp_path / "o"
+    res = run("detect", f"{server}/clip.mp4", "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "camera auto: vanishing point" in res.stderr
+    records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in records] == list(range(60))
+    assert sum(r["found"] for r in records) >= 57
+    assert records[0]["name"] == "127.0.0.1_clip_000000"
+    with av.open(str(out / "annotated.mp4")) as c:
+        assert sum(1 for _ in c.decode(video=0)) == 60
+    assert (out / "camera.json").is_file()
+
+
+def test_the_default_output_folder_of_a_url_is_named_after_it(server, tmp_path):
+    res = run("detect", f"{server}/clip.mp4", "--no-video", "--camera", "udacity", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "clearlane-out" / "127.0.0.1_clip" / "lanes.jsonl").is_file()
+
+
+def test_a_url_that_is_not_there_is_a_one_line_error(server, tmp_path):
+    out = tmp_path / "o"
+    assert_one_line_error(
+        run("detect", f"{server}/missing.mp4", "-o", str(out)),
+        "missing.mp4",
+        "cannot open the stream",
+    )
+    assert not out.exists()
