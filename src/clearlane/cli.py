@@ -16,6 +16,7 @@ from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
+from .io.writers import check_not_input
 from .types import LANE_WIDTH_M
 
 app = typer.Typer(
@@ -103,6 +104,7 @@ def calibrate(
     files = list_images(images)
     if not files:
         raise ClearlaneError("no images found in the given paths")
+    check_not_input(output, *files)  # before minutes of corner finding
     report = calibrate_camera(files, pattern=cols_rows, square_size_m=square_size)
     for s in report.skipped:
         typer.echo(f"skipped (board not found): {s}", err=True)
@@ -470,10 +472,12 @@ def eval_lanes(
             f"{key:<10} accuracy {100 * v['accuracy']:.2f} %  FP {v['fp']:.3f}  FN {v['fn']:.3f}"
         )
     if save_pred:
+        check_not_input(save_pred, gt)
         save_pred.parent.mkdir(parents=True, exist_ok=True)
         save_pred.write_text("".join(json.dumps(p) + "\n" for p in res.predictions))
         typer.echo(f"predictions: {save_pred}")
     if json_out:
+        check_not_input(json_out, gt)
         json_out.write_text(json.dumps({**s, "per_frame": res.per_frame}, indent=2))
 
 
@@ -591,12 +595,14 @@ def eval_derain(
         f"({len(res.rows)} pairs, {len(res.skipped)} skipped)"
     )
     if csv:
+        check_not_input(csv, pred, gt)
         csv.parent.mkdir(parents=True, exist_ok=True)
         lines = ["name,psnr,ssim,mse"] + [
             f"{r['name']},{r['psnr']:.4f},{r['ssim']:.6f},{r['mse']:.4f}" for r in res.rows
         ]
         csv.write_text("\n".join(lines) + "\n")
     if json_out:
+        check_not_input(json_out, pred, gt)
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(
             json.dumps(
@@ -613,6 +619,7 @@ def eval_derain(
     if plot:
         from .viz.plots import bar_plot
 
+        check_not_input(plot, pred, gt)
         bar_plot(
             plot,
             [r["name"] for r in res.rows],
@@ -815,6 +822,7 @@ def derain(
         bar = _progress(len(files), input.name)
         for f in files:
             img = first if n == 0 else read_raw(f)
+            check_not_input(output / f"{f.stem}.png", f)
             write_image(output / f"{f.stem}.png", net(img))  # PNG: lossless, 16-bit capable
             n += 1
             bar.update(1)
@@ -862,8 +870,19 @@ def demo(
     typer.echo(f"\ndemo outputs in {output.resolve()}; open rainy_clip/report/index.html")
 
 
+def _as_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main() -> None:
-    """Console entry point: one-line errors, exit code 2; Ctrl-C exits 130."""
+    """Console entry point: one-line errors, exit code 2; Ctrl-C exits 130, and so do
+    SIGTERM and SIGHUP (``timeout``, ``docker stop``, a closed terminal), which stop a run
+    the same way: outputs finalised up to the last frame."""
+    import signal
+
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), _as_interrupt)
     try:
         # Outside standalone mode typer turns Ctrl-C and typer.Exit into a returned code.
         rc = app(standalone_mode=False)
@@ -879,6 +898,13 @@ def main() -> None:
         sys.exit(130)
     except typer.Abort:
         sys.exit(130)
+    except OSError as e:  # a full disk, a read-only folder, a vanished file
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        typer.echo(f"error: {where}{e.strerror or e}", err=True)
+        sys.exit(2)
+    except RecursionError:
+        typer.echo("error: input nested too deep to read (JSON?)", err=True)
+        sys.exit(2)
     except Exception as e:
         # usage errors (an unknown option, a missing argument): click's ClickException, which
         # typer re-exports from its own copy of click since 0.2x, so match it by its interface

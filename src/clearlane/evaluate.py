@@ -59,12 +59,51 @@ def read_labels(path: str | Path) -> list[dict]:
             records = [json.loads(line) for line in text.splitlines() if line.strip()]
     except json.JSONDecodeError as e:
         raise ClearlaneError(f"{p}: not TuSimple JSON lines ({e.msg}, line {e.lineno})") from None
+    except RecursionError:
+        raise ClearlaneError(f"{p}: JSON nested too deep to be TuSimple labels") from None
+    if not isinstance(records, list):
+        raise ClearlaneError(f"{p}: not TuSimple labels (expected objects, one per line)")
     for i, r in enumerate(records):
-        if not all(k in r for k in ("lanes", "h_samples", "raw_file")):
-            raise ClearlaneError(f"{p}: record {i + 1} lacks lanes/h_samples/raw_file")
+        _check_record(r, f"{p}: record {i + 1}")
     if not records:
         raise ClearlaneError(f"{p}: holds no labelled frames")
     return records
+
+
+#: TuSimple frames are labelled with at most five lanes; its accuracy divides by min(4, n).
+MAX_LABEL_LANES = 6
+
+
+def _check_record(r, where: str) -> None:
+    if not isinstance(r, dict) or not all(k in r for k in ("lanes", "h_samples", "raw_file")):
+        raise ClearlaneError(f"{where} lacks lanes/h_samples/raw_file")
+    if not isinstance(r["raw_file"], str) or not r["raw_file"]:
+        raise ClearlaneError(f"{where}: raw_file must be a relative path")
+    hs, lanes = r["h_samples"], r["lanes"]
+
+    def numbers(v) -> bool:
+        return isinstance(v, list) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in v
+        )
+
+    if not numbers(hs) or not isinstance(lanes, list) or not all(numbers(ln) for ln in lanes):
+        raise ClearlaneError(f"{where}: lanes and h_samples must be lists of numbers")
+    if any(len(ln) != len(hs) for ln in lanes):
+        raise ClearlaneError(f"{where}: every lane needs one x per h_sample")
+    if len(lanes) > MAX_LABEL_LANES:
+        raise ClearlaneError(
+            f"{where}: {len(lanes)} lanes; TuSimple labels hold at most 5 (the scorer's "
+            "accuracy would pass 100 %)"
+        )
+
+
+def frame_path(root: Path, raw_file: str, *, where: str = "labels") -> Path:
+    """``root / raw_file``, refused when it points outside ``root`` (``..``, absolute)."""
+    p = Path(raw_file)
+    full = (root / p).resolve()
+    if p.is_absolute() or not full.is_relative_to(root.resolve()):
+        raise ClearlaneError(f"{where}: raw_file '{raw_file}' points outside --root {root}")
+    return root / p
 
 
 def label_images(labels: str | Path, root: str | Path, *, limit: int = 12) -> list[np.ndarray]:
@@ -72,7 +111,7 @@ def label_images(labels: str | Path, root: str | Path, *, limit: int = 12) -> li
     the view up from when scoring (the labels themselves are not read)."""
     records = read_labels(labels)
     idx = np.unique(np.linspace(0, len(records) - 1, min(limit, len(records))).round())
-    return [read_image(Path(root) / records[int(i)]["raw_file"]) for i in idx]
+    return [read_image(frame_path(Path(root), records[int(i)]["raw_file"])) for i in idx]
 
 
 def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int], np.ndarray]:
@@ -113,7 +152,7 @@ def evaluate_lanes(
     found = derained_n = 0
     it = progress(records) if progress else records
     for i, rec in enumerate(it):
-        clean = img = read_image(root / rec["raw_file"])
+        clean = img = read_image(frame_path(root, rec["raw_file"], where=str(labels)))
         if transform is not None:
             img = transform(img, i)
         h, w = img.shape[:2]

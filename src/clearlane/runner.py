@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -14,7 +16,7 @@ import numpy as np
 from .camera.profile import CameraProfile
 from .errors import ClearlaneError
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
-from .io.writers import JsonlWriter, VideoWriter, write_image
+from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image
 from .pipeline import LanePipeline
 from .viz.annotate import annotate, debug_mosaic, side_by_side
 from .viz.report import write_report
@@ -91,16 +93,21 @@ def run_to_outputs(
     video_in = is_video(src)
     if pipe.gate is not None and not video_in and not pipe.track:
         pipe.gate.every = 1  # unrelated images: each one gets its own rain decision
+    jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
+    planned = [jsonl_path, out / "summary.json", out / "annotated.mp4", out / "camera.json"]
+    if not live:
+        for target in planned:
+            check_not_input(target, src)
     fps = video_fps(src) if video_in else 25.0  # before the stream opens: one device, one user
-    frames = open_frames(src, out)
-    first = next(frames)
+    source = open_frames(src, out)
+    first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
     pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=str(src))
-    frames = itertools.chain([first], frames)
+    frames = itertools.chain([first], source)
     out.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out)
     if camera_estimate is not None:
         outputs_camera = camera_estimate.profile.save(out / "camera.json")
-    jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
     writer = JsonlWriter(jsonl_path)
     vid = None
     if video_in and video:
@@ -185,35 +192,87 @@ def run_to_outputs(
             failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
             warnings.append(f"stopped after frame {n - 1}: {e}")
         complete = True
+        total = count_frames(src) if video_in and not live else None
+        if failure is None and total and n < total - 1:
+            # a file cut short (a web-layout mp4 keeps its index first): the container
+            # still says how many frames it should hold
+            failure = ClearlaneError(
+                f"{src}: ended after {n} of the {total} frames its container lists (a "
+                f"truncated file?); outputs hold the {n} frames read"
+            )
+            warnings.append(f"truncated: {n} of {total} frames")
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
         warnings.append(f"interrupted after {n} frames")
         raise
     finally:
-        if bar is not None:
-            bar.close()
-        writer.close(complete=complete)
-        if vid is not None:
-            vid.close(complete=complete)
-        if complete:
-            warnings += plausibility_warnings(widths, pipe.camera.name)
-            summary = _summary(
-                src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
-            )
-            summary["median_width_m"] = float(np.median(widths)) if widths else None
-            if camera_estimate is not None:
-                summary["camera_auto"] = camera_estimate.to_dict()
-            outputs["jsonl"] = str(jsonl_path)
-            if vid is not None and vid.count:
-                outputs["video"] = str(vid.path)
-            summary["outputs"] = outputs
-            (out / "summary.json").write_text(json.dumps(summary, indent=2))
-            outputs["summary"] = str(out / "summary.json")
-            if report:
-                outputs["report"] = str(write_report(out / "report", summary, timeline))
+        # stop the decoder thread first: a writer that fails below must not leave it
+        # running into interpreter shutdown (that ended in SIGABRT)
+        source.close()
+        try:
+            with _Shield():
+                if bar is not None:
+                    bar.close()
+                writer.close(complete=complete)
+                if vid is not None:
+                    vid.close(complete=complete)
+                if complete:
+                    warnings += plausibility_warnings(widths, pipe.camera.name)
+                    summary = _summary(
+                        src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
+                    )
+                    summary["median_width_m"] = float(np.median(widths)) if widths else None
+                    if camera_estimate is not None:
+                        summary["camera_auto"] = camera_estimate.to_dict()
+                    outputs["jsonl"] = str(jsonl_path)
+                    if vid is not None and vid.count:
+                        outputs["video"] = str(vid.path)
+                    summary["outputs"] = outputs
+                    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+                    outputs["summary"] = str(out / "summary.json")
+                    if report:
+                        outputs["report"] = str(write_report(out / "report", summary, timeline))
+        finally:
+            lock.close()
     if failure is not None:
         raise failure
     return summary
+
+
+class _Shield:
+    """Signals wait while outputs are finalised: a second Ctrl-C (or SIGTERM) during the
+    renames must not leave a ``.part`` video behind a message that says all is valid."""
+
+    SIGNALS = tuple(
+        getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)
+    )
+
+    def __enter__(self):
+        self.saved = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self.saved[sig] = signal.signal(sig, signal.SIG_IGN)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+
+
+def _lock(out: Path):
+    """Hold ``out/.clearlane.lock`` for the run: two runs into one folder would mix their
+    outputs (and their temporary names)."""
+    import fcntl
+
+    fh = open(out / ".clearlane.lock", "w")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise ClearlaneError(
+            f"{out}: another clearlane run is writing there; wait for it or choose another -o"
+        ) from None
+    return fh
 
 
 #: Lane widths a driving lane has; a median outside says the view does not fit the camera.

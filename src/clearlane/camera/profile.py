@@ -123,18 +123,26 @@ class CameraProfile:
             raise ClearlaneError(f"{source}: sizes and scales must be positive")
         if abs(np.linalg.det(h)) < 1e-12:
             raise ClearlaneError(f"{source}: the view homography is singular")
-        rms = cal.get("rms_px")
+        rms, boards, notes = cal.get("rms_px"), cal.get("boards_used", 0), d.get("notes", {})
+        if rms is not None and (not isinstance(rms, int | float) or isinstance(rms, bool)):
+            raise ClearlaneError(f"{source}: field 'rms_px' must be a number or null")
+        if not isinstance(boards, int) or isinstance(boards, bool) or boards < 0:
+            raise ClearlaneError(f"{source}: field 'boards_used' must be a whole number")
+        if not isinstance(notes, dict):
+            raise ClearlaneError(f"{source}: field 'notes' must be an object")
+        if np.any(size > 20000) or np.any(vsize > 4096):
+            raise ClearlaneError(f"{source}: image or bird's-eye size is implausibly large")
         calib = Calibration(
             k,
             dist,
             (int(size[0]), int(size[1])),
             float("nan") if rms is None else float(rms),
-            int(cal.get("boards_used", 0)),
+            boards,
         )
         bev = BirdsEyeView(
             h, (int(vsize[0]), int(vsize[1])), (float(mpp[0]), float(mpp[1])), float(vx)
         )
-        return cls(str(d.get("name", Path(source).stem)), calib, bev, dict(d.get("notes", {})))
+        return cls(str(d.get("name", Path(source).stem)), calib, bev, dict(notes))
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> CameraProfile:
@@ -158,6 +166,8 @@ class CameraProfile:
             d = json.loads(text)
         except json.JSONDecodeError as e:
             raise ClearlaneError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
+        except RecursionError:
+            raise ClearlaneError(f"{source}: JSON nested too deep to be a profile") from None
         return cls.from_dict(d, source=source)
 
 

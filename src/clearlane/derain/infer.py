@@ -72,12 +72,20 @@ class Derainer:
             self.meta = json.loads(meta_path.read_text())
         except FileNotFoundError:
             raise ClearlaneError(f"{meta_path}: metadata missing beside the model") from None
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             raise ClearlaneError(f"{meta_path}: metadata is not valid JSON") from None
+        if not isinstance(self.meta, dict):
+            raise ClearlaneError(f"{meta_path}: metadata must be a JSON object")
+        rf = self.meta.get("receptive_field_px", 64)
+        inp = self.meta.get("input", {})
+        if not isinstance(rf, int) or isinstance(rf, bool) or not 1 <= rf <= 4096:
+            raise ClearlaneError(f"{meta_path}: receptive_field_px must be a whole number")
+        if not isinstance(inp, dict) or inp.get("colour_order", "RGB") not in ("RGB", "BGR"):
+            raise ClearlaneError(f"{meta_path}: input.colour_order must be RGB or BGR")
         self.threads = threads
-        self.margin_px = int(self.meta.get("receptive_field_px", 64)) // 2 + 4
+        self.margin_px = rf // 2 + 4
         self.tile_px = max(tile_px, 4 * self.margin_px)
-        self.rgb = self.meta.get("input", {}).get("colour_order", "RGB") == "RGB"
+        self.rgb = inp.get("colour_order", "RGB") == "RGB"
         self._session = None if lazy else self._load()
 
     @property
@@ -101,7 +109,19 @@ class Derainer:
             ) from None
 
     def _run(self, x: np.ndarray) -> np.ndarray:
-        return self.session.run(None, {"rainy": x})[0]
+        try:
+            out = self.session.run(None, {"rainy": x})[0]
+        except Exception as e:  # a model with another input name or rank
+            raise ClearlaneError(
+                f"{self.path}: the model does not take a (N, 3, H, W) 'rainy' input "
+                f"({type(e).__name__})"
+            ) from None
+        if getattr(out, "shape", None) != x.shape:
+            raise ClearlaneError(
+                f"{self.path}: the model returned shape {getattr(out, 'shape', None)} for input "
+                f"{x.shape}; a derainer must keep the image's size and channels"
+            )
+        return out
 
     def derain_float(self, rgb: np.ndarray) -> np.ndarray:
         """(H, W, 3) float32 in 0..1 (the model's colour order) -> same shape, derained."""

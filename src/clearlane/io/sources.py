@@ -102,8 +102,18 @@ def read_raw(path: str | Path) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such file")
-    data = np.fromfile(str(p), np.uint8)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    try:
+        data = np.fromfile(str(p), np.uint8)
+    except OSError as e:
+        raise ClearlaneError(f"{p}: cannot be read ({e.strerror or e})") from None
+    try:
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except (cv2.error, MemoryError):
+        # e.g. a few kB whose header claims 100000x100000: OpenCV refuses the allocation
+        raise ClearlaneError(
+            f"{p}: image too large to decode (its header claims more pixels than OpenCV "
+            "allows); is it corrupt?"
+        ) from None
     if img is None:
         raise ClearlaneError(f"{p}: not a readable image (corrupt, empty or not an image)")
     return img
@@ -224,8 +234,11 @@ def iter_frames(path: str | Path) -> Iterator[Frame]:
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
             raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        stems = [f.stem for f in files]
         for i, f in enumerate(files):
-            yield Frame(i, read_image(f), f.stem)
+            # a.jpg and a.png would write the same a_lanes.jpg: keep the extension then
+            name = f.stem if stems.count(f.stem) == 1 else f"{f.stem}_{f.suffix[1:].lower()}"
+            yield Frame(i, read_image(f), name)
     elif is_video(p):
         yield from VideoReader(p)
     elif p.suffix.lower() in IMAGE_SUFFIXES:
@@ -282,7 +295,10 @@ def open_frames(path: str | Path, output: str | Path | None = None) -> Iterator[
         raise ClearlaneError(f"{src}: holds no frames (an empty or zero-length video)")
 
     def chained() -> Iterator[Frame]:
-        yield first
-        yield from frames
+        try:
+            yield first
+            yield from frames
+        finally:
+            frames.close()  # stops a video's decoder thread even if iteration never resumed
 
     return chained()

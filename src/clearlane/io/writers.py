@@ -21,11 +21,25 @@ def _part(path: Path) -> Path:
     return path.with_name(path.name + ".part")
 
 
-def check_not_input(out: Path, *inputs: Path) -> None:
-    """Refuse to write over an input file."""
-    for i in inputs:
-        if i.exists() and out.exists() and out.resolve() == i.resolve():
-            raise ClearlaneError(f"{out}: is an input; choose another output path")
+def check_not_input(out: str | Path, *inputs: str | Path) -> None:
+    """Refuse to write over an input: a file given as input, or an existing file inside a
+    folder given as input (ground-truth images, chessboard photos, label files).
+
+    Raises:
+        ClearlaneError: naming the output and what to do.
+    """
+    o = Path(out)
+    if not o.exists():
+        return
+    target = o.resolve()
+    for i in map(Path, inputs):
+        if not i.exists():
+            continue
+        src = i.resolve()
+        if target == src or (i.is_dir() and target.is_relative_to(src) and o.is_file()):
+            raise ClearlaneError(
+                f"{out}: would overwrite an input ({i}); choose another output path"
+            )
 
 
 class JsonlWriter:

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, video_fps
-from ..io.writers import VideoWriter, write_image
+from ..io.writers import VideoWriter, check_not_input, write_image
 from .looks import LookMix, apply_looks, look_preset, look_to_dict
 from .model import RainVideo, synthesize
 
@@ -55,6 +55,7 @@ def synthesize_path(
     }
     n = 0
 
+    check_not_input(out / "rainy.mp4", src)
     if is_video(src) and look != "streaks":
         rng = np.random.default_rng(seed)
         chosen = LookMix().draw(rng) if params is None else [params]
@@ -82,6 +83,7 @@ def synthesize_path(
                     bar.update(1)
     else:
         for k, frame in enumerate(frames):
+            check_not_input(out / f"{frame.name}.png", src)
             s = synthesize(frame.image, params, look=look, seed=seed + k)
             write_image(out / f"{frame.name}.png", s.rainy)
             if save_layers:

@@ -1,0 +1,264 @@
+"""The outside audit's cases (issue 14): each a one-line error with exit 2, no traceback,
+nothing overwritten and nothing half-written that looks finished."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zlib
+
+import pytest
+
+from test_cli import assert_one_line_error, run
+
+
+@pytest.fixture
+def clip(samples, tmp_path):
+    dst = tmp_path / "in" / "clip.mp4"
+    dst.parent.mkdir()
+    shutil.copy(samples / "udacity_clip.mp4", dst)
+    return dst
+
+
+def test_run_into_the_folder_of_its_input_video_refuses_to_overwrite_it(tmp_path, clip):
+    target = clip.parent / "annotated.mp4"
+    shutil.copy(clip, target)
+    before = target.read_bytes()
+    res = run("detect", str(target), "-o", str(clip.parent), "--camera", "udacity")
+    assert_one_line_error(res, "would overwrite an input")
+    assert target.read_bytes() == before
+
+
+def test_jsonl_pointed_at_the_input_is_refused(tmp_path, clip):
+    before = clip.read_bytes()
+    res = run(
+        "detect", str(clip), "--jsonl", str(clip), "-o", str(tmp_path / "o"), "--camera", "udacity"
+    )
+    assert_one_line_error(res, "would overwrite an input")
+    assert clip.read_bytes() == before
+
+
+@pytest.mark.parametrize("command", ["synth", "derain"])
+def test_synth_and_derain_into_the_inputs_folder_refuse(tmp_path, samples, command):
+    src = tmp_path / "a.png"
+    import cv2
+
+    cv2.imwrite(str(src), cv2.imread(str(samples / "frames" / "test2.jpg")))
+    before = src.read_bytes()
+    res = run(command, str(src), "-o", str(tmp_path))
+    assert_one_line_error(res, "a.png", "would overwrite an input")
+    assert src.read_bytes() == before
+
+
+def test_eval_outputs_pointed_at_their_inputs_are_refused(tmp_path, shared_data):
+    root = tmp_path / "tu"
+    shutil.copytree(shared_data / "tusimple" / "sample512", root)
+    gt = root / "label_data.json"
+    before = gt.read_bytes()
+    res = run("eval", "lanes", "--gt", str(gt), "--root", str(root), "--save-pred", str(gt))
+    assert_one_line_error(res, "would overwrite an input")
+    assert gt.read_bytes() == before
+    rain12 = shared_data / "rain" / "rain12"
+    pred, clean = tmp_path / "pred", tmp_path / "clean"
+    shutil.copytree(rain12 / "rainy", pred)
+    shutil.copytree(rain12 / "clean", clean)
+    victim = sorted(clean.glob("*.png"))[0]
+    before = victim.read_bytes()
+    for flag in ("--plot", "--csv"):
+        res = run("eval", "derain", "--pred", str(pred), "--gt", str(clean), flag, str(victim))
+        assert_one_line_error(res, "would overwrite an input")
+        assert victim.read_bytes() == before
+
+
+def test_calibrate_output_pointed_at_a_board_photo_is_refused(tmp_path, shared_data):
+    photos = tmp_path / "cal"
+    shutil.copytree(shared_data / "udacity" / "camera_cal", photos)
+    victim = sorted(photos.glob("*.jpg"))[0]
+    before = victim.read_bytes()
+    res = run("calibrate", str(photos), "-o", str(victim))
+    assert_one_line_error(res, "would overwrite an input")
+    assert victim.read_bytes() == before
+
+
+def test_two_runs_into_one_folder_do_not_mix(tmp_path, samples):
+    out = tmp_path / "o"
+    cmd = [
+        sys.executable,
+        "-m",
+        "clearlane",
+        "detect",
+        str(samples / "udacity_clip.mp4"),
+        "-o",
+        str(out),
+        "--camera",
+        "udacity",
+    ]
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (out / ".clearlane.lock").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    second = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    first.communicate(timeout=120)
+    assert first.returncode == 0
+    if second.returncode != 0:  # it ran while the first held the folder
+        assert_one_line_error(second, "another clearlane run")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 60
+
+
+def png_claiming(width, height) -> bytes:
+    def chunk(kind, data):
+        body = kind + data
+        return len(data).to_bytes(4, "big") + body + zlib.crc32(body).to_bytes(4, "big")
+
+    ihdr = width.to_bytes(4, "big") + height.to_bytes(4, "big") + bytes([8, 2, 0, 0, 0])
+    idat = zlib.compress(b"\x00" * 3000)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+def test_a_small_png_claiming_a_huge_size_is_a_clear_error(tmp_path):
+    (tmp_path / "big.png").write_bytes(png_claiming(100000, 100000))
+    res = run("detect", str(tmp_path / "big.png"), "-o", str(tmp_path / "o"), "--camera", "udacity")
+    assert_one_line_error(res, "big.png")
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ('{"image_size": ["a", 720]}', "not numeric"),
+        ("[" * 100000 + "]" * 100000, "nested too deep"),
+    ],
+)
+def test_bad_profiles_are_named(tmp_path, samples, text, needle):
+    (tmp_path / "cam.json").write_text(text)
+    res = run(
+        "detect",
+        str(samples / "frames" / "test2.jpg"),
+        "--camera",
+        str(tmp_path / "cam.json"),
+        "-o",
+        str(tmp_path / "o"),
+    )
+    assert_one_line_error(res, "cam.json", needle)
+
+
+@pytest.mark.parametrize(
+    ("record", "needle"),
+    [
+        ({"raw_file": "../../etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
+        ({"raw_file": "/etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
+        ({"raw_file": "a.jpg", "lanes": [[1, 2]] * 40, "h_samples": [1, 2]}, "40 lanes"),
+        ({"raw_file": "a.jpg", "lanes": "x", "h_samples": [1]}, "lists of numbers"),
+        ({"raw_file": 5, "lanes": [], "h_samples": []}, "raw_file"),
+    ],
+)
+def test_bad_label_records_are_refused(tmp_path, record, needle):
+    (tmp_path / "a.jpg").write_bytes(b"")
+    (tmp_path / "labels.json").write_text(json.dumps(record) + "\n")
+    res = run("eval", "lanes", "--gt", str(tmp_path / "labels.json"), "--root", str(tmp_path))
+    assert_one_line_error(res, needle)
+
+
+def test_same_stem_images_keep_their_own_outputs(tmp_path, samples):
+    import cv2
+
+    img = cv2.imread(str(samples / "frames" / "test2.jpg"))
+    d = tmp_path / "in"
+    d.mkdir()
+    cv2.imwrite(str(d / "a.jpg"), img)
+    cv2.imwrite(str(d / "a.png"), img)
+    res = run("detect", str(d), "-o", str(tmp_path / "o"), "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    assert {p.name for p in (tmp_path / "o").glob("*_lanes.jpg")} == {
+        "a_jpg_lanes.jpg",
+        "a_png_lanes.jpg",
+    }
+
+
+def test_an_onnx_model_of_another_output_shape_is_refused(tmp_path, samples):
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper
+
+    # rainy (N, 3, H, W) -> a single channel: a "derainer" that would write grey images
+    node = helper.make_node("ReduceMean", ["rainy"], ["derained"], axes=[1], keepdims=1)
+    graph = helper.make_graph(
+        [node],
+        "g",
+        [helper.make_tensor_value_info("rainy", TensorProto.FLOAT, ["n", 3, "h", "w"])],
+        [helper.make_tensor_value_info("derained", TensorProto.FLOAT, ["n", 1, "h", "w"])],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, tmp_path / "grey.onnx")
+    (tmp_path / "grey.json").write_text(json.dumps({"receptive_field_px": 1}))
+    res = run(
+        "derain",
+        str(samples / "frames" / "test2.jpg"),
+        "-o",
+        str(tmp_path / "o"),
+        "--model",
+        str(tmp_path / "grey.onnx"),
+    )
+    assert_one_line_error(res, "grey.onnx", "returned shape")
+    assert not list((tmp_path / "o").glob("*.png")) if (tmp_path / "o").exists() else True
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_stop_like_ctrl_c(tmp_path, samples, sig):
+    out = tmp_path / "o"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "clearlane",
+            "run",
+            str(samples / "udacity_clip.mp4"),
+            "-o",
+            str(out),
+            "--derain",
+            "rrbc_fast",
+            "--camera",
+            "udacity",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        part = out / "lanes.jsonl.part"
+        if part.exists() and part.read_text().count("\n") >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert not list(out.glob("*.part"))  # everything finalised under its real name
+    records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    assert 3 <= len(records) < 60
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == len(records) and "interrupted" in summary["warnings"][-1]
+
+
+def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
+    from test_cli_stream import faststart_copy
+
+    full = faststart_copy(samples / "udacity_clip.mp4", tmp_path / "web.mp4")
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 2])  # index first, so the start still plays
+    out = tmp_path / "o"
+    res = run("detect", str(cut), "-o", str(out), "--camera", "udacity")
+    assert_one_line_error(res, "cut.mp4", "of the 60 frames")
+    records = (out / "lanes.jsonl").read_text().splitlines()
+    assert 5 < len(records) < 60
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("truncated" in w for w in summary["warnings"])
