@@ -387,7 +387,12 @@ def run(
 
 
 def _print_summary(s: dict) -> None:
-    derained = f", {s['derained_frames']} derained ({s['derain']})" if s.get("derain") else ""
+    derained = (
+        f", derain ran on {s.get('derain_ran_frames', 0)} and its lanes were kept on "
+        f"{s['derained_frames']} ({s['derain']})"
+        if s.get("derain")
+        else ""
+    )
     typer.echo(
         f"\n{s['frames']} frames, both lanes found in {s['found']} "
         f"({100 * s['found_rate']:.1f} %){derained}, {s['fps_processing']:.0f} frames/s "
@@ -395,14 +400,14 @@ def _print_summary(s: dict) -> None:
     )
     for w in s.get("warnings", []):
         typer.echo(f"warning: {w}")
-    stages = s["stage_ms"]
-    typer.echo(
-        "per stage: "
-        + "  ".join(
-            f"{k} {v:.2f} ms ({1000 / v:,.0f}/s)" if v > 0 else f"{k} 0 ms"
-            for k, v in stages.items()
-        )
-    )
+    stages, counts = s["stage_ms"], s.get("stage_frames", {})
+
+    def cell(k: str, v: float) -> str:
+        ran = counts.get(k, s["frames"])
+        on = "" if ran == s["frames"] else f" on {ran} frames"
+        return f"{k} {v:.2f} ms{on}" if v > 0 else f"{k} 0 ms"
+
+    typer.echo("per stage: " + "  ".join(cell(k, v) for k, v in stages.items()))
     for k, v in s["outputs"].items():
         typer.echo(f"{k}: {v}")
 

@@ -212,6 +212,7 @@ class LanePipeline:
         lanes = det(
             derained if derained is not None else image, prior=prior, frame_index=frame_index
         )
+        ran = derained is not None
         if derained is not None and self.gate is not None and self.derain_check:
             # the score errs both ways; detection costs a few ms against the network's tens,
             # so auto also reads the raw frame and keeps whichever lanes are more confident
@@ -229,6 +230,7 @@ class LanePipeline:
             timings_ms={**pre.ms, **lanes.timings_ms, **t.ms},
             rain_score=score,
             derained=derained is not None,
+            derain_ran=ran,
         )
         return lanes, derained
 

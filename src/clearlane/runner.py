@@ -113,8 +113,9 @@ def run_to_outputs(
     if video_in and video:
         vid = VideoWriter(out / "annotated.mp4", fps=fps)
     bar = progress(count_frames(src), stream_name(src) if live else src.name) if progress else None
-    n = found = derained_frames = 0
+    n = found = derained_frames = derain_ran = 0
     stage: dict[str, float] = {}
+    stage_n: dict[str, int] = {}
     proc_s = 0.0
     t_wall = time.perf_counter()
     outputs: dict[str, str] = {}
@@ -145,8 +146,10 @@ def run_to_outputs(
                 if lanes.found and lanes.width_m is not None:
                     widths.append(lanes.width_m)
                 derained_frames += lanes.derained
+                derain_ran += lanes.derain_ran
                 for k, v in lanes.timings_ms.items():
                     stage[k] = stage.get(k, 0.0) + v
+                    stage_n[k] = stage_n.get(k, 0) + 1
                 rec = lanes.to_record()
                 rec["name"] = frame.name
                 writer.write(rec)
@@ -193,9 +196,10 @@ def run_to_outputs(
             warnings.append(f"stopped after frame {n - 1}: {e}")
         complete = True
         total = count_frames(src) if video_in and not live else None
-        if failure is None and total and n < total - 1:
+        if failure is None and total and n < 0.95 * total - 2:
             # a file cut short (a web-layout mp4 keeps its index first): the container
-            # still says how many frames it should hold
+            # still says how many frames it should hold. Some count a few frames the
+            # decoder never gives (the Udacity shadow clip: 162 listed, 160 decoded).
             failure = ClearlaneError(
                 f"{src}: ended after {n} of the {total} frames its container lists (a "
                 f"truncated file?); outputs hold the {n} frames read"
@@ -221,6 +225,11 @@ def run_to_outputs(
                     summary = _summary(
                         src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
                     )
+                    summary["derain_ran_frames"] = derain_ran
+                    # each stage over the frames it ran on: the network's 50 ms on 40 of
+                    # 1000 frames is 50 ms, not 2
+                    summary["stage_ms"] = {k: v / stage_n[k] for k, v in stage.items()}
+                    summary["stage_frames"] = dict(stage_n)
                     summary["median_width_m"] = float(np.median(widths)) if widths else None
                     if camera_estimate is not None:
                         summary["camera_auto"] = camera_estimate.to_dict()

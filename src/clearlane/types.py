@@ -80,7 +80,9 @@ class Lanes:
         timings_ms: wall time per stage for this frame.
         status: why the frame came out as it did (gate verdict, fit failures), for humans.
         rain_score: P(rain) of this frame when ``--derain auto`` scored it, else None.
-        derained: whether the detector read a derained frame.
+        derained: whether the lanes reported came from a derained frame.
+        derain_ran: whether the network ran on this frame at all (``auto`` may then
+            still keep the raw frame's lanes: ``derained`` False).
     """
 
     frame_index: int
@@ -97,6 +99,7 @@ class Lanes:
     status: str = ""
     rain_score: float | None = None
     derained: bool = False
+    derain_ran: bool = False
 
     @property
     def found(self) -> bool:
@@ -138,4 +141,5 @@ class Lanes:
             "status": self.status,
             "rain_score": num(self.rain_score, 3),
             "derained": self.derained,
+            "derain_ran": self.derain_ran,
         }

@@ -75,15 +75,21 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     if records:
         figures.append(("Lanes over time", timeline_plot(out / "timeline.png", records)))
     stages = summary.get("stage_ms", {})
+    counts = summary.get("stage_frames", {})
     if stages:
         figures.append(
             (
                 "Mean time per stage",
                 bar_plot(
                     out / "stages.png",
-                    list(stages),
+                    [
+                        k
+                        if counts.get(k, summary.get("frames")) == summary.get("frames")
+                        else f"{k}\n({counts[k]} frames)"
+                        for k in stages
+                    ],
                     [float(v) for v in stages.values()],
-                    ylabel="ms per frame",
+                    ylabel="ms per frame it ran on",
                     title="Where the time goes",
                     mean_line=False,
                 ),
@@ -93,7 +99,8 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         ("input", summary.get("input")),
         ("frames", summary.get("frames")),
         ("both lanes found", f"{100 * summary.get('found_rate', 0):.1f} %"),
-        ("derained frames", summary.get("derained_frames", 0)),
+        ("derain ran on", f"{summary.get('derain_ran_frames', 0)} frames"),
+        ("derained lanes kept on", f"{summary.get('derained_frames', 0)} frames"),
         ("deraining", summary.get("derain") or "none"),
         ("camera / method", f"{summary.get('camera')} / {summary.get('method')}"),
         ("frames/s (processing)", f"{summary.get('fps_processing', 0):.1f}"),
