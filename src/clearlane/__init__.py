@@ -8,6 +8,10 @@ Lanes (chapter Sect. 3), synthetic rain (Sect. 2.1) and image metrics (Sect. 4).
 >>> lanes.offset_m, lanes.curvature_m                        # doctest: +SKIP
 """
 
+from importlib import resources
+from pathlib import Path
+
+from .camera.auto import CameraEstimate, auto_profile, estimate_camera, sample_frames
 from .camera.calibration import Calibration, CalibrationReport, calibrate_camera
 from .camera.profile import BirdsEyeMapper, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView, image_to_road_eq20, road_to_image_homography
@@ -26,8 +30,9 @@ from .metrics.image import mse, psnr, rgb2y, ssim
 from .metrics.tusimple import LaneScore, score_frame
 from .pipeline import FrameResult, LanePipeline, derain_box
 from .rain.dataset import RainPairs, load_clean_frames
+from .rain.looks import LOOKS, LookMix, apply_looks, look_preset
 from .rain.model import PRESETS, RainParams, RainSample, RainVideo, preset, synthesize
-from .rain.score import RainGate, RainScorer, rain_features
+from .rain.score import RainGate, RainNetScorer, RainScorer, default_scorer, rain_features
 from .rain.spectrum import anisotropy, directional_energy, dominant_angle_deg
 from .runner import run_to_outputs
 from .types import FitFailure, LaneFit, Lanes, Origin
@@ -35,12 +40,30 @@ from .viz.annotate import annotate
 
 __version__ = "0.1.0"
 
+
+def sample(name: str = "") -> Path:
+    """A bundled sample (``udacity_clip.mp4``, ``frames/test2.jpg``, ...) or, without a
+    name, their folder: MIT-licensed Udacity material for trying things out.
+
+    Raises:
+        ClearlaneError: no such sample (the known ones are listed).
+    """
+    folder = Path(str(resources.files("clearlane") / "data" / "samples"))
+    p = folder / name
+    if not p.exists():
+        known = sorted(str(f.relative_to(folder)) for f in folder.rglob("*") if f.is_file())
+        raise ClearlaneError(f"no bundled sample '{name}'; known: {', '.join(known)}")
+    return p
+
+
 __all__ = [
+    "LOOKS",
     "PRESETS",
     "BirdsEyeMapper",
     "BirdsEyeView",
     "Calibration",
     "CalibrationReport",
+    "CameraEstimate",
     "CameraProfile",
     "ClearlaneError",
     "DerainEvalResult",
@@ -58,9 +81,11 @@ __all__ = [
     "LaneTracker",
     "Lanes",
     "LineKalman",
+    "LookMix",
     "Origin",
     "ProgressiveDetector",
     "RainGate",
+    "RainNetScorer",
     "RainPairs",
     "RainParams",
     "RainSample",
@@ -72,13 +97,17 @@ __all__ = [
     "VideoWriter",
     "anisotropy",
     "annotate",
+    "apply_looks",
+    "auto_profile",
     "binarize",
     "calibrate_camera",
     "check_pair",
     "cross_threshold",
+    "default_scorer",
     "derain_box",
     "directional_energy",
     "dominant_angle_deg",
+    "estimate_camera",
     "evaluate_derain",
     "evaluate_lanes",
     "fit_lane",
@@ -88,6 +117,7 @@ __all__ = [
     "lab_b",
     "lane_metrics",
     "load_clean_frames",
+    "look_preset",
     "mse",
     "preset",
     "profile_from_road_points",
@@ -97,6 +127,8 @@ __all__ = [
     "rgb2y",
     "road_to_image_homography",
     "run_to_outputs",
+    "sample",
+    "sample_frames",
     "score_frame",
     "ssim",
     "synthesize",

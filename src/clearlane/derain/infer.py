@@ -109,8 +109,9 @@ class Derainer:
             ) from None
 
     def _run(self, x: np.ndarray) -> np.ndarray:
+        session = self.session  # a model that does not load says so itself
         try:
-            out = self.session.run(None, {"rainy": x})[0]
+            out = session.run(None, {"rainy": x})[0]
         except Exception as e:  # a model with another input name or rank
             raise ClearlaneError(
                 f"{self.path}: the model does not take a (N, 3, H, W) 'rainy' input "
