@@ -262,3 +262,16 @@ def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
     assert 5 < len(records) < 60
     summary = json.loads((out / "summary.json").read_text())
     assert any("truncated" in w for w in summary["warnings"])
+
+
+def test_detect_after_run_leaves_no_stale_report(tmp_path, samples):
+    out = tmp_path / "o"
+    clip = samples / "udacity_clip.mp4"
+    res = run("run", str(clip), "-o", str(out), "--camera", "udacity", "--derain", "none")
+    assert res.returncode == 0, res.stderr
+    assert (out / "report" / "index.html").exists() and (out / "annotated.mp4").exists()
+    res = run("detect", str(clip), "-o", str(out), "--camera", "udacity", "--no-video")
+    assert res.returncode == 0, res.stderr
+    assert not (out / "report").exists() and not (out / "annotated.mp4").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["outputs"]) == {"jsonl", "summary"}

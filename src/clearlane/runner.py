@@ -106,6 +106,7 @@ def run_to_outputs(
     frames = itertools.chain([first], source)
     out.mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
+    previous = _previous_outputs(out)
     if camera_estimate is not None:
         outputs_camera = camera_estimate.profile.save(out / "camera.json")
     writer = JsonlWriter(jsonl_path)
@@ -236,11 +237,15 @@ def run_to_outputs(
                     outputs["jsonl"] = str(jsonl_path)
                     if vid is not None and vid.count:
                         outputs["video"] = str(vid.path)
-                    summary["outputs"] = outputs
-                    (out / "summary.json").write_text(json.dumps(summary, indent=2))
                     outputs["summary"] = str(out / "summary.json")
                     if report:
-                        outputs["report"] = str(write_report(out / "report", summary, timeline))
+                        outputs["report"] = str(out / "report" / "index.html")
+                    summary["outputs"] = outputs
+                    # the summary lists every output, so the next run here knows them
+                    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+                    if report:
+                        write_report(out / "report", summary, timeline)
+                    _remove_stale(out, previous, outputs)
         finally:
             lock.close()
     if failure is not None:
@@ -266,6 +271,34 @@ class _Shield:
     def __exit__(self, *exc) -> None:
         for sig, handler in self.saved.items():
             signal.signal(sig, handler)
+
+
+def _previous_outputs(out: Path) -> dict:
+    """What the last run into ``out`` wrote, from its summary (empty if none or unreadable)."""
+    try:
+        d = json.loads((out / "summary.json").read_text())
+        o = d.get("outputs", {}) if isinstance(d, dict) else {}
+        return {k: v for k, v in o.items() if isinstance(v, str)} if isinstance(o, dict) else {}
+    except (OSError, ValueError, RecursionError):
+        return {}
+
+
+def _remove_stale(out: Path, previous: dict, now: dict) -> None:
+    """Remove what an earlier run here wrote and this one did not replace (``detect`` after
+    ``run`` would otherwise leave ``run``'s report describing other results)."""
+    import shutil
+
+    root = out.resolve()
+    for key, value in previous.items():
+        p = Path(value)
+        if key in now or key in ("images", "jsonl", "summary") or not p.exists():
+            continue
+        if not p.resolve().is_relative_to(root) or p.resolve() == root:
+            continue  # only clearlane's own files inside this folder
+        if p.name == "index.html" and p.parent.name == "report":
+            shutil.rmtree(p.parent, ignore_errors=True)
+        elif p.is_file() and p.name in ("annotated.mp4", "camera.json"):
+            p.unlink()
 
 
 def _lock(out: Path):
