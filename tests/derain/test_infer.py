@@ -145,3 +145,32 @@ def test_a_lazy_derainer_loads_its_session_on_the_first_image(tmp_path, samples)
 def test_float_images_are_refused(net):
     with pytest.raises(ClearlaneError, match="uint8 or uint16"):
         net(np.zeros((10, 10, 3), np.float32))
+
+
+@pytest.mark.parametrize("tile_px", [128, 1280])
+def test_grey_is_derained_as_three_equal_channels(samples, tile_px):
+    import cv2
+
+    net = Derainer("rrbc_fast", tile_px=tile_px)
+    grey = cv2.imread(str(samples / "frames" / "test5.jpg"), cv2.IMREAD_GRAYSCALE)[400:600, :400]
+    as_bgr = net(np.repeat(grey[..., None], 3, 2))
+    assert np.abs(net(grey).astype(int) - as_bgr.mean(axis=2).round()).max() <= 1
+    bgra = np.dstack([np.repeat(grey[..., None], 3, 2), np.full_like(grey, 7)])
+    out = net(bgra)
+    assert np.array_equal(out[..., :3], as_bgr) and (out[..., 3] == 7).all()
+
+
+def test_memory_of_a_tiled_image_is_bounded_by_the_tile(samples):
+    """A large image is converted tile by tile: the float copies of the whole image
+    (4 bytes x 3 channels each, several of them) never exist."""
+    import tracemalloc
+
+    net = Derainer("rrbc_fast", tile_px=256)
+    img = np.random.default_rng(0).integers(0, 256, (2400, 2400, 3), dtype=np.uint8)
+    tracemalloc.start()
+    out = net(img)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert out.shape == img.shape
+    # the output (17 MB) plus a few 256 px float tiles; one float copy would be 69 MB
+    assert peak < img.nbytes + 30e6, peak / 1e6

@@ -138,15 +138,30 @@ class Derainer:
             out = self._run(src.transpose(2, 0, 1)[None].astype(np.float32))[0]
             return out.transpose(1, 2, 0)[:h, :w]
         out = np.empty_like(rgb, dtype=np.float32)
-        padded = np.pad(rgb, ((m, m), (m, m), (0, 0)), mode="reflect")
+        for (y, y1, x, x1), tile in self._tiles(rgb):
+            out[y:y1, x:x1] = self._run_tile(tile, (y, y1, x, x1))
+        return out
+
+    def _tiles(self, image: np.ndarray):
+        """((y, y1, x, x1), the tile with its margin, reflect-padded at the image's edges)
+        for every tile of ``image`` ((H, W, C) of any dtype): only one tile is converted or
+        padded at a time, so memory stays bounded by the tile size."""
+        h, w = image.shape[:2]
+        m = self.margin_px
         step = self.tile_px - 2 * m
         for y in range(0, h, step):
             for x in range(0, w, step):
                 y1, x1 = min(y + step, h), min(x + step, w)
-                tile = padded[y : y1 + 2 * m, x : x1 + 2 * m]
-                res = self._run(tile.transpose(2, 0, 1)[None].astype(np.float32))[0]
-                out[y:y1, x:x1] = res.transpose(1, 2, 0)[m : m + y1 - y, m : m + x1 - x]
-        return out
+                ya, yb, xa, xb = max(0, y - m), min(h, y1 + m), max(0, x - m), min(w, x1 + m)
+                pads = ((m - (y - ya), m - (yb - y1)), (m - (x - xa), m - (xb - x1)), (0, 0))
+                yield (y, y1, x, x1), np.pad(image[ya:yb, xa:xb], pads, mode="reflect")
+
+    def _run_tile(self, tile: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+        """The derained inside of one padded float tile: (y1 - y, x1 - x, 3)."""
+        y, y1, x, x1 = box
+        m = self.margin_px
+        res = self._run(tile.transpose(2, 0, 1)[None].astype(np.float32))[0]
+        return res.transpose(1, 2, 0)[m : m + y1 - y, m : m + x1 - x]
 
     def rain_layer(self, image_bgr: np.ndarray) -> np.ndarray:
         """The rain layer ``R = O - B`` (Eq. 6, 9) the model removes from an image.
@@ -189,19 +204,32 @@ class Derainer:
             raise ClearlaneError(f"derain needs uint8 or uint16 images, not {a.dtype}")
         scale = 255.0 if a.dtype == np.uint8 else 65535.0
         grey = a.ndim == 2 or a.shape[2] == 1
-        alpha = a[..., 3:] if a.ndim == 3 and a.shape[2] == 4 else None
-        bgr = np.repeat(a.reshape(a.shape[0], a.shape[1], 1), 3, 2) if grey else a[..., :3]
-        x = bgr.astype(np.float32) / scale
-        if self.rgb:
-            x = x[..., ::-1]
-        y = self.derain_float(np.ascontiguousarray(x))
-        if self.rgb:
-            y = y[..., ::-1]
-        out = np.clip(np.round(y * scale), 0, scale).astype(a.dtype)
-        if grey:
-            out = out.mean(axis=2).round().astype(a.dtype).reshape(a.shape)
-        elif alpha is not None:
-            out = np.concatenate([out, alpha], axis=2)
+        h, w = a.shape[:2]
+
+        def to_float(px: np.ndarray) -> np.ndarray:
+            bgr = np.repeat(px.reshape(px.shape[0], px.shape[1], 1), 3, 2) if grey else px[..., :3]
+            f = bgr.astype(np.float32) / scale
+            return np.ascontiguousarray(f[..., ::-1] if self.rgb else f)
+
+        def to_input_type(y: np.ndarray) -> np.ndarray:
+            y = y[..., ::-1] if self.rgb else y
+            q = np.clip(np.round(y * scale), 0, scale).astype(a.dtype)
+            return q.mean(axis=2).round().astype(a.dtype) if grey else q
+
+        if h <= self.tile_px and w <= self.tile_px:
+            y = to_input_type(self.derain_float(to_float(a)))
+            if grey:
+                return y.reshape(a.shape)
+            return y if a.shape[2] == 3 else np.concatenate([y, a[..., 3:]], axis=2)
+        out = a.copy()  # alpha passes through; the rest is overwritten
+        # tile by tile from the input itself: a 20000x20000 image never exists in float
+        for box, tile in self._tiles(a if a.ndim == 3 else a[..., None]):
+            y0, y1, x0, x1 = box
+            res = to_input_type(self._run_tile(to_float(tile), box))
+            if grey:
+                out[y0:y1, x0:x1] = res.reshape(out[y0:y1, x0:x1].shape)
+            else:
+                out[y0:y1, x0:x1, :3] = res
         return out
 
 
