@@ -142,3 +142,31 @@ def test_eval_lanes_with_camera_auto(shared_data):
     assert "camera auto: vanishing point" in res.stderr
     ego = next(line for line in res.stdout.splitlines() if line.startswith("ego_lanes"))
     assert float(ego.split("accuracy")[1].split("%")[0]) > 70.0
+
+
+def test_a_view_that_stops_fitting_is_set_up_again(tmp_path):
+    """The camera is knocked from 3 to 7 degrees of pitch at frame 80: the first view's
+    lines stop pairing, and the run sets the view up again from recent frames."""
+    path = tmp_path / "knock.mp4"
+    c = av.open(str(path), "w", format="mp4")
+    s = c.add_stream("libx264", rate=25)
+    s.width, s.height, s.pix_fmt = 640, 360, "yuv420p"
+    for i in range(240):
+        img = render_camera_road(
+            pitch_deg=3.0 if i < 80 else 7.0, focal_px=500.0, size=(640, 360), frame=i, seed=3
+        )
+        for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    out = tmp_path / "o"
+    res = run("detect", str(path), "-o", str(out), "--no-video", "--focal-px", "500")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("set up again" in w for w in summary["warnings"]), summary["warnings"]
+    assert summary["camera_auto"]["pitch_deg"] == pytest.approx(7.0, abs=0.5)
+    prof = json.loads((out / "camera.json").read_text())
+    assert prof["notes"]["pitch_deg"] == pytest.approx(7.0, abs=0.5)
+    records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    assert sum(r["found"] for r in records[-40:]) >= 36

@@ -162,6 +162,14 @@ class LanePipeline:
             self._detectors[size] = cls(profile, **self.detector_options)
         return self._detectors[size]
 
+    def set_camera(self, camera: CameraProfile | str) -> None:
+        """Detect with another profile from the next frame on (``--camera auto`` re-estimates
+        its view when the old one stops fitting); the track starts over."""
+        self.camera = camera if isinstance(camera, CameraProfile) else CameraProfile.load(camera)
+        self._detectors.clear()
+        self._boxes.clear()
+        self._size = None  # the tracker is rebuilt for the new view on the next frame
+
     def reset(self) -> None:
         """Forget the track and the rain decision (call between unrelated clips)."""
         if self.tracker is not None:

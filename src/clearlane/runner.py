@@ -13,11 +13,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .camera.auto import ViewWatch, estimate_camera
 from .camera.profile import CameraProfile
 from .errors import ClearlaneError
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image
 from .pipeline import LanePipeline
+from .types import LANE_WIDTH_M
 from .viz.annotate import annotate, debug_mosaic, side_by_side
 from .viz.report import write_report
 
@@ -123,6 +125,9 @@ def run_to_outputs(
     timeline: list[dict] = []
     widths: list[float] = []
     warnings: list[str] = []
+    watch = None
+    if camera_estimate is not None and video_in:
+        watch = ViewWatch(lane_width_m=camera_estimate.lane_width_m or LANE_WIDTH_M)
     if camera_estimate is not None:
         outputs["camera"] = str(outputs_camera)
         if camera_estimate.confidence < 0.4:
@@ -144,6 +149,10 @@ def run_to_outputs(
                 proc_s += time.perf_counter() - t0
                 n += 1
                 found += lanes.found
+                if watch is not None and watch.update(frame.image, lanes):
+                    camera_estimate = _reestimate(
+                        pipe, camera_estimate, watch, frame, out, warnings
+                    )
                 if lanes.found and lanes.width_m is not None:
                     widths.append(lanes.width_m)
                 derained_frames += lanes.derained
@@ -222,7 +231,9 @@ def run_to_outputs(
                 if vid is not None:
                     vid.close(complete=complete)
                 if complete:
-                    warnings += plausibility_warnings(widths, pipe.camera.name)
+                    warnings += plausibility_warnings(
+                        widths, pipe.camera.name, auto=camera_estimate is not None
+                    )
                     summary = _summary(
                         src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
                     )
@@ -251,6 +262,27 @@ def run_to_outputs(
     if failure is not None:
         raise failure
     return summary
+
+
+def _reestimate(pipe, old, watch, frame, out: Path, warnings: list[str]):
+    """Set the view up again from recent frames; keep the old one if that fails or is less
+    sure. Returns the estimate in force."""
+    try:
+        new = estimate_camera(
+            watch.frames, focal_px=old.focal_px, lane_width_m=old.lane_width_m or LANE_WIDTH_M
+        )
+    except ClearlaneError:
+        return old
+    if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
+        return old
+    pipe.set_camera(new.profile)
+    new.profile.save(out / "camera.json")
+    warnings.append(
+        f"view set up again at frame {frame.index} (recent lanes unpaired or off width): "
+        f"pitch {old.pitch_deg:.2f} -> {new.pitch_deg:.2f}, yaw {old.yaw_deg:.2f} -> "
+        f"{new.yaw_deg:.2f} deg, confidence {new.confidence:.2f}"
+    )
+    return new
 
 
 class _Shield:
@@ -321,7 +353,7 @@ def _lock(out: Path):
 PLAUSIBLE_WIDTH_M = (2.7, 4.3)
 
 
-def plausibility_warnings(widths: list[float], camera: str) -> list[str]:
+def plausibility_warnings(widths: list[float], camera: str, *, auto: bool = False) -> list[str]:
     """A warning when the lanes a profile gives cannot be right (median width outside
     :data:`PLAUSIBLE_WIDTH_M`): the profile is for another camera or mounting."""
     if len(widths) < 5:
@@ -330,9 +362,13 @@ def plausibility_warnings(widths: list[float], camera: str) -> list[str]:
     lo, hi = PLAUSIBLE_WIDTH_M
     if lo <= med <= hi:
         return []
+    hint = (
+        "the view set up from the footage does not fit it: give --focal-px or a profile"
+        if auto
+        else f"camera profile '{camera}' may be for another camera: try --camera auto"
+    )
     return [
-        f"implausible lanes: median lane width {med:.2f} m (real lanes are {lo}-{hi} m); "
-        f"camera profile '{camera}' may be for another camera: try --camera auto"
+        f"implausible lanes: median lane width {med:.2f} m (real lanes are {lo}-{hi} m); {hint}"
     ]
 
 

@@ -571,3 +571,65 @@ def auto_profile(
         hfov_deg=hfov_deg,
         lane_width_m=lane_width_m,
     )
+
+
+class ViewWatch:
+    """Notices when an estimated view stops fitting the footage, and keeps recent frames to
+    set it up again from.
+
+    A view that no longer fits (the camera was knocked, the road tilts away) shows as lines
+    the detector cannot pair (the sanity gate refuses non-parallel pairs, the tracker
+    coasts) or pairs whose width is off the lane width the scale was set from by more than
+    ``width_tol``. When at least ``bad_share`` of the last ``window`` frames were so,
+    :meth:`update` says so (at most once per ``window`` frames).
+
+    Args:
+        window: frames judged together.
+        bad_share: share of them without a measured pair that calls for a new estimate.
+        keep, every: the re-estimate reads ``keep`` frames, one every ``every`` frames.
+    """
+
+    def __init__(
+        self,
+        *,
+        lane_width_m: float = LANE_WIDTH_M,
+        width_tol: float = 0.15,
+        window: int = 75,
+        bad_share: float = 0.6,
+        keep: int = 12,
+        every: int = 6,
+    ) -> None:
+        from collections import deque
+
+        self.lane_width_m, self.width_tol = lane_width_m, width_tol
+        self.window, self.bad_share, self.every = window, bad_share, every
+        self._bad: deque[bool] = deque(maxlen=window)
+        self._frames: deque[np.ndarray] = deque(maxlen=keep)
+        self._count = 0
+        self._quiet_until = window
+
+    @property
+    def frames(self) -> list[np.ndarray]:
+        return list(self._frames)
+
+    def update(self, image: np.ndarray, lanes) -> bool:
+        """Record one frame's result; True when the view should be set up again."""
+        from ..types import Origin
+
+        if self._count % self.every == 0:
+            self._frames.append(image)
+        self._count += 1
+        unpaired = not lanes.found or lanes.origin in (Origin.PREDICTED, Origin.NONE)
+        off = (
+            lanes.width_m is not None
+            and abs(lanes.width_m - self.lane_width_m) > self.width_tol * self.lane_width_m
+        )
+        self._bad.append(unpaired or off)
+        due = (
+            self._count >= self._quiet_until
+            and len(self._bad) == self.window
+            and sum(self._bad) >= self.bad_share * self.window
+        )
+        if due:
+            self._quiet_until = self._count + self.window
+        return due
