@@ -4,7 +4,16 @@ import os
 import sys
 from pathlib import Path
 
-import pytest
+# One thread per library: two cores shared by OpenCV, onnxruntime, torch and pytest made
+# the slowest test 13x slower oversubscribed. Set before any of them loads; subprocesses
+# (the CLI tests) inherit the environment.
+for _var in ("OMP_NUM_THREADS", "OPENCV_FOR_THREADS_NUM", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import cv2  # noqa: E402
+import pytest  # noqa: E402
+
+cv2.setNumThreads(1)
 
 sys.path.insert(0, str(Path(__file__).parent))
 

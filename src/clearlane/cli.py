@@ -14,6 +14,7 @@ from . import __version__
 from .camera.calibration import calibrate_camera, list_images
 from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
+from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
 from .io.writers import check_not_input
@@ -206,6 +207,8 @@ def view(
         write_image(target, preview)
         typer.echo(f"preview: {target}")
 
+
+_TRAIN = TrainConfig()  # the training defaults, in one place
 
 DERAIN_HELP = (
     "none | auto (derain only frames the rain score calls rainy) | a bundled model "
@@ -649,18 +652,20 @@ def train(
     out: Annotated[Path, typer.Option("-o", "--output", "--out", help="Run folder.")] = Path(
         "runs/rrbc"
     ),
-    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
-    batch: Annotated[int, typer.Option(help="Batch size.")] = 8,
-    patch: Annotated[int, typer.Option(help="Square crop size, px.")] = 96,
-    lr: Annotated[float, typer.Option(help="Adam learning rate (cosine schedule).")] = 5e-4,
-    val_every: Annotated[int, typer.Option(help="Validate every N steps.")] = 250,
+    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = _TRAIN.steps,
+    batch: Annotated[int, typer.Option(help="Batch size.")] = _TRAIN.batch,
+    patch: Annotated[int, typer.Option(help="Square crop size, px.")] = _TRAIN.patch_px,
+    lr: Annotated[float, typer.Option(help="Adam learning rate (cosine schedule).")] = _TRAIN.lr,
+    val_every: Annotated[int, typer.Option(help="Validate every N steps.")] = _TRAIN.val_every,
     channels: Annotated[int | None, typer.Option(help="Override the variant's channels.")] = None,
     stages: Annotated[int | None, typer.Option(help="Override the number of stages.")] = None,
-    ssim_weight: Annotated[float, typer.Option(help="SSIM term weight (ablation).")] = 0.0,
+    ssim_weight: Annotated[
+        float, typer.Option(help="SSIM term weight (ablation).")
+    ] = _TRAIN.ssim_weight,
     scale_min: Annotated[
         float,
         typer.Option(help="Shrink training frames by a random factor down to this (1: off)."),
-    ] = 1.0,
+    ] = _TRAIN.scale_min,
     mix: Annotated[
         bool,
         typer.Option(
@@ -685,12 +690,11 @@ def train(
         typer.Option(help="Warm start from a checkpoint (.pt) or exported model (.onnx)."),
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
-    threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    threads: Annotated[int, typer.Option(help="Torch threads.")] = _TRAIN.threads,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/last.pt.")] = False,
 ) -> None:
     """Train an RRBC model on synthetic rain over clean frames (needs the 'train' extra)."""
     try:
-        from .derain.train import TrainConfig
         from .derain.train import train as run_training
     except ImportError as e:
         raise ClearlaneError(

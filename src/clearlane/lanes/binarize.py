@@ -6,6 +6,8 @@ pixels wide and near-vertical, so horizontal 1-D kernels do most of the work che
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import cv2
 import numpy as np
 
@@ -81,27 +83,31 @@ def percentile_u8(channel: np.ndarray, q: float | tuple[float, ...]) -> int | tu
     return out if isinstance(q, tuple) else out[0]
 
 
-def binarize(
-    bev_bgr: np.ndarray,
-    *,
-    tophat_px: int = 31,
-    white_tophat_min: int = 30,
-    white_tophat_floor: int = 10,
-    white_percentile: float = 96.0,
-    white_peak_percentile: float = 99.9,
-    white_peak_fraction: float = 0.4,
-    yellow_b_min: int = 148,
-    yellow_tophat_min: int = 8,
-    cross_arm_px: int = 9,
-    cross_gap_px: int = 4,
-    cross_margin: float = 0.4,
-    cross_vertical: bool = False,
-    vertical_open_px: int = 0,
-    vertical_smooth_px: int = 0,
-    dot_contrast: float = 1.5,
-    dot_max_px: int = 5,
-    dot_stretch_px: int = 13,
-) -> np.ndarray:
+@dataclass(frozen=True)
+class ThresholdConfig:
+    """Options of :func:`binarize` (see there), and their defaults: the one place they are
+    set. The detector holds one; ``binarize(bev)`` alone uses the same."""
+
+    tophat_px: int = 31
+    white_tophat_min: int = 30
+    white_tophat_floor: int = 10
+    white_percentile: float = 96.0
+    white_peak_percentile: float = 99.9
+    white_peak_fraction: float = 0.4
+    yellow_b_min: int = 148
+    yellow_tophat_min: int = 8
+    cross_arm_px: int = 9
+    cross_gap_px: int = 4
+    cross_margin: float = 0.4
+    cross_vertical: bool = False
+    vertical_open_px: int = 7
+    vertical_smooth_px: int = 0
+    dot_contrast: float = 1.5
+    dot_max_px: int = 5
+    dot_stretch_px: int = 13
+
+
+def binarize(bev_bgr: np.ndarray, config: ThresholdConfig | None = None, **overrides) -> np.ndarray:
     """Combined binary of white and yellow markings.
 
     White: top-hat of the RGB R channel (white and yellow paint are both bright in R) and
@@ -123,10 +129,33 @@ def binarize(
 
     Args:
         bev_bgr: (H, W, 3) uint8 bird's-eye image, BGR.
+        config: the options (default :class:`ThresholdConfig`'s); ``overrides`` replace
+            single fields, e.g. ``binarize(bev, vertical_open_px=0)``.
 
     Returns:
         (H, W) uint8 in {0, 255}.
     """
+    try:
+        c = replace(config or _DEFAULT, **overrides)
+    except TypeError as e:  # an unknown option name
+        raise ValueError(f"binarize: {e}") from None
+    tophat_px = c.tophat_px
+    white_tophat_min = c.white_tophat_min
+    white_tophat_floor = c.white_tophat_floor
+    white_percentile = c.white_percentile
+    white_peak_percentile = c.white_peak_percentile
+    white_peak_fraction = c.white_peak_fraction
+    yellow_b_min = c.yellow_b_min
+    yellow_tophat_min = c.yellow_tophat_min
+    cross_arm_px = c.cross_arm_px
+    cross_gap_px = c.cross_gap_px
+    cross_margin = c.cross_margin
+    cross_vertical = c.cross_vertical
+    vertical_open_px = c.vertical_open_px
+    vertical_smooth_px = c.vertical_smooth_px
+    dot_contrast = c.dot_contrast
+    dot_max_px = c.dot_max_px
+    dot_stretch_px = c.dot_stretch_px
     red = cv2.extractChannel(bev_bgr, 2)
     th_red = top_hat(red, kernel_px=tophat_px)
     if vertical_smooth_px > 1:
@@ -170,6 +199,9 @@ def binarize(
             )
         out = opened
     return out
+
+
+_DEFAULT = ThresholdConfig()
 
 
 def raised_dots(

@@ -14,10 +14,13 @@ import numpy as np
 from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
 from ..types import LANE_WIDTH_M, FitFailure, LaneFit, Lanes, Origin
-from .binarize import binarize
+from .binarize import ThresholdConfig, binarize
 from .geometry import GateConfig, check_pair, lane_metrics
 from .search import (
+    BAND_MARGIN_PX,
     MIN_SIDE_PIXELS,
+    N_WINDOWS,
+    WINDOW_MARGIN_PX,
     MarkingPixels,
     band_search,
     fit_lane,
@@ -25,29 +28,6 @@ from .search import (
     histogram_bases,
     sliding_window_search,
 )
-
-
-@dataclass(frozen=True)
-class ThresholdConfig:
-    """Options of :func:`~clearlane.lanes.binarize.binarize` (see there)."""
-
-    tophat_px: int = 31
-    white_tophat_min: int = 30
-    white_tophat_floor: int = 10
-    white_percentile: float = 96.0
-    white_peak_percentile: float = 99.9
-    white_peak_fraction: float = 0.4
-    yellow_b_min: int = 148
-    yellow_tophat_min: int = 8
-    cross_arm_px: int = 9
-    cross_gap_px: int = 4
-    cross_margin: float = 0.4
-    cross_vertical: bool = False
-    vertical_open_px: int = 7
-    vertical_smooth_px: int = 0
-    dot_contrast: float = 1.5
-    dot_max_px: int = 5
-    dot_stretch_px: int = 13
 
 
 @dataclass(frozen=True)
@@ -73,10 +53,10 @@ class SearchConfig:
             (support, ``min_pixels``) stay in full-resolution pixels.
     """
 
-    n_windows: int = 9
-    margin_px: int = 40
+    n_windows: int = N_WINDOWS
+    margin_px: int = WINDOW_MARGIN_PX
     recenter_min: int = 30
-    band_margin_px: int = 28
+    band_margin_px: int = BAND_MARGIN_PX
     min_pixels: int = 150
     min_span: float = 0.35
     joint_fit: bool = True
@@ -139,7 +119,7 @@ class ProgressiveDetector:
         self.mapper = BirdsEyeMapper(self.profile)
         self.view = self.mapper.view
         self._lane_px = self.lane_width_m / self.view.m_per_px[0]
-        thr = vars(self.threshold)
+        thr = self.threshold
         step = self.search.band_row_step
         if step < 1:
             raise ValueError(f"band_row_step {step}: use 1 (every row) or more")
@@ -148,12 +128,10 @@ class ProgressiveDetector:
         # raised bar
         self._thr = {
             "full": thr,
-            "band": {
-                **thr,
-                "dot_contrast": 0.0,
-                "vertical_open_px": -(-self.threshold.vertical_open_px // step),
-            },
-            "sensitive": {**thr, "white_peak_fraction": 0.0},
+            "band": replace(
+                thr, dot_contrast=0.0, vertical_open_px=-(-thr.vertical_open_px // step)
+            ),
+            "sensitive": replace(thr, white_peak_fraction=0.0),
         }
         self._border = (
             max(
@@ -167,7 +145,7 @@ class ProgressiveDetector:
         self._valid_band = np.ascontiguousarray(self._valid[::step])
 
     def _binarize(self, top: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
-        return cv2.min(binarize(top, **self._thr[use]), valid)
+        return cv2.min(binarize(top, self._thr[use]), valid)
 
     def warp(self, image: np.ndarray) -> np.ndarray:
         return self.mapper.warp(image)

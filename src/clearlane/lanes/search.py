@@ -10,6 +10,14 @@ from ..types import FitFailure, LaneFit
 #: fewest pixels a side needs of its own in a joint fit (see :func:`fit_lane_pair`)
 MIN_SIDE_PIXELS = 25
 
+#: The chapter's 9 sliding windows per line; defaults of the search live here and
+#: :class:`~clearlane.lanes.detectors.SearchConfig` reads them.
+N_WINDOWS = 9
+#: Half-width of a sliding window, bird's-eye px.
+WINDOW_MARGIN_PX = 40
+#: Half-width of the band around a tracked prediction, bird's-eye px.
+BAND_MARGIN_PX = 28
+
 
 class MarkingPixels:
     """The (x, y) of a binary image's set pixels, sorted by row so row bands are slices.
@@ -111,8 +119,8 @@ def sliding_window_search(
     pixels: MarkingPixels,
     base_x: int,
     *,
-    n_windows: int = 9,
-    margin_px: int = 40,
+    n_windows: int = N_WINDOWS,
+    margin_px: int = WINDOW_MARGIN_PX,
     recenter_min: int = 30,
 ) -> np.ndarray:
     """Indices of the marking pixels collected by stacked windows, bottom to top (Eq. 29).
@@ -144,7 +152,9 @@ def sliding_window_search(
     return np.concatenate(found) if found else np.empty(0, np.int64)
 
 
-def band_search(pixels: MarkingPixels, prior: LaneFit, *, margin_px: int = 30) -> np.ndarray:
+def band_search(
+    pixels: MarkingPixels, prior: LaneFit, *, margin_px: int = BAND_MARGIN_PX
+) -> np.ndarray:
     """Indices of marking pixels within ``margin_px`` of a predicted line (Sect. 3.2.6).
 
     Used when the previous frame was trusted: one vectorised test, no windows.

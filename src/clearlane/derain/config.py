@@ -1,0 +1,56 @@
+"""What a training run depends on, without PyTorch: the CLI reads its defaults here."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..rain.looks import DERAIN_LOOKS
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a run depends on; saved beside its checkpoints.
+
+    Attributes:
+        variant: registered model name; ``model_args`` override its defaults.
+        data: clean frames (image files, folders, videos). Never evaluation sets.
+        patch_px, batch, steps: crop size, batch size and optimiser steps.
+        lr, lr_min: Adam learning rate, cosine-annealed to ``lr_min``.
+        val_every: steps between validations (an "epoch"); ``val_items`` crops are drawn
+            from held-out frames (the last ``val_fraction`` of them) with fixed seeds.
+        ssim_weight: weight of the optional SSIM term (an ablation of Eq. 8).
+        fog: train on rain with the presets' veil too (see ``RainPairs``).
+        scale_min: random downscaling of the frames down to this factor (see ``RainPairs``).
+        mix: draw rain from the mix of looks (:class:`~clearlane.rain.looks.LookMix`)
+            instead of the chapter's presets alone.
+        looks: the looks the mix draws (default
+            :data:`~clearlane.rain.looks.DERAIN_LOOKS`).
+        exclude_looks: looks the mix never draws (leave-one-look-out validation).
+        init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
+            of the same variant); empty for a fresh start.
+        max_frames: at most this many clean frames are loaded.
+    """
+
+    variant: str = "rrbc_fast"
+    model_args: dict = field(default_factory=dict)
+    data: tuple[str, ...] = ()
+    out: str = "runs/rrbc"
+    patch_px: int = 96
+    batch: int = 8
+    steps: int = 2000
+    lr: float = 5e-4
+    lr_min: float = 1e-5
+    val_every: int = 250
+    val_items: int = 48
+    val_fraction: float = 0.1
+    video_stride: int = 8
+    ssim_weight: float = 0.0
+    fog: bool = False
+    scale_min: float = 1.0
+    mix: bool = False
+    looks: tuple[str, ...] = DERAIN_LOOKS
+    exclude_looks: tuple[str, ...] = ()
+    init: str = ""
+    max_frames: int = 2000
+    seed: int = 0
+    threads: int = 2
