@@ -14,7 +14,8 @@ clean ones called clean) on four pairs, none of them read by ``scripts/fit_rain_
   the P1 frames and every 10th frame of the Udacity clips; the score is fitted on
   ``clean/`` only, so these are unseen).
 
-And the cost on dry video: the share of frames of three dry clips (Udacity's project clips,
+The shipped score (the learned one) unless ``--score`` names a file. And the cost on dry
+video: the share of frames of three dry clips (Udacity's project clips,
 the P1 clip) with P(rain) over the threshold (every 5th frame scored), and the share that
 ``RainGate`` with ``run``'s defaults would derain.
 
@@ -32,7 +33,7 @@ import numpy as np
 
 from clearlane.io.sources import iter_frames, read_image
 from clearlane.rain.looks import apply_looks, look_preset
-from clearlane.rain.score import RainGate, RainScorer
+from clearlane.rain.score import RainGate, RainNetScorer, RainScorer, default_scorer
 from common import parse_args
 
 DRY_CLIPS = (
@@ -114,6 +115,7 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         }
     dry = [v["called_rainy"] for v in video.values()]
     return {
+        "scorer": type(scorer).__name__,
         "score": info.get("fitted_on", ""),
         "left_out_look": left_out,
         "sets": sets,
@@ -127,9 +129,16 @@ def main() -> None:
     args = parse_args(
         __doc__,
         repeats=1,
-        extra=lambda ap: ap.add_argument("--score", type=Path, help="coefficients to measure"),
+        extra=lambda ap: ap.add_argument(
+            "--score", type=Path, help="a rain_net .onnx or logistic .json (default: shipped)"
+        ),
     )
-    scorer = RainScorer.load(args.score)
+    if args.score is None:
+        scorer = default_scorer()
+    elif args.score.suffix == ".onnx":
+        scorer = RainNetScorer.load(args.score)
+    else:
+        scorer = RainScorer.load(args.score)
     result = measure(args.data, scorer)
     for name, s in result["sets"].items():
         print(

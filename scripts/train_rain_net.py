@@ -22,7 +22,14 @@ import torch
 
 from clearlane.rain.dataset import load_clean_frames, training_sources
 from clearlane.rain.looks import LookMix
-from clearlane.rain.score_net import accuracy, export_rain_net, render_pool, train_rain_net
+from clearlane.rain.score_net import (
+    accuracy,
+    calibrate,
+    export_rain_net,
+    logits,
+    render_pool,
+    train_rain_net,
+)
 
 
 def main() -> None:
@@ -30,11 +37,15 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=Path("../shared/data/clean"))
     ap.add_argument("-o", "--output", type=Path, default=Path("src/clearlane/data/rain_net.onnx"))
     ap.add_argument("--exclude-look", action="append", default=[], help="a look never drawn")
-    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--steps", type=int, default=6000)
     ap.add_argument("--repeats", type=int, default=2, help="rainy and dry versions per photo")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--channels", default="8,16,24,32", help="per stride-2 layer")
+    ap.add_argument("--channels", default="12,24,32,48", help="per stride-2 layer")
+    ap.add_argument("--fade", type=float, default=0.5, help="share of rain drawn fainter")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--false-rainy", type=float, default=0.02, help="held-out dry share called rainy"
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
     frames = load_clean_frames([args.data], max_frames=5000)
@@ -43,17 +54,22 @@ def main() -> None:
     val = [frames[i] for i in order[:n_val]]
     train = [frames[i] for i in order[n_val:]]
     mix = LookMix(exclude=tuple(args.exclude_look))
-    xs, ys = render_pool(train, mix, repeats=args.repeats, seed=args.seed)
+    xs, ys = render_pool(train, mix, repeats=args.repeats, fade=args.fade, seed=args.seed)
     vx, vy = render_pool(val, mix, repeats=1, seed=args.seed + 1)
     channels = tuple(int(c) for c in args.channels.split(","))
     model, curve = train_rain_net(
         xs, ys, steps=args.steps, channels=channels, seed=args.seed, threads=args.threads
     )
-    held_out = accuracy(model, vx, vy)
+    # calibrate on the held-out photographs (never an evaluation set): 2 % of dry ones rainy
+    val_logits = logits(model, vx)
+    offset = calibrate(val_logits[vy == 0], false_rainy=args.false_rainy)
+    held_out = float(((val_logits - offset > 0) == (vy == 1)).mean())
+    raw = accuracy(model, vx, vy)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     export_rain_net(model, args.output)
     info = {
         "threshold": 0.5,
+        "logit_offset": offset,
         "info": {
             "model": "clearlane.rain.score_net.RainNet",
             "parameters": sum(p.numel() for p in model.parameters()),
@@ -65,7 +81,10 @@ def main() -> None:
             "photographs": len(train),
             "held_out_photographs": len(val),
             "held_out_accuracy": round(held_out, 4),
+            "held_out_accuracy_uncalibrated": round(raw, 4),
+            "calibration": f"logit offset at {args.false_rainy:.0%} of held-out dry inputs",
             "steps": args.steps,
+            "fade": args.fade,
             "final_loss": curve[-1]["loss"] if curve else None,
             "minutes": round((time.perf_counter() - t0) / 60, 1),
             "torch": torch.__version__,
@@ -73,7 +92,8 @@ def main() -> None:
         },
     }
     args.output.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
-    print(f"held-out accuracy {held_out:.4f} ({len(vx)} inputs) -> {args.output}")
+    print(f"held-out accuracy {held_out:.4f} calibrated, {raw:.4f} at 0.5 ({len(vx)} inputs)")
+    print(f"-> {args.output}")
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
 
@@ -18,6 +19,7 @@ from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
 from .io.writers import check_not_input
+from .pipeline import LanePipeline
 from .types import LANE_WIDTH_M
 
 app = typer.Typer(
@@ -209,6 +211,7 @@ def view(
 
 
 _TRAIN = TrainConfig()  # the training defaults, in one place
+_PIPE = {f.name: f.default for f in fields(LanePipeline)}  # the pipeline's, likewise
 
 DERAIN_HELP = (
     "none | auto (derain only frames the rain score calls rainy) | a bundled model "
@@ -343,14 +346,14 @@ def run(
     ] = DEFAULT_MODEL,
     region: Annotated[
         str, typer.Option(help="road: derain only what the detector reads | full: whole frame")
-    ] = "road",
+    ] = _PIPE["derain_region"],
     scale: Annotated[
         float,
         typer.Option(help="Run the derainer at this fraction of the camera's resolution."),
-    ] = 0.7,
+    ] = _PIPE["derain_scale"],
     rain_every: Annotated[
         int, typer.Option(help="--derain auto on video: score the rain every N frames.")
-    ] = 60,
+    ] = _PIPE["rain_every"],
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -435,8 +438,10 @@ def eval_lanes(
     ] = None,
     derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "none",
     model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = DEFAULT_MODEL,
-    region: Annotated[str, typer.Option(help="road | full")] = "road",
-    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = 0.7,
+    region: Annotated[str, typer.Option(help="road | full")] = _PIPE["derain_region"],
+    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = _PIPE[
+        "derain_scale"
+    ],
     rain: Annotated[
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
@@ -860,7 +865,9 @@ def demo(
     typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
     typer.echo(f"\n== {clip.name} with synthetic '{preset}' rain")
     synthesize_path(clip, output / "rainy", preset=preset, seed=0, progress=_progress)
-    pipe = _pipeline("udacity", "progressive", True, "auto", DEFAULT_MODEL, "road", 0.7, 60)
+    pipe = _pipeline(
+        "udacity", "progressive", True, "auto", DEFAULT_MODEL, "road", 0.7, _PIPE["rain_every"]
+    )
     s = run_to_outputs(
         output / "rainy" / "rainy.mp4",
         output / "rainy_clip",

@@ -106,9 +106,10 @@ class LanePipeline:
             the more confident of the two results (``Lanes.derained`` says which won): the
             rain score calls some clean frames rainy, and deraining a clean frame can thin
             its dashes.
-        rain_every: ``auto`` scores every N-th frame (1 for unrelated images); a score costs
-            5-6 ms, so every 60th frame (about two seconds) costs 6-7 % of the speed of dry
-            video detected at 450 frames/s on two cores.
+        rain_every: ``auto`` scores every N-th frame (1 for unrelated images). The learned
+            score costs about 10-20 ms on one core, so every 120th frame (5 s of 24 fps
+            video; rain does not come and go faster) keeps it under a tenth of the time of
+            dry video detected at 450 frames/s.
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP
@@ -125,7 +126,7 @@ class LanePipeline:
     derain_model: str = DEFAULT_MODEL
     derain_region: str = "road"
     derain_scale: float = 0.7
-    rain_every: int = 60
+    rain_every: int = 120
     rain_lag: int = 0
     derain_check: bool = True
 

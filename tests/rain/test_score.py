@@ -11,7 +11,14 @@ import pytest
 from clearlane.errors import ClearlaneError
 from clearlane.io.sources import read_image
 from clearlane.rain.model import synthesize
-from clearlane.rain.score import FEATURES, RainGate, RainScorer, fit_logistic, rain_features
+from clearlane.rain.score import (
+    FEATURES,
+    RainGate,
+    RainScorer,
+    default_scorer,
+    fit_logistic,
+    rain_features,
+)
 
 
 def test_features_are_finite_and_independent_of_size(samples):
@@ -23,13 +30,23 @@ def test_features_are_finite_and_independent_of_size(samples):
     assert np.allclose(rain_features(half), f, atol=0.35)
 
 
-def test_rain_raises_the_score_on_the_bundled_frames(samples):
-    scorer = RainScorer.load()
+def test_rain_crosses_the_default_score_on_the_bundled_frames(samples):
+    """The shipped (learned) score never saw these frames: it was fitted on clean/. (How it
+    does on a look it was fitted without is benchmarks/rain_score.py's question.)"""
+    scorer = default_scorer()
     for path in sorted((samples / "frames").glob("*.jpg")):
         img = read_image(path)
         clean = scorer(img)
-        rainy = scorer(synthesize(img, "heavy", seed=3).rainy)
-        assert rainy > 0.5 > clean, (path.name, clean, rainy)
+        for preset in ("moderate", "heavy"):
+            rainy = scorer(synthesize(img, preset, seed=3).rainy)
+            assert rainy > 0.5 > clean, (path.name, preset, clean, rainy)
+
+
+def test_rain_raises_the_logistic_fallback_score(samples):
+    scorer = RainScorer.load()
+    for path in sorted((samples / "frames").glob("*.jpg")):
+        img = read_image(path)
+        assert scorer(synthesize(img, "heavy", seed=3).rainy) > scorer(img), path.name
 
 
 def test_flat_image_is_not_rain():

@@ -244,9 +244,17 @@ class RainNetScorer:
         info: what it was trained on and how it measured (the JSON beside the model).
     """
 
-    def __init__(self, path: str | Path, *, threshold: float = 0.5, info: dict | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        threshold: float = 0.5,
+        logit_offset: float = 0.0,
+        info: dict | None = None,
+    ):
         self.path = Path(path)
         self.threshold = float(threshold)
+        self.logit_offset = float(logit_offset)  # from calibration: see score_net.calibrate
         self.info = info
         self._session = None
 
@@ -263,10 +271,12 @@ class RainNetScorer:
                 meta = loaded if isinstance(loaded, dict) else {}
             except (ValueError, RecursionError):
                 raise ClearlaneError(f"{side}: not a rain-score metadata file") from None
-        t = meta.get("threshold", 0.5)
+        t, off = meta.get("threshold", 0.5), meta.get("logit_offset", 0.0)
         if not isinstance(t, int | float) or isinstance(t, bool) or not 0 < t < 1:
             raise ClearlaneError(f"{side}: threshold must be a number in (0, 1)")
-        return cls(p, threshold=float(t), info=meta.get("info"))
+        if not isinstance(off, int | float) or isinstance(off, bool) or not abs(off) < 50:
+            raise ClearlaneError(f"{side}: logit_offset must be a number")
+        return cls(p, threshold=float(t), logit_offset=float(off), info=meta.get("info"))
 
     def _run(self, x: np.ndarray) -> float:
         if self._session is None:
@@ -290,7 +300,8 @@ class RainNetScorer:
         return float(np.asarray(out).reshape(-1)[0])
 
     def logit(self, image: np.ndarray) -> float:
-        return self._run(net_input(image))
+        """The network's logit less the calibration offset: 0 at the rainy/dry line."""
+        return self._run(net_input(image)) - self.logit_offset
 
     def __call__(self, image: np.ndarray) -> float:
         """P(rain) of one frame, 0..1."""

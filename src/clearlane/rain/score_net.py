@@ -69,13 +69,15 @@ def render_pool(
     mix: LookMix,
     *,
     repeats: int = 2,
+    fade: float = 0.0,
     seed: int = 0,
     progress: bool = True,
 ) -> tuple[list[np.ndarray], np.ndarray]:
     """Rainy and dry versions of every frame, as the scorer sees them.
 
     Rain is drawn at the frame's own resolution (as a camera records it), then the frame is
-    converted to the network input (grey, 640 px wide, standardised).
+    converted to the network input (grey, 640 px wide, standardised). With probability
+    ``fade`` a rainy version keeps only 15-100 % of its rain's contrast.
 
     Returns:
         (list of (H, 640) float32 inputs, (N,) labels 1 rainy / 0 dry).
@@ -92,7 +94,12 @@ def render_pool(
             dry = apply_looks(f, looks, rng)[0] if looks else f
             xs.append(net_input(_jitter(np.round(dry * 255).astype(np.uint8), rng)))
             ys.append(0)
-            rainy = np.round(apply_looks(f, mix.draw(rng), rng)[0] * 255).astype(np.uint8)
+            wet, base = apply_looks(f, mix.draw(rng), rng)
+            if rng.random() < fade:
+                # real rain is often far fainter than any preset (drizzle, a slow
+                # shutter): the same rain at a fraction of its contrast is still rain
+                wet = base + float(rng.uniform(0.15, 1.0)) * (wet - base)
+            rainy = np.round(np.clip(wet, 0, 1) * 255).astype(np.uint8)
             xs.append(net_input(_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
             ys.append(1)
     return xs, np.array(ys, np.float32)
@@ -187,3 +194,16 @@ def export_rain_net(model: RainNet, path: str | Path) -> Path:
             dynamo=False,
         )
     return path
+
+
+@torch.no_grad()
+def logits(model: RainNet, xs: list[np.ndarray]) -> np.ndarray:
+    return np.array([float(model(torch.from_numpy(x)[None, None])[0]) for x in xs])
+
+
+def calibrate(dry_logits: np.ndarray, *, false_rainy: float = 0.02) -> float:
+    """The logit offset that puts P = 0.5 where ``false_rainy`` of held-out dry inputs
+    score above it: a rainy call then means the same error rate whatever the network's
+    raw scale (real rain is fainter than most synthetic rain, so the plain 0.5 of
+    cross-entropy sits too high for it)."""
+    return float(np.quantile(np.asarray(dry_logits, float), 1.0 - false_rainy))
