@@ -112,7 +112,8 @@ def export_onnx(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     w, h = sample_size
-    x = torch.rand(1, 3, h, w)
+    m = model.multiple_px
+    x = torch.rand(1, 3, h // m * m, w // m * m)
     wrapper = _DerainedOnly(model.eval())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -138,6 +139,7 @@ def export_onnx(
             "dtype": "float32",
         },
         "receptive_field_px": model.receptive_field,
+        "multiple_px": model.multiple_px,
         **meta,
     }
     path.with_suffix(".json").write_text(json.dumps(info, indent=2))

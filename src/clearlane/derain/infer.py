@@ -82,6 +82,10 @@ class Derainer:
             raise ClearlaneError(f"{meta_path}: receptive_field_px must be a whole number")
         if not isinstance(inp, dict) or inp.get("colour_order", "RGB") not in ("RGB", "BGR"):
             raise ClearlaneError(f"{meta_path}: input.colour_order must be RGB or BGR")
+        mult = self.meta.get("multiple_px", 1)
+        if not isinstance(mult, int) or isinstance(mult, bool) or not 1 <= mult <= 64:
+            raise ClearlaneError(f"{meta_path}: multiple_px must be a whole number 1..64")
+        self.multiple_px = mult
         self.threads = threads
         self.margin_px = rf // 2 + 4
         self.tile_px = max(tile_px, 4 * self.margin_px)
@@ -110,6 +114,11 @@ class Derainer:
 
     def _run(self, x: np.ndarray) -> np.ndarray:
         session = self.session  # a model that does not load says so itself
+        m = self.multiple_px
+        h, w = x.shape[2:]
+        if h % m or w % m:  # a space-to-depth model takes sides of whole blocks
+            pads = ((0, 0), (0, 0), (0, -h % m), (0, -w % m))
+            return self._run(np.pad(x, pads, mode="reflect"))[:, :, :h, :w]
         try:
             out = session.run(None, {"rainy": x})[0]
         except Exception as e:  # a model with another input name or rank

@@ -131,6 +131,10 @@ class RRBC(nn.Module):
         recurrence: ``lstm``, ``gru`` or ``none``.
         dropout: GRU dropout.
         se_reduction: squeeze-and-excitation bottleneck ratio.
+        space_to_depth: s > 1 runs the FCN on an s-times smaller image with s^2 times the
+            channels (pixel unshuffle, then shuffle back): the same convolutions see s times
+            further, at 1/s^2 of the cost per channel. Input sides must then be multiples
+            of s (``Derainer`` pads them).
 
     Input and output: (N, 3, H, W) float in 0..1, any H and W (fully convolutional).
     ``forward`` returns the derained ``B`` and the list of per-stage rain layers ``R_m``.
@@ -145,8 +149,11 @@ class RRBC(nn.Module):
         recurrence: str = "lstm",
         dropout: float = 0.1,
         se_reduction: int = 4,
+        space_to_depth: int = 1,
     ) -> None:
         super().__init__()
+        if space_to_depth < 1:
+            raise ValueError("space_to_depth must be 1 or more")
         if recurrence not in ("lstm", "gru", "none"):
             raise ValueError(f"recurrence must be lstm, gru or none, not {recurrence!r}")
         self.config = {
@@ -157,9 +164,12 @@ class RRBC(nn.Module):
             "dropout": dropout,
             "se_reduction": se_reduction,
         }
+        if space_to_depth > 1:  # recorded only when used: older checkpoints load unchanged
+            self.config["space_to_depth"] = space_to_depth
+        self.s2d = space_to_depth
         self.stages = stages
         layers, ses = [], []
-        cin = 3
+        cin = 3 * space_to_depth**2
         for d in dilations_for_depth(depth):
             if recurrence == "lstm":
                 layers.append(LSTMLayer(cin, channels, d))
@@ -171,7 +181,8 @@ class RRBC(nn.Module):
             cin = channels
         self.layers = nn.ModuleList(layers)
         self.se = nn.ModuleList(ses)
-        self.decode = nn.Conv2d(channels, 3, 1)  # no non-linearity (Table 2, layer 7)
+        # no non-linearity (Table 2, layer 7)
+        self.decode = nn.Conv2d(channels, 3 * space_to_depth**2, 1)
         # Start at R = 0, i.e. B = O: training then only has to learn the rain, and the
         # first steps do not destroy the image the way a random decoder does.
         nn.init.zeros_(self.decode.weight)
@@ -185,20 +196,27 @@ class RRBC(nn.Module):
         approximate a single pass (see ``Derainer``)."""
         dil = dilations_for_depth(self.config["depth"])
         per_stage = 2 * sum(dil) + (2 * len(dil) if self.config["recurrence"] != "none" else 0)
-        return 1 + self.stages * per_stage
+        return (1 + self.stages * per_stage) * self.s2d
+
+    @property
+    def multiple_px(self) -> int:
+        """Input sides must be multiples of this."""
+        return self.s2d
 
     def forward(self, rainy: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         states: list = [None] * len(self.layers)
-        rain = torch.zeros_like(rainy)
+        s = self.s2d
+        o = F.pixel_unshuffle(rainy, s) if s > 1 else rainy
+        rain = torch.zeros_like(o)
         rains = []
         for _ in range(self.stages):
-            x = rainy - rain  # O_m = O - R_{m-1} (Eq. 9)
+            x = o - rain  # O_m = O - R_{m-1} (Eq. 9), unshuffled pixels being the same pixels
             for n, (layer, se) in enumerate(zip(self.layers, self.se)):
                 h, states[n] = layer(x, states[n])
                 x = se(h)
             rain = self.decode(x)
-            rains.append(rain)
-        return rainy - rain, rains
+            rains.append(F.pixel_shuffle(rain, s) if s > 1 else rain)
+        return rainy - rains[-1], rains
 
 
 def stagewise_loss(
@@ -272,3 +290,13 @@ def rrbc_fast(**kw) -> RRBC:
     (its gate and state convolutions); measured with onnxruntime at 640x360 on 2 cores: ~50 ms
     without recurrence, ~300 ms with a GRU."""
     return RRBC(**{"recurrence": "none", "depth": 5, "stages": 2, "channels": 12, **kw})
+
+
+@register_model
+def rrbc_fast_s2(**kw) -> RRBC:
+    """``rrbc_fast`` seeing twice as far at about its cost: the FCN runs on a half-size
+    image with 12 channels in (space to depth) and 24 per layer, so its 33 px receptive
+    field covers 66 px of the frame, for the long streaks of heavy rain."""
+    return RRBC(
+        **{"recurrence": "none", "depth": 5, "stages": 2, "channels": 24, "space_to_depth": 2, **kw}
+    )
