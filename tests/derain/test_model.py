@@ -39,7 +39,8 @@ def test_registry_has_the_chapters_variants_and_the_fast_one():
 def test_every_variant_runs_forward_and_backward(name):
     torch.manual_seed(0)
     model = create_model(name, **TINY)
-    x = torch.rand(2, 3, 37, 45)  # odd sizes: fully convolutional, no padding to a multiple
+    m = model.multiple_px  # odd sizes otherwise: fully convolutional, no padding
+    x = torch.rand(2, 3, 37 // m * m, 45 // m * m)
     derained, rains = model(x)
     assert derained.shape == x.shape and len(rains) == model.stages
     target = torch.rand_like(x) * 0.1
@@ -181,3 +182,20 @@ def test_onnx_weights_warm_start_a_model(tmp_path):
         assert torch.equal(a, b), k
     with pytest.raises(ClearlaneError, match="do not fit"):
         load_onnx_weights(create_model("rrbc_fast", channels=8), path)
+
+
+def test_space_to_depth_sees_twice_as_far_and_takes_odd_sizes_through_the_derainer(tmp_path):
+    from clearlane.derain.export import export_onnx
+    from clearlane.derain.infer import Derainer
+
+    fast, s2 = create_model("rrbc_fast"), create_model("rrbc_fast_s2")
+    assert s2.receptive_field == 2 * fast.receptive_field
+    for p in s2.decode.parameters():
+        torch.nn.init.normal_(p, std=0.05)
+    net = Derainer(export_onnx(s2, tmp_path / "s2.onnx", variant="rrbc_fast_s2", meta={}))
+    img = np.random.default_rng(0).integers(0, 256, (37, 45, 3), dtype=np.uint8)
+    assert net(img).shape == img.shape  # padded to whole 2x2 blocks and cropped back
+    x = np.random.default_rng(1).random((38, 46, 3), dtype=np.float32)
+    with torch.no_grad():
+        ref = s2(torch.from_numpy(x.transpose(2, 0, 1)[None].copy()))[0].clamp(0, 1)
+    assert np.abs(net.derain_float(x) - ref[0].numpy().transpose(1, 2, 0)).max() < 2e-3
