@@ -9,6 +9,7 @@ import clearlane
 
 # every public name: adding one is a decision, removing one breaks users
 EXPECTED = {
+    "BasicDetector",
     "BirdsEyeMapper",
     "BirdsEyeView",
     "Calibration",
@@ -21,8 +22,6 @@ EXPECTED = {
     "FitFailure",
     "Frame",
     "FrameResult",
-    "GateConfig",
-    "HoughDetector",
     "JsonlWriter",
     "LOOKS",
     "LaneEvalResult",
@@ -35,6 +34,7 @@ EXPECTED = {
     "LookMix",
     "Origin",
     "PRESETS",
+    "PairCheckConfig",
     "ProgressiveDetector",
     "RainGate",
     "RainNetScorer",

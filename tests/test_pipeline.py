@@ -98,7 +98,7 @@ def test_run_is_a_generator_of_frame_results_in_order(samples):
     pipe = LanePipeline("udacity")
     gen = pipe.run(iter_frames(samples / "udacity_clip.mp4"))
     first = next(gen)
-    assert isinstance(first, FrameResult) and first.derained is None
+    assert isinstance(first, FrameResult) and first.derained_image is None
     rest = [r.frame.index for r in gen]
     assert rest == list(range(1, 60))
 

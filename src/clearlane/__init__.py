@@ -21,8 +21,8 @@ from .evaluate import DerainEvalResult, LaneEvalResult, evaluate_derain, evaluat
 from .io.sources import Frame, VideoReader, iter_frames, read_image
 from .io.writers import JsonlWriter, VideoWriter
 from .lanes.binarize import binarize, cross_threshold, lab_b, top_hat
-from .lanes.detectors import HoughDetector, ProgressiveDetector, SearchConfig, ThresholdConfig
-from .lanes.geometry import GateConfig, check_pair, lane_metrics
+from .lanes.detectors import BasicDetector, ProgressiveDetector, SearchConfig, ThresholdConfig
+from .lanes.geometry import PairCheckConfig, check_pair, lane_metrics
 from .lanes.kalman import LineKalman
 from .lanes.search import fit_lane, fit_lane_pair
 from .lanes.tracker import LaneTracker
@@ -59,6 +59,7 @@ def sample(name: str = "") -> Path:
 __all__ = [
     "LOOKS",
     "PRESETS",
+    "BasicDetector",
     "BirdsEyeMapper",
     "BirdsEyeView",
     "Calibration",
@@ -71,8 +72,6 @@ __all__ = [
     "FitFailure",
     "Frame",
     "FrameResult",
-    "GateConfig",
-    "HoughDetector",
     "JsonlWriter",
     "LaneEvalResult",
     "LaneFit",
@@ -83,6 +82,7 @@ __all__ = [
     "LineKalman",
     "LookMix",
     "Origin",
+    "PairCheckConfig",
     "ProgressiveDetector",
     "RainGate",
     "RainNetScorer",

@@ -12,7 +12,7 @@ from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL, Derainer
 from .errors import ClearlaneError
 from .io.sources import Frame
-from .lanes.detectors import HoughDetector, ProgressiveDetector, describe
+from .lanes.detectors import BasicDetector, ProgressiveDetector, describe
 from .lanes.tracker import LaneTracker
 from .rain.score import RainGate
 from .timing import StageTimer
@@ -28,15 +28,16 @@ class FrameResult:
 
     Attributes:
         frame: the decoded input frame.
-        lanes: the lane result (with ``rain_score`` / ``derained`` and per-stage timings).
-        derained: the (H, W, 3) uint8 BGR image the detector read when deraining ran on
-            this frame (only its road box differs from the input with ``region="road"``),
-            else None.
+        lanes: the lane result (with ``rain_score`` / ``derained`` / ``derain_ran`` and
+            per-stage timings).
+        derained_image: the (H, W, 3) uint8 BGR image the detector read when its derained
+            lanes were kept (only its road box differs from the input with
+            ``region="road"``), else None.
     """
 
     frame: Frame
     lanes: Lanes
-    derained: np.ndarray | None = None
+    derained_image: np.ndarray | None = None
 
 
 def derain_box(
@@ -141,17 +142,17 @@ class LanePipeline:
             raise ClearlaneError(f"derain scale {self.derain_scale}: use a value in 0.1..1")
         if not isinstance(self.camera, CameraProfile):
             self.camera = CameraProfile.load(self.camera)
-        self.gate: RainGate | None = None
+        self.rain_gate: RainGate | None = None
         self.derainer: Derainer | None = None
         if isinstance(self.derain, Derainer):
             self.derainer = self.derain
         elif self.derain == "auto":
             self.derainer = Derainer(self.derain_model, lazy=True)
-            self.gate = RainGate(every=self.rain_every, lag=self.rain_lag)
+            self.rain_gate = RainGate(every=self.rain_every, lag=self.rain_lag)
         elif self.derain not in (None, "none", ""):
             self.derainer = Derainer(self.derain)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
-        self._detectors: dict[tuple[int, int], ProgressiveDetector | HoughDetector] = {}
+        self._detectors: dict[tuple[int, int], ProgressiveDetector | BasicDetector] = {}
         self._size: tuple[int, int] | None = None
         self.tracker: LaneTracker | None = None
 
@@ -159,7 +160,7 @@ class LanePipeline:
         """The detector for frames of ``size`` (built once per size; maps are cached)."""
         if size not in self._detectors:
             profile = self.camera.for_image_size(size, source=source)
-            cls = ProgressiveDetector if self.method == "progressive" else HoughDetector
+            cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
             self._detectors[size] = cls(profile, **self.detector_options)
         return self._detectors[size]
 
@@ -175,8 +176,8 @@ class LanePipeline:
         """Forget the track and the rain decision (call between unrelated clips)."""
         if self.tracker is not None:
             self.tracker.reset()
-        if self.gate is not None:
-            self.gate.reset()
+        if self.rain_gate is not None:
+            self.rain_gate.reset()
 
     def road_box(self, size: tuple[int, int]) -> tuple[int, int, int, int]:
         """The image box the detector reads at frame ``size`` (whole frame for ``full`` or
@@ -208,9 +209,9 @@ class LanePipeline:
         score, derained = None, None
         if self.derainer is not None:
             rainy = True
-            if self.gate is not None:
+            if self.rain_gate is not None:
                 with pre("rain_score"):
-                    rainy, score = self.gate(image)
+                    rainy, score = self.rain_gate(image)
             if rainy:
                 native = self.derain_scale * self.camera.image_size[0] / size[0]
                 with pre("derain"):
@@ -222,7 +223,7 @@ class LanePipeline:
             derained if derained is not None else image, prior=prior, frame_index=frame_index
         )
         ran = derained is not None
-        if derained is not None and self.gate is not None and self.derain_check:
+        if derained is not None and self.rain_gate is not None and self.derain_check:
             # the score errs both ways; detection costs a few ms against the network's tens,
             # so auto also reads the raw frame and keeps whichever lanes are more confident
             with pre("derain_check"):

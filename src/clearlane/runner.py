@@ -93,12 +93,11 @@ def run_to_outputs(
     out = output_folder(src, output)
     pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
     video_in = is_video(src)
-    if pipe.gate is not None and not video_in and not pipe.track:
-        pipe.gate.every = 1  # unrelated images: each one gets its own rain decision
+    if pipe.rain_gate is not None and not video_in and not pipe.track:
+        pipe.rain_gate.every = 1  # unrelated images: each one gets its own rain decision
     jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
-    planned = [jsonl_path, out / "summary.json", out / "annotated.mp4", out / "camera.json"]
     if not live:
-        for target in planned:
+        for target in (jsonl_path, *RunOutputs.fixed_names(out)):
             check_not_input(target, src)
     fps = video_fps(src) if video_in else 25.0  # before the stream opens: one device, one user
     source = open_frames(src, out)
@@ -107,38 +106,22 @@ def run_to_outputs(
     pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=str(src))
     frames = itertools.chain([first], source)
     out.mkdir(parents=True, exist_ok=True)
-    lock = _lock(out)
-    previous = _previous_outputs(out)
-    if camera_estimate is not None:
-        outputs_camera = camera_estimate.profile.save(out / "camera.json")
-    writer = JsonlWriter(jsonl_path)
-    vid = None
-    if video_in and video:
-        vid = VideoWriter(out / "annotated.mp4", fps=fps)
+    files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None)
+    stats = RunStats()
+    render = FrameRenderer(pipe, debug=debug, compare=compare)
     bar = progress(count_frames(src), stream_name(src) if live else src.name) if progress else None
-    n = found = derained_frames = derain_ran = 0
-    stage: dict[str, float] = {}
-    stage_n: dict[str, int] = {}
-    proc_s = 0.0
-    t_wall = time.perf_counter()
-    outputs: dict[str, str] = {}
-    timeline: list[dict] = []
-    widths: list[float] = []
-    warnings: list[str] = []
     watch = None
-    if camera_estimate is not None and video_in:
-        watch = ViewWatch(lane_width_m=camera_estimate.lane_width_m or LANE_WIDTH_M)
     if camera_estimate is not None:
-        outputs["camera"] = str(outputs_camera)
+        files.save_camera(camera_estimate.profile)
         if camera_estimate.confidence < 0.4:
-            warnings.append(
+            files.warnings.append(
                 f"camera auto is unsure (confidence {camera_estimate.confidence:.2f}): check "
                 "the lanes, or give --camera, --focal-px or --hfov-deg"
             )
-    video_size = None
+        if video_in:
+            watch = ViewWatch(lane_width_m=camera_estimate.lane_width_m or LANE_WIDTH_M)
     failure: ClearlaneError | None = None
     complete = False
-
     try:
         try:
             for frame in frames:
@@ -146,66 +129,23 @@ def run_to_outputs(
                 lanes, derained = pipe.process_frame(
                     frame.image, frame.index, source=f"{src}: {frame.name}"
                 )
-                proc_s += time.perf_counter() - t0
-                n += 1
-                found += lanes.found
+                record = stats.add(frame, lanes, time.perf_counter() - t0)
                 if watch is not None and watch.update(frame.image, lanes):
-                    camera_estimate = _reestimate(
-                        pipe, camera_estimate, watch, frame, out, warnings
-                    )
-                if lanes.found and lanes.width_m is not None:
-                    widths.append(lanes.width_m)
-                derained_frames += lanes.derained
-                derain_ran += lanes.derain_ran
-                for k, v in lanes.timings_ms.items():
-                    stage[k] = stage.get(k, 0.0) + v
-                    stage_n[k] = stage_n.get(k, 0) + 1
-                rec = lanes.to_record()
-                rec["name"] = frame.name
-                writer.write(rec)
-                timeline.append({k: rec[k] for k in _TIMELINE_KEYS})
-                if vid is None and video_in:
-                    if bar is not None:
-                        bar.update(1)
-                    continue
-                seen = derained if derained is not None else frame.image
-                img = annotate(seen, lanes)
-                if debug:
-                    det = pipe.detector_for((seen.shape[1], seen.shape[0]))
-                    if hasattr(det, "binary"):
-                        img = debug_mosaic(img, det.warp(seen), det.binary(seen), lanes)
-                if compare:
-                    img = side_by_side(
-                        [frame.image, seen, img],
-                        ["input", "derained" if derained is not None else "not derained", "lanes"],
-                        height_px=min(360, frame.image.shape[0]),
-                    )
-                if vid is not None:
-                    if video_size is None:
-                        video_size = (img.shape[1], img.shape[0])
-                    elif (img.shape[1], img.shape[0]) != video_size:
-                        # one H.264 stream has one size; later frames are scaled to the first
-                        if not any("resolution" in w for w in warnings):
-                            warnings.append(
-                                f"resolution changed at frame {frame.index} "
-                                f"({frame.image.shape[1]}x{frame.image.shape[0]}); the video "
-                                "shows it scaled to the first frame's size"
-                            )
-                        img = cv2.resize(img, video_size, interpolation=cv2.INTER_AREA)
-                    vid.write(img)
-                else:
-                    p = write_image(out / f"{frame.name}_lanes.jpg", img)
-                    outputs.setdefault("images", str(p.parent))
+                    camera_estimate = _reestimate(pipe, camera_estimate, watch, frame, files)
+                image = None if video_in and not video else render(frame, lanes, derained)
+                files.write(frame, record, image)
                 if bar is not None:
                     bar.update(1)
         except ClearlaneError as e:
-            if n == 0:
+            if stats.frames == 0:
                 raise
             # keep what was processed: the outputs are valid up to the last good frame
+            n = stats.frames
             failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
-            warnings.append(f"stopped after frame {n - 1}: {e}")
+            files.warnings.append(f"stopped after frame {n - 1}: {e}")
         complete = True
         total = count_frames(src) if video_in and not live else None
+        n = stats.frames
         if failure is None and total and n < 0.95 * total - 2:
             # a file cut short (a web-layout mp4 keeps its index first): the container
             # still says how many frames it should hold. Some count a few frames the
@@ -214,57 +154,32 @@ def run_to_outputs(
                 f"{src}: ended after {n} of the {total} frames its container lists (a "
                 f"truncated file?); outputs hold the {n} frames read"
             )
-            warnings.append(f"truncated: {n} of {total} frames")
+            files.warnings.append(f"truncated: {n} of {total} frames")
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
-        warnings.append(f"interrupted after {n} frames")
+        files.warnings.append(f"interrupted after {stats.frames} frames")
         raise
     finally:
         # stop the decoder thread first: a writer that fails below must not leave it
         # running into interpreter shutdown (that ended in SIGABRT)
         source.close()
-        try:
-            with _Shield():
-                if bar is not None:
-                    bar.close()
-                writer.close(complete=complete)
-                if vid is not None:
-                    vid.close(complete=complete)
-                if complete:
-                    warnings += plausibility_warnings(
-                        widths, pipe.camera.name, auto=camera_estimate is not None
-                    )
-                    summary = _summary(
-                        src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings
-                    )
-                    summary["derain_ran_frames"] = derain_ran
-                    # each stage over the frames it ran on: the network's 50 ms on 40 of
-                    # 1000 frames is 50 ms, not 2
-                    summary["stage_ms"] = {k: v / stage_n[k] for k, v in stage.items()}
-                    summary["stage_frames"] = dict(stage_n)
-                    summary["median_width_m"] = float(np.median(widths)) if widths else None
-                    if camera_estimate is not None:
-                        summary["camera_auto"] = camera_estimate.to_dict()
-                    outputs["jsonl"] = str(jsonl_path)
-                    if vid is not None and vid.count:
-                        outputs["video"] = str(vid.path)
-                    outputs["summary"] = str(out / "summary.json")
-                    if report:
-                        outputs["report"] = str(out / "report" / "index.html")
-                    summary["outputs"] = outputs
-                    # the summary lists every output, so the next run here knows them
-                    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-                    if report:
-                        write_report(out / "report", summary, timeline)
-                    _remove_stale(out, previous, outputs)
-        finally:
-            lock.close()
+        if bar is not None:
+            bar.close()
+        summary = None
+        if complete:
+            files.warnings += plausibility_warnings(
+                stats.widths, pipe.camera.name, auto=camera_estimate is not None
+            )
+            summary = stats.summary(src, pipe, files.warnings)
+            if camera_estimate is not None:
+                summary["camera_auto"] = camera_estimate.to_dict()
+        files.close(summary, stats.timeline if report else None)
     if failure is not None:
         raise failure
     return summary
 
 
-def _reestimate(pipe, old, watch, frame, out: Path, warnings: list[str]):
+def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     """Set the view up again from recent frames; keep the old one if that fails or is less
     sure. Returns the estimate in force."""
     try:
@@ -276,8 +191,8 @@ def _reestimate(pipe, old, watch, frame, out: Path, warnings: list[str]):
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
     pipe.set_camera(new.profile)
-    new.profile.save(out / "camera.json")
-    warnings.append(
+    files.save_camera(new.profile)
+    files.warnings.append(
         f"view set up again at frame {frame.index} (recent lanes unpaired or off width): "
         f"pitch {old.pitch_deg:.2f} -> {new.pitch_deg:.2f}, yaw {old.yaw_deg:.2f} -> "
         f"{new.yaw_deg:.2f} deg, confidence {new.confidence:.2f}"
@@ -372,24 +287,153 @@ def plausibility_warnings(widths: list[float], camera: str, *, auto: bool = Fals
     ]
 
 
-def _summary(src, pipe, n, found, derained_frames, proc_s, t_wall, stage, warnings) -> dict:
-    wall = time.perf_counter() - t_wall
-    derain = None
-    if pipe.derainer is not None:
-        derain = ("auto: " if pipe.gate is not None else "") + pipe.derainer.path.stem
-        derain += f" ({pipe.derain_region}, scale {pipe.derain_scale:g})"
-    return {
-        "input": str(src),
-        "method": pipe.method,
-        "camera": pipe.camera.name,
-        "tracking": pipe.track,
-        "derain": derain,
-        "frames": n,
-        "found": found,
-        "found_rate": found / n if n else 0.0,
-        "derained_frames": derained_frames,
-        "fps_processing": n / proc_s if proc_s else 0.0,
-        "fps_wall": n / wall if wall else 0.0,
-        "stage_ms": {k: v / n for k, v in stage.items()} if n else {},
-        "warnings": warnings,
-    }
+class RunStats:
+    """What a run counts, frame by frame: lanes found, deraining (ran, kept), time per
+    stage over the frames each stage ran on, lane widths and a timeline for the report."""
+
+    def __init__(self) -> None:
+        self.frames = self.found = self.derained = self.derain_ran = 0
+        self.stage_ms: dict[str, float] = {}
+        self.stage_frames: dict[str, int] = {}
+        self.processing_s = 0.0
+        self.widths: list[float] = []
+        self.timeline: list[dict] = []
+        self._t0 = time.perf_counter()
+
+    def add(self, frame, lanes, seconds: float) -> dict:
+        """Count one frame; returns its JSON-lines record."""
+        self.frames += 1
+        self.processing_s += seconds
+        self.found += lanes.found
+        self.derained += lanes.derained
+        self.derain_ran += lanes.derain_ran
+        if lanes.found and lanes.width_m is not None:
+            self.widths.append(lanes.width_m)
+        for k, v in lanes.timings_ms.items():
+            self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
+            self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
+        record = {**lanes.to_record(), "name": frame.name}
+        self.timeline.append({k: record[k] for k in _TIMELINE_KEYS})
+        return record
+
+    def summary(self, src, pipe, warnings: list[str]) -> dict:
+        n, wall = self.frames, time.perf_counter() - self._t0
+        derain = None
+        if pipe.derainer is not None:
+            derain = ("auto: " if pipe.rain_gate is not None else "") + pipe.derainer.path.stem
+            derain += f" ({pipe.derain_region}, scale {pipe.derain_scale:g})"
+        return {
+            "input": str(src),
+            "method": pipe.method,
+            "camera": pipe.camera.name,
+            "tracking": pipe.track,
+            "derain": derain,
+            "frames": n,
+            "found": self.found,
+            "found_rate": self.found / n if n else 0.0,
+            "derained_frames": self.derained,
+            "derain_ran_frames": self.derain_ran,
+            "fps_processing": n / self.processing_s if self.processing_s else 0.0,
+            "fps_wall": n / wall if wall else 0.0,
+            # each stage over the frames it ran on: the network's 50 ms on 40 of 1000
+            # frames is 50 ms, not 2
+            "stage_ms": {k: v / self.stage_frames[k] for k, v in self.stage_ms.items()},
+            "stage_frames": dict(self.stage_frames),
+            "median_width_m": float(np.median(self.widths)) if self.widths else None,
+            "warnings": warnings,
+        }
+
+
+class FrameRenderer:
+    """The picture of one frame a run writes: the lanes drawn on what the detector read,
+    with ``debug`` the bird's-eye and binary panels, with ``compare`` input | derained |
+    lanes side by side."""
+
+    def __init__(self, pipe: LanePipeline, *, debug: bool = False, compare: bool = False):
+        self.pipe, self.debug, self.compare = pipe, debug, compare
+
+    def __call__(self, frame, lanes, derained) -> np.ndarray:
+        seen = derained if derained is not None else frame.image
+        img = annotate(seen, lanes)
+        if self.debug:
+            det = self.pipe.detector_for((seen.shape[1], seen.shape[0]))
+            if hasattr(det, "binary"):
+                img = debug_mosaic(img, det.warp(seen), det.binary(seen), lanes)
+        if self.compare:
+            img = side_by_side(
+                [frame.image, seen, img],
+                ["input", "derained" if derained is not None else "not derained", "lanes"],
+                height_px=min(360, frame.image.shape[0]),
+            )
+        return img
+
+
+class RunOutputs:
+    """The files of one run's folder, written under temporary names and finalised together:
+    JSON lines, the annotated video (``fps`` given) or one image per frame, ``camera.json``,
+    ``summary.json`` listing them all, and the report. Holds the folder's lock meanwhile,
+    and removes what an earlier run there wrote that this one did not replace."""
+
+    def __init__(self, out: Path, jsonl_path: Path, *, fps: float | None) -> None:
+        self.out = out
+        self.lock = _lock(out)
+        self.previous = _previous_outputs(out)
+        self.paths: dict[str, str] = {}
+        self.warnings: list[str] = []
+        self.jsonl = JsonlWriter(jsonl_path)
+        self.video = VideoWriter(out / "annotated.mp4", fps=fps) if fps else None
+        self._size = None
+
+    @staticmethod
+    def fixed_names(out: Path) -> tuple[Path, ...]:
+        return (out / "summary.json", out / "annotated.mp4", out / "camera.json")
+
+    def save_camera(self, profile) -> None:
+        self.paths["camera"] = str(profile.save(self.out / "camera.json"))
+
+    def write(self, frame, record: dict, image: np.ndarray | None) -> None:
+        self.jsonl.write(record)
+        if image is None:
+            return
+        if self.video is None:
+            p = write_image(self.out / f"{frame.name}_lanes.jpg", image)
+            self.paths.setdefault("images", str(p.parent))
+            return
+        if self._size is None:
+            self._size = (image.shape[1], image.shape[0])
+        elif (image.shape[1], image.shape[0]) != self._size:
+            # one H.264 stream has one size; later frames are scaled to the first
+            if not any("resolution" in w for w in self.warnings):
+                self.warnings.append(
+                    f"resolution changed at frame {frame.index} "
+                    f"({frame.image.shape[1]}x{frame.image.shape[0]}); the video "
+                    "shows it scaled to the first frame's size"
+                )
+            image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
+        self.video.write(image)
+
+    def close(self, summary: dict | None, timeline: list[dict] | None) -> None:
+        """Finalise: with a ``summary`` (a complete run) every file gets its real name
+        and the summary and report are written; without, temporary files stay as such."""
+        try:
+            with _Shield():
+                complete = summary is not None
+                self.jsonl.close(complete=complete)
+                if self.video is not None:
+                    self.video.close(complete=complete)
+                if not complete:
+                    return
+                self.paths["jsonl"] = str(self.jsonl.path)
+                if self.video is not None and self.video.count:
+                    self.paths["video"] = str(self.video.path)
+                self.paths["summary"] = str(self.out / "summary.json")
+                if timeline is not None:
+                    self.paths["report"] = str(self.out / "report" / "index.html")
+                summary["outputs"] = self.paths
+                # the summary lists every output, so the next run here knows them
+                (self.out / "summary.json").write_text(json.dumps(summary, indent=2))
+                if timeline is not None:
+                    write_report(self.out / "report", summary, timeline)
+                _remove_stale(self.out, self.previous, self.paths)
+        finally:
+            self.lock.close()

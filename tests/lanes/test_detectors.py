@@ -7,7 +7,7 @@ import pytest
 
 from clearlane.io.sources import iter_frames, read_image
 from clearlane.lanes.detectors import (
-    HoughDetector,
+    BasicDetector,
     ProgressiveDetector,
     SearchConfig,
     ThresholdConfig,
@@ -147,7 +147,7 @@ def test_band_search_falls_back_when_the_prior_is_wrong(detector):
 
 def test_hough_finds_straight_lines():
     road = render_road()
-    lanes = HoughDetector(synthetic_profile())(road.image)
+    lanes = BasicDetector(synthetic_profile())(road.image)
     assert lanes.found
     assert max_error(lanes.left.coeffs, road.left) < 6.0
     assert max_error(lanes.right.coeffs, road.right) < 6.0

@@ -375,7 +375,7 @@ def estimate_camera(
         ClearlaneError: no frames, mixed sizes, or too few road lines to set up.
     """
     from ..lanes.detectors import ProgressiveDetector, describe
-    from ..lanes.geometry import GateConfig
+    from ..lanes.geometry import PairCheckConfig
 
     frames = [f for f in frames if f is not None]
     if not frames:
@@ -413,12 +413,12 @@ def estimate_camera(
     bottom = float(hood if hood is not None else h)
 
     # 2. detect with that view, then make the lines parallel and straight ahead
-    lenient = GateConfig(width_m=(1.0, 10.0), max_width_spread_m=3.0)
+    lenient = PairCheckConfig(width_m=(1.0, 10.0), max_width_spread_m=3.0)
     k = Calibration.ideal((w, h), focal_px=f).camera_matrix
 
     def detect(p, y, height):
         prof = _profile((w, h), f, p, y, height, bottom, lane_width_m=lane_width_m, name=name)
-        det = ProgressiveDetector(prof, gate=lenient)
+        det = ProgressiveDetector(prof, pair_check=lenient)
         found = []
         for fr in frames:
             lanes = describe(det(fr), det.mapper)

@@ -15,7 +15,7 @@ from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
 from ..types import LANE_WIDTH_M, FitFailure, LaneFit, Lanes, Origin
 from .binarize import ThresholdConfig, binarize
-from .geometry import GateConfig, check_pair, lane_metrics
+from .geometry import PairCheckConfig, check_pair, lane_metrics
 from .search import (
     BAND_MARGIN_PX,
     MIN_SIDE_PIXELS,
@@ -97,11 +97,12 @@ def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lan
 
 @dataclass
 class ProgressiveDetector:
-    """Undistort+IPM, colour/top-hat/cross thresholds, window or band search, 2nd-order fits.
+    """Undistort + bird's-eye view (IPM, Eq. 20-22), colour/top-hat/cross thresholds, window or
+    band search, 2nd-order fits.
 
     Args:
         profile: camera profile at the frame size.
-        threshold, search, gate: stage options.
+        threshold, search, pair_check: stage options (pair_check: the left/right sanity test).
         lane_width_m: expected lane width; bounds the histogram's peak search.
 
     Example:
@@ -112,7 +113,7 @@ class ProgressiveDetector:
     profile: CameraProfile
     threshold: ThresholdConfig = field(default_factory=ThresholdConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
-    gate: GateConfig = field(default_factory=GateConfig)
+    pair_check: PairCheckConfig = field(default_factory=PairCheckConfig)
     lane_width_m: float = LANE_WIDTH_M
 
     def __post_init__(self) -> None:
@@ -144,8 +145,8 @@ class ProgressiveDetector:
         self._valid = self.mapper.valid_mask(margin_px=self._border)
         self._valid_band = np.ascontiguousarray(self._valid[::step])
 
-    def _binarize(self, top: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
-        return cv2.min(binarize(top, self._thr[use]), valid)
+    def _binarize(self, bev: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
+        return cv2.min(binarize(bev, self._thr[use]), valid)
 
     def warp(self, image: np.ndarray) -> np.ndarray:
         return self.mapper.warp(image)
@@ -155,7 +156,7 @@ class ProgressiveDetector:
         return self._binarize(self.warp(image), self._valid)
 
     def _passes(self, fits: tuple[LaneFit | FitFailure, ...]) -> bool:
-        return all(fits) and check_pair(fits[0], fits[1], self.view, self.gate).ok
+        return all(fits) and check_pair(fits[0], fits[1], self.view, self.pair_check).ok
 
     def _fit(self, pixels: MarkingPixels, idx: np.ndarray, min_pixels: int) -> LaneFit | FitFailure:
         return fit_lane(
@@ -286,15 +287,15 @@ class ProgressiveDetector:
                 fits = ()
         if not fits:
             with t("warp"):
-                top = self.mapper.warp(image)
+                bev = self.mapper.warp(image)
             with t("threshold"):
-                binary = self._binarize(top, self._valid)
+                binary = self._binarize(bev, self._valid)
             with t("search"):
                 fits = self._full_search(MarkingPixels(binary))
             if self.threshold.white_peak_fraction > 0 and not self._passes(fits):
                 # strong paint on one side set a bar the other side's faint marking missed
                 with t("threshold"):
-                    binary = self._binarize(top, self._valid, "sensitive")
+                    binary = self._binarize(bev, self._valid, "sensitive")
                 with t("search"):
                     retry = self._full_search(MarkingPixels(binary))
                 if (self._passes(retry), sum(map(bool, retry))) > (False, sum(map(bool, fits))):
@@ -304,7 +305,7 @@ class ProgressiveDetector:
         reasons = [f"{side}: {f.reason}" for side, f in zip(("left", "right"), fits) if not f]
         conf = 0.5 * (side_confidence(left) + side_confidence(right))
         if left is not None and right is not None:
-            verdict = check_pair(left, right, self.view, self.gate)
+            verdict = check_pair(left, right, self.view, self.pair_check)
             if not verdict.ok:
                 conf *= 0.5
                 reasons.append(verdict.reason)
@@ -323,7 +324,7 @@ class ProgressiveDetector:
 
 
 @dataclass
-class HoughDetector:
+class BasicDetector:
     """The basic detector (Sect. 3.1): gray, Gaussian, Canny, ROI, probabilistic Hough.
 
     The region of interest is the road patch of the camera profile's bird's-eye view within
@@ -350,7 +351,7 @@ class HoughDetector:
     min_slope: float = 0.45
     roi_lanes: float = 1.0
     lane_width_m: float = LANE_WIDTH_M
-    gate: GateConfig = field(default_factory=GateConfig)
+    pair_check: PairCheckConfig = field(default_factory=PairCheckConfig)
 
     def __post_init__(self) -> None:
         self.mapper = BirdsEyeMapper(self.profile)
@@ -442,7 +443,7 @@ class HoughDetector:
         origin = Origin.NONE if left is None and right is None else Origin.SEARCH
         status = ""
         if left is not None and right is not None:
-            verdict = check_pair(left, right, self.view, self.gate)
+            verdict = check_pair(left, right, self.view, self.pair_check)
             if not verdict.ok:
                 conf *= 0.5
                 status = verdict.reason

@@ -11,7 +11,7 @@ from ..types import LaneFit
 
 
 @dataclass(frozen=True)
-class GateConfig:
+class PairCheckConfig:
     """Limits for trusting a left/right pair.
 
     Attributes:
@@ -61,7 +61,7 @@ def lane_metrics(left: LaneFit, right: LaneFit, view: BirdsEyeView) -> tuple[flo
 
 
 def check_pair(
-    left: LaneFit, right: LaneFit, view: BirdsEyeView, config: GateConfig = GateConfig()
+    left: LaneFit, right: LaneFit, view: BirdsEyeView, config: PairCheckConfig = PairCheckConfig()
 ) -> GateResult:
     """The sanity gate: width in metres, near-parallel sides, agreeing curvature."""
     h = view.size_px[1]

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..camera.view import BirdsEyeView
 from ..types import LaneFit, Lanes, Origin
-from .geometry import GateConfig, check_pair
+from .geometry import PairCheckConfig, check_pair
 from .kalman import LineKalman
 
 
@@ -23,7 +23,7 @@ class LaneTracker:
 
     Args:
         view: the bird's-eye view the fits live in.
-        gate: sanity-gate limits.
+        pair_check: limits of the left/right sanity test.
         max_coast: frames to coast; more rides out longer dropouts but keeps showing a
             lane that may have gone.
         max_jump_px: innovation beyond which a measurement is treated as an outlier.
@@ -34,13 +34,13 @@ class LaneTracker:
         self,
         view: BirdsEyeView,
         *,
-        gate: GateConfig = GateConfig(),
+        pair_check: PairCheckConfig = PairCheckConfig(),
         max_coast: int = 5,
         max_jump_px: float = 45.0,
         q_px: float = 3.0,
     ) -> None:
         self.view = view
-        self.gate = gate
+        self.pair_check = pair_check
         self.max_coast = max_coast
         self.max_jump_px = max_jump_px
         h = view.size_px[1]
@@ -85,7 +85,7 @@ class LaneTracker:
         pair_ok = (
             measured[0] is not None
             and measured[1] is not None
-            and check_pair(measured[0], measured[1], self.view, self.gate).ok
+            and check_pair(measured[0], measured[1], self.view, self.pair_check).ok
         )
         if pair_ok or (tracking and any(m is not None for m in measured)):
             # Either a clean pair, or one side confirms a live track: update what we have.
@@ -111,7 +111,7 @@ class LaneTracker:
             pair_ok
             and left is not None
             and right is not None
-            and check_pair(left, right, self.view, self.gate).ok
+            and check_pair(left, right, self.view, self.pair_check).ok
         )
         if self.coasting:
             origin, conf = Origin.PREDICTED, 0.6**self.coasting

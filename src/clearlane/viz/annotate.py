@@ -147,20 +147,20 @@ def view_preview(image: np.ndarray, profile, *, grid_m: float = 5.0) -> np.ndarr
     cv2.fillPoly(layer, [poly.astype(np.int32)], (0, 200, 255))
     cv2.addWeighted(layer, 0.25, left, 0.75, 0, dst=left)
     cv2.polylines(left, [poly.astype(np.int32)], True, (0, 200, 255), 2, cv2.LINE_AA)
-    top = mapper.warp(image)
+    bev = mapper.warp(image)
     lane_px = LANE_WIDTH_M / mx
     for k in range(-4, 5):  # lane-width columns around the camera's axis
         x = prof.view.vehicle_x_px + (k + 0.5) * lane_px
         if 0 <= x < bw:
-            cv2.line(top, (int(x), 0), (int(x), bh - 1), (255, 200, 0), 1, cv2.LINE_AA)
+            cv2.line(bev, (int(x), 0), (int(x), bh - 1), (255, 200, 0), 1, cv2.LINE_AA)
             line = mapper.bev_to_image(
                 np.column_stack([np.full(20, x), np.linspace(0, bh - 1, 20)])
             )
             cv2.polylines(left, [line.astype(np.int32)], False, (255, 200, 0), 1, cv2.LINE_AA)
     for j in range(1, int(bh * my / grid_m) + 1):
         y = bh - 1 - j * grid_m / my
-        cv2.line(top, (0, int(y)), (bw - 1, int(y)), (200, 200, 200), 1, cv2.LINE_AA)
-        _text(top, f"+{j * grid_m:g} m", (4, int(y) - 4), 0.45)
+        cv2.line(bev, (0, int(y)), (bw - 1, int(y)), (200, 200, 200), 1, cv2.LINE_AA)
+        _text(bev, f"+{j * grid_m:g} m", (4, int(y) - 4), 0.45)
     scale = max(0.5, w / 1600)
     notes = prof.notes or {}
     _text(
@@ -173,5 +173,5 @@ def view_preview(image: np.ndarray, profile, *, grid_m: float = 5.0) -> np.ndarr
         _text(
             left, f"camera auto, confidence {notes['confidence']:.2f}", (12, int(60 * scale)), scale
         )
-    right = cv2.resize(top, (round(bw * h / bh), h), interpolation=cv2.INTER_LINEAR)
+    right = cv2.resize(bev, (round(bw * h / bh), h), interpolation=cv2.INTER_LINEAR)
     return np.hstack([left, right])
