@@ -26,12 +26,15 @@ from __future__ import annotations
 
 import glob
 import json
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from clearlane.io.sources import iter_frames, read_image
+from clearlane.pipeline import LanePipeline
 from clearlane.rain.looks import apply_looks, look_preset
 from clearlane.rain.score import RainGate, RainNetScorer, RainScorer, default_scorer
 from common import parse_args
@@ -113,6 +116,14 @@ def measure(data: Path, scorer: RainScorer) -> dict:
             "called_rainy": share(frames[::5]),
             "gate_derains": derained / len(frames),
         }
+    # the cost of one score on a 1280x720 frame (median of 30, after a warm-up)
+    frame = next(iter_frames(data / DRY_CLIPS[0])).image
+    scorer(frame)
+    times = []
+    for _ in range(30):
+        t0 = time.perf_counter()
+        scorer(frame)
+        times.append(time.perf_counter() - t0)
     dry = [v["called_rainy"] for v in video.values()]
     return {
         "scorer": type(scorer).__name__,
@@ -122,6 +133,8 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         "balanced_accuracy": float(np.mean([s["balanced"] for s in sets.values()])),
         "dry_video": video,
         "dry_video_called_rainy": float(np.mean(dry)) if dry else None,
+        "ms_per_score_1280x720": 1000 * statistics.median(times),
+        "run_scores_every_frames": LanePipeline.__dataclass_fields__["rain_every"].default,
     }
 
 
@@ -146,6 +159,7 @@ def main() -> None:
             f"clean->rainy {s['clean_called_rainy']:.3f}  balanced {s['balanced']:.3f}"
         )
     print(f"balanced accuracy (mean of the four) {result['balanced_accuracy']:.3f}")
+    print(f"one score: {result['ms_per_score_1280x720']:.1f} ms per 1280x720 frame")
     for name, v in result["dry_video"].items():
         print(f"dry {name:<28} called rainy {v['called_rainy']:.3f}  gate {v['gate_derains']:.3f}")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -212,6 +212,8 @@ class LanePipeline:
             if self.rain_gate is not None:
                 with pre("rain_score"):
                     rainy, score = self.rain_gate(image)
+                if score is None:  # not a scoring frame: no stage ran
+                    del pre.ms["rain_score"]
             if rainy:
                 native = self.derain_scale * self.camera.image_size[0] / size[0]
                 with pre("derain"):
