@@ -110,7 +110,9 @@ def label_images(labels: str | Path, root: str | Path, *, limit: int = 12) -> li
     """Up to ``limit`` of the labelled frames, evenly chosen: what ``--camera auto`` sets
     the view up from when scoring (the labels themselves are not read)."""
     records = read_labels(labels)
-    idx = np.unique(np.linspace(0, len(records) - 1, min(limit, len(records))).round())
+    from .camera.auto import evenly
+
+    idx = evenly(len(records), limit)
     return [read_image(frame_path(Path(root), records[int(i)]["raw_file"])) for i in idx]
 
 

@@ -488,6 +488,11 @@ def estimate_camera(
     return replace(est, profile=replace(prof, notes=notes))
 
 
+def evenly(count: int, n: int) -> np.ndarray:
+    """Up to ``n`` indices spread evenly over ``range(count)``, first and last included."""
+    return np.unique(np.linspace(0, count - 1, min(n, count)).round().astype(int))
+
+
 def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
     """Up to ``n`` frames spread through a video (keyframes near evenly spaced times, so
     only ``n`` frames are decoded), evenly chosen images of a folder, or one image.
@@ -505,14 +510,14 @@ def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
             first.append(f.image)
             if len(first) >= 72:
                 break
-        idx = np.unique(np.linspace(0, len(first) - 1, min(n, len(first))).round().astype(int))
+        idx = evenly(len(first), n)
         return [first[i] for i in idx]
     p = Path(source)
     if p.is_dir():
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
             raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
-        idx = np.unique(np.linspace(0, len(files) - 1, min(n, len(files))).round().astype(int))
+        idx = evenly(len(files), n)
         return [read_image(files[i]) for i in idx]
     if not (p.is_file() and is_video(p)):
         return [next(iter_frames(p)).image]
@@ -540,7 +545,7 @@ def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
         pass  # a damaged tail: the keyframes before it still serve
     finally:
         container.close()
-    idx = np.unique(np.linspace(0, len(keys) - 1, min(n, len(keys))).round().astype(int))
+    idx = evenly(len(keys), n)
     out = [cv2.cvtColor(keys[i], cv2.COLOR_YUV2BGR_I420) for i in idx] if keys else []
     if len(out) < min(n, 6):
         # few keyframes (a long GOP): decoding to spread-out frames would decode the whole
@@ -550,9 +555,9 @@ def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
             first.append(f.image)
             if len(first) >= 72:
                 break
-        idx = np.unique(np.linspace(0, len(first) - 1, min(n, len(first))).round().astype(int))
+        idx = evenly(len(first), n)
         out = out + [first[i] for i in idx]
-        out = [out[i] for i in np.linspace(0, len(out) - 1, min(n, len(out))).round().astype(int)]
+        out = [out[i] for i in evenly(len(out), n)]
     return out
 
 

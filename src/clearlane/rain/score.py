@@ -40,6 +40,18 @@ WIDTH_PX = 640
 MIN_LOG_DENSITY = float(np.log(1e-3))  # under 0.1 % of pixels on a bright line
 
 
+def grey_at_width(image: np.ndarray, width_px: int) -> np.ndarray:
+    """Grey uint8 copy resized to ``width_px`` wide, so the streak scale a score sees does
+    not depend on the camera: (H', width_px)."""
+    a = np.asarray(image)
+    grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
+    h, w = grey.shape
+    if w != width_px:
+        size = (width_px, max(2, round(h * width_px / w)))
+        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+    return grey
+
+
 def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
     """The six rain cues of one frame (see the module docstring).
 
@@ -50,12 +62,7 @@ def rain_features(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
     Returns:
         (6,) float64 in the order of ``FEATURES``.
     """
-    a = np.asarray(image)
-    grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
-    h, w = grey.shape
-    if w != width_px:
-        size = (width_px, max(2, round(h * width_px / w)))
-        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+    grey = grey_at_width(image, width_px)
 
     def out(name: str) -> np.ndarray:
         return _SCRATCH(name, grey.shape)
@@ -221,12 +228,7 @@ def fit_logistic(
 def net_input(image: np.ndarray, *, width_px: int = WIDTH_PX) -> np.ndarray:
     """The learned score's input: grey, ``width_px`` wide, zero mean and unit deviation
     (so exposure does not matter): (H', width_px) float32."""
-    a = np.asarray(image)
-    grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
-    h, w = grey.shape
-    if w != width_px:
-        size = (width_px, max(2, round(h * width_px / w)))
-        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+    grey = grey_at_width(image, width_px)
     g = grey.astype(np.float32) * np.float32(1 / 255)
     mean, sd = cv2.meanStdDev(g)
     return (g - np.float32(mean[0, 0])) * np.float32(1 / max(float(sd[0, 0]), 0.02))
