@@ -108,9 +108,10 @@ class LanePipeline:
             rain score calls some clean frames rainy, and deraining a clean frame can thin
             its dashes.
         rain_every: ``auto`` scores every N-th frame (1 for unrelated images). The learned
-            score costs about 10-20 ms on one core, so every 120th frame (5 s of 24 fps
-            video; rain does not come and go faster) keeps it under a tenth of the time of
-            dry video detected at 450 frames/s.
+            score costs about 18 ms per 1280x720 frame on two cores, so every 240th frame
+            (10 s of 24 fps video; rain does not come and go faster) keeps it near 5 % of
+            the time of dry video detected at 450-480 frames/s (every 120th measured
+            9.2-10.9 %).
 
     Example:
         >>> pipe = LanePipeline("udacity")                          # doctest: +SKIP
@@ -127,7 +128,7 @@ class LanePipeline:
     derain_model: str = DEFAULT_MODEL
     derain_region: str = "road"
     derain_scale: float = 0.7
-    rain_every: int = 120
+    rain_every: int = 240
     rain_lag: int = 0
     derain_check: bool = True
 

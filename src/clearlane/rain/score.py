@@ -37,6 +37,7 @@ FEATURES = (
     "log_fine_coarse",
 )
 WIDTH_PX = 640
+SCORE_THREADS = 2
 MIN_LOG_DENSITY = float(np.log(1e-3))  # under 0.1 % of pixels on a bright line
 
 
@@ -285,9 +286,9 @@ class RainNetScorer:
             import onnxruntime as ort
 
             opts = ort.SessionOptions()
-            # one thread and no spinning: the score must not take the second core from
-            # OpenCV's detector threads between frames
-            opts.intra_op_num_threads = 1
+            # both cores while it runs (the pipeline waits for it), and no spinning after:
+            # idle pool threads must not take a core from OpenCV's detector threads
+            opts.intra_op_num_threads = SCORE_THREADS
             opts.inter_op_num_threads = 1
             opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
             try:
