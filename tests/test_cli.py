@@ -238,3 +238,10 @@ def test_inputs_are_never_overwritten(tmp_path, samples):
 def test_unknown_method_lists_the_known_ones(samples, tmp_path):
     res = run("detect", str(samples / "frames"), "--method", "magic", "-o", str(tmp_path / "o"))
     assert_one_line_error(res, "progressive, basic")
+
+
+def test_help_shows_flags_as_flags():
+    for cmd in ("detect", "run", "train"):
+        res = run(cmd, "--help")
+        assert res.returncode == 0, res.stderr
+        assert "<bool>" not in res.stdout, cmd  # a flag takes no value

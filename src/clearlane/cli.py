@@ -886,6 +886,31 @@ def demo(
     typer.echo(f"\ndemo outputs in {output.resolve()}; open rainy_clip/report/index.html")
 
 
+def _command():
+    """The click command behind ``app``, with on/off options shown as flags in ``--help``
+    (typer 0.29 prints a ``<bool>`` value placeholder after them, as if they took one)."""
+    cmd = typer.main.get_command(app)
+
+    def flags(c) -> None:
+        for p in getattr(c, "params", []):
+            if getattr(p, "is_flag", False):
+                p.metavar = ""
+        made = c.get_help_option  # --help is made per context, not kept in params
+
+        def help_option(ctx, made=made):
+            opt = made(ctx)
+            if opt is not None:
+                opt.metavar = ""
+            return opt
+
+        c.get_help_option = help_option
+        for sub in getattr(c, "commands", {}).values():
+            flags(sub)
+
+    flags(cmd)
+    return cmd
+
+
 def _as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -901,7 +926,7 @@ def main() -> None:
             signal.signal(getattr(signal, name), _as_interrupt)
     try:
         # Outside standalone mode typer turns Ctrl-C and typer.Exit into a returned code.
-        rc = app(standalone_mode=False)
+        rc = _command().main(standalone_mode=False)
         if isinstance(rc, int) and rc:
             if rc == 130:
                 typer.echo("interrupted; outputs are valid up to the last frame written", err=True)
