@@ -18,27 +18,12 @@ import argparse
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
 from clearlane.rain.dataset import load_clean_frames
-from clearlane.rain.looks import SCENE_LOOKS, LookMix, apply_looks
+from clearlane.rain.looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
 from clearlane.rain.score import FEATURES, fit_logistic, rain_features
-
-
-def jitter_clean(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    out = img.astype(np.float32) * rng.uniform(0.7, 1.2) + rng.uniform(-20, 20)
-    if rng.random() < 0.5:  # sharper, more textured cameras than Udacity's
-        blur = cv2.GaussianBlur(out, (0, 0), 1.5)
-        out = out + rng.uniform(0.5, 2.0) * (out - blur)
-    if rng.random() < 0.5:
-        out += rng.normal(0, rng.uniform(1, 4), out.shape)
-    out = np.clip(out, 0, 255).astype(np.uint8)
-    if rng.random() < 0.5:
-        q = int(rng.integers(30, 90))
-        out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, q])[1], 1)
-    return out
 
 
 def to_uint8(img: np.ndarray) -> np.ndarray:
@@ -65,11 +50,11 @@ def main() -> None:
         for _ in range(args.repeats):
             looks = scene_only.draw(rng)  # no primary rain: the mix has none to add
             dry, _ = apply_looks(f, looks, rng) if looks else (f, f)
-            x.append(rain_features(jitter_clean(to_uint8(dry), rng)))
+            x.append(rain_features(camera_jitter(to_uint8(dry), rng)))
             y.append(0)
             rainy, _ = apply_looks(f, mix.draw(rng), rng)
             rainy = to_uint8(rainy)
-            x.append(rain_features(jitter_clean(rainy, rng) if rng.random() < 0.5 else rainy))
+            x.append(rain_features(camera_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
             y.append(1)
     x, y = np.array(x), np.array(y)
     mean, std, w, b = fit_logistic(x, y)

@@ -493,6 +493,18 @@ def evenly(count: int, n: int) -> np.ndarray:
     return np.unique(np.linspace(0, count - 1, min(n, count)).round().astype(int))
 
 
+def _first_seconds(source, n: int, *, frames: int = 72) -> list[np.ndarray]:
+    """``n`` frames spread over the first ``frames`` (3 s at 24 fps) of a video or stream."""
+    from ..io.sources import iter_frames
+
+    first = []
+    for f in iter_frames(source):
+        first.append(f.image)
+        if len(first) >= frames:
+            break
+    return [first[i] for i in evenly(len(first), n)]
+
+
 def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
     """Up to ``n`` frames spread through a video (keyframes near evenly spaced times, so
     only ``n`` frames are decoded), evenly chosen images of a folder, or one image.
@@ -505,13 +517,7 @@ def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
     from ..io.sources import IMAGE_SUFFIXES, is_stream, is_video, iter_frames, read_image
 
     if is_stream(source):  # live: the first seconds, then the stream is opened for the run
-        first = []
-        for f in iter_frames(source):
-            first.append(f.image)
-            if len(first) >= 72:
-                break
-        idx = evenly(len(first), n)
-        return [first[i] for i in idx]
+        return _first_seconds(source, n)
     p = Path(source)
     if p.is_dir():
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
@@ -550,13 +556,7 @@ def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
     if len(out) < min(n, 6):
         # few keyframes (a long GOP): decoding to spread-out frames would decode the whole
         # clip, so take the first seconds as well, where the car has moved a few lengths
-        first = []
-        for f in iter_frames(p):
-            first.append(f.image)
-            if len(first) >= 72:
-                break
-        idx = evenly(len(first), n)
-        out = out + [first[i] for i in idx]
+        out = out + _first_seconds(p, n)
         out = [out[i] for i in evenly(len(out), n)]
     return out
 

@@ -766,6 +766,22 @@ class LookMix:
         return looks
 
 
+def camera_jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Camera variety on a uint8 BGR frame: exposure, sharpening, noise, JPEG; what a
+    rain score must not take for rain."""
+    out = img.astype(np.float32) * rng.uniform(0.7, 1.2) + rng.uniform(-20, 20)
+    if rng.random() < 0.4:
+        blur = cv2.GaussianBlur(out, (0, 0), 1.5)
+        out = out + rng.uniform(0.5, 2.0) * (out - blur)
+    if rng.random() < 0.4:
+        out += rng.normal(0, rng.uniform(1, 5), out.shape).astype(np.float32)
+    out = np.clip(out, 0, 255).astype(np.uint8)
+    if rng.random() < 0.5:
+        q = int(rng.integers(30, 95))
+        out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, q])[1], 1)
+    return out
+
+
 def apply_looks(
     clean: np.ndarray, looks, rng: np.random.Generator, *, frame: Frame | None = None
 ) -> tuple[np.ndarray, np.ndarray]:

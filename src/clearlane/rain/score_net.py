@@ -20,13 +20,12 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .looks import SCENE_LOOKS, LookMix, apply_looks
+from .looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
 from .score import WIDTH_PX, net_input
 
 
@@ -47,21 +46,6 @@ class RainNet(nn.Module):
             x = F.relu(conv(x))
         pooled = torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], dim=1)
         return self.head(pooled)[:, 0]
-
-
-def _jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Camera variety on a uint8 BGR frame: exposure, sharpening, noise, JPEG."""
-    out = img.astype(np.float32) * rng.uniform(0.7, 1.2) + rng.uniform(-20, 20)
-    if rng.random() < 0.4:
-        blur = cv2.GaussianBlur(out, (0, 0), 1.5)
-        out = out + rng.uniform(0.5, 2.0) * (out - blur)
-    if rng.random() < 0.4:
-        out += rng.normal(0, rng.uniform(1, 5), out.shape).astype(np.float32)
-    out = np.clip(out, 0, 255).astype(np.uint8)
-    if rng.random() < 0.5:
-        q = int(rng.integers(30, 95))
-        out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, q])[1], 1)
-    return out
 
 
 def render_pool(
@@ -92,7 +76,7 @@ def render_pool(
         for _ in range(repeats):
             looks = scene.draw(rng)  # no primary rain in this mix: only scene looks
             dry = apply_looks(f, looks, rng)[0] if looks else f
-            xs.append(net_input(_jitter(np.round(dry * 255).astype(np.uint8), rng)))
+            xs.append(net_input(camera_jitter(np.round(dry * 255).astype(np.uint8), rng)))
             ys.append(0)
             wet, base = apply_looks(f, mix.draw(rng), rng)
             if rng.random() < fade:
@@ -100,7 +84,7 @@ def render_pool(
                 # shutter): the same rain at a fraction of its contrast is still rain
                 wet = base + float(rng.uniform(0.15, 1.0)) * (wet - base)
             rainy = np.round(np.clip(wet, 0, 1) * 255).astype(np.uint8)
-            xs.append(net_input(_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
+            xs.append(net_input(camera_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
             ys.append(1)
     return xs, np.array(ys, np.float32)
 
