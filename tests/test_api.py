@@ -10,6 +10,7 @@ import clearlane
 # every public name: adding one is a decision, removing one breaks users
 EXPECTED = {
     "BasicDetector",
+    "BatchResult",
     "BirdsEyeMapper",
     "BirdsEyeView",
     "Calibration",
@@ -43,6 +44,7 @@ EXPECTED = {
     "RainSample",
     "RainScorer",
     "RainVideo",
+    "RunOptions",
     "SearchConfig",
     "ThresholdConfig",
     "VideoReader",
@@ -78,6 +80,8 @@ EXPECTED = {
     "read_image",
     "rgb2y",
     "road_to_image_homography",
+    "run_batch",
+    "run_clip",
     "run_to_outputs",
     "sample",
     "sample_frames",

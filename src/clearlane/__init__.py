@@ -11,6 +11,7 @@ Lanes (chapter Sect. 3), synthetic rain (Sect. 2.1) and image metrics (Sect. 4).
 from importlib import resources
 from pathlib import Path
 
+from .batch import BatchResult, run_batch
 from .camera.auto import CameraEstimate, auto_profile, estimate_camera, sample_frames
 from .camera.calibration import Calibration, CalibrationReport, calibrate_camera
 from .camera.profile import BirdsEyeMapper, CameraProfile, profile_from_road_points
@@ -34,7 +35,7 @@ from .rain.looks import LOOKS, LookMix, apply_looks, look_preset
 from .rain.model import PRESETS, RainParams, RainSample, RainVideo, preset, synthesize
 from .rain.score import RainGate, RainNetScorer, RainScorer, default_scorer, rain_features
 from .rain.spectrum import anisotropy, directional_energy, dominant_angle_deg
-from .runner import run_to_outputs
+from .runner import RunOptions, run_clip, run_to_outputs
 from .types import FitFailure, LaneFit, Lanes, Origin
 from .viz.annotate import annotate
 
@@ -60,6 +61,7 @@ __all__ = [
     "LOOKS",
     "PRESETS",
     "BasicDetector",
+    "BatchResult",
     "BirdsEyeMapper",
     "BirdsEyeView",
     "Calibration",
@@ -91,6 +93,7 @@ __all__ = [
     "RainSample",
     "RainScorer",
     "RainVideo",
+    "RunOptions",
     "SearchConfig",
     "ThresholdConfig",
     "VideoReader",
@@ -126,6 +129,8 @@ __all__ = [
     "read_image",
     "rgb2y",
     "road_to_image_homography",
+    "run_batch",
+    "run_clip",
     "run_to_outputs",
     "sample",
     "sample_frames",

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
 
@@ -19,7 +18,7 @@ from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
 from .io.writers import check_not_input
-from .pipeline import LanePipeline
+from .runner import RunOptions, camera_for, pipeline_for
 from .types import LANE_WIDTH_M
 
 app = typer.Typer(
@@ -211,27 +210,12 @@ def view(
 
 
 _TRAIN = TrainConfig()  # the training defaults, in one place
-_PIPE = {f.name: f.default for f in fields(LanePipeline)}  # the pipeline's, likewise
+_RUN = RunOptions()  # the run defaults (the pipeline's among them), likewise
 
 DERAIN_HELP = (
     "none | auto (derain only frames the rain score calls rainy) | a bundled model "
     "(rrbc_fast, ...) | FILE.onnx"
 )
-
-
-def _pipeline(camera, method, track, derain, auto_model, region, scale, rain_every):
-    from .pipeline import LanePipeline
-
-    return LanePipeline(
-        camera,
-        method=method,
-        track=track,
-        derain=derain,
-        derain_model=auto_model,
-        derain_region=region,
-        derain_scale=scale,
-        rain_every=rain_every,
-    )
 
 
 # Options shared by `detect` and `run`.
@@ -267,21 +251,6 @@ LaneWidthOpt = Annotated[
 ]
 
 
-def _camera(camera: str, source: Path, focal_px, hfov_deg, lane_width_m, *, images=None):
-    """(profile or name, the estimate or None); ``auto`` sets the view up from ``source``
-    (or from ``images``, a list of frames) and says what it found on stderr."""
-    if camera != "auto":
-        if focal_px is not None or hfov_deg is not None:
-            raise ClearlaneError("--focal-px and --hfov-deg go with --camera auto")
-        return camera, None
-    from .camera.auto import auto_profile, estimate_camera
-
-    kw = {"focal_px": focal_px, "hfov_deg": hfov_deg, "lane_width_m": lane_width_m}
-    est = estimate_camera(images, **kw) if images is not None else auto_profile(source, **kw)
-    typer.echo(est.describe(), err=True)
-    return est.profile, est
-
-
 NoTrackOpt = Annotated[
     bool, typer.Option("--no-track", help="Search every frame from scratch (no Kalman tracking).")
 ]
@@ -312,48 +281,66 @@ def detect(
         bool, typer.Option("--no-video", help="Video input: write JSON lines only.")
     ] = False,
     sequence: SequenceOpt = False,
+    threads: ThreadsOpt = None,
 ) -> None:
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
-    from .io.sources import is_video
-    from .runner import output_folder, run_to_outputs
+    from .runner import run_clip
 
-    # Tracking assumes frame-to-frame continuity: true of a video, not of a folder of photos.
-    track = not no_track and (is_video(input) or sequence)
-    output_folder(input, output)  # refuse a bad input or output before setting up
-    profile, estimate = _camera(camera, input, focal_px, hfov_deg, lane_width)
-    summary = run_to_outputs(
-        input,
-        output,
+    options = RunOptions(
+        derain="none",
+        camera=camera,
+        focal_px=focal_px,
+        hfov_deg=hfov_deg,
+        lane_width_m=lane_width,
         method=method,
-        camera=profile,
-        camera_estimate=estimate,
-        track=track,
-        jsonl=jsonl,
-        debug=debug,
+        track=not no_track,
+        sequence=sequence,
+        compare=False,
+        report=False,
         video=not no_video,
-        progress=_progress,
+        debug=debug,
     )
-    _print_summary(summary)
+    _set_threads(threads)
+    _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
+
+
+DerainOpt = Annotated[str, typer.Option(help=DERAIN_HELP)]
+ModelOpt = Annotated[
+    str, typer.Option(help="The model --derain auto uses (bundled name or .onnx).")
+]
+RegionOpt = Annotated[
+    str, typer.Option(help="road: derain only what the detector reads | full: whole frame")
+]
+ScaleOpt = Annotated[
+    float, typer.Option(help="Run the derainer at this fraction of the camera's resolution.")
+]
+RainEveryOpt = Annotated[
+    int, typer.Option(help="--derain auto on video: score the rain every N frames.")
+]
+CompareOpt = Annotated[
+    bool, typer.Option("--compare/--lanes-only", help="Video/images as input | derained | lanes.")
+]
+ThreadsOpt = Annotated[
+    int | None,
+    typer.Option(
+        help="Threads for OpenCV, onnxruntime, decoding and encoding (default: each library's "
+        "own; 1 runs on one core)."
+    ),
+]
+ReportOpt = Annotated[
+    bool, typer.Option("--report/--no-report", help="Write report/ (plots, index.html).")
+]
 
 
 @app.command()
 def run(
     input: InputArg,
     output: OutputOpt = None,
-    derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "auto",
-    model: Annotated[
-        str, typer.Option(help="The model --derain auto uses (bundled name or .onnx).")
-    ] = DEFAULT_MODEL,
-    region: Annotated[
-        str, typer.Option(help="road: derain only what the detector reads | full: whole frame")
-    ] = _PIPE["derain_region"],
-    scale: Annotated[
-        float,
-        typer.Option(help="Run the derainer at this fraction of the camera's resolution."),
-    ] = _PIPE["derain_scale"],
-    rain_every: Annotated[
-        int, typer.Option(help="--derain auto on video: score the rain every N frames.")
-    ] = _PIPE["rain_every"],
+    derain: DerainOpt = "auto",
+    model: ModelOpt = DEFAULT_MODEL,
+    region: RegionOpt = _RUN.region,
+    scale: ScaleOpt = _RUN.scale,
+    rain_every: RainEveryOpt = _RUN.rain_every,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -361,35 +348,177 @@ def run(
     method: MethodOpt = "progressive",
     no_track: NoTrackOpt = False,
     sequence: SequenceOpt = False,
-    compare: Annotated[
-        bool,
-        typer.Option("--compare/--lanes-only", help="Video/images as input | derained | lanes."),
-    ] = True,
-    report: Annotated[
-        bool, typer.Option("--report/--no-report", help="Write report/ (plots, index.html).")
-    ] = True,
+    compare: CompareOpt = True,
+    report: ReportOpt = True,
     jsonl: JsonlOpt = None,
+    threads: ThreadsOpt = None,
 ) -> None:
     """The main job: frames -> derain -> detect -> track; writes the annotated (side by side)
     video or images, JSON lines, summary.json and a report folder with plots and HTML."""
-    from .io.sources import is_video
-    from .runner import output_folder, run_to_outputs
+    from .runner import run_clip
 
-    track = not no_track and (is_video(input) or sequence)
-    output_folder(input, output)
-    profile, estimate = _camera(camera, input, focal_px, hfov_deg, lane_width)
-    pipe = _pipeline(profile, method, track, derain, model, region, scale, rain_every)
-    summary = run_to_outputs(
-        input,
-        output,
-        pipeline=pipe,
-        camera_estimate=estimate,
-        jsonl=jsonl,
-        compare=compare and pipe.derainer is not None,
+    options = RunOptions(
+        derain=derain,
+        model=model,
+        region=region,
+        scale=scale,
+        rain_every=rain_every,
+        camera=camera,
+        focal_px=focal_px,
+        hfov_deg=hfov_deg,
+        lane_width_m=lane_width,
+        method=method,
+        track=not no_track,
+        sequence=sequence,
+        compare=compare,
         report=report,
-        progress=_progress,
     )
-    _print_summary(summary)
+    _set_threads(threads)
+    _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
+
+
+def _set_threads(threads: int | None) -> None:
+    if threads is not None:
+        if threads < 1:
+            raise ClearlaneError(f"--threads {threads}: need at least one")
+        from .threads import set_threads
+
+        set_threads(threads)
+
+
+def _err(text: str) -> None:
+    typer.echo(text, err=True)
+
+
+@app.command()
+def batch(
+    inputs: Annotated[
+        list[str],
+        typer.Argument(
+            help="Videos, folders (every video below; every folder of images is one clip), "
+            "globs, or manifests (.txt/.csv/.lst, one path per line); local or fsspec URLs."
+        ),
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Local worker processes (default: the core count)."),
+    ] = None,
+    threads: Annotated[
+        int,
+        typer.Option(
+            help="Threads per worker for its clip (1: a worker per core decodes, detects "
+            "and encodes on one core; raise it when clips are fewer than cores)."
+        ),
+    ] = 1,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="A Dask scheduler to use instead of a local cluster (tcp://host:8786)."),
+    ] = None,
+    dashboard: Annotated[
+        bool, typer.Option("--dashboard/--no-dashboard", help="Serve the local Dask dashboard.")
+    ] = True,
+    derain: DerainOpt = "auto",
+    model: ModelOpt = DEFAULT_MODEL,
+    region: RegionOpt = _RUN.region,
+    scale: ScaleOpt = _RUN.scale,
+    rain_every: RainEveryOpt = _RUN.rain_every,
+    camera: CameraOpt = "auto",
+    focal_px: FocalOpt = None,
+    hfov_deg: HfovOpt = None,
+    lane_width: LaneWidthOpt = LANE_WIDTH_M,
+    method: MethodOpt = "progressive",
+    no_track: NoTrackOpt = False,
+    compare: CompareOpt = True,
+    report: ReportOpt = True,
+    video: Annotated[
+        bool, typer.Option("--video/--no-video", help="Write each clip's annotated video.")
+    ] = True,
+) -> None:
+    """`run` over many clips in parallel on Dask: OUT/<clip>/ per clip, OUT/fleet.parquet (a
+    row per frame), fleet_summary.json and fleet.html. Run it again to resume: complete
+    clips with the same settings are skipped. Exit 1 when any clip failed."""
+    from .batch import run_batch
+
+    options = RunOptions(
+        derain=derain,
+        model=model,
+        region=region,
+        scale=scale,
+        rain_every=rain_every,
+        camera=camera,
+        focal_px=focal_px,
+        hfov_deg=hfov_deg,
+        lane_width_m=lane_width,
+        method=method,
+        track=not no_track,
+        sequence=True,  # a folder given to batch is one drive's frames
+        compare=compare,
+        report=report,
+        video=video,
+    )
+    try:
+        res = run_batch(
+            inputs,
+            output,
+            options,
+            workers=workers,
+            threads=threads,
+            scheduler=scheduler,
+            dashboard=dashboard,
+            log=_err,
+            command="clearlane " + " ".join(sys.argv[1:]),
+        )
+    except KeyboardInterrupt:
+        typer.echo(
+            f"interrupted; {output}/fleet.parquet holds the clips that finished, and the "
+            "same command goes on with the rest",
+            err=True,
+        )
+        sys.exit(130)
+    done = [c for c in res.clips if c.status != "failed"]
+    frames = sum((c.summary or {}).get("frames", 0) for c in done)
+    typer.echo(
+        f"\n{len(res.clips)} clips in {res.seconds:.1f} s: "
+        f"{sum(c.status == 'done' for c in res.clips)} processed, "
+        f"{sum(c.status == 'skipped' for c in res.clips)} complete from before, "
+        f"{len(res.failed)} failed; {frames} frames"
+    )
+    if res.failed:
+        typer.echo(
+            f"failed: {', '.join(c.name for c in res.failed)} (errors above and in fleet.html)"
+        )
+    for k, v in res.outputs.items():
+        typer.echo(f"{k}: {v}")
+    if res.failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def serve(
+    runs_dir: Annotated[
+        Path, typer.Argument(help="The folder whose runs to show (run, detect, batch outputs).")
+    ] = Path("clearlane-out"),
+    host: Annotated[
+        str, typer.Option(help="Address to bind; anything but loopback is reachable by others.")
+    ] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port.")] = 8765,
+    max_upload_mb: Annotated[float, typer.Option(help="Largest upload accepted, MB.")] = 500,
+    jobs: Annotated[int, typer.Option(help="Uploaded runs processed at once.")] = 1,
+) -> None:
+    """A web viewer for runs: the list with thumbnails, each run's video with timelines synced
+    to it, lost stretches and per-frame JSON; uploads run in worker processes."""
+    try:
+        from .web.app import serve as serve_app
+    except ImportError as e:
+        raise ClearlaneError(
+            f"clearlane serve needs the web extra ({e.name} is missing): "
+            "pip install 'clearlane[serve]'"
+        ) from None
+    if jobs < 1:
+        raise ClearlaneError(f"--jobs {jobs}: need at least one")
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    serve_app(runs_dir, host=host, port=port, max_upload_mb=max_upload_mb, jobs=jobs, log=_err)
 
 
 def _print_summary(s: dict) -> None:
@@ -438,10 +567,8 @@ def eval_lanes(
     ] = None,
     derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "none",
     model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = DEFAULT_MODEL,
-    region: Annotated[str, typer.Option(help="road | full")] = _PIPE["derain_region"],
-    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = _PIPE[
-        "derain_scale"
-    ],
+    region: Annotated[str, typer.Option(help="road | full")] = _RUN.region,
+    scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = _RUN.scale,
     rain: Annotated[
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
@@ -459,8 +586,20 @@ def eval_lanes(
         from .evaluate import label_images
 
         images = label_images(gt, root, limit=12)
-    profile, _ = _camera(camera, root, focal_px, hfov_deg, lane_width, images=images)
-    pipe = _pipeline(profile, method, False, derain, model, region, scale, 1)
+    options = RunOptions(
+        derain=derain,
+        model=model,
+        region=region,
+        scale=scale,
+        rain_every=1,
+        camera=camera,
+        focal_px=focal_px,
+        hfov_deg=hfov_deg,
+        lane_width_m=lane_width,
+        method=method,
+    )
+    profile, _ = camera_for(options, root, images=images, log=_err)
+    pipe = pipeline_for(options, profile, track=False)
     res = evaluate_lanes(
         gt,
         root,
@@ -865,9 +1004,7 @@ def demo(
     typer.echo(f"bundled samples: {samples} (MIT, see LICENSE-udacity.txt there)")
     typer.echo(f"\n== {clip.name} with synthetic '{preset}' rain")
     synthesize_path(clip, output / "rainy", preset=preset, seed=0, progress=_progress)
-    pipe = _pipeline(
-        "udacity", "progressive", True, "auto", DEFAULT_MODEL, "road", 0.7, _PIPE["rain_every"]
-    )
+    pipe = pipeline_for(RunOptions(), "udacity", track=True)
     s = run_to_outputs(
         output / "rainy" / "rainy.mp4",
         output / "rainy_clip",
@@ -878,7 +1015,7 @@ def demo(
     )
     _print_summary(s)
     typer.echo(f"\n== {frames.name} (clean)")
-    pipe = _pipeline("udacity", "progressive", False, "auto", DEFAULT_MODEL, "road", 0.7, 1)
+    pipe = pipeline_for(RunOptions(rain_every=1), "udacity", track=False)
     s = run_to_outputs(
         frames, output / "frames", pipeline=pipe, debug=True, report=True, progress=_progress
     )

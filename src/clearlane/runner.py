@@ -8,13 +8,15 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from .camera.auto import ViewWatch, estimate_camera
+from .camera.auto import ViewWatch, auto_profile, estimate_camera
 from .camera.profile import CameraProfile
+from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image
@@ -47,6 +49,125 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
     if src.is_dir() and out.resolve() == src.resolve():
         raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
     return out
+
+
+_PIPE = {f.name: f.default for f in fields(LanePipeline)}
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What a run is asked for: the options ``clearlane run`` takes, in one value that
+    ``run``, ``detect`` and every clip of ``batch`` share (and that ``batch`` keys its
+    resume on).
+
+    Attributes:
+        derain: ``auto`` (derain frames the rain score calls rainy), ``none``, a bundled
+            model or an ``.onnx`` file (every frame).
+        model: the model ``auto`` uses.
+        region, scale, rain_every: as :class:`~clearlane.pipeline.LanePipeline`'s
+            ``derain_region``, ``derain_scale`` and ``rain_every``.
+        camera: ``auto`` (the view from the footage), a bundled profile or a profile file.
+        focal_px, hfov_deg, lane_width_m: what ``auto`` may be told.
+        track: Kalman tracking for a video (and a folder with ``sequence``).
+        sequence: a folder holds consecutive frames of one drive.
+        compare: write input | derained | lanes side by side when a derainer is set.
+        report: write ``report/`` (plots, ``index.html``).
+        video: a video's annotated mp4 (off: JSON lines and the summary only).
+        debug: add the bird's-eye and binary panels.
+    """
+
+    derain: str = "auto"
+    model: str = DEFAULT_MODEL
+    region: str = _PIPE["derain_region"]
+    scale: float = _PIPE["derain_scale"]
+    rain_every: int = _PIPE["rain_every"]
+    camera: str = "auto"
+    focal_px: float | None = None
+    hfov_deg: float | None = None
+    lane_width_m: float = LANE_WIDTH_M
+    method: str = "progressive"
+    track: bool = True
+    sequence: bool = False
+    compare: bool = True
+    report: bool = True
+    video: bool = True
+    debug: bool = False
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def camera_for(options: RunOptions, source, *, images=None, log: Callable | None = None):
+    """(profile or profile name, the :class:`~clearlane.camera.auto.CameraEstimate` or
+    None). ``auto`` sets the view up from ``source`` (or ``images``, a list of frames) and
+    passes what it found to ``log``.
+
+    Raises:
+        ClearlaneError: focal or field of view given without ``auto``; no view found.
+    """
+    if options.camera != "auto":
+        if options.focal_px is not None or options.hfov_deg is not None:
+            raise ClearlaneError("--focal-px and --hfov-deg go with --camera auto")
+        return options.camera, None
+    kw = {
+        "focal_px": options.focal_px,
+        "hfov_deg": options.hfov_deg,
+        "lane_width_m": options.lane_width_m,
+    }
+    est = estimate_camera(images, **kw) if images is not None else auto_profile(source, **kw)
+    if log is not None:
+        log(est.describe())
+    return est.profile, est
+
+
+def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
+    """The :class:`LanePipeline` ``options`` ask for, on ``camera``."""
+    return LanePipeline(
+        camera,
+        method=options.method,
+        track=track,
+        derain=options.derain,
+        derain_model=options.model,
+        derain_region=options.region,
+        derain_scale=options.scale,
+        rain_every=options.rain_every,
+    )
+
+
+def run_clip(
+    input: str | Path,
+    output: str | Path | None = None,
+    options: RunOptions = RunOptions(),
+    *,
+    jsonl: str | Path | None = None,
+    progress: Callable | None = None,
+    log: Callable | None = None,
+) -> dict:
+    """``clearlane run`` as a function: set the view up (``camera="auto"``), build the
+    pipeline and write every output (see :func:`run_to_outputs`).
+
+    Tracking runs on a video, and on a folder only with ``options.sequence``: tracking
+    assumes frame-to-frame continuity, which a folder of photographs does not have.
+
+    Returns:
+        The run's summary.
+    """
+    output_folder(input, output)  # refuse a bad input or output before setting up
+    track = options.track and (is_video(input) or options.sequence)
+    camera, estimate = camera_for(options, input, log=log)
+    pipe = pipeline_for(options, camera, track=track)
+    return run_to_outputs(
+        input,
+        output,
+        pipeline=pipe,
+        camera_estimate=estimate,
+        jsonl=jsonl,
+        debug=options.debug,
+        video=options.video,
+        compare=options.compare and pipe.derainer is not None,
+        report=options.report,
+        progress=progress,
+    )
 
 
 def run_to_outputs(
@@ -171,6 +292,9 @@ def run_to_outputs(
                 stats.widths, pipe.camera.name, auto=camera_estimate is not None
             )
             summary = stats.summary(src, pipe, files.warnings)
+            summary["fps_video"] = fps if video_in else None
+            # what the pictures show, left to right (the viewer crops one panel out)
+            summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
             if camera_estimate is not None:
                 summary["camera_auto"] = camera_estimate.to_dict()
         files.close(summary, stats.timeline if report else None)

@@ -495,14 +495,19 @@ def evenly(count: int, n: int) -> np.ndarray:
 
 def _first_seconds(source, n: int, *, frames: int = 72) -> list[np.ndarray]:
     """``n`` frames spread over the first ``frames`` (3 s at 24 fps) of a video or stream."""
-    from ..io.sources import iter_frames
+    from ..io.sources import VideoReader
 
+    reader = VideoReader(source)
     first = []
-    for f in iter_frames(source):
-        first.append(f.image)
-        if len(first) >= frames:
-            break
-    return [first[i] for i in evenly(len(first), n)]
+    try:
+        for yuv in reader.planes():
+            first.append(yuv)
+            if len(first) >= frames:
+                break
+    finally:
+        reader.close()
+    # only the frames kept are converted: the other 60 cost a fifth of the set-up
+    return [cv2.cvtColor(first[i], cv2.COLOR_YUV2BGR_I420) for i in evenly(len(first), n)]
 
 
 def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:

@@ -46,7 +46,8 @@ class Derainer:
 
     Args:
         model: a bundled model name or an ``.onnx`` file (its ``.json`` metadata beside it).
-        threads: onnxruntime intra-op threads (default: all cores).
+        threads: onnxruntime intra-op threads (default: the cap of
+            :func:`clearlane.threads.set_threads`, else all cores).
         tile_px: tile side; larger is faster per pixel, smaller bounds memory.
         lazy: build the onnxruntime session on the first image instead of now (a corrupt
             model file is then reported there). ``--derain auto`` uses it: the session's
@@ -102,9 +103,14 @@ class Derainer:
     def _load(self):
         import onnxruntime as ort
 
+        from ..threads import thread_limit
+
         so = ort.SessionOptions()
-        if self.threads:
-            so.intra_op_num_threads = self.threads
+        threads = self.threads or thread_limit()
+        if threads:
+            so.intra_op_num_threads = threads
+            if threads == 1:
+                so.inter_op_num_threads = 1
         try:
             return ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types

@@ -165,7 +165,11 @@ class VideoReader:
             self._container.close()
             raise ClearlaneError(f"{self.label}: has no video stream")
         self._stream = self._container.streams.video[0]
+        from ..threads import thread_limit
+
         self._stream.thread_type = "AUTO"
+        if thread_limit():
+            self._stream.codec_context.thread_count = thread_limit()
         rate = self._stream.average_rate or self._stream.guessed_rate
         self.fps = float(rate) if rate else 25.0
         self.frame_count = int(self._stream.frames or 0)
@@ -175,31 +179,56 @@ class VideoReader:
     def close(self) -> None:
         self._container.close()
 
-    def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
+    def planes(self) -> Iterator[np.ndarray]:
+        """The frames as decoded, (H * 3/2, W) uint8 I420, in order, on this thread: for
+        callers that convert only some (``cv2.COLOR_YUV2BGR_I420``).
+
+        Raises:
+            ClearlaneError: a frame fails to decode (or a live stream breaks off).
+        """
         import av
 
-        i = -1
+        decoded = 0
         try:
-            for i, frame in enumerate(self._container.decode(self._stream)):
-                yuv = frame.to_ndarray(format="yuv420p")
-                # I420 -> BGR in OpenCV is ~2x cheaper than PyAV's own bgr24 conversion.
-                bgr = cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420)
+            for frame in self._container.decode(self._stream):
+                yield frame.to_ndarray(format="yuv420p")
+                decoded += 1
+        except (av.FFmpegError, OSError) as e:
+            what = "the stream broke off" if self.live else "failed to decode"
+            raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e})") from None
+
+    def _frames(self) -> Iterator[Frame]:
+        for i, yuv in enumerate(self.planes()):
+            # I420 -> BGR in OpenCV is ~2x cheaper than PyAV's own bgr24 conversion.
+            bgr = cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420)
+            yield Frame(i, bgr, f"{self._stem}_{i:06d}")
+
+    def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
+        try:
+            for item in self._frames():
                 while not stop.is_set():
                     try:
-                        out.put(Frame(i, bgr, f"{self._stem}_{i:06d}"), timeout=0.1)
+                        out.put(item, timeout=0.1)
                         break
                     except queue.Full:
                         continue
                 if stop.is_set():
                     return
-        except (av.FFmpegError, OSError) as e:
-            what = "the stream broke off" if self.live else "failed to decode"
-            out.put(ClearlaneError(f"{self.label}: frame {i + 1} {what} ({e})"))
-        except Exception as e:  # pragma: no cover - surfaced on the main thread
+        except Exception as e:  # surfaced on the main thread
             out.put(e)
         out.put(None)
 
     def __iter__(self) -> Iterator[Frame]:
+        from ..threads import thread_limit
+
+        if thread_limit() == 1:
+            # a one-thread budget (a batch worker per core): decode in line, so that one
+            # worker uses one core and N workers scale to N
+            try:
+                yield from self._frames()
+            finally:
+                self._container.close()
+            return
         q: queue.Queue = queue.Queue(maxsize=self._buffer)
         stop = threading.Event()
         worker = threading.Thread(target=self._decode, args=(q, stop), daemon=True)

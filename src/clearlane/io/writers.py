@@ -1,4 +1,4 @@
-"""Output writers: H.264 video on a thread, JSON lines, images.
+"""Output writers: H.264 video (on a thread), JSON lines, images.
 
 Every writer writes to ``<name>.part`` and renames to the real name only on a successful
 ``close()``, so a failed run never leaves a file that looks complete.
@@ -70,7 +70,8 @@ class JsonlWriter:
 
 
 class VideoWriter:
-    """H.264 (libx264 inside PyAV) mp4 writer; encoding runs on a background thread.
+    """H.264 (libx264 inside PyAV) mp4 writer; encoding runs on a background thread (in
+    line under a one-thread budget, :func:`clearlane.threads.set_threads`).
 
     Args:
         path: output .mp4.
@@ -79,6 +80,8 @@ class VideoWriter:
     """
 
     def __init__(self, path: str | Path, *, fps: float, crf: int = 23, buffer: int = 16) -> None:
+        from ..threads import thread_limit
+
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.fps = fps
@@ -86,32 +89,51 @@ class VideoWriter:
         self._q: queue.Queue = queue.Queue(maxsize=buffer)
         self._error: BaseException | None = None
         self._thread: threading.Thread | None = None
+        self._inline = thread_limit() == 1
+        self._container = self._stream = None
         self.count = 0
 
-    def _run(self, first: np.ndarray) -> None:
+    def _open(self, first: np.ndarray) -> None:
         from fractions import Fraction
 
         import av
 
+        from ..threads import thread_limit
+
+        h, w = first.shape[:2]
+        self._container = av.open(str(_part(self.path)), mode="w", format="mp4")
+        stream = self._container.add_stream(
+            "libx264", rate=Fraction(self.fps).limit_denominator(1001)
+        )
+        stream.width, stream.height = w - w % 2, h - h % 2
+        stream.pix_fmt = "yuv420p"
+        stream.options = {"crf": str(self.crf), "preset": "veryfast"}
+        if thread_limit():
+            stream.options = {**stream.options, "threads": str(thread_limit())}
+        self._stream = stream
+
+    def _encode(self, frame: np.ndarray | None) -> None:
+        import av
+
+        stream = self._stream
+        if frame is None:  # flush
+            for packet in stream.encode():
+                self._container.mux(packet)
+            self._container.close()
+            return
+        frame = frame[: stream.height, : stream.width]
+        vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="bgr24")
+        for packet in stream.encode(vf):
+            self._container.mux(packet)
+
+    def _run(self, first: np.ndarray) -> None:
         try:
-            h, w = first.shape[:2]
-            container = av.open(str(_part(self.path)), mode="w", format="mp4")
-            stream = container.add_stream(
-                "libx264", rate=Fraction(self.fps).limit_denominator(1001)
-            )
-            stream.width, stream.height = w - w % 2, h - h % 2
-            stream.pix_fmt = "yuv420p"
-            stream.options = {"crf": str(self.crf), "preset": "veryfast"}
+            self._open(first)
             frame = first
             while frame is not None:
-                frame = frame[: stream.height, : stream.width]
-                vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="bgr24")
-                for packet in stream.encode(vf):
-                    container.mux(packet)
+                self._encode(frame)
                 frame = self._q.get()
-            for packet in stream.encode():
-                container.mux(packet)
-            container.close()
+            self._encode(None)
         except BaseException as e:
             self._error = e
             while self._q.get() is not None:  # drain so the producer never blocks
@@ -120,7 +142,15 @@ class VideoWriter:
     def write(self, image: np.ndarray) -> None:
         if self._error is not None:
             raise ClearlaneError(f"{self.path}: video encoding failed ({self._error})")
-        if self._thread is None:
+        if self._inline:
+            try:
+                if self._container is None:
+                    self._open(image)
+                self._encode(image)
+            except Exception as e:
+                self._error = e
+                raise ClearlaneError(f"{self.path}: video encoding failed ({e})") from None
+        elif self._thread is None:
             self._thread = threading.Thread(target=self._run, args=(image.copy(),), daemon=True)
             self._thread.start()
         else:
@@ -128,11 +158,26 @@ class VideoWriter:
         self.count += 1
 
     def close(self, *, complete: bool = True) -> None:
-        if self._thread is None:
-            return
-        self._q.put(None)
-        self._thread.join()
-        self._thread = None
+        if self._inline:
+            if self._container is None:
+                return
+            if self._error is None:
+                try:
+                    self._encode(None)
+                except Exception as e:
+                    self._error = e
+            else:
+                try:
+                    self._container.close()
+                except Exception:  # the encoding error is the one to report
+                    pass
+            self._container = None
+        else:
+            if self._thread is None:
+                return
+            self._q.put(None)
+            self._thread.join()
+            self._thread = None
         if self._error is not None:
             raise ClearlaneError(f"{self.path}: video encoding failed ({self._error})")
         if complete:

@@ -288,7 +288,9 @@ class RainNetScorer:
             opts = ort.SessionOptions()
             # both cores while it runs (the pipeline waits for it), and no spinning after:
             # idle pool threads must not take a core from OpenCV's detector threads
-            opts.intra_op_num_threads = SCORE_THREADS
+            from ..threads import thread_limit
+
+            opts.intra_op_num_threads = min(SCORE_THREADS, thread_limit() or SCORE_THREADS)
             opts.inter_op_num_threads = 1
             opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
             try:

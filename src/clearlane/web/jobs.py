@@ -1,0 +1,156 @@
+"""Uploaded runs for ``clearlane serve``: checked, queued, and run in worker processes.
+
+A job's state lives in ``job.json`` in its folder (``queued``, ``running``, ``done``,
+``failed``, with progress and the error), written atomically by whoever changes it: the
+server when it queues, the worker process while it runs. The server reads it back for the
+API and the event stream, so a job's state survives the request that made it.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import time
+import uuid
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from ..errors import ClearlaneError
+from ..runner import RunOptions
+
+JOB_FILE = "job.json"
+STATUSES = ("queued", "running", "done", "failed")
+UPLOADS = "uploads"
+
+
+def write_state(folder: Path, **state) -> dict:
+    """Merge ``state`` into ``folder/job.json`` (atomically: temporary name, rename)."""
+    path = folder / JOB_FILE
+    old = read_state(folder) or {}
+    new = {**old, **state, "updated": time.time()}
+    tmp = folder / (JOB_FILE + ".part")
+    tmp.write_text(json.dumps(new))
+    tmp.replace(path)
+    return new
+
+
+def read_state(folder: Path) -> dict | None:
+    try:
+        d = json.loads((folder / JOB_FILE).read_text())
+    except (OSError, ValueError, RecursionError):
+        return None
+    return d if isinstance(d, dict) else None
+
+
+def probe_upload(path: Path) -> str:
+    """What an uploaded file is, by its content (never its name): ``".png"`` for an
+    image (it is re-saved as PNG), or the suffix its video container gets.
+
+    Raises:
+        ClearlaneError: neither a decodable image nor a video with a decodable frame.
+    """
+    import cv2
+
+    from ..io.sources import read_image
+
+    if cv2.haveImageReader(str(path)):
+        read_image(path)  # decodes it: a truncated or oversized image says so here
+        return ".png"
+    import av
+
+    try:
+        with av.open(str(path)) as container:
+            if not container.streams.video:
+                raise ClearlaneError("the file holds no video stream")
+            fmt = container.format.name
+            stream = container.streams.video[0]
+            for _ in container.decode(stream):
+                break
+            else:
+                raise ClearlaneError("the video holds no decodable frame")
+    except (av.FFmpegError, ValueError, OSError) as e:
+        raise ClearlaneError(f"not a decodable video or image ({type(e).__name__})") from None
+    return ".mp4" if "mp4" in fmt or "mov" in fmt else ".mkv"
+
+
+def _run_job(folder: str, input_name: str, options: RunOptions) -> None:
+    """The worker process's side of a job: ``run_clip`` with its progress in ``job.json``."""
+    from ..runner import run_clip
+
+    out = Path(folder)
+    write_state(out, status="running", started=time.time(), frames=0)
+    last = [0.0]
+
+    class Bar:
+        def __init__(self, total, desc):
+            self.total, self.n = total, 0
+            write_state(out, total=total)
+
+        def update(self, k=1):
+            self.n += k
+            now = time.monotonic()
+            if now - last[0] > 0.25:  # a few writes a second, not one per frame
+                last[0] = now
+                write_state(out, frames=self.n)
+
+        def close(self):
+            write_state(out, frames=self.n)
+
+    try:
+        summary = run_clip(out / input_name, out / "run", options, progress=Bar)
+    except ClearlaneError as e:
+        write_state(out, status="failed", error=str(e))
+        return
+    except Exception as e:  # the job fails; the server goes on
+        write_state(out, status="failed", error=f"{type(e).__name__}: {e}")
+        return
+    write_state(out, status="done", frames=summary["frames"], finished=time.time())
+
+
+class JobQueue:
+    """Runs uploaded clips ``jobs`` at a time in worker processes.
+
+    Args:
+        root: the served folder; jobs go to ``root/uploads/<id>/``.
+        jobs: worker processes (jobs that run at once); the rest wait as ``queued``.
+    """
+
+    def __init__(self, root: Path, *, jobs: int = 1) -> None:
+        self.root = Path(root)
+        self.folder = self.root / UPLOADS
+        self._pool = ProcessPoolExecutor(
+            max_workers=jobs, mp_context=multiprocessing.get_context("spawn")
+        )
+        self._futures: dict = {}
+        self._fail_orphans()
+
+    def _fail_orphans(self) -> None:
+        """Jobs a previous server left queued or running will never finish: say so."""
+        if not self.folder.is_dir():
+            return
+        for d in self.folder.iterdir():
+            s = read_state(d) if d.is_dir() else None
+            if s and s.get("status") in ("queued", "running"):
+                write_state(d, status="failed", error="the server stopped before it finished")
+
+    def new_folder(self) -> tuple[str, Path]:
+        """A fresh job id and its folder (the id is random: no upload name in a path)."""
+        jid = uuid.uuid4().hex[:16]
+        folder = self.folder / jid
+        folder.mkdir(parents=True)
+        return f"{UPLOADS}/{jid}", folder
+
+    def submit(self, folder: Path, input_name: str, options: RunOptions, **info) -> None:
+        write_state(folder, status="queued", frames=0, total=None, error=None, **info)
+        fut = self._pool.submit(_run_job, str(folder), input_name, options)
+        self._futures[folder.name] = fut
+
+        def done(f, folder=folder):
+            exc = f.exception()
+            if exc is not None:  # the worker process died (killed, out of memory)
+                write_state(folder, status="failed", error=f"worker stopped: {exc!r}")
+
+        fut.add_done_callback(done)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
