@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import ClearlaneError
+from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
 from .runner import RunOptions, run_clip
 
@@ -46,6 +47,7 @@ FLEET_COLUMNS = (
     "derained",
 )
 MANIFEST_SUFFIXES = (".txt", ".csv", ".lst")
+CLIP_SUFFIXES = VIDEO_SUFFIXES + LOG_SUFFIXES
 PROGRESS_TOPIC = "clearlane-progress"
 _DONE_FILE = "batch.json"
 _ROWS_FILE = "frames.parquet"
@@ -112,9 +114,10 @@ def expand_inputs(inputs: Iterable[str], *, exclude: str | Path | None = None) -
     ``.lst``: one path or URL per line, or a CSV with a ``path`` column; relative entries
     are relative to the manifest), each possibly an ``fsspec`` URL.
 
-    A folder gives every video below it, and every folder below it that holds images
-    directly (one clip of consecutive frames). Files under ``exclude`` (the output folder)
-    are left out, so a batch run again does not take its own videos as input.
+    A folder gives every video and robot log below it (a ROS 2 bag folder is one clip), and
+    every folder below it that holds images directly (one clip of consecutive frames).
+    Files under ``exclude`` (the output folder) are left out, so a batch run again does not
+    take its own videos as input.
 
     Raises:
         ClearlaneError: an input that does not exist, or names no clip.
@@ -150,9 +153,17 @@ def _expand_one(item: str) -> list[str]:
         return [c for m in matches for c in _expand_one(name(m))]
     if not fs.exists(path):
         raise ClearlaneError(f"{item}: no such file or folder")
+    if not url and is_log(path):  # a ROS 2 bag folder (or a .bag / .mcap file) is one clip
+        return [name(path)]
     if fs.isdir(path):
         files = sorted(fs.find(path))
-        videos = [name(f) for f in files if Path(f).suffix.lower() in VIDEO_SUFFIXES]
+        if not url:  # a bag folder below is one clip, not its storage files
+            bags = sorted({str(Path(f).parent) for f in files if Path(f).name == "metadata.yaml"})
+            files = [f for f in files if not any(f.startswith(b + "/") for b in bags)]
+        else:
+            bags = []
+        videos = [name(f) for f in files if Path(f).suffix.lower() in CLIP_SUFFIXES]
+        videos += [name(b) for b in bags]
         image_dirs = sorted(
             {str(Path(f).parent) for f in files if Path(f).suffix.lower() in IMAGE_SUFFIXES}
         )
@@ -166,10 +177,10 @@ def _expand_one(item: str) -> list[str]:
                 entry = f"{base}/{entry}" if url else str(Path(base) / entry)
             out += _expand_one(entry)
         return out
-    if suffix in VIDEO_SUFFIXES:
+    if suffix in CLIP_SUFFIXES:
         return [name(path)]
     raise ClearlaneError(
-        f"{item}: not a video ({', '.join(VIDEO_SUFFIXES)}), folder or manifest "
+        f"{item}: not a video or log ({', '.join(CLIP_SUFFIXES)}), folder or manifest "
         f"({', '.join(MANIFEST_SUFFIXES)})"
     )
 
@@ -246,7 +257,7 @@ def plan(inputs: Sequence[str], out: str | Path, options: RunOptions) -> list[Cl
 
 def _stem(source: str) -> str:
     p = source.rstrip("/").rsplit("/", 1)[-1]
-    stem = Path(p).stem if Path(p).suffix.lower() in VIDEO_SUFFIXES else p
+    stem = Path(p).stem if Path(p).suffix.lower() in CLIP_SUFFIXES else p
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem).strip(".")
     return safe or "clip"
 

@@ -222,8 +222,9 @@ DERAIN_HELP = (
 InputArg = Annotated[
     str,
     typer.Argument(
-        help="An image, a folder of images, a video, or a live source: a webcam index (0), "
-        "/dev/videoN, or an rtsp:// or http(s):// URL."
+        help="An image, a folder of images, a video, a robot log (ROS 1 .bag, ROS 2 bag "
+        "folder, .mcap), or a live source: a webcam index (0), /dev/videoN, or an rtsp:// "
+        "or http(s):// URL."
     ),
 ]
 OutputOpt = Annotated[
@@ -282,6 +283,7 @@ def detect(
     ] = False,
     sequence: SequenceOpt = False,
     threads: ThreadsOpt = None,
+    topic: TopicOpt = None,
 ) -> None:
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
     from .runner import run_clip
@@ -299,6 +301,7 @@ def detect(
         report=False,
         video=not no_video,
         debug=debug,
+        topic=topic,
     )
     _set_threads(threads)
     _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
@@ -327,6 +330,10 @@ ThreadsOpt = Annotated[
         "own; 1 runs on one core)."
     ),
 ]
+TopicOpt = Annotated[
+    str | None,
+    typer.Option(help="A robot log's image topic (default: the only one; the error lists them)."),
+]
 ReportOpt = Annotated[
     bool, typer.Option("--report/--no-report", help="Write report/ (plots, index.html).")
 ]
@@ -352,6 +359,7 @@ def run(
     report: ReportOpt = True,
     jsonl: JsonlOpt = None,
     threads: ThreadsOpt = None,
+    topic: TopicOpt = None,
 ) -> None:
     """The main job: frames -> derain -> detect -> track; writes the annotated (side by side)
     video or images, JSON lines, summary.json and a report folder with plots and HTML."""
@@ -372,6 +380,7 @@ def run(
         sequence=sequence,
         compare=compare,
         report=report,
+        topic=topic,
     )
     _set_threads(threads)
     _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
@@ -434,6 +443,7 @@ def batch(
     video: Annotated[
         bool, typer.Option("--video/--no-video", help="Write each clip's annotated video.")
     ] = True,
+    topic: TopicOpt = None,
 ) -> None:
     """`run` over many clips in parallel on Dask: OUT/<clip>/ per clip, OUT/fleet.parquet (a
     row per frame), fleet_summary.json and fleet.html. Run it again to resume: complete
@@ -456,6 +466,7 @@ def batch(
         compare=compare,
         report=report,
         video=video,
+        topic=topic,
     )
     try:
         res = run_batch(

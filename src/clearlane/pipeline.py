@@ -156,6 +156,8 @@ class LanePipeline:
         self._detectors: dict[tuple[int, int], ProgressiveDetector | BasicDetector] = {}
         self._size: tuple[int, int] | None = None
         self.tracker: LaneTracker | None = None
+        self._last_stamp: int | None = None
+        self._gaps: list[int] = []
 
     def detector_for(self, size: tuple[int, int], *, source: str = "frame"):
         """The detector for frames of ``size`` (built once per size; maps are cached)."""
@@ -179,6 +181,7 @@ class LanePipeline:
             self.tracker.reset()
         if self.rain_gate is not None:
             self.rain_gate.reset()
+        self._last_stamp, self._gaps = None, []
 
     def road_box(self, size: tuple[int, int]) -> tuple[int, int, int, int]:
         """The image box the detector reads at frame ``size`` (whole frame for ``full`` or
@@ -197,10 +200,35 @@ class LanePipeline:
         """Lanes of one (H, W, 3) uint8 BGR frame, tracked against the previous ones."""
         return self.process_frame(image, frame_index, source=source)[0]
 
+    def steps(self, stamp_ns: int | None) -> float:
+        """Frame intervals since the previous frame, from the stamps: 1 without stamps,
+        about 2 after a dropped message. The interval is the median of recent gaps; a
+        stamp that goes back counts as 1."""
+        if stamp_ns is None:
+            return 1.0
+        last = self._last_stamp
+        if last is None or stamp_ns <= last:
+            self._last_stamp = stamp_ns if last is None else last
+            return 1.0
+        self._last_stamp = stamp_ns
+        gap = stamp_ns - last
+        nominal = float(np.median(self._gaps)) if self._gaps else float(gap)
+        self._gaps = [*self._gaps[-30:], gap]
+        return max(1.0, gap / nominal)
+
     def process_frame(
-        self, image: np.ndarray, frame_index: int = 0, *, source: str = "frame"
+        self,
+        image: np.ndarray,
+        frame_index: int = 0,
+        *,
+        source: str = "frame",
+        stamp_ns: int | None = None,
     ) -> tuple[Lanes, np.ndarray | None]:
-        """(lanes, the derained image or None) of one (H, W, 3) uint8 BGR frame."""
+        """(lanes, the derained image or None) of one (H, W, 3) uint8 BGR frame.
+
+        ``stamp_ns``, when the frames have times (video, robot logs), makes tracking use the
+        real gaps between frames: see :meth:`steps` and :meth:`LaneTracker.update`."""
+        steps = self.steps(stamp_ns)
         size = (image.shape[1], image.shape[0])
         det = self.detector_for(size, source=source)
         if size != self._size:
@@ -221,7 +249,8 @@ class LanePipeline:
                     derained = derain_box(
                         self.derainer, image, self.road_box(size), scale=min(native, 4.0)
                     )
-        prior = self.tracker.prior() if (self.tracker and self.method == "progressive") else None
+        tracked = self.tracker is not None and self.method == "progressive"
+        prior = self.tracker.prior(steps) if tracked else None
         lanes = det(
             derained if derained is not None else image, prior=prior, frame_index=frame_index
         )
@@ -235,7 +264,7 @@ class LanePipeline:
                 lanes, derained = raw, None
         with t("track"):
             if self.tracker is not None:
-                lanes = self.tracker.update(lanes)
+                lanes = self.tracker.update(lanes, steps)
         with t("describe"):
             lanes = describe(lanes, det.mapper)
         lanes = replace(
@@ -250,5 +279,7 @@ class LanePipeline:
     def run(self, frames: Iterable[Frame]) -> Iterator[FrameResult]:
         """Generator of :class:`FrameResult` in frame order."""
         for frame in frames:
-            lanes, derained = self.process_frame(frame.image, frame.index, source=frame.name)
+            lanes, derained = self.process_frame(
+                frame.image, frame.index, source=frame.name, stamp_ns=frame.stamp_ns
+            )
             yield FrameResult(frame, lanes, derained)

@@ -18,6 +18,8 @@ from .camera.auto import ViewWatch, auto_profile, estimate_camera
 from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
+from .io.logs import is_log
+from .io.mcap_out import LanesMcapWriter
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image
 from .pipeline import LanePipeline
@@ -25,7 +27,17 @@ from .types import LANE_WIDTH_M
 from .viz.annotate import annotate, debug_mosaic, side_by_side
 from .viz.report import write_report
 
-_TIMELINE_KEYS = ("frame", "curvature_m", "offset_m", "confidence", "rain_score", "derained")
+_TIMELINE_KEYS = (
+    "frame",
+    "name",
+    "found",
+    "curvature_m",
+    "offset_m",
+    "width_m",
+    "confidence",
+    "rain_score",
+    "derained",
+)
 
 
 def output_folder(input: str | Path, output: str | Path | None) -> Path:
@@ -74,6 +86,7 @@ class RunOptions:
         report: write ``report/`` (plots, ``index.html``).
         video: a video's annotated mp4 (off: JSON lines and the summary only).
         debug: add the bird's-eye and binary panels.
+        topic: a robot log's image topic (None: the only one).
     """
 
     derain: str = "auto"
@@ -92,6 +105,7 @@ class RunOptions:
     report: bool = True
     video: bool = True
     debug: bool = False
+    topic: str | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -114,7 +128,10 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
         "hfov_deg": options.hfov_deg,
         "lane_width_m": options.lane_width_m,
     }
-    est = estimate_camera(images, **kw) if images is not None else auto_profile(source, **kw)
+    if images is not None:
+        est = estimate_camera(images, **kw)
+    else:
+        est = auto_profile(source, topic=options.topic, **kw)
     if log is not None:
         log(est.describe())
     return est.profile, est
@@ -167,6 +184,7 @@ def run_clip(
         compare=options.compare and pipe.derainer is not None,
         report=options.report,
         progress=progress,
+        topic=options.topic,
     )
 
 
@@ -186,6 +204,7 @@ def run_to_outputs(
     report: bool = False,
     camera_estimate=None,
     progress: Callable | None = None,
+    topic: str | None = None,
 ) -> dict:
     """Run lanes (optionally deraining first) on an image, folder or video; write outputs.
 
@@ -201,6 +220,9 @@ def run_to_outputs(
         camera_estimate: the :class:`~clearlane.camera.auto.CameraEstimate` the profile
             came from, if ``--camera auto``: written to ``camera.json`` (a profile the next
             run can take with ``--camera``) and into the summary.
+        topic: a robot log's image topic (None: the only one). A log's outputs add
+            ``lanes.mcap`` (Foxglove's image annotations and annotated images, and the
+            lane records), at the input's stamps.
 
     Files are written under a temporary name and renamed when complete. Ctrl-C, or a frame
     that fails to decode, finalises what was written so far (valid JSON lines, a playable
@@ -220,17 +242,19 @@ def run_to_outputs(
     if not live:
         for target in (jsonl_path, *RunOutputs.fixed_names(out)):
             check_not_input(target, src)
-    fps = video_fps(src) if video_in else 25.0  # before the stream opens: one device, one user
-    source = open_frames(src, out)
+    # before the stream opens: one device, one user
+    fps = video_fps(src, topic=topic) if video_in else 25.0
+    source = open_frames(src, out, topic=topic)
     first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
     pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=str(src))
     frames = itertools.chain([first], source)
     out.mkdir(parents=True, exist_ok=True)
-    files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None)
+    files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None, mcap=is_log(src))
     stats = RunStats()
     render = FrameRenderer(pipe, debug=debug, compare=compare)
-    bar = progress(count_frames(src), stream_name(src) if live else src.name) if progress else None
+    label = stream_name(src) if live else src.name
+    bar = progress(count_frames(src, topic=topic), label) if progress else None
     watch = None
     if camera_estimate is not None:
         files.save_camera(camera_estimate.profile)
@@ -248,13 +272,18 @@ def run_to_outputs(
             for frame in frames:
                 t0 = time.perf_counter()
                 lanes, derained = pipe.process_frame(
-                    frame.image, frame.index, source=f"{src}: {frame.name}"
+                    frame.image, frame.index, source=f"{src}: {frame.name}", stamp_ns=frame.stamp_ns
                 )
                 record = stats.add(frame, lanes, time.perf_counter() - t0)
                 if watch is not None and watch.update(frame.image, lanes):
                     camera_estimate = _reestimate(pipe, camera_estimate, watch, frame, files)
                 image = None if video_in and not video else render(frame, lanes, derained)
-                files.write(frame, record, image)
+                files.write(
+                    frame,
+                    record,
+                    image,
+                    lanes_image=render.lanes_image if image is not None else None,
+                )
                 if bar is not None:
                     bar.update(1)
         except ClearlaneError as e:
@@ -265,7 +294,7 @@ def run_to_outputs(
             failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
         complete = True
-        total = count_frames(src) if video_in and not live else None
+        total = count_frames(src, topic=topic) if video_in and not live else None
         n = stats.frames
         if failure is None and total and n < 0.95 * total - 2:
             # a file cut short (a web-layout mp4 keeps its index first): the container
@@ -288,6 +317,7 @@ def run_to_outputs(
             bar.close()
         summary = None
         if complete:
+            files.warnings += stats.stamp_warnings()
             files.warnings += plausibility_warnings(
                 stats.widths, pipe.camera.name, auto=camera_estimate is not None
             )
@@ -368,7 +398,7 @@ def _remove_stale(out: Path, previous: dict, now: dict) -> None:
             continue  # only clearlane's own files inside this folder
         if p.name == "index.html" and p.parent.name == "report":
             shutil.rmtree(p.parent, ignore_errors=True)
-        elif p.is_file() and p.name in ("annotated.mp4", "camera.json"):
+        elif p.is_file() and p.name in ("annotated.mp4", "camera.json", "lanes.mcap"):
             p.unlink()
 
 
@@ -422,6 +452,9 @@ class RunStats:
         self.processing_s = 0.0
         self.widths: list[float] = []
         self.timeline: list[dict] = []
+        self.stamps_back = 0
+        self.first_back = (0, 0.0)
+        self._last_stamp: int | None = None
         self._t0 = time.perf_counter()
 
     def add(self, frame, lanes, seconds: float) -> dict:
@@ -436,9 +469,25 @@ class RunStats:
         for k, v in lanes.timings_ms.items():
             self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
-        record = {**lanes.to_record(), "name": frame.name}
+        record = {**lanes.to_record(), "name": frame.name, "stamp_ns": frame.stamp_ns}
+        if frame.stamp_ns is not None:
+            if self._last_stamp is not None and frame.stamp_ns < self._last_stamp:
+                self.stamps_back += 1
+                if self.stamps_back == 1:
+                    self.first_back = (frame.index, (self._last_stamp - frame.stamp_ns) / 1e6)
+            self._last_stamp = max(frame.stamp_ns, self._last_stamp or frame.stamp_ns)
         self.timeline.append({k: record[k] for k in _TIMELINE_KEYS})
         return record
+
+    def stamp_warnings(self) -> list[str]:
+        """A warning when frame stamps went back (messages out of order in a log)."""
+        if not self.stamps_back:
+            return []
+        i, ms = self.first_back
+        return [
+            f"stamps go back {self.stamps_back} time(s), first at frame {i} ({ms:.1f} ms): "
+            "frames were kept in log order"
+        ]
 
     def summary(self, src, pipe, warnings: list[str]) -> dict:
         n, wall = self.frames, time.perf_counter() - self._t0
@@ -475,10 +524,11 @@ class FrameRenderer:
 
     def __init__(self, pipe: LanePipeline, *, debug: bool = False, compare: bool = False):
         self.pipe, self.debug, self.compare = pipe, debug, compare
+        self.lanes_image: np.ndarray | None = None  # the last frame's lanes, before panels
 
     def __call__(self, frame, lanes, derained) -> np.ndarray:
         seen = derained if derained is not None else frame.image
-        img = annotate(seen, lanes)
+        img = self.lanes_image = annotate(seen, lanes)
         if self.debug:
             det = self.pipe.detector_for((seen.shape[1], seen.shape[0]))
             if hasattr(det, "binary"):
@@ -498,7 +548,9 @@ class RunOutputs:
     ``summary.json`` listing them all, and the report. Holds the folder's lock meanwhile,
     and removes what an earlier run there wrote that this one did not replace."""
 
-    def __init__(self, out: Path, jsonl_path: Path, *, fps: float | None) -> None:
+    def __init__(
+        self, out: Path, jsonl_path: Path, *, fps: float | None, mcap: bool = False
+    ) -> None:
         self.out = out
         self.lock = _lock(out)
         self.previous = _previous_outputs(out)
@@ -506,17 +558,25 @@ class RunOutputs:
         self.warnings: list[str] = []
         self.jsonl = JsonlWriter(jsonl_path)
         self.video = VideoWriter(out / "annotated.mp4", fps=fps) if fps else None
+        self.mcap = LanesMcapWriter(out / "lanes.mcap") if mcap else None
         self._size = None
 
     @staticmethod
     def fixed_names(out: Path) -> tuple[Path, ...]:
-        return (out / "summary.json", out / "annotated.mp4", out / "camera.json")
+        return (
+            out / "summary.json",
+            out / "annotated.mp4",
+            out / "camera.json",
+            out / "lanes.mcap",
+        )
 
     def save_camera(self, profile) -> None:
         self.paths["camera"] = str(profile.save(self.out / "camera.json"))
 
-    def write(self, frame, record: dict, image: np.ndarray | None) -> None:
+    def write(self, frame, record: dict, image: np.ndarray | None, *, lanes_image=None) -> None:
         self.jsonl.write(record)
+        if self.mcap is not None:
+            self.mcap.write(record, lanes_image)
         if image is None:
             return
         if self.video is None:
@@ -545,11 +605,15 @@ class RunOutputs:
                 self.jsonl.close(complete=complete)
                 if self.video is not None:
                     self.video.close(complete=complete)
+                if self.mcap is not None:
+                    self.mcap.close(complete=complete)
                 if not complete:
                     return
                 self.paths["jsonl"] = str(self.jsonl.path)
                 if self.video is not None and self.video.count:
                     self.paths["video"] = str(self.video.path)
+                if self.mcap is not None:
+                    self.paths["mcap"] = str(self.mcap.path)
                 self.paths["summary"] = str(self.out / "summary.json")
                 if timeline is not None:
                     self.paths["report"] = str(self.out / "report" / "index.html")

@@ -510,20 +510,28 @@ def _first_seconds(source, n: int, *, frames: int = 72) -> list[np.ndarray]:
     return [cv2.cvtColor(first[i], cv2.COLOR_YUV2BGR_I420) for i in evenly(len(first), n)]
 
 
-def sample_frames(source, *, n: int = 12) -> list[np.ndarray]:
+def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.ndarray]:
     """Up to ``n`` frames spread through a video (keyframes near evenly spaced times, so
-    only ``n`` frames are decoded), evenly chosen images of a folder, or one image.
+    only ``n`` frames are decoded), a log's image ``topic``, evenly chosen images of a
+    folder, or one image.
 
     Raises:
         ClearlaneError: unreadable input (as :func:`~clearlane.io.sources.iter_frames`).
     """
     from pathlib import Path
 
+    from ..io.logs import LogReader, is_log
     from ..io.sources import IMAGE_SUFFIXES, is_stream, is_video, iter_frames, read_image
 
     if is_stream(source):  # live: the first seconds, then the stream is opened for the run
         return _first_seconds(source, n)
     p = Path(source)
+    if is_log(p):
+        reader = LogReader(p, topic=topic)
+        try:
+            return reader.sample(n)
+        finally:
+            reader.close()
     if p.is_dir():
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
@@ -573,10 +581,11 @@ def auto_profile(
     hfov_deg: float | None = None,
     lane_width_m: float = LANE_WIDTH_M,
     frames: int = 12,
+    topic: str | None = None,
 ) -> CameraEstimate:
-    """:func:`estimate_camera` on :func:`sample_frames` of a video, folder or image."""
+    """:func:`estimate_camera` on :func:`sample_frames` of a video, log, folder or image."""
     return estimate_camera(
-        sample_frames(source, n=frames),
+        sample_frames(source, n=frames, topic=topic),
         focal_px=focal_px,
         hfov_deg=hfov_deg,
         lane_width_m=lane_width_m,

@@ -54,11 +54,14 @@ class Frame:
         index: 0-based position in the source.
         image: (H, W, 3) uint8 BGR.
         name: file name for images, ``<video stem>_<index>`` for video frames.
+        stamp_ns: when it was taken, ns: a video frame's presentation time, a log
+            message's header stamp (or log time); None for images.
     """
 
     index: int
     image: np.ndarray
     name: str
+    stamp_ns: int | None = None
 
 
 def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
@@ -120,8 +123,11 @@ def read_raw(path: str | Path) -> np.ndarray:
 
 
 def is_video(path: str | Path) -> bool:
-    """A video file (by its suffix) or a live/remote stream."""
-    return is_stream(path) or Path(path).suffix.lower() in VIDEO_SUFFIXES
+    """A sequence in time: a video file (by its suffix), a live/remote stream, or a robot
+    log (``.bag``, ``.mcap``, a ROS 2 bag folder)."""
+    from .logs import is_log
+
+    return is_stream(path) or Path(path).suffix.lower() in VIDEO_SUFFIXES or is_log(path)
 
 
 class VideoReader:
@@ -186,22 +192,28 @@ class VideoReader:
         Raises:
             ClearlaneError: a frame fails to decode (or a live stream breaks off).
         """
+        for frame in self._decoded():
+            yield frame.to_ndarray(format="yuv420p")
+
+    def _decoded(self):
         import av
 
         decoded = 0
         try:
             for frame in self._container.decode(self._stream):
-                yield frame.to_ndarray(format="yuv420p")
+                yield frame
                 decoded += 1
         except (av.FFmpegError, OSError) as e:
             what = "the stream broke off" if self.live else "failed to decode"
             raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e})") from None
 
     def _frames(self) -> Iterator[Frame]:
-        for i, yuv in enumerate(self.planes()):
+        for i, frame in enumerate(self._decoded()):
             # I420 -> BGR in OpenCV is ~2x cheaper than PyAV's own bgr24 conversion.
-            bgr = cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420)
-            yield Frame(i, bgr, f"{self._stem}_{i:06d}")
+            bgr = cv2.cvtColor(frame.to_ndarray(format="yuv420p"), cv2.COLOR_YUV2BGR_I420)
+            t = frame.time
+            stamp = round(t * 1e9) if t is not None else None
+            yield Frame(i, bgr, f"{self._stem}_{i:06d}", stamp_ns=stamp)
 
     def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
         try:
@@ -247,19 +259,24 @@ class VideoReader:
             self._container.close()
 
 
-def iter_frames(path: str | Path) -> Iterator[Frame]:
-    """Frames of an image file, a folder of images (sorted by name) or a video.
+def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame]:
+    """Frames of an image file, a folder of images (sorted by name), a video, or a robot
+    log's image topic (``topic``; None: the only one; see :mod:`clearlane.io.logs`).
 
     Raises:
         ClearlaneError: missing path, empty folder, unreadable file, unknown kind.
     """
+    from .logs import LogReader, is_log
+
     if is_stream(path):
         yield from VideoReader(path)
         return
     p = Path(path)
     if not p.exists():
         raise ClearlaneError(f"{p}: no such file or folder")
-    if p.is_dir():
+    if is_log(p):
+        yield from LogReader(p, topic=topic)
+    elif p.is_dir():
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
             raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
@@ -279,11 +296,20 @@ def iter_frames(path: str | Path) -> Iterator[Frame]:
         )
 
 
-def count_frames(path: str | Path) -> int | None:
+def count_frames(path: str | Path, *, topic: str | None = None) -> int | None:
     """Number of frames, when cheap to know (for progress bars); None for a stream."""
+    from .logs import LogReader, is_log
+
     if is_stream(path):
         return None
     p = Path(path)
+    if is_log(p):
+        try:
+            reader = LogReader(p, topic=topic)
+        except ClearlaneError:
+            return None
+        reader.close()
+        return reader.frame_count or None
     if p.is_dir():
         return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
     if p.is_file() and is_video(p):
@@ -296,14 +322,19 @@ def count_frames(path: str | Path) -> int | None:
     return 1
 
 
-def video_fps(path: str | Path) -> float:
-    """Frame rate of a video (25 when the container does not say)."""
-    reader = VideoReader(path)
+def video_fps(path: str | Path, *, topic: str | None = None) -> float:
+    """Frame rate of a video (25 when the container does not say), or the message rate of
+    a log's image topic."""
+    from .logs import LogReader, is_log
+
+    reader = LogReader(path, topic=topic) if is_log(path) else VideoReader(path)
     reader.close()
     return reader.fps
 
 
-def open_frames(path: str | Path, output: str | Path | None = None) -> Iterator[Frame]:
+def open_frames(
+    path: str | Path, output: str | Path | None = None, *, topic: str | None = None
+) -> Iterator[Frame]:
     """:func:`iter_frames`, but the first frame is decoded now, so a bad input fails before
     any output exists; and an output folder that is the input folder is refused.
 
@@ -318,7 +349,7 @@ def open_frames(path: str | Path, output: str | Path | None = None) -> Iterator[
         and Path(output).resolve() == Path(src).resolve()
     ):
         raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
-    frames = iter_frames(src)
+    frames = iter_frames(src, topic=topic)
     first = next(frames, None)
     if first is None:
         raise ClearlaneError(f"{src}: holds no frames (an empty or zero-length video)")

@@ -47,10 +47,11 @@ class LineKalman:
         assert self.state is not None
         return self._v_inv @ self.state
 
-    def predict(self) -> None:
-        """Time update: covariance grows by Q; coasting is repeated predicts."""
+    def predict(self, steps: float = 1.0) -> None:
+        """Time update over ``steps`` frame intervals (2 after a dropped frame): the
+        covariance of the random walk grows by ``steps`` Q; coasting is repeated predicts."""
         if self.cov is not None:
-            self.cov = self.cov + self._q
+            self.cov = self.cov + self._q * max(float(steps), 0.0)
 
     def update(self, fit: LaneFit) -> None:
         """Measurement update with a fitted line (z = V coeffs, H = I in this state)."""

@@ -62,25 +62,34 @@ class LaneTracker:
             return None
         return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), support, rmse)
 
-    def prior(self) -> tuple[LaneFit, LaneFit] | None:
-        """The predicted pair when the last frame was trusted, else None (search afresh)."""
-        if not self.trusted:
+    #: Beyond this many frame intervals since the last frame, the next one is searched
+    #: afresh: the band around a prediction that old may miss the lines.
+    MAX_PRIOR_STEPS = 2.5
+
+    def prior(self, steps: float = 1.0) -> tuple[LaneFit, LaneFit] | None:
+        """The predicted pair when the last frame was trusted and at most
+        :attr:`MAX_PRIOR_STEPS` frame intervals ago, else None (search afresh)."""
+        if not self.trusted or steps > self.MAX_PRIOR_STEPS:
             return None
         left, right = self._current(0), self._current(1)
         return None if left is None or right is None else (left, right)
 
-    def update(self, lanes: Lanes) -> Lanes:
-        """Fold one frame's detection into the track; returns the tracked result."""
+    def update(self, lanes: Lanes, steps: float = 1.0) -> Lanes:
+        """Fold one frame's detection into the track; returns the tracked result.
+
+        Args:
+            steps: frame intervals since the previous frame (from the stamps; 2 when one
+                message was dropped). The prediction's uncertainty and the outlier gate
+                widen with it, and coasting counts time, not messages.
+        """
+        steps = max(float(steps), 1.0)
         for f in self._filters:
-            f.predict()
+            f.predict(steps)
+        gate = self.max_jump_px * float(np.sqrt(steps))
         measured = [lanes.left, lanes.right]
         tracking = self.coasting == 0 and all(f.initialised for f in self._filters)
         for i, fit in enumerate(measured):
-            if (
-                fit is not None
-                and tracking
-                and self._filters[i].innovation_px(fit) > self.max_jump_px
-            ):
+            if fit is not None and tracking and self._filters[i].innovation_px(fit) > gate:
                 measured[i] = None
         pair_ok = (
             measured[0] is not None
@@ -94,7 +103,7 @@ class LaneTracker:
                     self._filters[i].update(fit)
             self.coasting = 0
         else:
-            self.coasting += 1
+            self.coasting += max(1, round(steps))
         if self.coasting > self.max_coast or not any(f.initialised for f in self._filters):
             self.reset()
             return replace(

@@ -59,20 +59,71 @@ def timeline_plot(path: str | Path, records: Sequence[dict]) -> Path:
     return path
 
 
+def _link_or_copy(src: Path, dst: Path) -> Path:
+    """``dst`` as a hard link to ``src`` (no second copy on disk), or a copy across file
+    systems."""
+    import os
+    import shutil
+
+    dst.unlink(missing_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+    return dst
+
+
+def _thumbnails(out: Path, image_dir: Path, records: Sequence[dict]) -> list[tuple[str, dict]]:
+    """Small JPEGs of an image run's pictures in ``out/images/`` (the report keeps them when
+    it is moved on its own); returns (thumbnail name, record) pairs."""
+    import cv2
+
+    thumbs = []
+    (out / "images").mkdir(exist_ok=True)
+    for r in records:
+        name = str(r.get("name", r.get("frame")))
+        src = image_dir / f"{name}_lanes.jpg"
+        img = cv2.imread(str(src)) if src.is_file() else None
+        if img is None:
+            continue
+        h, w = img.shape[:2]
+        small = cv2.resize(img, (480, max(1, round(h * 480 / w))), interpolation=cv2.INTER_AREA)
+        cv2.imwrite(str(out / "images" / f"{name}.jpg"), small, [cv2.IMWRITE_JPEG_QUALITY, 82])
+        thumbs.append((f"images/{name}.jpg", r))
+    return thumbs
+
+
+_PANEL_SCRIPT = """<script>
+// show one panel of the side-by-side video, or all of them (works offline: no assets)
+function panel(k, n) {
+  const v = document.getElementById("video"), box = document.getElementById("viewer");
+  box.style.aspectRatio = k < 0 ? "" : (v.videoWidth / n) + " / " + v.videoHeight;
+  v.style.width = k < 0 ? "100%" : (100 * n) + "%";
+  v.style.maxWidth = k < 0 ? "100%" : "none";
+  v.style.transform = k < 0 ? "" : "translateX(-" + (100 * k / n) + "%)";
+}
+</script>"""
+
+
 def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> Path:
-    """Write ``timeline.png``, ``stages.png`` and ``index.html`` into ``folder``.
+    """Write ``index.html`` and its assets into ``folder``: for a video (or a sequence) the
+    timeline and stage plots, and the annotated video itself (a hard link, or a copy), so
+    the folder can be moved or mailed on its own; for a folder of unrelated images a
+    gallery and a table per image, not a time series.
 
     Args:
-        summary: the run summary (frames, found rate, frames/s, stage_ms, outputs).
-        records: the per-frame JSON-lines records.
+        summary: the run summary (frames, found rate, frames/s, stage_ms, outputs, panels).
+        records: per-frame records (``frame``, ``name``, ``found``, the lane figures).
 
     Returns:
         The HTML page's path.
     """
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
+    outputs = summary.get("outputs", {})
+    stills = "images" in outputs and not summary.get("tracking", True)
     figures = []
-    if records:
+    if records and not stills:
         figures.append(("Lanes over time", timeline_plot(out / "timeline.png", records)))
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
@@ -109,7 +160,7 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     if summary.get("warnings"):
         rows.append(("warnings", "; ".join(summary["warnings"])))
     links = []
-    for key, value in summary.get("outputs", {}).items():
+    for key, value in outputs.items():
         p = Path(value)
         try:
             rel = p.resolve().relative_to(out.resolve().parent)
@@ -117,12 +168,43 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         except ValueError:
             href = p.resolve().as_uri()
         links.append(f'<li><a href="{html.escape(href)}">{html.escape(key)}</a></li>')
-    video = summary.get("outputs", {}).get("video")
-    player = (
-        f'<video src="../{html.escape(Path(video).name)}" controls width="960"></video>'
-        if video
-        else ""
-    )
+    player = ""
+    video = outputs.get("video")
+    if video and Path(video).is_file():
+        local = _link_or_copy(Path(video), out / Path(video).name)
+        panels = summary.get("panels") or ["lanes"]
+        n = len(panels)
+        buttons = ""
+        if n > 1:
+            buttons = (
+                "".join(
+                    f'<button onclick="panel({k}, {n})">{html.escape(p)}</button>'
+                    for k, p in enumerate(panels)
+                )
+                + f'<button onclick="panel(-1, {n})">side by side</button>'
+            )
+            buttons = f'<p class="panels">{buttons}</p>'
+        player = (
+            f'{buttons}<div id="viewer" style="overflow:hidden;max-width:1280px">'
+            f'<video id="video" src="{html.escape(local.name)}" controls preload="metadata" '
+            f'style="width:100%;display:block"'
+            + (f' onloadedmetadata="panel({panels.index("lanes")}, {n})"' if n > 1 else "")
+            + "></video></div>"
+            + (_PANEL_SCRIPT if n > 1 else "")
+        )
+    gallery = ""
+    if stills:
+        thumbs = _thumbnails(out, Path(outputs["images"]), records)
+        cells = "".join(
+            f'<figure><a href="{html.escape(t)}"><img src="{html.escape(t)}" alt=""></a>'
+            f"<figcaption>{html.escape(str(r.get('name')))}: "
+            f"{'lanes found' if r.get('found') else 'not found'}"
+            + (f", width {r['width_m']:.2f} m" if r.get("width_m") is not None else "")
+            + (f", offset {r['offset_m']:.2f} m" if r.get("offset_m") is not None else "")
+            + "</figcaption></figure>"
+            for t, r in thumbs
+        )
+        gallery = f'<h2>Images</h2><div class="gallery">{cells}</div>'
     table = "\n".join(
         f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
     )
@@ -137,14 +219,20 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     page = f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>clearlane report</title>
 <style>
-body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1000px; color: #222 }}
+body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1400px; padding: 0 1em;
+  color: #222 }}
 table {{ border-collapse: collapse; margin: 1em 0 }}
 th, td {{ border-bottom: 1px solid #ddd; padding: 4px 12px; text-align: left }}
 img, video {{ max-width: 100% }}
+.gallery {{ display: grid; gap: 10px;
+  grid-template-columns: repeat(auto-fill, minmax(240px, 1fr)) }}
+.gallery figure {{ margin: 0; border: 1px solid #ddd }}
+.gallery figcaption {{ padding: 4px 8px; font-size: 0.85em }}
 </style></head><body>
 <h1>clearlane run</h1>
 <table>{table}</table>
 {player}
+{gallery}
 {imgs}
 <h2>Stages (ms per frame)</h2>
 <table><tr><th>stage</th><th>ms</th></tr>{stage_rows}</table>

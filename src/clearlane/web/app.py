@@ -11,11 +11,17 @@ serves what the runs wrote, with HTTP Range requests, from inside the served fol
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import shutil
 import threading
 from importlib import resources
 from pathlib import Path
+
+# at module level: FastAPI reads the handlers' annotations (strings here) in this namespace
+from fastapi import FastAPI, File, Form, HTTPException, Request, UploadFile
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from fastapi.staticfiles import StaticFiles
 
 from ..errors import ClearlaneError
 from ..runner import RunOptions
@@ -25,6 +31,7 @@ from .runs import FrameIndex, RunInfo, find_runs, jsonl_of, run_at, safe_path, t
 STATIC = Path(str(resources.files("clearlane") / "web" / "static"))
 #: What an upload may ask for: names only, never paths on the server.
 UPLOAD_DERAIN = ("auto", "none")
+ID_SEP = "~"
 
 
 def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
@@ -34,15 +41,6 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
         max_upload_mb: larger uploads get 413.
         jobs: uploaded runs processed at once (worker processes).
     """
-    from fastapi import FastAPI, File, Form, HTTPException, Request, UploadFile
-    from fastapi.responses import (
-        FileResponse,
-        JSONResponse,
-        Response,
-        StreamingResponse,
-    )
-    from fastapi.staticfiles import StaticFiles
-
     from ..camera.profile import BUNDLED
     from ..derain.infer import bundled_models
 
@@ -54,7 +52,14 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
     queue: dict = {}  # made on the first upload: no worker process until one is needed
     queue_lock = threading.Lock()
     thumbs: dict = {}
-    app = FastAPI(title="clearlane", docs_url="/api/docs", redoc_url=None)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        yield
+        if "q" in queue:  # stop the job workers with the server
+            queue["q"].close()
+
+    app = FastAPI(title="clearlane", docs_url="/api/docs", redoc_url=None, lifespan=lifespan)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     @app.middleware("http")
@@ -74,14 +79,9 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
                 queue["q"] = JobQueue(root, jobs=jobs)
             return queue["q"]
 
-    @app.on_event("shutdown")
-    def _stop() -> None:
-        if "q" in queue:
-            queue["q"].close()
-
     def lookup(rid: str) -> tuple[Path, RunInfo | None, dict | None]:
         """(folder, run, job state) of an id; 404 unless it is a run or a job inside root."""
-        folder = safe_path(root, rid, folder=True)
+        folder = safe_path(root, from_id(rid), folder=True)
         if folder is None:
             raise HTTPException(404, "no such run")
         state = read_state(folder) if (folder / JOB_FILE).is_file() else None
@@ -123,7 +123,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
             kind=info.kind,
             summary=info.summary,
             headline=info.headline(),
-            run_id=info.id,
+            run_id=to_id(info.id),
             video=url_of(outputs.get("video"), info) if info.kind == "video" else None,
             report=url_of(outputs.get("report"), info),
             fps=info.summary.get("fps_video") or 25.0,
@@ -136,20 +136,20 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
             out["fleet_report"] = url_of(info.folder / "fleet.html", info)
         return out
 
-    def records_of(rid: str) -> list[dict]:
+    def jsonl_for(rid: str) -> Path:
         _, info, _state = lookup(rid)
         if info is None or info.kind == "batch":
             raise HTTPException(404, "this run has no per-frame results (yet)")
         path = jsonl_of(info)
         if path is None:
             raise HTTPException(404, "this run's lanes.jsonl is missing")
-        return index.records(path)
+        return path
 
     @app.get("/", include_in_schema=False)
     def page_index():
         return FileResponse(STATIC / "index.html")
 
-    @app.get("/runs/{rid:path}", include_in_schema=False)
+    @app.get("/runs/{rid}", include_in_schema=False)
     def page_run(rid: str):
         lookup(rid)
         return FileResponse(STATIC / "run.html")
@@ -160,13 +160,14 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
         for info in find_runs(root):
             if info.folder.name == "run" and (info.folder.parent / JOB_FILE).is_file():
                 continue  # an upload's run: listed by its job below
+            rid = to_id(info.id)
             runs.append(
                 {
-                    "id": info.id,
+                    "id": rid,
                     "kind": info.kind,
                     "status": "done",
                     "headline": info.headline(),
-                    "thumbnail": f"/api/runs/{info.id}/thumbnail" if info.kind != "batch" else None,
+                    "thumbnail": f"/api/runs/{rid}/thumbnail" if info.kind != "batch" else None,
                 }
             )
         up = root / UPLOADS
@@ -175,7 +176,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
                 st = read_state(d) if d.is_dir() else None
                 if st is None:
                     continue
-                rid = f"{UPLOADS}/{d.name}"
+                rid = to_id(f"{UPLOADS}/{d.name}")
                 info = run_at(root, d / "run") if (d / "run").is_dir() else None
                 runs.append(
                     {
@@ -202,6 +203,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
             raise HTTPException(422, f"camera must be auto or a bundled profile: {camera!r}")
         q = jobs_queue()
         rid, folder = q.new_folder()
+        rid = to_id(rid)
         raw = folder / "upload.bin"  # the upload's own name is never a path
         size = 0
         try:
@@ -234,25 +236,27 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
         q.submit(folder, name, options, upload_name=upload_name, bytes=size)
         return {"id": rid, "status": "queued", "url": f"/runs/{rid}"}
 
-    @app.get("/api/runs/{rid:path}/frames/{n}")
+    @app.get("/api/runs/{rid}/frames/{n}")
     def one_frame(rid: str, n: int):
-        recs = records_of(rid)
-        if not 0 <= n < len(recs):
-            raise HTTPException(404, f"frame {n} is not in this run ({len(recs)} frames)")
-        return recs[n]
+        path = jsonl_for(rid)
+        rec = index.record(path, n)
+        if rec is None:
+            count = len(index.light(path)[1])
+            raise HTTPException(404, f"frame {n} is not in this run ({count} frames)")
+        return rec
 
-    @app.get("/api/runs/{rid:path}/frames")
+    @app.get("/api/runs/{rid}/frames")
     def frames(rid: str, start: int = 0, count: int | None = None):
-        recs = records_of(rid)
+        recs = index.records(jsonl_for(rid))
         end = len(recs) if count is None else start + max(0, count)
         return {"frames": len(recs), "start": start, "records": recs[max(0, start) : end]}
 
-    @app.get("/api/runs/{rid:path}/timeline")
+    @app.get("/api/runs/{rid}/timeline")
     def run_timeline(rid: str, points: int = 1500):
-        recs = records_of(rid)
+        recs, _ = index.light(jsonl_for(rid))
         return timeline(recs, points=max(10, min(points, 20000)))
 
-    @app.get("/api/runs/{rid:path}/events")
+    @app.get("/api/runs/{rid}/events")
     async def events(rid: str):
         lookup(rid)
 
@@ -276,7 +280,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
             stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
         )
 
-    @app.get("/api/runs/{rid:path}/thumbnail")
+    @app.get("/api/runs/{rid}/thumbnail")
     def thumbnail(rid: str):
         _, info, _ = lookup(rid)
         if info is None or info.kind == "batch":
@@ -286,19 +290,19 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
             raise HTTPException(404, "no thumbnail")
         return Response(data, media_type="image/jpeg", headers={"Cache-Control": "max-age=60"})
 
-    @app.get("/api/runs/{rid:path}/images")
+    @app.get("/api/runs/{rid}/images")
     def images(rid: str):
         _, info, _ = lookup(rid)
         if info is None or info.kind != "images":
             raise HTTPException(404, "not an image-folder run")
         out = []
-        for i, r in enumerate(records_of(rid)):
+        for i, r in enumerate(index.records(jsonl_for(rid))):
             name = r.get("name", f"{i}")
             img = Path(info.summary["outputs"]["images"]) / f"{name}_lanes.jpg"
             out.append({"index": i, "name": name, "url": url_of(img, info), "record": r})
         return {"images": out}
 
-    @app.get("/api/runs/{rid:path}")
+    @app.get("/api/runs/{rid}")
     def run_status(rid: str):
         return describe(rid)
 
@@ -310,6 +314,16 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
         return FileResponse(p)  # answers Range requests with 206: video seeking works
 
     return app
+
+
+def to_id(rel: str) -> str:
+    """A run's id in URLs: its folder under the served root with ``~`` for ``/``, one
+    path segment, so ``/api/runs/<id>/frames`` cannot be read as a run named ``frames``."""
+    return rel.replace("/", ID_SEP) if rel else ID_SEP
+
+
+def from_id(rid: str) -> str:
+    return "" if rid == ID_SEP else rid.replace(ID_SEP, "/")
 
 
 def _panels(summary: dict) -> list[str]:
@@ -324,7 +338,7 @@ def _clip_id(info: RunInfo, clip: dict) -> str | None:
     name = clip.get("clip")
     if not isinstance(name, str):
         return None
-    return f"{info.id}/{name}" if info.id else name
+    return to_id(f"{info.id}/{name}" if info.id else name)
 
 
 def _thumbnail(info: RunInfo, cache: dict) -> bytes | None:

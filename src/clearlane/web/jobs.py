@@ -69,7 +69,7 @@ def probe_upload(path: Path) -> str:
             else:
                 raise ClearlaneError("the video holds no decodable frame")
     except (av.FFmpegError, ValueError, OSError) as e:
-        raise ClearlaneError(f"not a decodable video or image ({type(e).__name__})") from None
+        raise ClearlaneError(f"neither an image nor a video ({type(e).__name__})") from None
     return ".mp4" if "mp4" in fmt or "mov" in fmt else ".mkv"
 
 

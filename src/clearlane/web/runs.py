@@ -96,7 +96,8 @@ def find_runs(root: str | Path, *, max_depth: int = 4) -> list[RunInfo]:
         except OSError:
             return
         for sub in subs:
-            if sub.name not in _SKIP_DIRS and not sub.name.startswith("."):
+            # "~" joins a run's folders in its URL id (see web.app.to_id)
+            if sub.name not in _SKIP_DIRS and not sub.name.startswith(".") and "~" not in sub.name:
                 walk(sub, depth + 1)
 
     walk(root, 0)
@@ -134,34 +135,98 @@ def safe_path(root: str | Path, rel: str, *, folder: bool = False) -> Path | Non
 
 
 class FrameIndex:
-    """The per-frame records of a run's ``lanes.jsonl``, parsed once and kept while the
-    file is unchanged (size and modification time)."""
+    """A run's ``lanes.jsonl`` read for the viewer, kept while the file is unchanged (size
+    and modification time): the scalar fields of every frame (what timelines need), the
+    byte offset of every line (one frame's full record is one seek away), and, only when
+    asked for, every full record.
+
+    Full records are mostly polylines: parsing 15,000 of them (a 10-minute run, 35 MB) took
+    2.2 s, the scalars alone a fraction of that, so a page shows without waiting for them.
+    """
 
     def __init__(self) -> None:
-        self._cache: dict[Path, tuple[tuple, list[dict]]] = {}
+        self._light: dict[Path, tuple[tuple, list[dict], list[int]]] = {}
+        self._full: dict[Path, tuple[tuple, list[dict]]] = {}
         self._lock = threading.Lock()
 
-    def records(self, jsonl: Path) -> list[dict]:
+    @staticmethod
+    def _stamp(jsonl: Path) -> tuple:
         st = jsonl.stat()
-        stamp = (st.st_size, st.st_mtime_ns)
+        return (st.st_size, st.st_mtime_ns)
+
+    def light(self, jsonl: Path) -> tuple[list[dict], list[int]]:
+        """(scalar fields of each frame, byte offset of each frame's line)."""
+        stamp = self._stamp(jsonl)
         with self._lock:
-            hit = self._cache.get(jsonl)
+            hit = self._light.get(jsonl)
+            if hit is not None and hit[0] == stamp:
+                return hit[1], hit[2]
+        recs, offsets, pos = [], [], 0
+        with open(jsonl, "rb") as fh:
+            for raw in fh:
+                r = _scalars(raw)
+                if r is not None:
+                    recs.append(r)
+                    offsets.append(pos)
+                pos += len(raw)
+        with self._lock:
+            if len(self._light) > 64:
+                self._light.clear()
+            self._light[jsonl] = (stamp, recs, offsets)
+        return recs, offsets
+
+    def record(self, jsonl: Path, n: int) -> dict | None:
+        """Frame ``n``'s full record (None if there is no such frame)."""
+        _recs, offsets = self.light(jsonl)
+        if not 0 <= n < len(offsets):
+            return None
+        with open(jsonl, "rb") as fh:
+            fh.seek(offsets[n])
+            r = _parse(fh.readline())
+        return r
+
+    def records(self, jsonl: Path) -> list[dict]:
+        """Every full record."""
+        stamp = self._stamp(jsonl)
+        with self._lock:
+            hit = self._full.get(jsonl)
             if hit is not None and hit[0] == stamp:
                 return hit[1]
-        out = []
-        with open(jsonl, encoding="utf-8") as fh:
-            for line in fh:
-                try:
-                    r = json.loads(line)
-                except (ValueError, RecursionError):
-                    continue  # a torn last line of a run in progress
-                if isinstance(r, dict):
-                    out.append(r)
+        with open(jsonl, "rb") as fh:
+            out = [r for r in (_parse(line) for line in fh) if r is not None]
         with self._lock:
-            if len(self._cache) > 32:
-                self._cache.clear()
-            self._cache[jsonl] = (stamp, out)
+            if len(self._full) > 8:
+                self._full.clear()
+            self._full[jsonl] = (stamp, out)
         return out
+
+
+def _parse(raw: bytes) -> dict | None:
+    try:
+        r = json.loads(raw)
+    except (ValueError, RecursionError):
+        return None  # a torn last line of a run still writing
+    return r if isinstance(r, dict) else None
+
+
+def _scalars(raw: bytes) -> dict | None:
+    """The scalar fields of one clearlane record without parsing its polylines: the head
+    (``frame`` .. ``width_m``) and tail (``timings_ms`` .. ``name``) of the line, where
+    :meth:`Lanes.to_record` puts them. Any other shape is parsed whole."""
+    cut, tail = raw.find(b'"left":'), raw.find(b'"timings_ms":')
+    if 0 < cut < tail:
+        try:
+            head = json.loads(raw[:cut].rstrip().rstrip(b",") + b"}")
+            rest = json.loads(b"{" + raw[tail:])
+        except (ValueError, RecursionError):
+            head = rest = None
+        if isinstance(head, dict) and isinstance(rest, dict):
+            head.update(rest)
+            return head
+    r = _parse(raw)
+    if r is None:
+        return None
+    return {k: v for k, v in r.items() if not isinstance(v, list | dict) or k == "timings_ms"}
 
 
 def jsonl_of(run: RunInfo) -> Path | None:

@@ -17,7 +17,7 @@ function card(run) {
       (h.derain_ran_frames ? `, derained ${h.derain_ran_frames}` : "") +
       (h.warnings ? `, ${h.warnings} warning${h.warnings > 1 ? "s" : ""}` : "");
   return `<a class="card" href="/runs/${esc(run.id)}" data-id="${esc(run.id)}">${img}
-    <div class="body"><div class="title">${esc(run.id || "(served folder)")}</div>
+    <div class="body"><div class="title">${esc(run.id === "~" ? "(served folder)" : run.id.replaceAll("~", "/"))}</div>
     <div><span class="badge ${esc(run.status)}">${esc(run.status)}</span>
     <span class="badge">${esc(run.kind)}</span> ${esc(h.input || "")}</div>
     <div class="muted">${esc(figures)}</div></div></a>`;

@@ -7,7 +7,7 @@ const $ = (id) => document.getElementById(id);
 const esc = (s) => String(s ?? "").replace(/[&<>"']/g, (c) =>
   ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 const pct = (v) => (v == null ? "-" : (100 * v).toFixed(1) + " %");
-const runId = decodeURIComponent(location.pathname.replace(/^\/runs\//, ""));
+const runId = location.pathname.replace(/^\/runs\//, "");
 const api = (p = "") => `/api/runs/${runId}${p}`;
 
 const SERIES = [
@@ -27,7 +27,7 @@ function figure(label, value) {
 async function main() {
   const d = await (await fetch(api())).json();
   if (d.detail) { $("title").textContent = d.detail; return; }
-  $("crumb").textContent = runId;
+  $("crumb").textContent = decodeURIComponent(runId).replaceAll("~", "/");
   if (d.status !== "done") { pending(d); return; }
   show(d);
 }
@@ -241,16 +241,31 @@ function setFrame(frame) {
     p.ctx.fillRect(p.x(frame) - 0.75, 0, 1.5, p.H);
   }
   $("clock").textContent = `frame ${frame} of ${state.frames}  ·  ${(frame / state.fps).toFixed(2)} s`;
-  clearTimeout(state.fetchTimer);
-  state.fetchTimer = setTimeout(async () => {
-    const r = await fetch(api(`/frames/${frame}`));
-    if (!r.ok) return;
-    const rec = await r.json();
-    if (state.frame !== frame) return;
+  // at most a few record fetches a second while the video plays, and the last one always
+  if (state.fetchTimer) { state.fetchPending = true; return; }
+  fetchRecord(frame);
+}
+
+function fetchRecord(frame) {
+  state.fetchTimer = setTimeout(() => {
+    state.fetchTimer = null;
+    if (state.fetchPending) { state.fetchPending = false; fetchRecord(state.frame); }
+  }, 200);
+  fetch(api(`/frames/${frame}`)).then((r) => (r.ok ? r.json() : null)).then((rec) => {
+    if (!rec || state.frame !== frame) return;
     $("frame-title").textContent = `Frame ${frame}`;
-    const { left, right, ...rest } = rec;
-    $("frame").textContent = JSON.stringify({ ...rest, left, right }, null, 1);
-  }, 120);
+    $("frame").textContent = compact(rec);
+  });
+}
+
+// one line per field; arrays and objects kept on their line (polylines run long)
+function compact(rec) {
+  const lines = Object.entries(rec).map(([k, v]) => {
+    let text = JSON.stringify(v);
+    if (text.length > 160) text = text.slice(0, 157) + "...";
+    return `  "${k}": ${text}`;
+  });
+  return "{\n" + lines.join(",\n") + "\n}";
 }
 
 main();

@@ -1,0 +1,292 @@
+"""Robot logs as frame sources: ROS 2 bags (sqlite3 or mcap storage), ``.mcap`` files and
+ROS 1 ``.bag`` files, read with ``rosbags`` (no ROS install needed).
+
+Images come from ``sensor_msgs/Image`` (bgr8, rgb8, bgra8, rgba8, mono8, mono16, the
+four 8-bit Bayer patterns, yuv422) or ``sensor_msgs/CompressedImage`` (jpeg, png). Each
+frame keeps its stamp: the header's, or the log time when the header's is zero.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import ClearlaneError
+
+LOG_SUFFIXES = (".bag", ".mcap")
+IMAGE_MSGTYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+
+# ROS encoding -> OpenCV conversion. ROS names a Bayer pattern by its first row pair,
+# OpenCV by the second row's: rggb is OpenCV's BG (as cv_bridge maps them).
+_BAYER = {
+    "bayer_rggb8": cv2.COLOR_BayerBG2BGR,
+    "bayer_bggr8": cv2.COLOR_BayerRG2BGR,
+    "bayer_gbrg8": cv2.COLOR_BayerGR2BGR,
+    "bayer_grbg8": cv2.COLOR_BayerGB2BGR,
+}
+_CHANNELS = {"bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
+ENCODINGS = (*_CHANNELS, "mono16", "16UC1", *_BAYER, "yuv422", "uyvy", "yuv422_yuy2", "yuyv")
+
+
+def is_log(path: str | Path) -> bool:
+    """A ``.bag`` or ``.mcap`` file, or a ROS 2 bag folder (one holding ``metadata.yaml``)."""
+    p = Path(path)
+    if p.is_dir():
+        return (p / "metadata.yaml").is_file()
+    return p.suffix.lower() in LOG_SUFFIXES
+
+
+@dataclass(frozen=True)
+class LogTopic:
+    """An image topic of a log: its name, message type and message count."""
+
+    name: str
+    msgtype: str
+    count: int
+
+
+def _open(path: Path):
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise ClearlaneError(
+            f"{path}: reading robot logs needs the ros extra: pip install 'clearlane[ros]'"
+        ) from None
+
+    if not path.exists():
+        raise ClearlaneError(f"{path}: no such file or folder")
+    # ROS 2 bags without stored definitions (sqlite3) are read with Humble's types
+    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+    try:
+        reader.open()
+    except Exception as e:  # rosbags raises its own errors per format
+        hint = " (`rosbag reindex` repairs a ROS 1 bag)" if path.suffix == ".bag" else ""
+        raise ClearlaneError(
+            f"{path}: cannot read the log ({type(e).__name__}: {_one_line(e)}); a truncated "
+            f"or unindexed log?{hint}"
+        ) from None
+    return reader
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())[:300]
+
+
+def image_topics(path: str | Path) -> list[LogTopic]:
+    """The image topics of a log, by name."""
+    reader = _open(Path(path))
+    try:
+        return _topics(reader)
+    finally:
+        reader.close()
+
+
+def _topics(reader) -> list[LogTopic]:
+    counts: dict[tuple[str, str], int] = {}
+    for c in reader.connections:
+        if c.msgtype in IMAGE_MSGTYPES:
+            key = (c.topic, c.msgtype)
+            counts[key] = counts.get(key, 0) + int(c.msgcount or 0)
+    return [LogTopic(t, m, n) for (t, m), n in sorted(counts.items())]
+
+
+def pick_topic(topics: list[LogTopic], topic: str | None, *, source: str) -> LogTopic:
+    """The topic to read: ``topic`` if given, else the only image topic.
+
+    Raises:
+        ClearlaneError: no image topic; several and none chosen; an unknown one (the
+            message lists the image topics there).
+    """
+    listed = ", ".join(f"{t.name} ({t.msgtype.rsplit('/', 1)[-1]}, {t.count})" for t in topics)
+    if not topics:
+        raise ClearlaneError(
+            f"{source}: holds no image topic (sensor_msgs/Image or CompressedImage)"
+        )
+    if topic is None:
+        if len(topics) > 1:
+            raise ClearlaneError(f"{source}: several image topics; pick one with --topic: {listed}")
+        return topics[0]
+    for t in topics:
+        if t.name == topic:
+            return t
+    raise ClearlaneError(f"{source}: no image topic '{topic}'; its image topics: {listed}")
+
+
+def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
+    """A ``sensor_msgs`` Image or CompressedImage as (H, W, 3) uint8 BGR.
+
+    Raises:
+        ClearlaneError: an encoding clearlane does not convert, or data that does not
+            decode or fit the stated size.
+    """
+    if msgtype.endswith("CompressedImage"):
+        img = cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ClearlaneError(f"{source}: CompressedImage ('{msg.format}') does not decode")
+        return img
+    enc, h, w, step = str(msg.encoding), int(msg.height), int(msg.width), int(msg.step)
+    data = np.asarray(msg.data, np.uint8)
+    if enc not in ENCODINGS:
+        raise ClearlaneError(
+            f"{source}: image encoding '{enc}' is not one clearlane converts "
+            f"({', '.join(ENCODINGS)})"
+        )
+    bpp = 2 if enc in ("mono16", "16UC1", "yuv422", "uyvy", "yuv422_yuy2", "yuyv") else 1
+    ch = _CHANNELS.get(enc, 1)
+    if h <= 0 or w <= 0 or step < w * ch * bpp or data.size < h * step:
+        raise ClearlaneError(f"{source}: {w}x{h} {enc} image with {data.size} bytes (step {step})")
+    rows = data[: h * step].reshape(h, step)
+    if enc in ("mono16", "16UC1"):
+        px = rows[:, : w * 2].copy().view(">u2" if msg.is_bigendian else "<u2")
+        return cv2.cvtColor((px >> 8).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+    if enc in ("yuv422", "uyvy", "yuv422_yuy2", "yuyv"):
+        code = cv2.COLOR_YUV2BGR_UYVY if enc in ("yuv422", "uyvy") else cv2.COLOR_YUV2BGR_YUYV
+        return cv2.cvtColor(rows[:, : w * 2].reshape(h, w, 2), code)
+    px = rows[:, : w * ch].reshape(h, w, ch) if ch > 1 else rows[:, :w]
+    if enc in _BAYER:
+        return cv2.cvtColor(np.ascontiguousarray(px), _BAYER[enc])
+    if ch == 1:
+        return cv2.cvtColor(px, cv2.COLOR_GRAY2BGR)
+    if enc == "rgb8":
+        return cv2.cvtColor(px, cv2.COLOR_RGB2BGR)
+    if enc == "bgra8":
+        return cv2.cvtColor(px, cv2.COLOR_BGRA2BGR)
+    if enc == "rgba8":
+        return cv2.cvtColor(px, cv2.COLOR_RGBA2BGR)
+    return np.ascontiguousarray(px)
+
+
+def stamp_ns(msg, log_time_ns: int) -> int:
+    """The header stamp in nanoseconds, or the log time when the header's is zero."""
+    header = getattr(msg, "header", None)
+    stamp = getattr(header, "stamp", None)
+    if stamp is not None:
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if ns > 0:
+            return ns
+    return int(log_time_ns)
+
+
+class LogReader:
+    """The frames of one image topic of a log, in log order, decoded on a background
+    thread (in line under a one-thread budget, as :class:`~clearlane.io.sources.VideoReader`).
+
+    Args:
+        path: a ROS 2 bag folder, a ``.mcap`` file or a ROS 1 ``.bag``.
+        topic: the image topic; None takes the only one.
+
+    Attributes:
+        topic: the :class:`LogTopic` read.
+        frame_count: messages on it.
+        fps: the rate its log times imply (messages / duration; 25 if unknown).
+
+    Raises:
+        ClearlaneError: unreadable log, no or ambiguous image topic.
+    """
+
+    def __init__(self, path: str | Path, *, topic: str | None = None, buffer: int = 8) -> None:
+        self.path = Path(path)
+        self._reader = _open(self.path)
+        try:
+            self.topic = pick_topic(_topics(self._reader), topic, source=str(self.path))
+        except ClearlaneError:
+            self._reader.close()
+            raise
+        self._connections = [
+            c
+            for c in self._reader.connections
+            if c.topic == self.topic.name and c.msgtype == self.topic.msgtype
+        ]
+        self.frame_count = self.topic.count
+        self.fps = self._rate()
+        self._buffer = buffer
+        self._stem = self.path.stem if self.path.is_file() else self.path.name
+
+    def _rate(self) -> float:
+        n = self.frame_count
+        span = (self._reader.end_time - self._reader.start_time) / 1e9
+        return float(np.clip((n - 1) / span, 1.0, 240.0)) if n > 1 and span > 0 else 25.0
+
+    def close(self) -> None:
+        self._reader.close()
+
+    def messages(self) -> Iterator[tuple[int, object]]:
+        """(log time ns, deserialized message) in log order, on this thread."""
+        try:
+            for con, t, raw in self._reader.messages(connections=self._connections):
+                yield t, self._reader.deserialize(raw, con.msgtype)
+        except ClearlaneError:
+            raise
+        except Exception as e:  # a truncated chunk, a corrupt record
+            raise ClearlaneError(
+                f"{self.path}: the log broke off ({type(e).__name__}: {_one_line(e)})"
+            ) from None
+
+    def _frames(self) -> Iterator:
+        from .sources import Frame
+
+        for i, (t, msg) in enumerate(self.messages()):
+            image = to_bgr(msg, self.topic.msgtype, source=f"{self.path} {self.topic.name} #{i}")
+            # log order, stamps as recorded: a run says where they go back
+            yield Frame(i, image, f"{self._stem}_{i:06d}", stamp_ns=stamp_ns(msg, t))
+
+    def sample(self, n: int) -> list[np.ndarray]:
+        """Up to ``n`` frames spread through the topic, decoding only those."""
+        from ..camera.auto import evenly
+
+        want = set(evenly(max(self.frame_count, 1), n).tolist())
+        out = []
+        for i, (_t, msg) in enumerate(self.messages()):
+            if i in want:
+                out.append(to_bgr(msg, self.topic.msgtype, source=f"{self.path} #{i}"))
+                if len(out) == len(want):
+                    break
+        return out
+
+    def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
+        try:
+            for item in self._frames():
+                while not stop.is_set():
+                    try:
+                        out.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+        except Exception as e:  # surfaced on the main thread
+            out.put(e)
+        out.put(None)
+
+    def __iter__(self) -> Iterator:
+        from ..threads import thread_limit
+
+        if thread_limit() == 1:
+            try:
+                yield from self._frames()
+            finally:
+                self.close()
+            return
+        q: queue.Queue = queue.Queue(maxsize=self._buffer)
+        stop = threading.Event()
+        worker = threading.Thread(target=self._decode, args=(q, stop), daemon=True)
+        worker.start()
+        try:
+            while True:
+                item = q.get()
+                if item is None:
+                    return
+                if isinstance(item, Exception):
+                    raise item
+                yield item
+        finally:
+            stop.set()
+            worker.join(timeout=5)
+            self.close()

@@ -1,0 +1,203 @@
+"""The viewer's API over httpx: runs, per-frame results, Range requests, paths that try to
+leave the served folder, and uploads (limits, bad files, a real job to the end)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import pytest
+
+pytest.importorskip("fastapi")
+pytest.importorskip("httpx")
+
+from fastapi.testclient import TestClient
+
+from clearlane.web.app import create_app, serve
+from clearlane.web.runs import stretches, timeline
+
+
+@pytest.fixture(scope="module")
+def client(runs_root):
+    with TestClient(create_app(runs_root, max_upload_mb=2)) as c:
+        yield c
+
+
+def test_lists_runs_with_thumbnails(client):
+    runs = {r["id"]: r for r in client.get("/api/runs").json()["runs"]}
+    assert runs["drive"]["kind"] == "video" and runs["photos"]["kind"] == "images"
+    assert runs["drive"]["headline"]["frames"] == 60
+    t = client.get(runs["drive"]["thumbnail"])
+    assert t.status_code == 200 and t.headers["content-type"] == "image/jpeg"
+    assert t.content[:2] == b"\xff\xd8"
+    page = client.get("/")
+    assert page.status_code == 200 and "/static/index.js" in page.text
+
+
+def test_a_run_its_frames_and_its_timeline(client):
+    d = client.get("/api/runs/drive").json()
+    assert d["status"] == "done" and d["panels"] == ["input", "derained", "lanes"]
+    assert d["video"] == "/files/drive/annotated.mp4" and d["fps"] == 25
+    recs = client.get("/api/runs/drive/frames").json()
+    assert recs["frames"] == 60 and len(recs["records"]) == 60
+    page = client.get("/api/runs/drive/frames?start=58&count=5").json()["records"]
+    assert [r["frame"] for r in page] == [58, 59]
+    one = client.get("/api/runs/drive/frames/3").json()
+    assert one["frame"] == 3 and one["derain_ran"] is True
+    assert client.get("/api/runs/drive/frames/60").status_code == 404
+    tl = client.get("/api/runs/drive/timeline?points=10").json()
+    assert tl["frames"] == 60 and len(tl["frame"]) == 10 and tl["frame"][::9] == [0, 59]
+    assert client.get("/runs/drive").status_code == 200
+    imgs = client.get("/api/runs/photos/images").json()["images"]
+    assert len(imgs) == 3 and all(client.get(i["url"]).status_code == 200 for i in imgs)
+
+
+def test_thinned_timelines_keep_every_lost_stretch():
+    recs = [
+        {
+            "frame": i,
+            "found": i not in (5, 6, 7, 900),
+            "origin": "predicted" if i == 50 else "search",
+        }
+        for i in range(1000)
+    ]
+    tl = timeline(recs, points=100)
+    assert len(tl["frame"]) == 100
+    assert tl["lost"] == [[5, 7], [900, 900]] and tl["coasting"] == [[50, 50]]
+    assert stretches([], lambda r: True) == []
+
+
+def test_the_light_reader_gives_every_scalar_field(runs_root, tmp_path):
+    from clearlane.web.runs import FrameIndex
+
+    jsonl = runs_root / "drive" / "lanes.jsonl"
+    full = [json.loads(line) for line in jsonl.read_text().splitlines()]
+    light, offsets = FrameIndex().light(jsonl)
+    assert len(light) == len(offsets) == 60
+    for a, b in zip(light, full):
+        assert a == {
+            k: v for k, v in b.items() if not isinstance(v, list | dict) or k == "timings_ms"
+        }
+    assert FrameIndex().record(jsonl, 33) == full[33]
+    other = tmp_path / "other.jsonl"  # another writer's key order, and a torn last line
+    other.write_text('{"found": true, "frame": 0, "left": {"a": 1}, "x": [1]}\n{"frame": 1, "fo')
+    assert FrameIndex().light(other)[0] == [{"found": True, "frame": 0}]
+
+
+def test_video_is_served_with_range_requests(client, runs_root):
+    size = (runs_root / "drive" / "annotated.mp4").stat().st_size
+    full = client.get("/files/drive/annotated.mp4")
+    assert full.status_code == 200 and len(full.content) == size
+    part = client.get("/files/drive/annotated.mp4", headers={"Range": "bytes=100-199"})
+    assert part.status_code == 206 and part.content == full.content[100:200]
+    assert part.headers["content-range"] == f"bytes 100-199/{size}"
+
+
+def test_nothing_outside_the_served_folder(client, runs_root, tmp_path):
+    secret = tmp_path / "secret.txt"
+    secret.write_text("no")
+    (runs_root / "drive" / "link.txt").symlink_to(secret)
+    (runs_root / "linked").symlink_to(tmp_path, target_is_directory=True)
+    try:
+        for url in (
+            "/files/drive/../../secret.txt",
+            "/files/drive/%2e%2e/%2e%2e/secret.txt",
+            "/files/%2e%2e%2fsecret.txt",
+            "/files//etc/passwd",
+            "/files/drive/link.txt",
+            "/files/linked/secret.txt",
+            "/files/drive/..%5c..%5csecret.txt",
+            "/api/runs/..~..~etc",
+            "/api/runs/%2e%2e/frames",
+        ):
+            r = client.get(url)
+            assert r.status_code == 404, url
+            assert "no" != r.text
+        ids = [r["id"] for r in client.get("/api/runs").json()["runs"]]
+        assert not any(i.startswith("linked") for i in ids)  # symlinked folders not followed
+    finally:
+        (runs_root / "drive" / "link.txt").unlink()
+        (runs_root / "linked").unlink()
+
+
+def test_uploads_refused_with_json_errors(client, runs_root, tmp_path):
+    big = os.urandom(3 * 1024 * 1024)
+    r = client.post("/api/runs", files={"file": ("big.mp4", big)})
+    assert r.status_code == 413 and "limit" in r.json()["detail"]
+    r = client.post("/api/runs", files={"file": ("notes.mp4", b"hello, not a video" * 50)})
+    assert r.status_code == 415 and "not a video or image" in r.json()["detail"]
+    r = client.post("/api/runs", files={"file": ("empty.mp4", b"")})
+    assert r.status_code == 422
+    r = client.post("/api/runs", files={"file": ("a.mp4", b"x")}, data={"derain": "/etc/passwd"})
+    assert r.status_code == 422 and "derain" in r.json()["detail"]
+    r = client.post("/api/runs", files={"file": ("a.mp4", b"x")}, data={"camera": "../x.json"})
+    assert r.status_code == 422
+    # refused uploads leave nothing behind
+    assert not any((runs_root / "uploads").glob("*/upload.bin"))
+
+
+def test_an_upload_runs_to_the_end(client, runs_root, upload_clip):
+    with open(upload_clip, "rb") as fh:
+        r = client.post(
+            "/api/runs",
+            files={"file": ("../../outside/evil name.mp4", fh, "video/mp4")},
+            data={"derain": "none", "camera": "udacity"},
+        )
+    assert r.status_code == 201, r.text
+    rid = r.json()["id"]
+    assert rid.startswith("uploads~") and r.json()["status"] == "queued"
+    folder = runs_root / "uploads" / rid.split("~")[1]
+    assert (folder / "input.mp4").is_file() and not (runs_root.parent / "outside").exists()
+    with client.stream("GET", f"/api/runs/{rid}/events") as events:
+        seen = [json.loads(line[6:]) for line in events.iter_lines() if line.startswith("data: ")]
+    assert seen[-1]["status"] == "done", seen[-1]
+    assert {"queued", "running"} & {m["status"] for m in seen[:-1]} or len(seen) == 1
+    d = client.get(f"/api/runs/{rid}").json()
+    assert d["status"] == "done" and d["upload"] == "evil name.mp4"
+    assert d["summary"]["frames"] == 12
+    assert len(client.get(f"/api/runs/{rid}/frames").json()["records"]) == 12
+    listed = {x["id"]: x for x in client.get("/api/runs").json()["runs"]}
+    assert listed[rid]["status"] == "done" and f"{rid}~run" not in listed
+
+
+def test_a_failed_upload_says_why(runs_root, tmp_path):
+    # a job the server never finished (it was stopped) is failed, not queued forever
+    from clearlane.web.jobs import write_state
+
+    folder = runs_root / "uploads" / "deadbeef00000000"
+    folder.mkdir(parents=True)
+    write_state(folder, status="running", frames=3, total=10)
+    with TestClient(create_app(runs_root)) as c:
+        c.post("/api/runs", files={"file": ("x.mp4", b"")})  # the first upload starts the queue
+        d = c.get("/api/runs/uploads~deadbeef00000000").json()
+    assert d["status"] == "failed" and "stopped" in d["error"]
+
+
+def test_serve_binds_loopback_and_warns_otherwise(monkeypatch, runs_root):
+    import uvicorn
+
+    calls = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
+    said: list[str] = []
+    serve(runs_root, log=said.append)
+    assert calls[-1]["host"] == "127.0.0.1" and not any("warning" in s for s in said)
+    serve(runs_root, host="0.0.0.0", log=said.append)
+    assert calls[-1]["host"] == "0.0.0.0" and any("warning" in s for s in said)
+
+
+def test_poll_status_while_queued(client, upload_clip):
+    with open(upload_clip, "rb") as fh:
+        rid = client.post(
+            "/api/runs", files={"file": ("c.mp4", fh)}, data={"derain": "none"}
+        ).json()["id"]
+    deadline = time.time() + 120
+    statuses = []
+    while time.time() < deadline:
+        d = client.get(f"/api/runs/{rid}").json()
+        statuses.append(d["status"])
+        if d["status"] in ("done", "failed"):
+            break
+        assert d["progress"] is not None
+        time.sleep(0.2)
+    assert statuses[-1] == "done" and set(statuses) <= {"queued", "running", "done"}
