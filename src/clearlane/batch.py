@@ -28,7 +28,7 @@ from pathlib import Path
 from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
-from .runner import RunOptions, run_clip
+from .runner import RunOptions, folder_lock, run_clip
 
 #: The fleet table's columns, one row per frame (pyarrow types below).
 FLEET_COLUMNS = (
@@ -562,7 +562,7 @@ def run_batch(
         raise ClearlaneError(f"--threads {threads}: need at least one")
     jobs = plan(inputs, out, options)
     out.mkdir(parents=True, exist_ok=True)
-    lock = _lock_batch(out)
+    lock = folder_lock(out, name=".clearlane-batch.lock", what="clearlane batch")
     results: dict[str, ClipResult] = {}
     try:
         todo = []
@@ -605,20 +605,6 @@ def run_batch(
 
 def _gather_ordered(out: Path, jobs, results: dict, command: str) -> dict:
     return gather(out, [results[j.name] for j in jobs if j.name in results], command=command)
-
-
-def _lock_batch(out: Path):
-    import fcntl
-
-    fh = open(out / ".clearlane-batch.lock", "w")
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        fh.close()
-        raise ClearlaneError(
-            f"{out}: another clearlane batch is writing there; wait for it or choose another -o"
-        ) from None
-    return fh
 
 
 def _run_on_dask(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
 
@@ -288,21 +289,7 @@ def detect(
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
     from .runner import run_clip
 
-    options = RunOptions(
-        derain="none",
-        camera=camera,
-        focal_px=focal_px,
-        hfov_deg=hfov_deg,
-        lane_width_m=lane_width,
-        method=method,
-        track=not no_track,
-        sequence=sequence,
-        compare=False,
-        report=False,
-        video=not no_video,
-        debug=debug,
-        topic=topic,
-    )
+    options = _run_options(locals(), derain="none", compare=False, report=False, video=not no_video)
     _set_threads(threads)
     _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
 
@@ -365,25 +352,21 @@ def run(
     video or images, JSON lines, summary.json and a report folder with plots and HTML."""
     from .runner import run_clip
 
-    options = RunOptions(
-        derain=derain,
-        model=model,
-        region=region,
-        scale=scale,
-        rain_every=rain_every,
-        camera=camera,
-        focal_px=focal_px,
-        hfov_deg=hfov_deg,
-        lane_width_m=lane_width,
-        method=method,
-        track=not no_track,
-        sequence=sequence,
-        compare=compare,
-        report=report,
-        topic=topic,
-    )
+    options = _run_options(locals())
     _set_threads(threads)
     _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
+
+
+def _run_options(params: dict, **fixed) -> RunOptions:
+    """The :class:`RunOptions` of a command's parameters (``locals()`` on entry), named as
+    the command line spells them (``--lane-width``, ``--no-track``), with ``fixed`` on top."""
+    names = {f.name for f in fields(RunOptions)}
+    kw = {k: v for k, v in params.items() if k in names}
+    if "lane_width" in params:
+        kw["lane_width_m"] = params["lane_width"]
+    if "no_track" in params:
+        kw["track"] = not params["no_track"]
+    return RunOptions(**{**kw, **fixed})
 
 
 def _set_threads(threads: int | None) -> None:
@@ -450,24 +433,8 @@ def batch(
     clips with the same settings are skipped. Exit 1 when any clip failed."""
     from .batch import run_batch
 
-    options = RunOptions(
-        derain=derain,
-        model=model,
-        region=region,
-        scale=scale,
-        rain_every=rain_every,
-        camera=camera,
-        focal_px=focal_px,
-        hfov_deg=hfov_deg,
-        lane_width_m=lane_width,
-        method=method,
-        track=not no_track,
-        sequence=True,  # a folder given to batch is one drive's frames
-        compare=compare,
-        report=report,
-        video=video,
-        topic=topic,
-    )
+    # a folder given to batch is one drive's frames
+    options = _run_options(locals(), sequence=True)
     try:
         res = run_batch(
             inputs,
@@ -597,18 +564,7 @@ def eval_lanes(
         from .evaluate import label_images
 
         images = label_images(gt, root, limit=12)
-    options = RunOptions(
-        derain=derain,
-        model=model,
-        region=region,
-        scale=scale,
-        rain_every=1,
-        camera=camera,
-        focal_px=focal_px,
-        hfov_deg=hfov_deg,
-        lane_width_m=lane_width,
-        method=method,
-    )
+    options = _run_options(locals(), rain_every=1)
     profile, _ = camera_for(options, root, images=images, log=_err)
     pipe = pipeline_for(options, profile, track=False)
     res = evaluate_lanes(

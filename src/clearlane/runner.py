@@ -402,18 +402,22 @@ def _remove_stale(out: Path, previous: dict, now: dict) -> None:
             p.unlink()
 
 
-def _lock(out: Path):
-    """Hold ``out/.clearlane.lock`` for the run: two runs into one folder would mix their
-    outputs (and their temporary names)."""
+def folder_lock(out: Path, *, name: str = ".clearlane.lock", what: str = "clearlane run"):
+    """Hold ``out/<name>`` while writing there (an open file; close it to release): two
+    runs into one folder would mix their outputs (and their temporary names).
+
+    Raises:
+        ClearlaneError: another process holds it.
+    """
     import fcntl
 
-    fh = open(out / ".clearlane.lock", "w")
+    fh = open(out / name, "w")
     try:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         fh.close()
         raise ClearlaneError(
-            f"{out}: another clearlane run is writing there; wait for it or choose another -o"
+            f"{out}: another {what} is writing there; wait for it or choose another -o"
         ) from None
     return fh
 
@@ -552,7 +556,7 @@ class RunOutputs:
         self, out: Path, jsonl_path: Path, *, fps: float | None, mcap: bool = False
     ) -> None:
         self.out = out
-        self.lock = _lock(out)
+        self.lock = folder_lock(out)
         self.previous = _previous_outputs(out)
         self.paths: dict[str, str] = {}
         self.warnings: list[str] = []

@@ -8,8 +8,6 @@ frame keeps its stamp: the header's, or the log time when the header's is zero.
 
 from __future__ import annotations
 
-import queue
-import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -250,43 +248,7 @@ class LogReader:
                     break
         return out
 
-    def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
-        try:
-            for item in self._frames():
-                while not stop.is_set():
-                    try:
-                        out.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
-                    return
-        except Exception as e:  # surfaced on the main thread
-            out.put(e)
-        out.put(None)
-
     def __iter__(self) -> Iterator:
-        from ..threads import thread_limit
+        from .sources import run_ahead
 
-        if thread_limit() == 1:
-            try:
-                yield from self._frames()
-            finally:
-                self.close()
-            return
-        q: queue.Queue = queue.Queue(maxsize=self._buffer)
-        stop = threading.Event()
-        worker = threading.Thread(target=self._decode, args=(q, stop), daemon=True)
-        worker.start()
-        try:
-            while True:
-                item = q.get()
-                if item is None:
-                    return
-                if isinstance(item, Exception):
-                    raise item
-                yield item
-        finally:
-            stop.set()
-            worker.join(timeout=5)
-            self.close()
+        return run_ahead(self._frames, buffer=self._buffer, close=self.close)

@@ -215,48 +215,55 @@ class VideoReader:
             stamp = round(t * 1e9) if t is not None else None
             yield Frame(i, bgr, f"{self._stem}_{i:06d}", stamp_ns=stamp)
 
-    def _decode(self, out: queue.Queue, stop: threading.Event) -> None:
+    def __iter__(self) -> Iterator[Frame]:
+        return run_ahead(self._frames, buffer=self._buffer, close=self._container.close)
+
+
+def run_ahead(frames, *, buffer: int, close) -> Iterator:
+    """Iterate ``frames()`` on a background thread, up to ``buffer`` items ahead, so that
+    decoding overlaps with processing; its exceptions reach the consumer. Under a one-thread
+    budget (:func:`clearlane.threads.set_threads`, a batch worker per core) it iterates in
+    line instead, so one worker uses one core. ``close()`` runs at the end either way."""
+    from ..threads import thread_limit
+
+    if thread_limit() == 1:
         try:
-            for item in self._frames():
+            yield from frames()
+        finally:
+            close()
+        return
+    q: queue.Queue = queue.Queue(maxsize=buffer)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in frames():
                 while not stop.is_set():
                     try:
-                        out.put(item, timeout=0.1)
+                        q.put(item, timeout=0.1)
                         break
                     except queue.Full:
                         continue
                 if stop.is_set():
                     return
-        except Exception as e:  # surfaced on the main thread
-            out.put(e)
-        out.put(None)
+        except Exception as e:  # surfaced on the consumer's thread
+            q.put(e)
+        q.put(None)
 
-    def __iter__(self) -> Iterator[Frame]:
-        from ..threads import thread_limit
-
-        if thread_limit() == 1:
-            # a one-thread budget (a batch worker per core): decode in line, so that one
-            # worker uses one core and N workers scale to N
-            try:
-                yield from self._frames()
-            finally:
-                self._container.close()
-            return
-        q: queue.Queue = queue.Queue(maxsize=self._buffer)
-        stop = threading.Event()
-        worker = threading.Thread(target=self._decode, args=(q, stop), daemon=True)
-        worker.start()
-        try:
-            while True:
-                item = q.get()
-                if item is None:
-                    return
-                if isinstance(item, Exception):
-                    raise item
-                yield item
-        finally:
-            stop.set()
-            worker.join(timeout=5)
-            self._container.close()
+    worker = threading.Thread(target=produce, daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = q.get()
+            if item is None:
+                return
+            if isinstance(item, Exception):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join(timeout=5)
+        close()
 
 
 def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame]:
