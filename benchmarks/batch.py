@@ -1,6 +1,6 @@
 """`clearlane batch` on Dask against `clearlane run` one clip after another (issue 15).
 
-    python benchmarks/batch.py [--data ../shared/data] [--clips 6] [--frames 120] [--repeats 2]
+    python benchmarks/batch.py [--data ../shared/data] [--clips 6] [--frames 120] [--repeats 3]
 
 Cuts ``--clips`` clips of ``--frames`` 1280x720 frames from udacity/clips (each from a
 different stretch, so the camera auto set-up and the lanes differ), then, side by side in
@@ -73,7 +73,7 @@ def main() -> None:
         ap.add_argument("--clips", type=int, default=6)
         ap.add_argument("--frames", type=int, default=120)
 
-    args = parse_args(__doc__, repeats=2, extra=extra)
+    args = parse_args(__doc__, repeats=3, extra=extra)
     exe = [sys.executable, "-m", "clearlane"]
     tmp = Path(tempfile.mkdtemp(prefix="clearlane-batch-bench-"))
     try:
@@ -93,11 +93,15 @@ def main() -> None:
                 for c in clips:
                     timed([*exe, "run", str(c), "-o", str(tmp / d / c.stem), *extra_args])
                 runs[key].append(time.perf_counter() - t0)
-            runs["batch_1"].append(timed([*b, str(tmp / "b1"), "--workers", "1"]))
-            runs["batch_1_2threads"].append(
-                timed([*b, str(tmp / "b12"), "--workers", "1", "--threads", "2"])
-            )
-            runs["batch_2"].append(timed([*b, str(tmp / "b2"), "--workers", "2"]))
+            batches = [
+                ("batch_1", [str(tmp / "b1"), "--workers", "1"]),
+                ("batch_1_2threads", [str(tmp / "b12"), "--workers", "1", "--threads", "2"]),
+                ("batch_2", [str(tmp / "b2"), "--workers", "2"]),
+            ]
+            # the order turns round every repeat: a slow spell of the shared machine then
+            # does not always land on the same command
+            for key, rest in batches if rep % 2 == 0 else batches[::-1]:
+                runs[key].append(timed([*b, *rest]))
             runs["resume"].append(timed([*b, str(tmp / "b2"), "--workers", "2"]))
             print(f"repeat {rep + 1}: " + ", ".join(f"{k} {v[-1]:.1f} s" for k, v in runs.items()))
         med = {k: statistics.median(v) for k, v in runs.items()}
