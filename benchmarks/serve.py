@@ -6,9 +6,11 @@ Makes a run folder of ``--minutes`` at 25 frames/s: the per-frame records of the
 clip's real run, repeated (frame numbers continued, a lost stretch every 40 s, coasting
 frames before it), a summary, and an H.264 video of that length (320x180, so it is quick
 to make; the page loads a video lazily either way). Then serves it and times, with
-Playwright, from navigation to the timelines drawn (``body[data-ready]``): the first load
-after the server starts (lanes.jsonl parsed) and ``--repeats`` loads after (parsed
-records kept). Also the size of the timeline answer. Goal: under 1 s.
+Playwright, from navigation to the timelines drawn (``body[data-ready]``), in a browser
+already started: the first load from a server that has not read the run yet (cold: its
+lanes.jsonl read on that request), the first from a server that read it at start-up (the
+default), and ``--repeats`` loads after. Also the size of the timeline answer.
+Goal: under 1 s.
 Writes results/serve.json.
 """
 
@@ -87,35 +89,50 @@ def main() -> None:
         t0 = time.perf_counter()
         n = make_run(tmp, args.minutes)
         print(f"made a {n}-frame run in {time.perf_counter() - t0:.1f} s")
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        srv = uvicorn.Server(
-            uvicorn.Config(create_app(tmp), host="127.0.0.1", port=port, log_level="error")
-        )
-        threading.Thread(target=srv.run, daemon=True).start()
-        while not srv.started:
-            time.sleep(0.05)
-        url = f"http://127.0.0.1:{port}/runs/long"
-        loads = []
+
+        def start(warm: bool):
+            with socket.socket() as sock:
+                sock.bind(("127.0.0.1", 0))
+                port = sock.getsockname()[1]
+            app = create_app(tmp, warm=warm)
+            srv = uvicorn.Server(
+                uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error")
+            )
+            threading.Thread(target=srv.run, daemon=True).start()
+            while not srv.started:
+                time.sleep(0.05)
+            return srv, f"http://127.0.0.1:{port}"
+
+        def load(b, url) -> float:
+            page = b.new_page(viewport={"width": 1400, "height": 1000})
+            t0 = time.perf_counter()
+            page.goto(url + "/runs/long")
+            page.wait_for_selector("body[data-ready='1']", timeout=60_000)
+            dt = time.perf_counter() - t0
+            page.close()
+            return dt
+
         with sync_playwright() as p:
             b = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
-            for _ in range(1 + args.repeats):
-                page = b.new_page(viewport={"width": 1400, "height": 1000})
-                t0 = time.perf_counter()
-                page.goto(url)
-                page.wait_for_selector("body[data-ready='1']", timeout=60_000)
-                loads.append(time.perf_counter() - t0)
-                page.close()
+            blank = b.new_page()  # the browser's own start-up is not the page's load
+            blank.goto("about:blank")
+            blank.close()
+            cold_srv, cold_url = start(warm=False)
+            cold = load(b, cold_url)
+            cold_srv.should_exit = True
+            srv, url = start(warm=True)
+            time.sleep(1.0)  # what a user takes to click a run
+            loads = [load(b, url) for _ in range(1 + args.repeats)]
             b.close()
         import urllib.request
 
-        body = urllib.request.urlopen(f"http://127.0.0.1:{port}/api/runs/long/timeline").read()
+        body = urllib.request.urlopen(f"{url}/api/runs/long/timeline").read()
         srv.should_exit = True
         res = {
             "frames": n,
             "minutes": args.minutes,
             "jsonl_mb": round((tmp / "long" / "lanes.jsonl").stat().st_size / 1e6, 1),
+            "cold_first_load_s": round(cold, 3),
             "first_load_s": round(loads[0], 3),
             "load_s_median": round(statistics.median(loads[1:]), 3),
             "load_s_runs": [round(x, 3) for x in loads],

@@ -594,6 +594,13 @@ def run_batch(
                     progress=progress,
                 )
             except KeyboardInterrupt:
+                # a clip that finished on its worker while its result was still on the way
+                # is complete on disk: keep it in the fleet outputs
+                for job in todo:
+                    if job.name not in results and is_complete(job, out):
+                        results[job.name] = ClipResult(
+                            job.source, job.name, "done", summary=_load_summary(out, job)
+                        )
                 _gather_ordered(out, jobs, results, command)
                 raise
         outputs = _gather_ordered(out, jobs, results, command)

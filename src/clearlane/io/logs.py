@@ -228,12 +228,33 @@ class LogReader:
             ) from None
 
     def _frames(self) -> Iterator:
+        """Frames in log order, stamps as recorded (a run says where they go back). Images
+        are decoded on a small pool, a few messages ahead: one JPEG decoder thread kept
+        reading a log 8-15 % behind PyAV's frame-threaded H.264 decoding of the same frames."""
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
+        from ..threads import thread_limit
         from .sources import Frame
 
-        for i, (t, msg) in enumerate(self.messages()):
-            image = to_bgr(msg, self.topic.msgtype, source=f"{self.path} {self.topic.name} #{i}")
-            # log order, stamps as recorded: a run says where they go back
-            yield Frame(i, image, f"{self._stem}_{i:06d}", stamp_ns=stamp_ns(msg, t))
+        def decode(i, msg):
+            return to_bgr(msg, self.topic.msgtype, source=f"{self.path} {self.topic.name} #{i}")
+
+        threads = thread_limit() or 2
+        if threads == 1:
+            for i, (t, msg) in enumerate(self.messages()):
+                yield Frame(i, decode(i, msg), f"{self._stem}_{i:06d}", stamp_ns=stamp_ns(msg, t))
+            return
+        pending: deque = deque()
+        with ThreadPoolExecutor(threads, thread_name_prefix="log-decode") as pool:
+            for i, (t, msg) in enumerate(self.messages()):
+                pending.append((i, stamp_ns(msg, t), pool.submit(decode, i, msg)))
+                if len(pending) > 2 * threads:
+                    j, ns, fut = pending.popleft()
+                    yield Frame(j, fut.result(), f"{self._stem}_{j:06d}", stamp_ns=ns)
+            while pending:
+                j, ns, fut = pending.popleft()
+                yield Frame(j, fut.result(), f"{self._stem}_{j:06d}", stamp_ns=ns)
 
     def sample(self, n: int) -> list[np.ndarray]:
         """Up to ``n`` frames spread through the topic, decoding only those."""

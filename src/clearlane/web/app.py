@@ -34,12 +34,13 @@ UPLOAD_DERAIN = ("auto", "none")
 ID_SEP = "~"
 
 
-def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
+def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, warm: bool = True):
     """The FastAPI application serving the runs under ``root``.
 
     Args:
         max_upload_mb: larger uploads get 413.
         jobs: uploaded runs processed at once (worker processes).
+        warm: read the newest runs' JSON lines in the background at start-up.
     """
     from ..camera.profile import BUNDLED
     from ..derain.infer import bundled_models
@@ -53,8 +54,21 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1):
     queue_lock = threading.Lock()
     thumbs: dict = {}
 
+    def warm_up(newest: int = 8) -> None:
+        """Read the newest runs' JSON lines ahead of their pages (a cold 10-minute run
+        costs 0.36 s on the first request otherwise)."""
+        for info in find_runs(root)[:newest]:
+            path = jsonl_of(info) if info.kind in ("video", "frames") else None
+            if path is not None:
+                try:
+                    index.light(path)
+                except OSError:
+                    pass
+
     @contextlib.asynccontextmanager
     async def lifespan(app):
+        if warm:
+            threading.Thread(target=warm_up, daemon=True, name="clearlane-warm").start()
         yield
         if "q" in queue:  # stop the job workers with the server
             queue["q"].close()

@@ -147,6 +147,7 @@ class FrameIndex:
     def __init__(self) -> None:
         self._light: dict[Path, tuple[tuple, list[dict], list[int]]] = {}
         self._full: dict[Path, tuple[tuple, list[dict]]] = {}
+        self._reading: dict[Path, threading.Lock] = {}
         self._lock = threading.Lock()
 
     @staticmethod
@@ -155,20 +156,20 @@ class FrameIndex:
         return (st.st_size, st.st_mtime_ns)
 
     def light(self, jsonl: Path) -> tuple[list[dict], list[int]]:
-        """(scalar fields of each frame, byte offset of each frame's line)."""
+        """(scalar fields of each frame, byte offset of each frame's line). Requests for a
+        file being read wait for that one read."""
+        with self._lock:
+            file_lock = self._reading.setdefault(jsonl, threading.Lock())
+        with file_lock:
+            return self._light_read(jsonl)
+
+    def _light_read(self, jsonl: Path) -> tuple[list[dict], list[int]]:
         stamp = self._stamp(jsonl)
         with self._lock:
             hit = self._light.get(jsonl)
             if hit is not None and hit[0] == stamp:
                 return hit[1], hit[2]
-        recs, offsets, pos = [], [], 0
-        with open(jsonl, "rb") as fh:
-            for raw in fh:
-                r = _scalars(raw)
-                if r is not None:
-                    recs.append(r)
-                    offsets.append(pos)
-                pos += len(raw)
+        recs, offsets = _read_scalars(jsonl)
         with self._lock:
             if len(self._light) > 64:
                 self._light.clear()
@@ -209,24 +210,63 @@ def _parse(raw: bytes) -> dict | None:
     return r if isinstance(r, dict) else None
 
 
-def _scalars(raw: bytes) -> dict | None:
-    """The scalar fields of one clearlane record without parsing its polylines: the head
-    (``frame`` .. ``width_m``) and tail (``timings_ms`` .. ``name``) of the line, where
-    :meth:`Lanes.to_record` puts them. Any other shape is parsed whole."""
+def _split(raw: bytes) -> tuple[bytes, bytes] | None:
+    """The head (``frame`` .. ``width_m``) and tail (``timings_ms`` .. the end) of one
+    clearlane record as JSON objects, or None for another shape: :meth:`Lanes.to_record`
+    puts the scalars there and the polylines between."""
     cut, tail = raw.find(b'"left":'), raw.find(b'"timings_ms":')
-    if 0 < cut < tail:
-        try:
-            head = json.loads(raw[:cut].rstrip().rstrip(b",") + b"}")
-            rest = json.loads(b"{" + raw[tail:])
-        except (ValueError, RecursionError):
-            head = rest = None
-        if isinstance(head, dict) and isinstance(rest, dict):
-            head.update(rest)
-            return head
-    r = _parse(raw)
-    if r is None:
+    if not 0 < cut < tail:
         return None
-    return {k: v for k, v in r.items() if not isinstance(v, list | dict) or k == "timings_ms"}
+    return raw[:cut].rstrip().rstrip(b",") + b"}", b"{" + raw[tail:].rstrip()
+
+
+def _read_scalars(jsonl: Path) -> tuple[list[dict], list[int]]:
+    """(scalar fields of each record, byte offset of its line). The heads and tails of
+    all lines are parsed as two JSON arrays, in one call each (per line calls cost twice
+    as much on 15,000 lines); a line of another shape, or a batch that does not parse (a
+    torn last line), falls back to line by line."""
+    heads, tails, offsets, pos = [], [], [], 0
+    odd: dict[int, bytes] = {}
+    with open(jsonl, "rb") as fh:
+        for raw in fh:
+            if raw.strip():
+                parts = _split(raw)
+                if parts is None:
+                    odd[len(offsets)] = raw
+                    parts = (b"{}", b"{}")
+                heads.append(parts[0])
+                tails.append(parts[1])
+                offsets.append(pos)
+            pos += len(raw)
+    try:
+        head_list = json.loads(b"[" + b",".join(heads) + b"]")
+        tail_list = json.loads(b"[" + b",".join(tails) + b"]")
+    except (ValueError, RecursionError):
+        head_list = tail_list = None
+    recs, kept = [], []
+    for i, off in enumerate(offsets):
+        if head_list is not None and i not in odd:
+            r = {**head_list[i], **tail_list[i]}
+        else:
+            full = _parse(odd.get(i) or _line_at(jsonl, off))
+            if full is None:
+                continue
+            r = {
+                k: v for k, v in full.items() if not isinstance(v, list | dict) or k == "timings_ms"
+            }
+        recs.append(r)
+        kept.append(off)
+    return recs, kept
+
+
+def _scalar(key: str, value) -> bool:
+    return not isinstance(value, list | dict) or key == "timings_ms"
+
+
+def _line_at(path: Path, offset: int) -> bytes:
+    with open(path, "rb") as fh:
+        fh.seek(offset)
+        return fh.readline()
 
 
 def jsonl_of(run: RunInfo) -> Path | None:
