@@ -18,7 +18,7 @@ from .camera.auto import ViewWatch, auto_profile, estimate_camera
 from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError
-from .io.logs import is_log
+from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image
@@ -296,6 +296,10 @@ def run_to_outputs(
         complete = True
         total = count_frames(src, topic=topic) if video_in and not live else None
         n = stats.frames
+        damage = log_damage(src) if failure is None and is_log(src) else None
+        if damage is not None:  # an .mcap cut short: its messages up to the cut were read
+            failure = ClearlaneError(f"{src}: the log is cut short: {damage}; outputs hold them")
+            files.warnings.append(f"truncated log: {damage}")
         if failure is None and total and n < 0.95 * total - 2:
             # a file cut short (a web-layout mp4 keeps its index first): the container
             # still says how many frames it should hold. Some count a few frames the

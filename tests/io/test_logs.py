@@ -175,6 +175,29 @@ def test_truncated_logs_give_one_line(tmp_path, frames):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "rosbag reindex" in r.stderr
 
 
+@pytest.mark.parametrize("bare", [True, False])
+def test_an_mcap_cut_short_keeps_the_messages_before_the_cut(tmp_path, frames, bare):
+    # long enough that whole chunks precede the cut: a chunk cut in two is lost
+    bag = write_log(tmp_path / "d", frames * 3, fmt="mcap")
+    storage = next(bag.glob("*.mcap"))
+    data = storage.read_bytes()
+    if bare:
+        log = tmp_path / "cut.mcap"
+    else:  # a ROS 2 bag folder whose recorder died
+        log = bag
+        storage.unlink()
+        storage = bag / "d_0.mcap"
+    target = log if bare else storage
+    target.write_bytes(data[: len(data) * 6 // 10])
+    out = tmp_path / "o"
+    r = cli("detect", log, "-o", out, "--camera", "udacity")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "cut short" in r.stderr and "messages read before the cut" in r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert 3 <= s["frames"] < 3 * N and any("truncated log" in w for w in s["warnings"])
+    assert len((out / "lanes.jsonl").read_text().splitlines()) == s["frames"]
+
+
 def test_stamps_drive_tracking_and_disorder_is_reported(tmp_path, frames):
     # message 8 dropped, the header stamp of 12 is zero (log time used), 5 and 6 swapped
     stamps = [10**9 + i * 40_000_000 for i in range(N + 1)]

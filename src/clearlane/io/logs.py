@@ -3,7 +3,8 @@ ROS 1 ``.bag`` files, read with ``rosbags`` (no ROS install needed).
 
 Images come from ``sensor_msgs/Image`` (bgr8, rgb8, bgra8, rgba8, mono8, mono16, the
 four 8-bit Bayer patterns, yuv422) or ``sensor_msgs/CompressedImage`` (jpeg, png). Each
-frame keeps its stamp: the header's, or the log time when the header's is zero.
+frame keeps its stamp: the header's, or the log time when the header's is zero. An
+``.mcap`` cut short (a recorder that died) is read up to its last whole chunk.
 """
 
 from __future__ import annotations
@@ -65,12 +66,118 @@ def _open(path: Path):
     try:
         reader.open()
     except Exception as e:  # rosbags raises its own errors per format
+        salvage = _McapSalvage.open(_mcap_file(path), e) if _mcap_file(path) else None
+        if salvage is not None:
+            return salvage
         hint = " (`rosbag reindex` repairs a ROS 1 bag)" if path.suffix == ".bag" else ""
         raise ClearlaneError(
             f"{path}: cannot read the log ({type(e).__name__}: {_one_line(e)}); a truncated "
             f"or unindexed log?{hint}"
         ) from None
     return reader
+
+
+@dataclass(frozen=True)
+class _Connection:
+    id: int
+    topic: str
+    msgtype: str
+    msgcount: int
+    encoding: str
+
+
+class _McapSalvage:
+    """The messages of an ``.mcap`` file cut short (a recorder that crashed leaves no
+    summary or footer, and rosbags refuses it), read front to back with mcap's stream
+    reader up to the cut: what :class:`LogReader` needs of rosbags' reader.
+
+    Attributes:
+        damage: what rosbags said, and how many messages were read.
+    """
+
+    def __init__(self, path: Path, connections, stamps, error: BaseException) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path, self.connections = path, connections
+        self.start_time, self.end_time = (min(stamps), max(stamps)) if stamps else (0, 0)
+        self._ros2 = get_typestore(Stores.ROS2_HUMBLE)
+        n = sum(c.msgcount for c in connections)
+        self.damage = f"{n} messages read before the cut ({_one_line(error).rstrip('.')})"
+
+    @classmethod
+    def open(cls, path: Path, error: BaseException):
+        """The salvage of ``path``, or None if it holds no ROS image messages either."""
+        try:
+            channels, counts, stamps = cls._scan(path)
+        except Exception:
+            return None
+        cons = [
+            _Connection(cid, ch.topic, name, counts.get(cid, 0), ch.message_encoding)
+            for cid, (ch, name) in channels.items()
+            if ch.message_encoding in ("cdr", "ros1") and counts.get(cid)
+        ]
+        return cls(path, cons, stamps, error) if cons else None
+
+    @staticmethod
+    def _records(path: Path):
+        from mcap.exceptions import McapError
+        from mcap.stream_reader import StreamReader
+
+        with open(path, "rb") as fh:
+            try:
+                yield from StreamReader(fh, skip_magic=False).records
+            except (McapError, EOFError, OSError, ValueError, Exception):
+                return  # the cut
+
+    @classmethod
+    def _scan(cls, path: Path):
+        from mcap.records import Channel, Message, Schema
+
+        schemas, channels, counts, stamps = {}, {}, {}, []
+        for r in cls._records(path):
+            if isinstance(r, Schema):
+                schemas[r.id] = r.name
+            elif isinstance(r, Channel):
+                channels[r.id] = (r, schemas.get(r.schema_id, ""))
+            elif isinstance(r, Message):
+                counts[r.channel_id] = counts.get(r.channel_id, 0) + 1
+                stamps.append(r.log_time)
+        return channels, counts, stamps
+
+    def messages(self, connections):
+        from mcap.records import Message
+
+        wanted = {c.id: c for c in connections}
+        for r in self._records(self.path):
+            if isinstance(r, Message) and r.channel_id in wanted:
+                yield wanted[r.channel_id], r.log_time, r.data
+
+    def deserialize(self, raw, msgtype: str):
+        return self._ros2.deserialize_cdr(raw, msgtype)
+
+    def close(self) -> None:
+        pass
+
+
+def _mcap_file(path: Path) -> Path | None:
+    """The one ``.mcap`` file of a log (itself, or a ROS 2 bag folder's only storage file)."""
+    if path.is_file():
+        return path if path.suffix.lower() == ".mcap" else None
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else []
+    return files[0] if len(files) == 1 else None
+
+
+def log_damage(path: str | Path) -> str | None:
+    """Why a log could only be read in part (an ``.mcap`` cut short), or None."""
+    p = Path(path)
+    if _mcap_file(p) is None:
+        return None
+    try:
+        reader = _open(p)
+    except ClearlaneError:
+        return None
+    reader.close()
+    return getattr(reader, "damage", None)
 
 
 def _one_line(e: BaseException) -> str:
