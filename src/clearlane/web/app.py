@@ -386,6 +386,11 @@ def _thumbnail(info: RunInfo, cache: dict) -> bytes | None:
         image = cv2.imread(str(src))
         if image is None:
             return None
+    panels = _panels(info.summary)
+    if info.kind == "video" and len(panels) > 1 and "lanes" in panels:
+        # a side-by-side video: the lanes panel alone reads at thumbnail size
+        k, w = panels.index("lanes"), image.shape[1] // len(panels)
+        image = image[:, k * w : (k + 1) * w]
     h, w = image.shape[:2]
     small = cv2.resize(image, (320, max(1, round(h * 320 / w))), interpolation=cv2.INTER_AREA)
     ok, buf = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])
