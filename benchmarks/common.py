@@ -55,3 +55,14 @@ def median_seconds(fn: Callable[[], object], repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def short_clip(args: argparse.Namespace) -> Path:
+    """udacity/clips/project_video_short.mp4 (200 frames, 1280x720) under ``--data``; exits
+    with a message when the shared data is not there."""
+    import sys
+
+    clip = args.data / "udacity" / "clips" / "project_video_short.mp4"
+    if not clip.is_file():
+        sys.exit(f"{clip}: not found (pass --data)")
+    return clip

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from clearlane.io.sources import iter_frames
-from common import HERE, parse_args
+from common import HERE, parse_args, short_clip
 
 sys.path.insert(0, str(HERE.parent / "tests"))
 from logs import write_log  # the tests' log writer (rosbags)
@@ -29,9 +29,7 @@ from logs import write_log  # the tests' log writer (rosbags)
 
 def main() -> None:
     args = parse_args(__doc__, repeats=5)
-    clip = args.data / "udacity" / "clips" / "project_video_short.mp4"
-    if not clip.is_file():
-        sys.exit(f"{clip}: not found (pass --data)")
+    clip = short_clip(args)
     frames = [f.image for f in iter_frames(clip)]
     tmp = Path(tempfile.mkdtemp(prefix="clearlane-logs-bench-"))
     try:

@@ -27,7 +27,7 @@ from clearlane.io.sources import iter_frames
 from clearlane.io.writers import VideoWriter
 from clearlane.pipeline import LanePipeline
 from clearlane.runner import run_to_outputs
-from common import parse_args
+from common import parse_args, short_clip
 
 N_FRAMES = 120
 DEFAULT_SCALE = LanePipeline.__dataclass_fields__["derain_scale"].default
@@ -53,9 +53,7 @@ def timed(pipe_factory, frames, repeats: int) -> dict:
 
 def main() -> None:
     args = parse_args(__doc__, repeats=3, models=True)
-    clip = args.data / "udacity" / "clips" / "project_video_short.mp4"
-    if not clip.is_file():
-        sys.exit(f"{clip}: not found (pass --data)")
+    clip = short_clip(args)
     models = args.models or list(bundled_models())
     frames = [f for f in iter_frames(clip) if f.index < N_FRAMES]
     derainers = {m: Derainer(m) for m in models}

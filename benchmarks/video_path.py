@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import statistics
-import sys
 import tempfile
 import time
 from fractions import Fraction
@@ -33,7 +32,7 @@ from clearlane.io.sources import VideoReader, iter_frames
 from clearlane.pipeline import LanePipeline
 from clearlane.runner import run_to_outputs
 from clearlane.viz.annotate import annotate, side_by_side
-from common import parse_args
+from common import parse_args, short_clip
 
 
 def per_frame_ms(fn, n: int, repeats: int) -> float:
@@ -59,9 +58,7 @@ def encode(frames, preset: str, path: Path) -> None:
 
 def main() -> None:
     args = parse_args(__doc__, repeats=3)
-    clip = args.data / "udacity" / "clips" / "project_video_short.mp4"
-    if not clip.is_file():
-        sys.exit(f"{clip}: not found (pass --data)")
+    clip = short_clip(args)
     frames = [f.image for f in iter_frames(clip)]
     n = len(frames)
     pipe = LanePipeline("udacity")

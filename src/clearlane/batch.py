@@ -21,6 +21,7 @@ import os
 import shutil
 import tempfile
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,22 +31,23 @@ from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
 from .runner import RunOptions, folder_lock, run_clip
 
-#: The fleet table's columns, one row per frame (pyarrow types below).
-FLEET_COLUMNS = (
-    "video",
-    "clip",
-    "frame",
-    "time_s",
-    "found",
-    "status",
-    "offset_m",
-    "curvature_m",
-    "width_m",
-    "confidence",
-    "rain_score",
-    "derain_ran",
-    "derained",
-)
+#: The fleet table: a row per frame, these columns with their pyarrow types.
+FLEET_TYPES = {
+    "video": "string",
+    "clip": "string",
+    "frame": "int64",
+    "time_s": "float64",
+    "found": "bool_",
+    "status": "string",
+    "offset_m": "float64",
+    "curvature_m": "float64",
+    "width_m": "float64",
+    "confidence": "float64",
+    "rain_score": "float64",
+    "derain_ran": "bool_",
+    "derained": "bool_",
+}
+FLEET_COLUMNS = tuple(FLEET_TYPES)
 MANIFEST_SUFFIXES = (".txt", ".csv", ".lst")
 CLIP_SUFFIXES = VIDEO_SUFFIXES + LOG_SUFFIXES
 PROGRESS_TOPIC = "clearlane-progress"
@@ -208,12 +210,10 @@ def _manifest_entries(fs, path: str, *, csv: bool) -> list[str]:
 
 def _identity(source: str) -> dict:
     """What changes when the input changes: size and modification time (for a folder, of
-    each image in it)."""
+    each file in it: the images of a sequence, or a ROS 2 bag's storage)."""
     fs, path = _fs(source)
     if fs.isdir(path):
-        items = [f for f in fs.ls(path, detail=True) if f["type"] == "file"]
-        items = [f for f in items if Path(f["name"]).suffix.lower() in IMAGE_SUFFIXES]
-        files = sorted(items, key=lambda f: f["name"])
+        files = [f for f in fs.ls(path, detail=True) if f["type"] == "file"]
         return {
             "files": len(files),
             "size": sum(int(f.get("size") or 0) for f in files),
@@ -242,11 +242,12 @@ def plan(inputs: Sequence[str], out: str | Path, options: RunOptions) -> list[Cl
     out = Path(out)
     sources = expand_inputs(inputs, exclude=out)
     stems = [_stem(s) for s in sources]
+    repeated = {k for k, n in Counter(stems).items() if n > 1}
     jobs = []
     settings = json.dumps(options.to_dict(), sort_keys=True)
     for src, stem in zip(sources, stems):
         name = stem
-        if stems.count(stem) > 1:
+        if stem in repeated:
             name = f"{stem}-{hashlib.sha1(src.encode()).hexdigest()[:6]}"
         identity = _identity(src)
         ident = json.dumps({"source": src, **identity}, sort_keys=True)
@@ -404,23 +405,7 @@ def _write_done(folder: Path, job: ClipJob, status: str, *, error: str | None = 
 def _schema():
     import pyarrow as pa
 
-    f64, i64, b, s = pa.float64(), pa.int64(), pa.bool_(), pa.string()
-    types = {
-        "video": s,
-        "clip": s,
-        "frame": i64,
-        "time_s": f64,
-        "found": b,
-        "status": s,
-        "offset_m": f64,
-        "curvature_m": f64,
-        "width_m": f64,
-        "confidence": f64,
-        "rain_score": f64,
-        "derain_ran": b,
-        "derained": b,
-    }
-    return pa.schema([(k, types[k]) for k in FLEET_COLUMNS])
+    return pa.schema([(k, getattr(pa, t)()) for k, t in FLEET_TYPES.items()])
 
 
 def write_rows(folder: Path, source: str, clip: str, summary: dict) -> Path:
@@ -428,17 +413,13 @@ def write_rows(folder: Path, source: str, clip: str, summary: dict) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from .io.records import read_scalars
+
     fps = summary.get("fps_video")
-    cols: dict[str, list] = {k: [] for k in FLEET_COLUMNS}
-    with open(summary["outputs"]["jsonl"], encoding="utf-8") as fh:
-        for line in fh:
-            r = json.loads(line)
-            cols["video"].append(source)
-            cols["clip"].append(clip)
-            cols["time_s"].append(r["frame"] / fps if fps else None)
-            for k in FLEET_COLUMNS[2:]:
-                if k != "time_s":
-                    cols[k].append(r.get(k))
+    records, _ = read_scalars(Path(summary["outputs"]["jsonl"]))  # polylines not needed
+    cols: dict[str, list] = {k: [r.get(k) for r in records] for k in FLEET_COLUMNS}
+    cols["video"], cols["clip"] = [source] * len(records), [clip] * len(records)
+    cols["time_s"] = [r["frame"] / fps if fps else None for r in records]
     table = pa.table(cols, schema=_schema())
     target = folder / _ROWS_FILE
     tmp = folder / (_ROWS_FILE + ".part")

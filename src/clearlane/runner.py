@@ -254,7 +254,9 @@ def run_to_outputs(
     stats = RunStats()
     render = FrameRenderer(pipe, debug=debug, compare=compare)
     label = stream_name(src) if live else src.name
-    bar = progress(count_frames(src, topic=topic), label) if progress else None
+    # once: a log's count means opening it again (and a cut .mcap, reading it through)
+    listed = count_frames(src, topic=topic)
+    bar = progress(listed, label) if progress else None
     watch = None
     if camera_estimate is not None:
         files.save_camera(camera_estimate.profile)
@@ -294,7 +296,7 @@ def run_to_outputs(
             failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
         complete = True
-        total = count_frames(src, topic=topic) if video_in and not live else None
+        total = listed if video_in and not live else None
         n = stats.frames
         damage = log_damage(src) if failure is None and is_log(src) else None
         if damage is not None:  # an .mcap cut short: its messages up to the cut were read

@@ -95,11 +95,11 @@ class _McapSalvage:
         damage: what rosbags said, and how many messages were read.
     """
 
-    def __init__(self, path: Path, connections, stamps, error: BaseException) -> None:
+    def __init__(self, path: Path, connections, span, error: BaseException) -> None:
         from rosbags.typesys import Stores, get_typestore
 
         self.path, self.connections = path, connections
-        self.start_time, self.end_time = (min(stamps), max(stamps)) if stamps else (0, 0)
+        self.start_time, self.end_time = (span[0] or 0, span[1] or 0)
         self._ros2 = get_typestore(Stores.ROS2_HUMBLE)
         n = sum(c.msgcount for c in connections)
         self.damage = f"{n} messages read before the cut ({_one_line(error).rstrip('.')})"
@@ -108,7 +108,7 @@ class _McapSalvage:
     def open(cls, path: Path, error: BaseException):
         """The salvage of ``path``, or None if it holds no ROS image messages either."""
         try:
-            channels, counts, stamps = cls._scan(path)
+            channels, counts, span = cls._scan(path)
         except Exception:
             return None
         cons = [
@@ -116,24 +116,23 @@ class _McapSalvage:
             for cid, (ch, name) in channels.items()
             if ch.message_encoding in ("cdr", "ros1") and counts.get(cid)
         ]
-        return cls(path, cons, stamps, error) if cons else None
+        return cls(path, cons, span, error) if cons else None
 
     @staticmethod
     def _records(path: Path):
-        from mcap.exceptions import McapError
         from mcap.stream_reader import StreamReader
 
         with open(path, "rb") as fh:
             try:
                 yield from StreamReader(fh, skip_magic=False).records
-            except (McapError, EOFError, OSError, ValueError, Exception):
-                return  # the cut
+            except Exception:  # the cut: mcap raises EndOfFile, McapError or struct errors
+                return
 
     @classmethod
     def _scan(cls, path: Path):
         from mcap.records import Channel, Message, Schema
 
-        schemas, channels, counts, stamps = {}, {}, {}, []
+        schemas, channels, counts, span = {}, {}, {}, [None, None]
         for r in cls._records(path):
             if isinstance(r, Schema):
                 schemas[r.id] = r.name
@@ -141,8 +140,9 @@ class _McapSalvage:
                 channels[r.id] = (r, schemas.get(r.schema_id, ""))
             elif isinstance(r, Message):
                 counts[r.channel_id] = counts.get(r.channel_id, 0) + 1
-                stamps.append(r.log_time)
-        return channels, counts, stamps
+                lo, hi = span
+                span = [r.log_time if lo is None else min(lo, r.log_time), max(hi or 0, r.log_time)]
+        return channels, counts, span
 
     def messages(self, connections):
         from mcap.records import Message

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.records import parse_record, read_scalars
+
 #: The series a run page draws against the frame index.
 TIMELINE_KEYS = ("offset_m", "curvature_m", "width_m", "confidence", "rain_score")
 _SKIP_DIRS = {"report", ".git", "__pycache__", "node_modules"}
@@ -169,7 +171,7 @@ class FrameIndex:
             hit = self._light.get(jsonl)
             if hit is not None and hit[0] == stamp:
                 return hit[1], hit[2]
-        recs, offsets = _read_scalars(jsonl)
+        recs, offsets = read_scalars(jsonl)
         with self._lock:
             if len(self._light) > 64:
                 self._light.clear()
@@ -183,7 +185,7 @@ class FrameIndex:
             return None
         with open(jsonl, "rb") as fh:
             fh.seek(offsets[n])
-            r = _parse(fh.readline())
+            r = parse_record(fh.readline())
         return r
 
     def records(self, jsonl: Path) -> list[dict]:
@@ -194,79 +196,12 @@ class FrameIndex:
             if hit is not None and hit[0] == stamp:
                 return hit[1]
         with open(jsonl, "rb") as fh:
-            out = [r for r in (_parse(line) for line in fh) if r is not None]
+            out = [r for r in (parse_record(line) for line in fh) if r is not None]
         with self._lock:
             if len(self._full) > 8:
                 self._full.clear()
             self._full[jsonl] = (stamp, out)
         return out
-
-
-def _parse(raw: bytes) -> dict | None:
-    try:
-        r = json.loads(raw)
-    except (ValueError, RecursionError):
-        return None  # a torn last line of a run still writing
-    return r if isinstance(r, dict) else None
-
-
-def _split(raw: bytes) -> tuple[bytes, bytes] | None:
-    """The head (``frame`` .. ``width_m``) and tail (``timings_ms`` .. the end) of one
-    clearlane record as JSON objects, or None for another shape: :meth:`Lanes.to_record`
-    puts the scalars there and the polylines between."""
-    cut, tail = raw.find(b'"left":'), raw.find(b'"timings_ms":')
-    if not 0 < cut < tail:
-        return None
-    return raw[:cut].rstrip().rstrip(b",") + b"}", b"{" + raw[tail:].rstrip()
-
-
-def _read_scalars(jsonl: Path) -> tuple[list[dict], list[int]]:
-    """(scalar fields of each record, byte offset of its line). The heads and tails of
-    all lines are parsed as two JSON arrays, in one call each (per line calls cost twice
-    as much on 15,000 lines); a line of another shape, or a batch that does not parse (a
-    torn last line), falls back to line by line."""
-    heads, tails, offsets, pos = [], [], [], 0
-    odd: dict[int, bytes] = {}
-    with open(jsonl, "rb") as fh:
-        for raw in fh:
-            if raw.strip():
-                parts = _split(raw)
-                if parts is None:
-                    odd[len(offsets)] = raw
-                    parts = (b"{}", b"{}")
-                heads.append(parts[0])
-                tails.append(parts[1])
-                offsets.append(pos)
-            pos += len(raw)
-    try:
-        head_list = json.loads(b"[" + b",".join(heads) + b"]")
-        tail_list = json.loads(b"[" + b",".join(tails) + b"]")
-    except (ValueError, RecursionError):
-        head_list = tail_list = None
-    recs, kept = [], []
-    for i, off in enumerate(offsets):
-        if head_list is not None and i not in odd:
-            r = {**head_list[i], **tail_list[i]}
-        else:
-            full = _parse(odd.get(i) or _line_at(jsonl, off))
-            if full is None:
-                continue
-            r = {
-                k: v for k, v in full.items() if not isinstance(v, list | dict) or k == "timings_ms"
-            }
-        recs.append(r)
-        kept.append(off)
-    return recs, kept
-
-
-def _scalar(key: str, value) -> bool:
-    return not isinstance(value, list | dict) or key == "timings_ms"
-
-
-def _line_at(path: Path, offset: int) -> bytes:
-    with open(path, "rb") as fh:
-        fh.seek(offset)
-        return fh.readline()
 
 
 def jsonl_of(run: RunInfo) -> Path | None:
