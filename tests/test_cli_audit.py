@@ -275,3 +275,81 @@ def test_detect_after_run_leaves_no_stale_report(tmp_path, samples):
     assert not (out / "report").exists() and not (out / "annotated.mp4").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["outputs"]) == {"jsonl", "summary"}
+
+
+@pytest.fixture
+def mounted(tmp_path):
+    """A tiny tmpfs (``mounted("size=96k")``): a real full disk or read-only folder. Needs
+    the right to mount (root in a container that allows it); skipped otherwise."""
+    points = []
+
+    def mount(options: str):
+        point = tmp_path / f"mnt{len(points)}"
+        point.mkdir()
+        res = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(point)], capture_output=True
+        )
+        if res.returncode:
+            pytest.skip("cannot mount a tmpfs here")
+        points.append(point)
+        return point
+
+    yield mount
+    for p in points:
+        subprocess.run(["umount", "-l", str(p)], capture_output=True)
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("detect", "CLIP", "--camera", "udacity"),
+        ("detect", "CLIP", "--camera", "udacity", "--no-video"),
+        ("run", "CLIP", "--camera", "udacity", "--report"),
+        ("derain", "FRAMES"),
+        ("synth", "FRAMES"),
+    ],
+)
+def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_scraps(mounted, samples, command):
+    disk = mounted("size=96k")
+    out = disk / "out"
+    args = [
+        {"CLIP": str(samples / "udacity_clip.mp4"), "FRAMES": str(samples / "frames")}.get(a, a)
+        for a in command
+    ]
+    res = run(*args, "-o", str(out))
+    assert_one_line_error(res, str(out), "the disk is full", "-o")
+    assert not list(disk.rglob("*.part"))  # scraps would hold the space the user needs
+    # what is left is whole: finished files parse, never a cut one
+    for f in out.rglob("*.jsonl") if out.exists() else ():
+        for line in f.read_text().splitlines():
+            json.loads(line)
+    for f in out.rglob("*.json") if out.exists() else ():
+        json.loads(f.read_text())
+
+
+@pytest.mark.parametrize("command", ["detect", "derain"])
+def test_a_read_only_output_folder_is_one_line(mounted, samples, command):
+    ro = mounted("ro,size=64k")
+    src = samples / ("udacity_clip.mp4" if command == "detect" else "frames")
+    res = run(command, str(src), "-o", str(ro / "out"))
+    assert_one_line_error(res, str(ro / "out"), "read-only", "-o")
+
+
+def test_a_failed_encoder_write_is_named_and_removes_the_runs_scraps(
+    tmp_path, samples, monkeypatch
+):
+    """The same without mounting anything: the encoder's write fails as on a full disk."""
+    import errno
+
+    from clearlane.errors import ClearlaneError
+    from clearlane.io.writers import VideoWriter
+    from clearlane.runner import run_to_outputs
+
+    def full(self, frame):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(VideoWriter, "_encode", full)
+    out = tmp_path / "out"
+    with pytest.raises(ClearlaneError, match=r"annotated\.mp4: No space left.*disk is full"):
+        run_to_outputs(samples / "udacity_clip.mp4", out, camera="udacity")
+    assert not out.exists()  # nothing was finished, so the folder goes too

@@ -29,6 +29,7 @@ from pathlib import Path
 from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
+from .io.writers import write_text
 from .runner import RunOptions, folder_lock, run_clip
 
 #: The fleet table: a row per frame, these columns with their pyarrow types.
@@ -397,9 +398,7 @@ def _fetch(url: str, into: Path) -> Path:
 def _write_done(folder: Path, job: ClipJob, status: str, *, error: str | None = None) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     record = {"source": job.source, "key": job.key, "status": status, "error": error}
-    tmp = folder / (_DONE_FILE + ".part")
-    tmp.write_text(json.dumps(record, indent=2))
-    tmp.replace(folder / _DONE_FILE)
+    write_text(folder / _DONE_FILE, json.dumps(record, indent=2))
 
 
 def _schema():
@@ -463,7 +462,7 @@ def gather(out: str | Path, results: Sequence[ClipResult], *, command: str = "")
         "per_clip": clips,
         "outputs": paths,
     }
-    (out / "fleet_summary.json").write_text(json.dumps(summary, indent=2))
+    write_text(out / "fleet_summary.json", json.dumps(summary, indent=2))
     write_fleet_report(out / "fleet.html", summary)
     return paths
 

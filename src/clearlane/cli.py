@@ -17,8 +17,8 @@ from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
 from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL
-from .errors import ClearlaneError
-from .io.writers import check_not_input
+from .errors import ClearlaneError, write_error
+from .io.writers import check_not_input, write_text
 from .runner import RunOptions, camera_for, pipeline_for
 from .types import LANE_WIDTH_M
 
@@ -593,11 +593,11 @@ def eval_lanes(
     if save_pred:
         check_not_input(save_pred, gt)
         save_pred.parent.mkdir(parents=True, exist_ok=True)
-        save_pred.write_text("".join(json.dumps(p) + "\n" for p in res.predictions))
+        write_text(save_pred, "".join(json.dumps(p) + "\n" for p in res.predictions))
         typer.echo(f"predictions: {save_pred}")
     if json_out:
         check_not_input(json_out, gt)
-        json_out.write_text(json.dumps({**s, "per_frame": res.per_frame}, indent=2))
+        write_text(json_out, json.dumps({**s, "per_frame": res.per_frame}, indent=2))
 
 
 @app.command()
@@ -719,11 +719,12 @@ def eval_derain(
         lines = ["name,psnr,ssim,mse"] + [
             f"{r['name']},{r['psnr']:.4f},{r['ssim']:.6f},{r['mse']:.4f}" for r in res.rows
         ]
-        csv.write_text("\n".join(lines) + "\n")
+        write_text(csv, "\n".join(lines) + "\n")
     if json_out:
         check_not_input(json_out, pred, gt)
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(
+        write_text(
+            json_out,
             json.dumps(
                 {
                     "channel": space,
@@ -733,7 +734,7 @@ def eval_derain(
                     "skipped": res.skipped,
                 },
                 indent=2,
-            )
+            ),
         )
     if plot:
         from .viz.plots import bar_plot
@@ -914,40 +915,10 @@ def derain(
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
-    from .camera.calibration import list_images
-    from .derain.infer import Derainer
-    from .io.sources import count_frames, is_video, open_frames, read_raw, video_fps
-    from .io.writers import VideoWriter, write_image
+    from .derain.derain_io import derain_path
 
-    net = Derainer(model, tile_px=tile)
-    n = 0
-    if is_video(input):
-        frames = open_frames(input, output)
-        output.mkdir(parents=True, exist_ok=True)
-        bar = _progress(count_frames(input), input.name)
-        with VideoWriter(output / "derained.mp4", fps=video_fps(input)) as vid:
-            for frame in frames:
-                vid.write(net(frame.image))
-                n += 1
-                bar.update(1)
-    else:
-        # images are read raw, not through open_frames: grey, alpha and 16 bit are kept
-        if input.is_dir() and output.resolve() == input.resolve():
-            raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
-        files = list_images(input)
-        if not files:
-            raise ClearlaneError(f"{input}: folder holds no images")
-        first = read_raw(files[0])  # a bad input fails before any output exists
-        output.mkdir(parents=True, exist_ok=True)
-        bar = _progress(len(files), input.name)
-        for f in files:
-            img = first if n == 0 else read_raw(f)
-            check_not_input(output / f"{f.stem}.png", f)
-            write_image(output / f"{f.stem}.png", net(img))  # PNG: lossless, 16-bit capable
-            n += 1
-            bar.update(1)
-    bar.close()
-    typer.echo(f"{n} frames derained with {net.path.name} -> {output}")
+    r = derain_path(input, output, model=model, tile_px=tile, progress=_progress)
+    typer.echo(f"{r['frames']} frames derained with {r['model']} -> {output}")
 
 
 @app.command()
@@ -1044,8 +1015,13 @@ def main() -> None:
     except typer.Abort:
         sys.exit(130)
     except OSError as e:  # a full disk, a read-only folder, a vanished file
-        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
-        typer.echo(f"error: {where}{e.strerror or e}", err=True)
+        import errno
+
+        if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):  # only writes fail so
+            typer.echo(f"error: {write_error(e.filename or 'output', e)}", err=True)
+        else:
+            where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+            typer.echo(f"error: {where}{e.strerror or e}", err=True)
         sys.exit(2)
     except RecursionError:
         typer.echo("error: input nested too deep to read (JSON?)", err=True)

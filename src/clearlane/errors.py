@@ -3,3 +3,23 @@
 
 class ClearlaneError(Exception):
     """A one-line, actionable error: what was wrong, with which file, and what to do."""
+
+
+def write_error(path, error: OSError) -> ClearlaneError:
+    """A failed write as one line naming the file and what to do about it.
+
+    Args:
+        path: the file (or folder) being written.
+        error: the OSError raised (a full disk, a read-only or forbidden folder).
+    """
+    import errno
+
+    hint = {
+        errno.ENOSPC: "the disk is full: free some space or write elsewhere with -o",
+        errno.EDQUOT: "the disk quota is used up: free some space or write elsewhere with -o",
+        errno.EROFS: "the file system is read-only: choose another output folder with -o",
+        errno.EACCES: "no permission to write there: choose another output folder with -o",
+        errno.EPERM: "no permission to write there: choose another output folder with -o",
+    }.get(error.errno, "check the output folder, or choose another with -o")
+    reason = error.strerror or str(error) or type(error).__name__
+    return ClearlaneError(f"{path}: {reason}; {hint}")

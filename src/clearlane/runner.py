@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import signal
@@ -17,11 +18,11 @@ import numpy as np
 from .camera.auto import ViewWatch, auto_profile, estimate_camera
 from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL
-from .errors import ClearlaneError
+from .errors import ClearlaneError, write_error
 from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
-from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image
+from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image, write_text
 from .pipeline import LanePipeline
 from .types import LANE_WIDTH_M
 from .viz.annotate import annotate, debug_mosaic, side_by_side
@@ -562,7 +563,8 @@ class RunOutputs:
         self, out: Path, jsonl_path: Path, *, fps: float | None, mcap: bool = False
     ) -> None:
         self.out = out
-        self.lock = folder_lock(out)
+        self.lock_name = ".clearlane.lock"
+        self.lock = folder_lock(out, name=self.lock_name)
         self.previous = _previous_outputs(out)
         self.paths: dict[str, str] = {}
         self.warnings: list[str] = []
@@ -608,15 +610,28 @@ class RunOutputs:
 
     def close(self, summary: dict | None, timeline: list[dict] | None) -> None:
         """Finalise: with a ``summary`` (a complete run) every file gets its real name
-        and the summary and report are written; without, temporary files stay as such."""
+        and the summary and report are written; without (a failed run), the temporary
+        files are removed, and so is the folder if nothing else is left in it.
+
+        Raises:
+            ClearlaneError: a file could not be finished (a full disk, a read-only folder).
+        """
         try:
             with _Shield():
                 complete = summary is not None
-                self.jsonl.close(complete=complete)
-                if self.video is not None:
-                    self.video.close(complete=complete)
-                if self.mcap is not None:
-                    self.mcap.close(complete=complete)
+                failure = None
+                # the biggest file first: once one fails (a full disk), the rest are
+                # discarded rather than left finished beside a run with no summary
+                for w in (self.video, self.mcap, self.jsonl):
+                    if w is None:
+                        continue
+                    try:
+                        w.close(complete=complete and failure is None)
+                    except ClearlaneError as e:
+                        failure = failure or e
+                if failure is not None:
+                    summary = None
+                    raise failure
                 if not complete:
                     return
                 self.paths["jsonl"] = str(self.jsonl.path)
@@ -629,9 +644,23 @@ class RunOutputs:
                     self.paths["report"] = str(self.out / "report" / "index.html")
                 summary["outputs"] = self.paths
                 # the summary lists every output, so the next run here knows them
-                (self.out / "summary.json").write_text(json.dumps(summary, indent=2))
-                if timeline is not None:
-                    write_report(self.out / "report", summary, timeline)
+                target = self.out / "summary.json"
+                try:
+                    write_text(target, json.dumps(summary, indent=2))
+                    if timeline is not None:
+                        target = self.out / "report"
+                        write_report(target, summary, timeline)
+                except OSError as e:
+                    raise write_error(e.filename or target, e) from None
                 _remove_stale(self.out, self.previous, self.paths)
         finally:
             self.lock.close()
+            if summary is None:
+                self._tidy()
+
+    def _tidy(self) -> None:
+        """After a failed run: a folder left holding only the lock goes too."""
+        with contextlib.suppress(OSError):
+            if [p.name for p in self.out.iterdir()] == [self.lock_name]:
+                (self.out / self.lock_name).unlink()
+                self.out.rmdir()

@@ -73,7 +73,7 @@ def test_failed_writers_leave_no_complete_looking_file(tmp_path):
         w.write({"frame": 0})
         raise RuntimeError("boom")
     assert not (tmp_path / "l.jsonl").exists()
-    assert (tmp_path / "l.jsonl.part").exists()
+    assert not (tmp_path / "l.jsonl.part").exists()  # a failed run's scraps are removed
 
 
 def test_streams_are_told_from_paths():

@@ -86,11 +86,10 @@ class CameraProfile:
         }
 
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        tmp = path.with_name(path.name + ".part")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
-        tmp.replace(path)  # never leave a half-written profile under the real name
-        return path
+        from ..io.writers import write_text
+
+        # never a half-written profile under the real name
+        return write_text(path, json.dumps(self.to_dict(), indent=2))
 
     @classmethod
     def from_dict(cls, d: dict, *, source: str = "profile") -> CameraProfile:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from ..io.writers import write_text
 from .model import RRBC, count_parameters, create_model
 
 FORMAT = "clearlane.rrbc/1"
@@ -142,5 +143,5 @@ def export_onnx(
         "multiple_px": model.multiple_px,
         **meta,
     }
-    path.with_suffix(".json").write_text(json.dumps(info, indent=2))
+    write_text(path.with_suffix(".json"), json.dumps(info, indent=2))
     return path

@@ -16,6 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..errors import ClearlaneError, write_error
+
 _TIME = {
     "type": "object",
     "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
@@ -161,15 +163,16 @@ class LanesMcapWriter:
         try:
             from mcap.writer import Writer
         except ImportError:
-            from ..errors import ClearlaneError
-
             raise ClearlaneError(
                 "writing lanes.mcap needs the ros extra: pip install 'clearlane[ros]'"
             ) from None
 
         self.path = Path(path)
         self._tmp = self.path.with_name(self.path.name + ".part")
-        self._fh = open(self._tmp, "wb")
+        try:
+            self._fh = open(self._tmp, "wb")
+        except OSError as e:
+            raise write_error(self.path, e) from None
         self._w = Writer(self._fh)
         self._w.start(profile="", library="clearlane")
         self.frame_id, self.quality = frame_id, jpeg_quality
@@ -189,13 +192,16 @@ class LanesMcapWriter:
         self._closed = False
 
     def _put(self, topic: str, ns: int, msg: dict) -> None:
-        self._w.add_message(
-            channel_id=self._ch[topic],
-            log_time=ns,
-            publish_time=ns,
-            data=json.dumps(msg, separators=(",", ":")).encode(),
-            sequence=self._seq,
-        )
+        try:
+            self._w.add_message(
+                channel_id=self._ch[topic],
+                log_time=ns,
+                publish_time=ns,
+                data=json.dumps(msg, separators=(",", ":")).encode(),
+                sequence=self._seq,
+            )
+        except OSError as e:
+            raise write_error(self.path, e) from None
 
     def write(self, record: dict, lanes_image: np.ndarray | None = None) -> None:
         """One frame: its annotations and record, and the annotated image if given."""
@@ -221,7 +227,15 @@ class LanesMcapWriter:
         if self._closed:
             return
         self._closed = True
-        self._w.finish()
-        self._fh.close()
+        try:
+            self._w.finish()
+            self._fh.close()
+        except OSError as e:
+            self._tmp.unlink(missing_ok=True)
+            if complete:
+                raise write_error(self.path, e) from None
+            return
         if complete:
             self._tmp.replace(self.path)
+        else:
+            self._tmp.unlink(missing_ok=True)

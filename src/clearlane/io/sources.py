@@ -100,6 +100,15 @@ def read_image(path: str | Path) -> np.ndarray:
     return to_bgr8(read_raw(path), source=str(path))
 
 
+def output_names(files: list[Path]) -> list[str]:
+    """A name per image for its outputs: the stem, or ``<stem>_<ext>`` where two files share
+    a stem (``a.jpg`` and ``a.png`` would otherwise write the same ``a_lanes.jpg``)."""
+    from collections import Counter
+
+    stems = Counter(f.stem for f in files)
+    return [f.stem if stems[f.stem] == 1 else f"{f.stem}_{f.suffix[1:].lower()}" for f in files]
+
+
 def read_raw(path: str | Path) -> np.ndarray:
     """Read an image keeping its depth and channels (grey, BGR, BGRA; 8 or 16 bit)."""
     p = Path(path)
@@ -287,10 +296,7 @@ def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame
         files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
             raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
-        stems = [f.stem for f in files]
-        for i, f in enumerate(files):
-            # a.jpg and a.png would write the same a_lanes.jpg: keep the extension then
-            name = f.stem if stems.count(f.stem) == 1 else f"{f.stem}_{f.suffix[1:].lower()}"
+        for i, (f, name) in enumerate(zip(files, output_names(files))):
             yield Frame(i, read_image(f), name)
     elif is_video(p):
         yield from VideoReader(p)

@@ -1,11 +1,14 @@
 """Output writers: H.264 video (on a thread), JSON lines, images.
 
 Every writer writes to ``<name>.part`` and renames to the real name only on a successful
-``close()``, so a failed run never leaves a file that looks complete.
+``close()``, so a failed run never leaves a file that looks complete; a failed one removes
+its ``.part`` (on a full disk it holds the space the user needs back). A write that fails
+(a full disk, a read-only folder) is a :class:`ClearlaneError` naming the file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 import threading
@@ -14,11 +17,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import ClearlaneError
+from ..errors import ClearlaneError, write_error
 
 
 def _part(path: Path) -> Path:
     return path.with_name(path.name + ".part")
+
+
+def _discard(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        _part(path).unlink(missing_ok=True)
 
 
 def check_not_input(out: str | Path, *inputs: str | Path) -> None:
@@ -47,20 +55,33 @@ class JsonlWriter:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(_part(self.path), "w", encoding="utf-8")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(_part(self.path), "w", encoding="utf-8")
+        except OSError as e:
+            raise write_error(self.path, e) from None
         self.count = 0
 
     def write(self, record: dict) -> None:
-        self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
+        try:
+            self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
+        except OSError as e:
+            raise write_error(self.path, e) from None
         self.count += 1
 
     def close(self, *, complete: bool = True) -> None:
         if self._fh.closed:
             return
-        self._fh.close()
+        try:
+            self._fh.close()
+        except OSError as e:  # the last buffered lines did not fit
+            if complete:
+                _discard(self.path)
+                raise write_error(self.path, e) from None
         if complete:
             _part(self.path).replace(self.path)
+        else:
+            _discard(self.path)
 
     def __enter__(self) -> JsonlWriter:
         return self
@@ -83,7 +104,10 @@ class VideoWriter:
         from ..threads import thread_limit
 
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise write_error(self.path, e) from None
         self.fps = fps
         self.crf = crf
         self._q: queue.Queue = queue.Queue(maxsize=buffer)
@@ -139,9 +163,15 @@ class VideoWriter:
             while self._q.get() is not None:  # drain so the producer never blocks
                 pass
 
+    def _failure(self) -> ClearlaneError:
+        e = self._error
+        if isinstance(e, OSError) and e.errno is not None:  # PyAV's errors carry errno
+            return write_error(self.path, e)
+        return ClearlaneError(f"{self.path}: video encoding failed ({e})")
+
     def write(self, image: np.ndarray) -> None:
         if self._error is not None:
-            raise ClearlaneError(f"{self.path}: video encoding failed ({self._error})")
+            raise self._failure()
         if self._inline:
             try:
                 if self._container is None:
@@ -149,7 +179,7 @@ class VideoWriter:
                 self._encode(image)
             except Exception as e:
                 self._error = e
-                raise ClearlaneError(f"{self.path}: video encoding failed ({e})") from None
+                raise self._failure() from None
         elif self._thread is None:
             self._thread = threading.Thread(target=self._run, args=(image.copy(),), daemon=True)
             self._thread.start()
@@ -179,9 +209,12 @@ class VideoWriter:
             self._thread.join()
             self._thread = None
         if self._error is not None:
-            raise ClearlaneError(f"{self.path}: video encoding failed ({self._error})")
+            _discard(self.path)
+            raise self._failure()
         if complete:
             _part(self.path).replace(self.path)
+        else:
+            _discard(self.path)
 
     def __enter__(self) -> VideoWriter:
         return self
@@ -190,14 +223,35 @@ class VideoWriter:
         self.close(complete=exc_type is None)
 
 
+def write_text(path: str | Path, text: str) -> Path:
+    """Write a text file atomically (temporary name, then rename): a full disk leaves the
+    old file or none, never a cut one."""
+    path = Path(path)
+    tmp = _part(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise write_error(path, e) from None
+    return path
+
+
 def write_image(path: str | Path, image: np.ndarray) -> Path:
     """Write an image atomically (temporary name, then rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     ok, buf = cv2.imencode(path.suffix or ".png", image)
     if not ok:
         raise ClearlaneError(f"{path}: cannot encode an image with this extension")
     tmp = _part(path)
-    buf.tofile(str(tmp))
-    tmp.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:  # not ndarray.tofile: its errors lose the errno
+            fh.write(buf.data)
+        tmp.replace(path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise write_error(path, e) from None
     return path

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, video_fps
-from ..io.writers import VideoWriter, check_not_input, write_image
+from ..io.writers import VideoWriter, check_not_input, write_image, write_text
 from .looks import LookMix, apply_looks, look_preset, look_to_dict
 from .model import RainVideo, synthesize
 
@@ -99,5 +99,5 @@ def synthesize_path(
                 bar.update(1)
     if bar is not None:
         bar.close()
-    (out / "rain_params.json").write_text(json.dumps(record, indent=2))
+    write_text(out / "rain_params.json", json.dumps(record, indent=2))
     return {"frames": n, "params": params}

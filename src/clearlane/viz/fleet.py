@@ -5,6 +5,8 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
+from ..io.writers import write_text
+
 
 def _pct(v) -> str:
     return "" if v is None else f"{100 * v:.1f} %"
@@ -81,5 +83,4 @@ figures: <a href="fleet_summary.json">fleet_summary.json</a>.</p>
 {"".join(rows)}</table>
 </body></html>
 """
-    path.write_text(page, encoding="utf-8")
-    return path
+    return write_text(path, page)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.writers import write_text
 from .plots import bar_plot
 
 
@@ -241,5 +242,5 @@ img, video {{ max-width: 100% }}
 </body></html>
 """
     page_path = out / "index.html"
-    page_path.write_text(page, encoding="utf-8")
+    write_text(page_path, page)
     return page_path

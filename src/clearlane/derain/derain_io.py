@@ -1,0 +1,77 @@
+"""`clearlane derain`: the network over an image, a folder of images or a video, to files."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from ..errors import ClearlaneError
+from ..io.sources import count_frames, is_video, open_frames, output_names, read_raw, video_fps
+from ..io.writers import VideoWriter, check_not_input, write_image
+from .infer import DEFAULT_MODEL, Derainer
+
+
+def derain_path(
+    input: str | Path,
+    output: str | Path,
+    *,
+    model: str | Path | Derainer = DEFAULT_MODEL,
+    tile_px: int = 1280,
+    progress: Callable | None = None,
+) -> dict:
+    """Derain every frame of ``input`` into ``output``.
+
+    A video becomes ``derained.mp4`` (H.264); images keep their stems as PNG (lossless,
+    16-bit capable; ``<stem>_<ext>`` where two share a stem), read raw so that grey, alpha
+    and 16-bit inputs keep their format.
+    Files are written under temporary names; a failed run leaves no complete-looking one.
+
+    Args:
+        model: a bundled model name, a ``.onnx`` file, or a loaded :class:`Derainer`.
+        tile_px: images larger than this run tile by tile (memory bounded by the tile).
+        progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
+
+    Returns:
+        ``{"frames": n, "model": model file name, "output": folder}``.
+
+    Raises:
+        ClearlaneError: unreadable input, an output that would overwrite an input, or a
+        write that failed.
+    """
+    src, out = Path(input), Path(output)
+    net = model if isinstance(model, Derainer) else Derainer(model, tile_px=tile_px)
+    n = 0
+    bar = None
+    try:
+        if is_video(src):
+            check_not_input(out / "derained.mp4", src)
+            frames = open_frames(src, out)
+            out.mkdir(parents=True, exist_ok=True)
+            bar = progress(count_frames(src), src.name) if progress else None
+            with VideoWriter(out / "derained.mp4", fps=video_fps(src)) as vid:
+                for frame in frames:
+                    vid.write(net(frame.image))
+                    n += 1
+                    if bar is not None:
+                        bar.update(1)
+        else:
+            from ..camera.calibration import list_images
+
+            if src.is_dir() and out.resolve() == src.resolve():
+                raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
+            files = list_images(src)
+            if not files:
+                raise ClearlaneError(f"{src}: folder holds no images")
+            first = read_raw(files[0])  # a bad input fails before any output exists
+            bar = progress(len(files), src.name) if progress else None
+            for f, name in zip(files, output_names(files)):
+                img = first if n == 0 else read_raw(f)
+                check_not_input(out / f"{name}.png", f)
+                write_image(out / f"{name}.png", net(img))
+                n += 1
+                if bar is not None:
+                    bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return {"frames": n, "model": net.path.name, "output": str(out)}
