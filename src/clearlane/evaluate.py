@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -175,7 +175,9 @@ def evaluate_lanes(
         s_all = score_frame(pred, gt, rows, image_width=w)
         li, ri = ego_lane_indices(gt, rows, image_width=w, image_height=h)
         gt_ego = [gt[k] for k in (li, ri) if k is not None]
-        s_ego = score_frame(pred, gt_ego, rows, image_width=w)
+        # the ego pair alone against the ego lines: lines beyond are not ego FPs
+        pred_ego = lanes_to_rows(replace(lanes, neighbours=()), det.mapper, rows, image_width=w)
+        s_ego = score_frame(pred_ego, gt_ego, rows, image_width=w)
         all_s.append(s_all)
         ego_s.append(s_ego)
         per_frame.append(

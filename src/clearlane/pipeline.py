@@ -156,6 +156,7 @@ class LanePipeline:
         self._detectors: dict[tuple[int, int], ProgressiveDetector | BasicDetector] = {}
         self._size: tuple[int, int] | None = None
         self.tracker: LaneTracker | None = None
+        self._beyond_phase = 0
         self._last_stamp: int | None = None
         self._gaps: list[int] = []
 
@@ -251,20 +252,35 @@ class LanePipeline:
                     )
         tracked = self.tracker is not None and self.method == "progressive"
         prior = self.tracker.prior(steps) if tracked else None
+        beyond = self.tracker.neighbour_priors() if prior is not None else None
+        # tracked, the lines beyond the pair are measured every n-th frame
+        every = getattr(getattr(det, "neighbours", None), "tracked_every", 1)
+        self._beyond_phase = (self._beyond_phase + 1) % every if prior is not None else 0
+        search_beyond = self._beyond_phase == 0
         lanes = det(
-            derained if derained is not None else image, prior=prior, frame_index=frame_index
+            derained if derained is not None else image,
+            prior=prior,
+            neighbour_priors=beyond,
+            search_neighbours=search_beyond,
+            frame_index=frame_index,
         )
         ran = derained is not None
         if derained is not None and self.rain_gate is not None and self.derain_check:
             # the score errs both ways; detection costs a few ms against the network's tens,
             # so auto also reads the raw frame and keeps whichever lanes are more confident
             with pre("derain_check"):
-                raw = det(image, prior=prior, frame_index=frame_index)
+                raw = det(
+                    image,
+                    prior=prior,
+                    neighbour_priors=beyond,
+                    search_neighbours=search_beyond,
+                    frame_index=frame_index,
+                )
             if raw.confidence > lanes.confidence:
                 lanes, derained = raw, None
         with t("track"):
             if self.tracker is not None:
-                lanes = self.tracker.update(lanes, steps)
+                lanes = self.tracker.update(lanes, steps, neighbours_measured=search_beyond)
         with t("describe"):
             lanes = describe(lanes, det.mapper)
         lanes = replace(

@@ -64,6 +64,38 @@ class FitFailure:
 
 
 @dataclass(frozen=True)
+class LaneLine:
+    """One lane line of a frame, ego or neighbouring, with its own trust.
+
+    Attributes:
+        index: place relative to the ego lane, left to right: -1 and +1 are the ego
+            lane's left and right lines, -2 and +2 the next ones out, -3 and +3 the
+            ones after (two lanes over).
+        fit: the line in the ego bird's-eye view's pixels (columns may lie outside that
+            view for neighbours: the same homography maps them).
+        origin: measured by a search, by a band around a prediction, or predicted only.
+        confidence: 0..1 from support and residual (halved while predicted).
+        image_px: (N, 2) float32 polyline in input-image pixels, or None before
+            :func:`~clearlane.lanes.detectors.describe`.
+    """
+
+    index: int
+    fit: LaneFit
+    origin: Origin
+    confidence: float
+    image_px: np.ndarray | None = None
+
+    @property
+    def support(self) -> int:
+        """Marking pixels behind the fit (0 when predicted only)."""
+        return self.fit.support
+
+    @property
+    def ego(self) -> bool:
+        return abs(self.index) == 1
+
+
+@dataclass(frozen=True)
 class Lanes:
     """One frame's answer: what the detector, tracker, annotator and scorer exchange.
 
@@ -83,6 +115,8 @@ class Lanes:
         derained: whether the lanes reported came from a derained frame.
         derain_ran: whether the network ran on this frame at all (``auto`` may then
             still keep the raw frame's lanes: ``derained`` False).
+        neighbours: the lines beyond the ego pair that passed their checks (indices
+            -3, -2, +2, +3), left to right; see :attr:`lines` for every line.
     """
 
     frame_index: int
@@ -100,6 +134,20 @@ class Lanes:
     rain_score: float | None = None
     derained: bool = False
     derain_ran: bool = False
+    neighbours: tuple[LaneLine, ...] = ()
+
+    @property
+    def lines(self) -> tuple[LaneLine, ...]:
+        """Every known line, left to right: the neighbours and the ego pair (index -1/+1)."""
+        ego = []
+        for index, fit, poly in (
+            (-1, self.left, self.left_image),
+            (1, self.right, self.right_image),
+        ):
+            if fit is not None:
+                conf = self.confidence if self.origin is not Origin.NONE else 0.0
+                ego.append(LaneLine(index, fit, self.origin, conf, poly))
+        return tuple(sorted((*self.neighbours, *ego), key=lambda ln: ln.index))
 
     @property
     def found(self) -> bool:
@@ -142,4 +190,14 @@ class Lanes:
             "rain_score": num(self.rain_score, 3),
             "derained": self.derained,
             "derain_ran": self.derain_ran,
+            "lines": [
+                {
+                    "index": ln.index,
+                    "origin": ln.origin.value,
+                    "confidence": round(float(ln.confidence), 3),
+                    **fit(ln.fit),
+                    "image_px": poly(ln.image_px),
+                }
+                for ln in self.lines
+            ],
         }

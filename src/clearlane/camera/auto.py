@@ -376,6 +376,7 @@ def estimate_camera(
     """
     from ..lanes.detectors import ProgressiveDetector, describe
     from ..lanes.geometry import PairCheckConfig
+    from ..lanes.neighbours import NeighbourConfig
 
     frames = [f for f in frames if f is not None]
     if not frames:
@@ -418,7 +419,7 @@ def estimate_camera(
 
     def detect(p, y, height):
         prof = _profile((w, h), f, p, y, height, bottom, lane_width_m=lane_width_m, name=name)
-        det = ProgressiveDetector(prof, pair_check=lenient)
+        det = ProgressiveDetector(prof, pair_check=lenient, neighbours=NeighbourConfig(count=0))
         found = []
         for fr in frames:
             lanes = describe(det(fr), det.mapper)

@@ -290,10 +290,16 @@ class BirdsEyeMapper:
         )
 
     def warp_column_spans(
-        self, image: np.ndarray, spans: list[tuple[int, int]], *, row_step: int = 1
+        self,
+        image: np.ndarray,
+        spans: list[tuple[int, int]],
+        *,
+        row_step: int = 1,
+        rows: tuple[int, int] | None = None,
     ) -> np.ndarray:
         """Only the bird's-eye columns ``x0:x1`` of each span, side by side in one image,
-        and only every ``row_step``-th row (rows 0, step, 2 step, ...).
+        and only every ``row_step``-th row (rows 0, step, 2 step, ...), of those only
+        ``rows`` (r0, r1) of that sampling if given.
 
         Tracking narrows the work to bands around the predicted lines (Sect. 3.2.6).
         """
@@ -302,8 +308,9 @@ class BirdsEyeMapper:
                 np.ascontiguousarray(m[::row_step]) for m in (self._map1, self._map2)
             )
         map1, map2 = self._row_maps[row_step]
-        m1 = np.hstack([map1[:, a:b] for a, b in spans])
-        m2 = np.hstack([map2[:, a:b] for a, b in spans])
+        r = slice(*rows) if rows is not None else slice(None)
+        m1 = np.hstack([map1[r, a:b] for a, b in spans])
+        m2 = np.hstack([map2[r, a:b] for a, b in spans])
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def bev_to_image(self, points: np.ndarray) -> np.ndarray:

@@ -13,9 +13,10 @@ import numpy as np
 
 from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
-from ..types import LANE_WIDTH_M, FitFailure, LaneFit, Lanes, Origin
+from ..types import LANE_WIDTH_M, FitFailure, LaneFit, LaneLine, Lanes, Origin
 from .binarize import ThresholdConfig, binarize
 from .geometry import PairCheckConfig, check_pair, lane_metrics
+from .neighbours import NeighbourConfig, NeighbourSearch
 from .search import (
     BAND_MARGIN_PX,
     MIN_SIDE_PIXELS,
@@ -76,12 +77,18 @@ def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lan
     """Fill in metric geometry and image-space polylines from the bird's-eye fits."""
     view = mapper.view
     ys = np.linspace(0, view.size_px[1] - 1, n_points)
-
-    def polyline(fit: LaneFit | None) -> np.ndarray | None:
-        if fit is None:
-            return None
-        return mapper.bev_to_image(np.column_stack([fit.x_at(ys), ys])).astype(np.float32)
-
+    fits = [lanes.left, lanes.right, *(ln.fit for ln in lanes.neighbours)]
+    known = [f for f in fits if f is not None]
+    # every line in one mapping call: its per-call cost is most of a polyline's
+    pts = (
+        mapper.bev_to_image(np.vstack([np.column_stack([f.x_at(ys), ys]) for f in known]))
+        .astype(np.float32)
+        .reshape(len(known), n_points, 2)
+        if known
+        else ()
+    )
+    it = iter(pts)
+    polylines = [None if f is None else next(it) for f in fits]
     curv = offset = width = None
     if lanes.left is not None and lanes.right is not None:
         curv, offset, width = lane_metrics(lanes.left, lanes.right, view)
@@ -90,8 +97,9 @@ def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lan
         curvature_m=curv,
         offset_m=offset,
         width_m=width,
-        left_image=polyline(lanes.left),
-        right_image=polyline(lanes.right),
+        left_image=polylines[0],
+        right_image=polylines[1],
+        neighbours=tuple(replace(ln, image_px=p) for ln, p in zip(lanes.neighbours, polylines[2:])),
     )
 
 
@@ -104,6 +112,7 @@ class ProgressiveDetector:
         profile: camera profile at the frame size.
         threshold, search, pair_check: stage options (pair_check: the left/right sanity test).
         lane_width_m: expected lane width; bounds the histogram's peak search.
+        neighbours: the search for lines beyond the ego pair (``count=0``: ego pair only).
 
     Example:
         >>> det = ProgressiveDetector(CameraProfile.load("udacity"))  # doctest: +SKIP
@@ -115,8 +124,10 @@ class ProgressiveDetector:
     search: SearchConfig = field(default_factory=SearchConfig)
     pair_check: PairCheckConfig = field(default_factory=PairCheckConfig)
     lane_width_m: float = LANE_WIDTH_M
+    neighbours: NeighbourConfig = field(default_factory=NeighbourConfig)
 
     def __post_init__(self) -> None:
+        self._neighbour_search: NeighbourSearch | None = None
         self.mapper = BirdsEyeMapper(self.profile)
         self.view = self.mapper.view
         self._lane_px = self.lane_width_m / self.view.m_per_px[0]
@@ -260,11 +271,42 @@ class ProgressiveDetector:
                 start += x1 - x0
             return self._fit_sides(sides, own_shape=False, row_step=step)
 
+    @property
+    def neighbour_search(self) -> NeighbourSearch:
+        """The search beyond the ego pair, built on first use (its wide view's maps)."""
+        if self._neighbour_search is None:
+            self._neighbour_search = NeighbourSearch(
+                self.mapper,
+                threshold=replace(self._thr["full"], dot_contrast=0.0),
+                lane_px=self._lane_px,
+                config=self.neighbours,
+            )
+        return self._neighbour_search
+
+    def _neighbour_lines(
+        self, image: np.ndarray, left: LaneFit, right: LaneFit, priors, t: StageTimer
+    ) -> tuple[LaneLine, ...]:
+        with t("neighbours"):
+            found = self.neighbour_search(image, left, right, priors=priors)
+        lines = [
+            LaneLine(
+                i,
+                f,
+                Origin.PRIOR if priors and i in priors else Origin.SEARCH,
+                side_confidence(f),
+            )
+            for i, f in found.items()
+            if f
+        ]
+        return tuple(sorted(lines, key=lambda ln: ln.index))
+
     def __call__(
         self,
         image: np.ndarray,
         *,
         prior: tuple[LaneFit, LaneFit] | None = None,
+        neighbour_priors: dict[int, LaneFit] | None = None,
+        search_neighbours: bool = True,
         frame_index: int = 0,
     ) -> Lanes:
         """Detect lanes in one BGR frame.
@@ -274,6 +316,11 @@ class ProgressiveDetector:
             prior: predicted (left, right) from a tracker: search only a band around them,
                 falling back to the full window search when the band finds too little or
                 the pair fails the sanity gate.
+            neighbour_priors: tracked predictions of lines beyond the pair, by index
+                (see :class:`~clearlane.types.LaneLine`); the others are searched one lane
+                width out from the ego lines. Lines beyond are searched only when the
+                pair passes the sanity gate, and not at all with ``search_neighbours``
+                False (a tracker carries them on such frames).
         """
         t = StageTimer()
         origin, status = Origin.SEARCH, ""
@@ -304,11 +351,14 @@ class ProgressiveDetector:
         left, right = (f if f else None for f in fits)
         reasons = [f"{side}: {f.reason}" for side, f in zip(("left", "right"), fits) if not f]
         conf = 0.5 * (side_confidence(left) + side_confidence(right))
+        neighbours: tuple[LaneLine, ...] = ()
         if left is not None and right is not None:
             verdict = check_pair(left, right, self.view, self.pair_check)
             if not verdict.ok:
                 conf *= 0.5
                 reasons.append(verdict.reason)
+            elif self.neighbours.count and search_neighbours:
+                neighbours = self._neighbour_lines(image, left, right, neighbour_priors, t)
         if left is None and right is None:
             origin = Origin.NONE
         lanes = Lanes(
@@ -319,6 +369,7 @@ class ProgressiveDetector:
             confidence=conf,
             timings_ms=t.ms,
             status=(status + "; ".join(reasons)).strip(),
+            neighbours=neighbours,
         )
         return lanes
 
@@ -424,8 +475,16 @@ class BasicDetector:
         resid = xs - (m * ys + q)
         return LaneFit(coeffs, y_span, int(length.sum()), float(np.sqrt(np.mean(resid**2))))
 
-    def __call__(self, image: np.ndarray, *, prior=None, frame_index: int = 0) -> Lanes:
-        """Detect one straight line per side; ``prior`` is accepted and ignored."""
+    def __call__(
+        self,
+        image: np.ndarray,
+        *,
+        prior=None,
+        neighbour_priors=None,
+        search_neighbours: bool = False,
+        frame_index: int = 0,
+    ) -> Lanes:
+        """Detect one straight line per side; the priors are accepted and ignored."""
         t = StageTimer()
         with t("edges+hough"):
             seg = self.segments(image)

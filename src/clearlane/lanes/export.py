@@ -30,11 +30,13 @@ def sample_rows(
         image_width: points outside [0, width) are absent.
     """
     h = mapper.view.size_px[1]
-    ys_in = np.linspace(h - 1, 0, 64)
+    # a line seen ahead of the view (a neighbouring line) keeps its quadratic that far
+    top = min(0.0, float(fit.y_span_px[0]))
+    ys_in = np.linspace(h - 1, top, 64)
     x_in = fit.x_at(ys_in)
-    slope = fit.coeffs[1]  # dx/dy at y = 0
-    ys_out = np.linspace(0, -extend_factor * h, 64)[1:]
-    x_out = x_in[-1] + slope * ys_out
+    slope = 2 * fit.coeffs[0] * top + fit.coeffs[1]  # dx/dy at the top row
+    ys_out = np.linspace(top, top - extend_factor * h, 64)[1:]
+    x_out = x_in[-1] + slope * (ys_out - top)
     bev = np.column_stack([np.r_[x_in, x_out], np.r_[ys_in, ys_out]])
     img = mapper.bev_to_image(bev)
     # image rows fall monotonically as bird's-eye rows go far; interpolate x on rising rows
@@ -55,12 +57,12 @@ def lanes_to_rows(
     image_width: int,
     extend_factor: float = 3.0,
 ) -> list[list[int]]:
-    """The frame's lines (left then right, those present) as TuSimple lane lists."""
+    """The frame's lines, left to right (:attr:`Lanes.lines`: the ego pair and those
+    beyond it), as TuSimple lane lists."""
     out = []
-    for fit in (lanes.left, lanes.right):
-        if fit is not None:
-            xs = sample_rows(
-                fit, mapper, rows_px, image_width=image_width, extend_factor=extend_factor
-            )
-            out.append([int(v) for v in xs])
+    for line in lanes.lines:
+        xs = sample_rows(
+            line.fit, mapper, rows_px, image_width=image_width, extend_factor=extend_factor
+        )
+        out.append([int(v) for v in xs])
     return out

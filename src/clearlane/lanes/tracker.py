@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..camera.view import BirdsEyeView
-from ..types import LaneFit, Lanes, Origin
+from ..types import LaneFit, LaneLine, Lanes, Origin
 from .geometry import PairCheckConfig, check_pair
 from .kalman import LineKalman
 
@@ -20,6 +20,10 @@ class LaneTracker:
     A side that is missing, or jumps more than ``max_jump_px`` from its prediction, coasts
     on the prediction; after ``max_coast`` frames without a trusted pair the lane is
     reported lost (origin NONE) and the filters restart.
+
+    Lines beyond the ego pair (:attr:`Lanes.neighbours`) get a filter each, by index,
+    gated and coasted the same way; they are dropped with the ego lane, since they are
+    searched from it.
 
     Args:
         view: the bird's-eye view the fits live in.
@@ -44,15 +48,16 @@ class LaneTracker:
         self.max_coast = max_coast
         self.max_jump_px = max_jump_px
         h = view.size_px[1]
-        self._filters = (
-            LineKalman((0.0, h / 2, h - 1.0), q_px=q_px),
-            LineKalman((0.0, h / 2, h - 1.0), q_px=q_px),
-        )
+        self._rows = (0.0, h / 2, h - 1.0)
+        self._q_px = q_px
+        self._filters = (LineKalman(self._rows, q_px=q_px), LineKalman(self._rows, q_px=q_px))
+        self._neighbours: dict[int, _Track] = {}  # lines beyond the pair, by index
         self.reset()
 
     def reset(self) -> None:
         for f in self._filters:
             f.reset()
+        self._neighbours.clear()
         self.coasting = 0
         self.trusted = False
 
@@ -74,10 +79,63 @@ class LaneTracker:
         left, right = self._current(0), self._current(1)
         return None if left is None or right is None else (left, right)
 
-    def update(self, lanes: Lanes, steps: float = 1.0) -> Lanes:
+    def neighbour_priors(self) -> dict[int, LaneFit]:
+        """Predicted lines beyond the pair, by index, for the next frame's band search
+        (empty unless :meth:`prior` offers the pair too)."""
+        if not self.trusted:
+            return {}
+        return {i: self._fit(t.filter) for i, t in self._neighbours.items() if t.coasting == 0}
+
+    def _fit(self, f: LineKalman, like: LaneFit | None = None) -> LaneFit:
+        """The filter's line, with the support and residual of the measurement ``like``."""
+        if like is None:
+            return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), 0, 0.0)
+        return LaneFit(f.coeffs(), like.y_span_px, like.support, like.rmse_px)
+
+    def _track_neighbours(
+        self, lines: tuple[LaneLine, ...], steps: float, measured: bool
+    ) -> tuple[LaneLine, ...]:
+        """One frame of the lines beyond the pair: update, coast or drop each track.
+
+        ``measured`` False: the detector did not look this frame, so the tracks are
+        carried as they are (predicted, their confidence kept) rather than coasted."""
+        gate = self.max_jump_px * float(np.sqrt(steps))
+        seen = {}
+        for ln in lines:
+            track = self._neighbours.get(ln.index)
+            if track is None or track.filter.innovation_px(ln.fit) <= gate:
+                seen[ln.index] = ln  # a jump coasts on the track rather than follow it
+        out = []
+        for index in sorted(set(self._neighbours) | set(seen)):
+            track = self._neighbours.get(index)
+            if track is None:
+                track = self._neighbours[index] = _Track(LineKalman(self._rows, q_px=self._q_px))
+            track.filter.predict(steps)
+            ln = seen.get(index)
+            if ln is not None:
+                track.filter.update(ln.fit)
+                track.coasting, track.confidence = 0, ln.confidence
+                out.append(
+                    LaneLine(index, self._fit(track.filter, ln.fit), ln.origin, ln.confidence)
+                )
+                continue
+            if measured:
+                track.coasting += max(1, round(steps))
+                if track.coasting > self.max_coast:
+                    del self._neighbours[index]
+                    continue
+            conf = track.confidence * 0.6**track.coasting
+            out.append(LaneLine(index, self._fit(track.filter), Origin.PREDICTED, conf))
+        return tuple(out)
+
+    def update(
+        self, lanes: Lanes, steps: float = 1.0, *, neighbours_measured: bool = True
+    ) -> Lanes:
         """Fold one frame's detection into the track; returns the tracked result.
 
         Args:
+            neighbours_measured: False when the detector did not search beyond the pair
+                this frame: those lines are then carried on their filters, not coasted.
             steps: frame intervals since the previous frame (from the stamps; 2 when one
                 message was dropped). The prediction's uncertainty and the outlier gate
                 widen with it, and coasting counts time, not messages.
@@ -112,6 +170,7 @@ class LaneTracker:
                 right=None,
                 origin=Origin.NONE,
                 confidence=0.0,
+                neighbours=(),
                 status=(lanes.status + " lane lost").strip(),
             )
         left = self._current(0, *(_stats(measured[0])))
@@ -129,8 +188,22 @@ class LaneTracker:
             n_meas = sum(m is not None for m in measured)
             conf = lanes.confidence * (1.0 if n_meas == 2 else 0.6)
         return replace(
-            lanes, left=left, right=right, origin=origin, confidence=float(np.clip(conf, 0.0, 1.0))
+            lanes,
+            left=left,
+            right=right,
+            origin=origin,
+            confidence=float(np.clip(conf, 0.0, 1.0)),
+            neighbours=self._track_neighbours(lanes.neighbours, steps, neighbours_measured),
         )
+
+
+@dataclass
+class _Track:
+    """A line beyond the ego pair: its filter, frames coasted and last measured trust."""
+
+    filter: LineKalman
+    coasting: int = 0
+    confidence: float = 0.0
 
 
 def _stats(fit: LaneFit | None) -> tuple[int, float]:

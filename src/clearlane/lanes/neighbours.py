@@ -1,0 +1,328 @@
+"""Lane lines beyond the ego pair: the neighbouring lanes' lines, found from the ego lane.
+
+The ego lane's two lines give the road's shape and the lane width in the bird's-eye view;
+the next line out on each side is where the ego line would be shifted by one lane width,
+and the one after by two. Each is searched in a band around that prediction (or around
+its own tracked prediction) in a wider bird's-eye view, fitted with the ego lane's
+curvature, and kept only when it is supported, straight along its band and about one
+lane width from the line inside it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from ..camera.profile import BirdsEyeMapper
+from ..types import FitFailure, LaneFit
+from .binarize import ThresholdConfig, binarize
+from .search import BAND_MARGIN_PX, MarkingPixels, _raw_coeffs, _robust_lstsq
+
+
+@dataclass(frozen=True)
+class NeighbourConfig:
+    """Options of the search for lines beyond the ego pair.
+
+    Attributes:
+        count: lines searched beyond each ego line (0 turns the search off; at most 2).
+        reach_lanes: half-width of the wide bird's-eye view the search reads, in lane
+            widths from the camera's axis (3: two lanes over on each side and a margin).
+        reach_ahead: its length, in lengths of the ego view: neighbouring lines enter
+            the picture further ahead than the ego lines (the near part of a line two
+            lanes over is outside the frame), so the wide view goes on ahead, short of
+            the horizon.
+        search_margin: half-width of the band around a line predicted from the ego lane,
+            as a fraction of the lane width (the lane widths of a road differ by ~10 %).
+        band_margin_px: half-width of the band around a line's own tracked prediction.
+        min_pixels: fewest marking pixels (full-resolution count) for a line.
+        min_span: the pixels must cover this fraction of the view's rows.
+        max_rmse_px: largest residual of the fit; a band across texture or a car fails it.
+        gap_lanes: allowed distance to the line inside, in ego lane widths, at the near
+            and far ends of the line's support.
+        row_step: read every n-th bird's-eye row (as the ego band search does).
+        tracked_row_step: the same around the lines' own tracked predictions, which
+            already fix their place and shape.
+        white_tophat: the white top-hat level a marking pixel needs, fixed (the ego
+            search adapts its level to the paint in view; a strip one lane out often holds
+            one faint far line and nothing else, and a fixed level keeps each line's
+            verdict independent of what the other strips hold).
+        tracked_every: in tracked video, measure the lines beyond every n-th frame and
+            carry them on their filters in between (they cost about as much as the ego
+            pair's band search; the filters' prediction over one frame is good to a
+            pixel or two).
+    """
+
+    count: int = 2
+    reach_lanes: float = 3.0
+    reach_ahead: float = 1.0
+    search_margin: float = 0.22
+    band_margin_px: int = BAND_MARGIN_PX
+    min_pixels: int = 50
+    min_span: float = 0.15
+    max_rmse_px: float = 5.0
+    gap_lanes: tuple[float, float] = (0.7, 1.35)
+    row_step: int = 2
+    tracked_row_step: int = 4
+    tracked_every: int = 3
+    white_tophat: int = 15
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.count <= 2:
+            raise ValueError(f"count {self.count}: 0, 1 or 2 lines beyond each ego line")
+        if min(self.tracked_every, self.row_step, self.tracked_row_step) < 1:
+            raise ValueError("tracked_every, row_step and tracked_row_step are 1 or more")
+
+
+def _rows_ahead(mapper: BirdsEyeMapper, wanted: float) -> int:
+    """Rows to add ahead of the ego view, at most ``wanted`` and stopping where the road
+    comes within 4 % of the frame height of the horizon (pixels there are a blur, and
+    beyond it the homography maps the sky)."""
+    if wanted <= 0:
+        return 0
+    limit = mapper.horizon_row() + 0.04 * mapper.profile.image_size[1]
+    x = mapper.view.vehicle_x_px
+    ys = -np.arange(0, int(wanted) + 1, 4, dtype=float)
+    und = mapper.view.inverse @ np.vstack([np.full_like(ys, x), ys, np.ones_like(ys)])
+    rows = und[1] / und[2]
+    ok = (np.sign(und[2]) == np.sign(und[2][0])) & (rows > limit)  # not past the horizon
+    # rows fall steadily ahead; the first that is too close to the horizon ends the view
+    n = int(np.argmin(ok)) if not ok.all() else len(ys)
+    return int(-ys[n - 1]) if n else 0
+
+
+def neighbour_indices(count: int) -> tuple[int, ...]:
+    """Indices searched, inner before outer on each side: (-2, 2, -3, 3) for count 2."""
+    return tuple(i for k in range(2, 2 + count) for i in (-k, k))
+
+
+def fit_with_shape(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    curvature: float,
+    *,
+    image_height: int,
+    min_pixels: int,
+    min_span: float,
+    row_step: int = 1,
+    robust_px: float = 4.0,
+) -> LaneFit | FitFailure:
+    """``x = a y^2 + b y + c`` with ``a`` given (the ego lane's curvature term), robustly.
+
+    A neighbouring line is seen shorter and sparser than the ego lines, so it borrows the
+    curvature of the lane it runs beside and fits its own heading and offset, with the
+    Cauchy reweighting of :func:`~clearlane.lanes.search.fit_lane_pair`.
+
+    Args:
+        xs, ys: (N,) marking pixels in bird's-eye px.
+        curvature: ``a`` in bird's-eye px (``LaneFit.coeffs[0]``).
+        row_step: the pixels sample every n-th row; counts are scaled to full rows.
+    """
+    n = int(xs.size) * row_step
+    if n < min_pixels:
+        return FitFailure(f"{n} pixels < {min_pixels}", n)
+    y = ys.astype(np.float64)
+    y_lo, y_hi = float(y.min()), float(y.max())
+    if (y_hi - y_lo) < min_span * image_height:
+        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the view", n)
+    y_mid = 0.5 * image_height
+    t = (y - y_mid) / y_mid
+    at = curvature * y_mid**2
+    x = xs.astype(np.float64) - at * t * t
+    design = np.column_stack([t, np.ones_like(t)])
+    try:
+        (bt, ct), _ = _robust_lstsq(design, x, iterations=3, scale_px=robust_px)
+    except np.linalg.LinAlgError:
+        return FitFailure("degenerate rows", n)
+    resid = np.abs(x - (bt * t + ct))
+    # support and residual over the pixels on the line: a band one lane out also crosses
+    # cars and kerbs, which the reweighting set aside
+    on = resid < 3 * robust_px
+    n = int(on.sum()) * row_step
+    if n < min_pixels:
+        return FitFailure(f"{n} pixels on the line < {min_pixels}", n)
+    y_lo, y_hi = float(y[on].min()), float(y[on].max())
+    if (y_hi - y_lo) < min_span * image_height:
+        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the view", n)
+    resid = resid[on]
+    return LaneFit(
+        _raw_coeffs(at, bt, ct, y_mid), (y_lo, y_hi), n, float(np.sqrt(np.mean(resid**2)))
+    )
+
+
+class NeighbourSearch:
+    """Finds the lines beyond an ego pair in one frame (state: the wide view's maps).
+
+    Args:
+        mapper: the ego bird's-eye mapper; fits in and out are in its pixels.
+        threshold: the binarisation at full row resolution, without marker search; its
+            white level is fixed (``config.white_tophat``) and its vertical opening scaled
+            to the rows read, as in the ego band search.
+        lane_px: the expected lane width in bird's-eye px (used before a pair is measured).
+        config: the search's options.
+    """
+
+    def __init__(
+        self,
+        mapper: BirdsEyeMapper,
+        *,
+        threshold: ThresholdConfig,
+        lane_px: float,
+        config: NeighbourConfig = NeighbourConfig(),
+    ) -> None:
+        view = mapper.view
+        self.config = config
+        self.height = h = view.size_px[1]
+        self.lane_px = lane_px
+        half = config.reach_lanes * lane_px
+        # The wide view is the ego view with columns added on both sides and rows added
+        # ahead, at the same scale: its pixel (x, y) is the ego pixel (x - dx, y - dy).
+        self.dx = int(np.ceil(max(0.0, half - view.vehicle_x_px)))
+        self.dy = _rows_ahead(mapper, (config.reach_ahead - 1.0) * h)
+        width = int(np.ceil(view.vehicle_x_px + self.dx + half))
+        shift = np.array([[1.0, 0.0, self.dx], [0.0, 1.0, self.dy], [0.0, 0.0, 1.0]])
+        wide = replace(
+            view,
+            homography=shift @ view.homography,
+            size_px=(width, h + self.dy),
+            vehicle_x_px=view.vehicle_x_px + self.dx,
+        )
+        self.mapper = BirdsEyeMapper(replace(mapper.profile, view=wide))
+        self.width = width
+        border = (
+            max(threshold.tophat_px // 2, threshold.cross_gap_px + threshold.cross_arm_px) // 2 + 2
+        )
+        valid = self.mapper.valid_mask(margin_px=border)
+        level = config.white_tophat
+        threshold = replace(
+            threshold, white_tophat_floor=level, white_tophat_min=level, white_peak_fraction=0.0
+        )
+        # per row step: the rows' valid mask, and the opening over the same length of road
+        self._per_step = {
+            step: (
+                np.ascontiguousarray(valid[::step]),
+                replace(threshold, vertical_open_px=-(-threshold.vertical_open_px // step)),
+            )
+            for step in {config.row_step, config.tracked_row_step}
+        }
+        self._pad = threshold.cross_gap_px + threshold.cross_arm_px + 4
+
+    def predictions(
+        self, left: LaneFit, right: LaneFit, priors: Mapping[int, LaneFit] | None = None
+    ) -> dict[int, tuple[np.ndarray, float]]:
+        """Per index, the predicted coefficients and the band's half-width in px: a line's
+        own tracked prior where given, else the ego line shifted by whole lane widths."""
+        width = right.coeffs - left.coeffs  # the lane's width along the view, as a polynomial
+        m = self.config.search_margin * float(np.median(np.polyval(width, [0, self.height])))
+        out = {}
+        for index in neighbour_indices(self.config.count):
+            if priors and index in priors:
+                out[index] = (priors[index].coeffs, float(self.config.band_margin_px))
+                continue
+            k = abs(index) - 1
+            base = left.coeffs - k * width if index < 0 else right.coeffs + k * width
+            out[index] = (base, m)
+        return out
+
+    def __call__(
+        self,
+        image: np.ndarray,
+        left: LaneFit,
+        right: LaneFit,
+        *,
+        priors: Mapping[int, LaneFit] | None = None,
+    ) -> dict[int, LaneFit | FitFailure]:
+        """Lines beyond the pair ``left``, ``right`` (ego bird's-eye fits) in one BGR frame.
+
+        Returns:
+            index -> the fit, or a falsy FitFailure saying why that line was not kept.
+        """
+        cfg, h = self.config, self.height
+        # around their own tracks the lines are placed already: half the rows do
+        step = cfg.tracked_row_step if priors else cfg.row_step
+        valid_rows, threshold = self._per_step[step]
+        preds = self.predictions(left, right, priors)
+        ys = np.linspace(-self.dy, h - 1, 16)
+        spans, order = [], []
+        out: dict[int, LaneFit | FitFailure] = {}
+        for index, (coeffs, margin) in preds.items():
+            xs = np.polyval(coeffs, ys) + self.dx
+            pad = margin + self._pad
+            x0 = int(np.clip(np.floor(xs.min() - pad), 0, self.width))
+            x1 = int(np.clip(np.ceil(xs.max() + pad), 0, self.width))
+            if x1 - x0 < 2 * pad or not valid_rows[:, x0:x1].any():
+                out[index] = FitFailure("outside the camera's view")
+                continue
+            spans.append((x0, x1))
+            order.append(index)
+        if not spans:
+            return out
+        # only the rows where the camera sees any of the strips (far rows, often: the
+        # near end of a line two lanes over is outside the frame)
+        seen = np.flatnonzero(np.any([valid_rows[:, a:b].any(axis=1) for a, b in spans], axis=0))
+        r0, r1 = int(seen[0]), int(seen[-1]) + 1
+        strips = self.mapper.warp_column_spans(image, spans, row_step=step, rows=(r0, r1))
+        valid = np.hstack([valid_rows[r0:r1, a:b] for a, b in spans])
+        binary = cv2.min(binarize(strips, threshold), valid)
+        start = 0
+        width = right.coeffs - left.coeffs
+        for index, (x0, x1) in zip(order, spans):
+            coeffs, margin = preds[index]
+            pixels = MarkingPixels(
+                binary[:, start : start + x1 - x0],
+                x_offset=x0 - self.dx,
+                shape=(h + self.dy, self.width),
+                row_step=step,
+            )
+            pixels.ys += np.int32(r0 * step - self.dy)  # to ego rows (< 0: ahead of its view)
+            start += x1 - x0
+            near = np.flatnonzero(np.abs(pixels.xs - np.polyval(coeffs, pixels.ys)) < margin)
+            fit = fit_with_shape(
+                pixels.xs[near],
+                pixels.ys[near],
+                float(coeffs[0]),
+                image_height=h,
+                min_pixels=cfg.min_pixels,
+                min_span=cfg.min_span,
+                row_step=step,
+            )
+            if fit:  # inner lines come first in the order, so the one inside is known
+                inner = out.get(index - 1 if index > 0 else index + 1)
+                fit = self._check(fit, index, inner, width, left, right)
+            out[index] = fit
+        return out
+
+    def _check(
+        self,
+        fit: LaneFit,
+        index: int,
+        inner: LaneFit | FitFailure | None,
+        width: np.ndarray,
+        left: LaneFit,
+        right: LaneFit,
+    ) -> LaneFit | FitFailure:
+        """Residual, then distance to the line inside in lane widths over its support."""
+        cfg = self.config
+        if fit.rmse_px > cfg.max_rmse_px:
+            return FitFailure(f"residual {fit.rmse_px:.1f} px > {cfg.max_rmse_px}", fit.support)
+        if abs(index) > 2 and not isinstance(inner, LaneFit):
+            # a line two lanes over with nothing kept between is more often a kerb, a
+            # barrier or a car's edge than a lane line
+            return FitFailure("no line kept inside it", fit.support)
+        if isinstance(inner, LaneFit):
+            ref, lanes = inner.coeffs, 1
+        else:
+            ref, lanes = (right.coeffs if index > 0 else left.coeffs), 1
+        y = np.array(fit.y_span_px)
+        gap = np.abs(np.polyval(fit.coeffs, y) - np.polyval(ref, y))
+        lane = np.abs(np.polyval(width, y)) * lanes
+        lo, hi = cfg.gap_lanes
+        ratio = gap / np.maximum(lane, 1e-6)
+        if ratio.min() < lo or ratio.max() > hi:
+            return FitFailure(
+                f"{ratio.min():.2f}-{ratio.max():.2f} lane widths from the line inside",
+                fit.support,
+            )
+        return fit
