@@ -117,13 +117,15 @@ def render_camera_road(
     lane_width_m: float = 3.66,
     frame: int = 0,
     seed: int = 0,
+    outer_lines: bool = True,
 ) -> np.ndarray:
     """A frame of a straight three-lane road filmed by a known ideal camera.
 
     The road plane carries the ego lane's two lines (left solid yellow, right dashed white),
     a line one lane further out on each side, road edges with verges beyond, and noise;
     ``frame`` moves the car 1.5 m forward per frame (the dashes and the noise move), and
-    ``hood_px`` bottom rows show a static bonnet.
+    ``hood_px`` bottom rows show a static bonnet; ``outer_lines`` False leaves out the
+    lines one lane further out (the road edges stay).
     """
     from clearlane.camera.view import road_to_image_homography
 
@@ -145,8 +147,14 @@ def render_camera_road(
     for x, colour, dashed in (
         (-lane_width_m / 2, (40, 200, 230), False),
         (lane_width_m / 2, (225, 225, 225), True),
-        (-1.5 * lane_width_m, (225, 225, 225), True),
-        (1.5 * lane_width_m, (225, 225, 225), True),
+        *(
+            (
+                (-1.5 * lane_width_m, (225, 225, 225), True),
+                (1.5 * lane_width_m, (225, 225, 225), True),
+            )
+            if outer_lines
+            else ()
+        ),
     ):
         on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
         c = col(x)

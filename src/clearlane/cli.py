@@ -251,6 +251,13 @@ LaneWidthOpt = Annotated[
     float,
     typer.Option(help="--camera auto: the lane width that sets the metric scale, m."),
 ]
+LinesBeyondOpt = Annotated[
+    int,
+    typer.Option(
+        help="Lines to find beyond each ego line: 0 the ego pair only, 1 the neighbouring "
+        "lanes, 2 also two lanes over."
+    ),
+]
 
 
 NoTrackOpt = Annotated[
@@ -276,6 +283,7 @@ def detect(
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
     lane_width: LaneWidthOpt = LANE_WIDTH_M,
+    lines_beyond: LinesBeyondOpt = _RUN.lines_beyond,
     no_track: NoTrackOpt = False,
     jsonl: JsonlOpt = None,
     debug: Annotated[bool, typer.Option(help="Add bird's-eye and binary panels.")] = False,
@@ -339,6 +347,7 @@ def run(
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
     lane_width: LaneWidthOpt = LANE_WIDTH_M,
+    lines_beyond: LinesBeyondOpt = _RUN.lines_beyond,
     method: MethodOpt = "progressive",
     no_track: NoTrackOpt = False,
     sequence: SequenceOpt = False,
@@ -419,6 +428,7 @@ def batch(
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
     lane_width: LaneWidthOpt = LANE_WIDTH_M,
+    lines_beyond: LinesBeyondOpt = _RUN.lines_beyond,
     method: MethodOpt = "progressive",
     no_track: NoTrackOpt = False,
     compare: CompareOpt = True,
@@ -536,6 +546,7 @@ def eval_lanes(
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
     lane_width: LaneWidthOpt = LANE_WIDTH_M,
+    lines_beyond: LinesBeyondOpt = _RUN.lines_beyond,
     method: Annotated[str, typer.Option(help="progressive | basic")] = "progressive",
     save_pred: Annotated[
         Path | None, typer.Option(help="Write predictions in TuSimple's format.")

@@ -23,6 +23,7 @@ from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image, write_text
+from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
 from .types import LANE_WIDTH_M
 from .viz.annotate import annotate, debug_mosaic, side_by_side
@@ -81,6 +82,8 @@ class RunOptions:
             ``derain_region``, ``derain_scale`` and ``rain_every``.
         camera: ``auto`` (the view from the footage), a bundled profile or a profile file.
         focal_px, hfov_deg, lane_width_m: what ``auto`` may be told.
+        lines_beyond: lines to find beyond each ego line (progressive method; see
+            :class:`~clearlane.lanes.neighbours.NeighbourConfig`'s ``count``).
         track: Kalman tracking for a video (and a folder with ``sequence``).
         sequence: a folder holds consecutive frames of one drive.
         compare: write input | derained | lanes side by side when a derainer is set.
@@ -99,6 +102,7 @@ class RunOptions:
     focal_px: float | None = None
     hfov_deg: float | None = None
     lane_width_m: float = LANE_WIDTH_M
+    lines_beyond: int = NeighbourConfig.count
     method: str = "progressive"
     track: bool = True
     sequence: bool = False
@@ -140,10 +144,19 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
 
 def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
     """The :class:`LanePipeline` ``options`` ask for, on ``camera``."""
+    if not 0 <= options.lines_beyond <= 2:
+        raise ClearlaneError(
+            f"--lines-beyond {options.lines_beyond}: 0 (the ego pair only), 1 or 2 lines "
+            "beyond each ego line"
+        )
+    detector = {}
+    if options.method == "progressive":
+        detector["neighbours"] = NeighbourConfig(count=options.lines_beyond)
     return LanePipeline(
         camera,
         method=options.method,
         track=track,
+        detector_options=detector,
         derain=options.derain,
         derain_model=options.model,
         derain_region=options.region,
@@ -462,6 +475,7 @@ class RunStats:
         self.stage_frames: dict[str, int] = {}
         self.processing_s = 0.0
         self.widths: list[float] = []
+        self.lines: dict[int, int] = {}  # frames each line index was known in
         self.timeline: list[dict] = []
         self.stamps_back = 0
         self.first_back = (0, 0.0)
@@ -477,6 +491,8 @@ class RunStats:
         self.derain_ran += lanes.derain_ran
         if lanes.found and lanes.width_m is not None:
             self.widths.append(lanes.width_m)
+        for ln in lanes.lines:
+            self.lines[ln.index] = self.lines.get(ln.index, 0) + 1
         for k, v in lanes.timings_ms.items():
             self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
@@ -524,6 +540,8 @@ class RunStats:
             "stage_ms": {k: v / self.stage_frames[k] for k, v in self.stage_ms.items()},
             "stage_frames": dict(self.stage_frames),
             "median_width_m": float(np.median(self.widths)) if self.widths else None,
+            # by index, left to right (-1/+1 the ego pair): frames each line was known in
+            "lines_frames": {str(i): self.lines[i] for i in sorted(self.lines)},
             "warnings": warnings,
         }
 

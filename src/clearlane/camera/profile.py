@@ -296,10 +296,12 @@ class BirdsEyeMapper:
         *,
         row_step: int = 1,
         rows: tuple[int, int] | None = None,
+        border: int = cv2.BORDER_CONSTANT,
     ) -> np.ndarray:
         """Only the bird's-eye columns ``x0:x1`` of each span, side by side in one image,
         and only every ``row_step``-th row (rows 0, step, 2 step, ...), of those only
-        ``rows`` (r0, r1) of that sampling if given.
+        ``rows`` (r0, r1) of that sampling if given. ``border``: what fills pixels from
+        outside the frame (black by default).
 
         Tracking narrows the work to bands around the predicted lines (Sect. 3.2.6).
         """
@@ -311,7 +313,7 @@ class BirdsEyeMapper:
         r = slice(*rows) if rows is not None else slice(None)
         m1 = np.hstack([map1[r, a:b] for a, b in spans])
         m2 = np.hstack([map2[r, a:b] for a, b in spans])
-        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=border)
 
     def bev_to_image(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) bird's-eye px -> (N, 2) raw image px (distortion applied, Eq. 23-26)."""

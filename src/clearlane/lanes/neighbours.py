@@ -27,7 +27,10 @@ class NeighbourConfig:
     """Options of the search for lines beyond the ego pair.
 
     Attributes:
-        count: lines searched beyond each ego line (0 turns the search off; at most 2).
+        count: lines searched beyond each ego line: 1 (the default) finds the
+            neighbouring lanes' outer lines, 2 also the lines two lanes over (on the
+            TuSimple sample those were mostly kerbs and shoulder lines its labels leave
+            out), 0 turns the search off.
         reach_lanes: half-width of the wide bird's-eye view the search reads, in lane
             widths from the camera's axis (3: two lanes over on each side and a margin).
         reach_ahead: its length, in lengths of the ego view: neighbouring lines enter
@@ -42,6 +45,8 @@ class NeighbourConfig:
         max_rmse_px: largest residual of the fit; a band across texture or a car fails it.
         gap_lanes: allowed distance to the line inside, in ego lane widths, at the near
             and far ends of the line's support.
+        max_gap_change: how much that distance may change between those ends, in lane
+            widths: lines of a road are parallel, a car's or a barrier's edge is not.
         row_step: read every n-th bird's-eye row (as the ego band search does).
         tracked_row_step: the same around the lines' own tracked predictions, which
             already fix their place and shape.
@@ -55,15 +60,16 @@ class NeighbourConfig:
             pixel or two).
     """
 
-    count: int = 2
+    count: int = 1
     reach_lanes: float = 3.0
     reach_ahead: float = 1.0
     search_margin: float = 0.22
     band_margin_px: int = BAND_MARGIN_PX
     min_pixels: int = 50
     min_span: float = 0.15
-    max_rmse_px: float = 5.0
+    max_rmse_px: float = 6.0
     gap_lanes: tuple[float, float] = (0.7, 1.35)
+    max_gap_change: float = 0.15
     row_step: int = 2
     tracked_row_step: int = 4
     tracked_every: int = 3
@@ -263,7 +269,12 @@ class NeighbourSearch:
         # near end of a line two lanes over is outside the frame)
         seen = np.flatnonzero(np.any([valid_rows[:, a:b].any(axis=1) for a, b in spans], axis=0))
         r0, r1 = int(seen[0]), int(seen[-1]) + 1
-        strips = self.mapper.warp_column_spans(image, spans, row_step=step, rows=(r0, r1))
+        # The frame's edge runs through these strips. Outside it, the edge pixels go on
+        # (not black), or a sliver of verge between the road and the frame's edge would
+        # pass the top-hat as a thin bright line.
+        strips = self.mapper.warp_column_spans(
+            image, spans, row_step=step, rows=(r0, r1), border=cv2.BORDER_REPLICATE
+        )
         valid = np.hstack([valid_rows[r0:r1, a:b] for a, b in spans])
         binary = cv2.min(binarize(strips, threshold), valid)
         start = 0
@@ -323,6 +334,12 @@ class NeighbourSearch:
         if ratio.min() < lo or ratio.max() > hi:
             return FitFailure(
                 f"{ratio.min():.2f}-{ratio.max():.2f} lane widths from the line inside",
+                fit.support,
+            )
+        if ratio.max() - ratio.min() > cfg.max_gap_change:
+            return FitFailure(
+                f"not parallel: {ratio.min():.2f}-{ratio.max():.2f} lane widths from the "
+                "line inside",
                 fit.support,
             )
         return fit

@@ -21,7 +21,8 @@ def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float) -> Non
 
 
 def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndarray:
-    """The frame with the lane area filled, both lines drawn, and a status text.
+    """The frame with the lane area filled, its lines drawn, the lines beyond it thinner
+    (cyan when measured, orange while predicted), and a status text.
 
     Args:
         image: (H, W, 3) uint8 BGR frame the lanes were detected on.
@@ -48,6 +49,16 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
                 max(2, int(3 * scale)),
                 cv2.LINE_AA,
             )
+    for ln in lanes.neighbours:
+        if ln.image_px is not None:
+            cv2.polylines(
+                out,
+                [ln.image_px.astype(np.int32)],
+                False,
+                (0, 170, 255) if ln.origin is Origin.PREDICTED else (255, 220, 0),
+                max(1, int(2 * scale)),
+                cv2.LINE_AA,
+            )
     y = int(32 * scale / 0.8)
     if lanes.found and lanes.curvature_m is not None:
         curv = "straight" if lanes.curvature_m > 5000 else f"{lanes.curvature_m:,.0f} m"
@@ -64,7 +75,8 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
     total = sum(lanes.timings_ms.values())
     _text(
         out,
-        f"#{lanes.frame_index}  {lanes.origin.value}  conf {lanes.confidence:.2f}  {total:.1f} ms",
+        f"#{lanes.frame_index}  {lanes.origin.value}  conf {lanes.confidence:.2f}  "
+        f"lines {len(lanes.lines)}  {total:.1f} ms",
         (12, 3 * y),
         scale,
     )

@@ -151,6 +151,16 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         ("input", summary.get("input")),
         ("frames", summary.get("frames")),
         ("both lanes found", f"{100 * summary.get('found_rate', 0):.1f} %"),
+        (
+            "lines beyond the lane",
+            ", ".join(
+                f"{'left' if int(i) < 0 else 'right'} {abs(int(i)) - 1}: "
+                f"{100 * n / max(summary.get('frames') or 1, 1):.0f} %"
+                for i, n in (summary.get("lines_frames") or {}).items()
+                if abs(int(i)) > 1
+            )
+            or "none",
+        ),
         ("derain ran on", f"{summary.get('derain_ran_frames', 0)} frames"),
         ("derained lanes kept on", f"{summary.get('derained_frames', 0)} frames"),
         ("deraining", summary.get("derain") or "none"),
