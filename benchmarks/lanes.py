@@ -27,6 +27,7 @@ import numpy as np
 from clearlane.camera.calibration import calibrate_camera, list_images
 from clearlane.evaluate import evaluate_lanes
 from clearlane.io.sources import iter_frames
+from clearlane.lanes.neighbours import NeighbourConfig
 from clearlane.pipeline import LanePipeline
 from clearlane.runner import run_to_outputs
 from common import parse_args
@@ -59,15 +60,18 @@ def udacity_accuracy(data: Path) -> dict:
     return out
 
 
-def fps_in_memory(frames, *, method: str, track: bool, repeats: int) -> float:
-    runs = []
+def fps_in_memory(frames, configs: dict[str, dict], *, repeats: int) -> dict[str, float]:
+    """Frames/s of each named ``LanePipeline`` configuration, the configurations taking
+    turns within each repeat (so drift on a shared machine hits them alike)."""
+    runs: dict[str, list[float]] = {k: [] for k in configs}
     for _ in range(repeats):
-        pipe = LanePipeline("udacity", method=method, track=track)
-        t = time.perf_counter()
-        for f in frames:
-            pipe.process(f.image, f.index)
-        runs.append(len(frames) / (time.perf_counter() - t))
-    return statistics.median(runs)
+        for name, kw in configs.items():
+            pipe = LanePipeline("udacity", **kw)
+            t = time.perf_counter()
+            for f in frames:
+                pipe.process(f.image, f.index)
+            runs[name].append(len(frames) / (time.perf_counter() - t))
+    return {k: statistics.median(v) for k, v in runs.items()}
 
 
 def fps_end_to_end(clip: Path, *, repeats: int) -> float:
@@ -124,33 +128,45 @@ def main() -> int:
         )
 
     root = args.data / "tusimple" / "sample512"
-    for method in ("progressive", "basic"):
-        ev = evaluate_lanes(
-            root / "label_data.json", root, LanePipeline("tusimple", method=method, track=False)
+    for name, kw, target in (
+        ("progressive", {}, ">= 94.3 % ego; all >= 85 %, FP <= 0.10"),
+        ("progressive, ego pair only", {"neighbours": NeighbourConfig(count=0)}, "report"),
+        ("progressive, 2 lines beyond", {"neighbours": NeighbourConfig(count=2)}, "report"),
+        ("basic", None, "report"),
+    ):
+        pipe = (
+            LanePipeline("tusimple", method="basic", track=False)
+            if kw is None
+            else LanePipeline("tusimple", track=False, detector_options=kw)
         )
-        result[f"tusimple_{method}"] = ev.summary()
-        s = ev.summary()
+        s = evaluate_lanes(root / "label_data.json", root, pipe).summary()
+        result[f"tusimple_{name}"] = s
+        e, a = s["ego_lanes"], s["all_lanes"]
         rows.append(
             (
-                f"TuSimple sample (10 frames), {method}: ego / all-lane accuracy",
-                f"{100 * s['ego_lanes']['accuracy']:.2f} % / "
-                f"{100 * s['all_lanes']['accuracy']:.2f} %",
-                ">= 90 % ego" if method == "progressive" else "report",
+                f"TuSimple sample (10 frames), {name}: ego / all lanes (accuracy, FP, FN)",
+                f"{100 * e['accuracy']:.2f} % ({e['fp']:.3f}, {e['fn']:.3f}) / "
+                f"{100 * a['accuracy']:.2f} % ({a['fp']:.3f}, {a['fn']:.3f})",
+                target,
             )
         )
 
     clip = args.data / "udacity" / "clips" / CLIPS[0]
     frames = list(iter_frames(clip))
-    speed = {
-        "progressive_track": fps_in_memory(
-            frames, method="progressive", track=True, repeats=args.repeats
-        ),
-        "progressive_no_track": fps_in_memory(
-            frames, method="progressive", track=False, repeats=args.repeats
-        ),
-        "basic": fps_in_memory(frames, method="basic", track=False, repeats=args.repeats),
-        "end_to_end_mp4_to_jsonl": fps_end_to_end(clip, repeats=args.repeats),
-    }
+    speed = fps_in_memory(
+        frames,
+        {
+            "progressive_track": {"track": True},
+            "progressive_track_ego_only": {
+                "track": True,
+                "detector_options": {"neighbours": NeighbourConfig(count=0)},
+            },
+            "progressive_no_track": {"track": False},
+            "basic": {"method": "basic", "track": False},
+        },
+        repeats=args.repeats,
+    )
+    speed["end_to_end_mp4_to_jsonl"] = fps_end_to_end(clip, repeats=args.repeats)
     speed["tracking_speedup"] = speed["progressive_track"] / speed["progressive_no_track"]
     result["speed_fps"] = speed
     rows += [
@@ -158,6 +174,11 @@ def main() -> int:
             "Progressive + tracking, detection on decoded 1280x720 frames",
             f"{speed['progressive_track']:.0f} frames/s",
             ">= 300",
+        ),
+        (
+            "  the same, ego pair only (no lines beyond)",
+            f"{speed['progressive_track_ego_only']:.0f} frames/s",
+            "report",
         ),
         (
             "Progressive, every frame searched from scratch",

@@ -12,6 +12,7 @@ import sys
 import time
 import zlib
 
+import numpy as np
 import pytest
 
 from test_cli import assert_one_line_error, run
@@ -153,7 +154,7 @@ def test_bad_profiles_are_named(tmp_path, samples, text, needle):
         ({"raw_file": "../../etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
         ({"raw_file": "/etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
         ({"raw_file": "a.jpg", "lanes": [[1, 2]] * 40, "h_samples": [1, 2]}, "40 lanes"),
-        ({"raw_file": "a.jpg", "lanes": "x", "h_samples": [1]}, "lists of numbers"),
+        ({"raw_file": "a.jpg", "lanes": "x", "h_samples": [1]}, "lists of finite pixel numbers"),
         ({"raw_file": 5, "lanes": [], "h_samples": []}, "raw_file"),
     ],
 )
@@ -353,3 +354,267 @@ def test_a_failed_encoder_write_is_named_and_removes_the_runs_scraps(
     with pytest.raises(ClearlaneError, match=r"annotated\.mp4: No space left.*disk is full"):
         run_to_outputs(samples / "udacity_clip.mp4", out, camera="udacity")
     assert not out.exists()  # nothing was finished, so the folder goes too
+
+
+# -- the second audit (session 8): more cases, each one line and exit 2 ----------------
+
+
+@pytest.fixture
+def frame(samples, tmp_path):
+    dst = tmp_path / "f.jpg"
+    shutil.copy(samples / "frames" / "test2.jpg", dst)
+    return dst
+
+
+def test_jsonl_at_a_folder_is_refused_before_any_output(tmp_path, frame):
+    (tmp_path / "jdir").mkdir()
+    out = tmp_path / "out"
+    res = run(
+        "detect",
+        str(frame),
+        "-o",
+        str(out),
+        "--camera",
+        "udacity",
+        "--jsonl",
+        str(tmp_path / "jdir"),
+    )
+    assert_one_line_error(res, "jdir", "is a folder")
+    assert not out.exists() and not list(tmp_path.glob("*.part"))
+
+
+@pytest.mark.parametrize("name", ["summary.json", "f_lanes.jpg", "annotated.mp4"])
+def test_jsonl_at_one_of_the_runs_own_outputs_is_refused(tmp_path, frame, name):
+    out = tmp_path / "out"
+    res = run(
+        "detect", str(frame), "-o", str(out), "--camera", "udacity", "--jsonl", str(out / name)
+    )
+    assert_one_line_error(res, name, "own outputs")
+
+
+@pytest.mark.parametrize(
+    "args, needles",
+    [
+        (["--threads", "99999"], ["--threads 99999", "1..256"]),
+        (["--focal-px", "1e-6"], ["--focal-px", "px for a"]),
+        (["--focal-px", "1e12"], ["--focal-px", "px for a"]),
+        (["--rain-every", "0"], ["--rain-every 0"]),
+        (["--lines-beyond", "5"], ["--lines-beyond 5"]),
+    ],
+)
+def test_run_options_out_of_range_are_refused(tmp_path, frame, args, needles):
+    res = run("run", str(frame), "-o", str(tmp_path / "o"), *args)
+    assert_one_line_error(res, *needles)
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_output_path_under_a_file_says_so(tmp_path, frame):
+    blocker = tmp_path / "afile.txt"
+    blocker.write_text("x")
+    for args in (
+        ["synth", str(frame), "-o", str(blocker)],
+        ["derain", str(frame), "-o", str(blocker)],
+    ):
+        res = run(*args)
+        assert_one_line_error(res, "afile.txt", "choose another path")
+    res = run("detect", str(frame), "-o", str(blocker / "out"), "--camera", "udacity")
+    assert_one_line_error(res, "afile.txt", "not a folder")
+    assert blocker.read_text() == "x"
+
+
+def test_a_1x1_image_is_called_too_small(tmp_path):
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "p.png"), np.zeros((1, 1, 3), np.uint8))
+    res = run("detect", str(tmp_path / "p.png"), "-o", str(tmp_path / "o"), "--camera", "udacity")
+    assert_one_line_error(res, "p.png", "too small")
+
+
+def test_camera_auto_on_a_blank_video_names_it(tmp_path):
+    from clearlane.io.writers import VideoWriter
+
+    clip = tmp_path / "grey.mp4"
+    with VideoWriter(clip, fps=25) as w:
+        for _ in range(10):
+            w.write(np.full((360, 640, 3), 120, np.uint8))
+    res = run("detect", str(clip), "-o", str(tmp_path / "o"))
+    assert_one_line_error(res, "grey.mp4", "cannot set up the view")
+
+
+def test_export_refuses_its_own_input_and_names_without_onnx(tmp_path):
+    ck = tmp_path / "ck.pt"
+    ck.write_bytes(b"not a checkpoint")
+    res = run("export", str(ck), "-o", str(ck))
+    assert_one_line_error(res, "ck.pt", ".onnx")
+    res = run("export", str(ck), "-o", str(tmp_path / "model"))
+    assert_one_line_error(res, "must end in .onnx")
+    assert ck.read_bytes() == b"not a checkpoint"
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--batch", "0"], "--batch 0"),
+        (["--patch", "0"], "--patch 0"),
+        (["--val-every", "0"], "--val-every 0"),
+        (["--steps", "0"], "--steps 0"),
+        (["--lr", "nan"], "--lr nan"),
+        (["--resume"], "nothing to resume"),
+    ],
+)
+def test_train_options_are_checked_before_anything_is_written(tmp_path, frame, args, needle):
+    pytest.importorskip("torch")
+    out = tmp_path / "run"
+    res = run("train", "--data", str(frame), "-o", str(out), *args)
+    assert_one_line_error(res, needle)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--pattern", "2x2"], "at least 3x3"),
+        (["--square-size", "0"], "--square-size 0"),
+        (["--square-size", "nan"], "--square-size nan"),
+    ],
+)
+def test_calibrate_options_are_checked(tmp_path, frame, args, needle):
+    res = run("calibrate", str(frame), "-o", str(tmp_path / "c.json"), *args)
+    assert_one_line_error(res, needle)
+
+
+def test_serve_refuses_a_bad_or_busy_port(tmp_path):
+    pytest.importorskip("fastapi")
+    import socket
+
+    res = run("serve", str(tmp_path), "--port", "99999")
+    assert_one_line_error(res, "--port 99999")
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        res = run("serve", str(tmp_path), "--port", str(port))
+    assert_one_line_error(res, f"127.0.0.1:{port}", "cannot listen")
+
+
+def test_synth_refuses_an_absurd_density_and_names_unknown_fields(tmp_path, frame):
+    res = run("synth", str(frame), "-o", str(tmp_path / "s"), "--param", "density=1e12")
+    assert_one_line_error(res, "density")
+    res = run("synth", str(frame), "-o", str(tmp_path / "s"), "--param", "foo=1")
+    assert_one_line_error(res, "no field 'foo'", "density")
+
+
+def test_derain_refuses_a_tile_smaller_than_its_overlap(tmp_path, frame):
+    res = run("derain", str(frame), "-o", str(tmp_path / "d"), "--tile", "8")
+    assert_one_line_error(res, "--tile 8")
+
+
+def _pngs(folder, arrays):
+    import cv2
+
+    folder.mkdir()
+    for k, a in enumerate(arrays):
+        cv2.imwrite(str(folder / f"{k}.png"), a)
+
+
+def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
+    rng = np.random.default_rng(0)
+    big = rng.integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    _pngs(tmp_path / "p", [big, np.zeros((4, 4, 3), np.uint8)])
+    _pngs(tmp_path / "g", [big, np.zeros((4, 4, 3), np.uint8)])
+    res = run(
+        "eval",
+        "derain",
+        "--pred",
+        str(tmp_path / "p"),
+        "--gt",
+        str(tmp_path / "g"),
+        "--crop-border",
+        "-5",
+    )
+    assert_one_line_error(res, "--crop-border -5")
+    out = tmp_path / "scores.json"
+    res = run(
+        "eval",
+        "derain",
+        "--pred",
+        str(tmp_path / "p"),
+        "--gt",
+        str(tmp_path / "g"),
+        "--json",
+        str(out),
+    )
+    assert res.returncode == 0, res.stderr
+    assert "under the 11x11" in res.stderr  # the 4x4 pair is skipped, said so
+    scores = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert scores["rows"][0]["psnr"] is None and "identical" in scores["note"]
+
+
+@pytest.mark.parametrize("value", ["NaN", "1e300"])
+def test_label_coordinates_must_be_finite_pixels(tmp_path, value):
+    labels = tmp_path / "l.json"
+    labels.write_text(f'{{"raw_file": "a.jpg", "lanes": [[{value}, 10]], "h_samples": [1, 2]}}\n')
+    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path))
+    assert_one_line_error(res, "finite pixel numbers")
+
+
+def test_eval_lanes_names_a_missing_root(tmp_path):
+    labels = tmp_path / "l.json"
+    labels.write_text('{"raw_file": "a.jpg", "lanes": [[1, 10]], "h_samples": [1, 2]}\n')
+    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path / "nope"))
+    assert_one_line_error(res, "nope", "--root")
+
+
+def test_a_model_without_its_metadata_names_the_model(tmp_path, frame):
+    (tmp_path / "m.onnx").write_bytes(b"")
+    res = run("derain", str(frame), "-o", str(tmp_path / "d"), "--model", str(tmp_path / "m.onnx"))
+    assert_one_line_error(res, "m.onnx", "clearlane export")
+
+
+def test_batch_checks_its_options_once_before_starting(tmp_path, samples):
+    pytest.importorskip("dask")
+    res = run(
+        "batch",
+        str(samples / "udacity_clip.mp4"),
+        "-o",
+        str(tmp_path / "b"),
+        "--no-dashboard",
+        "--camera",
+        str(tmp_path / "nope.json"),
+    )
+    assert_one_line_error(res, "nope.json")
+    assert not (tmp_path / "b" / "fleet.parquet").exists()
+
+
+def test_batch_names_the_manifest_of_a_missing_clip(tmp_path):
+    pytest.importorskip("dask")
+    manifest = tmp_path / "clips.txt"
+    manifest.write_text("missing.mp4\n")
+    res = run("batch", str(manifest), "-o", str(tmp_path / "b"), "--no-dashboard")
+    assert_one_line_error(res, "missing.mp4", "clips.txt")
+
+
+def test_ctrl_c_during_synth_of_a_video_keeps_what_was_written(tmp_path, shared_data):
+    out = tmp_path / "s"
+    clip = shared_data / "udacity" / "clips" / "project_video_short.mp4"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "clearlane", "synth", str(clip), "-o", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.time() + 60
+    while time.time() < deadline and not (
+        (out / "rainy.mp4.part").exists() and (out / "rainy.mp4.part").stat().st_size > 50_000
+    ):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    from clearlane.io.sources import count_frames
+
+    assert not list(out.glob("*.part"))
+    assert 0 < count_frames(out / "rainy.mp4") < 200
+    record = json.loads((out / "rain_params.json").read_text())
+    assert record["interrupted_after_frames"] > 0

@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 import time
 from collections import Counter
@@ -30,7 +31,7 @@ from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
 from .io.writers import write_text
-from .runner import RunOptions, folder_lock, run_clip
+from .runner import RunOptions, check_options, folder_lock, run_clip
 
 #: The fleet table: a row per frame, these columns with their pyarrow types.
 FLEET_TYPES = {
@@ -178,7 +179,10 @@ def _expand_one(item: str) -> list[str]:
         for entry in _manifest_entries(fs, path, csv=suffix == ".csv"):
             if not _is_url(entry) and not entry.startswith("/"):
                 entry = f"{base}/{entry}" if url else str(Path(base) / entry)
-            out += _expand_one(entry)
+            try:
+                out += _expand_one(entry)
+            except ClearlaneError as e:
+                raise ClearlaneError(f"{e} (listed in {item})") from None
         return out
     if suffix in CLIP_SUFFIXES:
         return [name(path)]
@@ -540,6 +544,7 @@ def run_batch(
         raise ClearlaneError(f"--workers {workers}: need at least one")
     if threads < 1:
         raise ClearlaneError(f"--threads {threads}: need at least one")
+    check_options(options)  # once, before a cluster starts: not a failure per clip
     jobs = plan(inputs, out, options)
     out.mkdir(parents=True, exist_ok=True)
     lock = folder_lock(out, name=".clearlane-batch.lock", what="clearlane batch")
@@ -689,7 +694,7 @@ def _run_on_dask(
                 )
             results[job.name] = r
             if r.status == "failed":
-                clips_bar.write(f"failed: {job.source}: {r.error}")
+                clips_bar.write(f"failed: {job.source}: {r.error}", file=sys.stderr)
             clips_bar.update(1)
     except KeyboardInterrupt:
         clips_bar.write("interrupted: cancelling the clips in flight")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 from dataclasses import fields
 from pathlib import Path
@@ -17,7 +19,7 @@ from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
 from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL
-from .errors import ClearlaneError, write_error
+from .errors import WRITE_ERRNOS, ClearlaneError, write_error
 from .io.writers import check_not_input, write_text
 from .runner import RunOptions, camera_for, pipeline_for
 from .types import LANE_WIDTH_M
@@ -204,7 +206,13 @@ def view(
     if frame is not None:
         from .viz.annotate import view_preview
 
-        preview = view_preview(read_image(frame), prof)
+        try:
+            preview = view_preview(read_image(frame), prof, source=str(frame))
+        except ClearlaneError as e:  # the profile's own hint (--camera auto) is run's, not view's
+            raise ClearlaneError(
+                str(e).split("; use --camera auto")[0]
+                + "; give a frame from the camera these road points are for"
+            ) from None
         target = output if image_out else output.with_name(output.stem + "_preview.png")
         write_image(target, preview)
         typer.echo(f"preview: {target}")
@@ -366,6 +374,17 @@ def run(
     _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
 
 
+def _finite_json(value):
+    """``value`` with non-finite floats as None: strict JSON has no Infinity or NaN."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_json(v) for v in value]
+    return value
+
+
 def _run_options(params: dict, **fixed) -> RunOptions:
     """The :class:`RunOptions` of a command's parameters (``locals()`` on entry), named as
     the command line spells them (``--lane-width``, ``--no-track``), with ``fixed`` on top."""
@@ -380,8 +399,10 @@ def _run_options(params: dict, **fixed) -> RunOptions:
 
 def _set_threads(threads: int | None) -> None:
     if threads is not None:
-        if threads < 1:
-            raise ClearlaneError(f"--threads {threads}: need at least one")
+        if not 1 <= threads <= 256:
+            raise ClearlaneError(
+                f"--threads {threads}: use 1..256 (this machine has {os.cpu_count()} cores)"
+            )
         from .threads import set_threads
 
         set_threads(threads)
@@ -505,6 +526,8 @@ def serve(
         ) from None
     if jobs < 1:
         raise ClearlaneError(f"--jobs {jobs}: need at least one")
+    if not runs_dir.exists():
+        _err(f"{runs_dir}: no such folder; created it empty (runs uploaded in the page go there)")
     runs_dir.mkdir(parents=True, exist_ok=True)
     serve_app(runs_dir, host=host, port=port, max_upload_mb=max_upload_mb, jobs=jobs, log=_err)
 
@@ -737,14 +760,22 @@ def eval_derain(
         write_text(
             json_out,
             json.dumps(
-                {
-                    "channel": space,
-                    "crop_border": crop_border,
-                    "mean": m,
-                    "rows": res.rows,
-                    "skipped": res.skipped,
-                },
+                _finite_json(
+                    {
+                        "channel": space,
+                        "crop_border": crop_border,
+                        "mean": m,
+                        "rows": res.rows,
+                        "skipped": res.skipped,
+                        **(
+                            {"note": "psnr null: identical images (infinite PSNR)"}
+                            if any(math.isinf(r["psnr"]) for r in res.rows)
+                            else {}
+                        ),
+                    }
+                ),
                 indent=2,
+                allow_nan=False,
             ),
         )
     if plot:
@@ -867,6 +898,13 @@ def export(
     ],
 ) -> None:
     """Export a checkpoint to ONNX for the torch-free inference path."""
+    if output.suffix.lower() != ".onnx":
+        raise ClearlaneError(
+            f"{output}: the model file must end in .onnx (--model finds it, and its .json "
+            "beside it, by that name)"
+        )
+    for target in (output, output.with_suffix(".json")):
+        check_not_input(target, checkpoint)
     try:
         from .derain.export import export_onnx, load_checkpoint
     except ImportError as e:
@@ -1028,7 +1066,7 @@ def main() -> None:
     except OSError as e:  # a full disk, a read-only folder, a vanished file
         import errno
 
-        if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):  # only writes fail so
+        if e.errno in {getattr(errno, n) for n in WRITE_ERRNOS}:
             typer.echo(f"error: {write_error(e.filename or 'output', e)}", err=True)
         else:
             where = f"{e.filename}: " if getattr(e, "filename", None) else ""

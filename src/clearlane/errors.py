@@ -5,7 +5,16 @@ class ClearlaneError(Exception):
     """A one-line, actionable error: what was wrong, with which file, and what to do."""
 
 
-def write_error(path, error: OSError) -> ClearlaneError:
+class WriteError(ClearlaneError):
+    """An output could not be written (a full disk, a read-only folder): unlike a frame
+    that fails to decode, the outputs so far cannot be kept, since the file is cut."""
+
+
+#: errnos only a write (or a folder being made) raises: the CLI names them as write errors
+WRITE_ERRNOS = ("ENOSPC", "EDQUOT", "EROFS", "ENOTDIR", "EEXIST", "EISDIR")
+
+
+def write_error(path, error: OSError) -> WriteError:
     """A failed write as one line naming the file and what to do about it.
 
     Args:
@@ -20,6 +29,9 @@ def write_error(path, error: OSError) -> ClearlaneError:
         errno.EROFS: "the file system is read-only: choose another output folder with -o",
         errno.EACCES: "no permission to write there: choose another output folder with -o",
         errno.EPERM: "no permission to write there: choose another output folder with -o",
+        errno.ENOTDIR: "part of that path is a file, not a folder: choose another path",
+        errno.EEXIST: "a file of that name is in the way of a folder: choose another path",
+        errno.EISDIR: "that is a folder: give a file path",
     }.get(error.errno, "check the output folder, or choose another with -o")
     reason = error.strerror or str(error) or type(error).__name__
-    return ClearlaneError(f"{path}: {reason}; {hint}")
+    return WriteError(f"{path}: {reason}; {hint}")

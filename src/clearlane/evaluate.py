@@ -82,12 +82,15 @@ def _check_record(r, where: str) -> None:
     hs, lanes = r["h_samples"], r["lanes"]
 
     def numbers(v) -> bool:
+        # finite and of a plausible image size: NaN or 1e300 would pass any distance test
         return isinstance(v, list) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in v
+            isinstance(x, int | float) and not isinstance(x, bool) and abs(x) < 1e5 for x in v
         )
 
     if not numbers(hs) or not isinstance(lanes, list) or not all(numbers(ln) for ln in lanes):
-        raise ClearlaneError(f"{where}: lanes and h_samples must be lists of numbers")
+        raise ClearlaneError(
+            f"{where}: lanes and h_samples must be lists of finite pixel numbers (-2: absent)"
+        )
     if any(len(ln) != len(hs) for ln in lanes):
         raise ClearlaneError(f"{where}: every lane needs one x per h_sample")
     if len(lanes) > MAX_LABEL_LANES:
@@ -150,6 +153,10 @@ def evaluate_lanes(
     """
     records = read_labels(labels)
     root = Path(root)
+    if not root.is_dir():
+        raise ClearlaneError(
+            f"{root}: no such folder (--root: the folder the labels' raw_file paths are under)"
+        )
     all_s, ego_s, per_frame, preds, psnrs = [], [], [], [], []
     found = derained_n = 0
     it = progress(records) if progress else records
@@ -272,6 +279,8 @@ def evaluate_derain(
     """
     from .metrics.image import mse, psnr, ssim
 
+    if crop_border < 0:
+        raise ClearlaneError(f"--crop-border {crop_border}: give 0 or more pixels")
     pairs, skipped = pair_images(pred_dir, gt_dir)
     rows = []
     it = progress(pairs) if progress else pairs
@@ -284,6 +293,16 @@ def evaluate_derain(
             )
             if strict:
                 raise ClearlaneError(msg + "; drop --strict to skip such pairs")
+            skipped.append(msg)
+            continue
+        h, w = (n - 2 * crop_border for n in a.shape[:2])
+        if min(h, w) < 11:  # SSIM's 11x11 window
+            msg = (
+                f"{p.name}: {max(w, 0)}x{max(h, 0)} after cropping {crop_border} px, under "
+                "the 11x11 SSIM needs"
+            )
+            if strict:
+                raise ClearlaneError(msg + "; lower --crop-border or drop --strict")
             skipped.append(msg)
             continue
         rows.append(

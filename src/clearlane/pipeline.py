@@ -141,6 +141,8 @@ class LanePipeline:
             )
         if not 0.1 <= self.derain_scale <= 1.0:
             raise ClearlaneError(f"derain scale {self.derain_scale}: use a value in 0.1..1")
+        if not isinstance(self.rain_every, int) or self.rain_every < 1:
+            raise ClearlaneError(f"--rain-every {self.rain_every}: score every N >= 1 frames")
         if not isinstance(self.camera, CameraProfile):
             self.camera = CameraProfile.load(self.camera)
         self.rain_gate: RainGate | None = None

@@ -18,7 +18,7 @@ import numpy as np
 from .camera.auto import ViewWatch, auto_profile, estimate_camera
 from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL
-from .errors import ClearlaneError, write_error
+from .errors import ClearlaneError, WriteError, write_error
 from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
@@ -133,10 +133,15 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
         "hfov_deg": options.hfov_deg,
         "lane_width_m": options.lane_width_m,
     }
-    if images is not None:
-        est = estimate_camera(images, **kw)
-    else:
-        est = auto_profile(source, topic=options.topic, **kw)
+    try:
+        if images is not None:
+            est = estimate_camera(images, **kw)
+        else:
+            est = auto_profile(source, topic=options.topic, **kw)
+    except ClearlaneError as e:
+        if str(e).startswith(str(source)):
+            raise
+        raise ClearlaneError(f"{source}: {e}") from None
     if log is not None:
         log(est.describe())
     return est.profile, est
@@ -163,6 +168,24 @@ def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
         derain_scale=options.scale,
         rain_every=options.rain_every,
     )
+
+
+def check_options(options: RunOptions) -> None:
+    """Refuse options no clip could run with (an unreadable ``--camera`` profile, an unknown
+    method or model, values out of range), before any work starts: ``batch`` checks them
+    once, not in every clip.
+
+    Raises:
+        ClearlaneError: the first problem found.
+    """
+    from .camera.auto import check_hints
+
+    check_hints(
+        focal_px=options.focal_px, hfov_deg=options.hfov_deg, lane_width_m=options.lane_width_m
+    )
+    # a stand-in camera when the view will come from each clip
+    camera = "udacity" if options.camera == "auto" else options.camera
+    pipeline_for(options, camera, track=options.track)
 
 
 def run_clip(
@@ -253,6 +276,8 @@ def run_to_outputs(
     if pipe.rain_gate is not None and not video_in and not pipe.track:
         pipe.rain_gate.every = 1  # unrelated images: each one gets its own rain decision
     jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
+    if jsonl:
+        _check_jsonl_path(jsonl_path, out)
     if not live:
         for target in (jsonl_path, *RunOutputs.fixed_names(out)):
             check_not_input(target, src)
@@ -302,6 +327,8 @@ def run_to_outputs(
                 )
                 if bar is not None:
                     bar.update(1)
+        except WriteError:
+            raise  # a cut output file: nothing to keep
         except ClearlaneError as e:
             if stats.frames == 0:
                 raise
@@ -351,6 +378,30 @@ def run_to_outputs(
     if failure is not None:
         raise failure
     return summary
+
+
+def _check_jsonl_path(path: Path, out: Path) -> None:
+    """Refuse a ``--jsonl`` path that is a folder, lies under a file, or is one of the
+    run's own outputs (they would overwrite each other), before anything is written."""
+    if path.is_dir():
+        raise ClearlaneError(f"{path}: is a folder; --jsonl takes a file path ({path}/lanes.jsonl)")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ClearlaneError(
+                    f"{path}: {parent} is a file, not a folder; choose another --jsonl path"
+                )
+            break
+    target, root = path.resolve(), out.resolve()
+    own = {p.resolve() for p in RunOutputs.fixed_names(out)}
+    if (
+        target in own
+        or (target.parent == root and target.name.endswith("_lanes.jpg"))
+        or target.is_relative_to(root / "report")
+    ):
+        raise ClearlaneError(
+            f"{path}: is one of the run's own outputs; choose another --jsonl path"
+        )
 
 
 def _reestimate(pipe, old, watch, frame, files: RunOutputs):

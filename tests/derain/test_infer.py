@@ -123,7 +123,7 @@ def test_corrupt_weights_are_a_clear_error(tmp_path):
     with pytest.raises(ClearlaneError, match="not a loadable ONNX model"):
         Derainer(tmp_path / "m.onnx")
     (tmp_path / "n.onnx").write_bytes(b"garbage")
-    with pytest.raises(ClearlaneError, match="metadata missing"):
+    with pytest.raises(ClearlaneError, match=r"metadata n\.json is not beside it"):
         Derainer(tmp_path / "n.onnx")
 
 

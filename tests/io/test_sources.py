@@ -22,7 +22,7 @@ def test_grey_rgba_16bit_and_float_become_bgr8():
 
 @pytest.mark.parametrize("shape", [(5,), (4, 5, 2), (1, 1, 3)])
 def test_non_images_are_refused(shape):
-    with pytest.raises(ClearlaneError, match="not an image"):
+    with pytest.raises(ClearlaneError, match=r"not an image|too small"):
         to_bgr8(np.zeros(shape, np.uint8))
 
 
@@ -101,3 +101,36 @@ def test_a_missing_stream_is_a_clear_error():
 
     with pytest.raises(ClearlaneError, match="cannot open the stream"):
         VideoReader("rtsp://127.0.0.1:1/none", timeout_s=2)
+
+
+def test_a_failing_flush_is_an_error_not_a_hang(tmp_path, monkeypatch):
+    """The encoder thread fails on the end mark itself (a full disk at the last write):
+    close must raise, not wait for a second end mark."""
+    import errno
+    import threading
+
+    real = VideoWriter._encode
+
+    def encode(self, frame):
+        if frame is None:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, frame)
+
+    monkeypatch.setattr(VideoWriter, "_encode", encode)
+    w = VideoWriter(tmp_path / "v.mp4", fps=25)
+    for i in range(3):
+        w.write(np.full((64, 96, 3), i * 20, np.uint8))
+    done = {}
+
+    def close():
+        try:
+            w.close()
+        except ClearlaneError as e:
+            done["error"] = str(e)
+
+    t = threading.Thread(target=close, daemon=True)
+    t.start()
+    t.join(timeout=20)
+    assert not t.is_alive(), "close() hung on a failed flush"
+    assert "disk is full" in done["error"]
+    assert not list(tmp_path.iterdir())  # no .part left behind

@@ -383,12 +383,7 @@ def estimate_camera(
         raise ClearlaneError("cannot set up the view: no frames")
     h, w = frames[0].shape[:2]
     frames = [f for f in frames if f.shape[:2] == (h, w)]
-    if focal_px is not None and not (math.isfinite(focal_px) and focal_px > 0):
-        raise ClearlaneError(f"--focal-px {focal_px}: must be a positive number")
-    if hfov_deg is not None and not 10 <= hfov_deg <= 170:
-        raise ClearlaneError(f"--hfov-deg {hfov_deg}: use 10..170 degrees")
-    if not 1.5 <= lane_width_m <= 6:
-        raise ClearlaneError(f"--lane-width {lane_width_m}: use 1.5..6 m")
+    check_hints(focal_px=focal_px, hfov_deg=hfov_deg, lane_width_m=lane_width_m, width_px=w)
     if focal_px is not None:
         f, source = float(focal_px), "given"
     else:
@@ -487,6 +482,34 @@ def estimate_camera(
     )
     notes = {"source": "clearlane camera auto (estimated from the footage)", **est.to_dict()}
     return replace(est, profile=replace(prof, notes=notes))
+
+
+def check_hints(
+    *,
+    focal_px: float | None = None,
+    hfov_deg: float | None = None,
+    lane_width_m: float = LANE_WIDTH_M,
+    width_px: int | None = None,
+) -> None:
+    """Refuse what ``auto`` may be told when it is out of range (the focal length needs the
+    frame's width: 0.1..20 widths, fields of view of about 3..157 degrees).
+
+    Raises:
+        ClearlaneError: naming the option.
+    """
+    if focal_px is not None:
+        lo, hi = (0.1 * width_px, 20 * width_px) if width_px else (0.0, math.inf)
+        if not (math.isfinite(focal_px) and focal_px > 0 and lo <= focal_px <= hi):
+            raise ClearlaneError(
+                f"--focal-px {focal_px}: use {lo:g}..{hi:g} px for a {width_px} px wide frame "
+                "(or give --hfov-deg)"
+                if width_px
+                else f"--focal-px {focal_px}: must be a positive number"
+            )
+    if hfov_deg is not None and not 10 <= hfov_deg <= 170:
+        raise ClearlaneError(f"--hfov-deg {hfov_deg}: use 10..170 degrees")
+    if not 1.5 <= lane_width_m <= 6:
+        raise ClearlaneError(f"--lane-width {lane_width_m}: use 1.5..6 m")
 
 
 def evenly(count: int, n: int) -> np.ndarray:

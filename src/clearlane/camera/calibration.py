@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -103,9 +104,19 @@ def calibrate_camera(
             boards fits the noise and undistorts worse than none.
 
     Raises:
-        ClearlaneError: unreadable image, mixed sizes, or too few boards found.
+        ClearlaneError: unreadable image, mixed sizes, too few boards found, a pattern
+            under 3x3 inner corners or a square size that is not a positive number.
     """
     cols, rows = pattern
+    if min(cols, rows) < 3:
+        raise ClearlaneError(
+            f"--pattern {cols}x{rows}: a chessboard needs at least 3x3 inner corners "
+            "(count the corners where four squares meet, e.g. 9x6)"
+        )
+    if not (math.isfinite(square_size_m) and square_size_m > 0):
+        raise ClearlaneError(
+            f"--square-size {square_size_m}: give the square's side in metres, > 0"
+        )
     board = np.zeros((cols * rows, 3), np.float32)
     board[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_size_m
     object_pts, image_pts, used, skipped = [], [], [], []

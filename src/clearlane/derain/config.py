@@ -54,3 +54,27 @@ class TrainConfig:
     max_frames: int = 2000
     seed: int = 0
     threads: int = 2
+
+    def __post_init__(self) -> None:
+        import math
+
+        from ..errors import ClearlaneError
+
+        for name in ("patch_px", "batch", "steps", "val_every", "val_items", "threads"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ClearlaneError(f"--{_flag(name)} {v}: give a whole number of 1 or more")
+        if self.patch_px < 16:
+            raise ClearlaneError(f"--patch {self.patch_px}: crops under 16 px hold no streak")
+        for name in ("lr", "lr_min"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ClearlaneError(f"--{_flag(name)} {v}: give a positive learning rate")
+        if not 0 < self.scale_min <= 1:
+            raise ClearlaneError(f"--scale-min {self.scale_min}: give a factor in (0, 1]")
+        if not (math.isfinite(self.ssim_weight) and self.ssim_weight >= 0):
+            raise ClearlaneError(f"--ssim-weight {self.ssim_weight}: give 0 or more")
+
+
+def _flag(name: str) -> str:
+    return {"patch_px": "patch"}.get(name, name.replace("_", "-"))

@@ -63,6 +63,7 @@ def derain_path(
             if not files:
                 raise ClearlaneError(f"{src}: folder holds no images")
             first = read_raw(files[0])  # a bad input fails before any output exists
+            out.mkdir(parents=True, exist_ok=True)  # and a bad output before the network runs
             bar = progress(len(files), src.name) if progress else None
             for f, name in zip(files, output_names(files)):
                 img = first if n == 0 else read_raw(f)

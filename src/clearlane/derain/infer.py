@@ -72,7 +72,10 @@ class Derainer:
         try:
             self.meta = json.loads(meta_path.read_text())
         except FileNotFoundError:
-            raise ClearlaneError(f"{meta_path}: metadata missing beside the model") from None
+            raise ClearlaneError(
+                f"{self.path}: its metadata {meta_path.name} is not beside it; models come "
+                "from `clearlane export`, which writes both"
+            ) from None
         except (json.JSONDecodeError, RecursionError):
             raise ClearlaneError(f"{meta_path}: metadata is not valid JSON") from None
         if not isinstance(self.meta, dict):
@@ -89,7 +92,12 @@ class Derainer:
         self.multiple_px = mult
         self.threads = threads
         self.margin_px = rf // 2 + 4
-        self.tile_px = max(tile_px, 4 * self.margin_px)
+        if tile_px < 4 * self.margin_px:
+            raise ClearlaneError(
+                f"--tile {tile_px}: tiles need at least {4 * self.margin_px} px for "
+                f"{self.path.name} (4x its {self.margin_px} px overlap)"
+            )
+        self.tile_px = tile_px
         self.rgb = inp.get("colour_order", "RGB") == "RGB"
         self._session = None if lazy else self._load()
 

@@ -51,6 +51,10 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
     out = Path(config.out)
+    if resume and not (out / "last.pt").exists():
+        raise ClearlaneError(
+            f"{out}: nothing to resume (no last.pt there); drop --resume to start afresh"
+        )
     if not config.data:
         raise ClearlaneError("no training data: pass clean frames or videos (--data)")
     frames = load_clean_frames(

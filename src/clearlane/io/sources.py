@@ -76,8 +76,10 @@ def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
     a = np.asarray(image)
     if a.ndim == 2:
         a = a[..., None]
-    if a.ndim != 3 or a.shape[2] not in (1, 3, 4) or min(a.shape[:2]) < 2:
+    if a.ndim != 3 or a.shape[2] not in (1, 3, 4):
         raise ClearlaneError(f"{source}: shape {a.shape} is not an image (need HxW, HxWx3 or x4)")
+    if min(a.shape[:2]) < 2:
+        raise ClearlaneError(f"{source}: {a.shape[1]}x{a.shape[0]} px is too small (2x2 at least)")
     if a.dtype == np.uint16:
         a = (a.astype(np.uint32) * 255 // 65535).astype(np.uint8)
     elif a.dtype.kind == "f":

@@ -633,22 +633,15 @@ def look_preset(name: str, preset: str = "moderate", **overrides):
     ``streaks`` is the chapter's rain (:class:`~clearlane.rain.model.RainParams`).
     """
     from .model import PRESETS as STREAK_PRESETS
-    from .model import preset as streak_preset
 
-    if name == "streaks":
-        if preset not in STREAK_PRESETS:
-            raise ClearlaneError(
-                f"unknown preset '{preset}' for look 'streaks'; known: {', '.join(STREAK_PRESETS)}"
-            )
-        return streak_preset(preset, **overrides)
-    if name not in LOOKS:
+    if name != "streaks" and name not in LOOKS:
         raise ClearlaneError(f"unknown rain look '{name}'; known: {', '.join(ALL_LOOKS)}, mix")
-    cls = LOOKS[name]
-    if preset not in cls.PRESETS:
+    presets = STREAK_PRESETS if name == "streaks" else LOOKS[name].PRESETS
+    if preset not in presets:
         raise ClearlaneError(
-            f"unknown preset '{preset}' for look '{name}'; known: {', '.join(cls.PRESETS)}"
+            f"unknown preset '{preset}' for look '{name}'; known: {', '.join(presets)}"
         )
-    base = cls.PRESETS[preset]
+    base = presets[preset]
     known = [f.name for f in fields(base)]
     for key, value in overrides.items():
         if key not in known:

@@ -69,7 +69,10 @@ class RainParams:
     def validate(self) -> RainParams:
         """Raise :class:`ClearlaneError` on out-of-range values; return self."""
         checks = [
-            (self.density >= 0, f"density {self.density} must be >= 0"),
+            (
+                0 <= self.density <= 200_000,
+                f"density {self.density}: use 0..200000 streaks per megapixel (storm: 30000)",
+            ),
             (-75 <= self.angle_deg <= 75, f"angle_deg {self.angle_deg} must be within +-75"),
             (self.angle_spread_deg >= 0, "angle_spread_deg must be >= 0"),
             (0 < self.depth_m[0] < self.depth_m[1], f"depth_m {self.depth_m}: need 0 < near < far"),

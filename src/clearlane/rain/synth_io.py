@@ -56,48 +56,55 @@ def synthesize_path(
     n = 0
 
     check_not_input(out / "rainy.mp4", src)
-    if is_video(src) and look != "streaks":
-        rng = np.random.default_rng(seed)
-        chosen = LookMix().draw(rng) if params is None else [params]
-        record["looks"] = [look_to_dict(lk) for lk in chosen]
-        with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
-            for frame in frames:
-                f = frame.image.astype(np.float32) * np.float32(1 / 255)
-                rainy, _ = apply_looks(f, chosen, rng)
-                vid.write(np.round(rainy * 255).astype(np.uint8))
-                record["frames"].append({"index": frame.index})
+    try:
+        if is_video(src) and look != "streaks":
+            rng = np.random.default_rng(seed)
+            chosen = LookMix().draw(rng) if params is None else [params]
+            record["looks"] = [look_to_dict(lk) for lk in chosen]
+            with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
+                for frame in frames:
+                    f = frame.image.astype(np.float32) * np.float32(1 / 255)
+                    rainy, _ = apply_looks(f, chosen, rng)
+                    vid.write(np.round(rainy * 255).astype(np.uint8))
+                    record["frames"].append({"index": frame.index})
+                    n += 1
+                    if bar is not None:
+                        bar.update(1)
+        elif is_video(src):
+            rain = RainVideo(params, seed=seed)
+            with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
+                for frame in frames:
+                    s = rain(frame.image)
+                    vid.write(s.rainy)
+                    record["frames"].append(
+                        {"index": frame.index, "angle_deg": round(s.params.angle_deg, 3)}
+                    )
+                    n += 1
+                    if bar is not None:
+                        bar.update(1)
+        else:
+            for k, frame in enumerate(frames):
+                check_not_input(out / f"{frame.name}.png", src)
+                s = synthesize(frame.image, params, look=look, seed=seed + k)
+                write_image(out / f"{frame.name}.png", s.rainy)
+                if save_layers:
+                    write_image(out / f"{frame.name}_clean.png", s.clean)
+                    layer = np.clip(np.abs(s.rain) * 255 * 2, 0, 255).astype(np.uint8)
+                    write_image(out / f"{frame.name}_rain.png", layer)
+                entry = {"name": frame.name, "seed": seed + k}
+                if look == "mix":
+                    entry["looks"] = [look_to_dict(lk) for lk in s.params]
+                record["frames"].append(entry)
                 n += 1
                 if bar is not None:
                     bar.update(1)
-    elif is_video(src):
-        rain = RainVideo(params, seed=seed)
-        with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
-            for frame in frames:
-                s = rain(frame.image)
-                vid.write(s.rainy)
-                record["frames"].append(
-                    {"index": frame.index, "angle_deg": round(s.params.angle_deg, 3)}
-                )
-                n += 1
-                if bar is not None:
-                    bar.update(1)
-    else:
-        for k, frame in enumerate(frames):
-            check_not_input(out / f"{frame.name}.png", src)
-            s = synthesize(frame.image, params, look=look, seed=seed + k)
-            write_image(out / f"{frame.name}.png", s.rainy)
-            if save_layers:
-                write_image(out / f"{frame.name}_clean.png", s.clean)
-                layer = np.clip(np.abs(s.rain) * 255 * 2, 0, 255).astype(np.uint8)
-                write_image(out / f"{frame.name}_rain.png", layer)
-            entry = {"name": frame.name, "seed": seed + k}
-            if look == "mix":
-                entry["looks"] = [look_to_dict(lk) for lk in s.params]
-            record["frames"].append(entry)
-            n += 1
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+    except KeyboardInterrupt:
+        # the video keeps the frames written; the record says how many
+        record["interrupted_after_frames"] = n
+        write_text(out / "rain_params.json", json.dumps(record, indent=2))
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
     write_text(out / "rain_params.json", json.dumps(record, indent=2))
     return {"frames": n, "params": params}

@@ -36,9 +36,15 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
     scale = max(0.45, image.shape[1] / 1600)
     if lanes.left_image is not None and lanes.right_image is not None:
         poly = np.vstack([lanes.left_image, lanes.right_image[::-1]]).astype(np.int32)
-        layer = out.copy()
-        cv2.fillPoly(layer, [poly], colour)
-        cv2.addWeighted(layer, alpha, out, 1 - alpha, 0, dst=out)
+        # blend only the lane's bounding box: a third of a frame, not all of it
+        h, w = out.shape[:2]
+        x0, y0 = np.clip(poly.min(axis=0), 0, (w, h))
+        x1, y1 = np.clip(poly.max(axis=0) + 1, 0, (w, h))
+        if x1 > x0 and y1 > y0:
+            roi = out[y0:y1, x0:x1]
+            layer = roi.copy()
+            cv2.fillPoly(layer, [poly - (x0, y0)], colour)
+            cv2.addWeighted(layer, alpha, roi, 1 - alpha, 0, dst=roi)
     for line in (lanes.left_image, lanes.right_image):
         if line is not None:
             cv2.polylines(
@@ -122,7 +128,9 @@ def debug_mosaic(
     return np.hstack([annotated, side])
 
 
-def view_preview(image: np.ndarray, profile, *, grid_m: float = 5.0) -> np.ndarray:
+def view_preview(
+    image: np.ndarray, profile, *, grid_m: float = 5.0, source: str = "preview frame"
+) -> np.ndarray:
     """A frame with the road area the bird's-eye view reads outlined, and that view beside
     it with a metric grid: for checking a profile (or the ``--road-points`` behind it) on
     a frame of the camera.
@@ -140,7 +148,7 @@ def view_preview(image: np.ndarray, profile, *, grid_m: float = 5.0) -> np.ndarr
     from ..types import LANE_WIDTH_M
 
     h, w = image.shape[:2]
-    prof = profile.for_image_size((w, h), source="preview frame")
+    prof = profile.for_image_size((w, h), source=source)
     mapper = BirdsEyeMapper(prof)
     bw, bh = prof.view.size_px
     mx, my = prof.view.m_per_px

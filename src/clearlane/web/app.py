@@ -411,9 +411,28 @@ def serve(
     jobs: int = 1,
     log=print,
 ) -> None:
-    """Serve ``root`` until Ctrl-C (uvicorn)."""
+    """Serve ``root`` until Ctrl-C (uvicorn).
+
+    Raises:
+        ClearlaneError: a port outside 1-65535, or an address and port it cannot listen on
+            (in use, or not this machine's), found before the server starts.
+    """
+    import socket
+
     import uvicorn
 
+    if not 1 <= port <= 65535:
+        raise ClearlaneError(f"--port {port}: give a port from 1 to 65535")
+    try:
+        info = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(info[0], socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind(info[4])
+    except OSError as e:
+        raise ClearlaneError(
+            f"{host}:{port}: cannot listen there ({e.strerror or e}); choose another --port "
+            "or --host"
+        ) from None
     app = create_app(root, max_upload_mb=max_upload_mb, jobs=jobs)
     if host not in ("127.0.0.1", "localhost", "::1"):
         log(
