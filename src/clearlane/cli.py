@@ -259,6 +259,13 @@ LaneWidthOpt = Annotated[
     float,
     typer.Option(help="--camera auto: the lane width that sets the metric scale, m."),
 ]
+VideoScaleOpt = Annotated[
+    float,
+    typer.Option(
+        help="The annotated video's size as a fraction of the input's (0.5: half as wide "
+        "and high, about 3x less to encode)."
+    ),
+]
 LinesBeyondOpt = Annotated[
     int,
     typer.Option(
@@ -298,6 +305,7 @@ def detect(
     no_video: Annotated[
         bool, typer.Option("--no-video", help="Video input: write JSON lines only.")
     ] = False,
+    video_scale: VideoScaleOpt = _RUN.video_scale,
     sequence: SequenceOpt = False,
     threads: ThreadsOpt = None,
     topic: TopicOpt = None,
@@ -361,6 +369,7 @@ def run(
     sequence: SequenceOpt = False,
     compare: CompareOpt = True,
     report: ReportOpt = True,
+    video_scale: VideoScaleOpt = _RUN.video_scale,
     jsonl: JsonlOpt = None,
     threads: ThreadsOpt = None,
     topic: TopicOpt = None,

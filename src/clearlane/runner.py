@@ -89,6 +89,7 @@ class RunOptions:
         compare: write input | derained | lanes side by side when a derainer is set.
         report: write ``report/`` (plots, ``index.html``).
         video: a video's annotated mp4 (off: JSON lines and the summary only).
+        video_scale: its size as a fraction of the input's (1: the input's size).
         debug: add the bird's-eye and binary panels.
         topic: a robot log's image topic (None: the only one).
     """
@@ -109,6 +110,7 @@ class RunOptions:
     compare: bool = True
     report: bool = True
     video: bool = True
+    video_scale: float = 1.0
     debug: bool = False
     topic: str | None = None
 
@@ -217,6 +219,7 @@ def run_clip(
         camera_estimate=estimate,
         jsonl=jsonl,
         debug=options.debug,
+        video_scale=options.video_scale,
         video=options.video,
         compare=options.compare and pipe.derainer is not None,
         report=options.report,
@@ -239,6 +242,7 @@ def run_to_outputs(
     video: bool = True,
     compare: bool = False,
     report: bool = False,
+    video_scale: float = 1.0,
     camera_estimate=None,
     progress: Callable | None = None,
     topic: str | None = None,
@@ -254,6 +258,8 @@ def run_to_outputs(
             ``camera``, ``method``, ``track`` and ``derain``.
         compare: write rainy | derained | lanes side by side instead of the lanes alone.
         debug: add the bird's-eye and binary panels.
+        video_scale: the annotated video's (or images') size as a fraction of the input's
+            (``compare`` panels are 360 px high whatever it is).
         camera_estimate: the :class:`~clearlane.camera.auto.CameraEstimate` the profile
             came from, if ``--camera auto``: written to ``camera.json`` (a profile the next
             run can take with ``--camera``) and into the summary.
@@ -288,10 +294,10 @@ def run_to_outputs(
     # a profile that cannot serve this frame size is refused before anything is written
     pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=str(src))
     frames = itertools.chain([first], source)
+    render = FrameRenderer(pipe, debug=debug, compare=compare, scale=video_scale)
     out.mkdir(parents=True, exist_ok=True)
     files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None, mcap=is_log(src))
     stats = RunStats()
-    render = FrameRenderer(pipe, debug=debug, compare=compare)
     label = stream_name(src) if live else src.name
     # once: a log's count means opening it again (and a cut .mcap, reading it through)
     listed = count_frames(src, topic=topic)
@@ -600,26 +606,54 @@ class RunStats:
 class FrameRenderer:
     """The picture of one frame a run writes: the lanes drawn on what the detector read,
     with ``debug`` the bird's-eye and binary panels, with ``compare`` input | derained |
-    lanes side by side."""
+    lanes side by side (panels 360 px high).
 
-    def __init__(self, pipe: LanePipeline, *, debug: bool = False, compare: bool = False):
-        self.pipe, self.debug, self.compare = pipe, debug, compare
+    Each picture is drawn at the size it is written: the frame is shrunk first and the
+    lanes drawn on the small one (drawing at full size and shrinking cost 4 ms a frame).
+
+    Args:
+        scale: the lanes picture's size as a fraction of the input (``compare`` sets its
+            own: 360 px high).
+    """
+
+    def __init__(
+        self,
+        pipe: LanePipeline,
+        *,
+        debug: bool = False,
+        compare: bool = False,
+        scale: float = 1.0,
+    ):
+        if not 0.1 <= scale <= 1.0:
+            raise ClearlaneError(f"--video-scale {scale}: use 0.1..1 of the input's size")
+        self.pipe, self.debug, self.compare, self.scale = pipe, debug, compare, scale
         self.lanes_image: np.ndarray | None = None  # the last frame's lanes, before panels
 
     def __call__(self, frame, lanes, derained) -> np.ndarray:
         seen = derained if derained is not None else frame.image
-        img = self.lanes_image = annotate(seen, lanes)
+        h = frame.image.shape[0]
+        s = min(360, h) / h if self.compare and not self.debug else self.scale
+        small = _shrink(seen, s)
+        img = self.lanes_image = annotate(small, lanes, px_scale=s)
         if self.debug:
             det = self.pipe.detector_for((seen.shape[1], seen.shape[0]))
             if hasattr(det, "binary"):
                 img = debug_mosaic(img, det.warp(seen), det.binary(seen), lanes)
         if self.compare:
+            raw = small if derained is None else _shrink(frame.image, s)
             img = side_by_side(
-                [frame.image, seen, img],
+                [raw, small, img],
                 ["input", "derained" if derained is not None else "not derained", "lanes"],
-                height_px=min(360, frame.image.shape[0]),
+                height_px=min(360, h),
             )
         return img
+
+
+def _shrink(image: np.ndarray, s: float) -> np.ndarray:
+    if s == 1.0:
+        return image
+    h, w = image.shape[:2]
+    return cv2.resize(image, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
 
 
 class RunOutputs:

@@ -185,11 +185,7 @@ class Lanes:
             "right": fit(self.right),
             "left_image_px": poly(self.left_image),
             "right_image_px": poly(self.right_image),
-            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
-            "status": self.status,
-            "rain_score": num(self.rain_score, 3),
-            "derained": self.derained,
-            "derain_ran": self.derain_ran,
+            # with the polylines: the readers of the scalars skip what lies between
             "lines": [
                 {
                     "index": ln.index,
@@ -200,4 +196,9 @@ class Lanes:
                 }
                 for ln in self.lines
             ],
+            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+            "status": self.status,
+            "rain_score": num(self.rain_score, 3),
+            "derained": self.derained,
+            "derain_ran": self.derain_ran,
         }

@@ -20,13 +20,17 @@ def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float) -> Non
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
 
 
-def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndarray:
+def annotate(
+    image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35, px_scale: float = 1.0
+) -> np.ndarray:
     """The frame with the lane area filled, its lines drawn, the lines beyond it thinner
     (cyan when measured, orange while predicted), and a status text.
 
     Args:
         image: (H, W, 3) uint8 BGR frame the lanes were detected on.
         lanes: its result, with image polylines (see ``detectors.describe``).
+        px_scale: ``image`` is the frame resized by this factor (a smaller picture to
+            write is drawn at its own size, not drawn large and shrunk).
 
     Returns:
         A new (H, W, 3) uint8 image.
@@ -34,8 +38,12 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
     out = image.copy()
     colour = ORIGIN_COLOURS[lanes.origin]
     scale = max(0.45, image.shape[1] / 1600)
+
+    def px(line: np.ndarray) -> np.ndarray:
+        return (line * px_scale if px_scale != 1.0 else line).astype(np.int32)
+
     if lanes.left_image is not None and lanes.right_image is not None:
-        poly = np.vstack([lanes.left_image, lanes.right_image[::-1]]).astype(np.int32)
+        poly = px(np.vstack([lanes.left_image, lanes.right_image[::-1]]))
         # blend only the lane's bounding box: a third of a frame, not all of it
         h, w = out.shape[:2]
         x0, y0 = np.clip(poly.min(axis=0), 0, (w, h))
@@ -49,7 +57,7 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
         if line is not None:
             cv2.polylines(
                 out,
-                [line.astype(np.int32)],
+                [px(line)],
                 False,
                 (255, 80, 0),
                 max(2, int(3 * scale)),
@@ -59,7 +67,7 @@ def annotate(image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35) -> np.ndar
         if ln.image_px is not None:
             cv2.polylines(
                 out,
-                [ln.image_px.astype(np.int32)],
+                [px(ln.image_px)],
                 False,
                 (0, 170, 255) if ln.origin is Origin.PREDICTED else (255, 220, 0),
                 max(1, int(2 * scale)),
@@ -99,7 +107,10 @@ def side_by_side(
     out = []
     for img, label in zip(panels, labels):
         h, w = img.shape[:2]
-        p = cv2.resize(img, (round(w * height_px / h), height_px), interpolation=cv2.INTER_AREA)
+        if h == height_px:
+            p = img.copy()  # drawn at its size already
+        else:
+            p = cv2.resize(img, (round(w * height_px / h), height_px), interpolation=cv2.INTER_AREA)
         _text(p, label, (10, height_px - 12), max(0.5, height_px / 600))
         out.append(p)
     return np.hstack(out)
