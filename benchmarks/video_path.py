@@ -1,38 +1,49 @@
-"""Where the time goes when `detect` writes its annotated video (issue 19, first step).
+"""Where the time goes when clearlane writes video, and how it grows (issue 19).
 
-    python benchmarks/video_path.py [--data ../shared/data] [--repeats 3]
+    python benchmarks/video_path.py [--data ../shared/data] [--repeats 3] [--quick]
 
-On udacity/clips/project_video_short.mp4 (200 frames, 1280x720), each stage alone, in one
-process, median of ``--repeats``, in ms per frame:
-- decode: PyAV with its frame threads, I420 -> BGR in OpenCV (VideoReader);
-- detect: the tracked progressive pipeline on decoded frames in memory;
-- annotate: drawing the lanes on a frame (viz.annotate);
-- compose: run's input | derained | lanes panels at 360 px high (viz.side_by_side);
-- to_yuv: PyAV's bgr24 -> yuv420p conversion of an annotated frame;
-- encode: libx264 on annotated 1280x720 frames at crf 23, presets veryfast (today's),
-  superfast and ultrafast, with file size;
-- end to end: `detect CLIP` (annotated video) and `detect CLIP --no-video`, as the
-  library runs them (run_to_outputs).
-Writes results/video_path.json.
+On udacity/clips/project_video_short.mp4 (200 frames, 1280x720), in one process, median of
+``--repeats``:
+- stages alone, ms per frame: decode (PyAV, I420 -> BGR), tracked detection in memory,
+  drawing (full size and half size), run's three panels, the conversion to the encoder's
+  I420 (PyAV's swscale against OpenCV's), and x264 at crf 23 for three presets, with
+  kB per frame and the Y-PSNR of the decoded video against the frames drawn (quality);
+- end to end through the library (what the commands run), the rows taking turns in each
+  repeat: ``detect`` with the annotated video, with ``--video-scale 0.5``, with
+  ``--no-video``; ``run --derain rrbc_fast`` (side by side video and report); ``run`` with
+  its default ``auto`` on this dry clip;
+- scaling: the same clip resized to 640x360, 1920x1080 and 3840x2160 (60 frames each),
+  ``detect`` with video in a fresh process each: frames/s, ms per stage and peak memory;
+  and clip length: the clip looped to 720 and 2880 frames, peak memory of ``detect``.
+Writes results/video_path.json. ``--quick`` skips the scaling part.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import resource
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from fractions import Fraction
 from pathlib import Path
 
 import av
+import cv2
 import numpy as np
 
+import clearlane.io.writers as writers
 from clearlane.io.sources import VideoReader, iter_frames
+from clearlane.metrics.image import psnr
 from clearlane.pipeline import LanePipeline
-from clearlane.runner import run_to_outputs
+from clearlane.runner import RunOptions, run_clip
 from clearlane.viz.annotate import annotate, side_by_side
 from common import parse_args, short_clip
+
+PRESETS = ("veryfast", "superfast", "ultrafast")
 
 
 def per_frame_ms(fn, n: int, repeats: int) -> float:
@@ -45,26 +56,70 @@ def per_frame_ms(fn, n: int, repeats: int) -> float:
 
 
 def encode(frames, preset: str, path: Path) -> None:
-    with av.open(str(path), mode="w", format="mp4") as c:
-        s = c.add_stream("libx264", rate=Fraction(25))
-        s.width, s.height, s.pix_fmt = frames[0].shape[1], frames[0].shape[0], "yuv420p"
-        s.options = {"crf": "23", "preset": preset}
+    with writers.VideoWriter(path, fps=25, preset=preset) as w:
         for f in frames:
-            for p in s.encode(av.VideoFrame.from_ndarray(f, format="bgr24")):
+            w.write(f)
+
+
+def quality_db(path: Path, drawn) -> float:
+    """Mean Y-PSNR of the decoded video against the frames that were encoded."""
+    got = [f.image for f in iter_frames(path)]
+    return round(float(np.mean([psnr(a, b, y_channel=True) for a, b in zip(got, drawn)])), 2)
+
+
+def write_clip(frames, size: tuple[int, int], path: Path) -> Path:
+    with av.open(str(path), mode="w") as c:
+        s = c.add_stream("libx264", rate=Fraction(25))
+        s.width, s.height, s.pix_fmt = size[0], size[1], "yuv420p"
+        s.options = {"crf": "18", "preset": "veryfast"}
+        for f in frames:
+            img = cv2.resize(f, size, interpolation=cv2.INTER_AREA)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
                 c.mux(p)
         for p in s.encode():
             c.mux(p)
+    return path
+
+
+_CHILD = """
+import json, sys, time
+from pathlib import Path
+from clearlane.runner import RunOptions, run_clip
+t0 = time.perf_counter()
+s = run_clip(sys.argv[1], Path(sys.argv[2]), RunOptions(camera="udacity", derain="none",
+             compare=False, report=False))
+# VmHWM, not ru_maxrss: Linux keeps the parent's high-water mark across exec in the latter
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM")][0].split()[1]
+print(json.dumps({"fps": s["frames"] / (time.perf_counter() - t0), "frames": s["frames"],
+                  "stage_ms": s["stage_ms"], "peak_mb": int(hwm) / 1024}))
+"""
+
+
+def detect_in_child(clip: Path, out: Path) -> dict:
+    """``detect`` with video in a fresh process: its frames/s, stages and peak memory."""
+    res = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(clip), str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
-    args = parse_args(__doc__, repeats=3)
+    args = parse_args(
+        __doc__,
+        repeats=3,
+        extra=lambda p: p.add_argument("--quick", action="store_true", help="no scaling part"),
+    )
     clip = short_clip(args)
     frames = [f.image for f in iter_frames(clip)]
     n = len(frames)
     pipe = LanePipeline("udacity")
     lanes = [pipe.process(im, i) for i, im in enumerate(frames)]
     drawn = [annotate(im, ln) for im, ln in zip(frames, lanes)]
-    res: dict = {"frames": n, "size": "1280x720", "ms_per_frame": {}}
+    res: dict = {"frames": n, "size": "1280x720", "ms_per_frame": {}, "x264": {}}
     ms = res["ms_per_frame"]
     ms["decode"] = per_frame_ms(lambda: sum(1 for _ in VideoReader(clip)), n, args.repeats)
 
@@ -77,43 +132,88 @@ def main() -> None:
     ms["annotate"] = per_frame_ms(
         lambda: [annotate(im, ln) for im, ln in zip(frames, lanes)], n, args.repeats
     )
-    ms["compose"] = per_frame_ms(
+    ms["annotate_half"] = per_frame_ms(
         lambda: [
-            side_by_side([im, im, d], ["input", "derained", "lanes"], height_px=360)
-            for im, d in zip(frames, drawn)
+            annotate(cv2.resize(im, (640, 360), interpolation=cv2.INTER_AREA), ln, px_scale=0.5)
+            for im, ln in zip(frames, lanes)
         ],
         n,
         args.repeats,
     )
-    ms["to_yuv"] = per_frame_ms(
+
+    def panels():
+        for im, ln in zip(frames, lanes):
+            small = cv2.resize(im, (640, 360), interpolation=cv2.INTER_AREA)
+            side_by_side(
+                [small, small, annotate(small, ln, px_scale=0.5)],
+                ["input", "derained", "lanes"],
+                height_px=360,
+            )
+
+    ms["compose_panels"] = per_frame_ms(panels, n, args.repeats)
+    ms["to_yuv_swscale"] = per_frame_ms(
         lambda: [
             av.VideoFrame.from_ndarray(d, format="bgr24").reformat(format="yuv420p") for d in drawn
         ],
         n,
         args.repeats,
     )
-    sizes = {}
+    ms["to_yuv_opencv"] = per_frame_ms(
+        lambda: [cv2.cvtColor(d, cv2.COLOR_BGR2YUV_I420) for d in drawn], n, args.repeats
+    )
     with tempfile.TemporaryDirectory() as tmp:
-        for preset in ("veryfast", "superfast", "ultrafast"):
-            path = Path(tmp) / f"{preset}.mp4"
-            ms[f"encode_{preset}"] = per_frame_ms(
-                lambda preset=preset, path=path: encode(drawn, preset, path), n, args.repeats
-            )
-            sizes[preset] = round(path.stat().st_size / n / 1000, 1)
-        res["kb_per_frame"] = sizes
-        e2e = {}
-        for label, video in (("detect_video", True), ("detect_no_video", False)):
-            runs = []
-            for k in range(args.repeats):
+        tmp = Path(tmp)
+        for preset in PRESETS:
+            path = tmp / f"{preset}.mp4"
+            t = per_frame_ms(lambda preset=preset, path=path: encode(drawn, preset, path), n, 1)
+            res["x264"][preset] = {
+                "ms_per_frame": t,  # the I420 conversion included
+                "kb_per_frame": round(path.stat().st_size / n / 1000, 1),
+                "psnr_y_db": quality_db(path, drawn),
+            }
+        print(json.dumps(res, indent=2), file=sys.stderr)
+
+        rows = {
+            "detect, annotated video": RunOptions(
+                camera="udacity", derain="none", compare=False, report=False
+            ),
+            "detect, --video-scale 0.5": RunOptions(
+                camera="udacity", derain="none", compare=False, report=False, video_scale=0.5
+            ),
+            "detect --no-video": RunOptions(
+                camera="udacity", derain="none", compare=False, report=False, video=False
+            ),
+            "run --derain rrbc_fast (panels + report)": RunOptions(
+                camera="udacity", derain="rrbc_fast"
+            ),
+            "run (auto, dry clip; panels + report)": RunOptions(camera="udacity"),
+        }
+        e2e: dict[str, list[float]] = {k: [] for k in rows}
+        for rep in range(args.repeats):
+            for k, opts in rows.items():
                 t0 = time.perf_counter()
-                run_to_outputs(
-                    clip, Path(tmp) / f"{label}{k}", camera="udacity", track=True, video=video
-                )
-                runs.append(time.perf_counter() - t0)
-            e2e[label] = round(n / statistics.median(runs), 1)
-        res["end_to_end_fps"] = e2e
-    res["ms_sum_detect_video"] = round(
-        ms["decode"] + ms["detect"] + ms["annotate"] + ms["encode_veryfast"], 2
+                run_clip(clip, tmp / f"e{rep}{len(e2e[k])}{hash(k) % 1000}", opts)
+                e2e[k].append(n / (time.perf_counter() - t0))
+        res["end_to_end_fps"] = {k: round(statistics.median(v), 1) for k, v in e2e.items()}
+        res["end_to_end_runs"] = {k: [round(x, 1) for x in v] for k, v in e2e.items()}
+        print(json.dumps(res["end_to_end_fps"], indent=2), file=sys.stderr)
+
+        if not args.quick:
+            scaling = {}
+            for size in ((640, 360), (1280, 720), (1920, 1080), (3840, 2160)):
+                path = write_clip(frames[:60], size, tmp / f"{size[0]}.mp4")
+                scaling[f"{size[0]}x{size[1]}"] = detect_in_child(path, tmp / f"s{size[0]}")
+                print(size, scaling[f"{size[0]}x{size[1]}"], file=sys.stderr)
+            res["scaling_60_frames"] = scaling
+            lengths = {}
+            for loops in (4, 16):  # 720 and 2880 frames of 1280x720
+                path = tmp / f"long{loops}.mp4"
+                write_clip([f for _ in range(loops) for f in frames[:180]], (1280, 720), path)
+                lengths[str(180 * loops)] = detect_in_child(path, tmp / f"l{loops}")
+                print(loops, lengths[str(180 * loops)], file=sys.stderr)
+            res["clip_length"] = lengths
+    res["peak_mb_this_process"] = round(
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1
     )
     print(json.dumps(res, indent=2))
     args.out.mkdir(parents=True, exist_ok=True)

@@ -322,6 +322,12 @@ DerainOpt = Annotated[str, typer.Option(help=DERAIN_HELP)]
 ModelOpt = Annotated[
     str, typer.Option(help="The model --derain auto uses (bundled name or .onnx).")
 ]
+DeviceOpt = Annotated[
+    str,
+    typer.Option(
+        help="Where the network runs: auto (CUDA when onnxruntime-gpu has it, else CPU), cpu, cuda."
+    ),
+]
 RegionOpt = Annotated[
     str, typer.Option(help="road: derain only what the detector reads | full: whole frame")
 ]
@@ -356,6 +362,7 @@ def run(
     output: OutputOpt = None,
     derain: DerainOpt = "auto",
     model: ModelOpt = DEFAULT_MODEL,
+    device: DeviceOpt = "auto",
     region: RegionOpt = _RUN.region,
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
@@ -451,6 +458,7 @@ def batch(
     ] = True,
     derain: DerainOpt = "auto",
     model: ModelOpt = DEFAULT_MODEL,
+    device: DeviceOpt = "auto",
     region: RegionOpt = _RUN.region,
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
@@ -971,12 +979,13 @@ def derain(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
     model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = DEFAULT_MODEL,
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
+    device: DeviceOpt = "auto",
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path
 
-    r = derain_path(input, output, model=model, tile_px=tile, progress=_progress)
-    typer.echo(f"{r['frames']} frames derained with {r['model']} -> {output}")
+    r = derain_path(input, output, model=model, tile_px=tile, device=device, progress=_progress)
+    typer.echo(f"{r['frames']} frames derained with {r['model']} on {r['device']} -> {output}")
 
 
 @app.command()

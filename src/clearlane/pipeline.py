@@ -88,6 +88,8 @@ class LanePipeline:
             ``.onnx`` path or a :class:`Derainer`) to derain every frame first, or
             ``"auto"``: derain only frames a :class:`RainGate` calls rainy.
         derain_model: the model ``"auto"`` uses.
+        device: where the network runs: ``auto``, ``cpu`` or ``cuda`` (see
+            :func:`clearlane.device.providers`).
         derain_region: ``"road"`` derains only the box the bird's-eye view reads,
             ``"full"`` the whole frame.
         derain_scale: run the network at this fraction of the camera's native resolution
@@ -126,6 +128,7 @@ class LanePipeline:
     detector_options: dict = field(default_factory=dict)
     derain: str | Derainer | None = None
     derain_model: str = DEFAULT_MODEL
+    device: str = "auto"
     derain_region: str = "road"
     derain_scale: float = 0.7
     rain_every: int = 240
@@ -150,10 +153,10 @@ class LanePipeline:
         if isinstance(self.derain, Derainer):
             self.derainer = self.derain
         elif self.derain == "auto":
-            self.derainer = Derainer(self.derain_model, lazy=True)
+            self.derainer = Derainer(self.derain_model, lazy=True, device=self.device)
             self.rain_gate = RainGate(every=self.rain_every, lag=self.rain_lag)
         elif self.derain not in (None, "none", ""):
-            self.derainer = Derainer(self.derain)
+            self.derainer = Derainer(self.derain, device=self.device)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
         self._detectors: dict[tuple[int, int], ProgressiveDetector | BasicDetector] = {}
         self._size: tuple[int, int] | None = None

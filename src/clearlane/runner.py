@@ -78,6 +78,7 @@ class RunOptions:
         derain: ``auto`` (derain frames the rain score calls rainy), ``none``, a bundled
             model or an ``.onnx`` file (every frame).
         model: the model ``auto`` uses.
+        device: where the network runs (``auto``, ``cpu``, ``cuda``).
         region, scale, rain_every: as :class:`~clearlane.pipeline.LanePipeline`'s
             ``derain_region``, ``derain_scale`` and ``rain_every``.
         camera: ``auto`` (the view from the footage), a bundled profile or a profile file.
@@ -96,6 +97,7 @@ class RunOptions:
 
     derain: str = "auto"
     model: str = DEFAULT_MODEL
+    device: str = "auto"
     region: str = _PIPE["derain_region"]
     scale: float = _PIPE["derain_scale"]
     rain_every: int = _PIPE["rain_every"]
@@ -166,6 +168,7 @@ def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
         detector_options=detector,
         derain=options.derain,
         derain_model=options.model,
+        device=options.device,
         derain_region=options.region,
         derain_scale=options.scale,
         rain_every=options.rain_every,
@@ -585,6 +588,7 @@ class RunStats:
             "camera": pipe.camera.name,
             "tracking": pipe.track,
             "derain": derain,
+            "derain_device": pipe.derainer.device_used if pipe.derainer is not None else None,
             "frames": n,
             "found": self.found,
             "found_rate": self.found / n if n else 0.0,

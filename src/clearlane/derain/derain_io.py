@@ -17,6 +17,7 @@ def derain_path(
     *,
     model: str | Path | Derainer = DEFAULT_MODEL,
     tile_px: int = 1280,
+    device: str = "auto",
     progress: Callable | None = None,
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
@@ -29,17 +30,19 @@ def derain_path(
     Args:
         model: a bundled model name, a ``.onnx`` file, or a loaded :class:`Derainer`.
         tile_px: images larger than this run tile by tile (memory bounded by the tile).
+        device: where the network runs (see :func:`clearlane.device.providers`).
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
 
     Returns:
-        ``{"frames": n, "model": model file name, "output": folder}``.
+        ``{"frames": n, "model": model file name, "device": "cpu" or "cuda", "output":
+        folder}``.
 
     Raises:
         ClearlaneError: unreadable input, an output that would overwrite an input, or a
         write that failed.
     """
     src, out = Path(input), Path(output)
-    net = model if isinstance(model, Derainer) else Derainer(model, tile_px=tile_px)
+    net = model if isinstance(model, Derainer) else Derainer(model, tile_px=tile_px, device=device)
     n = 0
     bar = None
     try:
@@ -75,4 +78,4 @@ def derain_path(
     finally:
         if bar is not None:
             bar.close()
-    return {"frames": n, "model": net.path.name, "output": str(out)}
+    return {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}

@@ -54,6 +54,9 @@ class Derainer:
             thread pool spins on the second core as soon as it exists, which slowed the
             detector's setup on a dry clip's first frame by 20-30 ms, and a dry clip never
             needs the network.
+        device: ``auto`` (CUDA where this onnxruntime has it, else the CPU), ``cpu`` or
+            ``cuda`` (see :func:`clearlane.device.providers`); ``providers`` says what the
+            session took.
 
     Raises:
         ClearlaneError: missing or corrupt model or metadata.
@@ -66,7 +69,12 @@ class Derainer:
         threads: int | None = None,
         tile_px: int = 1280,
         lazy: bool = False,
+        device: str = "auto",
     ) -> None:
+        from ..device import providers
+
+        providers(device)  # an unknown device, or cuda where there is none, fails here
+        self.device = device
         self.path = resolve_model(model)
         meta_path = self.path.with_suffix(".json")
         try:
@@ -102,6 +110,19 @@ class Derainer:
         self._session = None if lazy else self._load()
 
     @property
+    def providers(self) -> list[str]:
+        """The execution providers the session runs on (builds it if lazy)."""
+        return list(self.session.get_providers())
+
+    @property
+    def device_used(self) -> str | None:
+        """``cuda`` or ``cpu`` once the session exists; None while a lazy one was never
+        needed (a dry clip)."""
+        if self._session is None:
+            return None
+        return "cuda" if "CUDAExecutionProvider" in self.providers else "cpu"
+
+    @property
     def session(self):
         """The onnxruntime ``InferenceSession`` (built on first use when ``lazy``)."""
         if self._session is None:
@@ -120,7 +141,11 @@ class Derainer:
             if threads == 1:
                 so.inter_op_num_threads = 1
         try:
-            return ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
+            from ..device import session
+
+            return session(self.path, so, self.device)
+        except ClearlaneError:
+            raise
         except Exception as e:  # onnxruntime raises its own exception types
             raise ClearlaneError(
                 f"{self.path}: not a loadable ONNX model ({type(e).__name__})"

@@ -90,6 +90,11 @@ class JsonlWriter:
         self.close(complete=exc_type is None)
 
 
+#: x264's preset for annotated videos, chosen by measurement (benchmarks/video_path.py,
+#: docs/benchmarks.md): speed against file size at one quality (crf).
+X264_PRESET = "ultrafast"
+
+
 class VideoWriter:
     """H.264 (libx264 inside PyAV) mp4 writer; encoding runs on a background thread (in
     line under a one-thread budget, :func:`clearlane.threads.set_threads`).
@@ -98,9 +103,18 @@ class VideoWriter:
         path: output .mp4.
         fps: frame rate.
         crf: x264 quality (lower is better and bigger; 23 is x264's default).
+        preset: x264's speed preset (default :data:`X264_PRESET`).
     """
 
-    def __init__(self, path: str | Path, *, fps: float, crf: int = 23, buffer: int = 16) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        fps: float,
+        crf: int = 23,
+        preset: str | None = None,
+        buffer: int = 16,
+    ) -> None:
         from ..threads import thread_limit
 
         self.path = Path(path)
@@ -110,6 +124,7 @@ class VideoWriter:
             raise write_error(self.path, e) from None
         self.fps = fps
         self.crf = crf
+        self.preset = preset or X264_PRESET
         self._q: queue.Queue = queue.Queue(maxsize=buffer)
         self._error: BaseException | None = None
         self._thread: threading.Thread | None = None
@@ -131,7 +146,7 @@ class VideoWriter:
         )
         stream.width, stream.height = w - w % 2, h - h % 2
         stream.pix_fmt = "yuv420p"
-        stream.options = {"crf": str(self.crf), "preset": "veryfast"}
+        stream.options = {"crf": str(self.crf), "preset": self.preset}
         if thread_limit():
             stream.options = {**stream.options, "threads": str(thread_limit())}
         self._stream = stream

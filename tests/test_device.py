@@ -1,0 +1,67 @@
+"""--device: provider selection and fallback (this machine has no GPU: the CUDA provider
+is faked where a test needs it)."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+
+from clearlane.derain.infer import Derainer
+from clearlane.device import providers
+from clearlane.errors import ClearlaneError
+
+CUDA, CPU = "CUDAExecutionProvider", "CPUExecutionProvider"
+
+
+@pytest.fixture
+def fake_cuda(monkeypatch):
+    """onnxruntime lists a CUDA provider (as onnxruntime-gpu does), but it cannot start."""
+    monkeypatch.setattr(ort, "get_available_providers", lambda: [CUDA, CPU])
+    real = ort.InferenceSession
+    tried = []
+
+    def session(path, options=None, providers=None, **kw):
+        tried.append(list(providers or []))
+        if providers and CUDA in providers:
+            raise RuntimeError("CUDA failure 100: no CUDA-capable device is detected")
+        return real(path, options, providers=providers, **kw)
+
+    monkeypatch.setattr(ort, "InferenceSession", session)
+    return tried
+
+
+def test_auto_prefers_cuda_when_listed_and_cpu_otherwise(monkeypatch):
+    monkeypatch.setattr(ort, "get_available_providers", lambda: [CUDA, CPU])
+    assert providers("auto") == [CUDA, CPU] and providers("cuda") == [CUDA, CPU]
+    assert providers("cpu") == [CPU]
+    monkeypatch.setattr(ort, "get_available_providers", lambda: [CPU])
+    assert providers("auto") == [CPU]
+
+
+def test_cuda_without_a_cuda_provider_is_a_clear_error(monkeypatch):
+    monkeypatch.setattr(ort, "get_available_providers", lambda: [CPU])
+    with pytest.raises(ClearlaneError, match=r"--device cuda.*onnxruntime-gpu"):
+        Derainer("rrbc_fast", device="cuda")
+    with pytest.raises(ClearlaneError, match="--device gpu"):
+        providers("gpu")
+
+
+def test_auto_falls_back_to_the_cpu_when_cuda_cannot_start(fake_cuda):
+    net = Derainer("rrbc_fast", device="auto")
+    assert fake_cuda[0] == [CUDA, CPU] and fake_cuda[-1] == [CPU]
+    assert net.device_used == "cpu" and net.providers == [CPU]
+    out = net(np.full((64, 96, 3), 120, np.uint8))
+    assert out.shape == (64, 96, 3)
+
+
+def test_cuda_asked_for_does_not_fall_back_silently(fake_cuda):
+    with pytest.raises(ClearlaneError, match="not a loadable ONNX model"):
+        Derainer("rrbc_fast", device="cuda")
+
+
+def test_a_lazy_network_a_dry_clip_never_needed_reports_no_device():
+    net = Derainer("rrbc_fast", lazy=True)
+    assert net.device_used is None
+    net(np.full((32, 32, 3), 100, np.uint8))
+    assert net.device_used == "cpu"
