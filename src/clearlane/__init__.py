@@ -25,6 +25,7 @@ from .lanes.binarize import binarize, cross_threshold, lab_b, top_hat
 from .lanes.detectors import BasicDetector, ProgressiveDetector, SearchConfig, ThresholdConfig
 from .lanes.geometry import PairCheckConfig, check_pair, lane_metrics
 from .lanes.kalman import LineKalman
+from .lanes.neighbours import NeighbourConfig
 from .lanes.search import fit_lane, fit_lane_pair
 from .lanes.tracker import LaneTracker
 from .metrics.image import mse, psnr, rgb2y, ssim
@@ -36,7 +37,7 @@ from .rain.model import PRESETS, RainParams, RainSample, RainVideo, preset, synt
 from .rain.score import RainGate, RainNetScorer, RainScorer, default_scorer, rain_features
 from .rain.spectrum import anisotropy, directional_energy, dominant_angle_deg
 from .runner import RunOptions, run_clip, run_to_outputs
-from .types import FitFailure, LaneFit, Lanes, Origin
+from .types import FitFailure, LaneFit, LaneLine, Lanes, Origin
 from .viz.annotate import annotate
 
 __version__ = "0.1.0"
@@ -77,12 +78,14 @@ __all__ = [
     "JsonlWriter",
     "LaneEvalResult",
     "LaneFit",
+    "LaneLine",
     "LanePipeline",
     "LaneScore",
     "LaneTracker",
     "Lanes",
     "LineKalman",
     "LookMix",
+    "NeighbourConfig",
     "Origin",
     "PairCheckConfig",
     "ProgressiveDetector",
