@@ -244,19 +244,25 @@ class VideoWriter:
         self.close(complete=exc_type is None or issubclass(exc_type, KeyboardInterrupt))
 
 
-def write_text(path: str | Path, text: str) -> Path:
-    """Write a text file atomically (temporary name, then rename): a full disk leaves the
-    old file or none, never a cut one."""
-    path = Path(path)
+def _write_atomically(path: Path, data: bytes) -> Path:
+    """``data`` to ``path`` under a temporary name, then renamed: a full disk leaves the old
+    file or none, never a cut one; a failure is a :class:`WriteError` naming the file."""
     tmp = _part(path)
     try:
-        tmp.write_text(text, encoding="utf-8")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:  # not ndarray.tofile: its errors lose the errno
+            fh.write(data)
         tmp.replace(path)
     except OSError as e:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
         raise write_error(path, e) from None
     return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write a text file (UTF-8) atomically."""
+    return _write_atomically(Path(path), text.encode("utf-8"))
 
 
 def write_image(path: str | Path, image: np.ndarray) -> Path:
@@ -265,14 +271,4 @@ def write_image(path: str | Path, image: np.ndarray) -> Path:
     ok, buf = cv2.imencode(path.suffix or ".png", image)
     if not ok:
         raise ClearlaneError(f"{path}: cannot encode an image with this extension")
-    tmp = _part(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:  # not ndarray.tofile: its errors lose the errno
-            fh.write(buf.data)
-        tmp.replace(path)
-    except OSError as e:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
-        raise write_error(path, e) from None
-    return path
+    return _write_atomically(path, buf.tobytes())

@@ -19,7 +19,7 @@ import numpy as np
 from ..camera.profile import BirdsEyeMapper
 from ..types import FitFailure, LaneFit
 from .binarize import ThresholdConfig, binarize
-from .search import BAND_MARGIN_PX, MarkingPixels, _raw_coeffs, _robust_lstsq
+from .search import BAND_MARGIN_PX, MarkingPixels, _raw_coeffs, _robust_lstsq, too_little
 
 
 @dataclass(frozen=True)
@@ -126,13 +126,11 @@ def fit_with_shape(
         curvature: ``a`` in bird's-eye px (``LaneFit.coeffs[0]``).
         row_step: the pixels sample every n-th row; counts are scaled to full rows.
     """
-    n = int(xs.size) * row_step
-    if n < min_pixels:
-        return FitFailure(f"{n} pixels < {min_pixels}", n)
     y = ys.astype(np.float64)
-    y_lo, y_hi = float(y.min()), float(y.max())
-    if (y_hi - y_lo) < min_span * image_height:
-        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the view", n)
+    checks = {"min_pixels": min_pixels, "min_span": min_span, "height": image_height}
+    failure = too_little(int(xs.size) * row_step, y, **checks)
+    if failure is not None:
+        return failure
     y_mid = 0.5 * image_height
     t = (y - y_mid) / y_mid
     at = curvature * y_mid**2
@@ -141,17 +139,16 @@ def fit_with_shape(
     try:
         (bt, ct), _ = _robust_lstsq(design, x, iterations=3, scale_px=robust_px)
     except np.linalg.LinAlgError:
-        return FitFailure("degenerate rows", n)
+        return FitFailure("degenerate rows", int(xs.size) * row_step)
     resid = np.abs(x - (bt * t + ct))
     # support and residual over the pixels on the line: a band one lane out also crosses
     # cars and kerbs, which the reweighting set aside
     on = resid < 3 * robust_px
     n = int(on.sum()) * row_step
-    if n < min_pixels:
-        return FitFailure(f"{n} pixels on the line < {min_pixels}", n)
+    failure = too_little(n, y[on], **checks)
+    if failure is not None:
+        return failure
     y_lo, y_hi = float(y[on].min()), float(y[on].max())
-    if (y_hi - y_lo) < min_span * image_height:
-        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the view", n)
     resid = resid[on]
     return LaneFit(
         _raw_coeffs(at, bt, ct, y_mid), (y_lo, y_hi), n, float(np.sqrt(np.mean(resid**2)))

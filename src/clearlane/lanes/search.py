@@ -162,6 +162,19 @@ def band_search(
     return np.flatnonzero(np.abs(pixels.xs - np.polyval(prior.coeffs, pixels.ys)) < margin_px)
 
 
+def too_little(
+    n: int, ys: np.ndarray, *, min_pixels: int, min_span: float, height: int
+) -> FitFailure | None:
+    """Why ``n`` pixels on rows ``ys`` cannot carry a fit (too few, or over too few of the
+    ``height`` rows for the quadratic term), or None when they can."""
+    if n < min_pixels or ys.size == 0:
+        return FitFailure(f"{n} pixels < {min_pixels}", n)
+    y_lo, y_hi = float(ys.min()), float(ys.max())
+    if (y_hi - y_lo) < min_span * height:
+        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the view", n)
+    return None
+
+
 def fit_lane(
     xs: np.ndarray,
     ys: np.ndarray,
@@ -183,12 +196,10 @@ def fit_lane(
         A :class:`LaneFit`, or a falsy :class:`FitFailure` saying why.
     """
     n = int(xs.size)
-    if n < min_pixels:
-        return FitFailure(f"{n} pixels < {min_pixels}", n)
     y = ys.astype(np.float64)
-    y_lo, y_hi = float(y.min()), float(y.max())
-    if (y_hi - y_lo) < min_span * image_height:
-        return FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the image", n)
+    failure = too_little(n, y, min_pixels=min_pixels, min_span=min_span, height=image_height)
+    if failure is not None:
+        return failure
     # Normal equations on centred, scaled rows: well conditioned, and ~10x cheaper than
     # np.polyfit's SVD for three unknowns on every frame.
     y_mid = 0.5 * image_height
@@ -204,7 +215,8 @@ def fit_lane(
         return FitFailure("degenerate rows", n)
     resid = x - ((at * t + bt) * t + ct)
     coeffs = _raw_coeffs(at, bt, ct, y_mid)
-    return LaneFit(coeffs, (y_lo, y_hi), n, float(np.sqrt(np.mean(resid**2))))
+    span = (float(y.min()), float(y.max()))
+    return LaneFit(coeffs, span, n, float(np.sqrt(np.mean(resid**2))))
 
 
 def fit_lane_pair(
@@ -256,12 +268,8 @@ def fit_lane_pair(
         return fl, fr
     n = nl + nr
     y = np.r_[yl, yr].astype(np.float64)
-    y_lo, y_hi = float(y.min()), float(y.max())
-    if n < min_pixels:
-        f = FitFailure(f"{n} pixels < {min_pixels}", n)
-        return f, f
-    if (y_hi - y_lo) < min_span * image_height:
-        f = FitFailure(f"rows {y_lo:.0f}-{y_hi:.0f} span < {min_span:.0%} of the image", n)
+    f = too_little(n, y, min_pixels=min_pixels, min_span=min_span, height=image_height)
+    if f is not None:
         return f, f
     y_mid = 0.5 * image_height
     t = (y - y_mid) / y_mid
