@@ -262,8 +262,8 @@ LaneWidthOpt = Annotated[
 VideoScaleOpt = Annotated[
     float,
     typer.Option(
-        help="The annotated video's size as a fraction of the input's (0.5: half as wide "
-        "and high, about 3x less to encode)."
+        help="The annotated video's size as a fraction of the input's (0.5: a quarter of "
+        "the pixels to draw and encode)."
     ),
 ]
 LinesBeyondOpt = Annotated[
