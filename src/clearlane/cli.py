@@ -206,13 +206,7 @@ def view(
     if frame is not None:
         from .viz.annotate import view_preview
 
-        try:
-            preview = view_preview(read_image(frame), prof, source=str(frame))
-        except ClearlaneError as e:  # the profile's own hint (--camera auto) is run's, not view's
-            raise ClearlaneError(
-                str(e).split("; use --camera auto")[0]
-                + "; give a frame from the camera these road points are for"
-            ) from None
+        preview = view_preview(read_image(frame), prof, source=str(frame))
         target = output if image_out else output.with_name(output.stem + "_preview.png")
         write_image(target, preview)
         typer.echo(f"preview: {target}")
@@ -1082,9 +1076,7 @@ def main() -> None:
     except typer.Abort:
         sys.exit(130)
     except OSError as e:  # a full disk, a read-only folder, a vanished file
-        import errno
-
-        if e.errno in {getattr(errno, n) for n in WRITE_ERRNOS}:
+        if e.errno in WRITE_ERRNOS:
             typer.echo(f"error: {write_error(e.filename or 'output', e)}", err=True)
         else:
             where = f"{e.filename}: " if getattr(e, "filename", None) else ""

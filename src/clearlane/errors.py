@@ -1,5 +1,7 @@
 """One exception type for problems the user can act on; the CLI prints its message alone."""
 
+import errno
+
 
 class ClearlaneError(Exception):
     """A one-line, actionable error: what was wrong, with which file, and what to do."""
@@ -11,7 +13,9 @@ class WriteError(ClearlaneError):
 
 
 #: errnos only a write (or a folder being made) raises: the CLI names them as write errors
-WRITE_ERRNOS = ("ENOSPC", "EDQUOT", "EROFS", "ENOTDIR", "EEXIST", "EISDIR")
+WRITE_ERRNOS = frozenset(
+    getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EROFS", "ENOTDIR", "EEXIST", "EISDIR")
+)
 
 
 def write_error(path, error: OSError) -> WriteError:
@@ -21,8 +25,6 @@ def write_error(path, error: OSError) -> WriteError:
         path: the file (or folder) being written.
         error: the OSError raised (a full disk, a read-only or forbidden folder).
     """
-    import errno
-
     hint = {
         errno.ENOSPC: "the disk is full: free some space or write elsewhere with -o",
         errno.EDQUOT: "the disk quota is used up: free some space or write elsewhere with -o",

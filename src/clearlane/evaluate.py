@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -175,7 +175,7 @@ def evaluate_lanes(
             psnrs.append(psnr(seen[y0:y1, x0:x1], clean[y0:y1, x0:x1], y_channel=True))
         det = pipeline.detector_for((w, h))
         rows = np.asarray(rec["h_samples"], float)
-        pred = lanes_to_rows(lanes, det.mapper, rows, image_width=w)
+        pred = lanes_to_rows(lanes, det.mapper, rows, image_width=w)  # lanes.lines' order
         run_ms = (time.perf_counter() - t0) * 1e3
         found += lanes.found
         gt = rec["lanes"]
@@ -183,7 +183,7 @@ def evaluate_lanes(
         li, ri = ego_lane_indices(gt, rows, image_width=w, image_height=h)
         gt_ego = [gt[k] for k in (li, ri) if k is not None]
         # the ego pair alone against the ego lines: lines beyond are not ego FPs
-        pred_ego = lanes_to_rows(replace(lanes, neighbours=()), det.mapper, rows, image_width=w)
+        pred_ego = [p for p, line in zip(pred, lanes.lines) if line.ego]
         s_ego = score_frame(pred_ego, gt_ego, rows, image_width=w)
         all_s.append(s_all)
         ego_s.append(s_ego)

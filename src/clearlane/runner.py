@@ -153,14 +153,11 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
 
 def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
     """The :class:`LanePipeline` ``options`` ask for, on ``camera``."""
-    if not 0 <= options.lines_beyond <= 2:
-        raise ClearlaneError(
-            f"--lines-beyond {options.lines_beyond}: 0 (the ego pair only), 1 or 2 lines "
-            "beyond each ego line"
-        )
-    detector = {}
-    if options.method == "progressive":
-        detector["neighbours"] = NeighbourConfig(count=options.lines_beyond)
+    try:
+        beyond = NeighbourConfig(count=options.lines_beyond)
+    except ValueError as e:  # the range lives with the config
+        raise ClearlaneError(f"--lines-beyond {options.lines_beyond}: {e}") from None
+    detector = {"neighbours": beyond} if options.method == "progressive" else {}
     return LanePipeline(
         camera,
         method=options.method,

@@ -38,11 +38,19 @@ class CameraProfile:
     def image_size(self) -> tuple[int, int]:
         return self.calibration.image_size
 
-    def for_image_size(self, size: tuple[int, int], *, source: str = "frame") -> CameraProfile:
+    def for_image_size(
+        self,
+        size: tuple[int, int],
+        *,
+        source: str = "frame",
+        hint: str = "use --camera auto to set the view up from the footage, or calibrate "
+        "this camera",
+    ) -> CameraProfile:
         """This profile for frames of ``size`` = (width, height).
 
         Same aspect ratio: scaled exactly (intrinsics and view both scale with the image).
-        Another aspect ratio means another crop or sensor mode, which no scaling fixes.
+        Another aspect ratio means another crop or sensor mode, which no scaling fixes;
+        ``hint`` says what to do then.
 
         Raises:
             ClearlaneError: the aspect ratio differs.
@@ -54,8 +62,7 @@ class CameraProfile:
         if abs(w / h - w0 / h0) > 0.01:
             raise ClearlaneError(
                 f"{source}: size {w}x{h} does not match camera profile '{self.name}' "
-                f"({w0}x{h0}, another aspect ratio); use --camera auto to set the view up "
-                "from the footage, or calibrate this camera"
+                f"({w0}x{h0}, another aspect ratio); {hint}"
             )
         s = (w / w0, h / h0)
         return CameraProfile(

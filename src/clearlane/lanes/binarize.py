@@ -106,6 +106,23 @@ class ThresholdConfig:
     dot_max_px: int = 5
     dot_stretch_px: int = 13
 
+    @property
+    def border_px(self) -> int:
+        """How far in from the view's edge the valid mask is eroded: the filters see the
+        black outside as a dark neighbour and would answer at the border."""
+        return max(self.tophat_px // 2, self.cross_gap_px + self.cross_arm_px) // 2 + 2
+
+    @property
+    def strip_pad_px(self) -> int:
+        """Padding a column strip needs beyond its band, so that the cross kernel's edge
+        effects stay outside the band."""
+        return self.cross_gap_px + self.cross_arm_px + 4
+
+    def at_row_step(self, step: int) -> ThresholdConfig:
+        """The same options for a view read at every ``step``-th row: the vertical opening
+        spans the same length of road."""
+        return replace(self, vertical_open_px=-(-self.vertical_open_px // step))
+
 
 def binarize(bev_bgr: np.ndarray, config: ThresholdConfig | None = None, **overrides) -> np.ndarray:
     """Combined binary of white and yellow markings.

@@ -140,20 +140,10 @@ class ProgressiveDetector:
         # raised bar
         self._thr = {
             "full": thr,
-            "band": replace(
-                thr, dot_contrast=0.0, vertical_open_px=-(-thr.vertical_open_px // step)
-            ),
+            "band": replace(thr, dot_contrast=0.0).at_row_step(step),
             "sensitive": replace(thr, white_peak_fraction=0.0),
         }
-        self._border = (
-            max(
-                self.threshold.tophat_px // 2,
-                self.threshold.cross_gap_px + self.threshold.cross_arm_px,
-            )
-            // 2
-            + 2
-        )
-        self._valid = self.mapper.valid_mask(margin_px=self._border)
+        self._valid = self.mapper.valid_mask(margin_px=thr.border_px)
         self._valid_band = np.ascontiguousarray(self._valid[::step])
 
     def _binarize(self, bev: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
@@ -240,8 +230,7 @@ class ProgressiveDetector:
         m = self.search.band_margin_px
         step = self.search.band_row_step
         ys = np.linspace(0, h - 1, 16)
-        # Pad beyond the band so top-hat and cross-kernel edge effects stay outside it.
-        pad = m + self.threshold.cross_gap_px + self.threshold.cross_arm_px + 4
+        pad = m + self.threshold.strip_pad_px
         spans = []
         for p in prior:
             xs = p.x_at(ys)

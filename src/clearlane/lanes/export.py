@@ -30,13 +30,11 @@ def sample_rows(
         image_width: points outside [0, width) are absent.
     """
     h = mapper.view.size_px[1]
-    # a line seen ahead of the view (a neighbouring line) keeps its quadratic that far
-    top = min(0.0, float(fit.y_span_px[0]))
-    ys_in = np.linspace(h - 1, top, 64)
+    ys_in = np.linspace(h - 1, 0, 64)
     x_in = fit.x_at(ys_in)
-    slope = 2 * fit.coeffs[0] * top + fit.coeffs[1]  # dx/dy at the top row
-    ys_out = np.linspace(top, top - extend_factor * h, 64)[1:]
-    x_out = x_in[-1] + slope * (ys_out - top)
+    slope = fit.coeffs[1]  # dx/dy at y = 0
+    ys_out = np.linspace(0, -extend_factor * h, 64)[1:]
+    x_out = x_in[-1] + slope * ys_out
     bev = np.column_stack([np.r_[x_in, x_out], np.r_[ys_in, ys_out]])
     img = mapper.bev_to_image(bev)
     # image rows fall monotonically as bird's-eye rows go far; interpolate x on rising rows

@@ -33,10 +33,6 @@ class NeighbourConfig:
             out), 0 turns the search off.
         reach_lanes: half-width of the wide bird's-eye view the search reads, in lane
             widths from the camera's axis (3: two lanes over on each side and a margin).
-        reach_ahead: its length, in lengths of the ego view: neighbouring lines enter
-            the picture further ahead than the ego lines (the near part of a line two
-            lanes over is outside the frame), so the wide view goes on ahead, short of
-            the horizon.
         search_margin: half-width of the band around a line predicted from the ego lane,
             as a fraction of the lane width (the lane widths of a road differ by ~10 %).
         band_margin_px: half-width of the band around a line's own tracked prediction.
@@ -62,7 +58,6 @@ class NeighbourConfig:
 
     count: int = 1
     reach_lanes: float = 3.0
-    reach_ahead: float = 1.0
     search_margin: float = 0.22
     band_margin_px: int = BAND_MARGIN_PX
     min_pixels: int = 50
@@ -82,21 +77,9 @@ class NeighbourConfig:
             raise ValueError("tracked_every, row_step and tracked_row_step are 1 or more")
 
 
-def _rows_ahead(mapper: BirdsEyeMapper, wanted: float) -> int:
-    """Rows to add ahead of the ego view, at most ``wanted`` and stopping where the road
-    comes within 4 % of the frame height of the horizon (pixels there are a blur, and
-    beyond it the homography maps the sky)."""
-    if wanted <= 0:
-        return 0
-    limit = mapper.horizon_row() + 0.04 * mapper.profile.image_size[1]
-    x = mapper.view.vehicle_x_px
-    ys = -np.arange(0, int(wanted) + 1, 4, dtype=float)
-    und = mapper.view.inverse @ np.vstack([np.full_like(ys, x), ys, np.ones_like(ys)])
-    rows = und[1] / und[2]
-    ok = (np.sign(und[2]) == np.sign(und[2][0])) & (rows > limit)  # not past the horizon
-    # rows fall steadily ahead; the first that is too close to the horizon ends the view
-    n = int(np.argmin(ok)) if not ok.all() else len(ys)
-    return int(-ys[n - 1]) if n else 0
+def _lane_width(left: LaneFit, right: LaneFit) -> np.ndarray:
+    """The ego lane's width along the view, as a polynomial in bird's-eye rows."""
+    return right.coeffs - left.coeffs
 
 
 def neighbour_indices(count: int) -> tuple[int, ...]:
@@ -180,44 +163,37 @@ class NeighbourSearch:
         self.height = h = view.size_px[1]
         self.lane_px = lane_px
         half = config.reach_lanes * lane_px
-        # The wide view is the ego view with columns added on both sides and rows added
-        # ahead, at the same scale: its pixel (x, y) is the ego pixel (x - dx, y - dy).
+        # The wide view is the ego view with columns added on both sides, at the same
+        # scale and rows: its pixel (x, y) is the ego pixel (x - dx, y).
         self.dx = int(np.ceil(max(0.0, half - view.vehicle_x_px)))
-        self.dy = _rows_ahead(mapper, (config.reach_ahead - 1.0) * h)
         width = int(np.ceil(view.vehicle_x_px + self.dx + half))
-        shift = np.array([[1.0, 0.0, self.dx], [0.0, 1.0, self.dy], [0.0, 0.0, 1.0]])
+        shift = np.array([[1.0, 0.0, self.dx], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
         wide = replace(
             view,
             homography=shift @ view.homography,
-            size_px=(width, h + self.dy),
+            size_px=(width, h),
             vehicle_x_px=view.vehicle_x_px + self.dx,
         )
         self.mapper = BirdsEyeMapper(replace(mapper.profile, view=wide))
         self.width = width
-        border = (
-            max(threshold.tophat_px // 2, threshold.cross_gap_px + threshold.cross_arm_px) // 2 + 2
-        )
-        valid = self.mapper.valid_mask(margin_px=border)
+        valid = self.mapper.valid_mask(margin_px=threshold.border_px)
         level = config.white_tophat
         threshold = replace(
             threshold, white_tophat_floor=level, white_tophat_min=level, white_peak_fraction=0.0
         )
         # per row step: the rows' valid mask, and the opening over the same length of road
         self._per_step = {
-            step: (
-                np.ascontiguousarray(valid[::step]),
-                replace(threshold, vertical_open_px=-(-threshold.vertical_open_px // step)),
-            )
+            step: (np.ascontiguousarray(valid[::step]), threshold.at_row_step(step))
             for step in {config.row_step, config.tracked_row_step}
         }
-        self._pad = threshold.cross_gap_px + threshold.cross_arm_px + 4
+        self._pad = threshold.strip_pad_px
 
     def predictions(
         self, left: LaneFit, right: LaneFit, priors: Mapping[int, LaneFit] | None = None
     ) -> dict[int, tuple[np.ndarray, float]]:
         """Per index, the predicted coefficients and the band's half-width in px: a line's
         own tracked prior where given, else the ego line shifted by whole lane widths."""
-        width = right.coeffs - left.coeffs  # the lane's width along the view, as a polynomial
+        width = _lane_width(left, right)
         m = self.config.search_margin * float(np.median(np.polyval(width, [0, self.height])))
         out = {}
         for index in neighbour_indices(self.config.count):
@@ -247,7 +223,7 @@ class NeighbourSearch:
         step = cfg.tracked_row_step if priors else cfg.row_step
         valid_rows, threshold = self._per_step[step]
         preds = self.predictions(left, right, priors)
-        ys = np.linspace(-self.dy, h - 1, 16)
+        ys = np.linspace(0, h - 1, 16)
         spans, order = [], []
         out: dict[int, LaneFit | FitFailure] = {}
         for index, (coeffs, margin) in preds.items():
@@ -275,16 +251,16 @@ class NeighbourSearch:
         valid = np.hstack([valid_rows[r0:r1, a:b] for a, b in spans])
         binary = cv2.min(binarize(strips, threshold), valid)
         start = 0
-        width = right.coeffs - left.coeffs
+        width = _lane_width(left, right)
         for index, (x0, x1) in zip(order, spans):
             coeffs, margin = preds[index]
             pixels = MarkingPixels(
                 binary[:, start : start + x1 - x0],
                 x_offset=x0 - self.dx,
-                shape=(h + self.dy, self.width),
+                shape=(h, self.width),
                 row_step=step,
             )
-            pixels.ys += np.int32(r0 * step - self.dy)  # to ego rows (< 0: ahead of its view)
+            pixels.ys += np.int32(r0 * step)  # the strips start at sampled row r0
             start += x1 - x0
             near = np.flatnonzero(np.abs(pixels.xs - np.polyval(coeffs, pixels.ys)) < margin)
             fit = fit_with_shape(
@@ -298,7 +274,8 @@ class NeighbourSearch:
             )
             if fit:  # inner lines come first in the order, so the one inside is known
                 inner = out.get(index - 1 if index > 0 else index + 1)
-                fit = self._check(fit, index, inner, width, left, right)
+                ego = right if index > 0 else left
+                fit = self._check(fit, index, inner, ego, width)
             out[index] = fit
         return out
 
@@ -307,9 +284,8 @@ class NeighbourSearch:
         fit: LaneFit,
         index: int,
         inner: LaneFit | FitFailure | None,
+        ego: LaneFit,
         width: np.ndarray,
-        left: LaneFit,
-        right: LaneFit,
     ) -> LaneFit | FitFailure:
         """Residual, then distance to the line inside in lane widths over its support."""
         cfg = self.config
@@ -319,13 +295,10 @@ class NeighbourSearch:
             # a line two lanes over with nothing kept between is more often a kerb, a
             # barrier or a car's edge than a lane line
             return FitFailure("no line kept inside it", fit.support)
-        if isinstance(inner, LaneFit):
-            ref, lanes = inner.coeffs, 1
-        else:
-            ref, lanes = (right.coeffs if index > 0 else left.coeffs), 1
+        ref = inner.coeffs if isinstance(inner, LaneFit) else ego.coeffs
         y = np.array(fit.y_span_px)
         gap = np.abs(np.polyval(fit.coeffs, y) - np.polyval(ref, y))
-        lane = np.abs(np.polyval(width, y)) * lanes
+        lane = np.abs(np.polyval(width, y))
         lo, hi = cfg.gap_lanes
         ratio = gap / np.maximum(lane, 1e-6)
         if ratio.min() < lo or ratio.max() > hi:

@@ -63,9 +63,7 @@ class LaneTracker:
 
     def _current(self, i: int, support: int = 0, rmse: float = 0.0) -> LaneFit | None:
         f = self._filters[i]
-        if not f.initialised:
-            return None
-        return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), support, rmse)
+        return self._fit(f, support=support, rmse=rmse) if f.initialised else None
 
     #: Beyond this many frame intervals since the last frame, the next one is searched
     #: afresh: the band around a prediction that old may miss the lines.
@@ -86,11 +84,14 @@ class LaneTracker:
             return {}
         return {i: self._fit(t.filter) for i, t in self._neighbours.items() if t.coasting == 0}
 
-    def _fit(self, f: LineKalman, like: LaneFit | None = None) -> LaneFit:
-        """The filter's line, with the support and residual of the measurement ``like``."""
-        if like is None:
-            return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), 0, 0.0)
-        return LaneFit(f.coeffs(), like.y_span_px, like.support, like.rmse_px)
+    def _fit(
+        self, f: LineKalman, like: LaneFit | None = None, *, support: int = 0, rmse: float = 0.0
+    ) -> LaneFit:
+        """The filter's line over the whole view, or over the rows, support and residual
+        of the measurement ``like``."""
+        if like is not None:
+            return LaneFit(f.coeffs(), like.y_span_px, like.support, like.rmse_px)
+        return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), support, rmse)
 
     def _track_neighbours(
         self, lines: tuple[LaneLine, ...], steps: float, measured: bool

@@ -159,7 +159,9 @@ def view_preview(
     from ..types import LANE_WIDTH_M
 
     h, w = image.shape[:2]
-    prof = profile.for_image_size((w, h), source=source)
+    prof = profile.for_image_size(
+        (w, h), source=source, hint="give a frame from the camera these road points are for"
+    )
     mapper = BirdsEyeMapper(prof)
     bw, bh = prof.view.size_px
     mx, my = prof.view.m_per_px
