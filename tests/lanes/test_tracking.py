@@ -1,11 +1,13 @@
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from clearlane.lanes.kalman import LineKalman
 from clearlane.lanes.tracker import LaneTracker
-from clearlane.types import LaneFit, Lanes, Origin
+from clearlane.types import LaneFit, LaneLine, Lanes, Origin
 from synthetic import synthetic_profile
 
 ROWS = (0.0, 240.0, 479.0)
@@ -108,3 +110,24 @@ def test_reset_forgets_the_track(tracker):
     tracker.update(lanes(0, fit(160), fit(320)))
     tracker.reset()
     assert tracker.prior() is None
+
+
+def test_carried_lines_beyond_move_with_the_ego_lane(tracker):
+    # The car drifts 4 px a frame to the left, so every line moves right by 4 px; the line
+    # beyond the right ego line is measured on frame 0 only and then carried.
+    def frame(i, measured):
+        d = 4.0 * i
+        beyond = (LaneLine(2, fit(480 + d), Origin.SEARCH, 0.8),) if measured else ()
+        return replace(lanes(i, fit(160 + d), fit(320 + d)), neighbours=beyond)
+
+    for i in range(3):
+        tracker.update(frame(i, True), neighbours_measured=True)
+    for i in range(3, 7):
+        out = tracker.update(frame(i, False), neighbours_measured=False)
+        (carried,) = out.neighbours
+        assert carried.origin is Origin.PREDICTED
+        # it keeps its place beside the ego line, which the filters follow every frame
+        gap = carried.fit.x_at(479.0) - out.right.x_at(479.0)
+        assert abs(gap - 160.0) < 2.0
+    prior = tracker.neighbour_priors()[2]
+    assert abs(prior.x_at(479.0) - out.right.x_at(479.0) - 160.0) < 2.0

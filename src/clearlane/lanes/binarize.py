@@ -179,7 +179,12 @@ def binarize(bev_bgr: np.ndarray, config: ThresholdConfig | None = None, **overr
         # Markings are coherent along the bird's-eye vertical, road texture is not:
         # averaging k rows raises a faint line's contrast over texture by about sqrt(k).
         th_red = cv2.blur(th_red, (1, int(vertical_smooth_px)))
-    typical, peak = percentile_u8(th_red, (white_percentile, white_peak_percentile))
+    if white_tophat_floor >= white_tophat_min:
+        # a fixed level (the clamp below would return white_tophat_min whatever the
+        # percentiles): the histogram is not needed
+        typical = peak = white_tophat_min
+    else:
+        typical, peak = percentile_u8(th_red, (white_percentile, white_peak_percentile))
     dot_level = int(np.clip(typical, white_tophat_floor, white_tophat_min))
     # strong paint in view raises the bar: the faint shoulders of concrete joints, which
     # the floor lets through, then fail, while the paint still passes with room to spare

@@ -10,6 +10,7 @@ lane width from the line inside it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
@@ -52,8 +53,10 @@ class NeighbourConfig:
             verdict independent of what the other strips hold).
         tracked_every: in tracked video, measure the lines beyond every n-th frame and
             carry them on their filters in between (they cost about as much as the ego
-            pair's band search; the filters' prediction over one frame is good to a
-            pixel or two).
+            pair's band search). The filters hold each line's offset from the ego line,
+            which is measured every frame, so a carried line moves with the car's drift;
+            on the Udacity clips the tracked lines stay within a median 2.1 px (5 cm) of
+            each frame's own search at 4, as close as filters of the lines' places got at 3.
     """
 
     count: int = 1
@@ -67,7 +70,7 @@ class NeighbourConfig:
     max_gap_change: float = 0.15
     row_step: int = 2
     tracked_row_step: int = 4
-    tracked_every: int = 3
+    tracked_every: int = 4
     white_tophat: int = 15
 
     def __post_init__(self) -> None:
@@ -181,12 +184,17 @@ class NeighbourSearch:
         threshold = replace(
             threshold, white_tophat_floor=level, white_tophat_min=level, white_peak_fraction=0.0
         )
-        # per row step: the rows' valid mask, and the opening over the same length of road
-        self._per_step = {
-            step: (np.ascontiguousarray(valid[::step]), threshold.at_row_step(step))
-            for step in {config.row_step, config.tracked_row_step}
-        }
+        # per row step: the rows' valid mask, the opening over the same length of road, and
+        # each column's first and last valid row (n rows and -1 where none)
+        self._per_step = {}
+        for step in {config.row_step, config.tracked_row_step}:
+            rows = np.ascontiguousarray(valid[::step])
+            seen = rows.any(axis=0)
+            first = np.where(seen, rows.argmax(axis=0), len(rows))
+            last = np.where(seen, len(rows) - 1 - rows[::-1].argmax(axis=0), -1)
+            self._per_step[step] = (rows, threshold.at_row_step(step), first, last)
         self._pad = threshold.strip_pad_px
+        self._rows16 = np.linspace(0, h - 1, 16)  # where a band's extent is sampled
 
     def predictions(
         self, left: LaneFit, right: LaneFit, priors: Mapping[int, LaneFit] | None = None
@@ -194,7 +202,7 @@ class NeighbourSearch:
         """Per index, the predicted coefficients and the band's half-width in px: a line's
         own tracked prior where given, else the ego line shifted by whole lane widths."""
         width = _lane_width(left, right)
-        m = self.config.search_margin * float(np.median(np.polyval(width, [0, self.height])))
+        m = self.config.search_margin * float(np.polyval(width, [0, self.height]).mean())
         out = {}
         for index in neighbour_indices(self.config.count):
             if priors and index in priors:
@@ -221,17 +229,16 @@ class NeighbourSearch:
         cfg, h = self.config, self.height
         # around their own tracks the lines are placed already: half the rows do
         step = cfg.tracked_row_step if priors else cfg.row_step
-        valid_rows, threshold = self._per_step[step]
+        valid_rows, threshold, first, last = self._per_step[step]
         preds = self.predictions(left, right, priors)
-        ys = np.linspace(0, h - 1, 16)
         spans, order = [], []
         out: dict[int, LaneFit | FitFailure] = {}
         for index, (coeffs, margin) in preds.items():
-            xs = np.polyval(coeffs, ys) + self.dx
+            xs = np.polyval(coeffs, self._rows16) + self.dx
             pad = margin + self._pad
-            x0 = int(np.clip(np.floor(xs.min() - pad), 0, self.width))
-            x1 = int(np.clip(np.ceil(xs.max() + pad), 0, self.width))
-            if x1 - x0 < 2 * pad or not valid_rows[:, x0:x1].any():
+            x0 = min(max(math.floor(xs.min() - pad), 0), self.width)
+            x1 = min(max(math.ceil(xs.max() + pad), 0), self.width)
+            if x1 - x0 < 2 * pad or last[x0:x1].max() < 0:
                 out[index] = FitFailure("outside the camera's view")
                 continue
             spans.append((x0, x1))
@@ -240,8 +247,8 @@ class NeighbourSearch:
             return out
         # only the rows where the camera sees any of the strips (far rows, often: the
         # near end of a line two lanes over is outside the frame)
-        seen = np.flatnonzero(np.any([valid_rows[:, a:b].any(axis=1) for a, b in spans], axis=0))
-        r0, r1 = int(seen[0]), int(seen[-1]) + 1
+        r0 = min(int(first[a:b].min()) for a, b in spans)
+        r1 = max(int(last[a:b].max()) for a, b in spans) + 1
         # The frame's edge runs through these strips. Outside it, the edge pixels go on
         # (not black), or a sliver of verge between the road and the frame's edge would
         # pass the top-hat as a thin bright line.

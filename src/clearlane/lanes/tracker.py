@@ -23,7 +23,10 @@ class LaneTracker:
 
     Lines beyond the ego pair (:attr:`Lanes.neighbours`) get a filter each, by index,
     gated and coasted the same way; they are dropped with the ego lane, since they are
-    searched from it.
+    searched from it. Their filters hold the line's offset from the ego line on its side
+    (``x_line - x_ego`` as a quadratic), not its place: when the car drifts or the road
+    bends, the ego lines, measured every frame, move the lines beyond with them, and the
+    offset (about a lane width) barely changes between the frames that measure it.
 
     Args:
         view: the bird's-eye view the fits live in.
@@ -82,42 +85,69 @@ class LaneTracker:
         (empty unless :meth:`prior` offers the pair too)."""
         if not self.trusted:
             return {}
-        return {i: self._fit(t.filter) for i, t in self._neighbours.items() if t.coasting == 0}
+        ego = (self._current(0), self._current(1))
+        return {
+            i: self._fit(t.filter, base=ego[i > 0])
+            for i, t in self._neighbours.items()
+            if t.coasting == 0
+        }
 
     def _fit(
-        self, f: LineKalman, like: LaneFit | None = None, *, support: int = 0, rmse: float = 0.0
+        self,
+        f: LineKalman,
+        like: LaneFit | None = None,
+        *,
+        base: LaneFit | None = None,
+        support: int = 0,
+        rmse: float = 0.0,
     ) -> LaneFit:
-        """The filter's line over the whole view, or over the rows, support and residual
-        of the measurement ``like``."""
+        """The filter's line (plus the line ``base`` it is an offset from) over the whole
+        view, or over the rows, support and residual of the measurement ``like``."""
+        coeffs = f.coeffs() if base is None else f.coeffs() + base.coeffs
         if like is not None:
-            return LaneFit(f.coeffs(), like.y_span_px, like.support, like.rmse_px)
-        return LaneFit(f.coeffs(), (0.0, float(self.view.size_px[1] - 1)), support, rmse)
+            return LaneFit(coeffs, like.y_span_px, like.support, like.rmse_px)
+        return LaneFit(coeffs, (0.0, float(self.view.size_px[1] - 1)), support, rmse)
 
     def _track_neighbours(
-        self, lines: tuple[LaneLine, ...], steps: float, measured: bool
+        self,
+        lines: tuple[LaneLine, ...],
+        steps: float,
+        measured: bool,
+        ego: tuple[LaneFit | None, LaneFit | None],
     ) -> tuple[LaneLine, ...]:
         """One frame of the lines beyond the pair: update, coast or drop each track.
 
+        ``ego``: this frame's tracked (left, right), which the lines' offsets are from.
         ``measured`` False: the detector did not look this frame, so the tracks are
         carried as they are (predicted, their confidence kept) rather than coasted."""
         gate = self.max_jump_px * float(np.sqrt(steps))
         seen = {}
         for ln in lines:
+            base = ego[ln.index > 0]
+            if base is None:
+                continue
+            offset = replace(ln.fit, coeffs=ln.fit.coeffs - base.coeffs)
             track = self._neighbours.get(ln.index)
-            if track is None or track.filter.innovation_px(ln.fit) <= gate:
-                seen[ln.index] = ln  # a jump coasts on the track rather than follow it
+            if track is None or track.filter.innovation_px(offset) <= gate:
+                seen[ln.index] = ln, offset  # a jump coasts on the track rather than follow it
         out = []
         for index in sorted(set(self._neighbours) | set(seen)):
+            base = ego[index > 0]
+            if base is None:  # the ego line on its side is not known yet (or any more)
+                self._neighbours.pop(index, None)
+                continue
             track = self._neighbours.get(index)
             if track is None:
                 track = self._neighbours[index] = _Track(LineKalman(self._rows, q_px=self._q_px))
             track.filter.predict(steps)
-            ln = seen.get(index)
-            if ln is not None:
-                track.filter.update(ln.fit)
+            if index in seen:
+                ln, offset = seen[index]
+                track.filter.update(offset)
                 track.coasting, track.confidence = 0, ln.confidence
                 out.append(
-                    LaneLine(index, self._fit(track.filter, ln.fit), ln.origin, ln.confidence)
+                    LaneLine(
+                        index, self._fit(track.filter, ln.fit, base=base), ln.origin, ln.confidence
+                    )
                 )
                 continue
             if measured:
@@ -126,7 +156,9 @@ class LaneTracker:
                     del self._neighbours[index]
                     continue
             conf = track.confidence * 0.6**track.coasting
-            out.append(LaneLine(index, self._fit(track.filter), Origin.PREDICTED, conf))
+            out.append(
+                LaneLine(index, self._fit(track.filter, base=base), Origin.PREDICTED, conf)
+            )
         return tuple(out)
 
     def update(
@@ -194,7 +226,9 @@ class LaneTracker:
             right=right,
             origin=origin,
             confidence=float(np.clip(conf, 0.0, 1.0)),
-            neighbours=self._track_neighbours(lanes.neighbours, steps, neighbours_measured),
+            neighbours=self._track_neighbours(
+                lanes.neighbours, steps, neighbours_measured, (left, right)
+            ),
         )
 
 
