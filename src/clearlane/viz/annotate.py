@@ -15,9 +15,30 @@ ORIGIN_COLOURS = {  # BGR
 }
 
 
-def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float) -> None:
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 4, cv2.LINE_AA)
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
+def _text(
+    img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: float
+) -> None:
+    """White text on a dark translucent box, in place; a list is one line each, one box.
+
+    ``org`` is the first line's baseline start, as for ``cv2.putText``. The box replaces a
+    thick black outline, which cost 0.36 ms a line at 720p (six times the thin text).
+    """
+    lines = [text] if isinstance(text, str) else list(text)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    (_, th), base = cv2.getTextSize("Ag", font, scale, 1)
+    step = int(th * 1.9)
+    width = max(cv2.getTextSize(t, font, scale, 1)[0][0] for t in lines)
+    pad = max(3, th // 3)
+    h, w = img.shape[:2]
+    x0, y0 = max(0, org[0] - pad), max(0, org[1] - th - pad)
+    x1 = min(w, org[0] + width + pad)
+    y1 = min(h, org[1] + (len(lines) - 1) * step + base + pad)
+    if x1 > x0 and y1 > y0:
+        box = img[y0:y1, x0:x1]
+        cv2.convertScaleAbs(box, dst=box, alpha=0.35)  # darken towards black
+    for k, t in enumerate(lines):
+        y = org[1] + k * step
+        cv2.putText(img, t, (org[0], y), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
 
 
 def annotate(
@@ -73,30 +94,24 @@ def annotate(
                 max(1, int(2 * scale)),
                 cv2.LINE_AA,
             )
-    y = int(32 * scale / 0.8)
     if lanes.found and lanes.curvature_m is not None:
         curv = "straight" if lanes.curvature_m > 5000 else f"{lanes.curvature_m:,.0f} m"
         side = "right" if (lanes.offset_m or 0) >= 0 else "left"
-        _text(out, f"curve radius {curv}", (12, y), scale)
-        _text(
-            out,
+        status = [
+            f"curve radius {curv}",
             f"{abs(lanes.offset_m or 0):.2f} m {side} of centre  width {lanes.width_m:.2f} m",
-            (12, 2 * y),
-            scale,
-        )
+        ]
     else:
-        _text(out, "no lane", (12, y), scale)
+        status = ["no lane"]
     total = sum(lanes.timings_ms.values())
-    _text(
-        out,
+    status.append(
         f"#{lanes.frame_index}  {lanes.origin.value}  conf {lanes.confidence:.2f}  "
-        f"lines {len(lanes.lines)}  {total:.1f} ms",
-        (12, 3 * y),
-        scale,
+        f"lines {len(lanes.lines)}  {total:.1f} ms"
     )
     if lanes.derained or lanes.rain_score is not None:
         rain = f"rain score {lanes.rain_score:.2f}  " if lanes.rain_score is not None else ""
-        _text(out, rain + ("derained" if lanes.derained else "not derained"), (12, 4 * y), scale)
+        status.append(rain + ("derained" if lanes.derained else "not derained"))
+    _text(out, status, (12, int(32 * scale / 0.8)), scale)
     return out
 
 

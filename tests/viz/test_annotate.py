@@ -1,0 +1,30 @@
+from __future__ import annotations
+
+import numpy as np
+
+from clearlane.pipeline import LanePipeline
+from clearlane.viz.annotate import _text, annotate
+from synthetic import render_camera_road, synthetic_profile
+
+
+def test_annotate_fills_the_lane_and_leaves_the_input_alone():
+    frame = render_camera_road()
+    before = frame.copy()
+    lanes = LanePipeline(synthetic_profile(), track=False).process(frame)
+    assert lanes.found
+    out = annotate(frame, lanes)
+    np.testing.assert_array_equal(frame, before)
+    # the middle of the lane, near the car, is tinted green; the sky is not
+    mid = np.mean([lanes.left_image[-1], lanes.right_image[-1]], axis=0).astype(int)
+    x, y = int(mid[0]), int(mid[1]) - 5
+    assert out[y, x, 1] > frame[y, x, 1] and out[y, x, 0] <= frame[y, x, 0]
+    assert np.array_equal(out[5, -5], frame[5, -5])
+
+
+def test_text_box_darkens_behind_white_text_and_clips_at_the_edge():
+    img = np.full((60, 120, 3), 200, np.uint8)
+    _text(img, ["a line far wider than this little image", "two"], (10, 20), 0.5)
+    box = img[8:40, 5:115]
+    assert box.min() < 100  # darkened (and no outline pixels needed)
+    assert box.max() > 240  # white text on it (anti-aliased)
+    assert np.all(img[-5:] == 200)  # below the box untouched
