@@ -11,11 +11,18 @@ On udacity/clips/project_video_short.mp4 (200 frames, 1280x720), in one process,
 - end to end through the library (what the commands run), the rows taking turns in each
   repeat: ``detect`` with the annotated video, with ``--video-scale 0.5``, with
   ``--no-video``; ``run --derain rrbc_fast`` (side by side video and report); ``run`` with
-  its default ``auto`` on this dry clip;
+  its default ``auto`` on this dry clip; and, as the yardstick, the naive pipeline (below),
+  with each row's ratio to it;
 - scaling: the same clip resized to 640x360, 1920x1080 and 3840x2160 (60 frames each),
   ``detect`` with video in a fresh process each: frames/s, ms per stage and peak memory;
   and clip length: the clip looped to 720 and 2880 frames, peak memory of ``detect``.
 Writes results/video_path.json. ``--quick`` skips the scaling part.
+
+The naive pipeline is the chapter's method written frame by frame the way tutorials do:
+``cv2.VideoCapture``, ``cv2.undistort`` and ``cv2.warpPerspective`` on the whole frame,
+the same thresholds, a histogram and sliding windows from scratch on every frame, no
+tracking and no output at all. It shares clearlane's thresholds and fits, so the ratio
+measures the engineering (fused maps, bands, tracking, threads), not a different method.
 """
 
 from __future__ import annotations
@@ -44,6 +51,8 @@ from clearlane.viz.annotate import annotate, side_by_side
 from common import parse_args, short_clip
 
 PRESETS = ("veryfast", "superfast", "ultrafast")
+#: (preset, crf) rows of the encoder table beyond crf 23
+CRF_ROWS = (("ultrafast", 26), ("ultrafast", 28))
 
 
 def per_frame_ms(fn, n: int, repeats: int) -> float:
@@ -55,8 +64,8 @@ def per_frame_ms(fn, n: int, repeats: int) -> float:
     return round(1000 * statistics.median(times) / n, 3)
 
 
-def encode(frames, preset: str, path: Path) -> None:
-    with writers.VideoWriter(path, fps=25, preset=preset) as w:
+def encode(frames, preset: str, path: Path, crf: int = 23) -> None:
+    with writers.VideoWriter(path, fps=25, preset=preset, crf=crf) as w:
         for f in frames:
             w.write(f)
 
@@ -65,6 +74,38 @@ def quality_db(path: Path, drawn) -> float:
     """Mean Y-PSNR of the decoded video against the frames that were encoded."""
     got = [f.image for f in iter_frames(path)]
     return round(float(np.mean([psnr(a, b, y_channel=True) for a, b in zip(got, drawn)])), 2)
+
+
+def naive_fps(clip: Path) -> float:
+    """Frames/s of the naive pipeline (module docstring) over the whole clip."""
+    from clearlane.lanes.binarize import binarize
+    from clearlane.lanes.search import (
+        MarkingPixels,
+        fit_lane,
+        histogram_bases,
+        sliding_window_search,
+    )
+
+    cap = cv2.VideoCapture(str(clip))
+    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    prof = LanePipeline("udacity").camera.for_image_size((w, h))
+    k, dist = prof.calibration.camera_matrix, prof.calibration.dist_coeffs
+    view = prof.view
+    lane_px = 3.7 / view.m_per_px[0]
+    n, t0 = 0, time.perf_counter()
+    while True:
+        ok, image = cap.read()
+        if not ok:
+            break
+        bev = cv2.warpPerspective(cv2.undistort(image, k, dist), view.homography, view.size_px)
+        pixels = MarkingPixels(binarize(bev))
+        for base in histogram_bases(pixels, center_x=view.vehicle_x_px, lane_px=lane_px):
+            if base is not None:
+                idx = sliding_window_search(pixels, base)
+                fit_lane(pixels.xs[idx], pixels.ys[idx], image_height=view.size_px[1])
+        n += 1
+    cap.release()
+    return n / (time.perf_counter() - t0)
 
 
 def write_clip(frames, size: tuple[int, int], path: Path) -> Path:
@@ -171,6 +212,14 @@ def main() -> None:
                 "kb_per_frame": round(path.stat().st_size / n / 1000, 1),
                 "psnr_y_db": quality_db(path, drawn),
             }
+        for preset, crf in CRF_ROWS:
+            path = tmp / f"{preset}{crf}.mp4"
+            t = per_frame_ms(lambda p=preset, c=crf, f=path: encode(drawn, p, f, c), n, 1)
+            res["x264"][f"{preset} crf {crf}"] = {
+                "ms_per_frame": t,
+                "kb_per_frame": round(path.stat().st_size / n / 1000, 1),
+                "psnr_y_db": quality_db(path, drawn),
+            }
         print(json.dumps(res, indent=2), file=sys.stderr)
 
         rows = {
@@ -189,13 +238,22 @@ def main() -> None:
             "run (auto, dry clip; panels + report)": RunOptions(camera="udacity"),
         }
         e2e: dict[str, list[float]] = {k: [] for k in rows}
+        e2e["naive pipeline, no output"] = []
         for rep in range(args.repeats):
             for k, opts in rows.items():
                 t0 = time.perf_counter()
                 run_clip(clip, tmp / f"e{rep}{len(e2e[k])}{hash(k) % 1000}", opts)
                 e2e[k].append(n / (time.perf_counter() - t0))
+            e2e["naive pipeline, no output"].append(naive_fps(clip))
         res["end_to_end_fps"] = {k: round(statistics.median(v), 1) for k, v in e2e.items()}
         res["end_to_end_runs"] = {k: [round(x, 1) for x in v] for k, v in e2e.items()}
+        # each repeat's ratio to the naive run beside it, then the median
+        naive = e2e["naive pipeline, no output"]
+        res["end_to_end_x_naive"] = {
+            k: round(statistics.median(a / b for a, b in zip(v, naive)), 2)
+            for k, v in e2e.items()
+            if k != "naive pipeline, no output"
+        }
         print(json.dumps(res["end_to_end_fps"], indent=2), file=sys.stderr)
 
         if not args.quick:
