@@ -140,6 +140,9 @@ class Derainer:
             so.intra_op_num_threads = threads
             if threads == 1:
                 so.inter_op_num_threads = 1
+        # No spinning between runs: in a video run the pool's idle threads would spin on
+        # the cores the decoder, the detector and the encoder need between frames.
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             from ..device import session
 
