@@ -15,6 +15,7 @@ def sample_rows(
     rows_px: np.ndarray,
     *,
     extend_factor: float = 3.0,
+    near_factor: float = 0.25,
     image_width: int,
 ) -> np.ndarray:
     """x in image pixels of a bird's-eye fit at the given image rows; -2 where absent.
@@ -22,11 +23,16 @@ def sample_rows(
     Inside the bird's-eye view the quadratic is used; beyond its far end the line goes on
     along its tangent at the far row, up to ``extend_factor`` view lengths further ahead
     (a quadratic fitted over 15-30 m diverges if extrapolated; the tangent does not).
+    Before its near end, the same along the tangent at the near row, up to
+    ``near_factor`` view lengths nearer, and never past the camera: a view that starts a
+    little above the frame's bottom (``--camera auto`` keeps clear of a bonnet) would
+    otherwise leave the lines' nearest image rows empty.
 
     Args:
         fit: the line in bird's-eye pixels.
         rows_px: (N,) image rows.
-        extend_factor: how far past the view to extend, in view lengths.
+        extend_factor, near_factor: how far past the view's far and near ends to extend,
+            in view lengths.
         image_width: points outside [0, width) are absent.
     """
     h = mapper.view.size_px[1]
@@ -35,11 +41,19 @@ def sample_rows(
     slope = fit.coeffs[1]  # dx/dy at y = 0
     ys_out = np.linspace(0, -extend_factor * h, 64)[1:]
     x_out = x_in[-1] + slope * ys_out
-    bev = np.column_stack([np.r_[x_in, x_out], np.r_[ys_in, ys_out]])
+    near_slope = 2 * fit.coeffs[0] * (h - 1) + fit.coeffs[1]
+    ys_near = np.linspace(h - 1 + near_factor * h, h - 1, 16)[:-1]
+    x_near = x_in[0] + near_slope * (ys_near - (h - 1))
+    bev = np.column_stack([np.r_[x_near, x_in, x_out], np.r_[ys_near, ys_in, ys_out]])
     img = mapper.bev_to_image(bev)
-    # image rows fall monotonically as bird's-eye rows go far; interpolate x on rising rows
+    # image rows fall monotonically as bird's-eye rows go far; interpolate x on rising
+    # rows, and stop where they stop rising (points past the camera fold back)
     yi, xi = img[::-1, 1], img[::-1, 0]
-    keep = np.r_[True, np.diff(yi) > 0]
+    keep = np.isfinite(yi) & np.isfinite(xi) & np.r_[True, np.diff(yi) > 0]
+    n_far = len(ys_out) + len(ys_in)  # the near extension comes last in this order
+    bad = np.flatnonzero(~keep[n_far:])
+    if bad.size:
+        keep[n_far + bad[0] :] = False
     yi, xi = yi[keep], xi[keep]
     rows = np.asarray(rows_px, float)
     x = np.interp(rows, yi, xi, left=np.nan, right=np.nan)
