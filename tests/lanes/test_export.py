@@ -37,9 +37,9 @@ def test_a_straight_line_goes_on_exactly_below_the_view():
 
 
 def test_the_near_extension_never_folds_back_past_the_camera():
-    mapper, w, h, iw, ih, near_row = _setup()
+    mapper, w, h, iw, _, _ = _setup()
     fit = LaneFit(np.array([1e-4, -0.02, 0.6 * w]), (0.0, h - 1.0), 800, 1.0)
-    rows = np.arange(0, ih, 1, dtype=float)
+    rows = np.arange(0, mapper.profile.image_size[1], 1, dtype=float)
     got = sample_rows(fit, mapper, rows, image_width=iw, near_factor=100.0)
     seen = np.flatnonzero(got != ABSENT)
     # one unbroken run of rows, and x moves smoothly along it (no jump from a point

@@ -156,9 +156,7 @@ class LaneTracker:
                     del self._neighbours[index]
                     continue
             conf = track.confidence * 0.6**track.coasting
-            out.append(
-                LaneLine(index, self._fit(track.filter, base=base), Origin.PREDICTED, conf)
-            )
+            out.append(LaneLine(index, self._fit(track.filter, base=base), Origin.PREDICTED, conf))
         return tuple(out)
 
     def update(

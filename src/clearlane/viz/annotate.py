@@ -15,9 +15,7 @@ ORIGIN_COLOURS = {  # BGR
 }
 
 
-def _text(
-    img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: float
-) -> None:
+def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: float) -> None:
     """White text on a dark translucent box, in place; a list is one line each, one box.
 
     ``org`` is the first line's baseline start, as for ``cv2.putText``. The box replaces a

@@ -17,6 +17,7 @@ def timeline_plot(path: str | Path, records: Sequence[dict]) -> Path:
     """Curvature radius, offset, confidence and rain score against the frame index
     (four stacked panels sharing the x axis); frames without lanes leave gaps."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -49,10 +50,18 @@ def timeline_plot(path: str | Path, records: Sequence[dict]) -> Path:
             ax.set_ylim(-0.05, 1.05)
         if log and np.isfinite(y).any():
             ax.set_yscale("log")
+            # labelled 1-2-5 ticks instead of a log axis's minor ticks, which were most
+            # of the plot's cost
+            ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("frame")
-    fig.tight_layout()
+    # fixed margins: tight_layout measured every tick label, half of the plot's time
+    fig.subplots_adjust(
+        left=0.09, right=0.985, top=0.98, bottom=0.6 / fig.get_figheight(), hspace=0.12
+    )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
