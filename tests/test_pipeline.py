@@ -110,3 +110,33 @@ def test_bad_derain_options_are_refused():
         LanePipeline("udacity", derain="rrbc_fast", derain_scale=3.0)
     with pytest.raises(ClearlaneError, match="unknown model"):
         LanePipeline("udacity", derain="no_such_model")
+
+
+def test_the_network_running_a_frame_ahead_changes_nothing_but_the_time(samples):
+    # rainy frames of a clip: run() prepares each next frame's deraining on a worker
+    # thread; the lanes must be those of the plain frame-by-frame loop, in order
+    from clearlane.io.sources import Frame
+
+    frames = [
+        Frame(f.index, synthesize(f.image, "heavy", seed=f.index).rainy, f.name)
+        for f in iter_frames(samples / "udacity_clip.mp4")
+        if f.index < 8
+    ]
+    plain = LanePipeline("udacity", derain="rrbc_fast")
+    want = [plain.process_frame(f.image, f.index)[0] for f in frames]
+    ahead = LanePipeline("udacity", derain="rrbc_fast")
+    got = list(ahead.run(frames))
+    assert [r.frame.index for r in got] == list(range(8))
+    for w, g in zip(want, got):
+        assert g.lanes.derained and g.derained_image is not None
+        np.testing.assert_allclose(g.lanes.left.coeffs, w.left.coeffs, rtol=1e-9, atol=1e-9)
+        assert g.lanes.offset_m == pytest.approx(w.offset_m)
+
+
+def test_a_refused_frame_in_the_prepared_stage_reaches_the_caller(frame):
+    from clearlane.io.sources import Frame
+
+    pipe = LanePipeline("udacity", derain="rrbc_fast")
+    odd = np.zeros((100, 333, 3), np.uint8)  # another aspect ratio than the profile's
+    with pytest.raises(ClearlaneError, match="--camera auto"):
+        list(pipe.run([Frame(0, frame, "a"), Frame(1, odd, "b")]))

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -20,6 +22,14 @@ from .types import Lanes
 
 METHODS = ("progressive", "basic")
 DERAIN_REGIONS = ("road", "full")
+
+
+class Prepared(NamedTuple):
+    """A frame's stages before detection (:meth:`LanePipeline.prepare`)."""
+
+    rain_score: float | None
+    derained: np.ndarray | None
+    timings_ms: dict
 
 
 @dataclass(frozen=True)
@@ -158,6 +168,7 @@ class LanePipeline:
         elif self.derain not in (None, "none", ""):
             self.derainer = Derainer(self.derain, device=self.device)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
+        self._lock = threading.RLock()
         self._detectors: dict[tuple[int, int], ProgressiveDetector | BasicDetector] = {}
         self._size: tuple[int, int] | None = None
         self.tracker: LaneTracker | None = None
@@ -167,11 +178,12 @@ class LanePipeline:
 
     def detector_for(self, size: tuple[int, int], *, source: str = "frame"):
         """The detector for frames of ``size`` (built once per size; maps are cached)."""
-        if size not in self._detectors:
-            profile = self.camera.for_image_size(size, source=source)
-            cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
-            self._detectors[size] = cls(profile, **self.detector_options)
-        return self._detectors[size]
+        with self._lock:  # :meth:`ahead`'s worker may ask for it too
+            if size not in self._detectors:
+                profile = self.camera.for_image_size(size, source=source)
+                cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
+                self._detectors[size] = cls(profile, **self.detector_options)
+            return self._detectors[size]
 
     def set_camera(self, camera: CameraProfile | str) -> None:
         """Detect with another profile from the next frame on (``--camera auto`` re-estimates
@@ -192,15 +204,16 @@ class LanePipeline:
     def road_box(self, size: tuple[int, int]) -> tuple[int, int, int, int]:
         """The image box the detector reads at frame ``size`` (whole frame for ``full`` or
         the basic detector, whose region of interest is the profile's road too)."""
-        if size not in self._boxes:
-            det = self.detector_for(size)
-            mapper = getattr(det, "mapper", None)
-            if self.derain_region == "full" or mapper is None:
-                self._boxes[size] = (0, 0, *size)
-            else:
-                margin = self.derainer.margin_px if self.derainer else 0
-                self._boxes[size] = mapper.source_box(margin_px=margin)
-        return self._boxes[size]
+        with self._lock:
+            if size not in self._boxes:
+                det = self.detector_for(size)
+                mapper = getattr(det, "mapper", None)
+                if self.derain_region == "full" or mapper is None:
+                    self._boxes[size] = (0, 0, *size)
+                else:
+                    margin = self.derainer.margin_px if self.derainer else 0
+                    self._boxes[size] = mapper.source_box(margin_px=margin)
+            return self._boxes[size]
 
     def process(self, image: np.ndarray, frame_index: int = 0, *, source: str = "frame") -> Lanes:
         """Lanes of one (H, W, 3) uint8 BGR frame, tracked against the previous ones."""
@@ -222,25 +235,12 @@ class LanePipeline:
         self._gaps = [*self._gaps[-30:], gap]
         return max(1.0, gap / nominal)
 
-    def process_frame(
-        self,
-        image: np.ndarray,
-        frame_index: int = 0,
-        *,
-        source: str = "frame",
-        stamp_ns: int | None = None,
-    ) -> tuple[Lanes, np.ndarray | None]:
-        """(lanes, the derained image or None) of one (H, W, 3) uint8 BGR frame.
-
-        ``stamp_ns``, when the frames have times (video, robot logs), makes tracking use the
-        real gaps between frames: see :meth:`steps` and :meth:`LaneTracker.update`."""
-        steps = self.steps(stamp_ns)
+    def prepare(self, image: np.ndarray, *, source: str = "frame") -> Prepared:
+        """The stages before detection, in frame order: the rain score (``auto``) and the
+        network. Separate so that :meth:`ahead` can run them for the next frame while the
+        detector, the drawing and the encoder work on this one."""
         size = (image.shape[1], image.shape[0])
-        det = self.detector_for(size, source=source)
-        if size != self._size:
-            self._size = size
-            self.tracker = LaneTracker(det.view) if self.track else None
-        pre, t = StageTimer(), StageTimer()
+        pre = StageTimer()
         score, derained = None, None
         if self.derainer is not None:
             rainy = True
@@ -250,11 +250,56 @@ class LanePipeline:
                 if score is None:  # not a scoring frame: no stage ran
                     del pre.ms["rain_score"]
             if rainy:
+                self.detector_for(size, source=source)  # a frame of a refused size says so
                 native = self.derain_scale * self.camera.image_size[0] / size[0]
                 with pre("derain"):
                     derained = derain_box(
                         self.derainer, image, self.road_box(size), scale=min(native, 4.0)
                     )
+        return Prepared(score, derained, pre.ms)
+
+    def ahead(self, frames: Iterable[Frame], *, buffer: int = 2) -> Iterator[tuple]:
+        """``(frame, prepared)`` in order, with :meth:`prepare` of the next ``buffer``
+        frames running on a worker thread (the network releases the GIL): in a video run
+        with a derainer the network overlaps the detector, the drawing and the encoder
+        across frames, in order, with at most ``buffer`` frames held. Without a derainer,
+        or under a one-thread budget, ``prepared`` is None (``process_frame`` prepares in
+        line)."""
+        from .io.sources import run_ahead
+
+        if self.derainer is None:
+            yield from ((f, None) for f in frames)
+            return
+        it = iter(frames)
+
+        def items():
+            for f in it:
+                yield f, self.prepare(f.image, source=f.name)
+
+        yield from run_ahead(items, buffer=buffer, close=lambda: None)
+
+    def process_frame(
+        self,
+        image: np.ndarray,
+        frame_index: int = 0,
+        *,
+        source: str = "frame",
+        stamp_ns: int | None = None,
+        prepared: Prepared | None = None,
+    ) -> tuple[Lanes, np.ndarray | None]:
+        """(lanes, the derained image or None) of one (H, W, 3) uint8 BGR frame.
+
+        ``stamp_ns``, when the frames have times (video, robot logs), makes tracking use the
+        real gaps between frames: see :meth:`steps` and :meth:`LaneTracker.update`.
+        ``prepared``: this frame's :meth:`prepare` when it already ran (:meth:`ahead`)."""
+        steps = self.steps(stamp_ns)
+        size = (image.shape[1], image.shape[0])
+        det = self.detector_for(size, source=source)
+        if size != self._size:
+            self._size = size
+            self.tracker = LaneTracker(det.view) if self.track else None
+        pre, t = StageTimer(), StageTimer()
+        score, derained, pre_ms = prepared or self.prepare(image, source=source)
         tracked = self.tracker is not None and self.method == "progressive"
         prior = self.tracker.prior(steps) if tracked else None
         beyond = self.tracker.neighbour_priors() if prior is not None else None
@@ -290,7 +335,7 @@ class LanePipeline:
             lanes = describe(lanes, det.mapper)
         lanes = replace(
             lanes,
-            timings_ms={**pre.ms, **lanes.timings_ms, **t.ms},
+            timings_ms={**pre_ms, **pre.ms, **lanes.timings_ms, **t.ms},
             rain_score=score,
             derained=derained is not None,
             derain_ran=ran,
@@ -298,9 +343,14 @@ class LanePipeline:
         return lanes, derained
 
     def run(self, frames: Iterable[Frame]) -> Iterator[FrameResult]:
-        """Generator of :class:`FrameResult` in frame order."""
-        for frame in frames:
+        """Generator of :class:`FrameResult` in frame order (with a derainer, the network
+        runs a frame ahead: :meth:`ahead`)."""
+        for frame, prepared in self.ahead(frames):
             lanes, derained = self.process_frame(
-                frame.image, frame.index, source=frame.name, stamp_ns=frame.stamp_ns
+                frame.image,
+                frame.index,
+                source=frame.name,
+                stamp_ns=frame.stamp_ns,
+                prepared=prepared,
             )
             yield FrameResult(frame, lanes, derained)

@@ -316,10 +316,14 @@ def run_to_outputs(
     complete = False
     try:
         try:
-            for frame in frames:
+            for frame, prepared in pipe.ahead(frames):
                 t0 = time.perf_counter()
                 lanes, derained = pipe.process_frame(
-                    frame.image, frame.index, source=f"{src}: {frame.name}", stamp_ns=frame.stamp_ns
+                    frame.image,
+                    frame.index,
+                    source=f"{src}: {frame.name}",
+                    stamp_ns=frame.stamp_ns,
+                    prepared=prepared,
                 )
                 record = stats.add(frame, lanes, time.perf_counter() - t0)
                 if watch is not None and watch.update(frame.image, lanes):
