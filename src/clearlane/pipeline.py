@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -237,46 +239,79 @@ class LanePipeline:
 
     def prepare(self, image: np.ndarray, *, source: str = "frame") -> Prepared:
         """The stages before detection, in frame order: the rain score (``auto``) and the
-        network. Separate so that :meth:`ahead` can run them for the next frame while the
+        network. Separate so that :meth:`ahead` can run them for the next frames while the
         detector, the drawing and the encoder work on this one."""
-        size = (image.shape[1], image.shape[0])
+        rainy, score, ms = self._gate(image)
+        derained = self._derain(image, self.derainer, ms, source=source) if rainy else None
+        return Prepared(score, derained, ms)
+
+    def _gate(self, image: np.ndarray) -> tuple[bool, float | None, dict]:
+        """(derain this frame?, its rain score or None, stage times): stateful, so it runs
+        in frame order."""
+        if self.derainer is None:
+            return False, None, {}
+        if self.rain_gate is None:
+            return True, None, {}
         pre = StageTimer()
-        score, derained = None, None
-        if self.derainer is not None:
-            rainy = True
-            if self.rain_gate is not None:
-                with pre("rain_score"):
-                    rainy, score = self.rain_gate(image)
-                if score is None:  # not a scoring frame: no stage ran
-                    del pre.ms["rain_score"]
-            if rainy:
-                self.detector_for(size, source=source)  # a frame of a refused size says so
-                native = self.derain_scale * self.camera.image_size[0] / size[0]
-                with pre("derain"):
-                    derained = derain_box(
-                        self.derainer, image, self.road_box(size), scale=min(native, 4.0)
-                    )
-        return Prepared(score, derained, pre.ms)
+        with pre("rain_score"):
+            rainy, score = self.rain_gate(image)
+        if score is None:  # not a scoring frame: no stage ran
+            del pre.ms["rain_score"]
+        return rainy, score, pre.ms
+
+    def _derain(
+        self, image: np.ndarray, derainer: Derainer, ms: dict, *, source: str
+    ) -> np.ndarray:
+        size = (image.shape[1], image.shape[0])
+        self.detector_for(size, source=source)  # a frame of a refused size says so
+        native = self.derain_scale * self.camera.image_size[0] / size[0]
+        t = StageTimer()
+        with t("derain"):
+            out = derain_box(derainer, image, self.road_box(size), scale=min(native, 4.0))
+        ms.update(t.ms)
+        return out
 
     def ahead(self, frames: Iterable[Frame], *, buffer: int = 2) -> Iterator[tuple]:
-        """``(frame, prepared)`` in order, with :meth:`prepare` of the next ``buffer``
-        frames running on a worker thread (the network releases the GIL): in a video run
-        with a derainer the network overlaps the detector, the drawing and the encoder
-        across frames, in order, with at most ``buffer`` frames held. Without a derainer,
-        or under a one-thread budget, ``prepared`` is None (``process_frame`` prepares in
-        line)."""
+        """``(frame, prepared)`` in order, the next frames' :meth:`prepare` running on
+        worker threads (onnxruntime releases the GIL), at most ``buffer`` frames ahead: in
+        a video run with a derainer the network overlaps the detector, the drawing and the
+        encoder. On two or more cores two frames are derained side by side, each on a
+        one-thread session: on two cores that beat one two-thread session (106 ms of CPU a
+        road box against 120; ``run --derain rrbc_fast`` 13.8-15.6 against 10.5-11.5
+        frames/s in one sitting). Without a derainer ``prepared`` is None
+        (``process_frame`` prepares in line); under a one-thread budget all runs in line.
+        """
         from .io.sources import run_ahead
+        from .threads import thread_limit
 
         if self.derainer is None:
             yield from ((f, None) for f in frames)
             return
         it = iter(frames)
+        limit = thread_limit()
+        workers = min(2, limit or len(os.sched_getaffinity(0)))
+        if workers < 2:
 
-        def items():
+            def one_by_one():
+                for f in it:
+                    yield f, self.prepare(f.image, source=f.name)
+
+            yield from run_ahead(one_by_one, buffer=buffer, close=lambda: None)
+            return
+        net = self.derainer.with_threads(1)
+        pool = ThreadPoolExecutor(workers, thread_name_prefix="clearlane-derain")
+
+        def submitted():
             for f in it:
-                yield f, self.prepare(f.image, source=f.name)
+                rainy, score, ms = self._gate(f.image)
+                job = pool.submit(self._derain, f.image, net, ms, source=f.name) if rainy else None
+                yield f, score, job, ms
 
-        yield from run_ahead(items, buffer=buffer, close=lambda: None)
+        try:
+            for f, score, job, ms in run_ahead(submitted, buffer=buffer, close=lambda: None):
+                yield f, Prepared(score, job.result() if job is not None else None, ms)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def process_frame(
         self,

@@ -174,3 +174,11 @@ def test_memory_of_a_tiled_image_is_bounded_by_the_tile(samples):
     assert out.shape == img.shape
     # the output (17 MB) plus a few 256 px float tiles; one float copy would be 69 MB
     assert peak < img.nbytes + 30e6, peak / 1e6
+
+
+def test_a_copy_on_its_own_threads_gives_the_same_layer(net):
+    one = net.with_threads(1)
+    assert one._session is None and one.threads == 1 and net.threads != 1
+    img = (np.random.default_rng(3).random((64, 96, 3)) * 255).astype(np.uint8)
+    np.testing.assert_allclose(one.rain_layer(img), net.rain_layer(img), atol=1e-5)
+    assert one.session is not net.session

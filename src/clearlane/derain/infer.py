@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 from importlib import resources
 from pathlib import Path
@@ -108,6 +109,13 @@ class Derainer:
         self.tile_px = tile_px
         self.rgb = inp.get("colour_order", "RGB") == "RGB"
         self._session = None if lazy else self._load()
+
+    def with_threads(self, threads: int) -> Derainer:
+        """The same model and device on its own session of ``threads`` intra-op threads,
+        built on first use; one session may run on several threads at once."""
+        other = copy.copy(self)
+        other.threads, other._session = threads, None
+        return other
 
     @property
     def providers(self) -> list[str]:
