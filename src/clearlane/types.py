@@ -28,6 +28,14 @@ class Origin(StrEnum):
     NONE = "none"  # nothing trusted
 
 
+def quadratic(coeffs: np.ndarray, y: np.ndarray | float) -> np.ndarray:
+    """``a y^2 + b y + c`` for ``coeffs = (a, b, c)``: Horner's rule as ``np.polyval``
+    computes it (the same bits), without its per-call conversions (a few dozen calls a
+    frame)."""
+    a, b, c = coeffs
+    return (a * y + b) * y + c
+
+
 @dataclass(frozen=True)
 class LaneFit:
     """A 2nd-order fit ``x = a*y**2 + b*y + c`` in bird's-eye pixels (chapter Sect. 3.2.5).
@@ -46,7 +54,7 @@ class LaneFit:
 
     def x_at(self, y_px: np.ndarray | float) -> np.ndarray:
         """x (bird's-eye px) of the line at rows ``y_px``."""
-        return np.polyval(self.coeffs, y_px)
+        return quadratic(self.coeffs, y_px)
 
     def __bool__(self) -> bool:
         return True

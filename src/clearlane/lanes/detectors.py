@@ -6,6 +6,7 @@ image and returns a :class:`~clearlane.types.Lanes` with fits in bird's-eye pixe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -15,7 +16,7 @@ from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
 from ..types import LANE_WIDTH_M, FitFailure, LaneFit, LaneLine, Lanes, Origin
 from .binarize import ThresholdConfig, binarize
-from .geometry import PairCheckConfig, check_pair, lane_metrics
+from .geometry import PairCheckConfig, check_pair, even_rows, lane_metrics
 from .neighbours import NeighbourConfig, NeighbourSearch
 from .search import (
     BAND_MARGIN_PX,
@@ -76,7 +77,7 @@ def side_confidence(fit: LaneFit | None) -> float:
 def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lanes:
     """Fill in metric geometry and image-space polylines from the bird's-eye fits."""
     view = mapper.view
-    ys = np.linspace(0, view.size_px[1] - 1, n_points)
+    ys = even_rows(view.size_px[1], n_points)
     fits = [lanes.left, lanes.right, *(ln.fit for ln in lanes.neighbours)]
     known = [f for f in fits if f is not None]
     # every line in one mapping call: its per-call cost is most of a polyline's
@@ -229,15 +230,15 @@ class ProgressiveDetector:
         w, h = self.view.size_px
         m = self.search.band_margin_px
         step = self.search.band_row_step
-        ys = np.linspace(0, h - 1, 16)
+        ys = even_rows(h, 16)
         pad = m + self.threshold.strip_pad_px
         spans = []
         for p in prior:
             xs = p.x_at(ys)
             spans.append(
                 (
-                    int(np.clip(np.floor(xs.min()) - pad, 0, w)),
-                    int(np.clip(np.ceil(xs.max()) + pad, 0, w)),
+                    min(max(math.floor(xs.min()) - pad, 0), w),
+                    min(max(math.ceil(xs.max()) + pad, 0), w),
                 )
             )
         if any(x1 - x0 < 2 * pad for x0, x1 in spans):

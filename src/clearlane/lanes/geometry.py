@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,13 +61,21 @@ def lane_metrics(left: LaneFit, right: LaneFit, view: BirdsEyeView) -> tuple[flo
     return radius, (view.vehicle_x_px - 0.5 * (xl + xr)) * sx, (xr - xl) * sx
 
 
+@functools.lru_cache(maxsize=64)
+def even_rows(height_px: int, n: int) -> np.ndarray:
+    """``np.linspace(0, height_px - 1, n)``, made once per size (read-only)."""
+    rows = np.linspace(0, height_px - 1, n)
+    rows.flags.writeable = False
+    return rows
+
+
 def check_pair(
     left: LaneFit, right: LaneFit, view: BirdsEyeView, config: PairCheckConfig = PairCheckConfig()
 ) -> GateResult:
     """The sanity gate: width in metres, near-parallel sides, agreeing curvature."""
     h = view.size_px[1]
     sx = view.m_per_px[0]
-    ys = np.linspace(0, h - 1, 8)
+    ys = even_rows(h, 8)
     widths = (right.x_at(ys) - left.x_at(ys)) * sx
     near = float(widths[-1])
     lo, hi = config.width_m

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from ..camera.profile import BirdsEyeMapper
-from ..types import FitFailure, LaneFit
+from ..types import FitFailure, LaneFit, quadratic
 from .binarize import ThresholdConfig, binarize
 from .search import BAND_MARGIN_PX, MarkingPixels, _raw_coeffs, _robust_lstsq, too_little
 
@@ -202,7 +202,7 @@ class NeighbourSearch:
         """Per index, the predicted coefficients and the band's half-width in px: a line's
         own tracked prior where given, else the ego line shifted by whole lane widths."""
         width = _lane_width(left, right)
-        m = self.config.search_margin * float(np.polyval(width, [0, self.height]).mean())
+        m = self.config.search_margin * float(quadratic(width, np.array([0.0, self.height])).mean())
         out = {}
         for index in neighbour_indices(self.config.count):
             if priors and index in priors:
@@ -234,7 +234,7 @@ class NeighbourSearch:
         spans, order = [], []
         out: dict[int, LaneFit | FitFailure] = {}
         for index, (coeffs, margin) in preds.items():
-            xs = np.polyval(coeffs, self._rows16) + self.dx
+            xs = quadratic(coeffs, self._rows16) + self.dx
             pad = margin + self._pad
             x0 = min(max(math.floor(xs.min() - pad), 0), self.width)
             x1 = min(max(math.ceil(xs.max() + pad), 0), self.width)
@@ -269,7 +269,7 @@ class NeighbourSearch:
             )
             pixels.ys += np.int32(r0 * step)  # the strips start at sampled row r0
             start += x1 - x0
-            near = np.flatnonzero(np.abs(pixels.xs - np.polyval(coeffs, pixels.ys)) < margin)
+            near = np.flatnonzero(np.abs(pixels.xs - quadratic(coeffs, pixels.ys)) < margin)
             fit = fit_with_shape(
                 pixels.xs[near],
                 pixels.ys[near],
@@ -304,8 +304,8 @@ class NeighbourSearch:
             return FitFailure("no line kept inside it", fit.support)
         ref = inner.coeffs if isinstance(inner, LaneFit) else ego.coeffs
         y = np.array(fit.y_span_px)
-        gap = np.abs(np.polyval(fit.coeffs, y) - np.polyval(ref, y))
-        lane = np.abs(np.polyval(width, y))
+        gap = np.abs(quadratic(fit.coeffs, y) - quadratic(ref, y))
+        lane = np.abs(quadratic(width, y))
         lo, hi = cfg.gap_lanes
         ratio = gap / np.maximum(lane, 1e-6)
         if ratio.min() < lo or ratio.max() > hi:

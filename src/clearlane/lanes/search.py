@@ -159,7 +159,7 @@ def band_search(
 
     Used when the previous frame was trusted: one vectorised test, no windows.
     """
-    return np.flatnonzero(np.abs(pixels.xs - np.polyval(prior.coeffs, pixels.ys)) < margin_px)
+    return np.flatnonzero(np.abs(pixels.xs - prior.x_at(pixels.ys)) < margin_px)
 
 
 def too_little(
