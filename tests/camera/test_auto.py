@@ -128,3 +128,24 @@ def test_sample_frames_spreads_through_a_clip_and_a_folder(samples):
     assert 1 <= len(frames) <= 12 and frames[0].shape == (720, 1280, 3)
     assert len({f.tobytes()[:4096] for f in frames}) > 1
     assert len(sample_frames(samples / "frames", n=2)) == 2
+
+
+def test_a_camera_is_recovered_at_night():
+    # a tenth of the light, a steep tone curve and sensor noise (the low-light look): the
+    # road spans about 20 grey levels, too few for Canny's fixed thresholds unstretched
+    from clearlane.rain.looks import LowLight
+
+    rng = np.random.default_rng(0)
+    night = LowLight(gain=0.1, gamma=1.8, noise=0.02)
+    pitch, yaw, focal, height, hood = CAMERAS[0]
+    frames = [
+        np.clip(np.round(night.apply(f.astype(np.float32) / 255, rng)[0] * 255), 0, 255).astype(
+            np.uint8
+        )
+        for f in frames_of(pitch, yaw, focal, height, hood)
+    ]
+    assert np.percentile(frames[0], 99) - np.percentile(frames[0], 1) < 60
+    est = estimate_camera(frames, focal_px=focal)
+    assert est.pitch_deg == pytest.approx(pitch, abs=0.3)
+    assert est.yaw_deg == pytest.approx(yaw, abs=0.5)
+    assert est.height_m == pytest.approx(height, rel=0.05)

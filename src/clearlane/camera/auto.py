@@ -142,10 +142,11 @@ def line_segments(
     grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
     s = min(1.0, WORK_WIDTH_PX / grey.shape[1])
     small = cv2.resize(grey, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else grey
+    y0 = int(top_frac * small.shape[0])
+    small = _stretched(small, y0)
     # low thresholds: faint dashes on the far side must vote too (50/150 found one
     # right-leaning segment on some Udacity frames)
     edges = cv2.Canny(cv2.GaussianBlur(small, (5, 5), 0), 30, 100)
-    y0 = int(top_frac * small.shape[0])
     y1 = small.shape[0] if bottom_px is None else min(small.shape[0], int(bottom_px * s))
     edges[:y0] = 0
     edges[y1:] = 0
@@ -164,6 +165,25 @@ def line_segments(
     steep = np.abs(dy) > np.tan(np.radians(15)) * np.abs(dx)
     not_vertical = np.abs(dx) > np.tan(np.radians(2)) * np.abs(dy)
     return seg[steep & not_vertical]
+
+
+#: a frame whose road rows span fewer grey levels (1st to 99th percentile) is stretched
+#: to span this many before edges are found. Daylight roads here span 122-203 (the TuSimple
+#: sample, the Udacity and P1 clips, the rainy highway) and are left as they are; a night
+#: frame (the low-light look at a tenth of the light: 11-23) gave Canny's fixed thresholds
+#: too few segments for a vanishing point
+MIN_SPAN_LEVELS = 100
+
+
+def _stretched(grey: np.ndarray, y0: int) -> np.ndarray:
+    """``grey`` with its rows from ``y0`` down stretched linearly to span at least
+    :data:`MIN_SPAN_LEVELS` grey levels (unchanged when they already do)."""
+    lo, hi = np.percentile(grey[y0:], (1, 99))
+    span = max(float(hi - lo), 8.0)
+    if span >= MIN_SPAN_LEVELS:
+        return grey
+    gain = MIN_SPAN_LEVELS / span
+    return cv2.convertScaleAbs(grey, alpha=gain, beta=-gain * float(lo))
 
 
 def _lines(seg: np.ndarray) -> np.ndarray:
