@@ -85,13 +85,14 @@ def naive_fps(clip: Path) -> float:
         histogram_bases,
         sliding_window_search,
     )
+    from clearlane.types import LANE_WIDTH_M
 
     cap = cv2.VideoCapture(str(clip))
     w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
     prof = LanePipeline("udacity").camera.for_image_size((w, h))
     k, dist = prof.calibration.camera_matrix, prof.calibration.dist_coeffs
     view = prof.view
-    lane_px = 3.7 / view.m_per_px[0]
+    lane_px = LANE_WIDTH_M / view.m_per_px[0]
     n, t0 = 0, time.perf_counter()
     while True:
         ok, image = cap.read()
@@ -105,6 +106,8 @@ def naive_fps(clip: Path) -> float:
                 fit_lane(pixels.xs[idx], pixels.ys[idx], image_height=view.size_px[1])
         n += 1
     cap.release()
+    if n == 0:
+        raise SystemExit(f"{clip}: OpenCV read no frames (its video backend?)")
     return n / (time.perf_counter() - t0)
 
 

@@ -7,13 +7,13 @@ import threading
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL, Derainer
+from .device import providers
 from .errors import ClearlaneError
 from .io.sources import Frame
 from .lanes.detectors import BasicDetector, ProgressiveDetector, describe
@@ -26,12 +26,19 @@ METHODS = ("progressive", "basic")
 DERAIN_REGIONS = ("road", "full")
 
 
-class Prepared(NamedTuple):
-    """A frame's stages before detection (:meth:`LanePipeline.prepare`)."""
+@dataclass(frozen=True)
+class Prepared:
+    """A frame's stages before detection (:meth:`LanePipeline.prepare`).
+
+    Attributes:
+        rain_score: ``auto``'s score when this frame was scored, else None.
+        derained: the (H, W, 3) uint8 BGR frame with its road box derained, or None.
+        timings_ms: ``rain_score`` and ``derain`` stage times, ms.
+    """
 
     rain_score: float | None
     derained: np.ndarray | None
-    timings_ms: dict
+    timings_ms: dict[str, float]
 
 
 @dataclass(frozen=True)
@@ -171,6 +178,7 @@ class LanePipeline:
             self.derainer = Derainer(self.derain, device=self.device)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
         self._lock = threading.RLock()
+        self._net: Derainer | None = None  # ahead()'s copy of the derainer
         self._detectors: dict[tuple[int, int], ProgressiveDetector | BasicDetector] = {}
         self._size: tuple[int, int] | None = None
         self.tracker: LaneTracker | None = None
@@ -191,8 +199,9 @@ class LanePipeline:
         """Detect with another profile from the next frame on (``--camera auto`` re-estimates
         its view when the old one stops fitting); the track starts over."""
         self.camera = camera if isinstance(camera, CameraProfile) else CameraProfile.load(camera)
-        self._detectors.clear()
-        self._boxes.clear()
+        with self._lock:  # a derain worker may be reading the road box
+            self._detectors.clear()
+            self._boxes.clear()
         self._size = None  # the tracker is rebuilt for the new view on the next frame
 
     def reset(self) -> None:
@@ -271,47 +280,69 @@ class LanePipeline:
         ms.update(t.ms)
         return out
 
-    def ahead(self, frames: Iterable[Frame], *, buffer: int = 2) -> Iterator[tuple]:
-        """``(frame, prepared)`` in order, the next frames' :meth:`prepare` running on
-        worker threads (onnxruntime releases the GIL), at most ``buffer`` frames ahead: in
+    def ahead(
+        self, frames: Iterable[Frame], *, buffer: int = 2, label: str | None = None
+    ) -> Iterator[tuple[Frame, Prepared | None]]:
+        """``(frame, prepared)`` in order, the network running on worker threads for up
+        to ``buffer`` frames beyond the one handed out (onnxruntime releases the GIL): in
         a video run with a derainer the network overlaps the detector, the drawing and the
-        encoder. On two or more cores two frames are derained side by side, each on a
-        one-thread session: on two cores that beat one two-thread session (106 ms of CPU a
-        road box against 120; ``run --derain rrbc_fast`` 13.8-15.6 against 10.5-11.5
-        frames/s in one sitting). Without a derainer ``prepared`` is None
-        (``process_frame`` prepares in line); under a one-thread budget all runs in line.
+        encoder. The frames are read and the rain gate asked on the caller's thread, in
+        order; only the network's runs go to the workers. With two or more cores two
+        frames are derained side by side, each session on half the cores: on two cores,
+        two one-thread runs cost less CPU than one two-thread run (see docs/benchmarks.md).
+        Without a derainer, or under a one-thread budget, ``prepared`` is None
+        (``process_frame`` prepares in line). ``label`` prefixes the frames' names in
+        errors (the input's path).
         """
-        from .io.sources import run_ahead
+        from collections import deque
+
         from .threads import thread_limit
 
-        if self.derainer is None:
+        limit = thread_limit()
+        if self.derainer is None or limit == 1:
             yield from ((f, None) for f in frames)
             return
-        it = iter(frames)
-        limit = thread_limit()
-        workers = min(2, limit or len(os.sched_getaffinity(0)))
-        if workers < 2:
-
-            def one_by_one():
-                for f in it:
-                    yield f, self.prepare(f.image, source=f.name)
-
-            yield from run_ahead(one_by_one, buffer=buffer, close=lambda: None)
-            return
-        net = self.derainer.with_threads(1)
+        cores = limit or os.cpu_count() or 1
+        workers = min(2, cores)
+        net = self._ahead_net(max(1, cores // workers))
+        pending: deque = deque()
         pool = ThreadPoolExecutor(workers, thread_name_prefix="clearlane-derain")
 
-        def submitted():
-            for f in it:
-                rainy, score, ms = self._gate(f.image)
-                job = pool.submit(self._derain, f.image, net, ms, source=f.name) if rainy else None
-                yield f, score, job, ms
+        def done() -> tuple[Frame, Prepared]:
+            f, score, job, ms = pending.popleft()
+            return f, Prepared(score, job.result() if job is not None else None, ms)
 
         try:
-            for f, score, job, ms in run_ahead(submitted, buffer=buffer, close=lambda: None):
-                yield f, Prepared(score, job.result() if job is not None else None, ms)
+            for f in frames:
+                name = f"{label}: {f.name}" if label else f.name
+                rainy, score, ms = self._gate(f.image)
+                job = pool.submit(self._derain, f.image, net, ms, source=name) if rainy else None
+                pending.append((f, score, job, ms))
+                if len(pending) > buffer:
+                    yield done()
+            while pending:
+                yield done()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+
+    def _ahead_net(self, threads: int) -> Derainer:
+        """The derainer :meth:`ahead`'s workers share: the pipeline's own on a GPU (one
+        session there), else a copy on ``threads`` intra-op threads (kept for the next
+        clip, and what :attr:`derain_device` reports)."""
+        net = self.derainer
+        if net is None or "CUDAExecutionProvider" in providers(net.device):
+            return net
+        if self._net is None or self._net.threads != threads:
+            self._net = net.with_threads(threads)
+        return self._net
+
+    @property
+    def derain_device(self) -> str | None:
+        """``cuda`` or ``cpu`` where the network ran, None when it never ran."""
+        for net in (self._net, self.derainer):
+            if net is not None and net.device_used is not None:
+                return net.device_used
+        return None
 
     def process_frame(
         self,
@@ -334,7 +365,9 @@ class LanePipeline:
             self._size = size
             self.tracker = LaneTracker(det.view) if self.track else None
         pre, t = StageTimer(), StageTimer()
-        score, derained, pre_ms = prepared or self.prepare(image, source=source)
+        if prepared is None:
+            prepared = self.prepare(image, source=source)
+        score, derained, pre_ms = prepared.rain_score, prepared.derained, prepared.timings_ms
         tracked = self.tracker is not None and self.method == "progressive"
         prior = self.tracker.prior(steps) if tracked else None
         beyond = self.tracker.neighbour_priors() if prior is not None else None

@@ -316,7 +316,7 @@ def run_to_outputs(
     complete = False
     try:
         try:
-            for frame, prepared in pipe.ahead(frames):
+            for frame, prepared in pipe.ahead(frames, label=str(src)):
                 t0 = time.perf_counter()
                 lanes, derained = pipe.process_frame(
                     frame.image,
@@ -325,7 +325,9 @@ def run_to_outputs(
                     stamp_ns=frame.stamp_ns,
                     prepared=prepared,
                 )
-                record = stats.add(frame, lanes, time.perf_counter() - t0)
+                # the network ran on a worker, ahead: its time counts as this frame's work
+                ahead_s = sum(prepared.timings_ms.values()) / 1e3 if prepared else 0.0
+                record = stats.add(frame, lanes, time.perf_counter() - t0 + ahead_s)
                 if watch is not None and watch.update(frame.image, lanes):
                     camera_estimate = _reestimate(pipe, camera_estimate, watch, frame, files)
                 image = None if video_in and not video else render(frame, lanes, derained)
@@ -589,7 +591,7 @@ class RunStats:
             "camera": pipe.camera.name,
             "tracking": pipe.track,
             "derain": derain,
-            "derain_device": pipe.derainer.device_used if pipe.derainer is not None else None,
+            "derain_device": pipe.derain_device,
             "frames": n,
             "found": self.found,
             "found_rate": self.found / n if n else 0.0,

@@ -149,3 +149,16 @@ def test_a_camera_is_recovered_at_night():
     assert est.pitch_deg == pytest.approx(pitch, abs=0.3)
     assert est.yaw_deg == pytest.approx(yaw, abs=0.5)
     assert est.height_m == pytest.approx(height, rel=0.05)
+
+
+def test_the_night_stretch_keeps_the_order_of_grey_levels():
+    from clearlane.camera.auto import MIN_SPAN_LEVELS, _stretched
+
+    # a dim ramp: levels below the 1st percentile must clip to black, not fold back up
+    ramp = np.tile(np.repeat(np.arange(0, 41, dtype=np.uint8), 10), (60, 1))
+    out = _stretched(ramp, 0)
+    row = out[0].astype(int)
+    assert np.all(np.diff(row) >= 0)
+    assert row.max() - row.min() >= MIN_SPAN_LEVELS - 2
+    day = np.tile(np.arange(0, 250, dtype=np.uint8), (60, 1))
+    assert _stretched(day, 0) is day  # a daylight span is left alone

@@ -183,7 +183,8 @@ def _stretched(grey: np.ndarray, y0: int) -> np.ndarray:
     if span >= MIN_SPAN_LEVELS:
         return grey
     gain = MIN_SPAN_LEVELS / span
-    return cv2.convertScaleAbs(grey, alpha=gain, beta=-gain * float(lo))
+    # saturating (convertScaleAbs would fold the levels below lo back up as |x|)
+    return cv2.addWeighted(grey, gain, grey, 0.0, -gain * float(lo))
 
 
 def _lines(seg: np.ndarray) -> np.ndarray:

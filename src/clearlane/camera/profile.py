@@ -264,9 +264,9 @@ class BirdsEyeMapper:
         w, h = self.view.size_px
         # OpenCV's rectification map reads pixel (u, v) of the output from
         # distort(inv(P R) [u, v, 1]) through K: with P = I and R = H K that is
-        # distort(K^-1 H^-1 [u, v, 1]), i.e. bev_to_image over the whole grid. Same maps
-        # as that numpy path, bit for bit, in a twentieth of the time (one 480x480 view:
-        # 1.6 against 36 ms), which a short clip's set-up notices.
+        # distort(K^-1 H^-1 [u, v, 1]), i.e. bev_to_image over the whole grid: the same
+        # maps as that numpy path (a test compares them), built in C, which a short clip's
+        # set-up notices.
         sx, sy = cv2.initUndistortRectifyMap(
             self._k, self._dist, self.view.homography @ self._k, np.eye(3), (w, h), cv2.CV_32FC1
         )

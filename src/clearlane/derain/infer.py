@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import threading
 from importlib import resources
 from pathlib import Path
 
@@ -108,13 +109,14 @@ class Derainer:
             )
         self.tile_px = tile_px
         self.rgb = inp.get("colour_order", "RGB") == "RGB"
+        self._lock = threading.Lock()  # two workers may ask a lazy session at once
         self._session = None if lazy else self._load()
 
     def with_threads(self, threads: int) -> Derainer:
         """The same model and device on its own session of ``threads`` intra-op threads,
         built on first use; one session may run on several threads at once."""
         other = copy.copy(self)
-        other.threads, other._session = threads, None
+        other.threads, other._session, other._lock = threads, None, threading.Lock()
         return other
 
     @property
@@ -134,7 +136,9 @@ class Derainer:
     def session(self):
         """The onnxruntime ``InferenceSession`` (built on first use when ``lazy``)."""
         if self._session is None:
-            self._session = self._load()
+            with self._lock:
+                if self._session is None:
+                    self._session = self._load()
         return self._session
 
     def _load(self):

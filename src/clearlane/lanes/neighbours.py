@@ -20,6 +20,7 @@ import numpy as np
 from ..camera.profile import BirdsEyeMapper
 from ..types import FitFailure, LaneFit, quadratic
 from .binarize import ThresholdConfig, binarize
+from .geometry import even_rows
 from .search import BAND_MARGIN_PX, MarkingPixels, _raw_coeffs, _robust_lstsq, too_little
 
 
@@ -54,9 +55,8 @@ class NeighbourConfig:
         tracked_every: in tracked video, measure the lines beyond every n-th frame and
             carry them on their filters in between (they cost about as much as the ego
             pair's band search). The filters hold each line's offset from the ego line,
-            which is measured every frame, so a carried line moves with the car's drift;
-            on the Udacity clips the tracked lines stay within a median 2.1 px (5 cm) of
-            each frame's own search at 4, as close as filters of the lines' places got at 3.
+            which is measured every frame, so a carried line moves with the car's drift
+            (docs/benchmarks.md compares the carried lines with each frame's own search).
     """
 
     count: int = 1
@@ -194,7 +194,6 @@ class NeighbourSearch:
             last = np.where(seen, len(rows) - 1 - rows[::-1].argmax(axis=0), -1)
             self._per_step[step] = (rows, threshold.at_row_step(step), first, last)
         self._pad = threshold.strip_pad_px
-        self._rows16 = np.linspace(0, h - 1, 16)  # where a band's extent is sampled
 
     def predictions(
         self, left: LaneFit, right: LaneFit, priors: Mapping[int, LaneFit] | None = None
@@ -234,7 +233,7 @@ class NeighbourSearch:
         spans, order = [], []
         out: dict[int, LaneFit | FitFailure] = {}
         for index, (coeffs, margin) in preds.items():
-            xs = quadratic(coeffs, self._rows16) + self.dx
+            xs = quadratic(coeffs, even_rows(h, 16)) + self.dx
             pad = margin + self._pad
             x0 = min(max(math.floor(xs.min() - pad), 0), self.width)
             x1 = min(max(math.ceil(xs.max() + pad), 0), self.width)

@@ -19,7 +19,7 @@ def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: f
     """White text on a dark translucent box, in place; a list is one line each, one box.
 
     ``org`` is the first line's baseline start, as for ``cv2.putText``. The box replaces a
-    thick black outline, which cost 0.36 ms a line at 720p (six times the thin text).
+    thick anti-aliased black outline, which cost several times the thin text itself.
     """
     lines = [text] if isinstance(text, str) else list(text)
     font = cv2.FONT_HERSHEY_SIMPLEX
@@ -209,15 +209,9 @@ def view_preview(
         _text(bev, f"+{j * grid_m:g} m", (4, int(y) - 4), 0.45)
     scale = max(0.5, w / 1600)
     notes = prof.notes or {}
-    _text(
-        left,
-        f"profile '{prof.name}': view {bw * mx:.1f} m wide, {bh * my:.1f} m long",
-        (12, int(30 * scale)),
-        scale,
-    )
+    lines = [f"profile '{prof.name}': view {bw * mx:.1f} m wide, {bh * my:.1f} m long"]
     if "confidence" in notes:
-        _text(
-            left, f"camera auto, confidence {notes['confidence']:.2f}", (12, int(60 * scale)), scale
-        )
+        lines.append(f"camera auto, confidence {notes['confidence']:.2f}")
+    _text(left, lines, (12, int(30 * scale)), scale)
     right = cv2.resize(bev, (round(bw * h / bh), h), interpolation=cv2.INTER_LINEAR)
     return np.hstack([left, right])
