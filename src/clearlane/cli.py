@@ -928,7 +928,10 @@ def export(
     from .derain.train import warm_start_record
 
     tc = meta.get("train_config") if isinstance(meta.get("train_config"), dict) else {}
-    meta["warm_start"] = meta.get("warm_start") or warm_start_record(str(tc.get("init") or ""))
+    ws = meta.get("warm_start")
+    if not ws or ws.get("trained_steps") is None:  # runs before checkpoints were counted
+        ws = warm_start_record(str(tc.get("init") or ""))
+    meta["warm_start"] = ws
     prior = (meta["warm_start"] or {}).get("trained_steps") or 0
     meta["steps_this_run"] = ckpt["step"]
     meta["trained_steps"] = ckpt["step"] + (prior if isinstance(prior, int) else 0)

@@ -192,11 +192,15 @@ def warm_start_record(init: str) -> dict | None:
     if not init:
         return None
     prior = None
-    side = Path(init).with_suffix(".json")
     try:
-        meta = json.loads(side.read_text()) if init.endswith(".onnx") else {}
-        prior = meta.get("trained_steps") if isinstance(meta, dict) else None
-    except (OSError, ValueError):
+        if init.endswith(".onnx"):
+            meta = json.loads(Path(init).with_suffix(".json").read_text())
+            prior = meta.get("trained_steps") if isinstance(meta, dict) else None
+        elif init.endswith(".pt"):  # a checkpoint: its own steps, and its warm start's
+            ckpt = torch.load(init, map_location="cpu", weights_only=True)
+            before = ((ckpt.get("meta") or {}).get("warm_start") or {}).get("trained_steps")
+            prior = int(ckpt.get("step", 0)) + (before if isinstance(before, int) else 0)
+    except (OSError, ValueError, RuntimeError, AttributeError):
         pass
     return {"from": init, "trained_steps": prior if isinstance(prior, int) else None}
 
