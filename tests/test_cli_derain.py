@@ -132,6 +132,25 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     # warm: after two small steps the shipped weights already beat the rainy input
     row = dict(zip(curve[0].split(","), curve[1].split(",")))
     assert float(row["val_psnr"]) > float(row["val_input_psnr"])
+    # a run warm-started from that checkpoint counts every step behind it on export
+    small = ["--batch", "2", "--patch", "48", "--val-every", "2", "--steps", "2"]
+    res = run(
+        "train",
+        "--data",
+        str(samples / "frames"),
+        "-o",
+        str(tmp_path / "r2"),
+        *small,
+        "--init",
+        str(tmp_path / "r" / "best.pt"),
+    )
+    assert res.returncode == 0, res.stderr
+    res = run("export", str(tmp_path / "r2" / "best.pt"), "-o", str(tmp_path / "m.onnx"))
+    assert res.returncode == 0, res.stderr
+    meta = json.loads((tmp_path / "m.json").read_text())
+    shipped = json.loads(bundled_models()["rrbc_fast"].with_suffix(".json").read_text())
+    assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
+    assert meta["trained_steps"] == shipped["trained_steps"] + 4
 
 
 @pytest.mark.parametrize(
