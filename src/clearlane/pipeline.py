@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import os
+import queue
 import threading
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -24,6 +25,42 @@ from .types import Lanes
 
 METHODS = ("progressive", "basic")
 DERAIN_REGIONS = ("road", "full")
+
+
+class _Workers:
+    """Daemon threads that run :meth:`LanePipeline.ahead`'s network jobs. Not a
+    ``ThreadPoolExecutor``: its threads are joined at interpreter exit, so one stuck in a
+    native call would keep an interrupted run from ever exiting; these are waited for a
+    few seconds at most."""
+
+    def __init__(self, n: int) -> None:
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._threads = [
+            threading.Thread(target=self._work, name=f"clearlane-derain-{i}", daemon=True)
+            for i in range(n)
+        ]
+        for t in self._threads:
+            t.start()
+
+    def _work(self) -> None:
+        while (item := self._jobs.get()) is not None:
+            future, fn, args, kw = item
+            if future.set_running_or_notify_cancel():  # False: cancelled while queued
+                try:
+                    future.set_result(fn(*args, **kw))
+                except BaseException as e:  # the caller's result() raises it
+                    future.set_exception(e)
+
+    def submit(self, fn, *args, **kw) -> Future:
+        future: Future = Future()
+        self._jobs.put((future, fn, args, kw))
+        return future
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        for _ in self._threads:
+            self._jobs.put(None)
+        for t in self._threads:
+            t.join(timeout_s)
 
 
 @dataclass(frozen=True)
@@ -306,7 +343,7 @@ class LanePipeline:
         workers = min(2, cores)
         net = self._ahead_net(max(1, cores // workers))
         pending: deque = deque()
-        pool = ThreadPoolExecutor(workers, thread_name_prefix="clearlane-derain")
+        pool = _Workers(workers)
 
         def done() -> tuple[Frame, Prepared]:
             f, score, job, ms = pending.popleft()
@@ -323,7 +360,10 @@ class LanePipeline:
             while pending:
                 yield done()
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            for *_, job, _ in pending:
+                if job is not None:
+                    job.cancel()
+            pool.close()
 
     def _ahead_net(self, threads: int) -> Derainer:
         """The derainer :meth:`ahead`'s workers share: the pipeline's own on a GPU (one

@@ -314,6 +314,7 @@ def run_to_outputs(
             watch = ViewWatch(lane_width_m=camera_estimate.lane_width_m or LANE_WIDTH_M)
     failure: ClearlaneError | None = None
     complete = False
+    record: dict | None = None
     try:
         try:
             for frame, prepared in pipe.ahead(frames, label=str(src)):
@@ -366,6 +367,10 @@ def run_to_outputs(
             files.warnings.append(f"truncated: {n} of {total} frames")
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
+        if record is not None and files.jsonl.count < stats.frames:
+            # stopped between counting a frame and writing its line: the summary counts
+            # it, so the JSON lines hold it too (the video may end a frame earlier)
+            files.jsonl.write(record)
         files.warnings.append(f"interrupted after {stats.frames} frames")
         raise
     finally:

@@ -126,6 +126,7 @@ class VideoWriter:
         self.crf = crf
         self.preset = preset or X264_PRESET
         self._q: queue.Queue = queue.Queue(maxsize=buffer)
+        self._closing = threading.Event()
         self._error: BaseException | None = None
         self._thread: threading.Thread | None = None
         self._inline = thread_limit() == 1
@@ -168,20 +169,31 @@ class VideoWriter:
         for packet in stream.encode(vf):
             self._container.mux(packet)
 
+    def _next(self) -> np.ndarray | None:
+        """The next frame, or None at the end. Polls rather than waiting for a wake-up:
+        a signal raised in the producer's thread inside the queue's own locking (Ctrl-C,
+        SIGTERM as an interrupt) can lose one, and the end mark with it."""
+        while True:
+            try:
+                return self._q.get(timeout=0.2)
+            except queue.Empty:
+                if self._closing.is_set() and self._q.empty():
+                    return None
+
     def _run(self, first: np.ndarray) -> None:
         frame = first
         try:
             self._open(first)
             while frame is not None:
                 self._encode(frame)
-                frame = self._q.get()
+                frame = self._next()
             self._encode(None)
         except BaseException as e:
             self._error = e
             # drain so the producer never blocks, up to the end mark (unless the flush
             # after it failed: then it was taken already)
             while frame is not None:
-                frame = self._q.get()
+                frame = self._next()
 
     def _failure(self) -> ClearlaneError:
         e = self._error
@@ -225,7 +237,11 @@ class VideoWriter:
         else:
             if self._thread is None:
                 return
-            self._q.put(None)
+            self._closing.set()
+            try:
+                self._q.put(None, timeout=1.0)
+            except queue.Full:  # the encoder ends on the closing flag once it has drained
+                pass
             self._thread.join()
             self._thread = None
         if self._error is not None:
