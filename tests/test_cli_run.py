@@ -143,9 +143,12 @@ def test_ctrl_c_leaves_valid_outputs(samples, tmp_path):
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 120
-    while not (out / "lanes.jsonl.part").exists() and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.5)
+    part = out / "lanes.jsonl.part"
+    # mid-run: after the first frame is written (the network's sessions start on the first
+    # frames, which on a loaded machine can take longer than a fixed wait)
+    while not (part.exists() and part.read_text().count("\n") >= 1) and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -314,7 +314,6 @@ def run_to_outputs(
             watch = ViewWatch(lane_width_m=camera_estimate.lane_width_m or LANE_WIDTH_M)
     failure: ClearlaneError | None = None
     complete = False
-    record: dict | None = None
     try:
         try:
             for frame, prepared in pipe.ahead(frames, label=str(src)):
@@ -328,16 +327,17 @@ def run_to_outputs(
                 )
                 # the network ran on a worker, ahead: its time counts as this frame's work
                 ahead_s = sum(prepared.timings_ms.values()) / 1e3 if prepared else 0.0
-                record = stats.add(frame, lanes, time.perf_counter() - t0 + ahead_s)
+                with _Deferred():  # counted, drawn and written whole, or not at all
+                    record = stats.add(frame, lanes, time.perf_counter() - t0 + ahead_s)
+                    image = None if video_in and not video else render(frame, lanes, derained)
+                    files.write(
+                        frame,
+                        record,
+                        image,
+                        lanes_image=render.lanes_image if image is not None else None,
+                    )
                 if watch is not None and watch.update(frame.image, lanes):
                     camera_estimate = _reestimate(pipe, camera_estimate, watch, frame, files)
-                image = None if video_in and not video else render(frame, lanes, derained)
-                files.write(
-                    frame,
-                    record,
-                    image,
-                    lanes_image=render.lanes_image if image is not None else None,
-                )
                 if bar is not None:
                     bar.update(1)
         except WriteError:
@@ -367,10 +367,6 @@ def run_to_outputs(
             files.warnings.append(f"truncated: {n} of {total} frames")
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
-        if record is not None and files.jsonl.count < stats.frames:
-            # stopped between counting a frame and writing its line: the summary counts
-            # it, so the JSON lines hold it too (the video may end a frame earlier)
-            files.jsonl.write(record)
         files.warnings.append(f"interrupted after {stats.frames} frames")
         raise
     finally:
@@ -440,6 +436,29 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
         f"{new.yaw_deg:.2f} deg, confidence {new.confidence:.2f}"
     )
     return new
+
+
+class _Deferred:
+    """A stopping signal that arrives while a frame is counted, drawn and written takes
+    effect once that frame is done, so the summary, the JSON lines and the video always
+    hold the same frames. Signals outside the block (decoding, the network's wait) stop the
+    run at once, as before."""
+
+    def __enter__(self):
+        self.saved, self.caught = {}, False
+        if threading.current_thread() is threading.main_thread():
+            for sig in _Shield.SIGNALS:
+                self.saved[sig] = signal.signal(sig, self._catch)
+        return self
+
+    def _catch(self, signum, frame) -> None:
+        self.caught = True
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+        if self.caught and exc[0] is None:
+            raise KeyboardInterrupt
 
 
 class _Shield:
