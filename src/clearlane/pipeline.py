@@ -410,11 +410,12 @@ class LanePipeline:
         score, derained, pre_ms = prepared.rain_score, prepared.derained, prepared.timings_ms
         tracked = self.tracker is not None and self.method == "progressive"
         prior = self.tracker.prior(steps) if tracked else None
-        beyond = self.tracker.neighbour_priors() if prior is not None else None
-        # tracked, the lines beyond the pair are measured every n-th frame
+        # tracked, the lines beyond the pair are measured every n-th frame (their priors
+        # are built only for those frames)
         every = getattr(getattr(det, "neighbours", None), "tracked_every", 1)
         self._beyond_phase = (self._beyond_phase + 1) % every if prior is not None else 0
         search_beyond = self._beyond_phase == 0
+        beyond = self.tracker.neighbour_priors() if prior is not None and search_beyond else None
         lanes = det(
             derained if derained is not None else image,
             prior=prior,
