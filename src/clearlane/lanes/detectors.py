@@ -6,7 +6,6 @@ image and returns a :class:`~clearlane.types.Lanes` with fits in bird's-eye pixe
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -29,6 +28,7 @@ from .search import (
     fit_lane_pair,
     histogram_bases,
     sliding_window_search,
+    strip_span,
 )
 
 
@@ -232,15 +232,7 @@ class ProgressiveDetector:
         step = self.search.band_row_step
         ys = even_rows(h, 16)
         pad = m + self.threshold.strip_pad_px
-        spans = []
-        for p in prior:
-            xs = p.x_at(ys)
-            spans.append(
-                (
-                    min(max(math.floor(xs.min()) - pad, 0), w),
-                    min(max(math.ceil(xs.max()) + pad, 0), w),
-                )
-            )
+        spans = [strip_span(p.x_at(ys), pad_px=pad, width_px=w) for p in prior]
         if any(x1 - x0 < 2 * pad for x0, x1 in spans):
             return (FitFailure("prediction left the view"),) * 2
         with t("warp"):

@@ -10,7 +10,6 @@ lane width from the line inside it.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
@@ -21,7 +20,14 @@ from ..camera.profile import BirdsEyeMapper
 from ..types import FitFailure, LaneFit, quadratic
 from .binarize import ThresholdConfig, binarize
 from .geometry import even_rows
-from .search import BAND_MARGIN_PX, MarkingPixels, _raw_coeffs, _robust_lstsq, too_little
+from .search import (
+    BAND_MARGIN_PX,
+    MarkingPixels,
+    _raw_coeffs,
+    _robust_lstsq,
+    strip_span,
+    too_little,
+)
 
 
 @dataclass(frozen=True)
@@ -235,8 +241,7 @@ class NeighbourSearch:
         for index, (coeffs, margin) in preds.items():
             xs = quadratic(coeffs, even_rows(h, 16)) + self.dx
             pad = margin + self._pad
-            x0 = min(max(math.floor(xs.min() - pad), 0), self.width)
-            x1 = min(max(math.ceil(xs.max() + pad), 0), self.width)
+            x0, x1 = strip_span(xs, pad_px=pad, width_px=self.width)
             if x1 - x0 < 2 * pad or last[x0:x1].max() < 0:
                 out[index] = FitFailure("outside the camera's view")
                 continue

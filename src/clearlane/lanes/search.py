@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -50,6 +52,14 @@ class MarkingPixels:
 
     def rows(self, y0: int, y1: int) -> slice:
         return slice(int(np.searchsorted(self.ys, y0)), int(np.searchsorted(self.ys, y1)))
+
+
+def strip_span(xs: np.ndarray, *, pad_px: float, width_px: int) -> tuple[int, int]:
+    """Columns ``[min xs - pad_px, max xs + pad_px]`` of a predicted line, clamped to a
+    bird's-eye view ``width_px`` wide: the strip a band search warps and reads."""
+    x0 = min(max(math.floor(float(xs.min()) - pad_px), 0), width_px)
+    x1 = min(max(math.ceil(float(xs.max()) + pad_px), 0), width_px)
+    return x0, x1
 
 
 def histogram_bases(
