@@ -9,6 +9,9 @@
   median lane width, and offset jitter (median and 95th percentile of the frame-to-frame
   change, cm), against the calibrated ``udacity`` profile.
 - The real-rain highway clip and the P1 clip (other cameras), no flags: the same figures.
+- How much of a TuSimple difference is noise: ``auto`` set up ten times, each without one
+  of the frames (all ten scored), and the bundled profile rebuilt ten times with its road
+  points moved by under a pixel at the sample's size. Mean, min and max of each.
 - The set-up cost per clip: sampling the frames plus the estimate, median of ``--repeats``.
 
 Nothing here was fitted to these sets; the method's constants (60 degree field of view, a
@@ -28,6 +31,7 @@ import time
 import numpy as np
 
 from clearlane.camera.auto import estimate_camera, sample_frames
+from clearlane.camera.profile import CameraProfile, profile_from_road_points
 from clearlane.evaluate import evaluate_lanes, label_images
 from clearlane.io.sources import iter_frames
 from clearlane.pipeline import LanePipeline
@@ -75,10 +79,46 @@ def main() -> None:
             "all_accuracy": s["all_lanes"]["accuracy"],
             "ego_fp": s["ego_lanes"]["fp"],
         }
+    # Ten frames decide 0.02-0.04 of accuracy per frame, and a view one row different
+    # flips single frames: the set-up's spread shows how much of a difference is noise.
+    # Each set-up here leaves one labelled frame out of the estimate (all ten are scored).
+    images = label_images(tu / "label_data.json", tu)
+    loo = []
+    for k in range(len(images)):
+        sub = estimate_camera(images[:k] + images[k + 1 :]).profile
+        s = evaluate_lanes(tu / "label_data.json", tu, LanePipeline(sub, track=False)).summary()
+        loo.append(s["ego_lanes"]["accuracy"])
+    row["auto, set up without one frame"] = {
+        "ego_accuracy_mean": float(np.mean(loo)),
+        "ego_accuracy_min": float(np.min(loo)),
+        "ego_accuracy_max": float(np.max(loo)),
+        "ego_accuracy_each": [round(v, 4) for v in loo],
+    }
+    # The same yardstick for the hand-made profile: its four road points (1280x720 px,
+    # from the median labelled lines) each moved by up to 2 px near and 1 px far, 0.8 and
+    # 0.4 px at the sample's 512 px: what a hand-made view could as well have been.
+    bundled = CameraProfile.load("tusimple")
+    pts = np.asarray(bundled.notes["road_points_px"], float)
+    rng = np.random.default_rng(0)
+    moved = []
+    for _ in range(10):
+        d = np.zeros_like(pts)
+        d[:, 0] = rng.uniform(-1, 1, 4) * np.array([2.0, 1.0, 1.0, 2.0])
+        prof = profile_from_road_points(bundled.calibration, pts + d, name="tusimple-moved")
+        s = evaluate_lanes(tu / "label_data.json", tu, LanePipeline(prof, track=False)).summary()
+        moved.append(s["ego_lanes"]["accuracy"])
+    row["tusimple (bundled), road points moved <= 2 px"] = {
+        "ego_accuracy_mean": float(np.mean(moved)),
+        "ego_accuracy_min": float(np.min(moved)),
+        "ego_accuracy_max": float(np.max(moved)),
+        "ego_accuracy_each": [round(v, 4) for v in moved],
+    }
     result["tusimple"] = {"setup_s": setup_s, "estimate": est.to_dict(), **row}
     print(
         f"tusimple: auto {row['auto']['ego_accuracy']:.4f}  bundled "
-        f"{row['tusimple (bundled)']['ego_accuracy']:.4f}",
+        f"{row['tusimple (bundled)']['ego_accuracy']:.4f}  auto set up without one frame "
+        f"{np.mean(loo):.4f} ({np.min(loo):.4f}-{np.max(loo):.4f})  bundled, points moved "
+        f"{np.mean(moved):.4f} ({np.min(moved):.4f}-{np.max(moved):.4f})",
         file=sys.stderr,
     )
 

@@ -327,7 +327,7 @@ def run_to_outputs(
                 )
                 # the network ran on a worker, ahead: its time counts as this frame's work
                 ahead_s = sum(prepared.timings_ms.values()) / 1e3 if prepared else 0.0
-                with _Deferred():  # counted, drawn and written whole, or not at all
+                with _Stopping():  # counted, drawn and written whole, or not at all
                     record = stats.add(frame, lanes, time.perf_counter() - t0 + ahead_s)
                     image = None if video_in and not video else render(frame, lanes, derained)
                     files.write(
@@ -438,17 +438,29 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     return new
 
 
-class _Deferred:
-    """A stopping signal that arrives while a frame is counted, drawn and written takes
-    effect once that frame is done, so the summary, the JSON lines and the video always
-    hold the same frames. Signals outside the block (decoding, the network's wait) stop the
-    run at once, as before."""
+class _Stopping:
+    """Stopping signals (SIGINT, SIGTERM, SIGHUP) held off during a block of work.
+
+    By default one that arrives takes effect when the block ends: a frame is counted,
+    drawn and written whole, so the summary, the JSON lines and the video always hold the
+    same frames. With ``ignore=True`` it is dropped: while outputs are finalised a second
+    Ctrl-C must not leave a ``.part`` video behind a message that says all is valid.
+    Signals outside a block (decoding, the network's wait) stop the run at once. Only the
+    main thread can handle signals; elsewhere the block changes nothing."""
+
+    SIGNALS = tuple(
+        getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)
+    )
+
+    def __init__(self, *, ignore: bool = False) -> None:
+        self.ignore = ignore
 
     def __enter__(self):
         self.saved, self.caught = {}, False
         if threading.current_thread() is threading.main_thread():
-            for sig in _Shield.SIGNALS:
-                self.saved[sig] = signal.signal(sig, self._catch)
+            handler = signal.SIG_IGN if self.ignore else self._catch
+            for sig in self.SIGNALS:
+                self.saved[sig] = signal.signal(sig, handler)
         return self
 
     def _catch(self, signum, frame) -> None:
@@ -459,26 +471,6 @@ class _Deferred:
             signal.signal(sig, handler)
         if self.caught and exc[0] is None:
             raise KeyboardInterrupt
-
-
-class _Shield:
-    """Signals wait while outputs are finalised: a second Ctrl-C (or SIGTERM) during the
-    renames must not leave a ``.part`` video behind a message that says all is valid."""
-
-    SIGNALS = tuple(
-        getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)
-    )
-
-    def __enter__(self):
-        self.saved = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in self.SIGNALS:
-                self.saved[sig] = signal.signal(sig, signal.SIG_IGN)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for sig, handler in self.saved.items():
-            signal.signal(sig, handler)
 
 
 def _previous_outputs(out: Path) -> dict:
@@ -751,7 +743,7 @@ class RunOutputs:
             ClearlaneError: a file could not be finished (a full disk, a read-only folder).
         """
         try:
-            with _Shield():
+            with _Stopping(ignore=True):
                 complete = summary is not None
                 failure = None
                 # the biggest file first: once one fails (a full disk), the rest are
