@@ -207,19 +207,12 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for preset in PRESETS:
-            path = tmp / f"{preset}.mp4"
-            t = per_frame_ms(lambda preset=preset, path=path: encode(drawn, preset, path), n, 1)
-            res["x264"][preset] = {
-                "ms_per_frame": t,  # the I420 conversion included
-                "kb_per_frame": round(path.stat().st_size / n / 1000, 1),
-                "psnr_y_db": quality_db(path, drawn),
-            }
-        for preset, crf in CRF_ROWS:
+        for preset, crf in [(p, 23) for p in PRESETS] + list(CRF_ROWS):
+            name = preset if crf == 23 else f"{preset} crf {crf}"
             path = tmp / f"{preset}{crf}.mp4"
             t = per_frame_ms(lambda p=preset, c=crf, f=path: encode(drawn, p, f, c), n, 1)
-            res["x264"][f"{preset} crf {crf}"] = {
-                "ms_per_frame": t,
+            res["x264"][name] = {
+                "ms_per_frame": t,  # the I420 conversion included
                 "kb_per_frame": round(path.stat().st_size / n / 1000, 1),
                 "psnr_y_db": quality_db(path, drawn),
             }
