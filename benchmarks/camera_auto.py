@@ -71,9 +71,23 @@ def main() -> None:
     t0 = time.perf_counter()
     est = estimate_camera(label_images(tu / "label_data.json", tu))
     setup_s = time.perf_counter() - t0
+    labels = tu / "label_data.json"
+
+    def ego(profile) -> dict:
+        return evaluate_lanes(labels, tu, LanePipeline(profile, track=False)).summary()
+
+    def spread(profiles) -> dict:
+        acc = [ego(p)["ego_lanes"]["accuracy"] for p in profiles]
+        return {
+            "ego_accuracy_mean": float(np.mean(acc)),
+            "ego_accuracy_min": float(np.min(acc)),
+            "ego_accuracy_max": float(np.max(acc)),
+            "ego_accuracy_each": [round(v, 4) for v in acc],
+        }
+
     row = {}
     for name, prof in (("auto", est.profile), ("tusimple (bundled)", "tusimple")):
-        s = evaluate_lanes(tu / "label_data.json", tu, LanePipeline(prof, track=False)).summary()
+        s = ego(prof)
         row[name] = {
             "ego_accuracy": s["ego_lanes"]["accuracy"],
             "all_accuracy": s["all_lanes"]["accuracy"],
@@ -82,43 +96,32 @@ def main() -> None:
     # Ten frames decide 0.02-0.04 of accuracy per frame, and a view one row different
     # flips single frames: the set-up's spread shows how much of a difference is noise.
     # Each set-up here leaves one labelled frame out of the estimate (all ten are scored).
-    images = label_images(tu / "label_data.json", tu)
-    loo = []
-    for k in range(len(images)):
-        sub = estimate_camera(images[:k] + images[k + 1 :]).profile
-        s = evaluate_lanes(tu / "label_data.json", tu, LanePipeline(sub, track=False)).summary()
-        loo.append(s["ego_lanes"]["accuracy"])
-    row["auto, set up without one frame"] = {
-        "ego_accuracy_mean": float(np.mean(loo)),
-        "ego_accuracy_min": float(np.min(loo)),
-        "ego_accuracy_max": float(np.max(loo)),
-        "ego_accuracy_each": [round(v, 4) for v in loo],
-    }
+    images = label_images(labels, tu)
+    row["auto, set up without one frame"] = loo = spread(
+        estimate_camera(images[:k] + images[k + 1 :]).profile for k in range(len(images))
+    )
     # The same yardstick for the hand-made profile: its four road points (1280x720 px,
     # from the median labelled lines) each moved by up to 2 px near and 1 px far, 0.8 and
     # 0.4 px at the sample's 512 px: what a hand-made view could as well have been.
     bundled = CameraProfile.load("tusimple")
     pts = np.asarray(bundled.notes["road_points_px"], float)
     rng = np.random.default_rng(0)
-    moved = []
-    for _ in range(10):
+
+    def moved_profile():
         d = np.zeros_like(pts)
         d[:, 0] = rng.uniform(-1, 1, 4) * np.array([2.0, 1.0, 1.0, 2.0])
-        prof = profile_from_road_points(bundled.calibration, pts + d, name="tusimple-moved")
-        s = evaluate_lanes(tu / "label_data.json", tu, LanePipeline(prof, track=False)).summary()
-        moved.append(s["ego_lanes"]["accuracy"])
-    row["tusimple (bundled), road points moved <= 2 px"] = {
-        "ego_accuracy_mean": float(np.mean(moved)),
-        "ego_accuracy_min": float(np.min(moved)),
-        "ego_accuracy_max": float(np.max(moved)),
-        "ego_accuracy_each": [round(v, 4) for v in moved],
-    }
+        return profile_from_road_points(bundled.calibration, pts + d, name="tusimple-moved")
+
+    row["tusimple (bundled), road points moved <= 2 px"] = moved = spread(
+        moved_profile() for _ in range(10)
+    )
     result["tusimple"] = {"setup_s": setup_s, "estimate": est.to_dict(), **row}
     print(
         f"tusimple: auto {row['auto']['ego_accuracy']:.4f}  bundled "
         f"{row['tusimple (bundled)']['ego_accuracy']:.4f}  auto set up without one frame "
-        f"{np.mean(loo):.4f} ({np.min(loo):.4f}-{np.max(loo):.4f})  bundled, points moved "
-        f"{np.mean(moved):.4f} ({np.min(moved):.4f}-{np.max(moved):.4f})",
+        f"{loo['ego_accuracy_mean']:.4f} ({loo['ego_accuracy_min']:.4f}-"
+        f"{loo['ego_accuracy_max']:.4f})  bundled, points moved {moved['ego_accuracy_mean']:.4f} "
+        f"({moved['ego_accuracy_min']:.4f}-{moved['ego_accuracy_max']:.4f})",
         file=sys.stderr,
     )
 
