@@ -61,8 +61,8 @@ def test_run_on_rainy_clip_writes_side_by_side_jsonl_and_report(samples, tmp_pat
         assert st.codec_context.width == 3 * 640  # input | derained | lanes at 360 px high
         assert sum(1 for _ in c.decode(st)) == 60
     page = (out / "report" / "index.html").read_text()
-    assert "timeline.png" in page and "stages.png" in page and "annotated.mp4" in page
-    assert (out / "report" / "timeline.png").stat().st_size > 1000
+    assert "drawTimelines(" in page and "annotated.mp4" in page
+    assert (out / "report" / "timeline.js").stat().st_size > 1000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["derained_frames"] >= 55 and "derain" in summary["stage_ms"]
 

@@ -346,7 +346,10 @@ TopicOpt = Annotated[
     typer.Option(help="A robot log's image topic (default: the only one; the error lists them)."),
 ]
 ReportOpt = Annotated[
-    bool, typer.Option("--report/--no-report", help="Write report/ (plots, index.html).")
+    bool,
+    typer.Option(
+        "--report/--no-report", help="Write report/ (index.html: video, timelines, stage times)."
+    ),
 ]
 
 
@@ -376,7 +379,7 @@ def run(
     topic: TopicOpt = None,
 ) -> None:
     """The main job: frames -> derain -> detect -> track; writes the annotated (side by side)
-    video or images, JSON lines, summary.json and a report folder with plots and HTML."""
+    video or images, JSON lines, summary.json and a report folder (an HTML page)."""
     from .runner import run_clip
 
     options = _run_options(locals())

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import json
+from importlib import resources
+from pathlib import Path
+
 import numpy as np
 
 from clearlane.viz.annotate import side_by_side
 from clearlane.viz.report import write_report
+
+STATIC = Path(str(resources.files("clearlane") / "web" / "static"))
 
 
 def records(n: int) -> list[dict]:
@@ -25,7 +31,7 @@ def records(n: int) -> list[dict]:
     return out
 
 
-def test_report_writes_plots_and_a_page_that_links_them(tmp_path):
+def test_report_writes_timelines_and_a_page_that_links_them(tmp_path):
     out = tmp_path / "run"
     (out / "annotated.mp4").parent.mkdir(parents=True)
     summary = {
@@ -39,9 +45,15 @@ def test_report_writes_plots_and_a_page_that_links_them(tmp_path):
     }
     page = write_report(out / "report", summary, records(30))
     html = page.read_text()
-    for name in ("timeline.png", "stages.png"):
-        assert (out / "report" / name).stat().st_size > 2000
-        assert f'src="{name}"' in html
+    # the timelines are drawn in the browser by the viewer's script, copied beside the page
+    assert (out / "report" / "timeline.js").read_text() == (STATIC / "timeline.js").read_text()
+    assert '<script src="timeline.js"></script>' in html and "drawTimelines(" in html
+    data = json.loads(
+        html.split('drawTimelines(document.getElementById("timelines"), ')[1].split(", (f) =>")[0]
+    )
+    assert data["frames"] == 30 and len(data["offset_m"]) == 30
+    # each stage's bar is its share of all stage time
+    assert html.count('class="bar"') == 3 and ">97 %<" in html  # derain: 80 of 82.1 ms
     assert "&lt;road&gt;.mp4" in html and "<road>" not in html  # escaped
     assert 'href="../annotated.mp4"' in html and 'href="../lanes.jsonl"' in html
     assert "resolution changed at frame 12" in html and "86.0 %" in html
@@ -49,7 +61,8 @@ def test_report_writes_plots_and_a_page_that_links_them(tmp_path):
 
 def test_report_without_frames_still_writes_a_page(tmp_path):
     page = write_report(tmp_path / "r", {"frames": 0, "outputs": {}}, [])
-    assert page.exists() and not (tmp_path / "r" / "timeline.png").exists()
+    assert page.exists() and not (tmp_path / "r" / "timeline.js").exists()
+    assert "drawTimelines" not in page.read_text()
 
 
 def test_side_by_side_scales_each_panel_to_one_height():

@@ -117,6 +117,33 @@ def test_run_page_plays_seeks_and_syncs_the_timelines(server, page, tmp_path):
     assert page.errors == []
 
 
+def test_static_report_draws_its_timelines_from_disk(runs_root, page, tmp_path):
+    # opened as a file, with no server: the timelines are drawn from the page's own data
+    page.goto((runs_root / "drive" / "report" / "index.html").as_uri())
+    page.wait_for_selector("body[data-ready='1']")
+    sizes = page.eval_on_selector_all("#timelines canvas", "cs => cs.map(c => c.width)")
+    assert len(sizes) >= 4 and min(sizes) > 300  # offset, radius, width, confidence, score
+    # the offset line is drawn: some pixels of the line colour in the first canvas
+    inked = page.evaluate(
+        """() => { const c = document.querySelector('#timelines canvas');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0; for (let i = 0; i < d.length; i += 4) if (d[i + 2] > 150 && d[i] < 120) n++;
+        return n; }"""
+    )
+    assert inked > 100
+    # a click seeks the video to the frame under it
+    page.wait_for_function("document.getElementById('video').readyState >= 1")
+    canvas = page.locator("#timelines canvas").first
+    box = canvas.bounding_box()  # below the video: clicked where it is scrolled to
+    canvas.click(position={"x": 0.5 * box["width"], "y": box["height"] / 2})
+    page.wait_for_function(
+        f"Math.abs(document.getElementById('video').currentTime - {(round(0.5 * 59) + 0.5) / 25})"
+        " < 0.03"
+    )
+    shot(page, "report.png", tmp_path)
+    assert page.errors == []
+
+
 def test_image_folder_is_a_gallery(server, page):
     page.goto(server + "/runs/photos")
     page.wait_for_selector("body[data-ready='1']")

@@ -7,66 +7,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from ..io.writers import write_text
-from .plots import bar_plot
-
-
-def timeline_plot(path: str | Path, records: Sequence[dict]) -> Path:
-    """Curvature radius, offset, confidence and rain score against the frame index
-    (four stacked panels sharing the x axis); frames without lanes leave gaps."""
-    import matplotlib
-    import matplotlib.ticker
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    def series(key: str) -> np.ndarray:
-        return np.array([np.nan if r.get(key) is None else r[key] for r in records], float)
-
-    frames = np.array([r["frame"] for r in records])
-    rows = [
-        ("curvature_m", "curve radius (m)", True),
-        ("offset_m", "offset from centre (m)", False),
-        ("confidence", "confidence", False),
-    ]
-    if any(r.get("rain_score") is not None for r in records):
-        rows.append(("rain_score", "rain score", False))
-    fig, axes = plt.subplots(len(rows), 1, figsize=(9, 1.9 * len(rows) + 0.6), dpi=110, sharex=True)
-    for ax, (key, label, log) in zip(axes, rows):
-        y = series(key)
-        style = "o" if key == "rain_score" else "-"
-        ax.plot(frames, y, style, ms=3, lw=1.2, color="#3b7dd8")
-        if key == "confidence":
-            derained = np.array([bool(r.get("derained")) for r in records])
-            if derained.any():
-                ax.fill_between(
-                    frames, 0, 1, where=derained, color="#d8a03b", alpha=0.2, label="derained"
-                )
-                ax.legend(loc="lower right", fontsize=8)
-            ax.set_ylim(0, 1.05)
-        if key == "rain_score":
-            ax.set_ylim(-0.05, 1.05)
-        if log and np.isfinite(y).any():
-            ax.set_yscale("log")
-            # labelled 1-2-5 ticks instead of a log axis's minor ticks, which were most
-            # of the plot's cost
-            ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
-            ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
-            ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
-        ax.set_ylabel(label, fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("frame")
-    # fixed margins: tight_layout measured every tick label, half of the plot's time
-    fig.subplots_adjust(
-        left=0.09, right=0.985, top=0.98, bottom=0.6 / fig.get_figheight(), hspace=0.12
-    )
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def _link_or_copy(src: Path, dst: Path) -> Path:
@@ -115,9 +56,43 @@ function panel(k, n) {
 </script>"""
 
 
+def _timelines(out: Path, records: Sequence[dict], *, fps: float | None) -> str:
+    """The timelines' HTML: the columns of :func:`clearlane.web.runs.timeline` inline, drawn
+    in the browser by the viewer's own script, copied beside the page (a click seeks the
+    video when there is one)."""
+    import shutil
+    from importlib import resources
+
+    from ..web.runs import timeline
+
+    shutil.copyfile(
+        str(resources.files("clearlane") / "web" / "static" / "timeline.js"), out / "timeline.js"
+    )
+    # "</" would end the script element early
+    data = json.dumps(timeline(list(records)), allow_nan=False).replace("</", "<\\/")
+    seek = ""
+    if fps:
+        seek = (
+            'const v = document.getElementById("video");'
+            f" if (v) v.currentTime = (f + 0.5) / {float(fps)!r};"
+        )
+    return f"""<h2>Lanes over time</h2>
+<div class="legend">click to seek the video
+<span style="background: var(--lost)"></span>lanes lost
+<span style="background: var(--coast)"></span>coasting (predicted)
+<span style="background: rgba(47,111,208,.16)"></span>derained</div>
+<div class="timelines" id="timelines"></div>
+<script src="timeline.js"></script>
+<script>
+drawTimelines(document.getElementById("timelines"), {data}, (f) => {{ {seek} }});
+document.body.dataset.ready = "1";
+</script>"""
+
+
 def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> Path:
     """Write ``index.html`` and its assets into ``folder``: for a video (or a sequence) the
-    timeline and stage plots, and the annotated video itself (a hard link, or a copy), so
+    timelines (drawn in the browser, as the viewer draws them: no plotting at run time) and
+    where the time went, and the annotated video itself (a hard link, or a copy), so
     the folder can be moved or mailed on its own; for a folder of unrelated images a
     gallery and a table per image, not a time series.
 
@@ -132,30 +107,13 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     out.mkdir(parents=True, exist_ok=True)
     outputs = summary.get("outputs", {})
     stills = "images" in outputs and not summary.get("tracking", True)
-    figures = []
+    for old in ("timeline.png", "stages.png"):  # an earlier version's plots
+        (out / old).unlink(missing_ok=True)
+    timelines = ""
     if records and not stills:
-        figures.append(("Lanes over time", timeline_plot(out / "timeline.png", records)))
+        timelines = _timelines(out, records, fps=summary.get("fps_video"))
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
-    if stages:
-        figures.append(
-            (
-                "Mean time per stage",
-                bar_plot(
-                    out / "stages.png",
-                    [
-                        k
-                        if counts.get(k, summary.get("frames")) == summary.get("frames")
-                        else f"{k}\n({counts[k]} frames)"
-                        for k in stages
-                    ],
-                    [float(v) for v in stages.values()],
-                    ylabel="ms per frame it ran on",
-                    title="Where the time goes",
-                    mean_line=False,
-                ),
-            )
-        )
     rows = [
         ("input", summary.get("input")),
         ("frames", summary.get("frames")),
@@ -228,12 +186,18 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     table = "\n".join(
         f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
     )
-    imgs = "\n".join(
-        f'<h2>{html.escape(t)}</h2><img src="{html.escape(p.name)}" alt="{html.escape(t)}">'
-        for t, p in figures
-    )
+    # the bars are each stage's share of all stage time: ms per frame it ran on times those
+    # frames (the rain score's 30 ms on one frame in 240 is a sliver, not the longest bar)
+    n_frames = summary.get("frames") or 1
+    ran = {k: counts.get(k, n_frames) for k in stages}
+    total = {k: float(v) * ran[k] for k, v in stages.items()}
+    whole = sum(total.values()) or 1.0
     stage_rows = "\n".join(
-        f"<tr><td>{html.escape(k)}</td><td>{v:.2f}</td></tr>" for k, v in stages.items()
+        f"<tr><td>{html.escape(k)}</td><td>{float(v):.2f}</td>"
+        f"<td>{'' if ran[k] == n_frames else ran[k]}</td>"
+        f"<td>{100 * total[k] / whole:.0f} %</td>"
+        f'<td class="bar"><span style="width:{100 * total[k] / whole:.1f}%"></span></td></tr>'
+        for k, v in stages.items()
     )
     raw = html.escape(json.dumps(summary, indent=2))
     page = f"""<!doctype html>
@@ -248,14 +212,23 @@ img, video {{ max-width: 100% }}
   grid-template-columns: repeat(auto-fill, minmax(240px, 1fr)) }}
 .gallery figure {{ margin: 0; border: 1px solid #ddd }}
 .gallery figcaption {{ padding: 4px 8px; font-size: 0.85em }}
+:root {{ --lost: rgba(214, 69, 65, 0.28); --coast: rgba(232, 160, 40, 0.30) }}
+.timelines canvas {{ width: 100%; height: 74px; display: block; border: 1px solid #ddd;
+  border-top: none }}
+.timelines canvas:first-child {{ border-top: 1px solid #ddd }}
+.legend {{ color: #67717b; font-size: 0.85em }}
+.legend span {{ display: inline-block; width: 12px; height: 10px; margin: 0 4px 0 12px }}
+.stages td.bar {{ width: 40%; min-width: 120px }}
+.stages td.bar span {{ display: block; height: 10px; background: #3b7dd8 }}
 </style></head><body>
 <h1>clearlane run</h1>
 <table>{table}</table>
 {player}
 {gallery}
-{imgs}
-<h2>Stages (ms per frame)</h2>
-<table><tr><th>stage</th><th>ms</th></tr>{stage_rows}</table>
+{timelines}
+<h2>Where the time goes</h2>
+<table class="stages"><tr><th>stage</th><th>ms per frame it ran on</th><th>frames it ran on
+(if not all)</th><th colspan="2">share of the stages' time</th></tr>{stage_rows}</table>
 <h2>Files</h2><ul>{"".join(links)}</ul>
 <details><summary>summary.json</summary><pre>{raw}</pre></details>
 </body></html>
