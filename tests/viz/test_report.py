@@ -71,3 +71,11 @@ def test_side_by_side_scales_each_panel_to_one_height():
     out = side_by_side([a, b, a], ["input", "derained", "lanes"], height_px=180)
     assert out.shape == (180, 3 * 320, 3)
     assert out[150:, :100].any()  # the label is drawn
+
+
+def test_report_in_the_videos_own_folder_keeps_the_video(tmp_path):
+    video = tmp_path / "annotated.mp4"
+    video.write_bytes(b"not really a video, but bytes to keep")
+    summary = {"frames": 2, "outputs": {"video": str(video)}}
+    write_report(tmp_path, summary, records(2))
+    assert video.read_bytes() == b"not really a video, but bytes to keep"

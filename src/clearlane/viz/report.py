@@ -16,6 +16,8 @@ def _link_or_copy(src: Path, dst: Path) -> Path:
     import os
     import shutil
 
+    if dst.exists() and os.path.samefile(src, dst):
+        return dst  # a report written into the video's own folder: it is there already
     dst.unlink(missing_ok=True)
     try:
         os.link(src, dst)
