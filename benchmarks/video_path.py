@@ -173,20 +173,28 @@ def main() -> None:
             p.process(im, i)
 
     ms["detect"] = per_frame_ms(detect, n, args.repeats)
-    ms["annotate"] = per_frame_ms(
-        lambda: [annotate(im, ln) for im, ln in zip(frames, lanes)], n, args.repeats
-    )
+
+    def each(fn, items) -> None:
+        # results dropped as they come, as a run drops them: a list of 200 would land each
+        # in fresh memory, and page faults took 2 of annotate's 3 ms
+        for item in items:
+            fn(*item)
+
+    pairs = list(zip(frames, lanes))
+    ms["annotate"] = per_frame_ms(lambda: each(annotate, pairs), n, args.repeats)
     ms["annotate_half"] = per_frame_ms(
-        lambda: [
-            annotate(cv2.resize(im, (640, 360), interpolation=cv2.INTER_AREA), ln, px_scale=0.5)
-            for im, ln in zip(frames, lanes)
-        ],
+        lambda: each(
+            lambda im, ln: annotate(
+                cv2.resize(im, (640, 360), interpolation=cv2.INTER_AREA), ln, px_scale=0.5
+            ),
+            pairs,
+        ),
         n,
         args.repeats,
     )
 
     def panels():
-        for im, ln in zip(frames, lanes):
+        for im, ln in pairs:
             small = cv2.resize(im, (640, 360), interpolation=cv2.INTER_AREA)
             side_by_side(
                 [small, small, annotate(small, ln, px_scale=0.5)],
@@ -195,15 +203,17 @@ def main() -> None:
             )
 
     ms["compose_panels"] = per_frame_ms(panels, n, args.repeats)
+    one = [(d,) for d in drawn]
     ms["to_yuv_swscale"] = per_frame_ms(
-        lambda: [
-            av.VideoFrame.from_ndarray(d, format="bgr24").reformat(format="yuv420p") for d in drawn
-        ],
+        lambda: each(
+            lambda d: av.VideoFrame.from_ndarray(d, format="bgr24").reformat(format="yuv420p"),
+            one,
+        ),
         n,
         args.repeats,
     )
     ms["to_yuv_opencv"] = per_frame_ms(
-        lambda: [cv2.cvtColor(d, cv2.COLOR_BGR2YUV_I420) for d in drawn], n, args.repeats
+        lambda: each(lambda d: cv2.cvtColor(d, cv2.COLOR_BGR2YUV_I420), one), n, args.repeats
     )
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
