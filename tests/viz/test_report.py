@@ -79,3 +79,9 @@ def test_report_in_the_videos_own_folder_keeps_the_video(tmp_path):
     summary = {"frames": 2, "outputs": {"video": str(video)}}
     write_report(tmp_path, summary, records(2))
     assert video.read_bytes() == b"not really a video, but bytes to keep"
+
+
+def test_timelines_offer_seeking_only_with_a_video(tmp_path):
+    summary = {"frames": 5, "fps_video": 25.0, "outputs": {}}  # --no-video on a clip
+    html = write_report(tmp_path / "r", summary, records(5)).read_text()
+    assert "drawTimelines(" in html and "click to seek" not in html and "currentTime" not in html

@@ -60,8 +60,8 @@ function panel(k, n) {
 
 def _timelines(out: Path, records: Sequence[dict], *, fps: float | None) -> str:
     """The timelines' HTML: the columns of :func:`clearlane.web.runs.timeline` inline, drawn
-    in the browser by the viewer's own script, copied beside the page (a click seeks the
-    video when there is one)."""
+    in the browser by the viewer's own script, copied beside the page; with ``fps`` (a
+    video in the report) a click seeks the video."""
     import shutil
     from importlib import resources
 
@@ -72,14 +72,15 @@ def _timelines(out: Path, records: Sequence[dict], *, fps: float | None) -> str:
     )
     # "</" would end the script element early
     data = json.dumps(timeline(list(records)), allow_nan=False).replace("</", "<\\/")
-    seek = ""
+    seek = legend = ""
     if fps:
         seek = (
             'const v = document.getElementById("video");'
             f" if (v) v.currentTime = (f + 0.5) / {float(fps)!r};"
         )
+        legend = "click to seek the video"
     return f"""<h2>Lanes over time</h2>
-<div class="legend">click to seek the video
+<div class="legend">{legend}
 <span style="background: var(--lost)"></span>lanes lost
 <span style="background: var(--coast)"></span>coasting (predicted)
 <span style="background: rgba(47,111,208,.16)"></span>derained</div>
@@ -113,7 +114,9 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         (out / old).unlink(missing_ok=True)
     timelines = ""
     if records and not stills:
-        timelines = _timelines(out, records, fps=summary.get("fps_video"))
+        video_file = outputs.get("video")
+        seekable = video_file is not None and Path(video_file).is_file()
+        timelines = _timelines(out, records, fps=summary.get("fps_video") if seekable else None)
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
     rows = [
