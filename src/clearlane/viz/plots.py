@@ -13,7 +13,6 @@ def bar_plot(
     *,
     ylabel: str,
     title: str,
-    mean_line: bool = True,
 ) -> Path:
     """A per-item bar chart with the mean drawn across, saved as PNG."""
     import matplotlib
@@ -25,7 +24,7 @@ def bar_plot(
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(max(6.0, 0.12 * len(values) + 3), 3.6), dpi=120)
     ax.bar(range(len(values)), values, color="#3b7dd8")
-    if mean_line and values:
+    if values:
         m = sum(values) / len(values)
         ax.axhline(m, color="#d84b3b", lw=1.5, label=f"mean {m:.2f}")
         ax.legend(loc="lower right")

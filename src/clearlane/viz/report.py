@@ -112,11 +112,11 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     stills = "images" in outputs and not summary.get("tracking", True)
     for old in ("timeline.png", "stages.png"):  # an earlier version's plots
         (out / old).unlink(missing_ok=True)
+    video = outputs.get("video")
+    has_video = bool(video) and Path(video).is_file()
     timelines = ""
     if records and not stills:
-        video_file = outputs.get("video")
-        seekable = video_file is not None and Path(video_file).is_file()
-        timelines = _timelines(out, records, fps=summary.get("fps_video") if seekable else None)
+        timelines = _timelines(out, records, fps=summary.get("fps_video") if has_video else None)
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
     rows = [
@@ -152,8 +152,7 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
             href = p.resolve().as_uri()
         links.append(f'<li><a href="{html.escape(href)}">{html.escape(key)}</a></li>')
     player = ""
-    video = outputs.get("video")
-    if video and Path(video).is_file():
+    if has_video:
         local = _link_or_copy(Path(video), out / Path(video).name)
         panels = summary.get("panels") or ["lanes"]
         n = len(panels)
