@@ -42,11 +42,14 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--channels", default="12,24,32,48", help="per stride-2 layer")
     ap.add_argument("--fade", type=float, default=0.5, help="share of rain drawn fainter")
+    ap.add_argument("--fade-min", type=float, default=0.15, help="faintest share of contrast kept")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--false-rainy", type=float, default=0.02, help="held-out dry share called rainy"
     )
     args = ap.parse_args()
+    if not 0 < args.fade_min <= 1 or not 0 <= args.fade <= 1:
+        ap.error("--fade must be in 0..1 and --fade-min in (0, 1]")
     t0 = time.perf_counter()
     frames = load_clean_frames([args.data], max_frames=5000)
     order = np.random.default_rng(args.seed).permutation(len(frames))
@@ -54,7 +57,14 @@ def main() -> None:
     val = [frames[i] for i in order[:n_val]]
     train = [frames[i] for i in order[n_val:]]
     mix = LookMix(exclude=tuple(args.exclude_look))
-    xs, ys = render_pool(train, mix, repeats=args.repeats, fade=args.fade, seed=args.seed)
+    xs, ys = render_pool(
+        train,
+        mix,
+        repeats=args.repeats,
+        fade=args.fade,
+        fade_min=args.fade_min,
+        seed=args.seed,
+    )
     vx, vy = render_pool(val, mix, repeats=1, seed=args.seed + 1)
     channels = tuple(int(c) for c in args.channels.split(","))
     model, curve = train_rain_net(
@@ -85,6 +95,7 @@ def main() -> None:
             "calibration": f"logit offset at {args.false_rainy:.0%} of held-out dry inputs",
             "steps": args.steps,
             "fade": args.fade,
+            "fade_min": args.fade_min,
             "final_loss": curve[-1]["loss"] if curve else None,
             "minutes": round((time.perf_counter() - t0) / 60, 1),
             "torch": torch.__version__,

@@ -62,8 +62,20 @@ def test_a_short_training_learns_streak_texture_and_onnx_agrees(tmp_path):
     assert scorer.info == {"x": 1}
 
 
-def test_rain_net_is_fully_convolutional():
-    m = RainNet().eval()
+def test_faded_rain_sits_closer_to_its_dry_sibling():
+    mix = LookMix(probabilities=(("texture", 1.0),))
+
+    def gap(**fade):
+        xs, ys = render_pool(scenes(12), mix, repeats=1, seed=3, progress=False, **fade)
+        return float(np.mean([np.abs(r - d).mean() for d, r in zip(xs[::2], xs[1::2])]))
+
+    full, faint = gap(fade=0.0), gap(fade=1.0, fade_min=1e-3)
+    assert faint < 0.6 * full
+
+
+@pytest.mark.parametrize("channels", [(8, 16, 24, 32), (8, 12, 16, 24, 32)])
+def test_rain_net_is_fully_convolutional(channels):
+    m = RainNet(channels).eval()
     with torch.no_grad():
         for h, w in ((64, 64), (181, 640), (97, 333)):
             assert m(torch.zeros(2, 1, h, w)).shape == (2,)

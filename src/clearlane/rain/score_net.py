@@ -8,8 +8,9 @@ from the look mix (:class:`~clearlane.rain.looks.LookMix`) over the dry photogra
 ``clean/``, with dry negatives that carry the mix's scene looks (wet road, motion blur, low
 light) and camera jitter (noise, sharpening, JPEG), so that none of those reads as rain.
 
-Layers: four 3x3 convolutions of stride 2 (8, 16, 24, 32 channels, ReLU), then global mean
-and max pooling and one linear unit: about 40 M multiply-adds on a 640x360 frame. Fully
+Layers: 3x3 convolutions of stride 2 (by default four: 8, 16, 24, 32 channels, ReLU; each
+one more doubles the receptive field, 31 px for four, 63 px for five), then global mean and
+max pooling and one linear unit: about 40 M multiply-adds on a 640x360 frame for four. Fully
 convolutional, so it runs on the whole frame although it trains on crops.
 """
 
@@ -54,6 +55,7 @@ def render_pool(
     *,
     repeats: int = 2,
     fade: float = 0.0,
+    fade_min: float = 0.15,
     seed: int = 0,
     progress: bool = True,
 ) -> tuple[list[np.ndarray], np.ndarray]:
@@ -61,7 +63,8 @@ def render_pool(
 
     Rain is drawn at the frame's own resolution (as a camera records it), then the frame is
     converted to the network input (grey, 640 px wide, standardised). With probability
-    ``fade`` a rainy version keeps only 15-100 % of its rain's contrast.
+    ``fade`` a rainy version keeps only a share of its rain's contrast, drawn log-uniformly
+    from ``fade_min`` to 1 (contrast is seen in ratios, so the faint end gets its share).
 
     Returns:
         (list of (H, 640) float32 inputs, (N,) labels 1 rainy / 0 dry).
@@ -82,7 +85,8 @@ def render_pool(
             if rng.random() < fade:
                 # real rain is often far fainter than any preset (drizzle, a slow
                 # shutter): the same rain at a fraction of its contrast is still rain
-                wet = base + float(rng.uniform(0.15, 1.0)) * (wet - base)
+                keep = math.exp(float(rng.uniform(math.log(fade_min), 0.0)))
+                wet = base + keep * (wet - base)
             rainy = np.round(np.clip(wet, 0, 1) * 255).astype(np.uint8)
             xs.append(net_input(camera_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
             ys.append(1)
