@@ -206,7 +206,9 @@ class NeighbourSearch:
     ) -> dict[int, tuple[np.ndarray, float]]:
         """Per index, the predicted coefficients and the band's half-width in px: a line's
         own tracked prior where given, else the ego line shifted by whole lane widths."""
-        width = _lane_width(left, right)
+        return self._predictions(_lane_width(left, right), left, right, priors)
+
+    def _predictions(self, width, left, right, priors) -> dict[int, tuple[np.ndarray, float]]:
         m = self.config.search_margin * float(quadratic(width, np.array([0.0, self.height])).mean())
         out = {}
         for index in neighbour_indices(self.config.count):
@@ -235,7 +237,8 @@ class NeighbourSearch:
         # around their own tracks the lines are placed already: half the rows do
         step = cfg.tracked_row_step if priors else cfg.row_step
         valid_rows, threshold, first, last = self._per_step[step]
-        preds = self.predictions(left, right, priors)
+        width = _lane_width(left, right)
+        preds = self._predictions(width, left, right, priors)
         spans, order = [], []
         out: dict[int, LaneFit | FitFailure] = {}
         for index, (coeffs, margin) in preds.items():
@@ -262,7 +265,6 @@ class NeighbourSearch:
         valid = np.hstack([valid_rows[r0:r1, a:b] for a, b in spans])
         binary = cv2.min(binarize(strips, threshold), valid)
         start = 0
-        width = _lane_width(left, right)
         for index, (x0, x1) in zip(order, spans):
             coeffs, margin = preds[index]
             pixels = MarkingPixels(
