@@ -1064,7 +1064,8 @@ def main() -> None:
     import signal
 
     for name in ("SIGTERM", "SIGHUP"):
-        if hasattr(signal, name):
+        # one the process was told to ignore stays ignored (nohup ignores SIGHUP)
+        if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) is signal.SIG_DFL:
             signal.signal(getattr(signal, name), _as_interrupt)
     try:
         # Outside standalone mode typer turns Ctrl-C and typer.Exit into a returned code.

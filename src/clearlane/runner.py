@@ -251,7 +251,7 @@ def run_to_outputs(
 
     Outputs in ``output`` (default ``./clearlane-out/<input name>``): ``annotated.mp4`` for a
     video or ``<name>_lanes.jpg`` per image, ``lanes.jsonl`` (one record per frame),
-    ``summary.json`` and, with ``report``, ``report/index.html`` with its plots.
+    ``summary.json`` and, with ``report``, ``report/index.html`` with its timelines.
 
     Args:
         pipeline: a configured :class:`LanePipeline`; otherwise one is built from
@@ -371,23 +371,27 @@ def run_to_outputs(
         raise
     finally:
         # stop the decoder thread first: a writer that fails below must not leave it
-        # running into interpreter shutdown (that ended in SIGABRT)
-        source.close()
-        if bar is not None:
-            bar.close()
-        summary = None
-        if complete:
-            files.warnings += stats.stamp_warnings()
-            files.warnings += plausibility_warnings(
-                stats.widths, pipe.camera.name, auto=camera_estimate is not None
-            )
-            summary = stats.summary(src, pipe, files.warnings)
-            summary["fps_video"] = fps if video_in else None
-            # what the pictures show, left to right (the viewer crops one panel out)
-            summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
-            if camera_estimate is not None:
-                summary["camera_auto"] = camera_estimate.to_dict()
-        files.close(summary, stats.timeline if report else None)
+        # running into interpreter shutdown (that ended in SIGABRT). A second Ctrl-C
+        # while it closes (a live stream can take a while) still finalises the outputs.
+        try:
+            source.close()
+            if bar is not None:
+                bar.close()
+        finally:
+            with _Stopping(ignore=True):
+                summary = None
+                if complete:
+                    files.warnings += stats.stamp_warnings()
+                    files.warnings += plausibility_warnings(
+                        stats.widths, pipe.camera.name, auto=camera_estimate is not None
+                    )
+                    summary = stats.summary(src, pipe, files.warnings)
+                    summary["fps_video"] = fps if video_in else None
+                    # what the pictures show, left to right (the viewer crops one panel out)
+                    summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
+                    if camera_estimate is not None:
+                        summary["camera_auto"] = camera_estimate.to_dict()
+                files.close(summary, stats.timeline if report else None)
     if failure is not None:
         raise failure
     return summary
@@ -446,7 +450,9 @@ class _Stopping:
     same frames. With ``ignore=True`` it is dropped: while outputs are finalised a second
     Ctrl-C must not leave a ``.part`` video behind a message that says all is valid.
     Signals outside a block (decoding, the network's wait) stop the run at once. Only the
-    main thread can handle signals; elsewhere the block changes nothing."""
+    main thread can handle signals; elsewhere the block changes nothing. A signal the
+    process ignores (``nohup``, a job started with ``&``) stays ignored, and one handled in
+    C (an embedding host) is left alone: Python could not put that handler back."""
 
     SIGNALS = tuple(
         getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)
@@ -459,18 +465,38 @@ class _Stopping:
         self.saved, self.caught = {}, False
         if threading.current_thread() is threading.main_thread():
             handler = signal.SIG_IGN if self.ignore else self._catch
-            for sig in self.SIGNALS:
-                self.saved[sig] = signal.signal(sig, handler)
+            with _held(self.SIGNALS):
+                for sig in self.SIGNALS:
+                    old = signal.getsignal(sig)
+                    if old is not None and old is not signal.SIG_IGN:
+                        self.saved[sig] = signal.signal(sig, handler)
         return self
 
     def _catch(self, signum, frame) -> None:
         self.caught = True
 
     def __exit__(self, *exc) -> None:
-        for sig, handler in self.saved.items():
-            signal.signal(sig, handler)
+        # every handler back before any signal is let through: one that lands between two
+        # restores would otherwise leave the rest bound to this finished block
+        with _held(self.saved):
+            for sig, handler in self.saved.items():
+                signal.signal(sig, handler)
         if self.caught and exc[0] is None:
             raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _held(signals):
+    """Signals blocked at the OS level for the block; they arrive when it ends."""
+    block = getattr(signal, "pthread_sigmask", None)
+    if block is None or not signals:
+        yield
+        return
+    old = block(signal.SIG_BLOCK, list(signals))
+    try:
+        yield
+    finally:
+        block(signal.SIG_SETMASK, old)
 
 
 def _previous_outputs(out: Path) -> dict:

@@ -66,7 +66,7 @@ def test_faded_rain_sits_closer_to_its_dry_sibling():
     mix = LookMix(probabilities=(("texture", 1.0),))
 
     def gap(**fade):
-        xs, ys = render_pool(scenes(12), mix, repeats=1, seed=3, progress=False, **fade)
+        xs = render_pool(scenes(12), mix, repeats=1, seed=3, progress=False, **fade)[0]
         return float(np.mean([np.abs(r - d).mean() for d, r in zip(xs[::2], xs[1::2])]))
 
     full, faint = gap(fade=0.0), gap(fade=1.0, fade_min=1e-3)

@@ -85,3 +85,27 @@ def test_timelines_offer_seeking_only_with_a_video(tmp_path):
     summary = {"frames": 5, "fps_video": 25.0, "outputs": {}}  # --no-video on a clip
     html = write_report(tmp_path / "r", summary, records(5)).read_text()
     assert "drawTimelines(" in html and "click to seek" not in html and "currentTime" not in html
+
+
+def test_a_later_report_without_video_or_timelines_drops_the_earlier_ones(tmp_path):
+    video = tmp_path / "annotated.mp4"
+    video.write_bytes(b"the first run's video")
+    out = tmp_path / "report"
+    write_report(out, {"frames": 3, "outputs": {"video": str(video)}}, records(3))
+    assert (out / "annotated.mp4").is_file() and (out / "timeline.js").is_file()
+    write_report(out, {"frames": 3, "outputs": {}}, records(3))  # --no-video
+    assert not (out / "annotated.mp4").exists() and (out / "timeline.js").is_file()
+    stills = {"frames": 3, "tracking": False, "outputs": {"images": str(tmp_path)}}
+    write_report(out, stills, records(3))
+    assert not (out / "timeline.js").exists()
+
+
+def test_inlined_data_cannot_end_the_script_element(tmp_path, monkeypatch):
+    import clearlane.web.runs as runs
+
+    monkeypatch.setattr(runs, "timeline", lambda recs: {"frames": 1, "note": "</script><!--&"})
+    html = write_report(tmp_path / "r", {"frames": 1, "outputs": {}}, records(1)).read_text()
+    script = html.split("drawTimelines(document", 1)[1]
+    assert "</script><!--" not in script.split("</script>", 1)[0]
+    assert "\\u003c/script\\u003e\\u003c!--\\u0026" in script
+    assert json.loads('"\\u003c/script\\u003e"') == "</script>"  # the same value in JS

@@ -144,6 +144,29 @@ def test_static_report_draws_its_timelines_from_disk(runs_root, page, tmp_path):
     assert page.errors == []
 
 
+def test_a_stretch_lost_on_the_last_frame_is_shaded_inside_the_timeline(page, tmp_path):
+    from clearlane.viz.report import write_report
+
+    recs = [{"frame": i, "found": i < 9, "offset_m": 0.1 * i} for i in range(10)]
+    write_report(tmp_path / "r", {"frames": 10, "outputs": {}}, recs)
+    page.goto((tmp_path / "r" / "index.html").as_uri())
+    page.wait_for_selector("body[data-ready='1']")
+    # the red share of each tenth of the canvas, at mid-height (under the label)
+    red = page.evaluate(
+        """() => { const c = document.querySelector('#timelines canvas');
+        const y = Math.floor(c.height / 2), d = c.getContext('2d')
+          .getImageData(0, y, c.width, 1).data;
+        const out = Array(10).fill(0);
+        for (let x = 0; x < c.width; x++) {
+          const i = 4 * x, lost = d[i] > 150 && d[i + 1] < 120 && d[i + 3] > 0;
+          if (lost) out[Math.floor((10 * x) / c.width)]++;
+        }
+        return out.map((n) => n / (c.width / 10)); }"""
+    )
+    assert red[9] > 0.9 and max(red[:9]) < 0.1
+    assert page.errors == []
+
+
 def test_image_folder_is_a_gallery(server, page):
     page.goto(server + "/runs/photos")
     page.wait_for_selector("body[data-ready='1']")

@@ -1,9 +1,10 @@
-"""A run's report folder: plots over time, time per stage, and an HTML page that links them."""
+"""A run's report folder: an HTML page with the timelines, the time per stage and the video."""
 
 from __future__ import annotations
 
 import html
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -70,10 +71,13 @@ def _timelines(out: Path, records: Sequence[dict], *, fps: float | None) -> str:
     shutil.copyfile(
         str(resources.files("clearlane") / "web" / "static" / "timeline.js"), out / "timeline.js"
     )
-    # "</" would end the script element early
-    data = json.dumps(timeline(list(records)), allow_nan=False).replace("</", "<\\/")
+    # inside <script>, "</script>" ends the element and "<!--" changes how the parser
+    # looks for the end: JSON's \u escapes keep the same values without either
+    data = json.dumps(timeline(list(records)), allow_nan=False)
+    for ch, esc in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026")):
+        data = data.replace(ch, esc)
     seek = legend = ""
-    if fps:
+    if fps and math.isfinite(fps):
         seek = (
             'const v = document.getElementById("video");'
             f" if (v) v.currentTime = (f + 0.5) / {float(fps)!r};"
@@ -117,6 +121,11 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     timelines = ""
     if records and not stills:
         timelines = _timelines(out, records, fps=summary.get("fps_video") if has_video else None)
+    else:
+        (out / "timeline.js").unlink(missing_ok=True)  # an earlier report's
+    if not has_video and (out / "annotated.mp4").is_file():
+        # an earlier report's link to its video: it would hold that video's data on disk
+        (out / "annotated.mp4").unlink()
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
     rows = [

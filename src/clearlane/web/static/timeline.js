@@ -23,7 +23,8 @@ function drawTimelines(wrap, tl, onSeek) {
       const c = ev.target.closest("canvas");
       if (!c) return;
       const r = c.getBoundingClientRect();
-      onSeek(Math.round(((ev.clientX - r.left) / r.width) * Math.max(0, tl.frames - 1)));
+      const rel = (ev.clientX - r.left) / r.width;
+      onSeek(Math.min(Math.max(0, tl.frames - 1), Math.max(0, Math.floor(rel * tl.frames))));
     });
   }
   return plots;
@@ -35,16 +36,19 @@ function drawSeries(canvas, spec, tl) {
   canvas.width = W * dpr; canvas.height = H * dpr;
   const ctx = canvas.getContext("2d");
   ctx.scale(dpr, dpr);
-  const n = Math.max(1, tl.frames - 1);
-  const x = (f) => (f / n) * W;
+  // frame f owns the slot [f, f + 1) of tl.frames slots; its point sits at the middle, so
+  // a stretch lost on the last frame alone is shaded inside the canvas, under its points
+  const n = Math.max(1, tl.frames);
+  const left = (f) => (f / n) * W;
+  const x = (f) => left(f + 0.5);
   const shade = (ranges, colour) => {
     ctx.fillStyle = colour;
-    for (const [a, b] of ranges) ctx.fillRect(x(a), 0, Math.max(1, x(b + 1) - x(a)), H);
+    for (const [a, b] of ranges) ctx.fillRect(left(a), 0, Math.max(1, left(b + 1) - left(a)), H);
   };
   shade(tl.lost, getComputedStyle(document.body).getPropertyValue("--lost"));
   shade(tl.coasting, getComputedStyle(document.body).getPropertyValue("--coast"));
   ctx.fillStyle = "rgba(47,111,208,.16)";
-  tl.frame.forEach((f, i) => { if (tl.derained[i]) ctx.fillRect(x(f), H - 5, 2, 5); });
+  tl.frame.forEach((f, i) => { if (tl.derained[i]) ctx.fillRect(x(f) - 1, H - 5, 2, 5); });
   const raw = tl[spec.key].map((v) => (v == null ? null : spec.log ? Math.log10(Math.max(1, Math.abs(v))) : v));
   const vals = raw.filter((v) => v != null);
   let [lo, hi] = spec.range || [Math.min(...vals), Math.max(...vals)];

@@ -1,0 +1,76 @@
+"""The runner's hold on stopping signals while a frame is written whole (``_Stopping``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+
+import pytest
+
+from clearlane.runner import _Stopping
+
+pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
+
+
+@pytest.fixture
+def handlers():
+    """The three handlers as they were, put back after the test whatever it did."""
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    saved = {s: signal.getsignal(s) for s in sigs}
+    yield saved
+    for s, h in saved.items():
+        signal.signal(s, h)
+
+
+def _mine(signum, frame):
+    raise RuntimeError(f"handler {signum}")
+
+
+def test_a_signal_in_the_block_stops_the_run_when_it_ends(handlers):
+    signal.signal(signal.SIGTERM, _mine)
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with _Stopping():
+            os.kill(os.getpid(), signal.SIGTERM)
+            done.append("rest of the frame")
+    assert done == ["rest of the frame"]
+    assert signal.getsignal(signal.SIGTERM) is _mine  # put back
+    for s, h in handlers.items():
+        if s != signal.SIGTERM:
+            assert signal.getsignal(s) is h
+
+
+def test_a_quiet_block_changes_nothing(handlers):
+    with _Stopping():
+        pass
+    assert {s: signal.getsignal(s) for s in handlers} == handlers
+
+
+def test_ignore_drops_the_signal(handlers):
+    signal.signal(signal.SIGHUP, _mine)
+    with _Stopping(ignore=True):
+        os.kill(os.getpid(), signal.SIGHUP)
+    assert signal.getsignal(signal.SIGHUP) is _mine
+
+
+def test_a_signal_the_process_ignores_stays_ignored(handlers):
+    # nohup, or a job started with & (SIGINT ignored): not turned into a stop
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    with _Stopping():
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGHUP)
+    assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+
+
+def test_off_the_main_thread_the_block_changes_nothing(handlers):
+    seen = []
+
+    def work():
+        with _Stopping():
+            seen.append({s: signal.getsignal(s) for s in handlers})
+
+    t = threading.Thread(target=work)
+    t.start()
+    t.join()
+    assert seen == [handlers]
