@@ -124,3 +124,14 @@ def test_marking_pixels_of_a_row_subsampled_strip_are_in_full_rows():
     assert px.shape == img.shape
     assert set(np.unique(px.ys)) == set(np.unique(full.ys[full.ys % 2 == 0]))
     assert np.all(np.diff(px.ys) >= 0)  # still sorted by row: windows stay slices
+
+
+def test_strip_span_pads_and_clamps_to_the_view():
+    from clearlane.lanes.search import strip_span
+
+    assert strip_span(np.array([100.2, 140.7]), pad_px=10, width_px=400) == (90, 151)
+    assert strip_span(np.array([-30.0, 20.0]), pad_px=10, width_px=400) == (0, 30)
+    assert strip_span(np.array([390.0, 420.0]), pad_px=10, width_px=400) == (380, 400)
+    assert strip_span(np.array([500.0, 600.0]), pad_px=10, width_px=400) == (400, 400)
+    assert strip_span(np.array([np.nan, 50.0, np.inf]), pad_px=5, width_px=400) == (45, 55)
+    assert strip_span(np.array([np.nan]), pad_px=5, width_px=400) == (0, 0)

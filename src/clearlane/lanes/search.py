@@ -56,9 +56,16 @@ class MarkingPixels:
 
 def strip_span(xs: np.ndarray, *, pad_px: float, width_px: int) -> tuple[int, int]:
     """Columns ``[min xs - pad_px, max xs + pad_px]`` of a predicted line, clamped to a
-    bird's-eye view ``width_px`` wide: the strip a band search warps and reads."""
-    x0 = min(max(math.floor(float(xs.min()) - pad_px), 0), width_px)
-    x1 = min(max(math.ceil(float(xs.max()) + pad_px), 0), width_px)
+    bird's-eye view ``width_px`` wide: the strip a band search warps and reads. A line
+    with no finite column gives an empty span."""
+    lo, hi = float(xs.min()), float(xs.max())
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        xs = xs[np.isfinite(xs)]
+        if xs.size == 0:
+            return 0, 0
+        lo, hi = float(xs.min()), float(xs.max())
+    x0 = min(max(math.floor(lo - pad_px), 0), width_px)
+    x1 = min(max(math.ceil(hi + pad_px), 0), width_px)
     return x0, x1
 
 
