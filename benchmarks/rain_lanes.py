@@ -160,6 +160,19 @@ def score_set(labels, root, camera, presets, seeds, models, derainers, conds, lo
     return {"frames": n, "seeds": list(seeds), "table": table}
 
 
+def camera_of(kind: str, profile: str, labels: Path, root: Path):
+    """The bundled ``profile``, or with ``kind == "auto"`` the view estimated from up to 12
+    of the labelled frames (never their labels), as ``clearlane eval lanes --camera auto``."""
+    if kind != "auto":
+        return profile
+    from clearlane.camera.auto import estimate_camera
+    from clearlane.evaluate import label_images
+
+    est = estimate_camera(label_images(labels, root, limit=12))
+    print(f"  camera auto: confidence {est.confidence:.2f}", file=sys.stderr)
+    return est.profile
+
+
 def highway_profile(data: Path):
     cal = Calibration.ideal((1436, 720), focal_px=1000.0)
     return profile_from_road_points(
@@ -231,6 +244,13 @@ def main() -> None:
         ap.add_argument("--look", default="streaks", choices=["streaks", *LOOKS])
         ap.add_argument("--quick", action="store_true", help="3 conditions, 3 seeds, no clip")
         ap.add_argument("--auto-model", help="the model auto uses (default: the bundled one)")
+        ap.add_argument(
+            "--camera",
+            choices=["profile", "auto"],
+            default="profile",
+            help="the hand-made profiles, or the view set up from each set's own frames "
+            "(what a user without a profile gets)",
+        )
 
     args = parse_args(__doc__, repeats=1, models=True, extra=extra)
     data = args.data
@@ -241,13 +261,18 @@ def main() -> None:
     seeds = [100 * k for k in range(3 if args.quick else 9)]
     levels = list(PRESETS) if args.look == "streaks" else list(LOOKS[args.look].PRESETS)
     conds = conditions(models, args.quick, args.auto_model)
-    result: dict = {"models": models, "look": args.look, "auto_model": args.auto_model}
+    result: dict = {
+        "models": models,
+        "look": args.look,
+        "auto_model": args.auto_model,
+        "camera": args.camera,
+    }
     tu_root = data / "tusimple" / "sample512"
     print("tusimple", file=sys.stderr)
     result["tusimple"] = score_set(
         tu_root / "label_data.json",
         tu_root,
-        "tusimple",
+        camera_of(args.camera, "tusimple", tu_root / "label_data.json", tu_root),
         levels,
         seeds,
         models,
@@ -259,7 +284,15 @@ def main() -> None:
         labels = udacity_labels(data, Path(tmp))
         print("udacity", file=sys.stderr)
         result["udacity"] = score_set(
-            labels, tmp, "udacity", levels, seeds[:1], models, derainers, conds, args.look
+            labels,
+            tmp,
+            camera_of(args.camera, "udacity", labels, tmp),
+            levels,
+            seeds[:1],
+            models,
+            derainers,
+            conds,
+            args.look,
         )
     if not args.quick:
         print("real rain", file=sys.stderr)
@@ -286,7 +319,7 @@ def main() -> None:
         "rain_lanes"
         if args.look == "streaks" and not args.quick
         else (f"rain_lanes_{args.look}" + ("_quick" if args.quick else ""))
-    )
+    ) + ("_camera_auto" if args.camera == "auto" else "")
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2))
     plot(args.out / f"{stem}.png", {k: result[k] for k in ("tusimple", "udacity")})
 

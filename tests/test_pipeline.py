@@ -64,6 +64,32 @@ def test_half_scale_deraining_still_moves_towards_clean(net, frame):
     assert np.abs(half.astype(int) - frame).mean() < err
 
 
+def test_small_native_footage_is_derained_at_the_reference_width(net, frame, monkeypatch):
+    # a view set up from 512-px footage (camera auto) has 512 px as its native width:
+    # the network still sees the road at 0.7 of 1280, not at 0.7 of 512
+    import cv2
+
+    from clearlane.pipeline import DERAIN_REFERENCE_WIDTH_PX
+
+    widths = []
+
+    def rain_layer(img):
+        widths.append(img.shape[1])
+        return np.zeros(img.shape, np.float32)
+
+    monkeypatch.setattr(net, "rain_layer", rain_layer)
+    small = cv2.resize(frame, (512, 288), interpolation=cv2.INTER_AREA)
+    for profile, img in (
+        (CameraProfile.load("udacity").for_image_size((512, 288)), small),
+        (CameraProfile.load("udacity"), frame),
+    ):
+        pipe = LanePipeline(profile, track=False, derain=net, derain_scale=0.7)
+        pipe.process_frame(img)
+        x0, _, x1, _ = pipe.road_box((img.shape[1], img.shape[0]))
+        want = (x1 - x0) * 0.7 * DERAIN_REFERENCE_WIDTH_PX / img.shape[1]
+        assert abs(widths[-1] - want) <= 1
+
+
 def test_pipeline_with_derain_reports_it(frame):
     rainy = synthesize(frame, "heavy", seed=0).rainy
     pipe = LanePipeline("udacity", track=False, derain="rrbc_fast")

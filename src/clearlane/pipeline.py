@@ -25,6 +25,10 @@ from .types import Lanes
 
 METHODS = ("progressive", "basic")
 DERAIN_REGIONS = ("road", "full")
+#: The narrowest "native" width deraining works from: the camera width (Udacity, TuSimple)
+#: the default ``derain_scale`` was chosen at. Lane dashes in footage much smaller than
+#: this, shrunk further, are as thin as the rain streaks the network removes.
+DERAIN_REFERENCE_WIDTH_PX = 1280
 
 
 class _Workers:
@@ -149,13 +153,17 @@ class LanePipeline:
         derain_region: ``"road"`` derains only the box the bird's-eye view reads,
             ``"full"`` the whole frame.
         derain_scale: run the network at this fraction of the camera's native resolution
-            (the profile's image size; see :func:`derain_box`). 0.7 by default: in heavy
+            (the profile's image size, but never below :data:`DERAIN_REFERENCE_WIDTH_PX`
+            wide; see :func:`derain_box`). 0.7 by default: in heavy
             rain it wins back more of the lost accuracy than 1.0 (TuSimple 0.68 against
             0.43 of the loss, Udacity 0.76 against 0.72; 0.5 is close: 0.67 and 0.84), at
             twice the speed of 1.0. A frame smaller than the profile, say TuSimple's
             0.4-scale copies, is enlarged towards it: at 0.4 scale lane dashes are as thin
             as rain streaks (with the earlier weights, TuSimple clean ego accuracy was
             0.949 derained at x0.7 of native and 0.911 at x0.28, 0.7 of the frame's size).
+            A view set up by ``--camera auto`` has the footage's own size as its native
+            one, so small footage is enlarged by the reference width instead: on the
+            0.4-scale TuSimple frames in texture rain it had been derained at 358 px wide.
         rain_lag: with N > 0, a score after a clip's first runs on a worker thread and
             takes effect N frames later (see :class:`RainGate`); 0 (default) scores in
             line. On two cores the worker costs the main thread more than the score
@@ -310,7 +318,8 @@ class LanePipeline:
     ) -> np.ndarray:
         size = (image.shape[1], image.shape[0])
         self.detector_for(size, source=source)  # a frame of a refused size says so
-        native = self.derain_scale * self.camera.image_size[0] / size[0]
+        native_px = max(self.camera.image_size[0], DERAIN_REFERENCE_WIDTH_PX)
+        native = self.derain_scale * native_px / size[0]
         t = StageTimer()
         with t("derain"):
             out = derain_box(derainer, image, self.road_box(size), scale=min(native, 4.0))
