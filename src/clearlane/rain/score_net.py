@@ -63,8 +63,9 @@ def render_pool(
 
     Rain is drawn at the frame's own resolution (as a camera records it), then the frame is
     converted to the network input (grey, 640 px wide, standardised). With probability
-    ``fade`` a rainy version keeps only a share of its rain's contrast, drawn log-uniformly
-    from ``fade_min`` to 1 (contrast is seen in ratios, so the faint end gets its share).
+    ``fade`` a rainy version keeps only a share of its rain's contrast, drawn uniformly
+    from ``fade_min`` to 1. (Fainter rain made training fail: with 70 % faded, drawn
+    log-uniformly from 0.05, the loss stayed at chance, 0.68-0.69, for 6000 steps.)
 
     Returns:
         (list of (H, 640) float32 inputs, (N,) labels 1 rainy / 0 dry).
@@ -85,8 +86,7 @@ def render_pool(
             if rng.random() < fade:
                 # real rain is often far fainter than any preset (drizzle, a slow
                 # shutter): the same rain at a fraction of its contrast is still rain
-                keep = math.exp(float(rng.uniform(math.log(fade_min), 0.0)))
-                wet = base + keep * (wet - base)
+                wet = base + float(rng.uniform(fade_min, 1.0)) * (wet - base)
             rainy = np.round(np.clip(wet, 0, 1) * 255).astype(np.uint8)
             xs.append(net_input(camera_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
             ys.append(1)
