@@ -60,7 +60,8 @@ def test_synth_video(samples, tmp_path):
 @pytest.mark.parametrize(
     ("args", "needles"),
     [
-        (["--density", "-3"], ["density"]),
+        (["--density", "-3"], ["density -3", "0..200000"]),
+        (["--param", "depth_m=[0.6, 1e999]"], ["depth_m must be finite"]),
         (["--fog", "1.5"], ["fog"]),
         (["--preset", "drizzle"], ["light, moderate, heavy, storm"]),
     ],
@@ -176,6 +177,26 @@ def test_synth_draws_other_looks_and_records_them(samples, tmp_path, look):
     rainy = cv2.imread(str(out / "test2.png"))
     clean = cv2.imread(str(samples / "frames" / "test2.jpg"))
     assert rainy.shape == clean.shape and not np.array_equal(rainy, clean)
+
+
+def test_synth_takes_a_density_and_angle_for_any_preset(samples, tmp_path):
+    # the presets write whole numbers (density 30000, storm's angle 20): the fields are
+    # still floats, and typer hands them over as floats
+    res = run(
+        "synth",
+        str(samples / "frames" / "test2.jpg"),
+        "-o",
+        str(tmp_path / "o"),
+        "--preset",
+        "storm",
+        "--density",
+        "5000",
+        "--angle",
+        "15",
+    )
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((tmp_path / "o" / "rain_params.json").read_text())
+    assert rec["params"]["density"] == 5000 and rec["params"]["angle_deg"] == 15
 
 
 def test_synth_param_overrides_a_looks_field(samples, tmp_path):

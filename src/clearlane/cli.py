@@ -967,8 +967,8 @@ def models(
         ms = f"{c['ms_640x360']:.0f}" if c["ms_640x360"] is not None else "-"
         typer.echo(
             f"{'*' if c['default'] else ' '} {c['name']:<14} {c['variant'] or '-':<13} "
-            f"{c['parameters'] or 0:>7} {ms:>10} {c['trained_steps'] or 0:>6} "
-            f"{fig(c, 'rain12'):>7} {fig(c, 'rain100h'):>8}  {c['looks']}"
+            f"{c['parameters'] or '-':>7} {ms:>10} {c['trained_steps'] or '-':>6} "
+            f"{fig(c, 'rain12'):>7} {fig(c, 'rain100h'):>8}  {c['looks'] or '-'}"
         )
     typer.echo("PSNR in dB on the Y channel (benchmarks/derain.py); * the default.")
 

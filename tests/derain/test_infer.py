@@ -182,3 +182,24 @@ def test_a_copy_on_its_own_threads_gives_the_same_layer(net):
     img = (np.random.default_rng(3).random((64, 96, 3)) * 255).astype(np.uint8)
     np.testing.assert_allclose(one.rain_layer(img), net.rain_layer(img), atol=1e-5)
     assert one.session is not net.session
+
+
+def test_a_model_card_keeps_only_finite_figures_and_knows_what_it_was_not_told(tmp_path):
+    from clearlane.derain.infer import model_card
+
+    (tmp_path / "bare.onnx").write_bytes(b"")
+    bare = model_card(tmp_path / "bare.onnx")  # no metadata at all: lists, says nothing
+    assert bare["name"] == "bare" and bare["looks"] is None and bare["measured"] == {}
+    (tmp_path / "odd.onnx").write_bytes(b"")
+    (tmp_path / "odd.json").write_text(
+        '{"parameters": true, "trained_steps": 100,'
+        ' "measured": {"seconds_640x360": Infinity, "input": {"rain12": NaN, "r": 30.1},'
+        ' "rain12": {"psnr_y": NaN, "ssim_y": 0.9, "ok": true}},'
+        ' "train_config": {"mix": true, "exclude_looks": ["texture"]}}'
+    )
+    card = model_card(tmp_path / "odd.onnx")
+    assert card["parameters"] is None and card["trained_steps"] == 100
+    assert card["ms_640x360"] is None and card["input_psnr"] == {"r": 30.1}
+    assert card["measured"] == {"rain12": {"ssim_y": 0.9}}
+    assert card["looks"] == "mix without texture"
+    json.loads(json.dumps(card, allow_nan=False))  # strict JSON

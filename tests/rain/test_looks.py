@@ -210,3 +210,15 @@ def test_rain_pairs_from_the_mix_are_exact_and_reproducible():
     for item in (ds[i] for i in range(20)):
         assert item["rainy"].shape == (64, 64, 3)
         assert np.allclose(item["clean"] + item["rain"], item["rainy"], atol=1e-6)
+
+
+def test_wiper_streaks_of_a_crop_lie_where_the_whole_frame_has_them():
+    wipe = replace(look_preset("drops", "light"), count=(0, 0), wiper=1.0)
+    img = as_float(scene(7, 240, 320))
+    full, _ = wipe.apply(img, np.random.default_rng(3))
+    crop, _ = wipe.apply(img[:, 160:], np.random.default_rng(3), frame=(160, 0, 320, 240))
+    # away from the crop's left edge (the smear's blur reads across it)
+    a = np.abs(full[:, 180:] - img[:, 180:]).max(axis=2) > 0.02
+    b = np.abs(crop[:, 20:] - img[:, 180:]).max(axis=2) > 0.02
+    assert a.mean() > 0.01
+    assert (a & b).sum() / (a | b).sum() > 0.9

@@ -319,19 +319,29 @@ def model_card(path: str | Path) -> dict:
     except (OSError, ValueError, RecursionError):
         pass
 
+    import math
+
+    def number(v) -> bool:  # JSON's NaN and Infinity are no figures, true is no number
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
     def get(d, key, kind):
         v = d.get(key) if isinstance(d, dict) else None
-        return v if isinstance(v, kind) and not isinstance(v, bool) else None
+        if isinstance(v, bool) or not isinstance(v, kind):
+            return None
+        return v if not isinstance(v, int | float) or number(v) else None
 
     measured = get(meta, "measured", dict) or {}
-    tc = get(meta, "train_config", dict) or {}
+    tc = get(meta, "train_config", dict)
     seconds = get(measured, "seconds_640x360", int | float)
     sets = {
-        k: {m: v for m, v in d.items() if isinstance(v, int | float)}
+        k: {m: v for m, v in d.items() if number(v)}
         for k, d in measured.items()
         if isinstance(d, dict) and k != "input"
     }
-    looks = "mix" if tc.get("mix") is True else "streaks"
+    inputs = get(measured, "input", dict)
+    # without a training record nothing is known of the rain it saw
+    looks = None if tc is None else "mix" if tc.get("mix") is True else "streaks"
+    tc = tc or {}
     excluded = get(tc, "exclude_looks", list) or []
     return {
         "name": p.stem,
@@ -342,9 +352,11 @@ def model_card(path: str | Path) -> dict:
         "trained_steps": get(meta, "trained_steps", int),
         "training_data": get(tc, "data", list),
         "training_sources": get(meta, "sources", list),
-        "looks": looks + (f" without {', '.join(map(str, excluded))}" if excluded else ""),
+        "looks": None
+        if looks is None
+        else looks + (f" without {', '.join(map(str, excluded))}" if excluded else ""),
         "measured": sets,
-        "input_psnr": get(measured, "input", dict),
+        "input_psnr": {k: v for k, v in inputs.items() if number(v)} if inputs else None,
         "default": p.stem == DEFAULT_MODEL,
     }
 

@@ -52,11 +52,9 @@ def _range(value: tuple[float, float], lo: float, hi: float, name: str) -> tuple
 
 
 def _finite(look: object) -> tuple[bool, str]:
-    bad = [
-        f.name
-        for f in fields(look)
-        if isinstance(getattr(look, f.name), float) and not math.isfinite(getattr(look, f.name))
-    ]
+    from .model import nonfinite_fields
+
+    bad = nonfinite_fields(look)
     return (not bad, f"{', '.join(bad)} must be finite")
 
 
@@ -356,7 +354,8 @@ class LensDrops:
         if self.wiper > 0 and rng.random() < self.wiper:
             mask = np.zeros((h, w), np.float32)
             for _ in range(int(rng.integers(1, 4))):
-                pivot = (x0 + rng.uniform(0.2, 0.8) * fw, fh * rng.uniform(1.05, 1.4))
+                # in the whole frame's coordinates; the crop starts at (x0, y0)
+                pivot = (rng.uniform(0.2, 0.8) * fw, fh * rng.uniform(1.05, 1.4))
                 rad = rng.uniform(0.5, 1.1) * fh
                 centre = (int(pivot[0] - x0), int(pivot[1] - y0))
                 thick = max(2, int(rng.uniform(0.003, 0.02) * fw))
@@ -642,12 +641,13 @@ def look_preset(name: str, preset: str = "moderate", **overrides):
             f"unknown preset '{preset}' for look '{name}'; known: {', '.join(presets)}"
         )
     base = presets[preset]
-    known = [f.name for f in fields(base)]
+    declared = {f.name: str(f.type) for f in fields(base)}
     for key, value in overrides.items():
-        if key not in known:
-            raise ClearlaneError(f"{name} look has no field '{key}'; fields: {', '.join(known)}")
+        if key not in declared:
+            raise ClearlaneError(f"{name} look has no field '{key}'; fields: {', '.join(declared)}")
         default = getattr(base, key)
-        number = (int, float) if isinstance(default, float) else (int,)
+        # the declared type, not the preset's value: a preset may write 6000 for a float
+        number = (int,) if declared[key] in ("int", "<class 'int'>") else (int, float)
         if isinstance(default, tuple):
             ok = (
                 isinstance(value, tuple | list)

@@ -30,6 +30,19 @@ def terminal_velocity_m_s(diameter_mm: np.ndarray) -> np.ndarray:
     return np.maximum(9.65 - 10.3 * np.exp(-0.6 * np.asarray(diameter_mm, float)), 0.1)
 
 
+def nonfinite_fields(obj) -> list[str]:
+    """Names of a dataclass's number fields (or tuples of numbers) holding NaN or inf."""
+    import math
+    from dataclasses import fields
+
+    def finite(v) -> bool:
+        if isinstance(v, tuple | list):
+            return all(finite(x) for x in v)
+        return not isinstance(v, float) or math.isfinite(v)
+
+    return [f.name for f in fields(obj) if not finite(getattr(obj, f.name))]
+
+
 @dataclass(frozen=True)
 class RainParams:
     """Physical parameters of synthetic rain.
@@ -68,13 +81,16 @@ class RainParams:
 
     def validate(self) -> RainParams:
         """Raise :class:`ClearlaneError` on out-of-range values; return self."""
+        bad = nonfinite_fields(self)
+        if bad:  # inf passes every comparison below with a one-sided bound
+            raise ClearlaneError(f"rain parameters: {', '.join(bad)} must be finite")
         checks = [
             (
                 0 <= self.density <= 200_000,
                 f"density {self.density}: use 0..200000 streaks per megapixel (storm: 30000)",
             ),
             (-75 <= self.angle_deg <= 75, f"angle_deg {self.angle_deg} must be within +-75"),
-            (self.angle_spread_deg >= 0, "angle_spread_deg must be >= 0"),
+            (0 <= self.angle_spread_deg <= 60, "angle_spread_deg must be 0..60"),
             (0 < self.depth_m[0] < self.depth_m[1], f"depth_m {self.depth_m}: need 0 < near < far"),
             (
                 0 < self.drop_mm[0] <= self.drop_mm[1] <= 8,
