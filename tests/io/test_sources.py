@@ -134,3 +134,26 @@ def test_a_failing_flush_is_an_error_not_a_hang(tmp_path, monkeypatch):
     assert not t.is_alive(), "close() hung on a failed flush"
     assert "disk is full" in done["error"]
     assert not list(tmp_path.iterdir())  # no .part left behind
+
+
+def test_a_video_of_odd_size_decodes_whole(tmp_path):
+    # MJPEG dashcam files and cropped exports can be 321x181; I420 cannot hold that
+    import av
+
+    from clearlane.camera.auto import sample_frames
+
+    path = tmp_path / "odd.avi"
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("ffv1", rate=10)
+        s.width, s.height, s.pix_fmt = 321, 181, "bgr0"
+        for i in range(6):
+            img = np.full((181, 321, 3), 40 * i, np.uint8)
+            img[:, 320] = 255  # the last column, which an even crop would lose
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    frames = list(iter_frames(path))
+    assert [f.image.shape for f in frames] == [(181, 321, 3)] * 6
+    assert (frames[3].image[:, 320] == 255).all() and (frames[3].image[:, :320] == 120).all()
+    assert [f.shape for f in sample_frames(path, n=3)] == [(181, 321, 3)] * 3

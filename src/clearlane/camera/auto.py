@@ -540,7 +540,7 @@ def evenly(count: int, n: int) -> np.ndarray:
 
 def _first_seconds(source, n: int, *, frames: int = 72) -> list[np.ndarray]:
     """``n`` frames spread over the first ``frames`` (3 s at 24 fps) of a video or stream."""
-    from ..io.sources import VideoReader
+    from ..io.sources import VideoReader, planes_to_bgr
 
     reader = VideoReader(source)
     first = []
@@ -552,7 +552,7 @@ def _first_seconds(source, n: int, *, frames: int = 72) -> list[np.ndarray]:
     finally:
         reader.close()
     # only the frames kept are converted: the other 60 cost a fifth of the set-up
-    return [cv2.cvtColor(first[i], cv2.COLOR_YUV2BGR_I420) for i in evenly(len(first), n)]
+    return [planes_to_bgr(first[i]) for i in evenly(len(first), n)]
 
 
 def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.ndarray]:
@@ -566,7 +566,15 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
     from pathlib import Path
 
     from ..io.logs import LogReader, is_log
-    from ..io.sources import IMAGE_SUFFIXES, is_stream, is_video, iter_frames, read_image
+    from ..io.sources import (
+        IMAGE_SUFFIXES,
+        frame_planes,
+        is_stream,
+        is_video,
+        iter_frames,
+        planes_to_bgr,
+        read_image,
+    )
 
     if is_stream(source):  # live: the first seconds, then the stream is opened for the run
         return _first_seconds(source, n)
@@ -602,7 +610,7 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         for i, frame in enumerate(container.decode(stream)):
             if i % stride:
                 continue
-            keys.append(frame.to_ndarray(format="yuv420p"))
+            keys.append(frame_planes(frame))
             if len(keys) >= 4 * n:  # bounded memory: keep every other one, and thin later ones
                 keys, stride = keys[::2], stride * 2
     except av.FFmpegError:
@@ -610,7 +618,7 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
     finally:
         container.close()
     idx = evenly(len(keys), n)
-    out = [cv2.cvtColor(keys[i], cv2.COLOR_YUV2BGR_I420) for i in idx] if keys else []
+    out = [planes_to_bgr(keys[i]) for i in idx] if keys else []
     if len(out) < min(n, 6):
         # few keyframes (a long GOP): decoding to spread-out frames would decode the whole
         # clip, so take the first seconds as well, where the car has moved a few lengths

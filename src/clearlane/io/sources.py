@@ -197,14 +197,15 @@ class VideoReader:
         self._container.close()
 
     def planes(self) -> Iterator[np.ndarray]:
-        """The frames as decoded, (H * 3/2, W) uint8 I420, in order, on this thread: for
-        callers that convert only some (``cv2.COLOR_YUV2BGR_I420``).
+        """The frames as decoded, in order, on this thread, for callers that convert only
+        some (with :func:`planes_to_bgr`): (H * 3/2, W) uint8 I420, or (H, W, 3) BGR for a
+        frame of odd width or height, which I420 cannot hold.
 
         Raises:
             ClearlaneError: a frame fails to decode (or a live stream breaks off).
         """
         for frame in self._decoded():
-            yield frame.to_ndarray(format="yuv420p")
+            yield frame_planes(frame)
 
     def _decoded(self):
         import av
@@ -220,14 +221,27 @@ class VideoReader:
 
     def _frames(self) -> Iterator[Frame]:
         for i, frame in enumerate(self._decoded()):
-            # I420 -> BGR in OpenCV is ~2x cheaper than PyAV's own bgr24 conversion.
-            bgr = cv2.cvtColor(frame.to_ndarray(format="yuv420p"), cv2.COLOR_YUV2BGR_I420)
+            bgr = planes_to_bgr(frame_planes(frame))
             t = frame.time
             stamp = round(t * 1e9) if t is not None else None
             yield Frame(i, bgr, f"{self._stem}_{i:06d}", stamp_ns=stamp)
 
     def __iter__(self) -> Iterator[Frame]:
         return run_ahead(self._frames, buffer=self._buffer, close=self._container.close)
+
+
+def frame_planes(frame) -> np.ndarray:
+    """A decoded PyAV frame as (H * 3/2, W) I420, or as (H, W, 3) BGR when its width or
+    height is odd (I420 halves both; PyAV refuses such a frame as yuv420p)."""
+    if frame.width % 2 or frame.height % 2:
+        return frame.to_ndarray(format="bgr24")
+    return frame.to_ndarray(format="yuv420p")
+
+
+def planes_to_bgr(planes: np.ndarray) -> np.ndarray:
+    """:func:`frame_planes`'s array as (H, W, 3) BGR. I420 -> BGR in OpenCV is ~2x cheaper
+    than PyAV's own bgr24 conversion, so even-sized frames take that path."""
+    return planes if planes.ndim == 3 else cv2.cvtColor(planes, cv2.COLOR_YUV2BGR_I420)
 
 
 def run_ahead(frames, *, buffer: int, close) -> Iterator:
