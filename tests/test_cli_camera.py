@@ -61,6 +61,16 @@ def test_detect_sets_up_the_view_by_default_and_writes_a_reusable_camera(road_cl
     a = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
     b = [json.loads(x) for x in (again / "lanes.jsonl").read_text().splitlines()]
     assert [r["offset_m"] for r in a] == [r["offset_m"] for r in b]
+    # given back into its own folder, it is this run's camera too: kept, and listed
+    before = (out / "camera.json").read_bytes()
+    res = run(
+        "detect", str(road_clip), "-o", str(out), "--no-video", "--camera", str(out / "camera.json")
+    )
+    assert res.returncode == 0, res.stderr
+    assert (out / "camera.json").read_bytes() == before
+    assert json.loads((out / "summary.json").read_text())["outputs"]["camera"].endswith(
+        "camera.json"
+    )
 
 
 def test_a_profile_of_another_aspect_ratio_is_refused_with_the_hint_and_nothing_left(

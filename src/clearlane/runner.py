@@ -303,6 +303,10 @@ def run_to_outputs(
     listed = count_frames(src, topic=topic)
     bar = progress(listed, label) if progress else None
     watch = None
+    if camera_estimate is None and _holds_profile(out / "camera.json", pipe.camera):
+        # an earlier run's estimate given back with --camera: the view this run uses, so it
+        # is one of this run's outputs too (not an earlier run's, to be removed)
+        files.paths["camera"] = str(out / "camera.json")
     if camera_estimate is not None:
         files.save_camera(camera_estimate.profile)
         if camera_estimate.confidence < 0.4:
@@ -395,6 +399,16 @@ def run_to_outputs(
     if failure is not None:
         raise failure
     return summary
+
+
+def _holds_profile(path: Path, profile) -> bool:
+    """Whether ``path`` is a profile file with the same contents as ``profile``."""
+    if not path.is_file():
+        return False
+    try:
+        return CameraProfile.load(path).to_dict() == profile.to_dict()
+    except ClearlaneError:
+        return False
 
 
 def _check_jsonl_path(path: Path, out: Path) -> None:
