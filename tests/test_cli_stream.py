@@ -57,16 +57,21 @@ def test_detect_reads_an_http_url_as_a_stream_and_sets_the_view_up(server, tmp_p
 
 
 def test_the_default_output_folder_of_a_url_is_named_after_it(server, tmp_path):
-    res = run("detect", f"{server}/clip.mp4", "--no-video", "--camera", "udacity", cwd=tmp_path)
+    # with credentials in the URL: the password is in no message and no file
+    url = server.replace("http://", "http://viewer:s3cret@") + "/clip.mp4"
+    res = run("detect", url, "--no-video", "--camera", "udacity", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert (tmp_path / "clearlane-out" / "127.0.0.1_clip" / "lanes.jsonl").is_file()
+    out = tmp_path / "clearlane-out" / "127.0.0.1_clip"
+    assert (out / "lanes.jsonl").is_file()
+    summary = (out / "summary.json").read_text()
+    assert "viewer:***@127.0.0.1" in summary
+    assert "s3cret" not in summary + res.stderr + res.stdout
 
 
 def test_a_url_that_is_not_there_is_a_one_line_error(server, tmp_path):
     out = tmp_path / "o"
-    assert_one_line_error(
-        run("detect", f"{server}/missing.mp4", "-o", str(out)),
-        "missing.mp4",
-        "cannot open the stream",
-    )
+    url = server.replace("http://", "http://viewer:s3cret@") + "/missing.mp4"
+    res = run("detect", url, "-o", str(out))
+    assert_one_line_error(res, "viewer:***@", "missing.mp4", "cannot open the stream")
+    assert "s3cret" not in res.stderr
     assert not out.exists()

@@ -21,7 +21,15 @@ from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError, WriteError, write_error
 from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
-from .io.sources import count_frames, is_stream, is_video, open_frames, stream_name, video_fps
+from .io.sources import (
+    count_frames,
+    is_stream,
+    is_video,
+    open_frames,
+    redact,
+    stream_name,
+    video_fps,
+)
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image, write_text
 from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
@@ -143,9 +151,9 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
         else:
             est = auto_profile(source, topic=options.topic, **kw)
     except ClearlaneError as e:
-        if str(e).startswith(str(source)):
+        if str(e).startswith((str(source), redact(source))):
             raise
-        raise ClearlaneError(f"{source}: {e}") from None
+        raise ClearlaneError(f"{redact(source)}: {e}") from None
     if log is not None:
         log(est.describe())
     return est.profile, est
@@ -276,6 +284,7 @@ def run_to_outputs(
     """
     live = is_stream(input)
     src = input if live else Path(input)
+    shown = redact(src) if live else str(src)  # no stream password in messages or files
     out = output_folder(src, output)
     pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
     video_in = is_video(src)
@@ -292,7 +301,7 @@ def run_to_outputs(
     source = open_frames(src, out, topic=topic)
     first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
-    pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=str(src))
+    pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=shown)
     frames = itertools.chain([first], source)
     render = FrameRenderer(pipe, debug=debug, compare=compare, scale=video_scale)
     out.mkdir(parents=True, exist_ok=True)
@@ -315,17 +324,17 @@ def run_to_outputs(
                 "the lanes, or give --camera, --focal-px or --hfov-deg"
             )
         if video_in:
-            watch = ViewWatch(lane_width_m=camera_estimate.lane_width_m or LANE_WIDTH_M)
+            watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
     failure: ClearlaneError | None = None
     complete = False
     try:
         try:
-            for frame, prepared in pipe.ahead(frames, label=str(src)):
+            for frame, prepared in pipe.ahead(frames, label=shown):
                 t0 = time.perf_counter()
                 lanes, derained = pipe.process_frame(
                     frame.image,
                     frame.index,
-                    source=f"{src}: {frame.name}",
+                    source=f"{shown}: {frame.name}",
                     stamp_ns=frame.stamp_ns,
                     prepared=prepared,
                 )
@@ -365,7 +374,7 @@ def run_to_outputs(
             # still says how many frames it should hold. Some count a few frames the
             # decoder never gives (the Udacity shadow clip: 162 listed, 160 decoded).
             failure = ClearlaneError(
-                f"{src}: ended after {n} of the {total} frames its container lists (a "
+                f"{shown}: ended after {n} of the {total} frames its container lists (a "
                 f"truncated file?); outputs hold the {n} frames read"
             )
             files.warnings.append(f"truncated: {n} of {total} frames")
@@ -389,7 +398,7 @@ def run_to_outputs(
                     files.warnings += plausibility_warnings(
                         stats.widths, pipe.camera.name, auto=camera_estimate is not None
                     )
-                    summary = stats.summary(src, pipe, files.warnings)
+                    summary = stats.summary(shown, pipe, files.warnings)
                     summary["fps_video"] = fps if video_in else None
                     # what the pictures show, left to right (the viewer crops one panel out)
                     summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
@@ -440,7 +449,7 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     sure. Returns the estimate in force."""
     try:
         new = estimate_camera(
-            watch.frames, focal_px=old.focal_px, lane_width_m=old.lane_width_m or LANE_WIDTH_M
+            watch.frames, focal_px=old.focal_px, lane_width_m=old.target_lane_width_m
         )
     except ClearlaneError:
         return old

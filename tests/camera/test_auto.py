@@ -77,6 +77,9 @@ def test_another_lane_width_sets_another_scale():
     frames = frames_of(3.0, 0.0, 1000.0, 1.5, 0, lane_width_m=3.0)
     est = estimate_camera(frames, focal_px=1000.0, lane_width_m=3.0)
     assert est.height_m == pytest.approx(1.5, rel=0.05)
+    # what was asked stays with the estimate: re-estimates and the width watch use it
+    assert est.target_lane_width_m == 3.0 and est.lane_width_m == 3.0
+    assert est.parallel_spread is not None and est.to_dict()["parallel_spread_rad"] < 0.01
 
 
 def test_vanishing_point_of_exact_lines():

@@ -121,6 +121,11 @@ def test_scaled_profile_is_exact(udacity):
 def test_other_aspect_ratio_is_refused(udacity):
     with pytest.raises(ClearlaneError, match="aspect ratio"):
         udacity.for_image_size((1280, 1024))
+    # a view --camera auto set up: the hint is not "use --camera auto"
+    auto = CameraProfile("auto", udacity.calibration, udacity.view, {})
+    with pytest.raises(ClearlaneError, match="each shape's images on their own") as e:
+        auto.for_image_size((1280, 1024))
+    assert "use --camera auto" not in str(e.value)
 
 
 def test_profile_round_trips_through_json(tmp_path, udacity):

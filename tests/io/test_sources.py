@@ -76,8 +76,12 @@ def test_failed_writers_leave_no_complete_looking_file(tmp_path):
     assert not (tmp_path / "l.jsonl.part").exists()  # a failed run's scraps are removed
 
 
-def test_streams_are_told_from_paths():
+def test_streams_are_told_from_paths(tmp_path, monkeypatch):
     from clearlane.io.sources import is_stream, is_video, stream_name
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "20240101").mkdir()  # a folder named by its date is that folder
+    assert not is_stream("20240101") and is_stream("20240102")
 
     for s in (
         "0",
@@ -89,6 +93,11 @@ def test_streams_are_told_from_paths():
         assert is_stream(s) and is_video(s), s
     for s in ("clip.mp4", "frames/", "rtsp_notes.txt", "/dev/null", "0.mp4"):
         assert not is_stream(s), s
+    from clearlane.io.sources import redact
+
+    assert redact("rtsp://admin:s3cret@cam.local:554/live") == "rtsp://admin:***@cam.local:554/live"
+    assert redact("http://cam/a.mp4?token=x") == "http://cam/a.mp4?token=x"
+    assert redact("http://cam:8080/a@b.mp4") == "http://cam:8080/a@b.mp4"  # no credentials
     assert stream_name("0") == "camera0"
     assert stream_name("/dev/video3") == "video3"
     assert stream_name("rtsp://user:pw@cam.local:554/live/main") == "cam.local_main"

@@ -67,7 +67,10 @@ class CameraEstimate:
         vp_inlier_share: share of segment length that agrees with the vanishing point.
         found_share: share of frames where the detector found both lines with this view.
         parallel_spread: median |difference of the two lines' headings| on the road
-            (radians) after the final view; near 0 when the lines are parallel.
+            (radians) after the final view; near 0 when the lines are parallel, None when
+            no line pair gave headings.
+        target_lane_width_m: the lane width asked for (``--lane-width``), which later
+            re-estimates keep even when this one saw too few lanes to use it.
         confidence: 0..1 summary of the three above.
     """
 
@@ -84,8 +87,9 @@ class CameraEstimate:
     segments: int
     vp_inlier_share: float
     found_share: float
-    parallel_spread: float
+    parallel_spread: float | None
     confidence: float
+    target_lane_width_m: float = LANE_WIDTH_M
     notes: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -103,7 +107,9 @@ class CameraEstimate:
             "segments": self.segments,
             "vp_inlier_share": round(self.vp_inlier_share, 3),
             "found_share": round(self.found_share, 3),
-            "parallel_spread_rad": round(self.parallel_spread, 4),
+            "parallel_spread_rad": None
+            if self.parallel_spread is None
+            else round(self.parallel_spread, 4),
             "confidence": round(self.confidence, 3),
         }
 
@@ -478,7 +484,8 @@ def estimate_camera(
         measured = lane_width_m
         prof = _profile((w, h), f, pitch, yaw, height, bottom, lane_width_m=lane_width_m, name=name)
     found_share = len(found) / len(frames)
-    par = 1.0 if not math.isfinite(spread) else max(0.0, 1.0 - spread / 0.05)
+    # unmeasured parallelism is no evidence either way
+    par = 0.5 if not math.isfinite(spread) else max(0.0, 1.0 - spread / 0.05)
     confidence = float(
         np.clip(0.45 * found_share + 0.3 * min(1.0, vp_share / 0.5) + 0.25 * par, 0, 1)
     )
@@ -498,8 +505,9 @@ def estimate_camera(
         segments=len(pooled),
         vp_inlier_share=vp_share,
         found_share=found_share,
-        parallel_spread=spread if math.isfinite(spread) else 0.0,
+        parallel_spread=spread if math.isfinite(spread) else None,
         confidence=confidence,
+        target_lane_width_m=lane_width_m,
     )
     notes = {"source": "clearlane camera auto (estimated from the footage)", **est.to_dict()}
     return replace(est, profile=replace(prof, notes=notes))

@@ -60,6 +60,11 @@ class CameraProfile:
         if (w, h) == (w0, h0):
             return self
         if abs(w / h - w0 / h0) > 0.01:
+            if self.name == "auto":  # the user is on --camera auto already
+                hint = (
+                    "the view was set up (--camera auto) from frames of another shape, and "
+                    "one view serves one camera: run each shape's images on their own"
+                )
             raise ClearlaneError(
                 f"{source}: size {w}x{h} does not match camera profile '{self.name}' "
                 f"({w0}x{h0}, another aspect ratio); {hint}"

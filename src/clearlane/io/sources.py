@@ -22,13 +22,20 @@ STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
 
 def is_stream(source: str | Path) -> bool:
     """A webcam index (``0``), a capture device (``/dev/video0``) or a URL
-    (``rtsp://``, ``http(s)://``, ...): opened by PyAV, not as a path."""
+    (``rtsp://``, ``http(s)://``, ...): opened by PyAV, not as a path. Digits that name
+    an existing file or folder (``20240101/``) are that path."""
     s = str(source)
     return (
-        s.isdigit()
+        (s.isdigit() and not Path(s).exists())
         or re.fullmatch(r"/dev/video\d+", s) is not None
         or re.match(rf"^({'|'.join(STREAM_SCHEMES)})://", s, re.IGNORECASE) is not None
     )
+
+
+def redact(source: str | Path) -> str:
+    """``source`` as messages and summaries show it: a URL's password replaced by ``***``
+    (``rtsp://user:***@cam/live``); anything else as given."""
+    return re.sub(r"^([A-Za-z][A-Za-z0-9+.-]*://[^/@:]*):[^/@]*@", r"\1:***@", str(source))
 
 
 def stream_name(source: str | Path) -> str:
@@ -156,7 +163,8 @@ class VideoReader:
 
         self.live = is_stream(path)
         self.path = Path(stream_name(path)) if self.live else Path(path)
-        self.label = str(path)  # what messages name: the URL or device as given
+        self.label = redact(path)  # what messages name: the URL or device as given
+        self._url = str(path)
         self._stem = stream_name(path) if self.live else self.path.stem
         if self.live:
             s = str(path)
@@ -169,7 +177,8 @@ class VideoReader:
                     self._container = av.open(s, options=opts, timeout=(timeout_s, timeout_s))
             except (av.FFmpegError, ValueError, OSError) as e:
                 raise ClearlaneError(
-                    f"{s}: cannot open the stream ({e}); check the address or device"
+                    f"{self.label}: cannot open the stream "
+                    f"({str(e).replace(s, self.label)}); check the address or device"
                 ) from None
         else:
             if not self.path.is_file():
@@ -217,6 +226,7 @@ class VideoReader:
                 decoded += 1
         except (av.FFmpegError, OSError) as e:
             what = "the stream broke off" if self.live else "failed to decode"
+            e = str(e).replace(self._url, self.label)  # FFmpeg names the URL as given
             raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e})") from None
 
     def _frames(self) -> Iterator[Frame]:
