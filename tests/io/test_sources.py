@@ -166,3 +166,30 @@ def test_a_video_of_odd_size_decodes_whole(tmp_path):
     assert [f.image.shape for f in frames] == [(181, 321, 3)] * 6
     assert (frames[3].image[:, 320] == 255).all() and (frames[3].image[:, :320] == 120).all()
     assert [f.shape for f in sample_frames(path, n=3)] == [(181, 321, 3)] * 3
+
+
+@pytest.mark.parametrize(("angle", "corner"), [(-90, (0, -1)), (90, (-1, 0)), (180, (-1, -1))])
+def test_a_clip_recorded_rotated_is_read_upright(tmp_path, angle, corner):
+    # a phone held upright stores landscape frames and a display rotation of -90 degrees
+    import av
+
+    path = tmp_path / "phone.mp4"
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("libx264", rate=10)
+        s.width, s.height, s.pix_fmt = 64, 32, "yuv420p"
+        s.set_display_rotation(angle)
+        img = np.zeros((32, 64, 3), np.uint8)
+        img[:8, :8] = 255  # the stored frame's top-left corner
+        for _ in range(3):
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    frames = list(iter_frames(path))
+    shape = (32, 64, 3) if angle == 180 else (64, 32, 3)
+    assert [f.image.shape for f in frames] == [shape] * 3
+    g = frames[0].image[..., 1].astype(int)
+    r, c = corner  # where the bright corner lands once upright
+    rows = slice(0, 6) if r == 0 else slice(-6, None)
+    cols = slice(0, 6) if c == 0 else slice(-6, None)
+    assert g[rows, cols].mean() > 200 and g.mean() < 60

@@ -240,12 +240,22 @@ class VideoReader:
         return run_ahead(self._frames, buffer=self._buffer, close=self._container.close)
 
 
+#: cv2.rotate codes that bring a frame upright, by FFmpeg's display-matrix angle
+#: (``VideoFrame.rotation``, counter-clockwise; a phone held upright records -90, and
+#: FFmpeg's own player then turns the picture a quarter clockwise).
+_UPRIGHT = {90: cv2.ROTATE_90_COUNTERCLOCKWISE, 180: cv2.ROTATE_180, 270: cv2.ROTATE_90_CLOCKWISE}
+
+
 def frame_planes(frame) -> np.ndarray:
-    """A decoded PyAV frame as (H * 3/2, W) I420, or as (H, W, 3) BGR when its width or
-    height is odd (I420 halves both; PyAV refuses such a frame as yuv420p)."""
+    """A decoded PyAV frame as (H * 3/2, W) I420; as (H, W, 3) BGR when its width or
+    height is odd (I420 halves both; PyAV refuses such a frame as yuv420p), and turned
+    upright when its container says to show it rotated (phone clips)."""
     if frame.width % 2 or frame.height % 2:
-        return frame.to_ndarray(format="bgr24")
-    return frame.to_ndarray(format="yuv420p")
+        planes = frame.to_ndarray(format="bgr24")
+    else:
+        planes = frame.to_ndarray(format="yuv420p")
+    turn = _UPRIGHT.get(round(frame.rotation or 0) % 360)
+    return planes if turn is None else cv2.rotate(planes_to_bgr(planes), turn)
 
 
 def planes_to_bgr(planes: np.ndarray) -> np.ndarray:
