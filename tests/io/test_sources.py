@@ -193,3 +193,49 @@ def test_a_clip_recorded_rotated_is_read_upright(tmp_path, angle, corner):
     rows = slice(0, 6) if r == 0 else slice(-6, None)
     cols = slice(0, 6) if c == 0 else slice(-6, None)
     assert g[rows, cols].mean() > 200 and g.mean() < 60
+
+
+def test_a_stalled_decoder_is_closed_by_its_own_thread_once_it_comes_out():
+    import threading
+    import time
+
+    from clearlane.io.sources import run_ahead
+
+    inside, closed_on = threading.Event(), []
+
+    def frames():
+        yield 0
+        inside.set()
+        time.sleep(0.6)  # a stream whose read waits out its timeout
+        inside.clear()
+        yield 1
+
+    def close():
+        assert not inside.is_set()  # never under a running read
+        closed_on.append(threading.current_thread().name)
+
+    it = run_ahead(frames, buffer=1, close=close, wait_s=0.1)
+    assert next(it) == 0
+    inside.wait(2)
+    it.close()  # the consumer stops (Ctrl-C) while the worker is stalled
+    assert closed_on == []
+    deadline = time.time() + 3
+    while not closed_on and time.time() < deadline:
+        time.sleep(0.02)
+    assert len(closed_on) == 1 and closed_on[0] != threading.current_thread().name
+
+
+def test_run_ahead_closes_once_on_the_consumers_thread_normally():
+    import threading
+
+    from clearlane.io.sources import run_ahead
+
+    closed_on = []
+    items = list(
+        run_ahead(
+            lambda: iter(range(5)),
+            buffer=2,
+            close=lambda: closed_on.append(threading.current_thread().name),
+        )
+    )
+    assert items == list(range(5)) and closed_on == [threading.current_thread().name]

@@ -264,11 +264,13 @@ def planes_to_bgr(planes: np.ndarray) -> np.ndarray:
     return planes if planes.ndim == 3 else cv2.cvtColor(planes, cv2.COLOR_YUV2BGR_I420)
 
 
-def run_ahead(frames, *, buffer: int, close) -> Iterator:
+def run_ahead(frames, *, buffer: int, close, wait_s: float = 5.0) -> Iterator:
     """Iterate ``frames()`` on a background thread, up to ``buffer`` items ahead, so that
     decoding overlaps with processing; its exceptions reach the consumer. Under a one-thread
     budget (:func:`clearlane.threads.set_threads`, a batch worker per core) it iterates in
-    line instead, so one worker uses one core. ``close()`` runs at the end either way."""
+    line instead, so one worker uses one core. ``close()`` runs at the end either way: on
+    the consumer's thread, or, when the worker is still inside ``frames()`` ``wait_s``
+    after the consumer stopped, on the worker's once it comes out."""
     from ..threads import thread_limit
 
     if thread_limit() == 1:
@@ -279,21 +281,33 @@ def run_ahead(frames, *, buffer: int, close) -> Iterator:
         return
     q: queue.Queue = queue.Queue(maxsize=buffer)
     stop = threading.Event()
+    # Who closes: the consumer, unless the worker is still inside the decoder when the
+    # consumer gives up waiting (a stalled stream: FFmpeg's read waits out its timeout).
+    # Closing the container under a running read can crash; the worker then closes it.
+    lock, state = threading.Lock(), {"done": False, "abandoned": False}
+
+    def put(item) -> bool:  # False once the consumer has stopped
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
 
     def produce() -> None:
         try:
             for item in frames():
-                while not stop.is_set():
-                    try:
-                        q.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
+                if not put(item):
                     return
+            put(None)
         except Exception as e:  # surfaced on the consumer's thread
-            q.put(e)
-        q.put(None)
+            put(e)
+        finally:
+            with lock:
+                state["done"] = True
+                if state["abandoned"]:
+                    close()
 
     worker = threading.Thread(target=produce, daemon=True)
     worker.start()
@@ -307,8 +321,12 @@ def run_ahead(frames, *, buffer: int, close) -> Iterator:
             yield item
     finally:
         stop.set()
-        worker.join(timeout=5)
-        close()
+        worker.join(timeout=wait_s)
+        with lock:
+            if state["done"]:
+                close()
+            else:
+                state["abandoned"] = True
 
 
 def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame]:
