@@ -9,7 +9,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import cv2
@@ -455,6 +455,7 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
         return old
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
+    new = replace(new, focal_source=old.focal_source)  # the focal was kept, not given
     pipe.set_camera(new.profile)
     files.save_camera(new.profile)
     files.warnings.append(

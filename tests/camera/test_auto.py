@@ -110,6 +110,7 @@ def test_one_sided_or_empty_scenes_are_refused():
     [
         ({"focal_px": -5.0}, "--focal-px"),
         ({"hfov_deg": 200.0}, "--hfov-deg"),
+        ({"hfov_deg": 160.0}, "10..150"),
         ({"lane_width_m": 0.5}, "--lane-width"),
     ],
 )

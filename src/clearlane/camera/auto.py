@@ -535,8 +535,10 @@ def check_hints(
                 if width_px
                 else f"--focal-px {focal_px}: must be a positive number"
             )
-    if hfov_deg is not None and not 10 <= hfov_deg <= 170:
-        raise ClearlaneError(f"--hfov-deg {hfov_deg}: use 10..170 degrees")
+    # beyond 150 degrees a pinhole focal falls under 0.14 widths: no longer a view
+    # the bird's-eye mapping can serve (and the re-estimates would refuse it)
+    if hfov_deg is not None and not 10 <= hfov_deg <= 150:
+        raise ClearlaneError(f"--hfov-deg {hfov_deg}: use 10..150 degrees")
     if not 1.5 <= lane_width_m <= 6:
         raise ClearlaneError(f"--lane-width {lane_width_m}: use 1.5..6 m")
 
