@@ -112,3 +112,19 @@ def test_strong_paint_raises_the_white_threshold_over_faint_ridges():
     assert raised[:, 62].all() and sensitive[:, 62].all()
     assert not raised[:, 195:210].any()
     assert sensitive[:, 201].all()
+
+
+def test_exposure_gain_lifts_a_dim_road_to_the_reference_and_leaves_a_lit_one():
+    from clearlane.lanes.binarize import exposure_gain
+
+    rng = np.random.default_rng(1)
+    lit = rng.integers(0, 200, (120, 160, 3), dtype=np.uint8)
+    lit[60:, 70:75] = 250  # bright paint in the road box
+    box = (0, 60, 160, 120)
+    assert exposure_gain(lit, box) == 1.0
+    for k in (0.5, 0.3):
+        dim = (lit * k).astype(np.uint8)
+        g = exposure_gain(dim, box)
+        assert 1.0 < g <= 4.0 and abs(g * np.percentile(dim[60::8, ::8, 2], 99) - 128) < 4
+    assert exposure_gain((lit * 0.05).astype(np.uint8), box) == 4.0  # capped: noise stays
+    assert exposure_gain(lit[:0], None) == 1.0 and exposure_gain(lit, box, max_gain=1) == 1.0

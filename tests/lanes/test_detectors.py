@@ -53,6 +53,25 @@ def test_progressive_recovers_known_polynomials(detector, name, joint_fit):
     assert abs(lanes.left.coeffs[0] - road.left[0]) < 2e-5
 
 
+def test_a_road_at_night_is_brightened_to_be_found():
+    # the frame at 6 % of its light with a little sensor noise: the paint's contrast
+    # falls under the thresholds' floor, unless the frame is brought up first
+    road = render_road(seed=7, curvature=2e-4)
+    rng = np.random.default_rng(0)
+    dark = np.clip(road.image * 0.06 + rng.normal(0, 0.6, road.image.shape), 0, 255)
+    dark = dark.astype(np.uint8)
+    off = ProgressiveDetector(synthetic_profile(), threshold=ThresholdConfig(exposure_max_gain=1))
+    assert off(dark).left is None or off(dark).right is None
+    lanes = ProgressiveDetector(synthetic_profile())(dark)
+    assert lanes.left is not None and lanes.right is not None, lanes.status
+    assert max_error(lanes.left.coeffs, road.left) < TOLERANCE_PX
+    assert max_error(lanes.right.coeffs, road.right) < TOLERANCE_PX
+    assert "brightened x4.0" in lanes.status and "exposure" in lanes.timings_ms
+    # by day nothing is touched
+    day = ProgressiveDetector(synthetic_profile())(road.image)
+    assert "brightened" not in day.status and "exposure" not in day.timings_ms
+
+
 @pytest.mark.parametrize("road", [{}, {"curvature": 2e-4}, {"offset_px": 30.0}])
 def test_a_line_of_raised_markers_alone_is_recovered(road):
     # joint_fit off: the dotted side must stand on its own pixels, not borrow the shape

@@ -105,6 +105,8 @@ class ThresholdConfig:
     dot_contrast: float = 1.5
     dot_max_px: int = 5
     dot_stretch_px: int = 13
+    exposure_reference: int = 128
+    exposure_max_gain: float = 4.0
 
     @property
     def border_px(self) -> int:
@@ -122,6 +124,41 @@ class ThresholdConfig:
         """The same options for a view read at every ``step``-th row: the vertical opening
         spans the same length of road."""
         return replace(self, vertical_open_px=-(-self.vertical_open_px // step))
+
+
+def exposure_gain(
+    image_bgr: np.ndarray,
+    box: tuple[int, int, int, int] | None = None,
+    *,
+    reference: int = 128,
+    max_gain: float = 4.0,
+    stride: int = 8,
+) -> float:
+    """The gain that lifts a dim frame's road to daylight contrast, 1.0 for a lit one.
+
+    The thresholds of :func:`binarize` are in grey levels: at night, or in a dark tunnel,
+    the paint's top-hat falls under their floor (TuSimple frames under the heavy low-light
+    look: the bird's-eye R channel's 99th percentile 15-21 against 130-170 by day, and no
+    marking pixel left). The gain puts the 99th percentile of R over the road ``box``
+    (x0, y0, x1, y1; the whole frame when None), read every ``stride``-th pixel, at
+    ``reference`` levels, at most ``max_gain`` times, so that the noise of a near-black
+    frame is not stretched into markings.
+
+    Args:
+        image_bgr: (H, W, 3) uint8 frame.
+
+    Returns:
+        The gain, in [1, ``max_gain``].
+    """
+    x0, y0, x1, y1 = box if box is not None else (0, 0, image_bgr.shape[1], image_bgr.shape[0])
+    red = np.ascontiguousarray(image_bgr[y0:y1:stride, x0:x1:stride, 2])
+    if red.size == 0 or max_gain <= 1:
+        return 1.0
+    # by day 1 % of the road reaches the reference already: a count settles it, the
+    # histogram is read only for dim frames (this runs on every frame)
+    if cv2.countNonZero(cv2.compare(red, reference, cv2.CMP_GE)) >= 0.01 * red.size:
+        return 1.0
+    return float(min(max_gain, max(1.0, reference / max(percentile_u8(red, 99.0), 1))))
 
 
 def binarize(bev_bgr: np.ndarray, config: ThresholdConfig | None = None, **overrides) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
 from ..types import LANE_WIDTH_M, FitFailure, LaneFit, LaneLine, Lanes, Origin
-from .binarize import ThresholdConfig, binarize
+from .binarize import ThresholdConfig, binarize, exposure_gain
 from .geometry import PairCheckConfig, check_pair, even_rows, lane_metrics
 from .neighbours import NeighbourConfig, NeighbourSearch
 from .search import (
@@ -146,6 +146,22 @@ class ProgressiveDetector:
         }
         self._valid = self.mapper.valid_mask(margin_px=thr.border_px)
         self._valid_band = np.ascontiguousarray(self._valid[::step])
+        self._road_box = self.mapper.source_box()
+
+    def _exposed(self, image: np.ndarray, t: StageTimer) -> tuple[np.ndarray, str]:
+        """(the frame, brightened when dim (see :func:`exposure_gain`), a status note)."""
+        thr = self.threshold
+        gain = exposure_gain(
+            image,
+            self._road_box,
+            reference=thr.exposure_reference,
+            max_gain=thr.exposure_max_gain,
+        )
+        if gain <= 1.0:
+            return image, ""
+        with t("exposure"):
+            image = cv2.convertScaleAbs(image, alpha=gain)
+        return image, f"dim frame, brightened x{gain:.1f}. "
 
     def _binarize(self, bev: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
         return cv2.min(binarize(bev, self._thr[use]), valid)
@@ -306,13 +322,14 @@ class ProgressiveDetector:
         """
         t = StageTimer()
         origin, status = Origin.SEARCH, ""
+        image, status = self._exposed(image, t)
         fits: tuple[LaneFit | FitFailure, ...] = ()
         if prior is not None:
             fits = self._band_fits(image, prior, t)
             if self._passes(fits):
                 origin = Origin.PRIOR
             else:
-                status = "band search failed; full search. "
+                status += "band search failed; full search. "
                 fits = ()
         if not fits:
             with t("warp"):
