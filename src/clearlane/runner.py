@@ -350,7 +350,9 @@ def run_to_outputs(
                         lanes_image=render.lanes_image if image is not None else None,
                     )
                 if watch is not None and watch.update(frame.image, lanes):
-                    camera_estimate = _reestimate(pipe, camera_estimate, watch, frame, files)
+                    new = _reestimate(pipe, camera_estimate, watch, frame, files)
+                    watch.outcome(new is not camera_estimate)
+                    camera_estimate = new
                 if bar is not None:
                     bar.update(1)
         except WriteError:

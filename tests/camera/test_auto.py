@@ -166,3 +166,28 @@ def test_the_night_stretch_keeps_the_order_of_grey_levels():
     assert row.max() - row.min() >= MIN_SPAN_LEVELS - 2
     day = np.tile(np.arange(0, 250, dtype=np.uint8), (60, 1))
     assert _stretched(day, 0) is day  # a daylight span is left alone
+
+
+def test_view_watch_asks_again_later_after_each_estimate_it_could_not_use():
+    from types import SimpleNamespace
+
+    from clearlane.camera.auto import ViewWatch
+    from clearlane.types import Origin
+
+    lost = SimpleNamespace(found=False, origin=Origin.NONE, width_m=None)
+    watch = ViewWatch(window=10)
+    frame = np.zeros((4, 4, 3), np.uint8)
+
+    def asks(n):
+        return [i for i in range(n) if watch.update(frame, lost)]
+
+    first = asks(10)
+    assert first == [9]
+    gaps = []
+    for _ in range(4):  # every try fails: 20, 40, 80, 160 frames until the next
+        watch.outcome(False)
+        n = next(i for i in range(1000) if watch.update(frame, lost))
+        gaps.append(n + 1)
+    assert gaps == [20, 40, 80, 160]
+    watch.outcome(True)  # one that is adopted: back to a window
+    assert next(i for i in range(1000) if watch.update(frame, lost)) + 1 == 10

@@ -663,7 +663,9 @@ class ViewWatch:
     the detector cannot pair (the sanity gate refuses non-parallel pairs, the tracker
     coasts) or pairs whose width is off the lane width the scale was set from by more than
     ``width_tol``. When at least ``bad_share`` of the last ``window`` frames were so,
-    :meth:`update` says so (at most once per ``window`` frames).
+    :meth:`update` says so (at most once per ``window`` frames). A re-estimate that is not
+    adopted (:meth:`outcome`) doubles the wait before the next, up to 32 windows: on a
+    road without markings each try costs a set-up's time on the caller's thread.
 
     Args:
         window: frames judged together.
@@ -689,6 +691,7 @@ class ViewWatch:
         self._frames: deque[np.ndarray] = deque(maxlen=keep)
         self._count = 0
         self._quiet_until = window
+        self._misses = 0
 
     @property
     def frames(self) -> list[np.ndarray]:
@@ -715,3 +718,8 @@ class ViewWatch:
         if due:
             self._quiet_until = self._count + self.window
         return due
+
+    def outcome(self, adopted: bool) -> None:
+        """Say whether the re-estimate :meth:`update` asked for was adopted."""
+        self._misses = 0 if adopted else self._misses + 1
+        self._quiet_until = self._count + self.window * 2 ** min(self._misses, 5)
