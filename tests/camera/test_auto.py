@@ -191,3 +191,24 @@ def test_view_watch_asks_again_later_after_each_estimate_it_could_not_use():
     assert gaps == [20, 40, 80, 160]
     watch.outcome(True)  # one that is adopted: back to a window
     assert next(i for i in range(1000) if watch.update(frame, lost)) + 1 == 10
+
+
+def test_an_all_keyframe_clip_is_sampled_across_its_length(tmp_path):
+    # MJPEG (dashcams): every frame a keyframe; sampled by seeking, not by decoding it all
+    import av
+
+    from clearlane.camera.auto import sample_frames
+
+    path, count = tmp_path / "dashcam.avi", 400
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("mjpeg", rate=25)
+        s.width, s.height, s.pix_fmt = 96, 64, "yuvj420p"
+        for i in range(count):
+            img = np.full((64, 96, 3), round(i * 255 / (count - 1)), np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    levels = [int(f[32, 48].mean()) for f in sample_frames(path, n=12)]
+    assert len(levels) == 12 and levels == sorted(levels)
+    assert levels[0] < 10 and levels[-1] > 240 and len(set(levels)) >= 10

@@ -616,6 +616,7 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         stream = container.streams.video[0]
         # keyframes only: the decoder skips the rest, so a long clip costs little
         stream.codec_context.skip_frame = "NONKEY"
+        duration_s = _duration_s(container, stream)
         stride = 1
         for i, frame in enumerate(container.decode(stream)):
             if i % stride:
@@ -623,6 +624,11 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
             keys.append(frame_planes(frame))
             if len(keys) >= 4 * n:  # bounded memory: keep every other one, and thin later ones
                 keys, stride = keys[::2], stride * 2
+            if duration_s and i + 1 >= 8 * n and (frame.time or 0) < 0.1 * duration_s:
+                # every frame a keyframe (MJPEG dashcams, all-intra exports): reading them
+                # all decodes the whole clip, so jump to spread-out times instead
+                keys = _seek_spread(container, stream, n, duration_s) or keys
+                break
     except av.FFmpegError:
         pass  # a damaged tail: the keyframes before it still serve
     finally:
@@ -634,6 +640,29 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         # clip, so take the first seconds as well, where the car has moved a few lengths
         out = out + _first_seconds(p, n)
         out = [out[i] for i in evenly(len(out), n)]
+    return out
+
+
+def _duration_s(container, stream) -> float | None:
+    if stream.duration and stream.time_base:
+        return float(stream.duration * stream.time_base)
+    return container.duration / 1e6 if container.duration else None
+
+
+def _seek_spread(container, stream, n: int, duration_s: float) -> list[np.ndarray]:
+    """One frame at each of ``n`` times spread over the clip, by seeking (to the keyframe
+    at or before each time)."""
+    import av
+
+    from ..io.sources import frame_planes
+
+    out = []
+    for t in np.linspace(0.0, 0.97 * duration_s, n):
+        try:
+            container.seek(int(t / stream.time_base), stream=stream)
+            out.append(frame_planes(next(container.decode(stream))))
+        except (av.FFmpegError, StopIteration):
+            continue
     return out
 
 
