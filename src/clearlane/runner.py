@@ -398,7 +398,10 @@ def run_to_outputs(
                 if complete:
                     files.warnings += stats.stamp_warnings()
                     files.warnings += plausibility_warnings(
-                        stats.widths, pipe.camera.name, auto=camera_estimate is not None
+                        stats.widths,
+                        pipe.camera.name,
+                        # a camera.json from an earlier auto run is an estimate too
+                        auto=camera_estimate is not None or pipe.camera.name == "auto",
                     )
                     summary = stats.summary(shown, pipe, files.warnings)
                     summary["fps_video"] = fps if video_in else None
