@@ -147,6 +147,8 @@ class ProgressiveDetector:
         self._valid = self.mapper.valid_mask(margin_px=thr.border_px)
         self._valid_band = np.ascontiguousarray(self._valid[::step])
         self._road_box = self.mapper.source_box()
+        box = self.mapper.source_box(margin_px=4)  # and the bilinear taps around it
+        self._read_rows = (box[1], box[3])
 
     def _exposed(self, image: np.ndarray, t: StageTimer) -> tuple[np.ndarray, str]:
         """(the frame, brightened when dim (see :func:`exposure_gain`), a status note)."""
@@ -160,8 +162,12 @@ class ProgressiveDetector:
         if gain <= 1.0:
             return image, ""
         with t("exposure"):
-            image = cv2.convertScaleAbs(image, alpha=gain)
-        return image, f"dim frame, brightened x{gain:.1f}. "
+            # only the rows the view reads (a bit more than the road box): a third of a
+            # dashcam frame; the rest stays black, no stage reads it
+            y0, y1 = self._read_rows
+            out = np.zeros_like(image)
+            out[y0:y1] = cv2.convertScaleAbs(image[y0:y1], alpha=gain)
+        return out, f"dim frame, brightened x{gain:.1f}. "
 
     def _binarize(self, bev: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
         return cv2.min(binarize(bev, self._thr[use]), valid)
