@@ -1,6 +1,7 @@
 """The deraining table (issue 4; the chapter's Table 3, measured).
 
     python benchmarks/derain.py [--data ../shared/data] [--models rrbc_fast rrbc_lstm_d7 ...]
+        [--heavy-pass]
 
 For every model (bundled names or .onnx files): PSNR on RGB and Y, SSIM on Y, on Rain12,
 Rain100H and a synthetic road split (heavy and moderate rain over frames the trainer held
@@ -19,7 +20,7 @@ import time
 import cv2
 import numpy as np
 
-from clearlane.derain.infer import Derainer, bundled_models
+from clearlane.derain.infer import HEAVY_RAIN_LEVELS, Derainer, bundled_models
 from clearlane.io.sources import VideoReader
 from clearlane.metrics.image import psnr, ssim
 from clearlane.rain.model import synthesize
@@ -69,7 +70,14 @@ def quality_cells(row: dict) -> list[str]:
 
 
 def main() -> int:
-    args = parse_args(__doc__, repeats=5, models=True)
+    def extra(ap):
+        ap.add_argument(
+            "--heavy-pass",
+            action="store_true",
+            help="also score each model with clearlane derain's heavy-rain pass",
+        )
+
+    args = parse_args(__doc__, repeats=5, models=True, extra=extra)
     names = args.models or list(bundled_models())
     if not (args.data / "rain").is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
@@ -91,6 +99,12 @@ def main() -> int:
         rows[name]["seconds_640x360"] = sec_bev
         rows[name]["parameters"] = net.meta.get("parameters")
         rows[name]["trained_steps"] = net.meta.get("trained_steps")
+        if args.heavy_pass:  # as `clearlane derain` runs it (the lane pipeline: one pass)
+            heavy = Derainer(name, tile_px=1024, heavy_rain_levels=HEAVY_RAIN_LEVELS)
+            rows[f"{name} + heavy pass"] = {k: score(v, heavy) for k, v in sets.items()}
+            rows[f"{name} + heavy pass"]["seconds_480x320"] = median_seconds(
+                lambda net=heavy: net(probe), args.repeats
+            )
         if args.record:
             meta_path = net.path.with_suffix(".json")
             meta = json.loads(meta_path.read_text())

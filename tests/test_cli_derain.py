@@ -29,6 +29,10 @@ def test_derain_folder_keeps_names_and_sizes(samples, tmp_path):
     a = cv2.imread(str(tmp_path / "out" / "a.png"), cv2.IMREAD_UNCHANGED)
     g = cv2.imread(str(tmp_path / "out" / "g.png"), cv2.IMREAD_UNCHANGED)
     assert a.shape == img.shape and g.shape == img.shape[:2]
+    # a dry frame stays under the heavy-rain gate: --one-pass gives the same pixels
+    res = run("derain", str(src / "a.png"), "-o", str(tmp_path / "one"), "--one-pass")
+    assert res.returncode == 0, res.stderr
+    assert np.array_equal(cv2.imread(str(tmp_path / "one" / "a.png")), a)
 
 
 def test_derain_video(samples, tmp_path):

@@ -980,11 +980,26 @@ def derain(
     model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = DEFAULT_MODEL,
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
     device: DeviceOpt = "auto",
+    heavy_pass: Annotated[
+        bool,
+        typer.Option(
+            "--heavy-pass/--one-pass",
+            help="In heavy rain, take out what a half-size pass finds first (1.25 passes).",
+        ),
+    ] = True,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path
 
-    r = derain_path(input, output, model=model, tile_px=tile, device=device, progress=_progress)
+    r = derain_path(
+        input,
+        output,
+        model=model,
+        tile_px=tile,
+        device=device,
+        heavy_pass=heavy_pass,
+        progress=_progress,
+    )
     typer.echo(f"{r['frames']} frames derained with {r['model']} on {r['device']} -> {output}")
 
 

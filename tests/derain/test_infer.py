@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 
@@ -203,3 +204,31 @@ def test_a_model_card_keeps_only_finite_figures_and_knows_what_it_was_not_told(t
     assert card["measured"] == {"rain12": {"ssim_y": 0.9}}
     assert card["looks"] == "mix without texture"
     json.loads(json.dumps(card, allow_nan=False))  # strict JSON
+
+
+def test_the_heavy_pass_takes_out_heavy_rain_better_and_leaves_light_rain_alone(samples):
+    from clearlane.metrics.image import psnr
+    from clearlane.rain.looks import apply_looks, look_preset
+
+    clean = cv2.resize(
+        cv2.imread(str(samples / "frames" / "test2.jpg")), (480, 270), interpolation=cv2.INTER_AREA
+    )
+
+    def rain(preset):
+        f = clean.astype(np.float32) / 255
+        wet, _ = apply_looks(f, [look_preset("texture", preset)], np.random.default_rng(5))
+        return np.round(wet * 255).astype(np.uint8)
+
+    one = Derainer("rrbc_fast", threads=1)
+    heavy = Derainer("rrbc_fast", threads=1, heavy_rain_levels=10.0)
+    never = Derainer("rrbc_fast", threads=1, heavy_rain_levels=255.0)
+    downpour, drizzle = rain("heavy"), rain("light")
+    assert np.array_equal(never(downpour), one(downpour))  # over the gate: one pass
+    assert np.array_equal(heavy(drizzle), one(drizzle))  # light rain stays under it
+    gain = psnr(heavy(downpour), clean, y_channel=True) - psnr(one(downpour), clean, y_channel=True)
+    assert gain > 1.0
+    layer = heavy.rain_layer(downpour)  # the lane pipeline's path agrees with __call__
+    back = np.clip(np.round(downpour - 255 * layer), 0, 255)
+    assert np.abs(back - heavy(downpour).astype(float)).mean() < 1.0
+    with pytest.raises(ClearlaneError, match="heavy_rain_levels"):
+        Derainer("rrbc_fast", heavy_rain_levels=-1)

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, output_names, read_raw, video_fps
 from ..io.writers import VideoWriter, check_not_input, write_image
-from .infer import DEFAULT_MODEL, Derainer
+from .infer import DEFAULT_MODEL, HEAVY_RAIN_LEVELS, Derainer
 
 
 def derain_path(
@@ -18,6 +18,7 @@ def derain_path(
     model: str | Path | Derainer = DEFAULT_MODEL,
     tile_px: int = 1280,
     device: str = "auto",
+    heavy_pass: bool = True,
     progress: Callable | None = None,
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
@@ -31,6 +32,9 @@ def derain_path(
         model: a bundled model name, a ``.onnx`` file, or a loaded :class:`Derainer`.
         tile_px: images larger than this run tile by tile (memory bounded by the tile).
         device: where the network runs (see :func:`clearlane.device.providers`).
+        heavy_pass: in heavy rain, remove the half-size pass's rain layer first (see
+            :meth:`Derainer.derain_float`; costs 1.25 passes). Ignored for a loaded
+            :class:`Derainer`, which keeps its own setting.
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
 
     Returns:
@@ -42,7 +46,16 @@ def derain_path(
         write that failed.
     """
     src, out = Path(input), Path(output)
-    net = model if isinstance(model, Derainer) else Derainer(model, tile_px=tile_px, device=device)
+    net = (
+        model
+        if isinstance(model, Derainer)
+        else Derainer(
+            model,
+            tile_px=tile_px,
+            device=device,
+            heavy_rain_levels=HEAVY_RAIN_LEVELS if heavy_pass else None,
+        )
+    )
     n = 0
     bar = None
     try:

@@ -15,6 +15,11 @@ from ..errors import ClearlaneError
 
 #: The model ``run`` and ``--derain auto`` use unless told otherwise.
 DEFAULT_MODEL = "rrbc_fast"
+#: ``clearlane derain``'s heavy-rain pass: the half-size rain layer's mean, grey levels,
+#: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
+#: Set on our own looks (session 11): light and moderate rain stay under 4, heavy
+#: texture rain is over 18.
+HEAVY_RAIN_LEVELS = 10.0
 
 
 def bundled_models() -> dict[str, Path]:
@@ -72,8 +77,13 @@ class Derainer:
         tile_px: int = 1280,
         lazy: bool = False,
         device: str = "auto",
+        heavy_rain_levels: float | None = None,
     ) -> None:
         from ..device import providers
+
+        if heavy_rain_levels is not None and not 0 <= heavy_rain_levels <= 255:
+            raise ClearlaneError(f"heavy_rain_levels {heavy_rain_levels}: use 0..255 or None")
+        self.heavy_rain_levels = heavy_rain_levels
 
         providers(device)  # an unknown device, or cuda where there is none, fails here
         self.device = device
@@ -188,7 +198,25 @@ class Derainer:
         return out
 
     def derain_float(self, rgb: np.ndarray) -> np.ndarray:
-        """(H, W, 3) float32 in 0..1 (the model's colour order) -> same shape, derained."""
+        """(H, W, 3) float32 in 0..1 (the model's colour order) -> same shape, derained.
+
+        With ``heavy_rain_levels`` set, a two-level pyramid: the network first runs at half
+        size, where long streaks fit its receptive field; when the rain layer it finds
+        there averages more than ``heavy_rain_levels`` grey levels (heavy rain), that
+        layer is taken out and the full-size pass runs on the rest, else the full-size
+        pass runs on the image as it is. It costs 1.25 passes."""
+        h, w = rgb.shape[:2]
+        if self.heavy_rain_levels is None or min(h, w) < 4 * self.margin_px:
+            return self._derain_once(rgb)
+        small = cv2.resize(rgb, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        coarse = cv2.resize(
+            small - self._derain_once(small), (w, h), interpolation=cv2.INTER_LINEAR
+        )
+        if float(np.abs(coarse).mean()) * 255 <= self.heavy_rain_levels:
+            return self._derain_once(rgb)
+        return self._derain_once(np.clip(rgb - coarse, 0.0, 1.0))
+
+    def _derain_once(self, rgb: np.ndarray) -> np.ndarray:
         h, w = rgb.shape[:2]
         m = self.margin_px
         if h <= self.tile_px and w <= self.tile_px:
@@ -244,7 +272,8 @@ class Derainer:
         if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
             raise ClearlaneError(f"rain_layer needs (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}")
         h, w = a.shape[:2]
-        if 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
+        one_pass = self.heavy_rain_levels is None
+        if one_pass and 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
             blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
             rain = (blob - self._run(blob))[0]
             return cv2.merge(list(rain[::-1] if self.rgb else rain))
