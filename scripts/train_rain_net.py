@@ -27,6 +27,7 @@ from clearlane.rain.score_net import (
     calibrate,
     export_rain_net,
     logits,
+    rain_net_from_onnx,
     render_pool,
     train_rain_net,
 )
@@ -43,6 +44,8 @@ def main() -> None:
     ap.add_argument("--channels", default="12,24,32,48", help="per stride-2 layer")
     ap.add_argument("--fade", type=float, default=0.5, help="share of rain drawn fainter")
     ap.add_argument("--fade-min", type=float, default=0.15, help="faintest share of contrast kept")
+    ap.add_argument("--init", type=Path, help="an exported score (.onnx) to train on from")
+    ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--false-rainy", type=float, default=0.02, help="held-out dry share called rainy"
@@ -66,9 +69,21 @@ def main() -> None:
         seed=args.seed,
     )
     vx, vy = render_pool(val, mix, repeats=1, seed=args.seed + 1)
-    channels = tuple(int(c) for c in args.channels.split(","))
+    init = rain_net_from_onnx(args.init) if args.init else None
+    channels = (
+        tuple(c.out_channels for c in init.convs)
+        if init is not None
+        else tuple(int(c) for c in args.channels.split(","))
+    )
     model, curve = train_rain_net(
-        xs, ys, steps=args.steps, channels=channels, seed=args.seed, threads=args.threads
+        xs,
+        ys,
+        steps=args.steps,
+        channels=channels,
+        seed=args.seed,
+        threads=args.threads,
+        lr=args.lr,
+        init=init,
     )
     # calibrate on the held-out photographs (never an evaluation set): 2 % of dry ones rainy
     val_logits = logits(model, vx)
@@ -94,6 +109,8 @@ def main() -> None:
             "held_out_accuracy_uncalibrated": round(raw, 4),
             "calibration": f"logit offset at {args.false_rainy:.0%} of held-out dry inputs",
             "steps": args.steps,
+            "init": str(args.init) if args.init else None,
+            "lr": args.lr,
             "fade": args.fade,
             "fade_min": args.fade_min,
             "final_loss": curve[-1]["loss"] if curve else None,

@@ -17,6 +17,7 @@ from clearlane.rain.score_net import (  # noqa: E402
     RainNet,
     accuracy,
     export_rain_net,
+    rain_net_from_onnx,
     render_pool,
     train_rain_net,
 )
@@ -96,3 +97,13 @@ def test_bad_score_files_are_clear_errors(tmp_path):
 def test_the_shipped_scorer_is_the_learned_one_when_bundled():
     s = default_scorer()
     assert isinstance(s, RainNetScorer) == (bundled_rain_net() is not None)
+
+
+def test_an_exported_score_loads_back_for_a_warm_start(tmp_path):
+    torch.manual_seed(3)
+    net = RainNet((4, 8, 12)).eval()
+    back = rain_net_from_onnx(export_rain_net(net, tmp_path / "n.onnx")).eval()
+    assert [c.out_channels for c in back.convs] == [4, 8, 12]
+    x = torch.randn(2, 1, 96, 160)
+    with torch.no_grad():
+        assert torch.allclose(back(x), net(x), atol=1e-6)

@@ -49,6 +49,19 @@ class RainNet(nn.Module):
         return self.head(pooled)[:, 0]
 
 
+def rain_net_from_onnx(path: str | Path) -> RainNet:
+    """The network an exported score holds (its initialisers are the torch parameters,
+    by name): a warm start for further training."""
+    import onnx
+    from onnx import numpy_helper
+
+    weights = {i.name: numpy_helper.to_array(i) for i in onnx.load(str(path)).graph.initializer}
+    channels = [int(weights[f"convs.{k}.weight"].shape[0]) for k in range(len(weights) // 2 - 1)]
+    model = RainNet(channels)
+    model.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in weights.items()})
+    return model
+
+
 def render_pool(
     frames: Sequence[np.ndarray],
     mix: LookMix,
@@ -120,14 +133,16 @@ def train_rain_net(
     seed: int = 0,
     threads: int = 1,
     progress: bool = True,
+    init: RainNet | None = None,
 ) -> tuple[RainNet, list[dict]]:
-    """Adam with a cosine schedule on random crops; returns the model and the loss curve."""
+    """Adam with a cosine schedule on random crops, from scratch or from ``init`` (then
+    ``channels`` is ``init``'s); returns the model and the loss curve."""
     from tqdm import tqdm
 
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     rng = np.random.default_rng(seed)
-    model = RainNet(channels)
+    model = init.train() if init is not None else RainNet(channels)
     opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=1e-4)
     curve, running = [], []
     every = max(1, steps // 30)
