@@ -17,8 +17,8 @@ from ..errors import ClearlaneError
 DEFAULT_MODEL = "rrbc_fast"
 #: ``clearlane derain``'s heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
-#: Set on our own looks (session 11): light and moderate rain stay under 4, heavy
-#: texture rain is over 18.
+#: Set on our own looks (session 11): light rain and the chapter's streaks stay under 4,
+#: moderate and heavy texture rain are over 18.
 HEAVY_RAIN_LEVELS = 10.0
 
 
