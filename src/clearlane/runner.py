@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from .camera.auto import ViewWatch, auto_profile, estimate_camera
-from .camera.profile import CameraProfile
+from .camera.profile import AUTO_NAME, CameraProfile
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError, WriteError, write_error
 from .io.logs import is_log, log_damage
@@ -401,7 +401,7 @@ def run_to_outputs(
                         stats.widths,
                         pipe.camera.name,
                         # a camera.json from an earlier auto run is an estimate too
-                        auto=camera_estimate is not None or pipe.camera.name == "auto",
+                        auto=camera_estimate is not None or pipe.camera.name == AUTO_NAME,
                     )
                     summary = stats.summary(shown, pipe, files.warnings)
                     summary["fps_video"] = fps if video_in else None

@@ -38,7 +38,7 @@ import numpy as np
 from ..errors import ClearlaneError
 from ..types import LANE_WIDTH_M
 from .calibration import Calibration
-from .profile import CameraProfile
+from .profile import AUTO_NAME, CameraProfile
 from .view import BirdsEyeView, road_to_image_homography
 
 DEFAULT_HFOV_DEG = 60.0
@@ -388,7 +388,7 @@ def estimate_camera(
     focal_px: float | None = None,
     hfov_deg: float | None = None,
     lane_width_m: float = LANE_WIDTH_M,
-    name: str = "auto",
+    name: str = AUTO_NAME,
 ) -> CameraEstimate:
     """Set up a camera profile from frames of one camera (see the module docstring).
 

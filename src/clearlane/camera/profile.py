@@ -18,6 +18,11 @@ from .view import BirdsEyeView, apply_homography, metric_aspect
 BUNDLED = ("udacity", "tusimple")
 
 
+#: The name :func:`clearlane.camera.auto.estimate_camera` gives the profiles it sets up
+#: (and so a ``camera.json`` it wrote, when given back with ``--camera``).
+AUTO_NAME = "auto"
+
+
 @dataclass(frozen=True)
 class CameraProfile:
     """Everything clearlane knows about one camera: intrinsics, distortion, bird's-eye view.
@@ -60,7 +65,7 @@ class CameraProfile:
         if (w, h) == (w0, h0):
             return self
         if abs(w / h - w0 / h0) > 0.01:
-            if self.name == "auto":  # the user is on --camera auto already
+            if self.name == AUTO_NAME:  # the user is on --camera auto already
                 hint = (
                     "the view was set up (--camera auto) from frames of another shape, and "
                     "one view serves one camera: run each shape's images on their own"

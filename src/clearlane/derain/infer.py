@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import threading
 from importlib import resources
 from pathlib import Path
@@ -347,8 +348,6 @@ def model_card(path: str | Path) -> dict:
         meta = loaded if isinstance(loaded, dict) else {}
     except (OSError, ValueError, RecursionError):
         pass
-
-    import math
 
     def number(v) -> bool:  # JSON's NaN and Infinity are no figures, true is no number
         return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)

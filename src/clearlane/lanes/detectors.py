@@ -327,7 +327,7 @@ class ProgressiveDetector:
                 False (a tracker carries them on such frames).
         """
         t = StageTimer()
-        origin, status = Origin.SEARCH, ""
+        origin = Origin.SEARCH
         image, status = self._exposed(image, t)
         fits: tuple[LaneFit | FitFailure, ...] = ()
         if prior is not None:
