@@ -17,7 +17,15 @@ clean ones called clean) on four pairs, none of them read by ``scripts/fit_rain_
 The shipped score (the learned one) unless ``--score`` names a file. And the cost on dry
 video: the share of frames of three dry clips (Udacity's project clips,
 the P1 clip) with P(rain) over the threshold (every 5th frame scored), and the share that
-``RainGate`` with ``run``'s defaults would derain.
+``RainGate`` would derain, without and with the flicker cue (``RainFlicker``, on by
+default in ``run``).
+
+Video pairs (the flicker needs two consecutive frames): each pair is called rainy by the
+single-frame score of its first frame, or by the gate's rule with the flicker. NTURain's 59
+consecutive pairs (rainy) against pairs from the dry clips (every 5th frame and the next;
+dry), the same dry pairs with fresh rain of the left-out look in each frame, and the rainy
+highway clip (a wet road; whether rain falls in a frame is not labelled). The flicker's
+numbers were chosen on our own synthetic pairs, never on these.
 
 Writes results/rain_score.json.
 """
@@ -25,6 +33,7 @@ Writes results/rain_score.json.
 from __future__ import annotations
 
 import glob
+import itertools
 import json
 import statistics
 import sys
@@ -36,7 +45,13 @@ import numpy as np
 from clearlane.io.sources import iter_frames, read_image
 from clearlane.pipeline import LanePipeline
 from clearlane.rain.looks import apply_looks, look_preset
-from clearlane.rain.score import RainGate, RainNetScorer, RainScorer, default_scorer
+from clearlane.rain.score import (
+    RainFlicker,
+    RainGate,
+    RainNetScorer,
+    RainScorer,
+    default_scorer,
+)
 from common import parse_args
 
 DRY_CLIPS = (
@@ -68,6 +83,40 @@ def with_look(imgs: list[np.ndarray], look: str, seed: int = 0) -> list[np.ndarr
     return out
 
 
+def auto_fps(frames, repeats: int = 3) -> list[float]:
+    """Frames/s of ``LanePipeline(derain="auto")`` on decoded frames (the bundled profile),
+    without and with the flicker, alternating, best of ``repeats``: what the cue costs."""
+    best = [0.0, 0.0]
+    for _ in range(repeats):
+        for k, flick in enumerate((False, True)):
+            pipe = LanePipeline("udacity", derain="auto", rain_flicker=flick)
+            t0 = time.perf_counter()
+            n = sum(1 for _ in pipe.run(frames))
+            best[k] = max(best[k], n / (time.perf_counter() - t0))
+    return best
+
+
+def pair_calls(scorer, flicker: RainFlicker, pairs) -> dict:
+    """Share of frame pairs called rainy by the single-frame score, and by the gate's rule
+    with the flicker (the larger of the two where the single score is doubtful)."""
+    single, both, asked = [], [], 0
+    for a, b in pairs:
+        p = scorer(a)
+        q = p
+        if flicker.min_score <= p < scorer.threshold:
+            asked += 1
+            q = max(p, flicker(a, b))
+        single.append(p >= scorer.threshold)
+        both.append(q >= scorer.threshold)
+    n = max(1, len(pairs))
+    return {
+        "pairs": len(pairs),
+        "single_frame": float(np.mean(single)) if single else 0.0,
+        "with_flicker": float(np.mean(both)) if both else 0.0,
+        "flicker_asked": asked / n,
+    }
+
+
 def measure(data: Path, scorer: RainScorer) -> dict:
     def share(imgs) -> float:
         return float(np.mean([scorer(i) >= scorer.threshold for i in imgs]))
@@ -76,6 +125,7 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         r, c = share(rainy), share(clean)
         return {"rainy_called_rainy": r, "clean_called_rainy": c, "balanced": 0.5 * (r + 1 - c)}
 
+    flicker = RainFlicker()
     info = scorer.info or {}
     excluded = info.get("excluded_looks") or []
     left_out = excluded[0] if excluded else "streaks"
@@ -103,19 +153,47 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         f"tusimple vs {label}": pair(with_look(tu, left_out), tu),
         "nturain vs dry road frames": pair(ntu, dry_road_frames(data)),
     }
-    video = {}
+    video, dry_pairs = {}, []
     for rel in DRY_CLIPS:
         path = data / rel
         if not path.exists():
             continue
-        frames = [f.image for f in iter_frames(path)]
+        decoded = list(iter_frames(path))
+        frames = [f.image for f in decoded]
         gate = RainGate(scorer, every=60)
         derained = sum(gate(f)[0] for f in frames)
+        with_flicker = RainGate(scorer, every=60, flicker=flicker)
+        derained_f = sum(with_flicker(f)[0] for f in frames)
         video[Path(rel).name] = {
             "frames": len(frames),
             "called_rainy": share(frames[::5]),
             "gate_derains": derained / len(frames),
+            "gate_with_flicker_derains": derained_f / len(frames),
+            "auto_fps_without_and_with_flicker": auto_fps(decoded),
         }
+        dry_pairs += [(frames[i], frames[i + 1]) for i in range(0, len(frames) - 1, 5)]
+    pairs = {
+        "nturain (rainy)": pair_calls(scorer, flicker, list(itertools.pairwise(ntu))),
+        "dry clips, every 5th frame (dry)": pair_calls(scorer, flicker, dry_pairs),
+        f"dry clips with fresh {left_out} rain (rainy)": pair_calls(
+            scorer,
+            flicker,
+            [tuple(with_look(list(p), left_out, 31 * i)) for i, p in enumerate(dry_pairs[::4])],
+        ),
+    }
+    hw = data / "real-rain" / "rainy_highway.mp4"
+    if hw.exists():
+        fr = [f.image for f in iter_frames(hw)]
+        pairs["rainy_highway.mp4, every 5th frame (wet road; rain unlabelled)"] = pair_calls(
+            scorer, flicker, [(fr[i], fr[i + 1]) for i in range(0, len(fr) - 1, 5)]
+        )
+    r, c = (pairs[k] for k in ("nturain (rainy)", "dry clips, every 5th frame (dry)"))
+    video_pairs = {
+        "pairs": pairs,
+        "nturain_vs_dry_clips_balanced": {
+            m: 0.5 * (r[m] + 1 - c[m]) for m in ("single_frame", "with_flicker")
+        },
+    }
     # the cost of one score on a 1280x720 frame (median of 30, after a warm-up)
     frame = next(iter_frames(data / DRY_CLIPS[0])).image
     scorer(frame)
@@ -125,7 +203,15 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         scorer(frame)
         times.append(time.perf_counter() - t0)
     dry = [v["called_rainy"] for v in video.values()]
+    flicker.correlation(frame, frame)  # its session built
+    times_f = []
+    for _ in range(10):
+        t0 = time.perf_counter()
+        flicker(frame, frame)
+        times_f.append(time.perf_counter() - t0)
     return {
+        "video_pairs": video_pairs,
+        "ms_per_flicker_pair_1280x720": 1000 * statistics.median(times_f),
         "scorer": type(scorer).__name__,
         "score": info.get("fitted_on", ""),
         "left_out_look": left_out,
@@ -161,7 +247,23 @@ def main() -> None:
     print(f"balanced accuracy (mean of the four) {result['balanced_accuracy']:.3f}")
     print(f"one score: {result['ms_per_score_1280x720']:.1f} ms per 1280x720 frame")
     for name, v in result["dry_video"].items():
-        print(f"dry {name:<28} called rainy {v['called_rainy']:.3f}  gate {v['gate_derains']:.3f}")
+        print(
+            f"dry {name:<28} called rainy {v['called_rainy']:.3f}  gate {v['gate_derains']:.3f}"
+            f"  with flicker {v['gate_with_flicker_derains']:.3f};  auto frames/s without / with "
+            "flicker {:.0f} / {:.0f}".format(*v["auto_fps_without_and_with_flicker"])
+        )
+    vp = result["video_pairs"]
+    for name, v in vp["pairs"].items():
+        print(
+            f"pairs {name:<56} single {v['single_frame']:.3f}  with flicker "
+            f"{v['with_flicker']:.3f}  (asked {v['flicker_asked']:.2f})"
+        )
+    b = vp["nturain_vs_dry_clips_balanced"]
+    print(
+        f"nturain pairs vs dry clip pairs, balanced: single {b['single_frame']:.3f}, "
+        f"with flicker {b['with_flicker']:.3f}"
+    )
+    print(f"one flicker pair: {result['ms_per_flicker_pair_1280x720']:.1f} ms at 1280x720")
     args.out.mkdir(parents=True, exist_ok=True)
     name = "rain_score.json" if args.score is None else f"rain_score_{args.score.stem}.json"
     (args.out / name).write_text(json.dumps(result, indent=2) + "\n")

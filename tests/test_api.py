@@ -38,6 +38,7 @@ EXPECTED = {
     "PRESETS",
     "PairCheckConfig",
     "ProgressiveDetector",
+    "RainFlicker",
     "RainGate",
     "RainNetScorer",
     "RainPairs",

@@ -245,3 +245,5 @@ def test_help_shows_flags_as_flags():
         res = run(cmd, "--help")
         assert res.returncode == 0, res.stderr
         assert "<bool>" not in res.stdout, cmd  # a flag takes no value
+        if cmd == "run":
+            assert "--no-rain-flicker" in res.stdout

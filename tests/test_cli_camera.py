@@ -126,6 +126,14 @@ def test_focal_options_need_camera_auto(road_clip, tmp_path):
     assert_one_line_error(res, "--camera auto")
 
 
+def test_focal_and_field_of_view_together_are_refused(road_clip, tmp_path):
+    """Each fixes the focal length; the focal had won silently."""
+    out = tmp_path / "o"
+    res = run("detect", str(road_clip), "-o", str(out), "--focal-px", "900", "--hfov-deg", "70")
+    assert_one_line_error(res, "--focal-px 900", "--hfov-deg 70", "give one")
+    assert not out.exists()
+
+
 def test_footage_without_road_lines_is_a_clear_error(tmp_path):
     import cv2
 

@@ -120,6 +120,18 @@ def test_auto_loads_the_network_only_when_a_frame_is_rainy(frame):
     assert pipe.derainer._session is not None
 
 
+def test_auto_on_video_checks_doubtful_scores_with_the_flicker_unless_told_not_to():
+    from clearlane.rain.score import RainFlicker
+    from clearlane.runner import RunOptions, pipeline_for
+
+    assert isinstance(LanePipeline("udacity", derain="auto").rain_gate.flicker, RainFlicker)
+    assert LanePipeline("udacity", derain="auto", rain_flicker=False).rain_gate.flicker is None
+    off = pipeline_for(RunOptions(camera="udacity", rain_flicker=False), "udacity", track=True)
+    assert off.rain_gate.flicker is None
+    # unrelated images get a score each, and no pairs
+    assert LanePipeline("udacity", derain="auto", rain_every=1).rain_gate.flicker is None
+
+
 def test_run_is_a_generator_of_frame_results_in_order(samples):
     pipe = LanePipeline("udacity")
     gen = pipe.run(iter_frames(samples / "udacity_clip.mp4"))

@@ -34,7 +34,14 @@ from .pipeline import FrameResult, LanePipeline, derain_box
 from .rain.dataset import RainPairs, load_clean_frames
 from .rain.looks import LOOKS, LookMix, apply_looks, look_preset
 from .rain.model import PRESETS, RainParams, RainSample, RainVideo, preset, synthesize
-from .rain.score import RainGate, RainNetScorer, RainScorer, default_scorer, rain_features
+from .rain.score import (
+    RainFlicker,
+    RainGate,
+    RainNetScorer,
+    RainScorer,
+    default_scorer,
+    rain_features,
+)
 from .rain.spectrum import anisotropy, directional_energy, dominant_angle_deg
 from .runner import RunOptions, run_clip, run_to_outputs
 from .types import FitFailure, LaneFit, LaneLine, Lanes, Origin
@@ -89,6 +96,7 @@ __all__ = [
     "Origin",
     "PairCheckConfig",
     "ProgressiveDetector",
+    "RainFlicker",
     "RainGate",
     "RainNetScorer",
     "RainPairs",

@@ -331,6 +331,14 @@ ScaleOpt = Annotated[
 RainEveryOpt = Annotated[
     int, typer.Option(help="--derain auto on video: score the rain every N frames.")
 ]
+FlickerOpt = Annotated[
+    bool,
+    typer.Option(
+        "--rain-flicker/--no-rain-flicker",
+        help="--derain auto on video: check a doubtful score with the next frame "
+        "(faint rain flickers between frames).",
+    ),
+]
 CompareOpt = Annotated[
     bool, typer.Option("--compare/--lanes-only", help="Video/images as input | derained | lanes.")
 ]
@@ -363,6 +371,7 @@ def run(
     region: RegionOpt = _RUN.region,
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
+    rain_flicker: FlickerOpt = _RUN.rain_flicker,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -459,6 +468,7 @@ def batch(
     region: RegionOpt = _RUN.region,
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
+    rain_flicker: FlickerOpt = _RUN.rain_flicker,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,

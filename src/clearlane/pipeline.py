@@ -19,7 +19,7 @@ from .errors import ClearlaneError
 from .io.sources import Frame
 from .lanes.detectors import BasicDetector, ProgressiveDetector, describe
 from .lanes.tracker import LaneTracker
-from .rain.score import RainGate
+from .rain.score import RainFlicker, RainGate
 from .timing import StageTimer
 from .types import Lanes
 
@@ -169,6 +169,10 @@ class LanePipeline:
             line. On two cores the worker costs the main thread more than the score
             itself (12 against 6.5 ms on the frames around it, at 450 frames/s: both
             cores already run OpenCV's threads); it is meant for machines with cores to spare.
+        rain_flicker: ``auto`` looks again, with the next frame, at a scored frame the
+            single-frame score finds doubtful (:class:`~clearlane.rain.score.RainFlicker`):
+            faint real rain flickers between frames, a dry scene's texture does not. It
+            costs two passes of the fast network at 640 px on doubtful frames only.
         derain_check: ``auto`` also detects on the raw frame when it derains, and keeps
             the more confident of the two results (``Lanes.derained`` says which won): the
             rain score calls some clean frames rainy, and deraining a clean frame can thin
@@ -197,6 +201,7 @@ class LanePipeline:
     derain_scale: float = 0.7
     rain_every: int = 240
     rain_lag: int = 0
+    rain_flicker: bool = True
     derain_check: bool = True
 
     def __post_init__(self) -> None:
@@ -218,7 +223,8 @@ class LanePipeline:
             self.derainer = self.derain
         elif self.derain == "auto":
             self.derainer = Derainer(self.derain_model, lazy=True, device=self.device)
-            self.rain_gate = RainGate(every=self.rain_every, lag=self.rain_lag)
+            flicker = RainFlicker() if self.rain_flicker else None
+            self.rain_gate = RainGate(every=self.rain_every, lag=self.rain_lag, flicker=flicker)
         elif self.derain not in (None, "none", ""):
             self.derainer = Derainer(self.derain, device=self.device)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}

@@ -87,8 +87,9 @@ class RunOptions:
             model or an ``.onnx`` file (every frame).
         model: the model ``auto`` uses.
         device: where the network runs (``auto``, ``cpu``, ``cuda``).
-        region, scale, rain_every: as :class:`~clearlane.pipeline.LanePipeline`'s
-            ``derain_region``, ``derain_scale`` and ``rain_every``.
+        region, scale, rain_every, rain_flicker: as
+            :class:`~clearlane.pipeline.LanePipeline`'s ``derain_region``, ``derain_scale``,
+            ``rain_every`` and ``rain_flicker``.
         camera: ``auto`` (the view from the footage), a bundled profile or a profile file.
         focal_px, hfov_deg, lane_width_m: what ``auto`` may be told.
         lines_beyond: lines to find beyond each ego line (progressive method; see
@@ -109,6 +110,7 @@ class RunOptions:
     region: str = _PIPE["derain_region"]
     scale: float = _PIPE["derain_scale"]
     rain_every: int = _PIPE["rain_every"]
+    rain_flicker: bool = _PIPE["rain_flicker"]
     camera: str = "auto"
     focal_px: float | None = None
     hfov_deg: float | None = None
@@ -177,6 +179,7 @@ def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
         derain_region=options.region,
         derain_scale=options.scale,
         rain_every=options.rain_every,
+        rain_flicker=options.rain_flicker,
     )
 
 

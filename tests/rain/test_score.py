@@ -157,3 +157,90 @@ def test_features_do_not_depend_on_the_reused_buffers_or_the_thread():
     into = _ridges(g, out=lambda name: bufs.setdefault(name, np.empty_like(g)))
     for a, b in zip(into, _ridges(g), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+class FakeFlicker:
+    """A flicker cue that answers from a list and records the frames it was shown."""
+
+    min_score = 0.1
+
+    def __init__(self, scores):
+        self.scores = list(scores)
+        self.pairs = []
+
+    def __call__(self, first, second):
+        self.pairs.append((first, second))
+        return self.scores.pop(0)
+
+
+def test_gate_asks_the_flicker_only_about_doubtful_frames_and_applies_it_next_frame():
+    fake, flicker = FakeScorer([0.3, 0.05, 0.3, 0.3]), FakeFlicker([0.9, 0.2, 0.8])
+    gate = RainGate(fake, every=4, on=0.6, off=0.4, flicker=flicker)
+    decisions = [gate(i) for i in range(16)]
+    # frame 0 doubtful (0.3): dry at once, its pair with frame 1 says rain (0.9) and takes
+    # effect there with the first frame's rule; frame 4 (0.05) is surely dry: no pair, and
+    # 0.05 turns it off; frame 8's pair (0.2) keeps it off; frame 12's (0.8) turns it on
+    assert flicker.pairs == [(0, 1), (8, 9), (12, 13)]
+    assert [d[0] for d in decisions] == [False] + [True] * 3 + [False] * 9 + [True] * 3
+    assert [d[1] for d in decisions][:6] == [0.3, 0.9, None, None, 0.05, None]
+    assert decisions[9][1] == 0.3 and decisions[13][1] == 0.8  # the larger of the two
+
+
+def test_gate_with_lag_scores_the_pair_on_the_worker():
+    fake, flicker = FakeScorer([0.3, 0.3, 0.7]), FakeFlicker([0.1, 0.9])
+    gate = RainGate(fake, every=5, on=0.6, off=0.4, lag=2, flicker=flicker)
+    decisions = [gate(i) for i in range(15)]
+    # frame 0 and its pair run at once (0.1: dry); frame 5 and its pair with 6 on the
+    # worker, in effect at 6 + 2 = 8; frame 10 (0.7) is rainy alone: no flicker asked, but
+    # it is scored with its pair too, so in effect at 11 + 2 = 13
+    assert flicker.pairs == [(0, 1), (5, 6)]
+    assert [d[1] for d in decisions] == [0.3, 0.3] + [None] * 6 + [0.9] + [None] * 4 + [
+        0.7,
+        None,
+    ]
+    assert [d[0] for d in decisions] == [False] * 8 + [True] * 7
+    assert all(t.startswith("rain-score") for t in fake.threads[1:])
+
+
+def test_gate_for_unrelated_images_never_pairs_them():
+    gate = RainGate(FakeScorer([0.3] * 3), every=1, flicker=FakeFlicker([]))
+    assert gate.flicker is None and [gate(i)[0] for i in range(3)] == [False] * 3
+
+
+def _moved(img: np.ndarray, dx: float, zoom: float) -> np.ndarray:
+    import cv2
+
+    h, w = img.shape[:2]
+    m = np.float32([[zoom, 0, (1 - zoom) * w / 2 + dx], [0, zoom, (1 - zoom) * h / 2]])
+    return cv2.warpAffine(img, m, (w, h), borderMode=cv2.BORDER_REFLECT)
+
+
+@pytest.mark.parametrize(("name", "look"), [("test2.jpg", "streaks"), ("test5.jpg", "texture")])
+def test_flicker_tells_fresh_rain_from_a_moving_dry_scene(samples, name, look):
+    """A dry frame and the same frame moved on (zoom and shift, as a car drives) keep their
+    rain layers' correlation; fresh rain in each frame (two seeds) breaks it. (The
+    chapter's moderate streaks on test5's shaded road measured 0.52-0.56: faint there.)"""
+    from clearlane.rain.score import RainFlicker
+
+    flicker = RainFlicker(threads=1)
+    img = read_image(samples / "frames" / name)
+    nxt = _moved(img, 2.0, 1.01)
+    dry = flicker.correlation(img, nxt)
+    assert dry > 0.8 and flicker(img, nxt) < 0.01
+    wet_a = synthesize(img, look=look, seed=1).rainy
+    wet_b = synthesize(nxt, look=look, seed=2).rainy
+    assert flicker.correlation(wet_a, wet_b) < 0.3 and flicker(wet_a, wet_b) > 0.99
+    # the same rain in both frames (drops on the glass) is no flicker
+    assert flicker.correlation(wet_a, wet_a) > 0.99
+
+
+def test_flicker_refuses_frames_of_two_sizes_and_bad_options(samples):
+    from clearlane.rain.score import RainFlicker
+
+    img = read_image(samples / "frames" / "test2.jpg")
+    with pytest.raises(ClearlaneError, match="two sizes"):
+        RainFlicker()(img, img[:-2])
+    with pytest.raises(ClearlaneError, match="max_correlation"):
+        RainFlicker(max_correlation=1.5)
+    flat = np.full((200, 320, 3), 90, np.uint8)
+    assert RainFlicker(threads=1).correlation(flat, flat) == pytest.approx(1.0, abs=1e-6)

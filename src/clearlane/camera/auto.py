@@ -395,7 +395,8 @@ def estimate_camera(
     Args:
         frames: (H, W, 3) uint8 BGR frames of one camera, all one size; a dozen spread
             through a clip is plenty.
-        focal_px: the focal length if known; else from ``hfov_deg``; else 60 degrees.
+        focal_px: the focal length if known; else from ``hfov_deg`` (not both); else 60
+            degrees.
         lane_width_m: the lane width the metric scale is set from.
 
     Raises:
@@ -524,8 +525,14 @@ def check_hints(
     frame's width: 0.1..20 widths, fields of view of about 3..157 degrees).
 
     Raises:
-        ClearlaneError: naming the option.
+        ClearlaneError: naming the option; both focal and field of view given (each
+            fixes the focal length, so one would be ignored silently).
     """
+    if focal_px is not None and hfov_deg is not None:
+        raise ClearlaneError(
+            f"--focal-px {focal_px:g} and --hfov-deg {hfov_deg:g} both set the focal length: "
+            "give one"
+        )
     if focal_px is not None:
         lo, hi = (0.1 * width_px, 20 * width_px) if width_px else (0.0, math.inf)
         if not (math.isfinite(focal_px) and focal_px > 0 and lo <= focal_px <= hi):

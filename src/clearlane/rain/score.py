@@ -314,6 +314,102 @@ class RainNetScorer:
         return float(1.0 / (1.0 + np.exp(-np.clip(z, -50, 50))))
 
 
+class RainFlicker:
+    """Rain's cue in video: it does not stay where it was.
+
+    Real rain can be too faint for a single frame's score (NTURain's streaks add 5-15 grey
+    levels; the learned score puts it between dry roads and dry photographs), but a streak
+    lives for one exposure, while the scene's texture moves with the camera. So the fast
+    derainer's rain layer (Eq. 6, 9) is taken from two consecutive frames, the second is
+    warped onto the first by dense optical flow (DIS) of the frames, and the two layers'
+    correlation is measured inside a 16 px margin: what the network removes from a dry
+    scene (fine texture) correlates (0.73-0.92 on our dry clips), fresh rain does not.
+
+    The cue's numbers were chosen on our own pairs only (160 photographs of ``clean/``,
+    the second frame a small zoom and shift of the first, each with its own camera jitter,
+    rainy ones with a fresh draw of the look mix at 5-100 % contrast): ``max_correlation``
+    0.6 is the 2nd percentile of the dry pairs, ``min_logit`` -4 their median score. See
+    docs/benchmarks.md (issue 12, session 12).
+
+    Args:
+        model: the derainer whose rain layer is read (the numbers hold for ``rrbc_fast``).
+        width_px: both frames are resized to this width first.
+        max_correlation: P(rain) is 0.5 at this correlation, and rises as it falls.
+        min_logit: the gate asks the cue only about frames whose single-frame logit is at
+            least this (and under the rainy line): on a frame the score is sure is dry,
+            two network passes buy nothing.
+        threads: onnxruntime threads of the cue's own derainer session (built on first use).
+    """
+
+    MARGIN_PX = 16
+    SCALE = 0.05  # correlation per unit of logit: 0.58 and 0.62 are the gate's on and off
+
+    def __init__(
+        self,
+        model: str | Path = "rrbc_fast",
+        *,
+        width_px: int = WIDTH_PX,
+        max_correlation: float = 0.6,
+        min_logit: float = -4.0,
+        threads: int | None = None,
+    ) -> None:
+        if not -1 < max_correlation < 1:
+            raise ClearlaneError(f"max_correlation {max_correlation}: use a value in (-1, 1)")
+        if width_px < 4 * self.MARGIN_PX:
+            raise ClearlaneError(f"width_px {width_px}: use at least {4 * self.MARGIN_PX}")
+        self.model = model
+        self.width_px = int(width_px)
+        self.max_correlation = float(max_correlation)
+        self.min_score = float(1.0 / (1.0 + np.exp(-min_logit)))
+        self.threads = threads
+        self._derainer = None
+        self._flow = None
+        self._lock = threading.Lock()  # the gate's worker and its caller may both ask
+
+    def _layer_and_grey(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        bgr = image if image.ndim == 3 and image.shape[2] >= 3 else cv2.merge([image] * 3)
+        bgr = np.ascontiguousarray(bgr[..., :3])
+        h, w = bgr.shape[:2]
+        if w != self.width_px:
+            size = (self.width_px, max(1, round(h * self.width_px / w)))
+            bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+        rain = self._derainer.rain_layer(bgr).mean(axis=2)
+        return rain, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+    def correlation(self, first: np.ndarray, second: np.ndarray) -> float:
+        """Correlation of the rain layers of two consecutive frames (uint8 BGR or grey of
+        one size), the second warped onto the first: near 1 for a dry scene, low in rain."""
+        if first.shape[:2] != second.shape[:2]:
+            raise ClearlaneError(f"frames of two sizes: {first.shape[:2]} and {second.shape[:2]}")
+        with self._lock:
+            if self._derainer is None:
+                from ..derain.infer import Derainer
+                from ..threads import thread_limit
+
+                threads = self.threads or min(SCORE_THREADS, thread_limit() or SCORE_THREADS)
+                self._derainer = Derainer(self.model, threads=threads, lazy=True, device="cpu")
+                self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
+            ra, ga = self._layer_and_grey(first)
+            rb, gb = self._layer_and_grey(second)
+            flow = self._flow.calc(ga, gb, None)
+        h, w = ga.shape
+        gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+        warped = cv2.remap(rb, gx + flow[..., 0], gy + flow[..., 1], cv2.INTER_LINEAR)
+        m = self.MARGIN_PX
+        x = ra[m:-m, m:-m].astype(np.float64)
+        y = warped[m:-m, m:-m].astype(np.float64)
+        x -= x.mean()
+        y -= y.mean()
+        denom = float(np.sqrt((x * x).sum() * (y * y).sum()))
+        # a blank pair (no layer at all) is a static scene, not rain
+        return float((x * y).sum() / denom) if denom > 1e-12 else 1.0
+
+    def __call__(self, first: np.ndarray, second: np.ndarray) -> float:
+        """P(rain) of a pair of consecutive frames from their rain layers' correlation."""
+        z = (self.max_correlation - self.correlation(first, second)) / self.SCALE
+        return float(1.0 / (1.0 + np.exp(-np.clip(z, -50, 50))))
+
+
 def bundled_rain_net() -> Path | None:
     p = Path(str(resources.files("clearlane") / "data" / "rain_net.onnx"))
     return p if p.is_file() else None
@@ -337,6 +433,12 @@ class RainGate:
     nothing, and the decision is still the same for every run (it waits for the score at
     frame k + lag if it is not ready).
 
+    With a ``flicker`` cue (:class:`RainFlicker`) and ``every`` > 2, a scored frame that
+    the single-frame score calls dry but not surely dry (P(rain) from the cue's
+    ``min_score`` up to the threshold) is looked at again with the next frame: the score
+    that takes effect at that next frame (or ``lag`` frames after it) is the larger of the
+    two. Faint real rain that one frame does not show is then caught by its flicker.
+
     Attributes:
         last_score: the most recent probability (None before the first frame).
         rainy: the current decision.
@@ -350,6 +452,7 @@ class RainGate:
         on: float = 0.6,
         off: float = 0.4,
         lag: int = 0,
+        flicker: RainFlicker | None = None,
     ) -> None:
         if not 0 <= off <= on <= 1:
             raise ClearlaneError(f"rain gate thresholds need 0 <= off <= on <= 1 (got {off}, {on})")
@@ -357,12 +460,16 @@ class RainGate:
         self.every = max(1, int(every))
         self.on, self.off = on, off
         self.lag = max(0, int(lag))
+        # unrelated images (every 1) have no next frame, and a pair must settle before
+        # the next scored frame
+        self.flicker = flicker if self.every > 2 else None
         self._pool = None
         self.reset()
 
     def reset(self) -> None:
         self._count = 0
         self._pending: tuple[int, Future] | None = None  # (frame it applies at, score)
+        self._held: tuple[int, np.ndarray, float | None] | None = None  # (frame, it, score)
         self.last_score: float | None = None
         self.rainy = False
 
@@ -386,14 +493,43 @@ class RainGate:
             scored = self._pending[1].result()
             self._pending = None
             self._decide(scored, first=False)
+        held, self._held = self._held, None
+        if held is not None:  # the frame after a doubtful one: the pair's flicker
+            m, previous, score = held
+            lag = min(self.lag, self.every - 2)
+            if m == 0 or lag == 0:
+                scored = self._pair(previous, image, score)
+                self._decide(scored, first=m == 0)
+            else:
+                self._pending = (n + lag, self._submit(self._pair, previous, image, None))
         if n % self.every == 0:
             lag = min(self.lag, self.every - 1)
             if n == 0 or lag == 0:
                 scored = self.scorer(image)
                 self._decide(scored, first=n == 0)
+                if self._doubtful(scored):
+                    self._held = (n, image, scored)
+            elif self.flicker is not None:
+                self._held = (n, image, None)  # scored with its pair at the next frame
             else:
-                if self._pool is None:
-                    self._pool = ThreadPoolExecutor(1, thread_name_prefix="rain-score")
-                self._pending = (n + lag, self._pool.submit(self.scorer, image))
+                self._pending = (n + lag, self._submit(self.scorer, image))
         self._count += 1
         return self.rainy, scored
+
+    def _submit(self, fn, *args) -> Future:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="rain-score")
+        return self._pool.submit(fn, *args)
+
+    def _doubtful(self, score: float) -> bool:
+        f = self.flicker
+        return f is not None and f.min_score <= score < self.scorer.threshold
+
+    def _pair(self, previous: np.ndarray, image: np.ndarray, score: float | None) -> float:
+        """The score of a frame and the one after it: the single-frame score, or the
+        flicker's where that is higher and the single one was doubtful."""
+        if score is None:
+            score = self.scorer(previous)
+        if not self._doubtful(score):
+            return score
+        return max(score, self.flicker(previous, image))

@@ -1,0 +1,125 @@
+"""Choose the rain flicker's numbers (clearlane.rain.score.RainFlicker) on our own pairs.
+
+Pairs of frames are rendered from the dry photographs of ``../shared/data/clean/`` (never
+an evaluation set or a real-rain clip: benchmarks/rain_score.py measures on those). The
+second frame of a pair is the first moved on as a driving camera moves it (a zoom of
+0.3-2 % about a point near the middle, a shift of up to 3 px), both carry the same scene
+looks (wet road, motion blur, low light) and each its own camera jitter (exposure,
+sharpening, noise, JPEG). A rainy pair adds one draw of the look mix to both frames, the
+same looks rendered with a fresh seed in each (a streak lives for one exposure), at
+5-100 % of its contrast (log-uniform). Prints and writes the percentiles of the rain
+layers' correlation and of the single-frame score's logit on dry pairs, and the share of
+pairs each rule calls rainy by how many grey levels the rain adds.
+
+    python scripts/calibrate_rain_flicker.py [--data DIR] [--pairs 160] [-o FILE.json]
+
+The shipped numbers: ``max_correlation`` 0.6 (about the 2nd percentile of dry pairs) and
+``min_logit`` -4 (about their median).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from clearlane.rain.dataset import load_clean_frames
+from clearlane.rain.looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
+from clearlane.rain.score import RainFlicker, default_scorer
+
+LEVEL_BINS = ((0, 2), (2, 5), (5, 10), (10, 300))
+
+
+def moved_on(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    h, w = img.shape[:2]
+    s = 1 + rng.uniform(0.003, 0.02)
+    cx, cy = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.6) * h
+    m = np.float32(
+        [[s, 0, (1 - s) * cx + rng.uniform(-3, 3)], [0, s, (1 - s) * cy + rng.uniform(-2, 2)]]
+    )
+    return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+
+def u8(f: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(f, 0, 1) * 255).astype(np.uint8)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=Path("../shared/data/clean"))
+    ap.add_argument(
+        "--pairs", type=int, default=160, help="photographs drawn (one dry, one rainy pair each)"
+    )
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("-o", "--output", type=Path, help="write the figures as JSON here")
+    args = ap.parse_args()
+    frames = load_clean_frames([args.data], max_frames=5000)
+    rng = np.random.default_rng(args.seed)
+    pick = rng.choice(len(frames), min(args.pairs, len(frames)), replace=False)
+    mix = LookMix()
+    scene = LookMix(probabilities=tuple((n, p) for n, p in mix.probabilities if n in SCENE_LOOKS))
+    flicker, scorer = RainFlicker(), default_scorer()
+    dry, rainy = [], []
+    for k, i in enumerate(tqdm(pick, desc="pairs", unit="pair")):
+        img = frames[i]
+        if img.shape[1] != flicker.width_px:  # as the flicker sees it: rain drawn at that size
+            h = round(img.shape[0] * flicker.width_px / img.shape[1])
+            img = cv2.resize(img, (flicker.width_px, h), interpolation=cv2.INTER_AREA)
+        f0 = img.astype(np.float32) / 255
+        f1 = moved_on(img, rng).astype(np.float32) / 255
+        looks = scene.draw(rng)
+        d0 = apply_looks(f0, looks, np.random.default_rng(k))[0] if looks else f0
+        d1 = apply_looks(f1, looks, np.random.default_rng(k))[0] if looks else f1
+        a, b = camera_jitter(u8(d0), rng), camera_jitter(u8(d1), rng)
+        dry.append({"corr": flicker.correlation(a, b), "logit": scorer.logit(a)})
+        rain = mix.draw(rng)
+        fade = float(np.exp(rng.uniform(np.log(0.05), 0)))
+        w0, b0 = apply_looks(f0, rain, np.random.default_rng(1000 + k))
+        w1, b1 = apply_looks(f1, rain, np.random.default_rng(5000 + k))
+        r0, r1 = u8(b0 + fade * (w0 - b0)), u8(b1 + fade * (w1 - b1))
+        levels = float(np.abs(r0.astype(np.float32) - u8(b0)).mean())
+        a, b = camera_jitter(r0, rng), camera_jitter(r1, rng)
+        rainy.append(
+            {"corr": flicker.correlation(a, b), "logit": scorer.logit(a), "levels": levels}
+        )
+    corr = np.array([d["corr"] for d in dry])
+    logit = np.array([d["logit"] for d in dry])
+    out = {
+        "pairs": len(dry),
+        "dry_correlation_percentiles": {
+            str(q): float(np.percentile(corr, q)) for q in (1, 2, 5, 10, 25, 50)
+        },
+        "dry_logit_percentiles": {str(q): float(np.percentile(logit, q)) for q in (50, 90, 99)},
+        "rules": {},
+    }
+
+    def rule(d: dict, max_corr: float | None, min_logit: float) -> bool:
+        if d["logit"] > 0:
+            return True
+        return max_corr is not None and d["logit"] >= min_logit and d["corr"] < max_corr
+
+    for max_corr, min_logit in ((None, 0.0), (0.55, -4.0), (0.6, -4.0), (0.65, -4.0), (0.6, -5.0)):
+        name = "single frame" if max_corr is None else f"flicker < {max_corr}, logit >= {min_logit}"
+        by_level = {}
+        for lo, hi in LEVEL_BINS:
+            s = [rule(d, max_corr, min_logit) for d in rainy if lo <= d["levels"] < hi]
+            by_level[f"{lo}-{hi} levels"] = {
+                "pairs": len(s),
+                "called_rainy": float(np.mean(s)) if s else None,
+            }
+        out["rules"][name] = {
+            "dry_called_rainy": float(np.mean([rule(d, max_corr, min_logit) for d in dry])),
+            "rainy_by_added_levels": by_level,
+        }
+    print(json.dumps(out, indent=2))
+    if args.output:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(out, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
