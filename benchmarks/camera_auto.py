@@ -69,7 +69,7 @@ def main() -> None:
     result: dict = {}
     tu = data / "tusimple" / "sample512"
     t0 = time.perf_counter()
-    est = estimate_camera(label_images(tu / "label_data.json", tu))
+    est = estimate_camera(next(iter(label_images(tu / "label_data.json", tu).values())))
     setup_s = time.perf_counter() - t0
     labels = tu / "label_data.json"
 
@@ -96,7 +96,7 @@ def main() -> None:
     # Ten frames decide 0.02-0.04 of accuracy per frame, and a view one row different
     # flips single frames: the set-up's spread shows how much of a difference is noise.
     # Each set-up here leaves one labelled frame out of the estimate (all ten are scored).
-    images = label_images(labels, tu)
+    images = next(iter(label_images(labels, tu).values()))  # one camera
     row["auto, set up without one frame"] = loo = spread(
         estimate_camera(images[:k] + images[k + 1 :]).profile for k in range(len(images))
     )

@@ -168,7 +168,7 @@ def camera_of(kind: str, profile: str, labels: Path, root: Path):
     from clearlane.camera.auto import estimate_camera
     from clearlane.evaluate import label_images
 
-    est = estimate_camera(label_images(labels, root, limit=12))
+    est = estimate_camera(next(iter(label_images(labels, root, limit=12).values())))
     print(f"  camera auto: confidence {est.confidence:.2f}", file=sys.stderr)
     return est.profile
 

@@ -188,3 +188,57 @@ def test_a_view_that_stops_fitting_is_set_up_again(tmp_path):
     assert prof["notes"]["pitch_deg"] == pytest.approx(7.0, abs=0.5)
     records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
     assert sum(r["found"] for r in records[-40:]) >= 36
+
+
+def test_eval_lanes_with_camera_auto_sets_up_each_camera_of_a_mixed_label_file(tmp_path):
+    """Two cameras in one label file (640x360 at 3 degrees of pitch, 800x600 at 6): one
+    view would refuse the second shape; each size now gets a view of its own."""
+    import cv2
+
+    records = []
+    for k in range(6):
+        size, pitch = ((640, 360), 3.0) if k % 2 else ((800, 600), 6.0)
+        img = render_camera_road(pitch_deg=pitch, focal_px=0.8 * size[0], size=size, frame=k)
+        name = f"f{k}.png"
+        cv2.imwrite(str(tmp_path / name), img)
+        rows = list(range(size[1] // 2, size[1], 20))
+        records.append({"raw_file": name, "lanes": [], "h_samples": rows})
+    labels = tmp_path / "labels.json"
+    labels.write_text("".join(json.dumps(r) + "\n" for r in records))
+    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path), "--camera", "auto")
+    assert res.returncode == 0, res.stderr
+    assert "camera auto: 800x600, 3 sample frames" in res.stderr
+    assert "camera auto: 640x360, 3 sample frames" in res.stderr
+    assert res.stderr.count("camera auto: vanishing point") == 2
+    assert "lanes found 100 %" in res.stdout
+    # one profile for both is refused, naming the other shape
+    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path), "--camera", "udacity")
+    assert_one_line_error(res, "does not match camera profile 'udacity'")
+
+
+def test_a_folder_that_mixes_cameras_gets_a_view_per_image_size(tmp_path):
+    import cv2
+
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    for k in range(6):
+        size, pitch = ((640, 360), 3.0) if k % 3 else ((800, 600), 6.0)
+        img = render_camera_road(pitch_deg=pitch, focal_px=0.8 * size[0], size=size, frame=k)
+        cv2.imwrite(str(folder / f"f{k}.png"), img)
+    out = tmp_path / "o"
+    res = run("detect", str(folder), "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "camera auto: 640x360, 4 sample frames" in res.stderr
+    assert "camera auto: 800x600, 2 sample frames" in res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["found_rate"] == 1.0
+    main = json.loads((out / "camera.json").read_text())
+    other = json.loads((out / "camera_800x600.json").read_text())
+    assert main["image_size"] == [640, 360] and other["image_size"] == [800, 600]
+    assert summary["outputs"]["camera_800x600"].endswith("camera_800x600.json")
+    # a later run on one camera's images leaves no stale view of the other behind
+    for k in (0, 3):
+        (folder / f"f{k}.png").unlink()
+    res = run("detect", str(folder), "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    assert not (out / "camera_800x600.json").exists() and (out / "camera.json").exists()

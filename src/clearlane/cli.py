@@ -21,7 +21,7 @@ from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL
 from .errors import WRITE_ERRNOS, ClearlaneError, write_error
 from .io.writers import check_not_input, write_text
-from .runner import RunOptions, camera_for, pipeline_for
+from .runner import RunOptions, camera_for, cameras_for, pipeline_for
 from .types import LANE_WIDTH_M
 
 app = typer.Typer(
@@ -617,14 +617,17 @@ def eval_lanes(
 
     from .evaluate import evaluate_lanes, rain_transform
 
-    images = None
+    options = _run_options(locals(), rain_every=1)
+    cameras = {}
     if camera == "auto":
         from .evaluate import label_images
 
-        images = label_images(gt, root, limit=12)
-    options = _run_options(locals(), rain_every=1)
-    profile, _ = camera_for(options, root, images=images, log=_err)
-    pipe = pipeline_for(options, profile, track=False)
+        views = cameras_for(options, root, label_images(gt, root, limit=12), log=_err)
+        profile = views.pop(next(iter(views))).profile
+        cameras = {size: est.profile for size, est in views.items()}
+    else:
+        profile, _ = camera_for(options, root, log=_err)
+    pipe = pipeline_for(options, profile, track=False, cameras=cameras)
     res = evaluate_lanes(
         gt,
         root,

@@ -109,14 +109,19 @@ def frame_path(root: Path, raw_file: str, *, where: str = "labels") -> Path:
     return root / p
 
 
-def label_images(labels: str | Path, root: str | Path, *, limit: int = 12) -> list[np.ndarray]:
-    """Up to ``limit`` of the labelled frames, evenly chosen: what ``--camera auto`` sets
-    the view up from when scoring (the labels themselves are not read)."""
-    records = read_labels(labels)
-    from .camera.auto import evenly
+def label_images(
+    labels: str | Path, root: str | Path, *, limit: int = 12
+) -> dict[tuple[int, int], list[np.ndarray]]:
+    """Up to ``limit`` labelled frames of each image size, evenly chosen among the frames of
+    that size, the most common size first: what ``--camera auto`` sets each size's view up
+    from when scoring (the labels themselves are not read). A label file of one camera
+    gives one entry; sizes come from the image headers, so only the chosen frames are
+    decoded."""
+    from .camera.auto import samples_by_size
 
-    idx = evenly(len(records), limit)
-    return [read_image(frame_path(Path(root), records[int(i)]["raw_file"])) for i in idx]
+    root = Path(root)
+    paths = [frame_path(root, r["raw_file"], where=str(labels)) for r in read_labels(labels)]
+    return samples_by_size(paths, n=limit)
 
 
 def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int], np.ndarray]:

@@ -169,6 +169,9 @@ class LanePipeline:
             line. On two cores the worker costs the main thread more than the score
             itself (12 against 6.5 ms on the frames around it, at 450 frames/s: both
             cores already run OpenCV's threads); it is meant for machines with cores to spare.
+        cameras: profiles for frame sizes, (width, height) -> :class:`CameraProfile`, used
+            before ``camera`` for frames of those sizes: a folder or label file that mixes
+            cameras, each size with its own view (``--camera auto`` sets them up).
         rain_flicker: ``auto`` looks again, with the next frame, at a scored frame the
             single-frame score finds doubtful (:class:`~clearlane.rain.score.RainFlicker`):
             faint real rain flickers between frames, a dry scene's texture does not. It
@@ -202,6 +205,7 @@ class LanePipeline:
     rain_every: int = 240
     rain_lag: int = 0
     rain_flicker: bool = True
+    cameras: dict = field(default_factory=dict)
     derain_check: bool = True
 
     def __post_init__(self) -> None:
@@ -241,7 +245,9 @@ class LanePipeline:
         """The detector for frames of ``size`` (built once per size; maps are cached)."""
         with self._lock:  # :meth:`ahead`'s worker may ask for it too
             if size not in self._detectors:
-                profile = self.camera.for_image_size(size, source=source)
+                profile = self.cameras.get(size)
+                if profile is None:
+                    profile = self.camera.for_image_size(size, source=source)
                 cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
                 self._detectors[size] = cls(profile, **self.detector_options)
             return self._detectors[size]
@@ -324,7 +330,8 @@ class LanePipeline:
     ) -> np.ndarray:
         size = (image.shape[1], image.shape[0])
         self.detector_for(size, source=source)  # a frame of a refused size says so
-        native_px = max(self.camera.image_size[0], DERAIN_REFERENCE_WIDTH_PX)
+        camera = self.cameras.get(size, self.camera)  # its native size, not the frame's
+        native_px = max(camera.image_size[0], DERAIN_REFERENCE_WIDTH_PX)
         native = self.derain_scale * native_px / size[0]
         t = StageTimer()
         with t("derain"):

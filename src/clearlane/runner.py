@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .camera.auto import ViewWatch, auto_profile, estimate_camera
+from .camera.auto import ViewWatch, auto_profile, estimate_camera, samples_by_size
 from .camera.profile import AUTO_NAME, CameraProfile
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError, WriteError, write_error
@@ -23,6 +23,7 @@ from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import (
     count_frames,
+    folder_images,
     is_stream,
     is_video,
     open_frames,
@@ -161,8 +162,33 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
     return est.profile, est
 
 
-def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
-    """The :class:`LanePipeline` ``options`` ask for, on ``camera``."""
+def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | None = None) -> dict:
+    """One view per image size for images that mix cameras: ``groups`` maps (width,
+    height) to sample frames of that size (most common size first, as
+    :func:`~clearlane.camera.auto.samples_by_size` gives them), each set up by
+    :func:`camera_for` on its own.
+
+    Returns:
+        (width, height) -> :class:`~clearlane.camera.auto.CameraEstimate`, in the order of
+        ``groups``.
+
+    Raises:
+        ClearlaneError: as :func:`camera_for`, naming the size whose view failed.
+    """
+    out = {}
+    for (w, h), images in groups.items():
+        label = source if len(groups) == 1 else f"{redact(source)} ({w}x{h} images)"
+        if len(groups) > 1 and log is not None:
+            log(f"camera auto: {w}x{h}, {len(images)} sample frames")
+        out[(w, h)] = camera_for(options, label, images=images, log=log)[1]
+    return out
+
+
+def pipeline_for(
+    options: RunOptions, camera, *, track: bool, cameras: dict | None = None
+) -> LanePipeline:
+    """The :class:`LanePipeline` ``options`` ask for, on ``camera`` (and ``cameras``, a
+    profile per image size where they mix; see :class:`LanePipeline`)."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
     except ValueError as e:  # the range lives with the config
@@ -180,6 +206,7 @@ def pipeline_for(options: RunOptions, camera, *, track: bool) -> LanePipeline:
         derain_scale=options.scale,
         rain_every=options.rain_every,
         rain_flicker=options.rain_flicker,
+        cameras=dict(cameras or {}),
     )
 
 
@@ -221,8 +248,15 @@ def run_clip(
     """
     output_folder(input, output)  # refuse a bad input or output before setting up
     track = options.track and (is_video(input) or options.sequence)
-    camera, estimate = camera_for(options, input, log=log)
-    pipe = pipeline_for(options, camera, track=track)
+    others = {}
+    if options.camera == "auto" and not is_stream(input) and Path(input).is_dir():
+        # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
+        views = cameras_for(options, input, samples_by_size(folder_images(input)), log=log)
+        estimate = views.pop(next(iter(views)))
+        camera, others = estimate.profile, {size: e.profile for size, e in views.items()}
+    else:
+        camera, estimate = camera_for(options, input, log=log)
+    pipe = pipeline_for(options, camera, track=track, cameras=others)
     return run_to_outputs(
         input,
         output,
@@ -321,6 +355,8 @@ def run_to_outputs(
         files.paths["camera"] = str(out / "camera.json")
     if camera_estimate is not None:
         files.save_camera(camera_estimate.profile)
+        for (w, h), prof in pipe.cameras.items():  # the other cameras of a mixed folder
+            files.paths[f"camera_{w}x{h}"] = str(prof.save(out / f"camera_{w}x{h}.json"))
         if camera_estimate.confidence < 0.4:
             files.warnings.append(
                 f"camera auto is unsure (confidence {camera_estimate.confidence:.2f}): check "
@@ -555,7 +591,10 @@ def _remove_stale(out: Path, previous: dict, now: dict) -> None:
             continue  # only clearlane's own files inside this folder
         if p.name == "index.html" and p.parent.name == "report":
             shutil.rmtree(p.parent, ignore_errors=True)
-        elif p.is_file() and p.name in ("annotated.mp4", "camera.json", "lanes.mcap"):
+        elif p.is_file() and (
+            p.name in ("annotated.mp4", "camera.json", "lanes.mcap")
+            or (key.startswith("camera_") and p.name == f"{key}.json")
+        ):
             p.unlink()
 
 

@@ -212,3 +212,14 @@ def test_an_all_keyframe_clip_is_sampled_across_its_length(tmp_path):
     levels = [int(f[32, 48].mean()) for f in sample_frames(path, n=12)]
     assert len(levels) == 12 and levels == sorted(levels)
     assert levels[0] < 10 and levels[-1] > 240 and len(set(levels)) >= 10
+
+
+def test_by_size_groups_indices_most_common_size_first():
+    from clearlane.camera.auto import by_size
+
+    sizes = [(4, 3), (8, 6), (8, 6), (5, 5), (4, 3), (8, 6)]
+    groups = by_size(sizes)
+    assert list(groups) == [(8, 6), (4, 3), (5, 5)]
+    assert groups[(8, 6)] == [1, 2, 5] and groups[(4, 3)] == [0, 4] and groups[(5, 5)] == [3]
+    assert sorted(i for idx in groups.values() for i in idx) == list(range(len(sizes)))
+    assert by_size([]) == {}

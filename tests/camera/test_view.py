@@ -123,7 +123,7 @@ def test_other_aspect_ratio_is_refused(udacity):
         udacity.for_image_size((1280, 1024))
     # a view --camera auto set up: the hint is not "use --camera auto"
     auto = CameraProfile("auto", udacity.calibration, udacity.view, {})
-    with pytest.raises(ClearlaneError, match="each shape's images on their own") as e:
+    with pytest.raises(ClearlaneError, match="one view serves one camera") as e:
         auto.for_image_size((1280, 1024))
     assert "use --camera auto" not in str(e.value)
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from clearlane.errors import ClearlaneError
-from clearlane.io.sources import VideoReader, iter_frames, read_image, to_bgr8
+from clearlane.io.sources import VideoReader, image_size, iter_frames, read_image, to_bgr8
 from clearlane.io.writers import JsonlWriter, VideoWriter
 
 
@@ -33,6 +33,20 @@ def test_read_image_names_the_file(tmp_path):
         read_image(bad)
     with pytest.raises(ClearlaneError, match="no such file"):
         read_image(tmp_path / "missing.png")
+
+
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".tif", ".pfm"])
+def test_image_size_from_the_header_is_what_read_image_reads(tmp_path, ext):
+    # .pfm is not Pillow's: read whole instead
+    img = np.random.default_rng(0).integers(0, 255, (37, 53, 3)).astype(np.uint8)
+    path = tmp_path / f"a{ext}"
+    cv2.imwrite(str(path), img.astype(np.float32) / 255 if ext == ".pfm" else img)
+    h, w = read_image(path).shape[:2]
+    assert image_size(path) == (w, h) == (53, 37)
+    bad = tmp_path / "broken.jpg"
+    bad.write_bytes(b"\xff\xd8\xff not really a jpeg")
+    with pytest.raises(ClearlaneError, match="not a readable image"):
+        image_size(bad)
 
 
 def test_16bit_png_reads_as_8bit(tmp_path):

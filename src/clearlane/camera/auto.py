@@ -550,6 +550,30 @@ def check_hints(
         raise ClearlaneError(f"--lane-width {lane_width_m}: use 1.5..6 m")
 
 
+def by_size(sizes) -> dict[tuple[int, int], list[int]]:
+    """Indices of ``sizes`` ((width, height) each) grouped by size, the most common size
+    first (ties: the first seen). One camera, one size: a folder or label file that mixes
+    sizes mixes cameras, and each gets a view of its own."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, size in enumerate(sizes):
+        groups.setdefault(tuple(size), []).append(i)
+    return dict(sorted(groups.items(), key=lambda kv: -len(kv[1])))
+
+
+def samples_by_size(paths, *, n: int = 12) -> dict[tuple[int, int], list[np.ndarray]]:
+    """Up to ``n`` images of each size among image files ``paths``, evenly chosen among
+    those of that size, the most common size first (:func:`by_size`): what ``--camera
+    auto`` sets each camera's view up from. Sizes come from the headers
+    (:func:`~clearlane.io.sources.image_size`), so only the chosen images are decoded."""
+    from ..io.sources import image_size, read_image
+
+    paths = list(paths)
+    return {
+        size: [read_image(paths[idx[int(i)]]) for i in evenly(len(idx), n)]
+        for size, idx in by_size(image_size(p) for p in paths).items()
+    }
+
+
 def evenly(count: int, n: int) -> np.ndarray:
     """Up to ``n`` indices spread evenly over ``range(count)``, first and last included."""
     return np.unique(np.linspace(0, count - 1, min(n, count)).round().astype(int))
@@ -584,13 +608,12 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
 
     from ..io.logs import LogReader, is_log
     from ..io.sources import (
-        IMAGE_SUFFIXES,
+        folder_images,
         frame_planes,
         is_stream,
         is_video,
         iter_frames,
         planes_to_bgr,
-        read_image,
     )
 
     if is_stream(source):  # live: the first seconds, then the stream is opened for the run
@@ -602,12 +625,8 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
             return reader.sample(n)
         finally:
             reader.close()
-    if p.is_dir():
-        files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
-        if not files:
-            raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
-        idx = evenly(len(files), n)
-        return [read_image(files[i]) for i in idx]
+    if p.is_dir():  # one camera: the most common image size's
+        return next(iter(samples_by_size(folder_images(p), n=n).values()))
     if not (p.is_file() and is_video(p)):
         return [next(iter_frames(p)).image]
     import av

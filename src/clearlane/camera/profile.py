@@ -68,7 +68,8 @@ class CameraProfile:
             if self.name == AUTO_NAME:  # the user is on --camera auto already
                 hint = (
                     "the view was set up (--camera auto) from frames of another shape, and "
-                    "one view serves one camera: run each shape's images on their own"
+                    "one view serves one camera (with --camera auto, a folder or label "
+                    "file gets a view per image size)"
                 )
             raise ClearlaneError(
                 f"{source}: size {w}x{h} does not match camera profile '{self.name}' "

@@ -109,6 +109,37 @@ def read_image(path: str | Path) -> np.ndarray:
     return to_bgr8(read_raw(path), source=str(path))
 
 
+def folder_images(folder: str | Path) -> list[Path]:
+    """The images of a folder (not its subfolders), sorted by name: a folder input's frames.
+
+    Raises:
+        ClearlaneError: the folder holds none.
+    """
+    p = Path(folder)
+    files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
+    return files
+
+
+def image_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) of an image file as :func:`read_image` reads it (EXIF orientation
+    not applied), from its header where Pillow knows the format: sorting a folder's or a
+    label file's images by camera should not decode them all.
+
+    Raises:
+        ClearlaneError: as :func:`read_image`, for a file Pillow cannot open.
+    """
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            return int(im.size[0]), int(im.size[1])
+    except Exception:  # not a format Pillow knows (or a broken header): decode it
+        img = read_raw(path)
+        return int(img.shape[1]), int(img.shape[0])
+
+
 def output_names(files: list[Path]) -> list[str]:
     """A name per image for its outputs: the stem, or ``<stem>_<ext>`` where two files share
     a stem (``a.jpg`` and ``a.png`` would otherwise write the same ``a_lanes.jpg``)."""
@@ -347,9 +378,7 @@ def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame
     if is_log(p):
         yield from LogReader(p, topic=topic)
     elif p.is_dir():
-        files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
-        if not files:
-            raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        files = folder_images(p)
         for i, (f, name) in enumerate(zip(files, output_names(files))):
             yield Frame(i, read_image(f), name)
     elif is_video(p):
