@@ -46,3 +46,28 @@ def test_the_near_extension_never_folds_back_past_the_camera():
     # behind the camera projected back into the frame)
     assert np.all(np.diff(seen) == 1)
     assert np.abs(np.diff(got[seen])).max() < 25
+
+
+def test_beyond_its_farthest_pixels_a_curved_fit_goes_on_along_its_tangent():
+    """Rows the fit had pixels on follow the quadratic; farther rows follow the tangent at
+    the farthest supported row, a straight line on the road (so straight in the bird's-eye
+    view), not the quadratic bending away."""
+    mapper, w, h, iw, ih, _ = _setup()
+    a, b, c = 4e-4, -0.3, 0.5 * w
+    y_far = 0.5 * h  # pixels only on the near half of the view
+    fit = LaneFit(np.array([a, b, c]), (y_far, h - 1.0), 400, 1.0)
+    rows = np.arange(0, ih, 1, dtype=float)
+    got = sample_rows(fit, mapper, rows, image_width=iw)
+    seen = got != ABSENT
+    # each sampled point back in the bird's-eye view (x from the image, at its row)
+    pts = np.column_stack([got[seen], rows[seen]])
+    bev = mapper.image_to_bev(pts)
+    near = bev[:, 1] >= y_far + 2
+    far = bev[:, 1] <= y_far - 2
+    assert near.sum() > 10 and far.sum() > 10
+    np.testing.assert_allclose(bev[near, 0], fit.x_at(bev[near, 1]), atol=1.5)
+    tangent = fit.x_at(y_far) + (2 * a * y_far + b) * (bev[far, 1] - y_far)
+    # x is rounded to whole image pixels, which span more of the road the farther they are
+    np.testing.assert_allclose(bev[far, 0], tangent, atol=3.0)
+    # and the quadratic itself would have been far off there
+    assert np.abs(fit.x_at(bev[far, 1]) - tangent).max() > 20

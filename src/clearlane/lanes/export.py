@@ -20,13 +20,16 @@ def sample_rows(
 ) -> np.ndarray:
     """x in image pixels of a bird's-eye fit at the given image rows; -2 where absent.
 
-    Inside the bird's-eye view the quadratic is used; beyond its far end the line goes on
-    along its tangent at the far row, up to ``extend_factor`` view lengths further ahead
-    (a quadratic fitted over 15-30 m diverges if extrapolated; the tangent does not).
-    Before its near end, the same along the tangent at the near row, up to
-    ``near_factor`` view lengths nearer, and never past the camera: a view that starts a
-    little above the frame's bottom (``--camera auto`` keeps clear of a bonnet) would
-    otherwise leave the lines' nearest image rows empty.
+    The quadratic is used where the fit had marking pixels, from the view's near end up to
+    the farthest supporting row (``fit.y_span_px[0]``); beyond it the line goes on along
+    its tangent there, up to ``extend_factor`` view lengths past the view's far end. A
+    quadratic fitted over a few near dashes bends wherever it is extrapolated (the TuSimple
+    sample's 8260 hooked away near the horizon); the tangent does not. Before the view's
+    near end, the same along the tangent at the near row, up to ``near_factor`` view
+    lengths nearer, and never past the camera: a view that starts a little above the
+    frame's bottom (``--camera auto`` keeps clear of a bonnet) would otherwise leave the
+    lines' nearest image rows empty. (The polylines drawn on frames,
+    :func:`~clearlane.lanes.detectors.describe`, keep the quadratic over the view.)
 
     Args:
         fit: the line in bird's-eye pixels.
@@ -36,12 +39,14 @@ def sample_rows(
         image_width: points outside [0, width) are absent.
     """
     h = mapper.view.size_px[1]
-    ys_in = np.linspace(h - 1, 0, 64)
+    a, b, _ = fit.coeffs
+    y_far = float(np.clip(fit.y_span_px[0], 0, h - 1))  # the farthest supported row
+    ys_in = np.linspace(h - 1, y_far, 64)
     x_in = fit.x_at(ys_in)
-    slope = fit.coeffs[1]  # dx/dy at y = 0
-    ys_out = np.linspace(0, -extend_factor * h, 64)[1:]
-    x_out = x_in[-1] + slope * ys_out
-    near_slope = 2 * fit.coeffs[0] * (h - 1) + fit.coeffs[1]
+    slope = 2 * a * y_far + b  # dx/dy there
+    ys_out = np.linspace(y_far, -extend_factor * h, 96)[1:]
+    x_out = x_in[-1] + slope * (ys_out - y_far)
+    near_slope = 2 * a * (h - 1) + b
     ys_near = np.linspace(h - 1 + near_factor * h, h - 1, 16)[:-1]
     x_near = x_in[0] + near_slope * (ys_near - (h - 1))
     bev = np.column_stack([np.r_[x_near, x_in, x_out], np.r_[ys_near, ys_in, ys_out]])
