@@ -242,3 +242,55 @@ def test_a_folder_that_mixes_cameras_gets_a_view_per_image_size(tmp_path):
     res = run("detect", str(folder), "-o", str(out))
     assert res.returncode == 0, res.stderr
     assert not (out / "camera_800x600.json").exists() and (out / "camera.json").exists()
+
+
+def _road_folder(folder, sizes_pitches):
+    import cv2
+
+    folder.mkdir(parents=True)
+    for k, (size, pitch) in enumerate(sizes_pitches):
+        img = render_camera_road(pitch_deg=pitch, focal_px=0.8 * size[0], size=size, frame=k)
+        cv2.imwrite(str(folder / f"f{k}.png"), img)
+    return folder
+
+
+def test_a_size_whose_view_fails_uses_the_main_view_scaled_when_the_shape_matches(tmp_path):
+    """Before sizes had views of their own, a smaller copy of the same shape was served by
+    the main view scaled; a flat thumbnail that cannot set up a view still is."""
+    import cv2
+
+    from clearlane.runner import RunOptions, run_clip
+
+    folder = _road_folder(tmp_path / "f", [((640, 360), 3.0)] * 5)
+    cv2.imwrite(str(folder / "z.png"), np.full((180, 320, 3), 90, np.uint8))
+    logged = []
+    s = run_clip(folder, tmp_path / "o", RunOptions(derain="none", report=False), log=logged.append)
+    assert s["frames"] == 6 and s["found_rate"] == pytest.approx(5 / 6)
+    assert any("320x180" in m and "640x360 view, scaled" in m for m in logged), logged
+    assert not (tmp_path / "o" / "camera_320x180.json").exists()
+
+
+def test_focal_px_with_several_image_sizes_is_refused(tmp_path):
+    folder = _road_folder(tmp_path / "f", [((640, 360), 3.0), ((800, 600), 6.0)])
+    out = tmp_path / "o"
+    res = run("detect", str(folder), "-o", str(out), "--focal-px", "500")
+    assert_one_line_error(res, "--focal-px 500 with images of several sizes", "--hfov-deg")
+    assert not out.exists()
+
+
+def test_a_view_given_back_from_a_mixed_folder_is_kept(tmp_path):
+    import shutil
+
+    from clearlane.runner import RunOptions, run_clip
+
+    folder = _road_folder(tmp_path / "mixed", [((640, 360), 3.0)] * 3 + [((800, 600), 6.0)] * 2)
+    out = tmp_path / "o"
+    run_clip(folder, out, RunOptions(derain="none", report=False))
+    view = out / "camera_800x600.json"
+    only = tmp_path / "only"
+    only.mkdir()
+    for k in (3, 4):
+        shutil.copy(folder / f"f{k}.png", only)
+    s = run_clip(only, out, RunOptions(derain="none", report=False, camera=str(view)))
+    assert s["found_rate"] == 1.0 and view.exists()
+    assert s["outputs"]["camera_800x600"] == str(view)

@@ -168,19 +168,39 @@ def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | No
     :func:`~clearlane.camera.auto.samples_by_size` gives them), each set up by
     :func:`camera_for` on its own.
 
+    A size whose set-up fails is left out when it has the first size's aspect ratio (its
+    frames are then served by that view, scaled, as before mixed sizes had views of their
+    own). ``--focal-px`` is in one size's pixels, so with several sizes it is refused
+    (``--hfov-deg`` holds for all).
+
     Returns:
         (width, height) -> :class:`~clearlane.camera.auto.CameraEstimate`, in the order of
-        ``groups``.
+        ``groups``; the first size is always there.
 
     Raises:
         ClearlaneError: as :func:`camera_for`, naming the size whose view failed.
     """
+    if len(groups) > 1 and options.focal_px is not None:
+        sizes = ", ".join(f"{w}x{h}" for w, h in groups)
+        raise ClearlaneError(
+            f"{redact(source)}: --focal-px {options.focal_px:g} with images of several sizes "
+            f"({sizes}): a focal length in pixels holds for one; give --hfov-deg instead"
+        )
     out = {}
     for (w, h), images in groups.items():
         label = source if len(groups) == 1 else f"{redact(source)} ({w}x{h} images)"
         if len(groups) > 1 and log is not None:
             log(f"camera auto: {w}x{h}, {len(images)} sample frames")
-        out[(w, h)] = camera_for(options, label, images=images, log=log)[1]
+        try:
+            out[(w, h)] = camera_for(options, label, images=images, log=log)[1]
+        except ClearlaneError as e:
+            if not out:
+                raise
+            w0, h0 = next(iter(out))
+            if abs(w / h - w0 / h0) > 0.01:
+                raise
+            if log is not None:
+                log(f"camera auto: {w}x{h}: {e}; its images use the {w0}x{h0} view, scaled")
     return out
 
 
@@ -249,7 +269,7 @@ def run_clip(
     output_folder(input, output)  # refuse a bad input or output before setting up
     track = options.track and (is_video(input) or options.sequence)
     others = {}
-    if options.camera == "auto" and not is_stream(input) and Path(input).is_dir():
+    if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
         # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
         views = cameras_for(options, input, samples_by_size(folder_images(input)), log=log)
         estimate = views.pop(next(iter(views)))
@@ -349,10 +369,12 @@ def run_to_outputs(
     listed = count_frames(src, topic=topic)
     bar = progress(listed, label) if progress else None
     watch = None
-    if camera_estimate is None and _holds_profile(out / "camera.json", pipe.camera):
+    if camera_estimate is None:
         # an earlier run's estimate given back with --camera: the view this run uses, so it
         # is one of this run's outputs too (not an earlier run's, to be removed)
-        files.paths["camera"] = str(out / "camera.json")
+        for given in (out / "camera.json", *sorted(out.glob("camera_*x*.json"))):
+            if _holds_profile(given, pipe.camera):
+                files.paths[given.stem] = str(given)
     if camera_estimate is not None:
         files.save_camera(camera_estimate.profile)
         for (w, h), prof in pipe.cameras.items():  # the other cameras of a mixed folder

@@ -81,6 +81,17 @@ def test_every_log_format_runs_through_the_cli(tmp_path, frames, fmt):
     assert pic.shape == frames[0].shape and img["format"] == "jpeg"
 
 
+def test_a_ros2_bag_folder_sets_its_view_up_with_camera_auto(tmp_path, frames):
+    """A bag is a folder: it must not be taken for a folder of images (which a view per
+    image size reads)."""
+    bag = write_log(tmp_path / "drive", frames, fmt="mcap")
+    out = tmp_path / "out"
+    r = cli("detect", bag, "-o", out, "--no-video")
+    assert r.returncode == 0, r.stderr
+    assert "camera auto: vanishing point" in r.stderr
+    assert len((out / "lanes.jsonl").read_text().splitlines()) == N
+
+
 def test_raw_encodings_come_back_as_bgr(frames):
     from rosbags.typesys import Stores, get_typestore
 

@@ -205,6 +205,26 @@ def test_gate_with_lag_scores_the_pair_on_the_worker():
 def test_gate_for_unrelated_images_never_pairs_them():
     gate = RainGate(FakeScorer([0.3] * 3), every=1, flicker=FakeFlicker([]))
     assert gate.flicker is None and [gate(i)[0] for i in range(3)] == [False] * 3
+    # nor when a folder run sets every to 1 after the gate was built for video
+    gate = RainGate(FakeScorer([0.3] * 3), every=240, flicker=FakeFlicker([]))
+    gate.every = 1
+    assert gate.flicker is None and [gate(i)[0] for i in range(3)] == [False] * 3
+
+
+def test_a_doubtful_score_waits_for_its_pair_so_rain_is_not_switched_off_for_a_frame():
+    fake, flicker = FakeScorer([0.9, 0.3]), FakeFlicker([0.95])
+    gate = RainGate(fake, every=4, on=0.6, off=0.4, flicker=flicker)
+    decisions = [gate(i) for i in range(8)]
+    # frame 4 alone (0.3) is under off, but its pair with 5 says rain: on throughout
+    assert [d[0] for d in decisions] == [True] * 8
+    assert [d[1] for d in decisions] == [0.9, None, None, None, None, 0.95, None, None]
+
+
+def test_a_next_frame_of_another_size_keeps_the_single_score():
+    flicker = FakeFlicker([0.9])
+    gate = RainGate(FakeScorer([0.3]), every=4, flicker=flicker)
+    a, b = np.zeros((4, 6, 3), np.uint8), np.zeros((5, 6, 3), np.uint8)
+    assert gate(a) == (False, 0.3) and gate(b) == (False, 0.3) and flicker.pairs == []
 
 
 def _moved(img: np.ndarray, dx: float, zoom: float) -> np.ndarray:
@@ -244,3 +264,8 @@ def test_flicker_refuses_frames_of_two_sizes_and_bad_options(samples):
         RainFlicker(max_correlation=1.5)
     flat = np.full((200, 320, 3), 90, np.uint8)
     assert RainFlicker(threads=1).correlation(flat, flat) == pytest.approx(1.0, abs=1e-6)
+    # a strip is no view: no evidence (DIS refuses such shapes, and its object is not
+    # safe to use again after it has)
+    strip = np.random.default_rng(0).integers(0, 255, (60, 1920, 3)).astype(np.uint8)
+    f = RainFlicker(threads=1)
+    assert f.correlation(strip, strip) == 1.0 and f.correlation(strip, strip) == 1.0

@@ -29,7 +29,9 @@ def sample_rows(
     lengths nearer, and never past the camera: a view that starts a little above the
     frame's bottom (``--camera auto`` keeps clear of a bonnet) would otherwise leave the
     lines' nearest image rows empty. (The polylines drawn on frames,
-    :func:`~clearlane.lanes.detectors.describe`, keep the quadratic over the view.)
+    :func:`~clearlane.lanes.detectors.describe`, keep the quadratic over the view; a
+    tracked line's filtered fit spans the whole view, so there the tangent starts at the
+    view's far end, as before.)
 
     Args:
         fit: the line in bird's-eye pixels.

@@ -342,6 +342,7 @@ class RainFlicker:
     """
 
     MARGIN_PX = 16
+    MIN_ROWS = 64  # 4 margins: a frame this short holds too little to correlate
     SCALE = 0.05  # correlation per unit of logit: 0.58 and 0.62 are the gate's on and off
 
     def __init__(
@@ -378,9 +379,14 @@ class RainFlicker:
 
     def correlation(self, first: np.ndarray, second: np.ndarray) -> float:
         """Correlation of the rain layers of two consecutive frames (uint8 BGR or grey of
-        one size), the second warped onto the first: near 1 for a dry scene, low in rain."""
+        one size), the second warped onto the first: near 1 for a dry scene, low in rain.
+        A frame under ``MIN_ROWS`` rows at the working width (a strip, not a view) gives
+        1.0: no evidence of rain."""
         if first.shape[:2] != second.shape[:2]:
             raise ClearlaneError(f"frames of two sizes: {first.shape[:2]} and {second.shape[:2]}")
+        h0, w0 = first.shape[:2]
+        if round(h0 * self.width_px / w0) < self.MIN_ROWS:
+            return 1.0
         with self._lock:
             if self._derainer is None:
                 from ..derain.infer import Derainer
@@ -391,7 +397,12 @@ class RainFlicker:
                 self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
             ra, ga = self._layer_and_grey(first)
             rb, gb = self._layer_and_grey(second)
-            flow = self._flow.calc(ga, gb, None)
+            try:
+                flow = self._flow.calc(ga, gb, None)
+            except cv2.error:
+                # DIS refuses some shapes; its object is not safe to reuse after that
+                self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
+                return 1.0
         h, w = ga.shape
         gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
         warped = cv2.remap(rb, gx + flow[..., 0], gy + flow[..., 1], cv2.INTER_LINEAR)
@@ -435,9 +446,11 @@ class RainGate:
 
     With a ``flicker`` cue (:class:`RainFlicker`) and ``every`` > 2, a scored frame that
     the single-frame score calls dry but not surely dry (P(rain) from the cue's
-    ``min_score`` up to the threshold) is looked at again with the next frame: the score
-    that takes effect at that next frame (or ``lag`` frames after it) is the larger of the
-    two. Faint real rain that one frame does not show is then caught by its flicker.
+    ``min_score`` up to the threshold) is looked at again with the next frame: its score
+    takes effect at that next frame (or ``lag`` frames after it) as the larger of the
+    two. (The first frame of a clip decides at once, and again with its pair.) Faint real
+    rain that one frame does not show is then caught by its flicker. A next frame of
+    another size keeps the single score.
 
     Attributes:
         last_score: the most recent probability (None before the first frame).
@@ -460,11 +473,16 @@ class RainGate:
         self.every = max(1, int(every))
         self.on, self.off = on, off
         self.lag = max(0, int(lag))
-        # unrelated images (every 1) have no next frame, and a pair must settle before
-        # the next scored frame
-        self.flicker = flicker if self.every > 2 else None
+        self._flicker = flicker
         self._pool = None
         self.reset()
+
+    @property
+    def flicker(self) -> RainFlicker | None:
+        """The flicker cue, or None where it cannot apply: unrelated images (``every`` 1,
+        also when a caller sets it after construction) have no next frame, and a pair
+        must settle before the next scored frame."""
+        return self._flicker if self.every > 2 else None
 
     def reset(self) -> None:
         self._count = 0
@@ -505,10 +523,14 @@ class RainGate:
         if n % self.every == 0:
             lag = min(self.lag, self.every - 1)
             if n == 0 or lag == 0:
-                scored = self.scorer(image)
-                self._decide(scored, first=n == 0)
-                if self._doubtful(scored):
-                    self._held = (n, image, scored)
+                single = self.scorer(image)
+                if self._doubtful(single):
+                    self._held = (n, image, single)
+                if n == 0 or not self._doubtful(single):
+                    # a doubtful score after the first frame waits for its pair: taken
+                    # now and then raised, it would switch the network off for a frame
+                    scored = single
+                    self._decide(scored, first=n == 0)
             elif self.flicker is not None:
                 self._held = (n, image, None)  # scored with its pair at the next frame
             else:
@@ -530,6 +552,6 @@ class RainGate:
         flicker's where that is higher and the single one was doubtful."""
         if score is None:
             score = self.scorer(previous)
-        if not self._doubtful(score):
+        if not self._doubtful(score) or np.shape(previous)[:2] != np.shape(image)[:2]:
             return score
         return max(score, self.flicker(previous, image))
