@@ -205,8 +205,25 @@ def test_eval_lanes_with_camera_auto_sets_up_each_camera_of_a_mixed_label_file(t
         records.append({"raw_file": name, "lanes": [], "h_samples": rows})
     labels = tmp_path / "labels.json"
     labels.write_text("".join(json.dumps(r) + "\n" for r in records))
-    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path), "--camera", "auto")
+    scores = tmp_path / "scores.json"
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(labels),
+        "--root",
+        str(tmp_path),
+        "--camera",
+        "auto",
+        "--json",
+        str(scores),
+    )
     assert res.returncode == 0, res.stderr
+    views = json.loads(scores.read_text())["camera_auto"]
+    assert list(views) == ["800x600", "640x360"]
+    # each view recovers its own camera's pitch (rendered at 6 and 3 degrees)
+    assert abs(views["800x600"]["pitch_deg"] - 6.0) < 1.0
+    assert abs(views["640x360"]["pitch_deg"] - 3.0) < 1.0
     assert "camera auto: 800x600, 3 sample frames" in res.stderr
     assert "camera auto: 640x360, 3 sample frames" in res.stderr
     assert res.stderr.count("camera auto: vanishing point") == 2

@@ -618,13 +618,14 @@ def eval_lanes(
     from .evaluate import evaluate_lanes, rain_transform
 
     options = _run_options(locals(), rain_every=1)
-    cameras = {}
+    cameras, views = {}, {}
     if camera == "auto":
         from .evaluate import label_images
 
         views = cameras_for(options, root, label_images(gt, root, limit=12), log=_err)
-        profile = views.pop(next(iter(views))).profile
-        cameras = {size: est.profile for size, est in views.items()}
+        main, *rest = views.items()
+        profile = main[1].profile
+        cameras = {size: est.profile for size, est in rest}
     else:
         profile, _ = camera_for(options, root, log=_err)
     pipe = pipeline_for(options, profile, track=False, cameras=cameras)
@@ -658,7 +659,13 @@ def eval_lanes(
         typer.echo(f"predictions: {save_pred}")
     if json_out:
         check_not_input(json_out, gt)
-        write_text(json_out, json.dumps({**s, "per_frame": res.per_frame}, indent=2))
+        auto = {f"{w}x{h}": est.to_dict() for (w, h), est in views.items()}
+        write_text(
+            json_out,
+            json.dumps(
+                _finite_json({**s, "camera_auto": auto, "per_frame": res.per_frame}), indent=2
+            ),
+        )
 
 
 @app.command()
