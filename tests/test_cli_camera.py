@@ -287,12 +287,30 @@ def test_a_size_whose_view_fails_uses_the_main_view_scaled_when_the_shape_matche
     assert not (tmp_path / "o" / "camera_320x180.json").exists()
 
 
-def test_focal_px_with_several_image_sizes_is_refused(tmp_path):
+def test_focal_px_with_images_of_several_shapes_is_refused(tmp_path):
     folder = _road_folder(tmp_path / "f", [((640, 360), 3.0), ((800, 600), 6.0)])
     out = tmp_path / "o"
     res = run("detect", str(folder), "-o", str(out), "--focal-px", "500")
-    assert_one_line_error(res, "--focal-px 500 with images of several sizes", "--hfov-deg")
+    assert_one_line_error(res, "--focal-px 500 with images of several shapes", "--hfov-deg")
     assert not out.exists()
+
+
+def test_focal_px_scales_to_a_resized_copy_of_the_same_camera(tmp_path):
+    import cv2
+
+    from clearlane.runner import RunOptions, run_clip
+
+    folder = _road_folder(tmp_path / "f", [((640, 360), 3.0)] * 3)
+    small = render_camera_road(pitch_deg=3.0, focal_px=256.0, size=(320, 180), frame=7)
+    cv2.imwrite(str(folder / "z.png"), small)
+    out = tmp_path / "o"
+    s = run_clip(folder, out, RunOptions(derain="none", report=False, focal_px=512.0))
+    assert s["found_rate"] == 1.0
+    main = json.loads((out / "camera.json").read_text())["calibration"]["camera_matrix"]
+    other = json.loads((out / "camera_320x180.json").read_text())["calibration"]
+    assert main[0][0] == pytest.approx(512.0) and other["camera_matrix"][0][0] == pytest.approx(
+        256.0
+    )
 
 
 def test_a_view_given_back_from_a_mixed_folder_is_kept(tmp_path):

@@ -321,7 +321,7 @@ class LanePipeline:
         pre = StageTimer()
         with pre("rain_score"):
             rainy, score = self.rain_gate(image)
-        if score is None:  # not a scoring frame: no stage ran
+        if score is None and not self.rain_gate.worked:  # no stage ran on this thread
             del pre.ms["rain_score"]
         return rainy, score, pre.ms
 

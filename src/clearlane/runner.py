@@ -170,8 +170,9 @@ def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | No
 
     A size whose set-up fails is left out when it has the first size's aspect ratio (its
     frames are then served by that view, scaled, as before mixed sizes had views of their
-    own). ``--focal-px`` is in one size's pixels, so with several sizes it is refused
-    (``--hfov-deg`` holds for all).
+    own). ``--focal-px`` is taken as the first size's, and scaled with the width for sizes
+    of its shape (the same camera, resized); with sizes of another shape, where nothing
+    says which camera it belongs to, it is refused (``--hfov-deg`` holds for all).
 
     Returns:
         (width, height) -> :class:`~clearlane.camera.auto.CameraEstimate`, in the order of
@@ -180,27 +181,35 @@ def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | No
     Raises:
         ClearlaneError: as :func:`camera_for`, naming the size whose view failed.
     """
-    if len(groups) > 1 and options.focal_px is not None:
+    if not groups:
+        raise ClearlaneError(f"{redact(source)}: cannot set up the view: no frames")
+    w0, h0 = next(iter(groups))
+
+    def same_shape(w: int, h: int) -> bool:  # as CameraProfile.for_image_size tells it
+        return abs(w / h - w0 / h0) <= 0.01
+
+    if options.focal_px is not None and not all(same_shape(*size) for size in groups):
         sizes = ", ".join(f"{w}x{h}" for w, h in groups)
         raise ClearlaneError(
-            f"{redact(source)}: --focal-px {options.focal_px:g} with images of several sizes "
-            f"({sizes}): a focal length in pixels holds for one; give --hfov-deg instead"
+            f"{redact(source)}: --focal-px {options.focal_px:g} with images of several "
+            f"shapes ({sizes}): a focal length in pixels holds for one camera; give "
+            "--hfov-deg instead"
         )
     out = {}
     for (w, h), images in groups.items():
         label = source if len(groups) == 1 else f"{redact(source)} ({w}x{h} images)"
         if len(groups) > 1 and log is not None:
             log(f"camera auto: {w}x{h}, {len(images)} sample frames")
+        opts = options
+        if options.focal_px is not None and w != w0:
+            opts = replace(options, focal_px=options.focal_px * w / w0)
         try:
-            out[(w, h)] = camera_for(options, label, images=images, log=log)[1]
+            out[(w, h)] = camera_for(opts, label, images=images, log=log)[1]
         except ClearlaneError as e:
-            if not out:
-                raise
-            w0, h0 = next(iter(out))
-            if abs(w / h - w0 / h0) > 0.01:
+            if not out or not same_shape(w, h):
                 raise
             if log is not None:
-                log(f"camera auto: {w}x{h}: {e}; its images use the {w0}x{h0} view, scaled")
+                log(f"camera auto: {e}; those images use the {w0}x{h0} view, scaled")
     return out
 
 

@@ -214,9 +214,14 @@ def test_gate_for_unrelated_images_never_pairs_them():
 def test_a_doubtful_score_waits_for_its_pair_so_rain_is_not_switched_off_for_a_frame():
     fake, flicker = FakeScorer([0.9, 0.3]), FakeFlicker([0.95])
     gate = RainGate(fake, every=4, on=0.6, off=0.4, flicker=flicker)
-    decisions = [gate(i) for i in range(8)]
+    decisions, worked = [], []
+    for i in range(8):
+        decisions.append(gate(i))
+        worked.append(gate.worked)
     # frame 4 alone (0.3) is under off, but its pair with 5 says rain: on throughout
     assert [d[0] for d in decisions] == [True] * 8
+    # frame 4's score ran there (its time is counted there) though it took effect at 5
+    assert worked == [True, False, False, False, True, True, False, False]
     assert [d[1] for d in decisions] == [0.9, None, None, None, None, 0.95, None, None]
 
 

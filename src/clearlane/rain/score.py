@@ -455,6 +455,8 @@ class RainGate:
     Attributes:
         last_score: the most recent probability (None before the first frame).
         rainy: the current decision.
+        worked: whether the last call ran the score or the flicker on the caller's
+            thread (a doubtful frame's score runs there but takes effect at the next).
     """
 
     def __init__(
@@ -488,6 +490,7 @@ class RainGate:
         self._count = 0
         self._pending: tuple[int, Future] | None = None  # (frame it applies at, score)
         self._held: tuple[int, np.ndarray, float | None] | None = None  # (frame, it, score)
+        self.worked = False
         self.last_score: float | None = None
         self.rainy = False
 
@@ -507,6 +510,7 @@ class RainGate:
         """
         scored = None
         n = self._count
+        self.worked = False
         if self._pending is not None and self._pending[0] == n:
             scored = self._pending[1].result()
             self._pending = None
@@ -514,8 +518,9 @@ class RainGate:
         held, self._held = self._held, None
         if held is not None:  # the frame after a doubtful one: the pair's flicker
             m, previous, score = held
-            lag = min(self.lag, self.every - 2)
+            lag = max(0, min(self.lag, self.every - 2))
             if m == 0 or lag == 0:
+                self.worked = True
                 scored = self._pair(previous, image, score)
                 self._decide(scored, first=m == 0)
             else:
@@ -523,6 +528,7 @@ class RainGate:
         if n % self.every == 0:
             lag = min(self.lag, self.every - 1)
             if n == 0 or lag == 0:
+                self.worked = True
                 single = self.scorer(image)
                 if self._doubtful(single):
                     self._held = (n, image, single)
