@@ -155,6 +155,18 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     shipped = json.loads(bundled_models()["rrbc_fast"].with_suffix(".json").read_text())
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
     assert meta["trained_steps"] == shipped["trained_steps"] + 4
+    # resumed (no --init needed) to 4 steps, it still counts the steps it began from
+    small[-1] = "4"
+    res = run(
+        "train", "--data", str(samples / "frames"), "-o", str(tmp_path / "r2"), *small, "--resume"
+    )
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "r2" / "config.json").read_text())["init"].endswith("best.pt")
+    res = run("export", str(tmp_path / "r2" / "last.pt"), "-o", str(tmp_path / "m2.onnx"))
+    assert res.returncode == 0, res.stderr
+    meta = json.loads((tmp_path / "m2.json").read_text())
+    assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
+    assert meta["trained_steps"] == shipped["trained_steps"] + 6
 
 
 @pytest.mark.parametrize(

@@ -6,7 +6,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -106,6 +106,12 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         start = int(ckpt["step"])
         best = float(ckpt["meta"].get("best_val_psnr", -math.inf))
         history = list(ckpt["meta"].get("history", []))
+        # resuming needs no --init: the run keeps the warm start it began from, so the
+        # exported model still says how many steps its weights have had
+        warm = ckpt["meta"].get("warm_start") or warm
+        if not config.init:
+            began = (ckpt["meta"].get("train_config") or {}).get("init") or ""
+            config = replace(config, init=began)
     sources = training_sources(config.data)
     (out / "config.json").write_text(json.dumps(asdict(config), indent=2))
     val = _batch(val_ds, np.arange(len(val_ds)))
