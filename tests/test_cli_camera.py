@@ -253,6 +253,9 @@ def test_a_folder_that_mixes_cameras_gets_a_view_per_image_size(tmp_path):
     other = json.loads((out / "camera_800x600.json").read_text())
     assert main["image_size"] == [640, 360] and other["image_size"] == [800, 600]
     assert summary["outputs"]["camera_800x600"].endswith("camera_800x600.json")
+    by_size = summary["camera_auto_by_size"]
+    assert list(by_size) == ["800x600"] and abs(by_size["800x600"]["pitch_deg"] - 6.0) < 1.0
+    assert abs(summary["camera_auto"]["pitch_deg"] - 3.0) < 1.0  # the 640x360 camera
     # a later run on one camera's images leaves no stale view of the other behind
     for k in (0, 3):
         (folder / f"f{k}.png").unlink()

@@ -277,20 +277,22 @@ def run_clip(
     """
     output_folder(input, output)  # refuse a bad input or output before setting up
     track = options.track and (is_video(input) or options.sequence)
-    others = {}
+    views = {}
     if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
         # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
         views = cameras_for(options, input, samples_by_size(folder_images(input)), log=log)
         estimate = views.pop(next(iter(views)))
-        camera, others = estimate.profile, {size: e.profile for size, e in views.items()}
+        camera = estimate.profile
     else:
         camera, estimate = camera_for(options, input, log=log)
+    others = {size: e.profile for size, e in views.items()}
     pipe = pipeline_for(options, camera, track=track, cameras=others)
     return run_to_outputs(
         input,
         output,
         pipeline=pipe,
         camera_estimate=estimate,
+        other_estimates=views,
         jsonl=jsonl,
         debug=options.debug,
         video_scale=options.video_scale,
@@ -318,6 +320,7 @@ def run_to_outputs(
     report: bool = False,
     video_scale: float = 1.0,
     camera_estimate=None,
+    other_estimates: dict | None = None,
     progress: Callable | None = None,
     topic: str | None = None,
 ) -> dict:
@@ -337,6 +340,9 @@ def run_to_outputs(
         camera_estimate: the :class:`~clearlane.camera.auto.CameraEstimate` the profile
             came from, if ``--camera auto``: written to ``camera.json`` (a profile the next
             run can take with ``--camera``) and into the summary.
+        other_estimates: (width, height) -> estimate for the other image sizes of a folder
+            that mixes cameras (the pipeline's ``cameras``): each unsure one is warned
+            about, and all are in the summary's ``camera_auto_by_size``.
         topic: a robot log's image topic (None: the only one). A log's outputs add
             ``lanes.mcap`` (Foxglove's image annotations and annotated images, and the
             lane records), at the input's stamps.
@@ -388,11 +394,15 @@ def run_to_outputs(
         files.save_camera(camera_estimate.profile)
         for (w, h), prof in pipe.cameras.items():  # the other cameras of a mixed folder
             files.paths[f"camera_{w}x{h}"] = str(prof.save(out / f"camera_{w}x{h}.json"))
-        if camera_estimate.confidence < 0.4:
-            files.warnings.append(
-                f"camera auto is unsure (confidence {camera_estimate.confidence:.2f}): check "
-                "the lanes, or give --camera, --focal-px or --hfov-deg"
-            )
+        sized = {"": camera_estimate} | {
+            f" for the {w}x{h} images": e for (w, h), e in (other_estimates or {}).items()
+        }
+        for where, est in sized.items():
+            if est.confidence < 0.4:
+                files.warnings.append(
+                    f"camera auto is unsure{where} (confidence {est.confidence:.2f}): check "
+                    "the lanes, or give --camera, --focal-px or --hfov-deg"
+                )
         if video_in:
             watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
     failure: ClearlaneError | None = None
@@ -479,6 +489,10 @@ def run_to_outputs(
                     summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
                     if camera_estimate is not None:
                         summary["camera_auto"] = camera_estimate.to_dict()
+                    if other_estimates:
+                        summary["camera_auto_by_size"] = {
+                            f"{w}x{h}": e.to_dict() for (w, h), e in other_estimates.items()
+                        }
                 files.close(summary, stats.timeline if report else None)
     if failure is not None:
         raise failure
