@@ -98,16 +98,15 @@ def auto_fps(frames, repeats: int = 3) -> list[float]:
 
 def pair_calls(scorer, flicker: RainFlicker, pairs) -> dict:
     """Share of frame pairs called rainy by the single-frame score, and by the gate's rule
-    with the flicker (the larger of the two where the single score is doubtful)."""
+    with the flicker (``RainGate.pair_score``: the larger of the two where the single
+    score is doubtful)."""
+    gate = RainGate(scorer, every=240, flicker=flicker)
     single, both, asked = [], [], 0
     for a, b in pairs:
         p = scorer(a)
-        q = p
-        if flicker.min_score <= p < scorer.threshold:
-            asked += 1
-            q = max(p, flicker(a, b))
+        asked += gate.doubtful(p)
         single.append(p >= scorer.threshold)
-        both.append(q >= scorer.threshold)
+        both.append(gate.pair_score(a, b, p) >= scorer.threshold)
     n = max(1, len(pairs))
     return {
         "pairs": len(pairs),

@@ -394,6 +394,7 @@ class RainFlicker:
 
                 threads = self.threads or min(SCORE_THREADS, thread_limit() or SCORE_THREADS)
                 self._derainer = Derainer(self.model, threads=threads, lazy=True, device="cpu")
+            if self._flow is None:
                 self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
             ra, ga = self._layer_and_grey(first)
             rb, gb = self._layer_and_grey(second)
@@ -401,7 +402,7 @@ class RainFlicker:
                 flow = self._flow.calc(ga, gb, None)
             except cv2.error:
                 # DIS refuses some shapes; its object is not safe to reuse after that
-                self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
+                self._flow = None
                 return 1.0
         h, w = ga.shape
         gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
@@ -521,18 +522,19 @@ class RainGate:
             lag = max(0, min(self.lag, self.every - 2))
             if m == 0 or lag == 0:
                 self.worked = True
-                scored = self._pair(previous, image, score)
+                scored = self.pair_score(previous, image, score)
                 self._decide(scored, first=m == 0)
             else:
-                self._pending = (n + lag, self._submit(self._pair, previous, image, None))
+                self._pending = (n + lag, self._submit(self.pair_score, previous, image, None))
         if n % self.every == 0:
             lag = min(self.lag, self.every - 1)
             if n == 0 or lag == 0:
                 self.worked = True
                 single = self.scorer(image)
-                if self._doubtful(single):
+                doubtful = self.doubtful(single)
+                if doubtful:
                     self._held = (n, image, single)
-                if n == 0 or not self._doubtful(single):
+                if n == 0 or not doubtful:
                     # a doubtful score after the first frame waits for its pair: taken
                     # now and then raised, it would switch the network off for a frame
                     scored = single
@@ -549,15 +551,19 @@ class RainGate:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="rain-score")
         return self._pool.submit(fn, *args)
 
-    def _doubtful(self, score: float) -> bool:
+    def doubtful(self, score: float) -> bool:
+        """Whether a single-frame score is one the flicker is asked about."""
         f = self.flicker
         return f is not None and f.min_score <= score < self.scorer.threshold
 
-    def _pair(self, previous: np.ndarray, image: np.ndarray, score: float | None) -> float:
-        """The score of a frame and the one after it: the single-frame score, or the
-        flicker's where that is higher and the single one was doubtful."""
+    def pair_score(
+        self, previous: np.ndarray, image: np.ndarray, score: float | None = None
+    ) -> float:
+        """The score of a frame (``score``, if already known) and the one after it: the
+        single-frame score, or the flicker's where that is higher and the single one was
+        doubtful. What a scored frame's decision takes; no state changes."""
         if score is None:
             score = self.scorer(previous)
-        if not self._doubtful(score) or np.shape(previous)[:2] != np.shape(image)[:2]:
+        if not self.doubtful(score) or np.shape(previous)[:2] != np.shape(image)[:2]:
             return score
         return max(score, self.flicker(previous, image))
