@@ -233,6 +233,27 @@ def test_eval_lanes_with_camera_auto_sets_up_each_camera_of_a_mixed_label_file(t
     assert_one_line_error(res, "does not match camera profile 'udacity'")
 
 
+def test_eval_lanes_lists_a_size_served_by_the_main_view(tmp_path):
+    import cv2
+
+    records = []
+    for k in range(4):
+        img = render_camera_road(pitch_deg=3.0, focal_px=512.0, size=(640, 360), frame=k)
+        cv2.imwrite(str(tmp_path / f"f{k}.png"), img)
+        records.append({"raw_file": f"f{k}.png", "lanes": [], "h_samples": [200, 250, 300]})
+    cv2.imwrite(str(tmp_path / "flat.png"), np.full((180, 320, 3), 90, np.uint8))
+    records.append({"raw_file": "flat.png", "lanes": [], "h_samples": [100, 150]})
+    labels = tmp_path / "labels.json"
+    labels.write_text("".join(json.dumps(r) + "\n" for r in records))
+    scores = tmp_path / "scores.json"
+    args = ["--gt", str(labels), "--root", str(tmp_path), "--camera", "auto"]
+    res = run("eval", "lanes", *args, "--json", str(scores))
+    assert res.returncode == 0, res.stderr
+    views = json.loads(scores.read_text())["camera_auto"]
+    assert list(views) == ["640x360", "320x180"]
+    assert "pitch_deg" in views["640x360"] and views["320x180"]["failed"]
+
+
 def test_a_folder_that_mixes_cameras_gets_a_view_per_image_size(tmp_path):
     import cv2
 
@@ -288,6 +309,11 @@ def test_a_size_whose_view_fails_uses_the_main_view_scaled_when_the_shape_matche
     assert s["frames"] == 6 and s["found_rate"] == pytest.approx(5 / 6)
     assert any("320x180" in m and "640x360 view, scaled" in m for m in logged), logged
     assert not (tmp_path / "o" / "camera_320x180.json").exists()
+    # and the summary says so, not only the terminal
+    said = [w for w in s["warnings"] if "320x180" in w]
+    assert len(said) == 1 and "main view, scaled" in said[0], s["warnings"]
+    saved = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert saved["warnings"] == s["warnings"]
 
 
 def test_focal_px_with_images_of_several_shapes_is_refused(tmp_path):

@@ -618,11 +618,12 @@ def eval_lanes(
     from .evaluate import evaluate_lanes, rain_transform
 
     options = _run_options(locals(), rain_every=1)
-    cameras, views = {}, {}
+    cameras, views, fallbacks = {}, {}, {}
     if camera == "auto":
         from .evaluate import label_images
 
-        views = cameras_for(options, root, label_images(gt, root, limit=12), log=_err)
+        groups = label_images(gt, root, limit=12)
+        views = cameras_for(options, root, groups, log=_err, fallbacks=fallbacks)
         main, *rest = views.items()
         profile = main[1].profile
         cameras = {size: est.profile for size, est in rest}
@@ -660,6 +661,8 @@ def eval_lanes(
     if json_out:
         check_not_input(json_out, gt)
         auto = {f"{w}x{h}": est.to_dict() for (w, h), est in views.items()}
+        # sizes served by the main view, scaled, since their own set-up failed
+        auto |= {f"{w}x{h}": {"failed": why} for (w, h), why in fallbacks.items()}
         write_text(
             json_out,
             json.dumps(

@@ -162,7 +162,14 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
     return est.profile, est
 
 
-def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | None = None) -> dict:
+def cameras_for(
+    options: RunOptions,
+    source,
+    groups: dict,
+    *,
+    log: Callable | None = None,
+    fallbacks: dict | None = None,
+) -> dict:
     """One view per image size for images that mix cameras: ``groups`` maps (width,
     height) to sample frames of that size (most common size first, as
     :func:`~clearlane.camera.auto.samples_by_size` gives them), each set up by
@@ -170,9 +177,10 @@ def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | No
 
     A size whose set-up fails is left out when it has the first size's aspect ratio (its
     frames are then served by that view, scaled, as before mixed sizes had views of their
-    own). ``--focal-px`` is taken as the first size's, and scaled with the width for sizes
-    of its shape (the same camera, resized); with sizes of another shape, where nothing
-    says which camera it belongs to, it is refused (``--hfov-deg`` holds for all).
+    own); ``fallbacks``, when given, gets (width, height) -> why, for each such size.
+    ``--focal-px`` is taken as the first size's, and scaled with the width for sizes of its
+    shape (the same camera, resized); with sizes of another shape, where nothing says which
+    camera it belongs to, it is refused (``--hfov-deg`` holds for all).
 
     Returns:
         (width, height) -> :class:`~clearlane.camera.auto.CameraEstimate`, in the order of
@@ -208,6 +216,8 @@ def cameras_for(options: RunOptions, source, groups: dict, *, log: Callable | No
         except ClearlaneError as e:
             if not out or not same_shape(w, h):
                 raise
+            if fallbacks is not None:
+                fallbacks[(w, h)] = str(e)
             if log is not None:
                 log(f"camera auto: {e}; those images use the {w0}x{h0} view, scaled")
     return out
@@ -277,10 +287,11 @@ def run_clip(
     """
     output_folder(input, output)  # refuse a bad input or output before setting up
     track = options.track and (is_video(input) or options.sequence)
-    views = {}
+    views, fallbacks = {}, {}
     if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
         # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
-        views = cameras_for(options, input, samples_by_size(folder_images(input)), log=log)
+        groups = samples_by_size(folder_images(input))
+        views = cameras_for(options, input, groups, log=log, fallbacks=fallbacks)
         estimate = views.pop(next(iter(views)))
         camera = estimate.profile
     else:
@@ -293,6 +304,7 @@ def run_clip(
         pipeline=pipe,
         camera_estimate=estimate,
         other_estimates=views,
+        view_fallbacks=fallbacks,
         jsonl=jsonl,
         debug=options.debug,
         video_scale=options.video_scale,
@@ -321,6 +333,7 @@ def run_to_outputs(
     video_scale: float = 1.0,
     camera_estimate=None,
     other_estimates: dict | None = None,
+    view_fallbacks: dict | None = None,
     progress: Callable | None = None,
     topic: str | None = None,
 ) -> dict:
@@ -343,6 +356,9 @@ def run_to_outputs(
         other_estimates: (width, height) -> estimate for the other image sizes of a folder
             that mixes cameras (the pipeline's ``cameras``): each unsure one is warned
             about, and all are in the summary's ``camera_auto_by_size``.
+        view_fallbacks: (width, height) -> why, for image sizes whose own set-up failed
+            and that the main view serves, scaled (:func:`cameras_for`): each is warned
+            about.
         topic: a robot log's image topic (None: the only one). A log's outputs add
             ``lanes.mcap`` (Foxglove's image annotations and annotated images, and the
             lane records), at the input's stamps.
@@ -403,6 +419,11 @@ def run_to_outputs(
                     f"camera auto is unsure{where} (confidence {est.confidence:.2f}): check "
                     "the lanes, or give --camera, --focal-px or --hfov-deg"
                 )
+        for (w, h), why in (view_fallbacks or {}).items():
+            files.warnings.append(
+                f"camera auto found no view of its own for the {w}x{h} images ({why}); they "
+                "use the main view, scaled"
+            )
         if video_in:
             watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
     failure: ClearlaneError | None = None

@@ -190,6 +190,7 @@ def test_space_to_depth_sees_twice_as_far_and_takes_odd_sizes_through_the_derain
 
     fast, s2 = create_model("rrbc_fast"), create_model("rrbc_fast_s2")
     assert s2.receptive_field == 2 * fast.receptive_field
+    assert create_model("rrbc_fast_s4").receptive_field == 4 * fast.receptive_field
     for p in s2.decode.parameters():
         torch.nn.init.normal_(p, std=0.05)
     net = Derainer(export_onnx(s2, tmp_path / "s2.onnx", variant="rrbc_fast_s2", meta={}))

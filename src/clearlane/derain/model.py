@@ -300,3 +300,13 @@ def rrbc_fast_s2(**kw) -> RRBC:
     return RRBC(
         **{"recurrence": "none", "depth": 5, "stages": 2, "channels": 24, "space_to_depth": 2, **kw}
     )
+
+
+@register_model
+def rrbc_fast_s4(**kw) -> RRBC:
+    """``rrbc_fast_s2`` seeing twice as far again at about its cost: space to depth 4 (48
+    channels in) and 48 per layer, so the 33 px receptive field covers 132 px of the frame.
+    An experiment for heavy rain's long streaks; train it on crops of 128 px or more."""
+    return RRBC(
+        **{"recurrence": "none", "depth": 5, "stages": 2, "channels": 48, "space_to_depth": 4, **kw}
+    )

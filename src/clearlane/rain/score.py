@@ -365,6 +365,7 @@ class RainFlicker:
         self.threads = threads
         self._derainer = None
         self._flow = None
+        self._coords: tuple[np.ndarray, np.ndarray] | None = None
         self._lock = threading.Lock()  # the gate's worker and its caller may both ask
 
     def _layer_and_grey(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -376,6 +377,15 @@ class RainFlicker:
             bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
         rain = self._derainer.rain_layer(bgr).mean(axis=2)
         return rain, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+    def _grid(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates of a frame of ``shape`` (a video's frames share one)."""
+        if self._coords is None or self._coords[0].shape != shape:
+            h, w = shape
+            self._coords = np.meshgrid(
+                np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)
+            )
+        return self._coords
 
     def correlation(self, first: np.ndarray, second: np.ndarray) -> float:
         """Correlation of the rain layers of two consecutive frames (uint8 BGR or grey of
@@ -404,8 +414,7 @@ class RainFlicker:
                 # DIS refuses some shapes; its object is not safe to reuse after that
                 self._flow = None
                 return 1.0
-        h, w = ga.shape
-        gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+            gx, gy = self._grid(ga.shape)
         warped = cv2.remap(rb, gx + flow[..., 0], gy + flow[..., 1], cv2.INTER_LINEAR)
         m = self.MARGIN_PX
         x = ra[m:-m, m:-m].astype(np.float64)
