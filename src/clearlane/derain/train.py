@@ -37,6 +37,35 @@ def _psnr(a: torch.Tensor, b: torch.Tensor) -> float:
     return float(torch.mean(10 * torch.log10(1.0 / mse.clamp_min(1e-10))))
 
 
+def split_frames(config: TrainConfig, frames: list) -> tuple[list, list]:
+    """(training, held-out) frames: the first ``val_fraction`` of a permutation seeded by
+    ``config.seed`` hold out (folders load in name order, so a tail would hold out one
+    source only). Runs of one seed and data hold out the same frames."""
+    n_val = max(1, int(round(len(frames) * config.val_fraction)))
+    split = np.random.default_rng(config.seed).permutation(len(frames))
+    return [frames[i] for i in split[n_val:]], [frames[i] for i in split[:n_val]]
+
+
+def validation_pairs(
+    config: TrainConfig, val_frames: list, *, patch_px: int | None = None
+) -> RainPairs:
+    """The run's validation: ``config.val_items`` crops of the held-out frames with fixed
+    seeds, no flips or jitter (``patch_px`` overrides the crop size, so that runs trained
+    on crops of two sizes can be compared on one set)."""
+    mix = LookMix.of(config.looks, exclude=config.exclude_looks) if config.mix else None
+    return RainPairs(
+        val_frames,
+        patch_px=patch_px or config.patch_px,
+        length=config.val_items,
+        seed=10_000 + config.seed,
+        flips=False,
+        jitter=0.0,
+        fog=config.fog,
+        scale_min=config.scale_min,
+        looks=mix,
+    )
+
+
 def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -> dict:
     """Train, validate every ``val_every`` steps, checkpoint, and write the curve.
 
@@ -62,11 +91,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     )
     if len(frames) < 2:
         raise ClearlaneError("need at least two clean frames to hold one out for validation")
-    n_val = max(1, int(round(len(frames) * config.val_fraction)))
-    # a seeded split: folders load in name order, so a tail would hold out one source only
-    split = np.random.default_rng(config.seed).permutation(len(frames))
-    val_frames = [frames[i] for i in split[:n_val]]
-    frames_train = [frames[i] for i in split[n_val:]]
+    frames_train, val_frames = split_frames(config, frames)
     mix = LookMix.of(config.looks, exclude=config.exclude_looks) if config.mix else None
     out.mkdir(parents=True, exist_ok=True)  # only once the data is known to be usable
     train_ds = RainPairs(
@@ -78,17 +103,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         looks=mix,
         seed=config.seed,
     )
-    val_ds = RainPairs(
-        val_frames,
-        patch_px=config.patch_px,
-        length=config.val_items,
-        seed=10_000 + config.seed,
-        flips=False,
-        jitter=0.0,
-        fog=config.fog,
-        scale_min=config.scale_min,
-        looks=mix,
-    )
+    val_ds = validation_pairs(config, val_frames)
     model = create_model(config.variant, **config.model_args)
     warm = warm_start_record(config.init)
     if config.init and not (resume and (out / "last.pt").exists()):

@@ -1,0 +1,69 @@
+"""Score exported derainers on a training run's own validation (never an evaluation set).
+
+The held-out frames and crops are those ``clearlane train`` validates on (the run's
+``config.json``: its data, seed and looks); ``--patch`` sets the crop size, so that models
+trained on crops of different sizes meet on one set (a model that sees further needs
+larger crops to show it). Prints RGB PSNR per model and patch size, as the trainer's
+``val_psnr`` (the mean of per-crop PSNR), and writes them as JSON with ``-o``.
+
+    python scripts/compare_derainers.py --run runs/s2_more --patch 96 128 \\
+        --models rrbc_fast rrbc_fast_s2 runs/s4/s4.onnx [-o FILE.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from clearlane.derain.config import TrainConfig
+from clearlane.derain.infer import Derainer
+from clearlane.derain.train import split_frames, validation_pairs
+from clearlane.rain.dataset import load_clean_frames
+
+
+def psnr_db(out: np.ndarray, clean: np.ndarray) -> float:
+    mse = float(np.mean((np.clip(out, 0, 1) - clean) ** 2))
+    return 10 * np.log10(1.0 / max(mse, 1e-10))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--run", type=Path, required=True, help="a training run folder")
+    ap.add_argument("--models", nargs="+", required=True, help="bundled names or .onnx files")
+    ap.add_argument("--patch", type=int, nargs="+", default=[96])
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("-o", "--output", type=Path)
+    args = ap.parse_args()
+    config = TrainConfig(**{**json.loads((args.run / "config.json").read_text())})
+    frames = load_clean_frames(
+        config.data, video_stride=config.video_stride, max_frames=config.max_frames
+    )
+    _, held_out = split_frames(config, frames)
+    nets = {m: Derainer(m, threads=args.threads, device="cpu") for m in args.models}
+    out: dict = {"run": str(args.run), "held_out_frames": len(held_out), "psnr_db": {}}
+    for patch in args.patch:
+        pairs = validation_pairs(config, held_out, patch_px=patch)
+        # BGR crops as the trainer draws them; the networks take RGB
+        items = [
+            {k: pairs[i][k][..., ::-1].copy() for k in ("rainy", "clean")}
+            for i in range(len(pairs))
+        ]
+        row = {"input": float(np.mean([psnr_db(it["rainy"], it["clean"]) for it in items]))}
+        for name, net in nets.items():
+            row[name] = float(
+                np.mean([psnr_db(net.derain_float(it["rainy"]), it["clean"]) for it in items])
+            )
+        out["psnr_db"][str(patch)] = row
+        print(
+            f"{patch} px crops ({len(items)}): " + "  ".join(f"{k} {v:.2f}" for k, v in row.items())
+        )
+    if args.output:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(out, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+import numpy as np
+
+from clearlane.derain.config import TrainConfig
+from clearlane.derain.train import split_frames, validation_pairs
+
+
+def _frames(n: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    return [rng.integers(0, 256, (140, 180, 3), dtype=np.uint8) for _ in range(n)]
+
+
+def test_the_held_out_frames_depend_on_the_seed_only_and_never_train():
+    frames = _frames(20)
+    ids = {id(f): k for k, f in enumerate(frames)}
+    train, val = split_frames(TrainConfig(seed=1, val_fraction=0.2), frames)
+    assert len(val) == 4 and len(train) == 16
+    assert not {id(f) for f in train} & {id(f) for f in val}
+    again = split_frames(TrainConfig(seed=1, val_fraction=0.2, patch_px=128, steps=9), frames)[1]
+    assert [ids[id(f)] for f in again] == [ids[id(f)] for f in val]
+    other = split_frames(TrainConfig(seed=2, val_fraction=0.2), frames)[1]
+    assert [ids[id(f)] for f in other] != [ids[id(f)] for f in val]
+
+
+def test_validation_crops_are_fixed_and_can_be_drawn_larger():
+    cfg = TrainConfig(seed=1, val_items=3, patch_px=64)
+    val = _frames(3)
+    a, b = validation_pairs(cfg, val), validation_pairs(cfg, val)
+    assert len(a) == 3
+    for k in range(3):
+        assert a[k]["rainy"].shape == (64, 64, 3)
+        assert np.array_equal(a[k]["rainy"], b[k]["rainy"])  # the same set every time
+    big = validation_pairs(cfg, val, patch_px=128)
+    assert big[0]["rainy"].shape == (128, 128, 3)
