@@ -42,6 +42,47 @@ def server(tmp_path_factory, samples):
     httpd.server_close()
 
 
+@pytest.fixture()
+def counted(tmp_path, samples):
+    """A server that counts the GET requests it answers."""
+    faststart_copy(samples / "udacity_clip.mp4", tmp_path / "clip.mp4")
+    gets = []
+
+    class Counting(http.server.SimpleHTTPRequestHandler):
+        def do_GET(self):
+            gets.append(self.path)
+            super().do_GET()
+
+        def log_message(self, *args):
+            pass
+
+    handler = functools.partial(Counting, directory=str(tmp_path))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}/clip.mp4", gets
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def test_a_stream_is_opened_once_and_its_setup_frames_are_run(counted, tmp_path):
+    """Set up on the first seconds, then run them and go on, on one connection (it was
+    three: the set-up, the frame rate, the run). Some cameras take one client at a time."""
+    from clearlane.io.sources import VideoReader
+
+    url, gets = counted
+    reader = VideoReader(url)
+    assert len(list(reader)) == 60
+    one_read = len(gets)
+    gets.clear()
+    out = tmp_path / "o"
+    res = run("detect", url, "-o", str(out), "--no-video")
+    assert res.returncode == 0, res.stderr
+    assert "camera auto: vanishing point" in res.stderr
+    assert len(gets) == one_read, gets
+    records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in records] == list(range(60))  # the set-up's frames too
+
+
 def test_detect_reads_an_http_url_as_a_stream_and_sets_the_view_up(server, tmp_path):
     out = tmp_path / "o"
     res = run("detect", f"{server}/clip.mp4", "-o", str(out))

@@ -15,13 +15,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .camera.auto import ViewWatch, auto_profile, estimate_camera, samples_by_size
+from .camera.auto import (
+    ViewWatch,
+    auto_profile,
+    estimate_camera,
+    first_seconds,
+    samples_by_size,
+)
 from .camera.profile import AUTO_NAME, CameraProfile
 from .derain.infer import DEFAULT_MODEL
 from .errors import ClearlaneError, WriteError, write_error
 from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import (
+    VideoReader,
     count_frames,
     folder_images,
     is_stream,
@@ -287,33 +294,48 @@ def run_clip(
     """
     output_folder(input, output)  # refuse a bad input or output before setting up
     track = options.track and (is_video(input) or options.sequence)
-    views, fallbacks = {}, {}
+    views, fallbacks, reader = {}, {}, None
     if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
         # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
         groups = samples_by_size(folder_images(input))
         views = cameras_for(options, input, groups, log=log, fallbacks=fallbacks)
         estimate = views.pop(next(iter(views)))
         camera = estimate.profile
+    elif is_stream(input):
+        # one connection: the first seconds set the view up, then are run first
+        reader = VideoReader(input)
+        try:
+            images = first_seconds(reader) if options.camera == "auto" else None
+            camera, estimate = camera_for(options, input, images=images, log=log)
+        except BaseException:
+            reader.close()
+            raise
     else:
         camera, estimate = camera_for(options, input, log=log)
     others = {size: e.profile for size, e in views.items()}
-    pipe = pipeline_for(options, camera, track=track, cameras=others)
-    return run_to_outputs(
-        input,
-        output,
-        pipeline=pipe,
-        camera_estimate=estimate,
-        other_estimates=views,
-        view_fallbacks=fallbacks,
-        jsonl=jsonl,
-        debug=options.debug,
-        video_scale=options.video_scale,
-        video=options.video,
-        compare=options.compare and pipe.derainer is not None,
-        report=options.report,
-        progress=progress,
-        topic=options.topic,
-    )
+    try:
+        pipe = pipeline_for(options, camera, track=track, cameras=others)
+        return run_to_outputs(
+            input,
+            output,
+            pipeline=pipe,
+            camera_estimate=estimate,
+            other_estimates=views,
+            view_fallbacks=fallbacks,
+            reader=reader,
+            jsonl=jsonl,
+            debug=options.debug,
+            video_scale=options.video_scale,
+            video=options.video,
+            compare=options.compare and pipe.derainer is not None,
+            report=options.report,
+            progress=progress,
+            topic=options.topic,
+        )
+    finally:
+        # once read, the run closes it (a stalled decoder must not be closed under itself)
+        if reader is not None and not reader.iterated:
+            reader.close()
 
 
 def run_to_outputs(
@@ -334,6 +356,7 @@ def run_to_outputs(
     camera_estimate=None,
     other_estimates: dict | None = None,
     view_fallbacks: dict | None = None,
+    reader: VideoReader | None = None,
     progress: Callable | None = None,
     topic: str | None = None,
 ) -> dict:
@@ -359,6 +382,9 @@ def run_to_outputs(
         view_fallbacks: (width, height) -> why, for image sizes whose own set-up failed
             and that the main view serves, scaled (:func:`cameras_for`): each is warned
             about.
+        reader: ``input`` (a live source) already open, perhaps with its first seconds
+            read for the set-up (``VideoReader.head``): they are run first, and the
+            source is not opened again. Closed at the end.
         topic: a robot log's image topic (None: the only one). A log's outputs add
             ``lanes.mcap`` (Foxglove's image annotations and annotated images, and the
             lane records), at the input's stamps.
@@ -385,8 +411,8 @@ def run_to_outputs(
         for target in (jsonl_path, *RunOutputs.fixed_names(out)):
             check_not_input(target, src)
     # before the stream opens: one device, one user
-    fps = video_fps(src, topic=topic) if video_in else 25.0
-    source = open_frames(src, out, topic=topic)
+    fps = reader.fps if reader is not None else video_fps(src, topic=topic) if video_in else 25.0
+    source = open_frames(src, out, topic=topic, reader=reader)
     first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
     pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=shown)

@@ -75,6 +75,23 @@ def test_video_round_trip(tmp_path):
     assert abs(int(frames[5].image.mean()) - 100) < 6
 
 
+def test_frames_read_ahead_for_a_setup_come_first_and_once(tmp_path):
+    path = tmp_path / "v.mp4"
+    with VideoWriter(path, fps=25) as w:
+        for i in range(12):
+            w.write(np.full((64, 96, 3), i * 20, np.uint8))
+    reader = VideoReader(path)
+    head = reader.head(5)
+    assert len(head) == 5 and head[0].shape == (96, 96)  # I420 planes: 64 * 3/2 rows
+    assert len(reader.head(3)) == 3  # nothing more decoded for a shorter ask
+    frames = list(reader)
+    assert [f.index for f in frames] == list(range(12))
+    assert [round(f.image.mean() / 20) for f in frames] == list(range(12))
+    # a memory cap stops the read early: each of these frames holds 9216 bytes
+    assert len(VideoReader(path).head(10, max_bytes=3 * 9216)) == 3
+    assert len(VideoReader(path).head(50)) == 12  # the clip ends first
+
+
 def test_corrupt_video_is_a_clear_error(tmp_path):
     bad = tmp_path / "bad.mp4"
     bad.write_bytes(b"\x00" * 2048)
@@ -215,12 +232,12 @@ def test_a_stalled_decoder_is_closed_by_its_own_thread_once_it_comes_out():
 
     from clearlane.io.sources import run_ahead
 
-    inside, closed_on = threading.Event(), []
+    inside, release, closed_on = threading.Event(), threading.Event(), []
 
     def frames():
         yield 0
         inside.set()
-        time.sleep(0.6)  # a stream whose read waits out its timeout
+        release.wait(10)  # a stream whose read waits out its timeout (here: until let go)
         inside.clear()
         yield 1
 
@@ -233,6 +250,7 @@ def test_a_stalled_decoder_is_closed_by_its_own_thread_once_it_comes_out():
     inside.wait(2)
     it.close()  # the consumer stops (Ctrl-C) while the worker is stalled
     assert closed_on == []
+    release.set()
     deadline = time.time() + 3
     while not closed_on and time.time() < deadline:
         time.sleep(0.02)

@@ -579,21 +579,25 @@ def evenly(count: int, n: int) -> np.ndarray:
     return np.unique(np.linspace(0, count - 1, min(n, count)).round().astype(int))
 
 
-def _first_seconds(source, n: int, *, frames: int = 72) -> list[np.ndarray]:
-    """``n`` frames spread over the first ``frames`` (3 s at 24 fps) of a video or stream."""
-    from ..io.sources import VideoReader, planes_to_bgr
+def first_seconds(reader, n: int = 12, *, frames: int = 72) -> list[np.ndarray]:
+    """``n`` frames spread over the first ``frames`` (3 s at 24 fps) of an open
+    :class:`~clearlane.io.sources.VideoReader`, which keeps them to yield first (see its
+    ``head``): a live source is set up and run on one connection."""
+    from ..io.sources import planes_to_bgr
 
-    reader = VideoReader(source)
-    first = []
-    try:
-        for yuv in reader.planes():
-            first.append(yuv)
-            if len(first) >= frames:
-                break
-    finally:
-        reader.close()
+    first = reader.head(frames)
     # only the frames kept are converted: the other 60 cost a fifth of the set-up
     return [planes_to_bgr(first[i]) for i in evenly(len(first), n)]
+
+
+def _first_seconds(source, n: int) -> list[np.ndarray]:
+    from ..io.sources import VideoReader
+
+    reader = VideoReader(source)
+    try:
+        return first_seconds(reader, n)
+    finally:
+        reader.close()
 
 
 def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.ndarray]:

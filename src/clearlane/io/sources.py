@@ -232,6 +232,9 @@ class VideoReader:
         self.frame_count = int(self._stream.frames or 0)
         self.size = (self._stream.codec_context.width, self._stream.codec_context.height)
         self._buffer = buffer
+        self.iterated = False
+        self._gen = None  # the one decoding pass: head(), planes() and iteration share it
+        self._head: list[tuple[np.ndarray, float | None]] = []
 
     def close(self) -> None:
         self._container.close()
@@ -244,8 +247,33 @@ class VideoReader:
         Raises:
             ClearlaneError: a frame fails to decode (or a live stream breaks off).
         """
-        for frame in self._decoded():
+        for frame in self._decoding():
             yield frame_planes(frame)
+
+    def head(self, n: int, *, max_bytes: int = 256 << 20) -> list[np.ndarray]:
+        """Decode the first ``n`` frames now, as :meth:`planes` gives them, and keep them:
+        iteration yields them first. A live stream is then set up from its first seconds
+        and run on one connection, with no frame lost. Fewer than ``n`` when the stream
+        ends, or when they would hold over ``max_bytes`` (72 frames of 4K I420 are 900 MB).
+
+        Raises:
+            ClearlaneError: a frame fails to decode.
+        """
+        taken = sum(p.nbytes for p, _ in self._head)
+        if len(self._head) < n and taken < max_bytes:
+            for frame in self._decoding():
+                planes = frame_planes(frame)
+                self._head.append((planes, frame.time))
+                taken += planes.nbytes
+                if len(self._head) >= n or taken >= max_bytes:
+                    break
+        return [p for p, _ in self._head[:n]]
+
+    def _decoding(self):
+        """The decoder's frames from where the last reader of them stopped."""
+        if self._gen is None:
+            self._gen = self._decoded()
+        return self._gen
 
     def _decoded(self):
         import av
@@ -261,13 +289,18 @@ class VideoReader:
             raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e})") from None
 
     def _frames(self) -> Iterator[Frame]:
-        for i, frame in enumerate(self._decoded()):
-            bgr = planes_to_bgr(frame_planes(frame))
-            t = frame.time
+        def kept():
+            while self._head:  # dropped as they go: the set-up's frames hold memory
+                yield self._head.pop(0)
+            for frame in self._decoding():
+                yield frame_planes(frame), frame.time
+
+        for i, (planes, t) in enumerate(kept()):
             stamp = round(t * 1e9) if t is not None else None
-            yield Frame(i, bgr, f"{self._stem}_{i:06d}", stamp_ns=stamp)
+            yield Frame(i, planes_to_bgr(planes), f"{self._stem}_{i:06d}", stamp_ns=stamp)
 
     def __iter__(self) -> Iterator[Frame]:
+        self.iterated = True  # from now on the iteration closes the container
         return run_ahead(self._frames, buffer=self._buffer, close=self._container.close)
 
 
@@ -429,10 +462,16 @@ def video_fps(path: str | Path, *, topic: str | None = None) -> float:
 
 
 def open_frames(
-    path: str | Path, output: str | Path | None = None, *, topic: str | None = None
+    path: str | Path,
+    output: str | Path | None = None,
+    *,
+    topic: str | None = None,
+    reader: VideoReader | None = None,
 ) -> Iterator[Frame]:
     """:func:`iter_frames`, but the first frame is decoded now, so a bad input fails before
     any output exists; and an output folder that is the input folder is refused.
+    ``reader``: ``path`` already open (a live source whose first seconds set the view up):
+    its frames, not a second connection.
 
     Raises:
         ClearlaneError: as :func:`iter_frames`, or ``output`` is the input folder.
@@ -445,7 +484,7 @@ def open_frames(
         and Path(output).resolve() == Path(src).resolve()
     ):
         raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
-    frames = iter_frames(src, topic=topic)
+    frames = iter(reader) if reader is not None else iter_frames(src, topic=topic)
     first = next(frames, None)
     if first is None:
         raise ClearlaneError(f"{src}: holds no frames (an empty or zero-length video)")
