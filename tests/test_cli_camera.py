@@ -91,6 +91,9 @@ def test_plausibility_of_lane_widths():
 
     assert plausibility_warnings([3.6] * 10, "cam") == []
     assert plausibility_warnings([4.6] * 3, "cam") == []  # too few to judge
+    # a lane width given for narrow lanes moves the range with it
+    assert plausibility_warnings([2.51] * 10, "auto", auto=True, lane_width_m=2.5) == []
+    assert plausibility_warnings([2.51] * 10, "auto", auto=True)
     (w,) = plausibility_warnings([4.52] * 10, "udacity")
     assert "4.52 m" in w and "'udacity'" in w and "--camera auto" in w
 

@@ -17,9 +17,9 @@ import numpy as np
 
 from .camera.auto import (
     ViewWatch,
-    auto_profile,
     estimate_camera,
     first_seconds,
+    sample_frames,
     samples_by_size,
 )
 from .camera.profile import AUTO_NAME, CameraProfile
@@ -138,10 +138,54 @@ class RunOptions:
         return asdict(self)
 
 
+#: The network ``--camera auto`` takes rain out of its frames with, whatever the run derains
+#: with (and with ``--derain none`` too: the view is set up from the scene, whatever is done
+#: to the frames afterwards). ``rrbc_fast_s2`` was trained on the texture look as well as
+#: the chapter's streaks and sees twice as far; chosen on our rain over the Udacity and P1
+#: frames, where it put every vanishing point within 0.5 degrees of the dry one (``rrbc_fast``:
+#: 4.3 degrees off in heavy texture rain), at half ``rrbc_fast``'s time.
+SETUP_MODEL = "rrbc_fast_s2"
+
+
+def rain_cleared(frames: list[np.ndarray], *, model=SETUP_MODEL) -> tuple[list, int]:
+    """``frames`` with the rain taken out of each one the rain score calls rainy, and how
+    many those were: what ``--camera auto`` sets the view up from.
+
+    Rain streaks are line segments too. Parallel, they meet far off, and in our rain they
+    outvoted the road: heavy streaks over the P1 clip set the view 21 degrees aside, and
+    texture rain over the TuSimple sample moved its horizon by 80 px (of 288). With the
+    rain taken out first (the network at the set-up's own 640 px width, see
+    :func:`~clearlane.pipeline.derain_box`), the vanishing point was within 1.5 degrees of
+    the dry one in every case we rendered (docs/benchmarks.md, session 13). A dry frame is
+    left as it is, at the cost of its score (3 ms). ``model``: a bundled name, an
+    ``.onnx`` file or a loaded :class:`~clearlane.derain.infer.Derainer`.
+    """
+    from .camera.auto import WORK_WIDTH_PX
+    from .derain.infer import Derainer
+    from .pipeline import derain_box
+    from .rain.score import default_scorer
+
+    scorer = default_scorer()
+    rainy = [k for k, f in enumerate(frames) if scorer(f) >= scorer.threshold]
+    if not rainy:
+        return frames, 0
+    if 2 * len(rainy) >= len(frames):
+        # rain is the weather of the clip: the frames the score missed hold it too (in heavy
+        # texture rain it missed 2-3 of 10, and their streaks outvoted the road)
+        rainy = list(range(len(frames)))
+    net = model if isinstance(model, Derainer) else Derainer(model, lazy=True)
+    out = list(frames)
+    for k in rainy:
+        w = frames[k].shape[1]
+        out[k] = derain_box(net, frames[k], scale=min(1.0, WORK_WIDTH_PX / w))
+    return out, len(rainy)
+
+
 def camera_for(options: RunOptions, source, *, images=None, log: Callable | None = None):
     """(profile or profile name, the :class:`~clearlane.camera.auto.CameraEstimate` or
-    None). ``auto`` sets the view up from ``source`` (or ``images``, a list of frames) and
-    passes what it found to ``log``.
+    None). ``auto`` sets the view up from ``source`` (or ``images``, a list of frames),
+    with the rain taken out of rainy ones first (:func:`rain_cleared`), and passes what it
+    found to ``log``.
 
     Raises:
         ClearlaneError: focal or field of view given without ``auto``; no view found.
@@ -156,10 +200,10 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
         "lane_width_m": options.lane_width_m,
     }
     try:
-        if images is not None:
-            est = estimate_camera(images, **kw)
-        else:
-            est = auto_profile(source, topic=options.topic, **kw)
+        if images is None:
+            images = sample_frames(source, topic=options.topic)
+        images, derained = rain_cleared(images, model=SETUP_MODEL)
+        est = estimate_camera(images, **kw).updated(derained_frames=derained)
     except ClearlaneError as e:
         if str(e).startswith((str(source), redact(source))):
             raise
@@ -529,6 +573,9 @@ def run_to_outputs(
                         pipe.camera.name,
                         # a camera.json from an earlier auto run is an estimate too
                         auto=camera_estimate is not None or pipe.camera.name == AUTO_NAME,
+                        lane_width_m=camera_estimate.target_lane_width_m
+                        if camera_estimate is not None
+                        else (pipe.camera.notes or {}).get("lane_width_m"),
                     )
                     summary = stats.summary(shown, pipe, files.warnings)
                     summary["fps_video"] = fps if video_in else None
@@ -584,14 +631,14 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     """Set the view up again from recent frames; keep the old one if that fails or is less
     sure. Returns the estimate in force."""
     try:
-        new = estimate_camera(
-            watch.frames, focal_px=old.focal_px, lane_width_m=old.target_lane_width_m
-        )
+        frames, derained = rain_cleared(watch.frames, model=SETUP_MODEL)
+        new = estimate_camera(frames, focal_px=old.focal_px, lane_width_m=old.target_lane_width_m)
     except ClearlaneError:
         return old
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
-    new = replace(new, focal_source=old.focal_source)  # the focal was kept, not given
+    # the focal was kept, not given (camera.json's notes say so too)
+    new = new.updated(focal_source=old.focal_source, derained_frames=derained)
     pipe.set_camera(new.profile)
     files.save_camera(new.profile)
     files.warnings.append(
@@ -714,13 +761,20 @@ def folder_lock(out: Path, *, name: str = ".clearlane.lock", what: str = "clearl
 PLAUSIBLE_WIDTH_M = (2.7, 4.3)
 
 
-def plausibility_warnings(widths: list[float], camera: str, *, auto: bool = False) -> list[str]:
+def plausibility_warnings(
+    widths: list[float], camera: str, *, auto: bool = False, lane_width_m: float | None = None
+) -> list[str]:
     """A warning when the lanes a profile gives cannot be right (median width outside
-    :data:`PLAUSIBLE_WIDTH_M`): the profile is for another camera or mounting."""
+    :data:`PLAUSIBLE_WIDTH_M`): the profile is for another camera or mounting. A view set
+    up from a given lane width (``--lane-width``, for roads of narrower or wider lanes)
+    has the range scaled to it: the user said what the lanes are."""
     if len(widths) < 5:
         return []
     med = float(np.median(widths))
     lo, hi = PLAUSIBLE_WIDTH_M
+    if isinstance(lane_width_m, int | float) and lane_width_m > 0:
+        k = lane_width_m / LANE_WIDTH_M
+        lo, hi = round(lo * k, 2), round(hi * k, 2)
     if lo <= med <= hi:
         return []
     hint = (

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from clearlane.camera import auto
 from clearlane.camera.auto import (
     estimate_camera,
     hood_row,
@@ -223,3 +224,54 @@ def test_by_size_groups_indices_most_common_size_first():
     assert groups[(8, 6)] == [1, 2, 5] and groups[(4, 3)] == [0, 4] and groups[(5, 5)] == [3]
     assert sorted(i for idx in groups.values() for i in idx) == list(range(len(sizes)))
     assert by_size([]) == {}
+
+
+def test_the_vanishing_point_is_searched_for_ahead():
+    """Lines meeting far aside (rain streaks, a building's edges) outvote the road unless
+    the search stays within a road camera's yaw of straight ahead."""
+    vp, decoy = np.array([640.0, 300.0]), np.array([60.0, 150.0])
+    segs = []
+    for point, angles, lengths in ((vp, (-40, 40), 120), (decoy, (-30, 20, 60), 400)):
+        for ang in angles:
+            d = np.array([math.sin(math.radians(ang)), math.cos(math.radians(ang))])
+            segs.append([*(point + 200 * d), *(point + (200 + lengths) * d)])
+    segs = np.array(segs)
+    assert np.linalg.norm(vanishing_point(segs, (1280, 720))[0] - decoy) < 1
+    ahead = 1000 * math.tan(math.radians(auto.MAX_YAW_DEG))
+    found, _ = vanishing_point(segs, (1280, 720), max_offset_px=ahead)
+    assert np.linalg.norm(found - vp) < 1
+
+
+def test_a_view_with_an_implausible_camera_height_is_not_trusted(monkeypatch):
+    """A view implying a camera where no vehicle carries one (a portrait frame read as a
+    road gave 4-10 m) says LOW. Here the plausible range is narrowed under the camera."""
+    frames = frames_of(*CAMERAS[0])
+    assert estimate_camera(frames, focal_px=1000.0).confidence > 0.8
+    monkeypatch.setattr(auto, "HEIGHT_RANGE_M", (0.8, 1.2))
+    est = estimate_camera(frames, focal_px=1000.0)
+    assert est.height_m == pytest.approx(1.5, rel=0.05)
+    assert est.confidence <= 0.3 and "(LOW)" in est.describe()
+
+
+def test_rain_is_taken_out_before_the_view_is_set_up():
+    from clearlane.rain.model import preset, synthesize
+    from clearlane.runner import RunOptions, camera_for
+
+    pitch, yaw, focal, height, hood = CAMERAS[1]
+    dry = frames_of(pitch, yaw, focal, height, hood)
+    wet = [synthesize(f, preset("heavy"), seed=k).rainy for k, f in enumerate(dry)]
+    options = RunOptions(focal_px=focal)
+    est = camera_for(options, "synthetic", images=wet)[1]
+    assert est.derained_frames == len(wet)
+    assert est.yaw_deg == pytest.approx(yaw, abs=0.5)
+    assert est.pitch_deg == pytest.approx(pitch, abs=0.5)
+    assert "rain taken out of 8 of them first" in est.describe()
+    assert est.profile.notes["derained_frames"] == len(wet)  # camera.json says so too
+    assert camera_for(options, "synthetic", images=dry)[1].derained_frames == 0
+
+
+def test_an_estimate_changed_after_the_fact_keeps_its_notes_in_step():
+    est = estimate_camera(frames_of(*CAMERAS[0]), focal_px=1000.0)
+    kept = est.updated(focal_source="ASSUMED 60 deg field of view")
+    assert kept.profile.notes["focal_source"] == "ASSUMED 60 deg field of view"
+    assert kept.profile.notes["pitch_deg"] == est.to_dict()["pitch_deg"]

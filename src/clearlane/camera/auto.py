@@ -48,6 +48,19 @@ WORK_WIDTH_PX = 640
 #: Road length the view covers beyond its near edge, m: the bundled Udacity view's ~30 m;
 #: further out lane pixels blur and the 2nd-order fit bends to them.
 VIEW_LENGTH_M = 30.0
+#: A road camera looks along the road: its vanishing point is searched for within this yaw
+#: of straight ahead. Without a bound, rain streaks (parallel, so meeting far off) and the
+#: edges of non-road scenes set views 19-27 degrees aside (an outside audit: the P1 clip in
+#: our heavy rain, Rain12's photographs, NTURain's bus stops), while every road camera we
+#: have is within 2 degrees. A dashcam turned further than this is not a forward camera.
+MAX_YAW_DEG = 12.0
+#: Camera heights of road vehicles, m (a low car's dashcam to a bus or truck cab). An
+#: estimate outside them is a view the footage does not support: its confidence is LOW.
+HEIGHT_RANGE_M = (0.8, 3.5)
+#: A vanishing point fewer segments agree with (by length) is a guess: its confidence is
+#: LOW. Half the least any of our dry road sets gave (CamVid's 480x360 city frames, 0.105;
+#: Udacity, P1, KITTI, the rainy highway and the TuSimple sample 0.21-0.68).
+MIN_VP_SHARE = 0.05
 
 
 @dataclass(frozen=True)
@@ -71,7 +84,10 @@ class CameraEstimate:
             no line pair gave headings.
         target_lane_width_m: the lane width asked for (``--lane-width``), which later
             re-estimates keep even when this one saw too few lanes to use it.
-        confidence: 0..1 summary of the three above.
+        confidence: 0..1 summary of the three above (LOW, under 0.4, for a camera height
+            outside :data:`HEIGHT_RANGE_M` or an inlier share under :data:`MIN_VP_SHARE`).
+        derained_frames: how many of the frames had their rain taken out first (the rain
+            score called them rainy; see :func:`clearlane.runner.rain_cleared`).
     """
 
     profile: CameraProfile
@@ -90,7 +106,15 @@ class CameraEstimate:
     parallel_spread: float | None
     confidence: float
     target_lane_width_m: float = LANE_WIDTH_M
+    derained_frames: int = 0
     notes: dict = field(default_factory=dict)
+
+    def updated(self, **changes) -> CameraEstimate:
+        """A copy with ``changes``, its profile's notes (what ``camera.json`` records of how
+        the view was found) rewritten to match."""
+        est = replace(self, **changes)
+        notes = {"source": "clearlane camera auto (estimated from the footage)", **est.to_dict()}
+        return replace(est, profile=replace(est.profile, notes=notes))
 
     def to_dict(self) -> dict:
         return {
@@ -111,6 +135,7 @@ class CameraEstimate:
             if self.parallel_spread is None
             else round(self.parallel_spread, 4),
             "confidence": round(self.confidence, 3),
+            "derained_frames": self.derained_frames,
         }
 
     def describe(self) -> str:
@@ -123,13 +148,18 @@ class CameraEstimate:
             else f"height {self.height_m:.2f} m ASSUMED (too few lanes to set the scale)"
         )
         level = "high" if self.confidence >= 0.7 else "medium" if self.confidence >= 0.4 else "LOW"
+        rain = (
+            f"; rain taken out of {self.derained_frames} of them first"
+            if self.derained_frames
+            else ""
+        )
         return (
             f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
             f"hood {hood}; {scale}\n"
             f"camera auto: confidence {self.confidence:.2f} ({level}): lanes in "
             f"{100 * self.found_share:.0f} % of {self.frames} sample frames, "
-            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree"
+            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}"
         )
 
 
@@ -208,12 +238,15 @@ def vanishing_point(
     tol_deg: float = 1.5,
     iterations: int = 400,
     seed: int = 0,
+    max_offset_px: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """Where the segments' lines meet (RANSAC, then least squares on the inliers).
 
     A candidate comes from one left-leaning and one right-leaning segment; a segment agrees
     when the direction from its midpoint to the candidate is within ``tol_deg`` of its own
-    and the candidate lies above it (lines converge ahead, up the image).
+    and the candidate lies above it (lines converge ahead, up the image). With
+    ``max_offset_px``, candidates lie at most that far left or right of the image centre
+    (``estimate_camera`` passes the offset of :data:`MAX_YAW_DEG`), and so does the point.
 
     Returns:
         ((2,) point in px, share of segment length that agrees).
@@ -253,10 +286,14 @@ def vanishing_point(
         p = x[:2] / x[2]
         if not (-0.5 * w < p[0] < 1.5 * w and -0.5 * h < p[1] < 0.9 * h):
             continue
+        if max_offset_px is not None and abs(p[0] - (w - 1) / 2) > max_offset_px:
+            continue
         ok = agree(p)
-        # both sides must agree: one side's lines alone meet almost anywhere
-        score = float(length[ok & left].sum() + length[ok & ~left].sum())
-        if ok[left].any() and ok[~left].any() and score > best_score:
+        # both sides must agree: one side's lines alone meet almost anywhere (a long solid
+        # line agrees with every point of its own extension), so a candidate is as good as
+        # its weaker side
+        score = float(min(length[ok & left].sum(), length[ok & ~left].sum()))
+        if score > 0 and score > best_score:
             best, best_score = p, score
     if best is None:
         raise ClearlaneError(
@@ -269,7 +306,10 @@ def vanishing_point(
         b_vec = -(ln[:, :2] * wt[:, None]).T @ ln[:, 2]
         if np.linalg.cond(a_mat) > 1e8:
             break
-        best = np.linalg.solve(a_mat, b_vec)
+        refined = np.linalg.solve(a_mat, b_vec)
+        if max_offset_px is not None and abs(refined[0] - (w - 1) / 2) > max_offset_px:
+            break  # the inliers pull it out of bounds: keep the candidate
+        best = refined
     share = float(length[agree(best)].sum() / length.sum())
     return best, share
 
@@ -427,11 +467,12 @@ def estimate_camera(
         return np.vstack([s[:cap] for s in segs])
 
     pooled = pool([line_segments(fr) for fr in frames])
-    vp, vp_share = vanishing_point(pooled, (w, h))
+    ahead = f * math.tan(math.radians(MAX_YAW_DEG))
+    vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     hood = hood_row(frames, horizon_row=float(vp[1]))
     if hood is not None:  # vote again without the bonnet's edges
         pooled = pool([line_segments(fr, bottom_px=hood) for fr in frames])
-        vp, vp_share = vanishing_point(pooled, (w, h))
+        vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     pitch = math.atan((cy - vp[1]) / f)
     yaw = math.atan((cx - vp[0]) * math.cos(pitch) / f)
     bottom = float(hood if hood is not None else h)
@@ -490,7 +531,8 @@ def estimate_camera(
     confidence = float(
         np.clip(0.45 * found_share + 0.3 * min(1.0, vp_share / 0.5) + 0.25 * par, 0, 1)
     )
-    if not found:
+    implausible = not HEIGHT_RANGE_M[0] <= height <= HEIGHT_RANGE_M[1]
+    if not found or implausible or vp_share < MIN_VP_SHARE:
         confidence = min(confidence, 0.3)
     est = CameraEstimate(
         profile=prof,
@@ -510,8 +552,7 @@ def estimate_camera(
         confidence=confidence,
         target_lane_width_m=lane_width_m,
     )
-    notes = {"source": "clearlane camera auto (estimated from the footage)", **est.to_dict()}
-    return replace(est, profile=replace(prof, notes=notes))
+    return est.updated()
 
 
 def check_hints(
