@@ -568,6 +568,7 @@ def run_to_outputs(
                 summary = None
                 if complete:
                     files.warnings += stats.stamp_warnings()
+                    files.warnings += stats.pair_warnings()
                     files.warnings += plausibility_warnings(
                         stats.widths,
                         pipe.camera.name,
@@ -792,7 +793,7 @@ class RunStats:
     stage over the frames each stage ran on, lane widths and a timeline for the report."""
 
     def __init__(self) -> None:
-        self.frames = self.found = self.derained = self.derain_ran = 0
+        self.frames = self.found = self.implausible = self.derained = self.derain_ran = 0
         self.stage_ms: dict[str, float] = {}
         self.stage_frames: dict[str, int] = {}
         self.processing_s = 0.0
@@ -809,6 +810,7 @@ class RunStats:
         self.frames += 1
         self.processing_s += seconds
         self.found += lanes.found
+        self.implausible += lanes.found and not lanes.plausible
         self.derained += lanes.derained
         self.derain_ran += lanes.derain_ran
         if lanes.found and lanes.width_m is not None:
@@ -827,6 +829,17 @@ class RunStats:
             self._last_stamp = max(frame.stamp_ns, self._last_stamp or frame.stamp_ns)
         self.timeline.append({k: record[k] for k in _TIMELINE_KEYS})
         return record
+
+    def pair_warnings(self) -> list[str]:
+        """A warning when many frames' pairs fail the sanity check (a width or parallelism
+        off): the median width can look right while a tenth of the frames are not."""
+        if self.found < 5 or self.implausible <= 0.1 * self.found:
+            return []
+        return [
+            f"{self.implausible} of {self.found} frames with both lines have an implausible "
+            "pair (width or parallelism off; each record's status says which): check the "
+            "view, or give --camera"
+        ]
 
     def stamp_warnings(self) -> list[str]:
         """A warning when frame stamps went back (messages out of order in a log)."""
@@ -854,6 +867,7 @@ class RunStats:
             "frames": n,
             "found": self.found,
             "found_rate": self.found / n if n else 0.0,
+            "implausible_frames": self.implausible,
             "derained_frames": self.derained,
             "derain_ran_frames": self.derain_ran,
             "fps_processing": n / self.processing_s if self.processing_s else 0.0,

@@ -125,6 +125,9 @@ class Lanes:
             still keep the raw frame's lanes: ``derained`` False).
         neighbours: the lines beyond the ego pair that passed their checks (indices
             -3, -2, +2, +3), left to right; see :attr:`lines` for every line.
+        plausible: False when both lines are known but fail the pair's sanity check
+            (width, parallelism: ``status`` says which); they are kept, at half the
+            confidence, since one bad width does not make both lines wrong.
     """
 
     frame_index: int
@@ -143,6 +146,7 @@ class Lanes:
     derained: bool = False
     derain_ran: bool = False
     neighbours: tuple[LaneLine, ...] = ()
+    plausible: bool = True
 
     @property
     def lines(self) -> tuple[LaneLine, ...]:
@@ -184,6 +188,7 @@ class Lanes:
         return {
             "frame": self.frame_index,
             "found": self.found,
+            "plausible": self.plausible,
             "origin": self.origin.value,
             "confidence": round(float(self.confidence), 3),
             "curvature_m": num(self.curvature_m, 1),

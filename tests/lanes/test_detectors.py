@@ -198,3 +198,31 @@ def test_bundled_clip_tracks_every_frame(samples):
     assert sum(r.origin is Origin.PRIOR for r in results) > 50
     offsets = np.array([r.offset_m for r in results])
     assert np.median(np.abs(np.diff(offsets))) < 0.05  # < 5 cm frame-to-frame jitter
+
+
+def test_a_pair_that_fails_its_sanity_check_is_kept_but_marked_implausible():
+    from clearlane.lanes.geometry import PairCheckConfig
+    from clearlane.runner import RunStats
+
+    road = render_road(seed=7)
+    ok = ProgressiveDetector(synthetic_profile())(road.image)
+    assert ok.found and ok.plausible and ok.to_record()["plausible"] is True
+    # a gate that wants lanes over twice as wide as these (3.7 m): the same lines, implausible
+    strict = PairCheckConfig(width_m=(8.0, 10.0))
+    bad = ProgressiveDetector(synthetic_profile(), pair_check=strict)(road.image)
+    assert bad.found and not bad.plausible and "width" in bad.status
+    assert bad.confidence == pytest.approx(ok.confidence / 2, rel=0.05)
+    assert bad.to_record()["plausible"] is False
+
+    class Frame:
+        name, stamp_ns = "f", None
+
+    stats = RunStats()
+    for lanes in [ok] * 8 + [bad] * 2:
+        stats.add(Frame(), lanes, 0.01)
+    (warning,) = stats.pair_warnings()
+    assert warning.startswith("2 of 10 frames with both lines have an implausible pair")
+    stats = RunStats()
+    for lanes in [ok] * 9 + [bad]:
+        stats.add(Frame(), lanes, 0.01)
+    assert stats.pair_warnings() == []  # one in ten: a frame's noise, not the view

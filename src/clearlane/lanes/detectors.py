@@ -357,8 +357,10 @@ class ProgressiveDetector:
         reasons = [f"{side}: {f.reason}" for side, f in zip(("left", "right"), fits) if not f]
         conf = 0.5 * (side_confidence(left) + side_confidence(right))
         neighbours: tuple[LaneLine, ...] = ()
+        plausible = True
         if left is not None and right is not None:
             verdict = check_pair(left, right, self.view, self.pair_check)
+            plausible = verdict.ok
             if not verdict.ok:
                 conf *= 0.5
                 reasons.append(verdict.reason)
@@ -375,6 +377,7 @@ class ProgressiveDetector:
             timings_ms=t.ms,
             status=(status + "; ".join(reasons)).strip(),
             neighbours=neighbours,
+            plausible=plausible,
         )
         return lanes
 
@@ -505,12 +508,20 @@ class BasicDetector:
             + min(1.0, (right.support if right else 0) / 300)
         )
         origin = Origin.NONE if left is None and right is None else Origin.SEARCH
-        status = ""
+        status, plausible = "", True
         if left is not None and right is not None:
             verdict = check_pair(left, right, self.view, self.pair_check)
+            plausible = verdict.ok
             if not verdict.ok:
                 conf *= 0.5
                 status = verdict.reason
         return Lanes(
-            frame_index, left, right, origin, confidence=conf, timings_ms=t.ms, status=status
+            frame_index,
+            left,
+            right,
+            origin,
+            confidence=conf,
+            timings_ms=t.ms,
+            status=status,
+            plausible=plausible,
         )

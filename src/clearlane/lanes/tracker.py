@@ -206,12 +206,9 @@ class LaneTracker:
             )
         left = self._current(0, *(_stats(measured[0])))
         right = self._current(1, *(_stats(measured[1])))
-        self.trusted = (
-            pair_ok
-            and left is not None
-            and right is not None
-            and check_pair(left, right, self.view, self.pair_check).ok
-        )
+        both = left is not None and right is not None
+        sane = both and check_pair(left, right, self.view, self.pair_check).ok
+        self.trusted = pair_ok and sane
         if self.coasting:
             origin, conf = Origin.PREDICTED, 0.6**self.coasting
         else:
@@ -227,6 +224,7 @@ class LaneTracker:
             neighbours=self._track_neighbours(
                 lanes.neighbours, steps, neighbours_measured, (left, right)
             ),
+            plausible=sane or not both,  # of the pair reported: the filtered one
         )
 
 
