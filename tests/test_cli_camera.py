@@ -361,3 +361,20 @@ def test_a_view_given_back_from_a_mixed_folder_is_kept(tmp_path):
     s = run_clip(only, out, RunOptions(derain="none", report=False, camera=str(view)))
     assert s["found_rate"] == 1.0 and view.exists()
     assert s["outputs"]["camera_800x600"] == str(view)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--video-scale", "0"], "--video-scale 0"),
+        (["--method", "foo"], "foo"),
+        (["--lines-beyond", "10"], "--lines-beyond 10"),
+    ],
+)
+def test_options_no_clip_could_run_with_are_refused_before_the_view_is_set_up(
+    tmp_path, samples, args, needle
+):
+    out = tmp_path / "o"
+    res = run("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), *args)
+    assert_one_line_error(res, needle)
+    assert "camera auto" not in res.stderr and not out.exists()

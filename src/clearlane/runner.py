@@ -313,9 +313,15 @@ def check_options(options: RunOptions) -> None:
     check_hints(
         focal_px=options.focal_px, hfov_deg=options.hfov_deg, lane_width_m=options.lane_width_m
     )
+    check_video_scale(options.video_scale)
     # a stand-in camera when the view will come from each clip
     camera = "udacity" if options.camera == "auto" else options.camera
     pipeline_for(options, camera, track=options.track)
+
+
+def check_video_scale(scale: float) -> None:
+    if not 0.1 <= scale <= 1.0:
+        raise ClearlaneError(f"--video-scale {scale}: use 0.1..1 of the input's size")
 
 
 def run_clip(
@@ -337,6 +343,7 @@ def run_clip(
         The run's summary.
     """
     output_folder(input, output)  # refuse a bad input or output before setting up
+    check_options(options)  # and options no clip could run with: set-up takes a second
     track = options.track and (is_video(input) or options.sequence)
     views, fallbacks, reader = {}, {}, None
     if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
@@ -904,8 +911,7 @@ class FrameRenderer:
         compare: bool = False,
         scale: float = 1.0,
     ):
-        if not 0.1 <= scale <= 1.0:
-            raise ClearlaneError(f"--video-scale {scale}: use 0.1..1 of the input's size")
+        check_video_scale(scale)
         self.pipe, self.debug, self.compare, self.scale = pipe, debug, compare, scale
         self.lanes_image: np.ndarray | None = None  # the last frame's lanes, before panels
 
