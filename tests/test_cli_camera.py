@@ -246,6 +246,8 @@ def test_eval_lanes_lists_a_size_served_by_the_main_view(tmp_path):
         records.append({"raw_file": f"f{k}.png", "lanes": [], "h_samples": [200, 250, 300]})
     cv2.imwrite(str(tmp_path / "flat.png"), np.full((180, 320, 3), 90, np.uint8))
     records.append({"raw_file": "flat.png", "lanes": [], "h_samples": [100, 150]})
+    cv2.imwrite(str(tmp_path / "thumb.png"), np.full((48, 64, 3), 90, np.uint8))
+    records.append({"raw_file": "thumb.png", "lanes": [], "h_samples": [20, 40]})
     labels = tmp_path / "labels.json"
     labels.write_text("".join(json.dumps(r) + "\n" for r in records))
     scores = tmp_path / "scores.json"
@@ -253,8 +255,9 @@ def test_eval_lanes_lists_a_size_served_by_the_main_view(tmp_path):
     res = run("eval", "lanes", *args, "--json", str(scores))
     assert res.returncode == 0, res.stderr
     views = json.loads(scores.read_text())["camera_auto"]
-    assert list(views) == ["640x360", "320x180"]
+    assert list(views) == ["640x360", "320x180", "64x48"]
     assert "pitch_deg" in views["640x360"] and views["320x180"]["failed"]
+    assert views["64x48"]["failed"] and views["64x48"]["no_lanes"]  # scored, without lanes
 
 
 def test_a_folder_that_mixes_cameras_gets_a_view_per_image_size(tmp_path):
@@ -317,6 +320,24 @@ def test_a_size_whose_view_fails_uses_the_main_view_scaled_when_the_shape_matche
     assert len(said) == 1 and "main view, scaled" in said[0], s["warnings"]
     saved = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert saved["warnings"] == s["warnings"]
+
+
+def test_a_size_of_another_shape_whose_view_fails_gets_no_lanes_not_a_refusal(tmp_path):
+    """One unusable picture (a 64x48 thumbnail) must not stop a folder of good ones."""
+    import cv2
+
+    from clearlane.runner import RunOptions, run_clip
+
+    folder = _road_folder(tmp_path / "f", [((640, 360), 3.0)] * 5)
+    cv2.imwrite(str(folder / "z.png"), np.full((48, 64, 3), 90, np.uint8))
+    out = tmp_path / "o"
+    s = run_clip(folder, out, RunOptions(derain="none", report=False))
+    assert s["frames"] == 6 and s["found"] == 5
+    (said,) = [w for w in s["warnings"] if "64x48" in w]
+    assert "no view for the 64x48 images" in said and "no lanes" in said
+    records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    assert records[-1]["status"].startswith("no view for 64x48 frames")
+    assert not records[-1]["found"] and (out / "z_lanes.jpg").exists()
 
 
 def test_focal_px_with_images_of_several_shapes_is_refused(tmp_path):

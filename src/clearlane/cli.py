@@ -618,18 +618,18 @@ def eval_lanes(
     from .evaluate import evaluate_lanes, rain_transform
 
     options = _run_options(locals(), rain_every=1)
-    cameras, views, fallbacks = {}, {}, {}
+    cameras, views, fallbacks, unviewed = {}, {}, {}, {}
     if camera == "auto":
         from .evaluate import label_images
 
         groups = label_images(gt, root, limit=12)
-        views = cameras_for(options, root, groups, log=_err, fallbacks=fallbacks)
+        views = cameras_for(options, root, groups, log=_err, fallbacks=fallbacks, unviewed=unviewed)
         main, *rest = views.items()
         profile = main[1].profile
         cameras = {size: est.profile for size, est in rest}
     else:
         profile, _ = camera_for(options, root, log=_err)
-    pipe = pipeline_for(options, profile, track=False, cameras=cameras)
+    pipe = pipeline_for(options, profile, track=False, cameras=cameras, no_view=unviewed)
     res = evaluate_lanes(
         gt,
         root,
@@ -663,6 +663,7 @@ def eval_lanes(
         auto = {f"{w}x{h}": est.to_dict() for (w, h), est in views.items()}
         # sizes served by the main view, scaled, since their own set-up failed
         auto |= {f"{w}x{h}": {"failed": why} for (w, h), why in fallbacks.items()}
+        auto |= {f"{w}x{h}": {"failed": why, "no_lanes": True} for (w, h), why in unviewed.items()}
         write_text(
             json_out,
             json.dumps(

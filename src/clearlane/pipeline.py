@@ -21,7 +21,7 @@ from .lanes.detectors import BasicDetector, ProgressiveDetector, describe
 from .lanes.tracker import LaneTracker
 from .rain.score import RainFlicker, RainGate
 from .timing import StageTimer
-from .types import Lanes
+from .types import Lanes, Origin
 
 METHODS = ("progressive", "basic")
 DERAIN_REGIONS = ("road", "full")
@@ -172,6 +172,9 @@ class LanePipeline:
         cameras: profiles for frame sizes, (width, height) -> :class:`CameraProfile`, used
             before ``camera`` for frames of those sizes: a folder or label file that mixes
             cameras, each size with its own view (``--camera auto`` sets them up).
+        no_view: (width, height) -> why, for frame sizes no view could be set up for (in
+            a folder or label file that mixes cameras): their frames get no lanes, with the
+            reason as their status, instead of stopping the run.
         rain_flicker: ``auto`` looks again, with the next frame, at a scored frame the
             single-frame score finds doubtful (:class:`~clearlane.rain.score.RainFlicker`):
             faint real rain flickers between frames, a dry scene's texture does not. It
@@ -207,6 +210,7 @@ class LanePipeline:
     rain_flicker: bool = True
     cameras: dict = field(default_factory=dict)
     derain_check: bool = True
+    no_view: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -314,7 +318,7 @@ class LanePipeline:
     def _gate(self, image: np.ndarray) -> tuple[bool, float | None, dict]:
         """(derain this frame?, its rain score or None, stage times): stateful, so it runs
         in frame order."""
-        if self.derainer is None:
+        if self.derainer is None or (image.shape[1], image.shape[0]) in self.no_view:
             return False, None, {}
         if self.rain_gate is None:
             return True, None, {}
@@ -422,6 +426,9 @@ class LanePipeline:
         ``prepared``: this frame's :meth:`prepare` when it already ran (:meth:`ahead`)."""
         steps = self.steps(stamp_ns)
         size = (image.shape[1], image.shape[0])
+        if size in self.no_view:
+            why = f"no view for {size[0]}x{size[1]} frames: {self.no_view[size]}"
+            return Lanes(frame_index, None, None, Origin.NONE, status=why), None
         det = self.detector_for(size, source=source)
         if size != self._size:
             self._size = size

@@ -220,6 +220,7 @@ def cameras_for(
     *,
     log: Callable | None = None,
     fallbacks: dict | None = None,
+    unviewed: dict | None = None,
 ) -> dict:
     """One view per image size for images that mix cameras: ``groups`` maps (width,
     height) to sample frames of that size (most common size first, as
@@ -228,7 +229,10 @@ def cameras_for(
 
     A size whose set-up fails is left out when it has the first size's aspect ratio (its
     frames are then served by that view, scaled, as before mixed sizes had views of their
-    own); ``fallbacks``, when given, gets (width, height) -> why, for each such size.
+    own); ``fallbacks``, when given, gets (width, height) -> why, for each such size. A
+    size of another shape whose set-up fails goes to ``unviewed`` the same way, when it is
+    given (its frames then get no lanes: :class:`LanePipeline`'s ``no_view``), else stops
+    the run.
     ``--focal-px`` is taken as the first size's, and scaled with the width for sizes of its
     shape (the same camera, resized); with sizes of another shape, where nothing says which
     camera it belongs to, it is refused (``--hfov-deg`` holds for all).
@@ -265,8 +269,15 @@ def cameras_for(
         try:
             out[(w, h)] = camera_for(opts, label, images=images, log=log)[1]
         except ClearlaneError as e:
-            if not out or not same_shape(w, h):
-                raise
+            if not out:
+                raise  # the main size: nothing to serve the others with either
+            if not same_shape(w, h):
+                if unviewed is None:
+                    raise
+                unviewed[(w, h)] = str(e)
+                if log is not None:
+                    log(f"camera auto: {e}; those images get no lanes")
+                continue
             if fallbacks is not None:
                 fallbacks[(w, h)] = str(e)
             if log is not None:
@@ -275,10 +286,16 @@ def cameras_for(
 
 
 def pipeline_for(
-    options: RunOptions, camera, *, track: bool, cameras: dict | None = None
+    options: RunOptions,
+    camera,
+    *,
+    track: bool,
+    cameras: dict | None = None,
+    no_view: dict | None = None,
 ) -> LanePipeline:
     """The :class:`LanePipeline` ``options`` ask for, on ``camera`` (and ``cameras``, a
-    profile per image size where they mix; see :class:`LanePipeline`)."""
+    profile per image size where they mix, and ``no_view``, the sizes none could be set up
+    for; see :class:`LanePipeline`)."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
     except ValueError as e:  # the range lives with the config
@@ -297,6 +314,7 @@ def pipeline_for(
         rain_every=options.rain_every,
         rain_flicker=options.rain_flicker,
         cameras=dict(cameras or {}),
+        no_view=dict(no_view or {}),
     )
 
 
@@ -345,11 +363,11 @@ def run_clip(
     output_folder(input, output)  # refuse a bad input or output before setting up
     check_options(options)  # and options no clip could run with: set-up takes a second
     track = options.track and (is_video(input) or options.sequence)
-    views, fallbacks, reader = {}, {}, None
+    views, fallbacks, unviewed, reader = {}, {}, {}, None
     if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
         # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
         groups = samples_by_size(folder_images(input))
-        views = cameras_for(options, input, groups, log=log, fallbacks=fallbacks)
+        views = cameras_for(options, input, groups, log=log, fallbacks=fallbacks, unviewed=unviewed)
         estimate = views.pop(next(iter(views)))
         camera = estimate.profile
     elif is_stream(input):
@@ -365,7 +383,7 @@ def run_clip(
         camera, estimate = camera_for(options, input, log=log)
     others = {size: e.profile for size, e in views.items()}
     try:
-        pipe = pipeline_for(options, camera, track=track, cameras=others)
+        pipe = pipeline_for(options, camera, track=track, cameras=others, no_view=unviewed)
         return run_to_outputs(
             input,
             output,
@@ -500,6 +518,10 @@ def run_to_outputs(
             files.warnings.append(
                 f"camera auto found no view of its own for the {w}x{h} images ({why}); they "
                 "use the main view, scaled"
+            )
+        for (w, h), why in pipe.no_view.items():
+            files.warnings.append(
+                f"camera auto found no view for the {w}x{h} images ({why}): they have no lanes"
             )
         if video_in:
             watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
