@@ -12,7 +12,8 @@
 - How much of a TuSimple difference is noise: ``auto`` set up ten times, each without one
   of the frames (all ten scored), and the bundled profile rebuilt ten times with its road
   points moved by under a pixel at the sample's size. Mean, min and max of each.
-- The set-up cost per clip: sampling the frames plus the estimate, median of ``--repeats``.
+- The set-up cost per clip, as ``--camera auto`` runs it (sampling the frames, their rain
+  scores, the estimate), median of ``--repeats``.
 
 Nothing here was fitted to these sets; the method's constants (60 degree field of view, a
 30 m view, 12 sample frames) were chosen on the synthetic roads of the tests and checked
@@ -30,11 +31,12 @@ import time
 
 import numpy as np
 
-from clearlane.camera.auto import estimate_camera, sample_frames
+from clearlane.camera.auto import estimate_camera
 from clearlane.camera.profile import CameraProfile, profile_from_road_points
 from clearlane.evaluate import evaluate_lanes, label_images
 from clearlane.io.sources import iter_frames
 from clearlane.pipeline import LanePipeline
+from clearlane.runner import RunOptions, camera_for
 from common import parse_args
 
 
@@ -55,10 +57,11 @@ def clip_figures(frames, profile, *, track: bool) -> dict:
 
 
 def setup(source, repeats: int):
+    """As ``--camera auto`` sets a clip up (its rain scores included), median seconds."""
     times, est = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        est = estimate_camera(sample_frames(source))
+        est = camera_for(RunOptions(), source)[1]
         times.append(time.perf_counter() - t0)
     return est, statistics.median(times)
 
