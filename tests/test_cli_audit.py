@@ -278,6 +278,25 @@ def test_detect_after_run_leaves_no_stale_report(tmp_path, samples):
     assert set(summary["outputs"]) == {"jsonl", "summary"}
 
 
+def test_a_run_of_other_images_removes_the_pictures_an_earlier_run_left(tmp_path, samples):
+    import shutil
+
+    frames = sorted((samples / "frames").glob("*.jpg"))[:3]
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    for f in frames[:2]:
+        shutil.copy(f, a / f.name)
+    shutil.copy(frames[2], b / frames[2].name)
+    out = tmp_path / "o"
+    assert run("detect", str(a), "-o", str(out), "--camera", "udacity").returncode == 0
+    (out / "mine_lanes.jpg").write_bytes(b"a user's own file")
+    res = run("detect", str(b), "-o", str(out), "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    left = sorted(p.name for p in out.glob("*_lanes.jpg"))
+    assert left == sorted([f"{frames[2].stem}_lanes.jpg", "mine_lanes.jpg"])
+
+
 @pytest.fixture
 def mounted(tmp_path):
     """A tiny tmpfs (``mounted("size=96k")``): a real full disk or read-only folder. Needs

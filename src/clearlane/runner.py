@@ -746,6 +746,25 @@ def _previous_outputs(out: Path) -> dict:
         return {}
 
 
+def _previous_images(out: Path, previous: dict) -> set[str]:
+    """The pictures the last run into ``out`` wrote there (``<name>_lanes.jpg``, named in
+    its JSON lines), so that a run of other images does not leave them beside its own."""
+    images, jsonl = previous.get("images"), previous.get("jsonl")
+    if not images or not jsonl or Path(images).resolve() != out.resolve():
+        return set()
+    names = set()
+    try:
+        with open(jsonl) as f:
+            for line in f:
+                with contextlib.suppress(ValueError, AttributeError, TypeError):
+                    name = json.loads(line).get("name")
+                    if isinstance(name, str) and "/" not in name and "\\" not in name:
+                        names.add(f"{name}_lanes.jpg")
+    except OSError:
+        return set()
+    return {n for n in names if (out / n).is_file()}
+
+
 def _remove_stale(out: Path, previous: dict, now: dict) -> None:
     """Remove what an earlier run here wrote and this one did not replace (``detect`` after
     ``run`` would otherwise leave ``run``'s report describing other results)."""
@@ -977,6 +996,8 @@ class RunOutputs:
         self.lock_name = ".clearlane.lock"
         self.lock = folder_lock(out, name=self.lock_name)
         self.previous = _previous_outputs(out)
+        self.previous_images = _previous_images(out, self.previous)
+        self.images: set[str] = set()  # this run's per-frame pictures, by file name
         self.paths: dict[str, str] = {}
         self.warnings: list[str] = []
         self.jsonl = JsonlWriter(jsonl_path)
@@ -1005,6 +1026,7 @@ class RunOutputs:
         if self.video is None:
             p = write_image(self.out / f"{frame.name}_lanes.jpg", image)
             self.paths.setdefault("images", str(p.parent))
+            self.images.add(p.name)
             return
         if self._size is None:
             self._size = (image.shape[1], image.shape[0])
@@ -1064,6 +1086,9 @@ class RunOutputs:
                 except OSError as e:
                     raise write_error(e.filename or target, e) from None
                 _remove_stale(self.out, self.previous, self.paths)
+                for name in self.previous_images - self.images:
+                    with contextlib.suppress(OSError):
+                        (self.out / name).unlink()
         finally:
             self.lock.close()
             if summary is None:
