@@ -322,22 +322,27 @@ def test_a_size_whose_view_fails_uses_the_main_view_scaled_when_the_shape_matche
     assert saved["warnings"] == s["warnings"]
 
 
-def test_a_size_of_another_shape_whose_view_fails_gets_no_lanes_not_a_refusal(tmp_path):
-    """One unusable picture (a 64x48 thumbnail) must not stop a folder of good ones."""
+@pytest.mark.parametrize(("thumb", "debug"), [("z", False), ("0", False), ("z", True)])
+def test_a_size_of_another_shape_whose_view_fails_gets_no_lanes_not_a_refusal(
+    tmp_path, thumb, debug
+):
+    """One unusable picture (a 64x48 thumbnail) must not stop a folder of good ones: not
+    when it comes first, and not with the debug panels."""
     import cv2
 
     from clearlane.runner import RunOptions, run_clip
 
     folder = _road_folder(tmp_path / "f", [((640, 360), 3.0)] * 5)
-    cv2.imwrite(str(folder / "z.png"), np.full((48, 64, 3), 90, np.uint8))
+    cv2.imwrite(str(folder / f"{thumb}.png"), np.full((48, 64, 3), 90, np.uint8))
     out = tmp_path / "o"
-    s = run_clip(folder, out, RunOptions(derain="none", report=False))
+    s = run_clip(folder, out, RunOptions(derain="none", report=False, debug=debug))
     assert s["frames"] == 6 and s["found"] == 5
     (said,) = [w for w in s["warnings"] if "64x48" in w]
     assert "no view for the 64x48 images" in said and "no lanes" in said
     records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
-    assert records[-1]["status"].startswith("no view for 64x48 frames")
-    assert not records[-1]["found"] and (out / "z_lanes.jpg").exists()
+    (thumbnail,) = [r for r in records if r["name"] == thumb]
+    assert thumbnail["status"].startswith("no view for 64x48 frames")
+    assert not thumbnail["found"] and (out / f"{thumb}_lanes.jpg").exists()
 
 
 def test_focal_px_with_images_of_several_shapes_is_refused(tmp_path):

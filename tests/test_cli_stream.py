@@ -116,3 +116,19 @@ def test_a_url_that_is_not_there_is_a_one_line_error(server, tmp_path):
     assert_one_line_error(res, "viewer:***@", "missing.mp4", "cannot open the stream")
     assert "s3cret" not in res.stderr
     assert not out.exists()
+
+
+def test_an_open_reader_refused_before_it_is_read_is_closed(tmp_path, samples):
+    from clearlane.errors import ClearlaneError
+    from clearlane.io.sources import VideoReader
+    from clearlane.runner import run_to_outputs
+
+    reader = VideoReader(samples / "udacity_clip.mp4")
+    closed = []
+    reader.close = lambda: closed.append(True)
+    (tmp_path / "j").mkdir()  # --jsonl at a folder: refused before any frame is read
+    with pytest.raises(ClearlaneError):
+        run_to_outputs(
+            samples / "udacity_clip.mp4", tmp_path / "o", reader=reader, jsonl=tmp_path / "j"
+        )
+    assert closed == [True] and not reader.iterated

@@ -432,7 +432,10 @@ class LanePipeline:
         det = self.detector_for(size, source=source)
         if size != self._size:
             self._size = size
-            self.tracker = LaneTracker(det.view) if self.track else None
+            # the tracker checks its pairs as the detector does (--lane-width scales both)
+            check = getattr(det, "pair_check", None)
+            kw = {"pair_check": check} if check is not None else {}
+            self.tracker = LaneTracker(det.view, **kw) if self.track else None
         pre, t = StageTimer(), StageTimer()
         if prepared is None:
             prepared = self.prepare(image, source=source)

@@ -19,6 +19,7 @@ from .camera.auto import (
     ViewWatch,
     estimate_camera,
     first_seconds,
+    rain_cleared,
     sample_frames,
     samples_by_size,
 )
@@ -39,6 +40,7 @@ from .io.sources import (
     video_fps,
 )
 from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image, write_text
+from .lanes.geometry import PairCheckConfig
 from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
 from .types import LANE_WIDTH_M
@@ -138,49 +140,6 @@ class RunOptions:
         return asdict(self)
 
 
-#: The network ``--camera auto`` takes rain out of its frames with, whatever the run derains
-#: with (and with ``--derain none`` too: the view is set up from the scene, whatever is done
-#: to the frames afterwards). ``rrbc_fast_s2`` was trained on the texture look as well as
-#: the chapter's streaks and sees twice as far; chosen on our rain over the Udacity and P1
-#: frames, where it put every vanishing point within 0.5 degrees of the dry one (``rrbc_fast``:
-#: 4.3 degrees off in heavy texture rain), at half ``rrbc_fast``'s time.
-SETUP_MODEL = "rrbc_fast_s2"
-
-
-def rain_cleared(frames: list[np.ndarray], *, model=SETUP_MODEL) -> tuple[list, int]:
-    """``frames`` with the rain taken out of each one the rain score calls rainy, and how
-    many those were: what ``--camera auto`` sets the view up from.
-
-    Rain streaks are line segments too. Parallel, they meet far off, and in our rain they
-    outvoted the road: heavy streaks over the P1 clip set the view 21 degrees aside, and
-    texture rain over the TuSimple sample moved its horizon by 80 px (of 288). With the
-    rain taken out first (the network at the set-up's own 640 px width, see
-    :func:`~clearlane.pipeline.derain_box`), the vanishing point was within 1.5 degrees of
-    the dry one in every case we rendered (docs/benchmarks.md, session 13). A dry frame is
-    left as it is, at the cost of its score (3 ms). ``model``: a bundled name, an
-    ``.onnx`` file or a loaded :class:`~clearlane.derain.infer.Derainer`.
-    """
-    from .camera.auto import WORK_WIDTH_PX
-    from .derain.infer import Derainer
-    from .pipeline import derain_box
-    from .rain.score import default_scorer
-
-    scorer = default_scorer()
-    rainy = [k for k, f in enumerate(frames) if scorer(f) >= scorer.threshold]
-    if not rainy:
-        return frames, 0
-    if 2 * len(rainy) >= len(frames):
-        # rain is the weather of the clip: the frames the score missed hold it too (in heavy
-        # texture rain it missed 2-3 of 10, and their streaks outvoted the road)
-        rainy = list(range(len(frames)))
-    net = model if isinstance(model, Derainer) else Derainer(model, lazy=True)
-    out = list(frames)
-    for k in rainy:
-        w = frames[k].shape[1]
-        out[k] = derain_box(net, frames[k], scale=min(1.0, WORK_WIDTH_PX / w))
-    return out, len(rainy)
-
-
 def camera_for(options: RunOptions, source, *, images=None, log: Callable | None = None):
     """(profile or profile name, the :class:`~clearlane.camera.auto.CameraEstimate` or
     None). ``auto`` sets the view up from ``source`` (or ``images``, a list of frames),
@@ -202,7 +161,7 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
     try:
         if images is None:
             images = sample_frames(source, topic=options.topic)
-        images, derained = rain_cleared(images, model=SETUP_MODEL)
+        images, derained = rain_cleared(images, device=options.device)
         est = estimate_camera(images, **kw).updated(derained_frames=derained)
     except ClearlaneError as e:
         if str(e).startswith((str(source), redact(source))):
@@ -301,6 +260,8 @@ def pipeline_for(
     except ValueError as e:  # the range lives with the config
         raise ClearlaneError(f"--lines-beyond {options.lines_beyond}: {e}") from None
     detector = {"neighbours": beyond} if options.method == "progressive" else {}
+    if options.lane_width_m != LANE_WIDTH_M:  # the pair check follows the lanes given
+        detector["pair_check"] = PairCheckConfig().for_lane_width(options.lane_width_m)
     return LanePipeline(
         camera,
         method=options.method,
@@ -321,7 +282,8 @@ def pipeline_for(
 def check_options(options: RunOptions) -> None:
     """Refuse options no clip could run with (an unreadable ``--camera`` profile, an unknown
     method or model, values out of range), before any work starts: ``batch`` checks them
-    once, not in every clip.
+    before its cluster starts (so that they fail once, not in every clip), and
+    :func:`run_clip` before it sets the view up.
 
     Raises:
         ClearlaneError: the first problem found.
@@ -465,26 +427,35 @@ def run_to_outputs(
     Returns:
         The summary: frames, lanes found, frames/s, mean ms per stage, output paths.
     """
-    live = is_stream(input)
-    src = input if live else Path(input)
-    shown = redact(src) if live else str(src)  # no stream password in messages or files
-    out = output_folder(src, output)
-    pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
-    video_in = is_video(src)
-    if pipe.rain_gate is not None and not video_in and not pipe.track:
-        pipe.rain_gate.every = 1  # unrelated images: each one gets its own rain decision
-    jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
-    if jsonl:
-        _check_jsonl_path(jsonl_path, out)
-    if not live:
-        for target in (jsonl_path, *RunOutputs.fixed_names(out)):
-            check_not_input(target, src)
-    # before the stream opens: one device, one user
-    fps = reader.fps if reader is not None else video_fps(src, topic=topic) if video_in else 25.0
+    try:
+        live = is_stream(input)
+        src = input if live else Path(input)
+        shown = redact(src) if live else str(src)  # no stream password in messages or files
+        out = output_folder(src, output)
+        pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
+        video_in = is_video(src)
+        if pipe.rain_gate is not None and not video_in and not pipe.track:
+            pipe.rain_gate.every = 1  # unrelated images: each one gets its own rain decision
+        jsonl_path = Path(jsonl) if jsonl else out / "lanes.jsonl"
+        if jsonl:
+            _check_jsonl_path(jsonl_path, out)
+        if not live:
+            for target in (jsonl_path, *RunOutputs.fixed_names(out)):
+                check_not_input(target, src)
+        # before the stream opens: one device, one user
+        fps = (
+            reader.fps if reader is not None else video_fps(src, topic=topic) if video_in else 25.0
+        )
+    except BaseException:
+        if reader is not None and not reader.iterated:  # refused before it was read
+            reader.close()
+        raise
     source = open_frames(src, out, topic=topic, reader=reader)
     first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
-    pipe.detector_for((first.image.shape[1], first.image.shape[0]), source=shown)
+    size = (first.image.shape[1], first.image.shape[0])
+    if size not in pipe.no_view:  # a size without a view has its frames run without lanes
+        pipe.detector_for(size, source=shown)
     frames = itertools.chain([first], source)
     render = FrameRenderer(pipe, debug=debug, compare=compare, scale=video_scale)
     out.mkdir(parents=True, exist_ok=True)
@@ -661,7 +632,7 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     """Set the view up again from recent frames; keep the old one if that fails or is less
     sure. Returns the estimate in force."""
     try:
-        frames, derained = rain_cleared(watch.frames, model=SETUP_MODEL)
+        frames, derained = rain_cleared(watch.frames, device=pipe.device)
         new = estimate_camera(frames, focal_px=old.focal_px, lane_width_m=old.target_lane_width_m)
     except ClearlaneError:
         return old
@@ -962,8 +933,9 @@ class FrameRenderer:
         s = min(360, h) / h if self.compare and not self.debug else self.scale
         small = _shrink(seen, s)
         img = self.lanes_image = annotate(small, lanes, px_scale=s)
-        if self.debug:
-            det = self.pipe.detector_for((seen.shape[1], seen.shape[0]))
+        size = (seen.shape[1], seen.shape[0])
+        if self.debug and size not in self.pipe.no_view:
+            det = self.pipe.detector_for(size)
             if hasattr(det, "binary"):
                 img = debug_mosaic(img, det.warp(seen), det.binary(seen), lanes)
         if self.compare:

@@ -226,3 +226,18 @@ def test_a_pair_that_fails_its_sanity_check_is_kept_but_marked_implausible():
     for lanes in [ok] * 9 + [bad]:
         stats.add(Frame(), lanes, 0.01)
     assert stats.pair_warnings() == []  # one in ten: a frame's noise, not the view
+
+
+def test_a_lane_width_given_moves_the_pair_check_of_detector_and_tracker():
+    from clearlane.lanes.geometry import PairCheckConfig
+    from clearlane.runner import RunOptions, pipeline_for
+
+    check = PairCheckConfig().for_lane_width(2.5)
+    assert check.width_m == pytest.approx((2.5 * 2.5 / 3.66, 5.0 * 2.5 / 3.66))
+    pipe = pipeline_for(RunOptions(lane_width_m=2.5), "udacity", track=True)
+    det = pipe.detector_for((1280, 720))
+    assert det.pair_check == check
+    pipe.process(np.zeros((720, 1280, 3), np.uint8))
+    assert pipe.tracker.pair_check == check  # the tracker judges its pairs the same way
+    default = pipeline_for(RunOptions(), "udacity", track=True).detector_for((1280, 720))
+    assert default.pair_check == PairCheckConfig()

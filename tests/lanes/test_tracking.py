@@ -131,3 +131,14 @@ def test_carried_lines_beyond_move_with_the_ego_lane(tracker):
         assert abs(gap - 160.0) < 2.0
     prior = tracker.neighbour_priors()[2]
     assert abs(prior.x_at(479.0) - out.right.x_at(479.0) - 160.0) < 2.0
+
+
+def test_plausible_speaks_of_the_pair_reported(tracker):
+    # fit(160)/fit(320) is a 3.7 m lane; fit(160)/fit(200) is under one metre
+    narrow = replace(lanes(0, fit(160), fit(200)), plausible=False, status="width 0.92 m")
+    lost = tracker.update(narrow)  # nothing trusted yet: no pair is reported
+    assert not lost.found and lost.plausible
+    for i in range(1, 4):
+        tracker.update(lanes(i, fit(160), fit(320)))
+    out = tracker.update(replace(lanes(4, fit(160), fit(320)), plausible=False))
+    assert out.found and out.plausible  # the filtered pair passes, whatever came in

@@ -87,7 +87,7 @@ class CameraEstimate:
         confidence: 0..1 summary of the three above (LOW, under 0.4, for a camera height
             outside :data:`HEIGHT_RANGE_M` or an inlier share under :data:`MIN_VP_SHARE`).
         derained_frames: how many of the frames had their rain taken out first (the rain
-            score called them rainy; see :func:`clearlane.runner.rain_cleared`).
+            score called them rainy; see :func:`rain_cleared`).
     """
 
     profile: CameraProfile
@@ -737,6 +737,52 @@ def _seek_spread(container, stream, n: int, duration_s: float) -> list[np.ndarra
     return out
 
 
+#: The network ``--camera auto`` takes rain out of its frames with, whatever the run derains
+#: with (and with ``--derain none`` too: the view is set up from the scene, whatever is done
+#: to the frames afterwards). ``rrbc_fast_s2`` was trained on the texture look as well as
+#: the chapter's streaks and sees twice as far; chosen on our rain over the Udacity and P1
+#: frames, where it put every vanishing point within 0.7 degrees of the dry one (``rrbc_fast``:
+#: 4.3 degrees off in heavy texture rain), at half ``rrbc_fast``'s time.
+SETUP_MODEL = "rrbc_fast_s2"
+_SETUP_NETS: dict = {}  # (model, device) -> Derainer: a re-estimate in rain reuses the session
+
+
+def rain_cleared(
+    frames: list[np.ndarray], *, model: str = SETUP_MODEL, device: str = "auto"
+) -> tuple[list[np.ndarray], int]:
+    """``frames`` with the rain taken out of each one the rain score calls rainy (of all of
+    them when most are: rain is the weather of a clip, and in heavy texture rain the score
+    missed 2-3 of 10), and how many were: what ``--camera auto`` sets the view up from.
+
+    Rain streaks are line segments too. Parallel, they meet far off, and in our rain they
+    outvoted the road: heavy streaks over the P1 clip set the view 21 degrees aside, and
+    texture rain over the TuSimple sample moved its horizon by 80 px (of 288). With the
+    rain taken out first (the network at the set-up's own 640 px width, see
+    :func:`~clearlane.pipeline.derain_box`), the vanishing point was within 0.7 degrees of
+    the dry one in every case of ``benchmarks/camera_rain.py``. A dry frame costs its
+    score (3 ms). Needs no PyTorch (onnxruntime).
+    """
+    from ..derain.infer import Derainer
+    from ..pipeline import derain_box
+    from ..rain.score import default_scorer
+
+    scorer = default_scorer()
+    rainy = [k for k, f in enumerate(frames) if scorer(f) >= scorer.threshold]
+    if not rainy:
+        return list(frames), 0
+    if 2 * len(rainy) >= len(frames):
+        rainy = list(range(len(frames)))
+    key = (model, device)
+    if key not in _SETUP_NETS:
+        _SETUP_NETS[key] = Derainer(model, lazy=True, device=device)
+    net = _SETUP_NETS[key]
+    out = list(frames)
+    for k in rainy:
+        w = frames[k].shape[1]
+        out[k] = derain_box(net, frames[k], scale=min(1.0, WORK_WIDTH_PX / w))
+    return out, len(rainy)
+
+
 def auto_profile(
     source,
     *,
@@ -745,14 +791,13 @@ def auto_profile(
     lane_width_m: float = LANE_WIDTH_M,
     frames: int = 12,
     topic: str | None = None,
+    device: str = "auto",
 ) -> CameraEstimate:
-    """:func:`estimate_camera` on :func:`sample_frames` of a video, log, folder or image."""
-    return estimate_camera(
-        sample_frames(source, n=frames, topic=topic),
-        focal_px=focal_px,
-        hfov_deg=hfov_deg,
-        lane_width_m=lane_width_m,
-    )
+    """:func:`estimate_camera` on :func:`sample_frames` of a video, log, folder or image,
+    their rain taken out first (:func:`rain_cleared`): what ``--camera auto`` does."""
+    images, derained = rain_cleared(sample_frames(source, n=frames, topic=topic), device=device)
+    est = estimate_camera(images, focal_px=focal_px, hfov_deg=hfov_deg, lane_width_m=lane_width_m)
+    return est.updated(derained_frames=derained)
 
 
 class ViewWatch:

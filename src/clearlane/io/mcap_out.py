@@ -84,6 +84,7 @@ LANES_SCHEMA = {
         "frame": {"type": "integer"},
         "stamp_ns": {"type": ["integer", "null"]},
         "found": {"type": "boolean"},
+        "plausible": {"type": "boolean"},
         "origin": {"type": "string", "enum": ["search", "prior", "predicted", "none"]},
         "confidence": {"type": "number"},
         "curvature_m": _NUM,

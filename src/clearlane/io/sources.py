@@ -242,7 +242,8 @@ class VideoReader:
     def planes(self) -> Iterator[np.ndarray]:
         """The frames as decoded, in order, on this thread, for callers that convert only
         some (with :func:`planes_to_bgr`): (H * 3/2, W) uint8 I420, or (H, W, 3) BGR for a
-        frame of odd width or height, which I420 cannot hold.
+        frame of odd width or height, which I420 cannot hold. They go on from where
+        :meth:`head` stopped (its frames are not given again; iteration gives them).
 
         Raises:
             ClearlaneError: a frame fails to decode (or a live stream breaks off).

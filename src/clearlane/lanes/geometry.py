@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..camera.view import BirdsEyeView
-from ..types import LaneFit
+from ..types import LANE_WIDTH_M, LaneFit
 
 
 @dataclass(frozen=True)
@@ -25,6 +25,12 @@ class PairCheckConfig:
     width_m: tuple[float, float] = (2.5, 5.0)
     max_width_spread_m: float = 0.9
     max_curvature_diff_per_m: float = 0.004
+
+    def for_lane_width(self, lane_width_m: float) -> PairCheckConfig:
+        """The same check for roads whose lanes are ``lane_width_m`` wide, not 3.66 m: the
+        width range scales with it (``--lane-width``)."""
+        k = lane_width_m / LANE_WIDTH_M
+        return replace(self, width_m=(self.width_m[0] * k, self.width_m[1] * k))
 
 
 @dataclass(frozen=True)

@@ -203,12 +203,17 @@ class LaneTracker:
                 confidence=0.0,
                 neighbours=(),
                 status=(lanes.status + " lane lost").strip(),
+                plausible=True,  # no pair to judge
             )
         left = self._current(0, *(_stats(measured[0])))
         right = self._current(1, *(_stats(measured[1])))
         both = left is not None and right is not None
-        sane = both and check_pair(left, right, self.view, self.pair_check).ok
+        verdict = check_pair(left, right, self.view, self.pair_check) if both else None
+        sane = verdict is not None and verdict.ok
         self.trusted = pair_ok and sane
+        status = lanes.status
+        if verdict is not None and not sane and verdict.reason not in status:
+            status = f"{status}; tracked pair: {verdict.reason}".lstrip("; ")
         if self.coasting:
             origin, conf = Origin.PREDICTED, 0.6**self.coasting
         else:
@@ -225,6 +230,7 @@ class LaneTracker:
                 lanes.neighbours, steps, neighbours_measured, (left, right)
             ),
             plausible=sane or not both,  # of the pair reported: the filtered one
+            status=status,
         )
 
 
