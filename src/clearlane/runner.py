@@ -39,7 +39,14 @@ from .io.sources import (
     stream_name,
     video_fps,
 )
-from .io.writers import JsonlWriter, VideoWriter, check_not_input, write_image, write_text
+from .io.writers import (
+    ANNOTATED_CRF,
+    JsonlWriter,
+    VideoWriter,
+    check_not_input,
+    write_image,
+    write_text,
+)
 from .lanes.geometry import PairCheckConfig
 from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
@@ -973,7 +980,7 @@ class RunOutputs:
         self.paths: dict[str, str] = {}
         self.warnings: list[str] = []
         self.jsonl = JsonlWriter(jsonl_path)
-        self.video = VideoWriter(out / "annotated.mp4", fps=fps) if fps else None
+        self.video = VideoWriter(out / "annotated.mp4", fps=fps, crf=ANNOTATED_CRF) if fps else None
         self.mcap = LanesMcapWriter(out / "lanes.mcap") if mcap else None
         self._size = None
 

@@ -93,6 +93,11 @@ class JsonlWriter:
 #: x264's preset for annotated videos, chosen by measurement (benchmarks/video_path.py,
 #: docs/benchmarks.md): speed against file size at one quality (crf).
 X264_PRESET = "ultrafast"
+#: x264's quality for the annotated video (lanes drawn over the frames): 26 against x264's
+#: default 23 made files a third smaller and ``detect`` with video 3 % faster (1.3 ms less
+#: encoding a 1280x720 frame), at 40.8 dB Y-PSNR against the drawn frames (43.0 at 23).
+#: Videos that are results themselves (``derain``, ``synth``) keep 23.
+ANNOTATED_CRF = 26
 
 
 class VideoWriter:
