@@ -15,7 +15,7 @@ from ..camera.profile import BirdsEyeMapper, CameraProfile
 from ..timing import StageTimer
 from ..types import LANE_WIDTH_M, FitFailure, LaneFit, LaneLine, Lanes, Origin
 from .binarize import ThresholdConfig, binarize, exposure_gain
-from .geometry import PairCheckConfig, check_pair, even_rows, lane_metrics
+from .geometry import PairCheckConfig, check_pair, even_rows, lane_metrics, pair_verdict
 from .neighbours import NeighbourConfig, NeighbourSearch
 from .search import (
     BAND_MARGIN_PX,
@@ -357,15 +357,12 @@ class ProgressiveDetector:
         reasons = [f"{side}: {f.reason}" for side, f in zip(("left", "right"), fits) if not f]
         conf = 0.5 * (side_confidence(left) + side_confidence(right))
         neighbours: tuple[LaneLine, ...] = ()
-        plausible = True
-        if left is not None and right is not None:
-            verdict = check_pair(left, right, self.view, self.pair_check)
-            plausible = verdict.ok
-            if not verdict.ok:
-                conf *= 0.5
-                reasons.append(verdict.reason)
-            elif self.neighbours.count and search_neighbours:
-                neighbours = self._neighbour_lines(image, left, right, neighbour_priors, t)
+        plausible, why = pair_verdict(left, right, self.view, self.pair_check)
+        if not plausible:
+            conf *= 0.5
+            reasons.append(why)
+        elif left is not None and right is not None and self.neighbours.count and search_neighbours:
+            neighbours = self._neighbour_lines(image, left, right, neighbour_priors, t)
         if left is None and right is None:
             origin = Origin.NONE
         lanes = Lanes(
@@ -508,13 +505,9 @@ class BasicDetector:
             + min(1.0, (right.support if right else 0) / 300)
         )
         origin = Origin.NONE if left is None and right is None else Origin.SEARCH
-        status, plausible = "", True
-        if left is not None and right is not None:
-            verdict = check_pair(left, right, self.view, self.pair_check)
-            plausible = verdict.ok
-            if not verdict.ok:
-                conf *= 0.5
-                status = verdict.reason
+        plausible, status = pair_verdict(left, right, self.view, self.pair_check)
+        if not plausible:
+            conf *= 0.5
         return Lanes(
             frame_index,
             left,

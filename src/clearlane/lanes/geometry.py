@@ -75,6 +75,17 @@ def even_rows(height_px: int, n: int) -> np.ndarray:
     return rows
 
 
+def pair_verdict(
+    left: LaneFit | None, right: LaneFit | None, view: BirdsEyeView, config: PairCheckConfig
+) -> tuple[bool, str]:
+    """(plausible, why not): :func:`check_pair` when both lines are known; a pair with a
+    side missing has nothing to judge (plausible, "")."""
+    if left is None or right is None:
+        return True, ""
+    verdict = check_pair(left, right, view, config)
+    return verdict.ok, "" if verdict.ok else verdict.reason
+
+
 def check_pair(
     left: LaneFit, right: LaneFit, view: BirdsEyeView, config: PairCheckConfig = PairCheckConfig()
 ) -> GateResult:
