@@ -201,3 +201,25 @@ def test_train_refuses_missing_data(tmp_path):
     assert_one_line_error(
         run("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "r")), "no such file"
     )
+
+
+def test_an_odd_sized_video_is_derained_at_even_sides_and_says_so(tmp_path):
+    import av
+
+    clip = tmp_path / "odd.mkv"  # lossless FFV1 keeps odd sides (OpenCV's writers round them)
+    with av.open(str(clip), "w") as o:
+        s = o.add_stream("ffv1", rate=10)
+        s.width, s.height, s.pix_fmt = 129, 73, "bgr0"
+        for k in range(3):
+            img = np.full((73, 129, 3), 60 + 40 * k, np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                o.mux(p)
+        for p in s.encode():
+            o.mux(p)
+    res = run("derain", str(clip), "-o", str(tmp_path / "v"))
+    assert res.returncode == 0, res.stderr
+    assert "note: video written at 128x72 (input 129x73)" in res.stderr
+
+    with av.open(str(tmp_path / "v" / "derained.mp4")) as c:
+        s = c.streams.video[0]
+        assert (s.width, s.height) == (128, 72)

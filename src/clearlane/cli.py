@@ -1025,6 +1025,8 @@ def derain(
         progress=_progress,
     )
     typer.echo(f"{r['frames']} frames derained with {r['model']} on {r['device']} -> {output}")
+    if r.get("note"):
+        typer.echo(f"note: {r['note']}", err=True)
 
 
 @app.command()

@@ -58,6 +58,7 @@ def derain_path(
     )
     n = 0
     bar = None
+    note = None
     try:
         if is_video(src):
             check_not_input(out / "derained.mp4", src)
@@ -66,6 +67,10 @@ def derain_path(
             bar = progress(count_frames(src), src.name) if progress else None
             with VideoWriter(out / "derained.mp4", fps=video_fps(src)) as vid:
                 for frame in frames:
+                    if n == 0:
+                        h, w = frame.image.shape[:2]
+                        if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
+                            note = f"video written at {w - w % 2}x{h - h % 2} (input {w}x{h})"
                     vid.write(net(frame.image))
                     n += 1
                     if bar is not None:
@@ -91,4 +96,5 @@ def derain_path(
     finally:
         if bar is not None:
             bar.close()
-    return {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}
+    result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}
+    return result | ({"note": note} if note else {})
