@@ -174,14 +174,14 @@ def evaluate_lanes(
         t0 = time.perf_counter()
         lanes, derained = pipeline.process_frame(img, i, source=str(rec["raw_file"]))
         derained_n += lanes.derained
-        if transform is not None and (w, h) not in pipeline.no_view:
+        viewed = (w, h) not in pipeline.no_view  # else no view was set up for this size
+        if transform is not None and viewed:
             x0, y0, x1, y1 = pipeline.road_box((w, h))
             seen = derained if derained is not None else img
             psnrs.append(psnr(seen[y0:y1, x0:x1], clean[y0:y1, x0:x1], y_channel=True))
         rows = np.asarray(rec["h_samples"], float)
-        if (w, h) in pipeline.no_view:  # no view set up for this size: no lanes to place
-            pred = []
-        else:
+        pred = []  # no lanes to place without a view
+        if viewed:
             det = pipeline.detector_for((w, h))
             pred = lanes_to_rows(lanes, det.mapper, rows, image_width=w)  # lanes.lines' order
         run_ms = (time.perf_counter() - t0) * 1e3

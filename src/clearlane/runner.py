@@ -17,9 +17,8 @@ import numpy as np
 
 from .camera.auto import (
     ViewWatch,
-    estimate_camera,
+    estimate_in_rain,
     first_seconds,
-    rain_cleared,
     sample_frames,
     samples_by_size,
 )
@@ -47,7 +46,7 @@ from .io.writers import (
     write_image,
     write_text,
 )
-from .lanes.geometry import PairCheckConfig
+from .lanes.geometry import PairCheckConfig, width_range_for
 from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
 from .types import LANE_WIDTH_M
@@ -150,7 +149,8 @@ class RunOptions:
 def camera_for(options: RunOptions, source, *, images=None, log: Callable | None = None):
     """(profile or profile name, the :class:`~clearlane.camera.auto.CameraEstimate` or
     None). ``auto`` sets the view up from ``source`` (or ``images``, a list of frames),
-    with the rain taken out of rainy ones first (:func:`rain_cleared`), and passes what it
+    with the rain taken out of rainy ones first
+    (:func:`~clearlane.camera.auto.estimate_in_rain`), and passes what it
     found to ``log``.
 
     Raises:
@@ -168,8 +168,7 @@ def camera_for(options: RunOptions, source, *, images=None, log: Callable | None
     try:
         if images is None:
             images = sample_frames(source, topic=options.topic)
-        images, derained = rain_cleared(images, device=options.device)
-        est = estimate_camera(images, **kw).updated(derained_frames=derained)
+        est = estimate_in_rain(images, device=options.device, **kw)
     except ClearlaneError as e:
         if str(e).startswith((str(source), redact(source))):
             raise
@@ -332,26 +331,22 @@ def run_clip(
     output_folder(input, output)  # refuse a bad input or output before setting up
     check_options(options)  # and options no clip could run with: set-up takes a second
     track = options.track and (is_video(input) or options.sequence)
-    views, fallbacks, unviewed, reader = {}, {}, {}, None
-    if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
-        # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
-        groups = samples_by_size(folder_images(input))
-        views = cameras_for(options, input, groups, log=log, fallbacks=fallbacks, unviewed=unviewed)
-        estimate = views.pop(next(iter(views)))
-        camera = estimate.profile
-    elif is_stream(input):
-        # one connection: the first seconds set the view up, then are run first
-        reader = VideoReader(input)
-        try:
-            images = first_seconds(reader) if options.camera == "auto" else None
-            camera, estimate = camera_for(options, input, images=images, log=log)
-        except BaseException:
-            reader.close()
-            raise
-    else:
-        camera, estimate = camera_for(options, input, log=log)
-    others = {size: e.profile for size, e in views.items()}
+    views, fallbacks, unviewed = {}, {}, {}
+    # a live source is opened once: its first seconds set the view up, then are run first
+    reader = VideoReader(input) if is_stream(input) else None
     try:
+        if options.camera == "auto" and not is_video(input) and Path(input).is_dir():
+            # a folder may mix cameras: a view per image size (camera_<W>x<H>.json beside)
+            groups = samples_by_size(folder_images(input))
+            views = cameras_for(
+                options, input, groups, log=log, fallbacks=fallbacks, unviewed=unviewed
+            )
+            estimate = views.pop(next(iter(views)))
+            camera = estimate.profile
+        else:
+            images = first_seconds(reader) if reader and options.camera == "auto" else None
+            camera, estimate = camera_for(options, input, images=images, log=log)
+        others = {size: e.profile for size, e in views.items()}
         pipe = pipeline_for(options, camera, track=track, cameras=others, no_view=unviewed)
         return run_to_outputs(
             input,
@@ -371,9 +366,8 @@ def run_clip(
             topic=options.topic,
         )
     finally:
-        # once read, the run closes it (a stalled decoder must not be closed under itself)
-        if reader is not None and not reader.iterated:
-            reader.close()
+        if reader is not None:
+            reader.release()
 
 
 def run_to_outputs(
@@ -454,8 +448,8 @@ def run_to_outputs(
             reader.fps if reader is not None else video_fps(src, topic=topic) if video_in else 25.0
         )
     except BaseException:
-        if reader is not None and not reader.iterated:  # refused before it was read
-            reader.close()
+        if reader is not None:  # refused before it was read
+            reader.release()
         raise
     source = open_frames(src, out, topic=topic, reader=reader)
     first = next(source)
@@ -639,14 +633,18 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     """Set the view up again from recent frames; keep the old one if that fails or is less
     sure. Returns the estimate in force."""
     try:
-        frames, derained = rain_cleared(watch.frames, device=pipe.device)
-        new = estimate_camera(frames, focal_px=old.focal_px, lane_width_m=old.target_lane_width_m)
+        new = estimate_in_rain(
+            watch.frames,
+            device=pipe.device,
+            focal_px=old.focal_px,
+            lane_width_m=old.target_lane_width_m,
+        )
     except ClearlaneError:
         return old
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
     # the focal was kept, not given (camera.json's notes say so too)
-    new = new.updated(focal_source=old.focal_source, derained_frames=derained)
+    new = new.updated(focal_source=old.focal_source)
     pipe.set_camera(new.profile)
     files.save_camera(new.profile)
     files.warnings.append(
@@ -800,8 +798,7 @@ def plausibility_warnings(
     med = float(np.median(widths))
     lo, hi = PLAUSIBLE_WIDTH_M
     if isinstance(lane_width_m, int | float) and lane_width_m > 0:
-        k = lane_width_m / LANE_WIDTH_M
-        lo, hi = round(lo * k, 2), round(hi * k, 2)
+        lo, hi = (round(v, 2) for v in width_range_for((lo, hi), lane_width_m))
     if lo <= med <= hi:
         return []
     hint = (

@@ -28,6 +28,7 @@ view from extrinsics) plus what was estimated and how sure it is.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -744,7 +745,14 @@ def _seek_spread(container, stream, n: int, duration_s: float) -> list[np.ndarra
 #: frames, where it put every vanishing point within 0.7 degrees of the dry one (``rrbc_fast``:
 #: 4.3 degrees off in heavy texture rain), at half ``rrbc_fast``'s time.
 SETUP_MODEL = "rrbc_fast_s2"
-_SETUP_NETS: dict = {}  # (model, device) -> Derainer: a re-estimate in rain reuses the session
+
+
+@functools.lru_cache(maxsize=4)
+def _setup_net(model: str, device: str):
+    """The set-up's derainer, kept: a re-estimate in rain reuses its session."""
+    from ..derain.infer import Derainer
+
+    return Derainer(model, lazy=True, device=device)
 
 
 def rain_cleared(
@@ -762,7 +770,6 @@ def rain_cleared(
     the dry one in every case of ``benchmarks/camera_rain.py``. A dry frame costs its
     score (3 ms). Needs no PyTorch (onnxruntime).
     """
-    from ..derain.infer import Derainer
     from ..pipeline import derain_box
     from ..rain.score import default_scorer
 
@@ -772,10 +779,7 @@ def rain_cleared(
         return list(frames), 0
     if 2 * len(rainy) >= len(frames):
         rainy = list(range(len(frames)))
-    key = (model, device)
-    if key not in _SETUP_NETS:
-        _SETUP_NETS[key] = Derainer(model, lazy=True, device=device)
-    net = _SETUP_NETS[key]
+    net = _setup_net(model, device)
     out = list(frames)
     for k in rainy:
         w = frames[k].shape[1]
@@ -793,11 +797,22 @@ def auto_profile(
     topic: str | None = None,
     device: str = "auto",
 ) -> CameraEstimate:
-    """:func:`estimate_camera` on :func:`sample_frames` of a video, log, folder or image,
-    their rain taken out first (:func:`rain_cleared`): what ``--camera auto`` does."""
-    images, derained = rain_cleared(sample_frames(source, n=frames, topic=topic), device=device)
-    est = estimate_camera(images, focal_px=focal_px, hfov_deg=hfov_deg, lane_width_m=lane_width_m)
-    return est.updated(derained_frames=derained)
+    """:func:`estimate_in_rain` on :func:`sample_frames` of a video, log, folder or image:
+    what ``--camera auto`` does."""
+    return estimate_in_rain(
+        sample_frames(source, n=frames, topic=topic),
+        focal_px=focal_px,
+        hfov_deg=hfov_deg,
+        lane_width_m=lane_width_m,
+        device=device,
+    )
+
+
+def estimate_in_rain(frames: list[np.ndarray], *, device: str = "auto", **kw) -> CameraEstimate:
+    """:func:`estimate_camera` (``kw``: its options) on ``frames`` with their rain taken
+    out first (:func:`rain_cleared`); the estimate says how many were derained."""
+    images, derained = rain_cleared(frames, device=device)
+    return estimate_camera(images, **kw).updated(derained_frames=derained)
 
 
 class ViewWatch:

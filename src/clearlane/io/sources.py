@@ -239,6 +239,12 @@ class VideoReader:
     def close(self) -> None:
         self._container.close()
 
+    def release(self) -> None:
+        """Close, unless iteration has begun: from then on the iteration closes the
+        container itself (a decoder stalled on a stream must not be closed under it)."""
+        if not self.iterated:
+            self.close()
+
     def planes(self) -> Iterator[np.ndarray]:
         """The frames as decoded, in order, on this thread, for callers that convert only
         some (with :func:`planes_to_bgr`): (H * 3/2, W) uint8 I420, or (H, W, 3) BGR for a
@@ -301,7 +307,7 @@ class VideoReader:
             yield Frame(i, planes_to_bgr(planes), f"{self._stem}_{i:06d}", stamp_ns=stamp)
 
     def __iter__(self) -> Iterator[Frame]:
-        self.iterated = True  # from now on the iteration closes the container
+        self.iterated = True  # see release()
         return run_ahead(self._frames, buffer=self._buffer, close=self._container.close)
 
 

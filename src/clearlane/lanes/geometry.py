@@ -29,8 +29,13 @@ class PairCheckConfig:
     def for_lane_width(self, lane_width_m: float) -> PairCheckConfig:
         """The same check for roads whose lanes are ``lane_width_m`` wide, not 3.66 m: the
         width range scales with it (``--lane-width``)."""
-        k = lane_width_m / LANE_WIDTH_M
-        return replace(self, width_m=(self.width_m[0] * k, self.width_m[1] * k))
+        return replace(self, width_m=width_range_for(self.width_m, lane_width_m))
+
+
+def width_range_for(range_m: tuple[float, float], lane_width_m: float) -> tuple[float, float]:
+    """A range of lane widths set for 3.66 m lanes, for lanes ``lane_width_m`` wide."""
+    k = lane_width_m / LANE_WIDTH_M
+    return range_m[0] * k, range_m[1] * k
 
 
 @dataclass(frozen=True)
