@@ -26,6 +26,10 @@ look (``--models runs/X/model.onnx --auto-model runs/X/model.onnx``) that is the
 leave-one-look-out test of "rain we did not make". ``--quick`` keeps only the rainy, the
 first model at x0.7 and the auto conditions, 3 TuSimple seeds, and skips the real clip.
 
+``--sets udacity`` scores our own frames alone: a validation for choosing between models
+that never reads an evaluation set. ``--udacity-scale 0.4`` resizes those frames first, so
+that small footage (the TuSimple sample is 0.4-scale) is judged on frames of ours too.
+
 Writes results/rain_lanes[_LOOK].json and results/rain_lanes[_LOOK].png (accuracy against
 rain intensity, a line per condition).
 """
@@ -38,6 +42,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from clearlane.camera.calibration import Calibration
@@ -57,13 +62,19 @@ AUTO = f"auto (x{DEFAULT_SCALE})"
 HIGHWAY_POINTS = [[430, 715], [607, 545], [734, 545], [1022, 715]]
 
 
-def udacity_labels(data: Path, root: Path) -> Path:
+def udacity_labels(data: Path, root: Path, scale: float = 1.0) -> Path:
     """Write the Udacity frames and TuSimple-format reference labels (the detector's answer
-    on the clean frame) under ``root``."""
+    on the clean frame) under ``root``; ``scale`` resizes the frames first (0.4: small
+    footage, as the TuSimple sample is, but our own frames)."""
     u = data / "udacity"
     frames = [(f"test_{p.stem}", read_image(p)) for p in sorted((u / "test_images").glob("*.jpg"))]
     for clip in sorted((u / "clips").glob("*.mp4")):
         frames += [(f.name, f.image) for f in iter_frames(clip) if f.index % 15 == 0]
+    if scale != 1.0:
+        frames = [
+            (n, cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
+            for n, im in frames
+        ]
     pipe = LanePipeline("udacity", track=False)
     lines = []
     for name, img in frames:
@@ -251,6 +262,20 @@ def main() -> None:
             help="the hand-made profiles, or the view set up from each set's own frames "
             "(what a user without a profile gets)",
         )
+        ap.add_argument(
+            "--sets",
+            nargs="+",
+            choices=["tusimple", "udacity"],
+            default=["tusimple", "udacity"],
+            help="udacity alone: our own frames only, a validation that never reads an "
+            "evaluation set (for choosing between models)",
+        )
+        ap.add_argument(
+            "--udacity-scale",
+            type=float,
+            default=1.0,
+            help="resize the Udacity frames by this first (0.4: small footage)",
+        )
 
     args = parse_args(__doc__, repeats=1, models=True, extra=extra)
     data = args.data
@@ -267,21 +292,23 @@ def main() -> None:
         "auto_model": args.auto_model,
         "camera": args.camera,
     }
+    result["udacity_scale"] = args.udacity_scale
     tu_root = data / "tusimple" / "sample512"
-    print("tusimple", file=sys.stderr)
-    result["tusimple"] = score_set(
-        tu_root / "label_data.json",
-        tu_root,
-        camera_of(args.camera, "tusimple", tu_root / "label_data.json", tu_root),
-        levels,
-        seeds,
-        models,
-        derainers,
-        conds,
-        args.look,
-    )
+    if "tusimple" in args.sets:
+        print("tusimple", file=sys.stderr)
+        result["tusimple"] = score_set(
+            tu_root / "label_data.json",
+            tu_root,
+            camera_of(args.camera, "tusimple", tu_root / "label_data.json", tu_root),
+            levels,
+            seeds,
+            models,
+            derainers,
+            conds,
+            args.look,
+        )
     with tempfile.TemporaryDirectory() as tmp:
-        labels = udacity_labels(data, Path(tmp))
+        labels = udacity_labels(data, Path(tmp), args.udacity_scale)
         print("udacity", file=sys.stderr)
         result["udacity"] = score_set(
             labels,
@@ -298,8 +325,9 @@ def main() -> None:
         print("real rain", file=sys.stderr)
         result["real_rain"] = real_rain(data, derainers)
 
+    sets = [k for k in ("tusimple", "udacity") if k in result]
     goals = {}
-    for name in ("tusimple", "udacity"):
+    for name in sets:
         t = result[name]["table"]
         clean, rainy = t["clean"]["none"]["ego_accuracy"], t["heavy"]["rainy"]["ego_accuracy"]
         lost = clean - rainy
@@ -320,10 +348,12 @@ def main() -> None:
         if args.look == "streaks" and not args.quick
         else (f"rain_lanes_{args.look}" + ("_quick" if args.quick else ""))
     ) + ("_camera_auto" if args.camera == "auto" else "")
+    stem += "" if args.udacity_scale == 1.0 else f"_udacity_x{args.udacity_scale:g}"
+    stem += "" if len(sets) == 2 else f"_{sets[0]}_only"
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2))
-    plot(args.out / f"{stem}.png", {k: result[k] for k in ("tusimple", "udacity")})
+    plot(args.out / f"{stem}.png", {k: result[k] for k in sets})
 
-    for name in ("tusimple", "udacity"):
+    for name in sets:
         t = result[name]["table"]
         print(f"\n## {name}: ego-lane accuracy / found rate / PSNR-Y (dB) of the detector's input")
         conds = list(t["heavy"])

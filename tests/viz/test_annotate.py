@@ -28,3 +28,22 @@ def test_text_box_darkens_behind_white_text_and_clips_at_the_edge():
     assert box.min() < 100  # darkened (and no outline pixels needed)
     assert box.max() > 240  # white text on it (anti-aliased)
     assert np.all(img[-5:] == 200)  # below the box untouched
+
+
+def test_an_implausible_pair_is_greyed_and_says_why():
+    import dataclasses
+
+    from clearlane.viz.annotate import IMPLAUSIBLE_COLOUR
+
+    frame = render_camera_road()
+    lanes = LanePipeline(synthetic_profile(), track=False).process(frame)
+    bad = dataclasses.replace(lanes, plausible=False, status="width 6.61 m outside 2.5-5.0 m")
+    good, grey = annotate(frame, lanes), annotate(frame, bad)
+    mid = np.mean([lanes.left_image[-1], lanes.right_image[-1]], axis=0).astype(int)
+    x, y = int(mid[0]), int(mid[1]) - 5
+    # green tint for the trusted pair; the grey one shifts no channel towards green
+    assert good[y, x, 1] > good[y, x, 0] + 20
+    tint = grey[y, x].astype(int) - frame[y, x].astype(int)
+    assert max(tint) - min(tint) <= 0.35 * (max(IMPLAUSIBLE_COLOUR) - min(IMPLAUSIBLE_COLOUR)) + 8
+    # and the status box grows by the reason's line
+    assert (grey[:80] != good[:80]).any()

@@ -109,3 +109,23 @@ def test_inlined_data_cannot_end_the_script_element(tmp_path, monkeypatch):
     assert "</script><!--" not in script.split("</script>", 1)[0]
     assert "\\u003c/script\\u003e\\u003c!--\\u0026" in script
     assert json.loads('"\\u003c/script\\u003e"') == "</script>"  # the same value in JS
+
+
+def test_gallery_captions_say_why_a_pair_is_implausible_or_missing(tmp_path):
+    import cv2
+
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    recs = [
+        {"name": "a", "found": True, "plausible": True, "width_m": 3.6, "status": ""},
+        {"name": "b", "found": True, "plausible": False, "width_m": 6.6, "status": "width 6.6 m"},
+        {"name": "c", "found": False, "plausible": True, "status": "no view for 800x600"},
+    ]
+    for r in recs:
+        cv2.imwrite(str(shots / f"{r['name']}_lanes.jpg"), np.zeros((20, 40, 3), np.uint8))
+    summary = {"input": "shots", "tracking": False, "outputs": {"images": str(shots)}}
+    html = write_report(tmp_path / "report", summary, recs).read_text()
+    caps = [c.split("</figcaption>")[0] for c in html.split("<figcaption>")[1:]]
+    assert caps[0] == "a: lanes found, width 3.60 m"
+    assert caps[1].startswith("b: lanes found (implausible: width 6.6 m)")
+    assert caps[2] == "c: not found (no view for 800x600)"

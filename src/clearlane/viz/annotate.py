@@ -13,6 +13,9 @@ ORIGIN_COLOURS = {  # BGR
     Origin.PREDICTED: (0, 170, 255),
     Origin.NONE: (0, 0, 255),
 }
+# a pair that failed its sanity check (width or parallelism off) is drawn, but greyed:
+# green on a pair two lanes wide told users the view was right when it was not
+IMPLAUSIBLE_COLOUR = (150, 150, 150)
 
 
 def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: float) -> None:
@@ -43,7 +46,8 @@ def annotate(
     image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35, px_scale: float = 1.0
 ) -> np.ndarray:
     """The frame with the lane area filled, its lines drawn, the lines beyond it thinner
-    (cyan when measured, orange while predicted), and a status text.
+    (cyan when measured, orange while predicted), and a status text. A pair that failed
+    its sanity check (``lanes.plausible`` False) is filled grey and says why.
 
     Args:
         image: (H, W, 3) uint8 BGR frame the lanes were detected on.
@@ -55,7 +59,7 @@ def annotate(
         A new (H, W, 3) uint8 image.
     """
     out = image.copy()
-    colour = ORIGIN_COLOURS[lanes.origin]
+    colour = ORIGIN_COLOURS[lanes.origin] if lanes.plausible else IMPLAUSIBLE_COLOUR
     scale = max(0.45, image.shape[1] / 1600)
 
     def px(line: np.ndarray) -> np.ndarray:
@@ -101,6 +105,8 @@ def annotate(
         ]
     else:
         status = ["no lane"]
+    if not lanes.plausible and lanes.status:
+        status.append(f"implausible: {lanes.status}")
     total = sum(lanes.timings_ms.values())
     status.append(
         f"#{lanes.frame_index}  {lanes.origin.value}  conf {lanes.confidence:.2f}  "

@@ -190,6 +190,11 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
             f'<figure><a href="{html.escape(t)}"><img src="{html.escape(t)}" alt=""></a>'
             f"<figcaption>{html.escape(str(r.get('name')))}: "
             f"{'lanes found' if r.get('found') else 'not found'}"
+            + (
+                f" ({'implausible: ' if r.get('found') else ''}{html.escape(r['status'])})"
+                if r.get("status") and (not r.get("found") or r.get("plausible") is False)
+                else ""
+            )
             + (f", width {r['width_m']:.2f} m" if r.get("width_m") is not None else "")
             + (f", offset {r['offset_m']:.2f} m" if r.get("offset_m") is not None else "")
             + "</figcaption></figure>"
