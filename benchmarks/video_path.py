@@ -10,9 +10,9 @@ On udacity/clips/project_video_short.mp4 (200 frames, 1280x720), in one process,
   kB per frame and the Y-PSNR of the decoded video against the frames drawn (quality);
 - end to end through the library (what the commands run), the rows taking turns in each
   repeat: ``detect`` with the annotated video, with ``--video-scale 0.5``, with
-  ``--no-video``; ``run --derain rrbc_fast`` (side by side video and report); ``run`` with
-  its default ``auto`` on this dry clip; and, as the yardstick, the naive pipeline (below),
-  with each row's ratio to it;
+  ``--no-video``; ``run --derain rrbc_fast`` and ``rrbc_fast_s2`` (side by side video
+  and report); ``run`` with its default ``auto`` on this dry clip; and, as the yardstick,
+  the naive pipeline (below), with each row's ratio to it;
 - scaling: the same clip resized to 640x360, 1920x1080 and 3840x2160 (60 frames each),
   ``detect`` with video in a fresh process each: frames/s, ms per stage and peak memory;
   and clip length: the clip looped to 720 and 2880 frames, peak memory of ``detect``.
@@ -240,6 +240,9 @@ def main() -> None:
             ),
             "run --derain rrbc_fast (panels + report)": RunOptions(
                 camera="udacity", derain="rrbc_fast"
+            ),
+            "run --derain rrbc_fast_s2 (the default model; panels + report)": RunOptions(
+                camera="udacity", derain="rrbc_fast_s2"
             ),
             "run (auto, dry clip; panels + report)": RunOptions(camera="udacity"),
         }

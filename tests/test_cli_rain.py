@@ -239,7 +239,7 @@ def test_models_lists_the_shipped_models_with_the_default_marked():
     assert res.returncode == 0, res.stderr
     cards = json.loads(res.stdout)
     assert cards and all("name" in c for c in cards)
-    assert [c["name"] for c in cards if c["default"]] == ["rrbc_fast"]
+    assert [c["name"] for c in cards if c["default"]] == ["rrbc_fast_s2"]
     for c in cards:
         assert c["parameters"] > 0 and c["ms_640x360"] > 0 and c["trained_steps"] > 0
     table = run("models")

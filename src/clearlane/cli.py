@@ -217,7 +217,7 @@ _RUN = RunOptions()  # the run defaults (the pipeline's among them), likewise
 
 DERAIN_HELP = (
     "none | auto (derain only frames the rain score calls rainy) | a bundled model "
-    "(rrbc_fast, ...) | FILE.onnx"
+    "(rrbc_fast_s2, rrbc_fast, ...) | FILE.onnx"
 )
 
 

@@ -24,6 +24,9 @@ CAMERAS = [
     (3.0, 0.0, 1000.0, 1.5, 0),
     (5.0, 2.0, 900.0, 1.3, 60),
     (1.5, -3.0, 1100.0, 1.8, 0),
+    # mounted high (a truck or bus cab): each lane looks narrower than the first guess
+    (4.0, 1.0, 1000.0, 2.6, 0),
+    (6.0, -1.0, 950.0, 3.0, 40),
 ]
 
 
@@ -275,3 +278,12 @@ def test_an_estimate_changed_after_the_fact_keeps_its_notes_in_step():
     kept = est.updated(focal_source="ASSUMED 60 deg field of view")
     assert kept.profile.notes["focal_source"] == "ASSUMED 60 deg field of view"
     assert kept.profile.notes["pitch_deg"] == est.to_dict()["pitch_deg"]
+
+
+def test_a_high_camera_seen_in_rain_keeps_the_pair_first_measured():
+    """Rain residue leaves lines a quarter of a lane out, so the doubled-height check is
+    skipped when the frames were rainy: the known cost is a high camera's half height."""
+    frames = frames_of(4.0, 1.0, 1000.0, 2.6, 0)
+    assert estimate_camera(frames, focal_px=1000.0).height_m == pytest.approx(2.6, rel=0.05)
+    wet = estimate_camera(frames, focal_px=1000.0, rain_seen=True)
+    assert wet.height_m == pytest.approx(1.3, rel=0.1)

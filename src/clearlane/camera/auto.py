@@ -20,7 +20,9 @@ most of the geometry the bird's-eye view needs (chapter Sect. 3.2.1, Eq. 20-22):
    then nudged until the left and right lines come out parallel on the road (from the
    lines' image points, so the search needs no new detection).
 6. **Metric scale**: the camera height is whatever makes the median lane width the
-   standard ``lane_width_m`` (3.66 m, a 12 ft US lane).
+   standard ``lane_width_m`` (3.66 m, a 12 ft US lane). A camera mounted high can make
+   the first pair two lanes wide; the doubled height is tried, and kept when it finds a
+   lane-wide pair as often and more surely (not in rain, whose residue misleads it).
 
 The result is an ordinary :class:`~clearlane.camera.profile.CameraProfile` (ideal pinhole,
 view from extrinsics) plus what was estimated and how sure it is.
@@ -430,6 +432,7 @@ def estimate_camera(
     hfov_deg: float | None = None,
     lane_width_m: float = LANE_WIDTH_M,
     name: str = AUTO_NAME,
+    rain_seen: bool = False,
 ) -> CameraEstimate:
     """Set up a camera profile from frames of one camera (see the module docstring).
 
@@ -439,6 +442,8 @@ def estimate_camera(
         focal_px: the focal length if known; else from ``hfov_deg`` (not both); else 60
             degrees.
         lane_width_m: the lane width the metric scale is set from.
+        rain_seen: some frames were rainy (and derained): the check for a camera mounted
+            high, which rain residue misleads, is skipped.
 
     Raises:
         ClearlaneError: no frames, mixed sizes, or too few road lines to set up.
@@ -525,6 +530,8 @@ def estimate_camera(
         med = float(np.median([ln.width_m for ln in found]))
         height *= lane_width_m / med
         measured = lane_width_m
+        if not rain_seen:
+            height, found = _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m)
         prof = _profile((w, h), f, pitch, yaw, height, bottom, lane_width_m=lane_width_m, name=name)
     found_share = len(found) / len(frames)
     # unmeasured parallelism is no evidence either way
@@ -554,6 +561,40 @@ def estimate_camera(
         target_lane_width_m=lane_width_m,
     )
     return est.updated()
+
+
+def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
+    """(height, found) after asking whether the pair measured was two lanes wide.
+
+    The first detection looks for lines half a lane either side of the camera at the
+    guessed height. From a camera mounted well above it (a truck or bus cab, 2.5 m and up)
+    every lane looks narrower than expected, and the pair chosen can be one ego line and
+    the line a lane beyond the other: the height came out at half (2.6 m read as 1.27 m
+    on our synthetic roads). So the doubled height is tried. It stands when there the
+    detector finds a pair a lane wide in as many frames, and more surely than at the
+    height measured: then the first pair spanned that lane and the next. From a camera
+    at the guessed height, the doubled one looks for lines a quarter of a real lane out;
+    on our dry road sets it found the real pair, two "lanes" wide, and was refused.
+    Rain residue does leave lines there (derained Udacity and P1 frames doubled in 10 of
+    20 set-ups), so the caller skips this when it saw rain.
+    """
+    alt = 2.0 * height
+    if alt > HEIGHT_RANGE_M[1]:
+        return height, found
+    _, doubled = detect(pitch, yaw, alt)
+    if len(doubled) < max(3, len(found)):
+        return height, found
+    med = float(np.median([ln.width_m for ln in doubled]))
+    if not 0.85 <= med / lane_width_m <= 1.15:
+        return height, found
+    _, here = detect(pitch, yaw, height)
+
+    def sureness(lanes):
+        return float(np.median([ln.confidence for ln in lanes])) if lanes else 0.0
+
+    if sureness(doubled) <= sureness(here):
+        return height, found
+    return alt * lane_width_m / med, doubled
 
 
 def check_hints(
@@ -812,7 +853,7 @@ def estimate_in_rain(frames: list[np.ndarray], *, device: str = "auto", **kw) ->
     """:func:`estimate_camera` (``kw``: its options) on ``frames`` with their rain taken
     out first (:func:`rain_cleared`); the estimate says how many were derained."""
     images, derained = rain_cleared(frames, device=device)
-    return estimate_camera(images, **kw).updated(derained_frames=derained)
+    return estimate_camera(images, rain_seen=derained > 0, **kw).updated(derained_frames=derained)
 
 
 class ViewWatch:

@@ -14,8 +14,11 @@ import numpy as np
 
 from ..errors import ClearlaneError
 
-#: The model ``run`` and ``--derain auto`` use unless told otherwise.
-DEFAULT_MODEL = "rrbc_fast"
+#: The model ``run``, ``derain`` and ``--derain auto`` use unless told otherwise. Chosen on
+#: our own frames alone (session 14, ``rain_lanes.py --sets udacity`` at full and 0.4
+#: scale): under ``auto`` it kept as many lanes as ``rrbc_fast`` or more in every look and
+#: strength but light texture, at half its time (docs/benchmarks.md).
+DEFAULT_MODEL = "rrbc_fast_s2"
 #: ``clearlane derain``'s heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
 #: Set on our own looks (session 11): light rain and the chapter's streaks stay under 4,
@@ -72,7 +75,7 @@ class Derainer:
 
     def __init__(
         self,
-        model: str | Path = "rrbc_fast",
+        model: str | Path = DEFAULT_MODEL,
         *,
         threads: int | None = None,
         tile_px: int = 1280,
@@ -326,7 +329,7 @@ class Derainer:
         return out
 
 
-def derain_image(image: np.ndarray, model: str | Path = "rrbc_fast") -> np.ndarray:
+def derain_image(image: np.ndarray, model: str | Path = DEFAULT_MODEL) -> np.ndarray:
     """One-off convenience: load ``model`` and derain ``image``."""
     return Derainer(model)(image)
 

@@ -332,7 +332,8 @@ class RainFlicker:
     docs/benchmarks.md (issue 12, session 12).
 
     Args:
-        model: the derainer whose rain layer is read (the numbers hold for ``rrbc_fast``).
+        model: the derainer whose rain layer is read (the numbers hold for ``rrbc_fast``,
+            which stays the cue's own network whichever model the pipeline derains with).
         width_px: both frames are resized to this width first.
         max_correlation: P(rain) is 0.5 at this correlation, and rises as it falls.
         min_logit: the gate asks the cue only about frames whose single-frame logit is at
