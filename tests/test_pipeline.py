@@ -132,6 +132,31 @@ def test_auto_on_video_checks_doubtful_scores_with_the_flicker_unless_told_not_t
     assert LanePipeline("udacity", derain="auto", rain_every=1).rain_gate.flicker is None
 
 
+def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
+    from clearlane.derain.infer import HEAVY_RAIN_LEVELS
+    from clearlane.rain.looks import apply_looks, look_preset
+    from clearlane.runner import RunOptions, pipeline_for
+
+    for derain in ("auto", "rrbc_fast_s2"):
+        assert (
+            LanePipeline("udacity", derain=derain).derainer.heavy_rain_levels == HEAVY_RAIN_LEVELS
+        )
+        off = LanePipeline("udacity", derain=derain, derain_heavy_pass=False)
+        assert off.derainer.heavy_rain_levels is None
+    off = pipeline_for(RunOptions(camera="udacity", heavy_pass=False), "udacity", track=False)
+    assert off.derainer.heavy_rain_levels is None
+    own = Derainer("rrbc_fast_s2")  # a network passed in keeps its own setting
+    assert LanePipeline("udacity", derain=own).derainer is own
+    # heavy texture rain opens the gate: the derained frames differ; a clean one does not
+    f = frame.astype(np.float32) / 255
+    wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(3))
+    wet = np.round(wet * 255).astype(np.uint8)
+    one = LanePipeline("udacity", track=False, derain="rrbc_fast_s2", derain_heavy_pass=False)
+    two = LanePipeline("udacity", track=False, derain="rrbc_fast_s2")
+    assert not np.array_equal(one.process_frame(wet)[1], two.process_frame(wet)[1])
+    assert np.array_equal(one.process_frame(frame)[1], two.process_frame(frame)[1])
+
+
 def test_run_is_a_generator_of_frame_results_in_order(samples):
     pipe = LanePipeline("udacity")
     gen = pipe.run(iter_frames(samples / "udacity_clip.mp4"))

@@ -339,6 +339,13 @@ FlickerOpt = Annotated[
         "(faint rain flickers between frames).",
     ),
 ]
+HeavyPassOpt = Annotated[
+    bool,
+    typer.Option(
+        "--heavy-pass/--one-pass",
+        help="In heavy rain, take out what a half-size pass finds first (1.25 passes).",
+    ),
+]
 CompareOpt = Annotated[
     bool, typer.Option("--compare/--lanes-only", help="Video/images as input | derained | lanes.")
 ]
@@ -372,6 +379,7 @@ def run(
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
     rain_flicker: FlickerOpt = _RUN.rain_flicker,
+    heavy_pass: HeavyPassOpt = _RUN.heavy_pass,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -469,6 +477,7 @@ def batch(
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
     rain_flicker: FlickerOpt = _RUN.rain_flicker,
+    heavy_pass: HeavyPassOpt = _RUN.heavy_pass,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -605,6 +614,7 @@ def eval_lanes(
     model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = DEFAULT_MODEL,
     region: Annotated[str, typer.Option(help="road | full")] = _RUN.region,
     scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = _RUN.scale,
+    heavy_pass: HeavyPassOpt = _RUN.heavy_pass,
     rain: Annotated[
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
@@ -1004,13 +1014,7 @@ def derain(
     model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = DEFAULT_MODEL,
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
     device: DeviceOpt = "auto",
-    heavy_pass: Annotated[
-        bool,
-        typer.Option(
-            "--heavy-pass/--one-pass",
-            help="In heavy rain, take out what a half-size pass finds first (1.25 passes).",
-        ),
-    ] = True,
+    heavy_pass: HeavyPassOpt = True,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path

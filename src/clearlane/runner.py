@@ -103,9 +103,9 @@ class RunOptions:
             model or an ``.onnx`` file (every frame).
         model: the model ``auto`` uses.
         device: where the network runs (``auto``, ``cpu``, ``cuda``).
-        region, scale, rain_every, rain_flicker: as
+        region, scale, rain_every, rain_flicker, heavy_pass: as
             :class:`~clearlane.pipeline.LanePipeline`'s ``derain_region``, ``derain_scale``,
-            ``rain_every`` and ``rain_flicker``.
+            ``rain_every``, ``rain_flicker`` and ``derain_heavy_pass``.
         camera: ``auto`` (the view from the footage), a bundled profile or a profile file.
         focal_px, hfov_deg, lane_width_m: what ``auto`` may be told.
         lines_beyond: lines to find beyond each ego line (progressive method; see
@@ -127,6 +127,7 @@ class RunOptions:
     scale: float = _PIPE["derain_scale"]
     rain_every: int = _PIPE["rain_every"]
     rain_flicker: bool = _PIPE["rain_flicker"]
+    heavy_pass: bool = _PIPE["derain_heavy_pass"]
     camera: str = "auto"
     focal_px: float | None = None
     hfov_deg: float | None = None
@@ -280,6 +281,7 @@ def pipeline_for(
         derain_scale=options.scale,
         rain_every=options.rain_every,
         rain_flicker=options.rain_flicker,
+        derain_heavy_pass=options.heavy_pass,
         cameras=dict(cameras or {}),
         no_view=dict(no_view or {}),
     )

@@ -575,8 +575,9 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
     height measured: then the first pair spanned that lane and the next. From a camera
     at the guessed height, the doubled one looks for lines a quarter of a real lane out;
     on our dry road sets it found the real pair, two "lanes" wide, and was refused.
-    Rain residue does leave lines there (derained Udacity and P1 frames doubled in 10 of
-    20 set-ups), so the caller skips this when it saw rain.
+    Rain residue does leave lines there (derained Udacity, P1 and TuSimple frames doubled
+    in 11 of 30 set-ups before the confidence test), so the caller skips this when it saw
+    rain.
     """
     alt = 2.0 * height
     if alt > HEIGHT_RANGE_M[1]:

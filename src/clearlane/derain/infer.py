@@ -209,16 +209,20 @@ class Derainer:
         there averages more than ``heavy_rain_levels`` grey levels (heavy rain), that
         layer is taken out and the full-size pass runs on the rest, else the full-size
         pass runs on the image as it is. It costs 1.25 passes."""
+        coarse = self._heavy_layer(rgb)
+        return self._derain_once(rgb if coarse is None else np.clip(rgb - coarse, 0.0, 1.0))
+
+    def _heavy_layer(self, rgb: np.ndarray) -> np.ndarray | None:
+        """The half-size pass's rain layer, at full size, when it finds heavy rain
+        (:meth:`derain_float`); None without ``heavy_rain_levels`` or below them."""
         h, w = rgb.shape[:2]
         if self.heavy_rain_levels is None or min(h, w) < 4 * self.margin_px:
-            return self._derain_once(rgb)
+            return None
         small = cv2.resize(rgb, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
         coarse = cv2.resize(
             small - self._derain_once(small), (w, h), interpolation=cv2.INTER_LINEAR
         )
-        if float(np.abs(coarse).mean()) * 255 <= self.heavy_rain_levels:
-            return self._derain_once(rgb)
-        return self._derain_once(np.clip(rgb - coarse, 0.0, 1.0))
+        return coarse if float(np.abs(coarse).mean()) * 255 > self.heavy_rain_levels else None
 
     def _derain_once(self, rgb: np.ndarray) -> np.ndarray:
         h, w = rgb.shape[:2]
@@ -276,15 +280,20 @@ class Derainer:
         if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
             raise ClearlaneError(f"rain_layer needs (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}")
         h, w = a.shape[:2]
-        one_pass = self.heavy_rain_levels is None
-        if one_pass and 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
+
+        def as_float() -> np.ndarray:
+            x = a.astype(np.float32) / 255.0
+            return np.ascontiguousarray(x[..., ::-1]) if self.rgb else x
+
+        x = as_float() if self.heavy_rain_levels is not None else None
+        coarse = None if x is None else self._heavy_layer(x)
+        # light rain and dry frames (the gate closed) take the one-blob path as well
+        if coarse is None and 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
             blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
             rain = (blob - self._run(blob))[0]
             return cv2.merge(list(rain[::-1] if self.rgb else rain))
-        x = a.astype(np.float32) / 255.0
-        if self.rgb:
-            x = np.ascontiguousarray(x[..., ::-1])
-        rain = x - self.derain_float(x)
+        x = as_float() if x is None else x
+        rain = x - self._derain_once(x if coarse is None else np.clip(x - coarse, 0.0, 1.0))
         return np.ascontiguousarray(rain[..., ::-1] if self.rgb else rain)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
