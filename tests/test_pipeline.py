@@ -145,6 +145,8 @@ def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
         assert off.derainer.heavy_rain_levels is None
     off = pipeline_for(RunOptions(camera="udacity", heavy_pass=False), "udacity", track=False)
     assert off.derainer.heavy_rain_levels is None
+    assert LanePipeline("udacity", derain="auto", track=True).derainer.heavy_probe_every == 8
+    assert LanePipeline("udacity", derain="auto", track=False).derainer.heavy_probe_every == 1
     own = Derainer("rrbc_fast_s2")  # a network passed in keeps its own setting
     assert LanePipeline("udacity", derain=own).derainer is own
     # heavy texture rain opens the gate: the derained frames differ; a clean one does not

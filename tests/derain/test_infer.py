@@ -232,3 +232,23 @@ def test_the_heavy_pass_takes_out_heavy_rain_better_and_leaves_light_rain_alone(
     assert np.abs(back - heavy(downpour).astype(float)).mean() < 1.0
     with pytest.raises(ClearlaneError, match="heavy_rain_levels"):
         Derainer("rrbc_fast", heavy_rain_levels=-1)
+
+
+def test_a_dry_verdict_of_the_heavy_pass_stands_for_the_frames_asked(monkeypatch):
+    net = Derainer("rrbc_fast_s2", heavy_rain_levels=10.0, heavy_probe_every=3)
+    calls = []
+    real = net._heavy_layer
+    monkeypatch.setattr(net, "_heavy_layer", lambda x: calls.append(1) or real(x))
+    dry = np.full((96, 128, 3), 120, np.uint8)
+    for _ in range(7):
+        net.rain_layer(dry)
+    assert len(calls) == 3  # frames 0, 3 and 6
+    # an open gate is asked on every frame: its layer is needed anyway
+    calls.clear()
+    monkeypatch.setattr(net, "_heavy_layer", lambda x: calls.append(1) or np.zeros_like(x))
+    net._probe_in = 0
+    for _ in range(4):
+        net.rain_layer(dry)
+    assert len(calls) == 4
+    with pytest.raises(ClearlaneError, match="heavy_probe_every"):
+        Derainer("rrbc_fast_s2", heavy_probe_every=0)

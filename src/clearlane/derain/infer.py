@@ -68,6 +68,10 @@ class Derainer:
         device: ``auto`` (CUDA where this onnxruntime has it, else the CPU), ``cpu`` or
             ``cuda`` (see :func:`clearlane.device.providers`); ``providers`` says what the
             session took.
+        heavy_rain_levels: the heavy-rain pass's gate (:meth:`derain_float`); None: one
+            pass.
+        heavy_probe_every: :meth:`rain_layer` on video: after the half-size pass finds no
+            heavy rain, the next this-many-minus-one calls skip it (1: every call asks).
 
     Raises:
         ClearlaneError: missing or corrupt model or metadata.
@@ -82,12 +86,17 @@ class Derainer:
         lazy: bool = False,
         device: str = "auto",
         heavy_rain_levels: float | None = None,
+        heavy_probe_every: int = 1,
     ) -> None:
         from ..device import providers
 
         if heavy_rain_levels is not None and not 0 <= heavy_rain_levels <= 255:
             raise ClearlaneError(f"heavy_rain_levels {heavy_rain_levels}: use 0..255 or None")
         self.heavy_rain_levels = heavy_rain_levels
+        if not isinstance(heavy_probe_every, int) or heavy_probe_every < 1:
+            raise ClearlaneError(f"heavy_probe_every {heavy_probe_every}: use an integer >= 1")
+        self.heavy_probe_every = heavy_probe_every
+        self._probe_in = 0  # rain_layer calls left before the half-size pass looks again
 
         providers(device)  # an unknown device, or cuda where there is none, fails here
         self.device = device
@@ -285,8 +294,15 @@ class Derainer:
             x = a.astype(np.float32) / 255.0
             return np.ascontiguousarray(x[..., ::-1]) if self.rgb else x
 
-        x = as_float() if self.heavy_rain_levels is not None else None
+        # In video the verdict "no heavy rain" is kept for heavy_probe_every frames: the
+        # half-size pass and the float copy it needs cost a dry run a third of its time.
+        # Where the gate opens it is asked on every frame (its layer is used anyway).
+        probe = self.heavy_rain_levels is not None and self._probe_in <= 0
+        self._probe_in -= 1
+        x = as_float() if probe else None
         coarse = None if x is None else self._heavy_layer(x)
+        if probe and coarse is None:
+            self._probe_in = self.heavy_probe_every - 1
         # light rain and dry frames (the gate closed) take the one-blob path as well
         if coarse is None and 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
             blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
