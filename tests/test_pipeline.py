@@ -145,8 +145,6 @@ def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
         assert off.derainer.heavy_rain_levels is None
     off = pipeline_for(RunOptions(camera="udacity", heavy_pass=False), "udacity", track=False)
     assert off.derainer.heavy_rain_levels is None
-    assert LanePipeline("udacity", derain="auto", track=True).derainer.heavy_probe_every == 8
-    assert LanePipeline("udacity", derain="auto", track=False).derainer.heavy_probe_every == 1
     own = Derainer("rrbc_fast_s2")  # a network passed in keeps its own setting
     assert LanePipeline("udacity", derain=own).derainer is own
     # heavy texture rain opens the gate: the derained frames differ; a clean one does not
@@ -181,21 +179,34 @@ def test_the_network_running_a_frame_ahead_changes_nothing_but_the_time(samples)
     # rainy frames of a clip: run() prepares each next frame's deraining on a worker
     # thread; the lanes must be those of the plain frame-by-frame loop, in order
     from clearlane.io.sources import Frame
+    from clearlane.rain.looks import apply_looks, look_preset
+
+    def texture(img, seed):  # heavy: opens the heavy-rain pass's gate
+        f = img.astype(np.float32) / 255
+        wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(seed))
+        return np.round(wet * 255).astype(np.uint8)
 
     frames = [
-        Frame(f.index, synthesize(f.image, "heavy", seed=f.index).rainy, f.name)
+        Frame(
+            f.index,
+            texture(f.image, f.index)
+            if f.index % 3 == 2
+            else synthesize(f.image, "heavy", seed=f.index).rainy,
+            f.name,
+        )
         for f in iter_frames(samples / "udacity_clip.mp4")
         if f.index < 8
     ]
-    plain = LanePipeline("udacity", derain="rrbc_fast")
-    want = [plain.process_frame(f.image, f.index)[0] for f in frames]
-    ahead = LanePipeline("udacity", derain="rrbc_fast")
-    got = list(ahead.run(frames))
-    assert [r.frame.index for r in got] == list(range(8))
-    for w, g in zip(want, got):
-        assert g.lanes.derained and g.derained_image is not None
-        np.testing.assert_allclose(g.lanes.left.coeffs, w.left.coeffs, rtol=1e-9, atol=1e-9)
-        assert g.lanes.offset_m == pytest.approx(w.offset_m)
+    for model in ("rrbc_fast", "rrbc_fast_s2"):
+        plain = LanePipeline("udacity", derain=model)
+        want = [plain.process_frame(f.image, f.index) for f in frames]
+        ahead = LanePipeline("udacity", derain=model)
+        got = list(ahead.run(frames))
+        assert [r.frame.index for r in got] == list(range(8))
+        for (w, w_img), g in zip(want, got):
+            assert g.lanes.derained and g.derained_image is not None
+            np.testing.assert_array_equal(g.derained_image, w_img)
+            assert g.lanes.offset_m == pytest.approx(w.offset_m)
 
 
 def test_a_refused_frame_in_the_prepared_stage_reaches_the_caller(frame):

@@ -67,11 +67,6 @@ class _Workers:
             t.join(timeout_s)
 
 
-#: Video: frames a "no heavy rain" verdict of the heavy-rain pass stands for (the
-#: half-size pass and its float copy cost a dry ``run --derain`` a third of its time).
-HEAVY_PROBE_EVERY = 8
-
-
 @dataclass(frozen=True)
 class Prepared:
     """A frame's stages before detection (:meth:`LanePipeline.prepare`).
@@ -160,8 +155,6 @@ class LanePipeline:
             pass (:data:`~clearlane.derain.infer.HEAVY_RAIN_LEVELS`; 1.25 passes). On our
             own frames, heavy texture rain: ego accuracy 0.773 -> 0.835 with
             ``rrbc_fast_s2`` (0.4-scale frames 0.795 -> 0.849), clean frames unchanged.
-            On video (``track``) a verdict of no heavy rain stands for
-            :data:`HEAVY_PROBE_EVERY` frames.
             A :class:`Derainer` passed as ``derain`` keeps its own setting.
         derain_region: ``"road"`` derains only the box the bird's-eye view reads,
             ``"full"`` the whole frame.
@@ -241,11 +234,7 @@ class LanePipeline:
             self.camera = CameraProfile.load(self.camera)
         self.rain_gate: RainGate | None = None
         self.derainer: Derainer | None = None
-        heavy = {
-            "heavy_rain_levels": HEAVY_RAIN_LEVELS if self.derain_heavy_pass else None,
-            # a video's rain changes over seconds, unrelated images' from one to the next
-            "heavy_probe_every": HEAVY_PROBE_EVERY if self.track else 1,
-        }
+        heavy = {"heavy_rain_levels": HEAVY_RAIN_LEVELS if self.derain_heavy_pass else None}
         if isinstance(self.derain, Derainer):
             self.derainer = self.derain
         elif self.derain == "auto":

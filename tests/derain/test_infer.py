@@ -234,21 +234,22 @@ def test_the_heavy_pass_takes_out_heavy_rain_better_and_leaves_light_rain_alone(
         Derainer("rrbc_fast", heavy_rain_levels=-1)
 
 
-def test_a_dry_verdict_of_the_heavy_pass_stands_for_the_frames_asked(monkeypatch):
-    net = Derainer("rrbc_fast_s2", heavy_rain_levels=10.0, heavy_probe_every=3)
-    calls = []
-    real = net._heavy_layer
-    monkeypatch.setattr(net, "_heavy_layer", lambda x: calls.append(1) or real(x))
-    dry = np.full((96, 128, 3), 120, np.uint8)
-    for _ in range(7):
-        net.rain_layer(dry)
-    assert len(calls) == 3  # frames 0, 3 and 6
-    # an open gate is asked on every frame: its layer is needed anyway
-    calls.clear()
-    monkeypatch.setattr(net, "_heavy_layer", lambda x: calls.append(1) or np.zeros_like(x))
-    net._probe_in = 0
-    for _ in range(4):
-        net.rain_layer(dry)
-    assert len(calls) == 4
-    with pytest.raises(ClearlaneError, match="heavy_probe_every"):
-        Derainer("rrbc_fast_s2", heavy_probe_every=0)
+def test_the_pipelines_heavy_pass_matches_the_derain_commands():
+    """rain_layer (uint8 BGR, the half-size copy as one blob) and derain_float (float RGB)
+    open the gate on the same frames and take out about the same rain."""
+    import clearlane as cl
+    from clearlane.rain.looks import apply_looks, look_preset
+
+    net = Derainer("rrbc_fast_s2", heavy_rain_levels=10.0)
+    frame = cv2.imread(str(next(iter(sorted(cl.sample("frames").glob("*.jpg"))))))
+    dry = cv2.resize(frame, (320, 180), interpolation=cv2.INTER_AREA)
+    f = dry.astype(np.float32) / 255
+    wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(3))
+    wet = np.round(wet * 255).astype(np.uint8)
+    for img in (dry, wet):
+        x = np.ascontiguousarray(img[..., ::-1].astype(np.float32) / 255)
+        gate = net._heavy_layer(img) is not None
+        assert gate == (net._heavy_layer(x) is not None)
+        ref = (x - net.derain_float(x))[..., ::-1]
+        assert np.abs(net.rain_layer(img) - ref).max() < 0.02
+    assert net._heavy_layer(wet) is not None and net._heavy_layer(dry) is None

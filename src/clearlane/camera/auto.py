@@ -583,19 +583,20 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
     if alt > HEIGHT_RANGE_M[1]:
         return height, found
     _, doubled = detect(pitch, yaw, alt)
-    if len(doubled) < max(3, len(found)):
+    if len(doubled) < 3:
         return height, found
     med = float(np.median([ln.width_m for ln in doubled]))
-    if not 0.85 <= med / lane_width_m <= 1.15:
+    new_height = alt * lane_width_m / med
+    if not 0.85 <= med / lane_width_m <= 1.15 or new_height > HEIGHT_RANGE_M[1]:
         return height, found
-    _, here = detect(pitch, yaw, height)
+    _, here = detect(pitch, yaw, height)  # only now: most set-ups never get this far
 
     def sureness(lanes):
         return float(np.median([ln.confidence for ln in lanes])) if lanes else 0.0
 
-    if sureness(doubled) <= sureness(here):
+    if len(doubled) < len(here) or sureness(doubled) <= sureness(here):
         return height, found
-    return alt * lane_width_m / med, doubled
+    return new_height, doubled
 
 
 def check_hints(

@@ -70,8 +70,6 @@ class Derainer:
             session took.
         heavy_rain_levels: the heavy-rain pass's gate (:meth:`derain_float`); None: one
             pass.
-        heavy_probe_every: :meth:`rain_layer` on video: after the half-size pass finds no
-            heavy rain, the next this-many-minus-one calls skip it (1: every call asks).
 
     Raises:
         ClearlaneError: missing or corrupt model or metadata.
@@ -86,17 +84,12 @@ class Derainer:
         lazy: bool = False,
         device: str = "auto",
         heavy_rain_levels: float | None = None,
-        heavy_probe_every: int = 1,
     ) -> None:
         from ..device import providers
 
         if heavy_rain_levels is not None and not 0 <= heavy_rain_levels <= 255:
             raise ClearlaneError(f"heavy_rain_levels {heavy_rain_levels}: use 0..255 or None")
         self.heavy_rain_levels = heavy_rain_levels
-        if not isinstance(heavy_probe_every, int) or heavy_probe_every < 1:
-            raise ClearlaneError(f"heavy_probe_every {heavy_probe_every}: use an integer >= 1")
-        self.heavy_probe_every = heavy_probe_every
-        self._probe_in = 0  # rain_layer calls left before the half-size pass looks again
 
         providers(device)  # an unknown device, or cuda where there is none, fails here
         self.device = device
@@ -221,16 +214,26 @@ class Derainer:
         coarse = self._heavy_layer(rgb)
         return self._derain_once(rgb if coarse is None else np.clip(rgb - coarse, 0.0, 1.0))
 
-    def _heavy_layer(self, rgb: np.ndarray) -> np.ndarray | None:
+    def _heavy_layer(self, image: np.ndarray) -> np.ndarray | None:
         """The half-size pass's rain layer, at full size, when it finds heavy rain
-        (:meth:`derain_float`); None without ``heavy_rain_levels`` or below them."""
-        h, w = rgb.shape[:2]
+        (:meth:`derain_float`); None without ``heavy_rain_levels`` or below them.
+
+        ``image``: (H, W, 3) float32 0..1 in the model's colour order, or uint8 BGR (the
+        pipeline's crops: the half-size copy then goes to the network as one blob, with
+        no float copy of the full crop; the layer comes back in the model's order)."""
+        h, w = image.shape[:2]
         if self.heavy_rain_levels is None or min(h, w) < 4 * self.margin_px:
             return None
-        small = cv2.resize(rgb, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-        coarse = cv2.resize(
-            small - self._derain_once(small), (w, h), interpolation=cv2.INTER_LINEAR
-        )
+        small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        if small.dtype == np.uint8 and max(small.shape[:2]) <= self.tile_px:
+            blob = cv2.dnn.blobFromImage(small, 1.0 / 255.0, swapRB=self.rgb)
+            layer = cv2.merge(list((blob - self._run(blob))[0]))
+        else:
+            small = small.astype(np.float32) / 255.0 if small.dtype == np.uint8 else small
+            if image.dtype == np.uint8 and self.rgb:
+                small = np.ascontiguousarray(small[..., ::-1])
+            layer = small - self._derain_once(small)
+        coarse = cv2.resize(layer, (w, h), interpolation=cv2.INTER_LINEAR)
         return coarse if float(np.abs(coarse).mean()) * 255 > self.heavy_rain_levels else None
 
     def _derain_once(self, rgb: np.ndarray) -> np.ndarray:
@@ -294,21 +297,15 @@ class Derainer:
             x = a.astype(np.float32) / 255.0
             return np.ascontiguousarray(x[..., ::-1]) if self.rgb else x
 
-        # In video the verdict "no heavy rain" is kept for heavy_probe_every frames: the
-        # half-size pass and the float copy it needs cost a dry run a third of its time.
-        # Where the gate opens it is asked on every frame (its layer is used anyway).
-        probe = self.heavy_rain_levels is not None and self._probe_in <= 0
-        self._probe_in -= 1
-        x = as_float() if probe else None
-        coarse = None if x is None else self._heavy_layer(x)
-        if probe and coarse is None:
-            self._probe_in = self.heavy_probe_every - 1
+        # each frame is asked on its own (no verdict carried between calls: the pipeline's
+        # workers share a network, and a frame's result must not depend on their timing)
+        coarse = self._heavy_layer(a)
         # light rain and dry frames (the gate closed) take the one-blob path as well
         if coarse is None and 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
             blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
             rain = (blob - self._run(blob))[0]
             return cv2.merge(list(rain[::-1] if self.rgb else rain))
-        x = as_float() if x is None else x
+        x = as_float()
         rain = x - self._derain_once(x if coarse is None else np.clip(x - coarse, 0.0, 1.0))
         return np.ascontiguousarray(rain[..., ::-1] if self.rgb else rain)
 

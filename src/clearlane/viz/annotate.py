@@ -106,7 +106,8 @@ def annotate(
     else:
         status = ["no lane"]
     if not lanes.plausible and lanes.status:
-        status.append(f"implausible: {lanes.status}")
+        why = lanes.status.strip()  # a long status (several stages' notes) is cut to fit
+        status.append(f"implausible: {why if len(why) <= 60 else why[:57].rstrip() + '...'}")
     total = sum(lanes.timings_ms.values())
     status.append(
         f"#{lanes.frame_index}  {lanes.origin.value}  conf {lanes.confidence:.2f}  "
