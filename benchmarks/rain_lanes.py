@@ -6,12 +6,12 @@
    (TuSimple rules, ego lanes), the lane-found rate and the Y-PSNR against the clean frame of
    what the detector read (over the road box it reads) for: clean, rainy, rainy -> derained
    with each model (the slow ones at the default x0.7 of the camera's resolution; rrbc_fast
-   at x1, x0.7 and x0.5 on the road box and x1 on the full frame; each with the heavy-rain
-   pass, as the pipeline runs a named model), and rainy -> auto (the default model,
-   rrbc_fast_s2, road box, x0.7; each frame scored; where it derains, the more confident
-   of the raw and derained frames' lanes is kept). Data: the TuSimple sample (10 labelled frames, 9
-   seeds 0, 100, ..., 800: with 3, the heavy row's win-back moved from 0.06 to 0.60 between
-   two seed sets), and Udacity frames (the 8 test images and every 15th frame of both clips)
+   at x1, x0.7 and x0.5 on the road box and x1 on the full frame; one pass, as the
+   pipeline runs a named model), and rainy -> auto (the default model, rrbc_fast_s2, road
+   box, x0.7, with the heavy-rain pass; each frame scored; where it derains, the more
+   confident of the raw and derained frames' lanes is kept). Data: the TuSimple sample
+   (10 labelled frames, 9 seeds 0, 100, ..., 800: with 3, the heavy row's win-back moved
+   from 0.06 to 0.60 between two seed sets), and Udacity frames (the 8 test images and every 15th frame of both clips)
    whose reference lanes are the progressive detector's own answer on the clean frame, so
    "clean" is 100 % there by construction and the rows measure what rain and deraining
    change.
@@ -48,7 +48,7 @@ import numpy as np
 
 from clearlane.camera.calibration import Calibration
 from clearlane.camera.profile import profile_from_road_points
-from clearlane.derain.infer import HEAVY_RAIN_LEVELS, Derainer, bundled_models
+from clearlane.derain.infer import Derainer, bundled_models
 from clearlane.evaluate import evaluate_lanes
 from clearlane.io.sources import iter_frames, read_image
 from clearlane.io.writers import write_image
@@ -283,8 +283,8 @@ def main() -> None:
     if not (data / "tusimple").is_dir():
         sys.exit(f"{data}: shared data not found (pass --data)")
     models = args.models or list(bundled_models())
-    # as the pipeline builds a named model (derain_heavy_pass on)
-    derainers = {m: Derainer(m, heavy_rain_levels=HEAVY_RAIN_LEVELS) for m in models}
+    # as the pipeline builds a named model: one pass (the heavy-rain pass is auto's)
+    derainers = {m: Derainer(m) for m in models}
     seeds = [100 * k for k in range(3 if args.quick else 9)]
     levels = list(PRESETS) if args.look == "streaks" else list(LOOKS[args.look].PRESETS)
     conds = conditions(models, args.quick, args.auto_model)

@@ -137,10 +137,12 @@ def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
     from clearlane.rain.looks import apply_looks, look_preset
     from clearlane.runner import RunOptions, pipeline_for
 
+    # on by default where the score picks the frames, off where every frame is derained
+    assert LanePipeline("udacity", derain="auto").derainer.heavy_rain_levels == HEAVY_RAIN_LEVELS
+    assert LanePipeline("udacity", derain="rrbc_fast_s2").derainer.heavy_rain_levels is None
     for derain in ("auto", "rrbc_fast_s2"):
-        assert (
-            LanePipeline("udacity", derain=derain).derainer.heavy_rain_levels == HEAVY_RAIN_LEVELS
-        )
+        on = LanePipeline("udacity", derain=derain, derain_heavy_pass=True)
+        assert on.derainer.heavy_rain_levels == HEAVY_RAIN_LEVELS
         off = LanePipeline("udacity", derain=derain, derain_heavy_pass=False)
         assert off.derainer.heavy_rain_levels is None
     off = pipeline_for(RunOptions(camera="udacity", heavy_pass=False), "udacity", track=False)
@@ -152,7 +154,7 @@ def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
     wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(3))
     wet = np.round(wet * 255).astype(np.uint8)
     one = LanePipeline("udacity", track=False, derain="rrbc_fast_s2", derain_heavy_pass=False)
-    two = LanePipeline("udacity", track=False, derain="rrbc_fast_s2")
+    two = LanePipeline("udacity", track=False, derain="rrbc_fast_s2", derain_heavy_pass=True)
     assert not np.array_equal(one.process_frame(wet)[1], two.process_frame(wet)[1])
     assert np.array_equal(one.process_frame(frame)[1], two.process_frame(frame)[1])
 
@@ -198,9 +200,9 @@ def test_the_network_running_a_frame_ahead_changes_nothing_but_the_time(samples)
         if f.index < 8
     ]
     for model in ("rrbc_fast", "rrbc_fast_s2"):
-        plain = LanePipeline("udacity", derain=model)
+        plain = LanePipeline("udacity", derain=model, derain_heavy_pass=True)
         want = [plain.process_frame(f.image, f.index) for f in frames]
-        ahead = LanePipeline("udacity", derain=model)
+        ahead = LanePipeline("udacity", derain=model, derain_heavy_pass=True)
         got = list(ahead.run(frames))
         assert [r.frame.index for r in got] == list(range(8))
         for (w, w_img), g in zip(want, got):

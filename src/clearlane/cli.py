@@ -346,6 +346,15 @@ HeavyPassOpt = Annotated[
         help="In heavy rain, take out what a half-size pass finds first (1.25 passes).",
     ),
 ]
+PipeHeavyPassOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--heavy-pass/--one-pass",
+        help="In heavy rain, take out what a half-size pass finds first (1.25 passes; "
+        "default: on with --derain auto, off for a named model, which derains every frame).",
+        show_default=False,
+    ),
+]
 CompareOpt = Annotated[
     bool, typer.Option("--compare/--lanes-only", help="Video/images as input | derained | lanes.")
 ]
@@ -379,7 +388,7 @@ def run(
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
     rain_flicker: FlickerOpt = _RUN.rain_flicker,
-    heavy_pass: HeavyPassOpt = _RUN.heavy_pass,
+    heavy_pass: PipeHeavyPassOpt = _RUN.heavy_pass,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -477,7 +486,7 @@ def batch(
     scale: ScaleOpt = _RUN.scale,
     rain_every: RainEveryOpt = _RUN.rain_every,
     rain_flicker: FlickerOpt = _RUN.rain_flicker,
-    heavy_pass: HeavyPassOpt = _RUN.heavy_pass,
+    heavy_pass: PipeHeavyPassOpt = _RUN.heavy_pass,
     camera: CameraOpt = "auto",
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
@@ -614,7 +623,7 @@ def eval_lanes(
     model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = DEFAULT_MODEL,
     region: Annotated[str, typer.Option(help="road | full")] = _RUN.region,
     scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = _RUN.scale,
-    heavy_pass: HeavyPassOpt = _RUN.heavy_pass,
+    heavy_pass: PipeHeavyPassOpt = _RUN.heavy_pass,
     rain: Annotated[
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),

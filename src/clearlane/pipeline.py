@@ -150,12 +150,16 @@ class LanePipeline:
         derain_model: the model ``"auto"`` uses.
         device: where the network runs: ``auto``, ``cpu`` or ``cuda`` (see
             :func:`clearlane.device.providers`).
-        derain_heavy_pass: a network named here (or by ``derain_model``) first runs on a
-            half-size copy, and where that finds heavy rain takes it out before the full
-            pass (:data:`~clearlane.derain.infer.HEAVY_RAIN_LEVELS`; 1.25 passes). On our
-            own frames, heavy texture rain: ego accuracy 0.773 -> 0.835 with
-            ``rrbc_fast_s2`` (0.4-scale frames 0.795 -> 0.849), clean frames unchanged.
-            A :class:`Derainer` passed as ``derain`` keeps its own setting.
+        derain_heavy_pass: the network first runs on a half-size copy, and where that
+            finds heavy rain takes it out before the full pass
+            (:data:`~clearlane.derain.infer.HEAVY_RAIN_LEVELS`). On our own frames, heavy
+            texture rain: ego accuracy 0.773 -> 0.835 with ``rrbc_fast_s2`` (0.4-scale
+            frames 0.795 -> 0.849), clean frames unchanged. Each frame is asked on its own;
+            that costs a dry frame a quarter to a third more network time. So None (the
+            default) turns it on for ``"auto"``, which derains only frames the rain score
+            calls rainy, and off for a model named in ``derain`` (every frame, rainy or
+            not); True or False decide for both. A :class:`Derainer` passed as ``derain``
+            keeps its own setting.
         derain_region: ``"road"`` derains only the box the bird's-eye view reads,
             ``"full"`` the whole frame.
         derain_scale: run the network at this fraction of the camera's native resolution
@@ -211,7 +215,7 @@ class LanePipeline:
     device: str = "auto"
     derain_region: str = "road"
     derain_scale: float = 0.7
-    derain_heavy_pass: bool = True
+    derain_heavy_pass: bool | None = None
     rain_every: int = 240
     rain_lag: int = 0
     rain_flicker: bool = True
@@ -234,7 +238,10 @@ class LanePipeline:
             self.camera = CameraProfile.load(self.camera)
         self.rain_gate: RainGate | None = None
         self.derainer: Derainer | None = None
-        heavy = {"heavy_rain_levels": HEAVY_RAIN_LEVELS if self.derain_heavy_pass else None}
+        heavy_pass = (
+            self.derain == "auto" if self.derain_heavy_pass is None else self.derain_heavy_pass
+        )
+        heavy = {"heavy_rain_levels": HEAVY_RAIN_LEVELS if heavy_pass else None}
         if isinstance(self.derain, Derainer):
             self.derainer = self.derain
         elif self.derain == "auto":

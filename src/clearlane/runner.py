@@ -127,7 +127,7 @@ class RunOptions:
     scale: float = _PIPE["derain_scale"]
     rain_every: int = _PIPE["rain_every"]
     rain_flicker: bool = _PIPE["rain_flicker"]
-    heavy_pass: bool = _PIPE["derain_heavy_pass"]
+    heavy_pass: bool | None = _PIPE["derain_heavy_pass"]
     camera: str = "auto"
     focal_px: float | None = None
     hfov_deg: float | None = None
