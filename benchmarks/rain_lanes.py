@@ -11,8 +11,8 @@
    box, x0.7, with the heavy-rain pass; each frame scored; where it derains, the more
    confident of the raw and derained frames' lanes is kept). Data: the TuSimple sample
    (10 labelled frames, 9 seeds 0, 100, ..., 800: with 3, the heavy row's win-back moved
-   from 0.06 to 0.60 between two seed sets), and Udacity frames (the 8 test images and every 15th frame of both clips)
-   whose reference lanes are the progressive detector's own answer on the clean frame, so
+   from 0.06 to 0.60 between two seed sets), and Udacity frames (the 8 test images and
+   every 15th frame of both clips) whose reference lanes are the progressive detector's own answer on the clean frame, so
    "clean" is 100 % there by construction and the rows measure what rain and deraining
    change.
 2. Real rain without ground truth (real-rain/rainy_highway.mp4, tracked): lane-found rate,
