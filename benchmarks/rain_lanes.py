@@ -3,18 +3,18 @@
     python benchmarks/rain_lanes.py [--data ../shared/data] [--models rrbc_fast ...] [--seeds 3]
 
 1. Labelled frames get synthetic rain at every preset with fixed seeds, then lane accuracy
-   (TuSimple rules, ego lanes), the lane-found rate and the Y-PSNR against the clean frame of
-   what the detector read (over the road box it reads) for: clean, rainy, rainy -> derained
-   with each model (the slow ones at the default x0.7 of the camera's resolution; rrbc_fast
-   at x1, x0.7 and x0.5 on the road box and x1 on the full frame; one pass, as the
+   (TuSimple rules, ego lanes), the lane-found rate and the Y-PSNR against the clean frame
+   of what the detector read (over the road box it reads) for: clean, rainy, rainy ->
+   derained with each model (the slow ones at the default x0.7 of the camera's resolution;
+   rrbc_fast at x1, x0.7 and x0.5 on the road box and x1 on the full frame; one pass, as the
    pipeline runs a named model), and rainy -> auto (the default model, rrbc_fast_s2, road
    box, x0.7, with the heavy-rain pass; each frame scored; where it derains, the more
-   confident of the raw and derained frames' lanes is kept). Data: the TuSimple sample
-   (10 labelled frames, 9 seeds 0, 100, ..., 800: with 3, the heavy row's win-back moved
-   from 0.06 to 0.60 between two seed sets), and Udacity frames (the 8 test images and
-   every 15th frame of both clips) whose reference lanes are the progressive detector's own answer on the clean frame, so
-   "clean" is 100 % there by construction and the rows measure what rain and deraining
-   change.
+   confident of the raw and derained frames' lanes is kept). Data: the TuSimple sample (10
+   labelled frames, 9 seeds 0, 100, ..., 800: with 3, the heavy row's win-back moved from
+   0.06 to 0.60 between two seed sets), and Udacity frames (the 8 test images and every 15th
+   frame of both clips) whose reference lanes are the progressive detector's own answer on
+   the clean frame, so "clean" is 100 % there by construction and the rows measure what rain
+   and deraining change.
 2. Real rain without ground truth (real-rain/rainy_highway.mp4, tracked): lane-found rate,
    mean confidence and offset jitter, with and without deraining. That camera has no
    calibration: its profile is an ideal pinhole (focal 1000 px ASSUMED) with the view from
