@@ -17,7 +17,8 @@ from ..errors import ClearlaneError
 #: The model ``run``, ``derain`` and ``--derain auto`` use unless told otherwise. Chosen on
 #: our own frames alone (session 14, ``rain_lanes.py --sets udacity`` at full and 0.4
 #: scale): under ``auto`` it kept as many lanes as ``rrbc_fast`` or more in every look and
-#: strength but light texture, at half its time (docs/benchmarks.md).
+#: strength but light texture, in 0.48-0.64 of its time (docs/benchmarks.md). Trained on in
+#: the same session to 28000 steps, it gave Rain100H 18.26 dB with the heavy pass.
 DEFAULT_MODEL = "rrbc_fast_s2"
 #: ``clearlane derain``'s heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
