@@ -134,7 +134,6 @@ def test_auto_on_video_checks_doubtful_scores_with_the_flicker_unless_told_not_t
 
 def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
     from clearlane.derain.infer import HEAVY_RAIN_LEVELS
-    from clearlane.rain.looks import apply_looks, look_preset
     from clearlane.runner import RunOptions, pipeline_for
 
     # on by default where the score picks the frames, off where every frame is derained
@@ -150,9 +149,7 @@ def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
     own = Derainer("rrbc_fast_s2")  # a network passed in keeps its own setting
     assert LanePipeline("udacity", derain=own).derainer is own
     # heavy texture rain opens the gate: the derained frames differ; a clean one does not
-    f = frame.astype(np.float32) / 255
-    wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(3))
-    wet = np.round(wet * 255).astype(np.uint8)
+    wet = synthesize(frame, "heavy", look="texture", seed=3).rainy
     one = LanePipeline("udacity", track=False, derain="rrbc_fast_s2", derain_heavy_pass=False)
     two = LanePipeline("udacity", track=False, derain="rrbc_fast_s2", derain_heavy_pass=True)
     assert not np.array_equal(one.process_frame(wet)[1], two.process_frame(wet)[1])
@@ -181,17 +178,12 @@ def test_the_network_running_a_frame_ahead_changes_nothing_but_the_time(samples)
     # rainy frames of a clip: run() prepares each next frame's deraining on a worker
     # thread; the lanes must be those of the plain frame-by-frame loop, in order
     from clearlane.io.sources import Frame
-    from clearlane.rain.looks import apply_looks, look_preset
-
-    def texture(img, seed):  # heavy: opens the heavy-rain pass's gate
-        f = img.astype(np.float32) / 255
-        wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(seed))
-        return np.round(wet * 255).astype(np.uint8)
 
     frames = [
         Frame(
             f.index,
-            texture(f.image, f.index)
+            # heavy texture rain opens the heavy-rain pass's gate
+            synthesize(f.image, "heavy", look="texture", seed=f.index).rainy
             if f.index % 3 == 2
             else synthesize(f.image, "heavy", seed=f.index).rainy,
             f.name,

@@ -339,19 +339,14 @@ FlickerOpt = Annotated[
         "(faint rain flickers between frames).",
     ),
 ]
-HeavyPassOpt = Annotated[
-    bool,
-    typer.Option(
-        "--heavy-pass/--one-pass",
-        help="In heavy rain, take out what a half-size pass finds first (1.25 passes).",
-    ),
-]
-PipeHeavyPassOpt = Annotated[
+_HEAVY_HELP = "In heavy rain, take out what a half-size pass finds first (1.25 passes"
+HeavyPassOpt = Annotated[bool, typer.Option("--heavy-pass/--one-pass", help=_HEAVY_HELP + ").")]
+PipeHeavyPassOpt = Annotated[  # None: the pipeline decides (on for auto)
     bool | None,
     typer.Option(
         "--heavy-pass/--one-pass",
-        help="In heavy rain, take out what a half-size pass finds first (1.25 passes; "
-        "default: on with --derain auto, off for a named model, which derains every frame).",
+        help=_HEAVY_HELP
+        + "; default: on with --derain auto, off for a named model, which derains every frame).",
         show_default=False,
     ),
 ]

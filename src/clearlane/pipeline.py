@@ -241,15 +241,17 @@ class LanePipeline:
         heavy_pass = (
             self.derain == "auto" if self.derain_heavy_pass is None else self.derain_heavy_pass
         )
-        heavy = {"heavy_rain_levels": HEAVY_RAIN_LEVELS if heavy_pass else None}
+        levels = HEAVY_RAIN_LEVELS if heavy_pass else None
         if isinstance(self.derain, Derainer):
             self.derainer = self.derain
         elif self.derain == "auto":
-            self.derainer = Derainer(self.derain_model, lazy=True, device=self.device, **heavy)
+            self.derainer = Derainer(
+                self.derain_model, lazy=True, device=self.device, heavy_rain_levels=levels
+            )
             flicker = RainFlicker() if self.rain_flicker else None
             self.rain_gate = RainGate(every=self.rain_every, lag=self.rain_lag, flicker=flicker)
         elif self.derain not in (None, "none", ""):
-            self.derainer = Derainer(self.derain, device=self.device, **heavy)
+            self.derainer = Derainer(self.derain, device=self.device, heavy_rain_levels=levels)
         self._boxes: dict[tuple[int, int], tuple[int, int, int, int]] = {}
         self._lock = threading.RLock()
         self._net: Derainer | None = None  # ahead()'s copy of the derainer

@@ -238,14 +238,11 @@ def test_the_pipelines_heavy_pass_matches_the_derain_commands():
     """rain_layer (uint8 BGR, the half-size copy as one blob) and derain_float (float RGB)
     open the gate on the same frames and take out about the same rain."""
     import clearlane as cl
-    from clearlane.rain.looks import apply_looks, look_preset
 
     net = Derainer("rrbc_fast_s2", heavy_rain_levels=10.0)
     frame = cv2.imread(str(next(iter(sorted(cl.sample("frames").glob("*.jpg"))))))
     dry = cv2.resize(frame, (320, 180), interpolation=cv2.INTER_AREA)
-    f = dry.astype(np.float32) / 255
-    wet, _ = apply_looks(f, [look_preset("texture", "heavy")], np.random.default_rng(3))
-    wet = np.round(wet * 255).astype(np.uint8)
+    wet = cl.synthesize(dry, "heavy", look="texture", seed=3).rainy
     for img in (dry, wet):
         x = np.ascontiguousarray(img[..., ::-1].astype(np.float32) / 255)
         gate = net._heavy_layer(img) is not None

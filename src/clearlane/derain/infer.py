@@ -212,8 +212,16 @@ class Derainer:
         there averages more than ``heavy_rain_levels`` grey levels (heavy rain), that
         layer is taken out and the full-size pass runs on the rest, else the full-size
         pass runs on the image as it is. It costs 1.25 passes."""
-        coarse = self._heavy_layer(rgb)
+        return self._derain_after(rgb, self._heavy_layer(rgb))
+
+    def _derain_after(self, rgb: np.ndarray, coarse: np.ndarray | None) -> np.ndarray:
+        """The full-size pass, on ``rgb`` less the heavy-rain layer when there is one."""
         return self._derain_once(rgb if coarse is None else np.clip(rgb - coarse, 0.0, 1.0))
+
+    def _model_float(self, bgr: np.ndarray) -> np.ndarray:
+        """uint8 BGR -> float32 0..1 in the model's colour order."""
+        x = bgr.astype(np.float32) / 255.0
+        return np.ascontiguousarray(x[..., ::-1]) if self.rgb else x
 
     def _heavy_layer(self, image: np.ndarray) -> np.ndarray | None:
         """The half-size pass's rain layer, at full size, when it finds heavy rain
@@ -230,9 +238,7 @@ class Derainer:
             blob = cv2.dnn.blobFromImage(small, 1.0 / 255.0, swapRB=self.rgb)
             layer = cv2.merge(list((blob - self._run(blob))[0]))
         else:
-            small = small.astype(np.float32) / 255.0 if small.dtype == np.uint8 else small
-            if image.dtype == np.uint8 and self.rgb:
-                small = np.ascontiguousarray(small[..., ::-1])
+            small = self._model_float(small) if small.dtype == np.uint8 else small
             layer = small - self._derain_once(small)
         coarse = cv2.resize(layer, (w, h), interpolation=cv2.INTER_LINEAR)
         return coarse if float(np.abs(coarse).mean()) * 255 > self.heavy_rain_levels else None
@@ -293,11 +299,6 @@ class Derainer:
         if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
             raise ClearlaneError(f"rain_layer needs (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}")
         h, w = a.shape[:2]
-
-        def as_float() -> np.ndarray:
-            x = a.astype(np.float32) / 255.0
-            return np.ascontiguousarray(x[..., ::-1]) if self.rgb else x
-
         # each frame is asked on its own (no verdict carried between calls: the pipeline's
         # workers share a network, and a frame's result must not depend on their timing)
         coarse = self._heavy_layer(a)
@@ -306,8 +307,8 @@ class Derainer:
             blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
             rain = (blob - self._run(blob))[0]
             return cv2.merge(list(rain[::-1] if self.rgb else rain))
-        x = as_float()
-        rain = x - self._derain_once(x if coarse is None else np.clip(x - coarse, 0.0, 1.0))
+        x = self._model_float(a)
+        rain = x - self._derain_after(x, coarse)
         return np.ascontiguousarray(rain[..., ::-1] if self.rgb else rain)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
