@@ -9,6 +9,7 @@ import numpy as np
 
 from clearlane.camera.calibration import Calibration
 from clearlane.camera.profile import CameraProfile
+from clearlane.camera.synthetic import ego_lines_at_rows, render_camera_road  # noqa: F401
 from clearlane.camera.view import BirdsEyeView
 
 IMAGE_SIZE = (1280, 720)
@@ -104,69 +105,3 @@ def render_road(
         big, h_img, IMAGE_SIZE, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
     )
     return Road(image, left, right)
-
-
-def render_camera_road(
-    *,
-    pitch_deg: float = 3.0,
-    yaw_deg: float = 0.0,
-    focal_px: float = 1000.0,
-    height_m: float = 1.5,
-    size: tuple[int, int] = IMAGE_SIZE,
-    hood_px: int = 0,
-    lane_width_m: float = 3.66,
-    frame: int = 0,
-    seed: int = 0,
-    outer_lines: bool = True,
-) -> np.ndarray:
-    """A frame of a straight three-lane road filmed by a known ideal camera.
-
-    The road plane carries the ego lane's two lines (left solid yellow, right dashed white),
-    a line one lane further out on each side, road edges with verges beyond, and noise;
-    ``frame`` moves the car 1.5 m forward per frame (the dashes and the noise move), and
-    ``hood_px`` bottom rows show a static bonnet; ``outer_lines`` False leaves out the
-    lines one lane further out (the road edges stay).
-    """
-    from clearlane.camera.view import road_to_image_homography
-
-    rng = np.random.default_rng([seed, frame])
-    w_img, h_img = size
-    res_x, res_y = 0.02, 0.05  # metres per texture pixel across and along
-    x0, x1, y0, y1 = -14.0, 14.0, 2.0, 160.0
-    tw, th = int((x1 - x0) / res_x), int((y1 - y0) / res_y)
-    tex = np.empty((th, tw, 3), np.uint8)
-    noise = rng.normal(95, 7, (th // 8, tw // 8)).clip(0, 255).astype(np.uint8)
-    tex[:] = cv2.resize(noise, (tw, th))[..., None]
-    edge = 1.5 * lane_width_m + 0.8
-    col = lambda x: int(round((x - x0) / res_x))  # noqa: E731
-    tex[:, : col(-edge)] = (60, 120, 70)  # verges
-    tex[:, col(edge) :] = (60, 120, 70)
-    ys = y1 - np.arange(th) * res_y  # texture row -> metres ahead
-    travelled = 1.5 * frame
-    half = int(round(0.075 / res_x))
-    for x, colour, dashed in (
-        (-lane_width_m / 2, (40, 200, 230), False),
-        (lane_width_m / 2, (225, 225, 225), True),
-        *(
-            (
-                (-1.5 * lane_width_m, (225, 225, 225), True),
-                (1.5 * lane_width_m, (225, 225, 225), True),
-            )
-            if outer_lines
-            else ()
-        ),
-    ):
-        on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
-        c = col(x)
-        tex[on, c - half : c + half] = colour
-    k = np.array([[focal_px, 0, (w_img - 1) / 2], [0, focal_px, (h_img - 1) / 2], [0, 0, 1.0]])
-    road_to_img = road_to_image_homography(
-        k, pitch_rad=np.radians(pitch_deg), yaw_rad=np.radians(yaw_deg), height_m=height_m
-    )
-    tex_to_road = np.array([[res_x, 0, x0], [0, -res_y, y1], [0, 0, 1.0]])
-    image = cv2.warpPerspective(
-        tex, road_to_img @ tex_to_road, size, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
-    )
-    if hood_px:
-        image[-hood_px:] = (30, 30, 35)
-    return image

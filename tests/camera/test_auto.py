@@ -123,6 +123,34 @@ def test_bad_options_are_one_line_errors(kw, needle):
         estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0, n=1), **kw)
 
 
+def test_a_high_camera_over_narrow_lanes_is_not_read_at_half_height():
+    # a 3.3 m cab over 3.1 m lanes, no lines beyond the ego lane: measured with the assumed
+    # 3.66 m the height is 3.3 * 3.66 / 3.1; the first pair (an ego line and the road's
+    # edge) read it at half, and a 15 % width tolerance refused the doubled height
+    frames = [
+        render_camera_road(
+            pitch_deg=3.3,
+            height_m=3.3,
+            focal_px=686.0,
+            size=(960, 540),
+            lane_width_m=3.1,
+            outer_lines=False,
+            frame=i,
+            seed=8,
+        )
+        for i in range(10)
+    ]
+    est = estimate_camera(frames, focal_px=686.0)
+    assert est.height_m == pytest.approx(3.3 * 3.66 / 3.1, rel=0.05)
+    assert est.profile.hood_row_px is None
+
+
+def test_the_bonnet_row_reaches_the_profile():
+    est = estimate_camera(frames_of(5.0, 2.0, 900.0, 1.3, 60))
+    assert est.profile.hood_row_px == est.hood_row_px
+    assert est.hood_row_px == pytest.approx(660, abs=0.02 * 720)
+
+
 def test_hood_needs_motion_to_be_seen():
     still = [render_camera_road(hood_px=50, frame=0, seed=1)] * 6
     assert hood_row(still, horizon_row=300.0) is None  # nothing moves: no static band to tell

@@ -135,6 +135,16 @@ def test_profile_round_trips_through_json(tmp_path, udacity):
     np.testing.assert_array_equal(again.calibration.dist_coeffs, udacity.calibration.dist_coeffs)
     assert again.image_size == udacity.image_size
     assert not (tmp_path / "cam.json.part").exists()
+    assert again.hood_row_px is None  # the bundled profiles know of no bonnet
+
+
+def test_the_bonnet_row_round_trips_and_scales(tmp_path, udacity):
+    from dataclasses import replace
+
+    with_hood = replace(udacity, hood_row_px=660)
+    again = CameraProfile.load(with_hood.save(tmp_path / "cam.json"))
+    assert again.hood_row_px == 660
+    assert again.for_image_size((640, 360)).hood_row_px == 330
 
 
 @pytest.mark.parametrize(
@@ -145,6 +155,8 @@ def test_profile_round_trips_through_json(tmp_path, udacity):
         (lambda d: d["view"].__setitem__("homography", [[1, 0], [0, 1]]), "shape"),
         (lambda d: d.pop("view"), "needs both"),
         (lambda d: d["view"].__setitem__("homography", [[0] * 3] * 3), "singular"),
+        (lambda d: d.__setitem__("hood_row_px", 5000), "hood_row_px"),
+        (lambda d: d.__setitem__("hood_row_px", "low"), "hood_row_px"),
     ],
 )
 def test_bad_profiles_are_refused_with_the_field_named(tmp_path, udacity, edit, match):

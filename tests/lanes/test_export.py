@@ -71,3 +71,18 @@ def test_beyond_its_farthest_pixels_a_curved_fit_goes_on_along_its_tangent():
     np.testing.assert_allclose(bev[far, 0], tangent, atol=3.0)
     # and the quadratic itself would have been far off there
     assert np.abs(fit.x_at(bev[far, 1]) - tangent).max() > 20
+
+
+def test_no_line_is_exported_onto_the_bonnet():
+    from dataclasses import replace
+
+    mapper, w, h, iw, ih, near_row = _setup()
+    fit = LaneFit(np.array([0.0, 0.05, 0.42 * w]), (0.0, h - 1.0), 800, 1.0)
+    rows = np.arange(0, ih, 2, dtype=float)
+    free = sample_rows(fit, mapper, rows, image_width=iw)
+    hood = int(near_row) + 6  # the bonnet starts just below the view's near end
+    bonnet = BirdsEyeMapper(replace(mapper.profile, hood_row_px=hood))
+    got = sample_rows(fit, bonnet, rows, image_width=iw)
+    assert (free[rows >= hood] != ABSENT).any()  # without it the line goes on down there
+    assert np.all(got[rows >= hood] == ABSENT)
+    np.testing.assert_array_equal(got[rows < hood], free[rows < hood])

@@ -57,9 +57,14 @@ VIEW_LENGTH_M = 30.0
 #: our heavy rain, Rain12's photographs, NTURain's bus stops), while every road camera we
 #: have is within 2 degrees. A dashcam turned further than this is not a forward camera.
 MAX_YAW_DEG = 12.0
-#: Camera heights of road vehicles, m (a low car's dashcam to a bus or truck cab). An
-#: estimate outside them is a view the footage does not support: its confidence is LOW.
-HEIGHT_RANGE_M = (0.8, 3.5)
+#: Camera heights of road vehicles, m (a low car's dashcam to a bus or truck cab), as
+#: measured: the height scales with the lane width assumed (3.66 m), so a 3.3 m cab over
+#: 3.1 m lanes reads 3.9 m. An estimate outside them is a view the footage does not
+#: support: its confidence is LOW.
+HEIGHT_RANGE_M = (0.8, 4.0)
+#: Real lane widths against the one assumed: 2.75-4.4 m around 3.66 (urban lanes to wide
+#: motorway ones); the doubled-height check accepts a pair in this range.
+LANE_RATIO_RANGE = (0.75, 1.2)
 #: A vanishing point fewer segments agree with (by length) is a guess: its confidence is
 #: LOW. Half the least any of our dry road sets gave (CamVid's 480x360 city frames, 0.105;
 #: Udacity, P1, KITTI, the rainy highway and the TuSimple sample 0.21-0.68).
@@ -368,7 +373,8 @@ def _profile(
     name: str,
 ) -> CameraProfile:
     """Ideal pinhole + a view from extrinsics: 3 lane widths across, from the nearest road
-    row the camera sees (above the bonnet) to VIEW_LENGTH_M further or the horizon's edge."""
+    row the camera sees (above the bonnet, which starts at ``bottom_row`` when it is above
+    the frame's last row) to VIEW_LENGTH_M further or the horizon's edge."""
     h = size[1]
     cal = Calibration.ideal(size, focal_px=f)
     k = cal.camera_matrix
@@ -401,7 +407,8 @@ def _profile(
         y_range_m=(near, far),
         size_px=(480, 480),
     )
-    return CameraProfile(name, cal, view, {})
+    hood = int(bottom_row) if bottom_row < h else None
+    return CameraProfile(name, cal, view, {}, hood)
 
 
 def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.ndarray]:
@@ -571,8 +578,10 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
     every lane looks narrower than expected, and the pair chosen can be one ego line and
     the line a lane beyond the other: the height came out at half (2.6 m read as 1.27 m
     on our synthetic roads). So the doubled height is tried. It stands when there the
-    detector finds a pair a lane wide in as many frames, and more surely than at the
-    height measured: then the first pair spanned that lane and the next. From a camera
+    detector finds a pair a lane wide (:data:`LANE_RATIO_RANGE` of the width assumed:
+    15 % refused 3.1 and 3.4 m lanes filmed from 3.2-3.3 m in ``camera_sweep.py``) in as
+    many frames, and more surely than at the height measured: then the first pair spanned
+    that lane and the next. From a camera
     at the guessed height, the doubled one looks for lines a quarter of a real lane out;
     on our dry road sets it found the real pair, two "lanes" wide, and was refused.
     Rain residue does leave lines there (derained Udacity, P1 and TuSimple frames doubled
@@ -587,7 +596,8 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
         return height, found
     med = float(np.median([ln.width_m for ln in doubled]))
     new_height = alt * lane_width_m / med
-    if not 0.85 <= med / lane_width_m <= 1.15 or new_height > HEIGHT_RANGE_M[1]:
+    lo, hi = LANE_RATIO_RANGE
+    if not lo <= med / lane_width_m <= hi or new_height > HEIGHT_RANGE_M[1]:
         return height, found
     _, here = detect(pitch, yaw, height)  # only now: most set-ups never get this far
 

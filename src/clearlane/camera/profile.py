@@ -32,12 +32,15 @@ class CameraProfile:
         calibration: intrinsics and distortion at ``calibration.image_size``.
         view: undistorted image -> bird's-eye mapping at the same image size.
         notes: free-form provenance (how the view was derived, what data).
+        hood_row_px: the first image row of the car's bonnet, where the road stops (None:
+            none seen, or not known); lines are not exported onto it.
     """
 
     name: str
     calibration: Calibration
     view: BirdsEyeView
     notes: dict = field(default_factory=dict)
+    hood_row_px: int | None = None
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -76,8 +79,13 @@ class CameraProfile:
                 f"({w0}x{h0}, another aspect ratio); {hint}"
             )
         s = (w / w0, h / h0)
+        hood = None if self.hood_row_px is None else round(self.hood_row_px * h / h0)
         return CameraProfile(
-            self.name, self.calibration.scaled_to(size), self.view.scaled_image(s), self.notes
+            self.name,
+            self.calibration.scaled_to(size),
+            self.view.scaled_image(s),
+            self.notes,
+            hood,
         )
 
     # -- files -------------------------------------------------------------------------
@@ -101,6 +109,7 @@ class CameraProfile:
                 "vehicle_x_px": v.vehicle_x_px,
             },
             "notes": self.notes,
+            "hood_row_px": self.hood_row_px,
         }
 
     def save(self, path: str | Path) -> Path:
@@ -147,6 +156,13 @@ class CameraProfile:
             raise ClearlaneError(f"{source}: field 'boards_used' must be a whole number")
         if not isinstance(notes, dict):
             raise ClearlaneError(f"{source}: field 'notes' must be an object")
+        hood = d.get("hood_row_px")
+        if hood is not None and (
+            not isinstance(hood, int) or isinstance(hood, bool) or not 0 < hood < size[1]
+        ):
+            raise ClearlaneError(
+                f"{source}: field 'hood_row_px' must be an image row inside the frame or null"
+            )
         if np.any(size > 20000) or np.any(vsize > 4096):
             raise ClearlaneError(f"{source}: image or bird's-eye size is implausibly large")
         calib = Calibration(
@@ -159,7 +175,7 @@ class CameraProfile:
         bev = BirdsEyeView(
             h, (int(vsize[0]), int(vsize[1])), (float(mpp[0]), float(mpp[1])), float(vx)
         )
-        return cls(str(d.get("name", Path(source).stem)), calib, bev, dict(notes))
+        return cls(str(d.get("name", Path(source).stem)), calib, bev, dict(notes), hood)
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> CameraProfile:

@@ -28,7 +28,8 @@ def sample_rows(
     near end, the same along the tangent at the near row, up to ``near_factor`` view
     lengths nearer, and never past the camera: a view that starts a little above the
     frame's bottom (``--camera auto`` keeps clear of a bonnet) would otherwise leave the
-    lines' nearest image rows empty. (The polylines drawn on frames,
+    lines' nearest image rows empty; rows on the bonnet (the profile's ``hood_row_px`` and
+    below) stay empty. (The polylines drawn on frames,
     :func:`~clearlane.lanes.detectors.describe`, keep the quadratic over the view; a
     tracked line's filtered fit spans the whole view, so there the tangent starts at the
     view's far end, as before.)
@@ -65,6 +66,9 @@ def sample_rows(
     rows = np.asarray(rows_px, float)
     x = np.interp(rows, yi, xi, left=np.nan, right=np.nan)
     inside = np.isfinite(x) & (x >= 0) & (x < image_width) & (rows >= yi[0]) & (rows <= yi[-1])
+    hood = mapper.profile.hood_row_px
+    if hood is not None:  # the road stops at the bonnet
+        inside &= rows < hood
     return np.where(inside, np.round(x), ABSENT)
 
 

@@ -1,0 +1,191 @@
+"""`--camera auto` on cameras nobody calibrated: random cameras, exact ground truth (issue 13).
+
+    python benchmarks/camera_sweep.py [--cameras 24] [--frames 10] [--seed 0]
+
+Each camera is drawn at random (seeded): image size (16:9 and 4:3, 640 to 1920 px wide),
+horizontal field of view 45-95 degrees, pitch 0.5-7 degrees down, yaw -4..4 degrees,
+height 1.1-3.3 m (a car to a bus cab), a bonnet in the bottom 0-12 % of the frame for half
+of them, lane width 3.0-3.9 m, the lines one lane further out or not, and night (the
+low-light look, moderate or heavy) for a quarter of them. A straight road is rendered
+through it (``clearlane.camera.synthetic``: the car moves 1.5 m a frame), the view is set up
+from those frames alone with nothing given (the focal length assumed, as for a user's
+footage), and each frame's ego lanes are scored against the exact lines with the TuSimple
+rules (``clearlane eval lanes --camera auto``) on 56 rows from 50 m ahead to the frame's
+bottom (the bonnet's rows hold no line). Also: the estimate's pitch, yaw and height
+against the truth (with the focal length unknown, pitch and height absorb its error).
+
+Nothing was chosen on this sweep before it was written (session 15); it is a measurement of
+cameras none of the code was tuned for.
+
+Writes results/camera_sweep.json.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from clearlane.camera.auto import estimate_camera
+from clearlane.camera.synthetic import ego_lines_at_rows, render_camera_road, road_to_image
+from clearlane.errors import ClearlaneError
+from clearlane.evaluate import evaluate_lanes
+from clearlane.io.writers import write_image
+from clearlane.pipeline import LanePipeline
+from clearlane.rain.looks import look_preset
+from common import parse_args
+
+MAX_AHEAD_M = 50.0
+SIZES = [(640, 360), (960, 540), (1280, 720), (1920, 1080), (640, 480), (1024, 768)]
+
+
+def draw_camera(rng: np.random.Generator) -> dict:
+    w, h = SIZES[int(rng.integers(len(SIZES)))]
+    hfov = float(rng.uniform(45, 95))
+    return {
+        "size": [w, h],
+        "hfov_deg": round(hfov, 1),
+        "focal_px": round(w / 2 / math.tan(math.radians(hfov) / 2), 1),
+        "pitch_deg": round(float(rng.uniform(0.5, 7.0)), 2),
+        "yaw_deg": round(float(rng.uniform(-4.0, 4.0)), 2),
+        "height_m": round(float(math.exp(rng.uniform(math.log(1.1), math.log(3.3)))), 2),
+        "hood_px": int(rng.uniform(0.03, 0.12) * h) if rng.random() < 0.5 else 0,
+        "lane_width_m": round(float(rng.uniform(3.0, 3.9)), 2),
+        "outer_lines": bool(rng.random() < 0.5),
+        "night": (["moderate", "heavy"][int(rng.integers(2))] if rng.random() < 0.25 else None),
+    }
+
+
+def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
+    geometry = {k: cam[k] for k in ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px")}
+    frames = [
+        render_camera_road(
+            **geometry,
+            size=tuple(cam["size"]),
+            lane_width_m=cam["lane_width_m"],
+            outer_lines=cam["outer_lines"],
+            frame=i,
+            seed=seed,
+        )
+        for i in range(n)
+    ]
+    if cam["night"]:
+        night = look_preset("low_light", cam["night"])
+        rng = np.random.default_rng(seed)
+        frames = [
+            np.round(night.apply(f.astype(np.float32) / 255, rng)[0] * 255)
+            .clip(0, 255)
+            .astype(np.uint8)
+            for f in frames
+        ]
+    return frames
+
+
+def road_row(cam: dict, ahead_m: float) -> float:
+    """The image row where the road straight ahead is ``ahead_m`` away."""
+    hom = road_to_image(
+        tuple(cam["size"]), cam["focal_px"], cam["pitch_deg"], cam["yaw_deg"], cam["height_m"]
+    )
+    p = hom @ np.array([0.0, ahead_m, 1.0])
+    return float(p[1] / p[2])
+
+
+def labels_for(cam: dict, frames: list[np.ndarray], root: Path) -> Path:
+    """Frames as PNGs and their exact ego lines as a TuSimple label file under ``root``."""
+    w, h = cam["size"]
+    geometry = {k: cam[k] for k in ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px")}
+    # 56 rows as TuSimple's (every 10 px of 720), from where the road is MAX_AHEAD_M ahead
+    # to the frame's bottom: how far a labeller follows a line is a convention, not a fact
+    top = road_row(cam, MAX_AHEAD_M)
+    rows = np.unique(np.round(np.linspace(top, h - 1, 56)).astype(int))
+    lanes = ego_lines_at_rows(
+        rows, size=(w, h), lane_width_m=cam["lane_width_m"], max_ahead_m=MAX_AHEAD_M, **geometry
+    )
+    lines = []
+    for i, f in enumerate(frames):
+        write_image(root / f"{i:03d}.png", f)
+        lines.append(
+            json.dumps(
+                {
+                    "raw_file": f"{i:03d}.png",
+                    "lanes": [[round(c, 1) for c in lane] for lane in lanes],
+                    "h_samples": rows.tolist(),
+                }
+            )
+        )
+    path = root / "labels.json"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main() -> None:
+    def extra(ap):
+        ap.add_argument("--cameras", type=int, default=24, help="random cameras")
+        ap.add_argument("--frames", type=int, default=10, help="frames per camera")
+        ap.add_argument("--seed", type=int, default=0)
+
+    args = parse_args(__doc__, repeats=1, extra=extra)
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    for k in range(args.cameras):
+        cam = draw_camera(rng)
+        frames = render(cam, args.frames, seed=args.seed * 1000 + k)
+        t0 = time.perf_counter()
+        try:
+            est = estimate_camera(frames)
+        except ClearlaneError as e:
+            rows.append({"camera": cam, "error": str(e), "ego_accuracy": 0.0, "found_rate": 0.0})
+            print(f"{k:>2} {cam}: set-up failed: {e}", flush=True)
+            continue
+        setup_s = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            labels = labels_for(cam, frames, Path(tmp))
+            s = evaluate_lanes(labels, tmp, LanePipeline(est.profile, track=False)).summary()
+        row = {
+            "camera": cam,
+            "ego_accuracy": s["ego_lanes"]["accuracy"],
+            "found_rate": s["found_rate"],
+            "estimate": {
+                "pitch_deg": round(est.pitch_deg, 2),
+                "yaw_deg": round(est.yaw_deg, 2),
+                "height_m": round(est.height_m, 2),
+                "focal_px": round(est.focal_px, 1),
+                "confidence": round(est.confidence, 2),
+            },
+            "setup_s": round(setup_s, 2),
+        }
+        rows.append(row)
+        print(
+            f"{k:>2} {cam['size'][0]}x{cam['size'][1]} hfov {cam['hfov_deg']:5.1f} "
+            f"pitch {cam['pitch_deg']:4.1f}->{est.pitch_deg:4.1f} "
+            f"yaw {cam['yaw_deg']:5.1f}->{est.yaw_deg:5.1f} "
+            f"height {cam['height_m']:4.2f}->{est.height_m:4.2f} hood {cam['hood_px']:>3} "
+            f"lane {cam['lane_width_m']:.2f} outer {cam['outer_lines']!s:<5} "
+            f"night {cam['night'] or '-':<8} | ego {row['ego_accuracy']:.3f} "
+            f"found {row['found_rate']:.2f} conf {est.confidence:.2f}",
+            flush=True,
+        )
+    acc = [r["ego_accuracy"] for r in rows]
+    summary = {
+        "cameras": len(rows),
+        "frames_per_camera": args.frames,
+        "seed": args.seed,
+        "ego_accuracy_mean": float(np.mean(acc)),
+        "ego_accuracy_median": float(np.median(acc)),
+        "cameras_under_0.9": int(sum(a < 0.9 for a in acc)),
+        "setup_failed": int(sum("error" in r for r in rows)),
+    }
+    print(json.dumps(summary, indent=2))
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"camera_sweep_seed{args.seed}.json"
+    path.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2) + "\n")
+    print(f"-> {path}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

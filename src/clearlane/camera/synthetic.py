@@ -1,0 +1,129 @@
+"""Roads rendered through a known camera, with their ground truth: for testing a view set up
+from footage (``--camera auto``) and the detector on cameras nobody calibrated.
+
+Everything here is seeded and exact: a flat road plane with painted lines is warped into
+an ideal pinhole camera (chapter Eq. 22 restricted to the road plane), so the camera's
+pitch, yaw, height and focal length, and where each line falls in the image, are known.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .view import road_to_image_homography
+
+IMAGE_SIZE = (1280, 720)
+
+
+def road_to_image(
+    size: tuple[int, int], focal_px: float, pitch_deg: float, yaw_deg: float, height_m: float
+) -> np.ndarray:
+    """3x3 homography from road metres (X right, Y ahead) to the pixels of an ideal
+    ``size`` = (width, height) camera with its principal point at the centre."""
+    w_img, h_img = size
+    k = np.array([[focal_px, 0, (w_img - 1) / 2], [0, focal_px, (h_img - 1) / 2], [0, 0, 1.0]])
+    return road_to_image_homography(
+        k, pitch_rad=np.radians(pitch_deg), yaw_rad=np.radians(yaw_deg), height_m=height_m
+    )
+
+
+def render_camera_road(
+    *,
+    pitch_deg: float = 3.0,
+    yaw_deg: float = 0.0,
+    focal_px: float = 1000.0,
+    height_m: float = 1.5,
+    size: tuple[int, int] = IMAGE_SIZE,
+    hood_px: int = 0,
+    lane_width_m: float = 3.66,
+    frame: int = 0,
+    seed: int = 0,
+    outer_lines: bool = True,
+) -> np.ndarray:
+    """A frame of a straight three-lane road filmed by a known ideal camera.
+
+    The road plane carries the ego lane's two lines (left solid yellow, right dashed white),
+    a line one lane further out on each side, road edges with verges beyond, and noise;
+    ``frame`` moves the car 1.5 m forward per frame (the dashes and the noise move), and
+    ``hood_px`` bottom rows show a static bonnet; ``outer_lines`` False leaves out the
+    lines one lane further out (the road edges stay).
+    """
+    rng = np.random.default_rng([seed, frame])
+    res_x, res_y = 0.02, 0.05  # metres per texture pixel across and along
+    x0, x1, y0, y1 = -14.0, 14.0, 2.0, 160.0
+    tw, th = int((x1 - x0) / res_x), int((y1 - y0) / res_y)
+    tex = np.empty((th, tw, 3), np.uint8)
+    noise = rng.normal(95, 7, (th // 8, tw // 8)).clip(0, 255).astype(np.uint8)
+    tex[:] = cv2.resize(noise, (tw, th))[..., None]
+    edge = 1.5 * lane_width_m + 0.8
+    col = lambda x: int(round((x - x0) / res_x))  # noqa: E731
+    tex[:, : col(-edge)] = (60, 120, 70)  # verges
+    tex[:, col(edge) :] = (60, 120, 70)
+    ys = y1 - np.arange(th) * res_y  # texture row -> metres ahead
+    travelled = 1.5 * frame
+    half = int(round(0.075 / res_x))
+    for x, colour, dashed in (
+        (-lane_width_m / 2, (40, 200, 230), False),
+        (lane_width_m / 2, (225, 225, 225), True),
+        *(
+            (
+                (-1.5 * lane_width_m, (225, 225, 225), True),
+                (1.5 * lane_width_m, (225, 225, 225), True),
+            )
+            if outer_lines
+            else ()
+        ),
+    ):
+        on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
+        c = col(x)
+        tex[on, c - half : c + half] = colour
+    road_to_img = road_to_image(size, focal_px, pitch_deg, yaw_deg, height_m)
+    tex_to_road = np.array([[res_x, 0, x0], [0, -res_y, y1], [0, 0, 1.0]])
+    image = cv2.warpPerspective(
+        tex, road_to_img @ tex_to_road, size, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
+    )
+    if hood_px:
+        image[-hood_px:] = (30, 30, 35)
+    return image
+
+
+def ego_lines_at_rows(
+    rows_px: np.ndarray,
+    *,
+    pitch_deg: float = 3.0,
+    yaw_deg: float = 0.0,
+    focal_px: float = 1000.0,
+    height_m: float = 1.5,
+    size: tuple[int, int] = IMAGE_SIZE,
+    lane_width_m: float = 3.66,
+    hood_px: int = 0,
+    max_ahead_m: float = 160.0,
+) -> list[list[float]]:
+    """Where the ego lane's two lines of :func:`render_camera_road` cross image rows: the
+    ground truth in TuSimple's form (left line first; -2 where a line is not on the road in
+    view at that row: above the horizon, beyond ``max_ahead_m``, under the bonnet or off the
+    frame).
+
+    Args:
+        rows_px: (N,) image rows (TuSimple's ``h_samples``).
+
+    Returns:
+        Two lists of N image columns, px.
+    """
+    h = road_to_image(size, focal_px, pitch_deg, yaw_deg, height_m)
+    ahead = np.linspace(2.0, max_ahead_m, 4000)
+    w_img, h_img = size
+    out = []
+    for x in (-lane_width_m / 2, lane_width_m / 2):
+        p = h @ np.vstack([np.full_like(ahead, x), ahead, np.ones_like(ahead)])
+        u, v = p[0] / p[2], p[1] / p[2]
+        order = np.argsort(v)  # rows rise as the road comes nearer
+        u, v = u[order], v[order]
+        cols = []
+        for r in np.asarray(rows_px, float):
+            inside = v[0] <= r <= v[-1] and r < h_img - hood_px
+            c = float(np.interp(r, v, u)) if inside else -2.0
+            cols.append(c if 0 <= c < w_img else -2.0)
+        out.append(cols)
+    return out

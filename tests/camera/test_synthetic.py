@@ -1,0 +1,31 @@
+import numpy as np
+import pytest
+
+from clearlane.camera.synthetic import ego_lines_at_rows, render_camera_road
+
+CAMERAS = [
+    # pitch, yaw (deg), focal (px), height (m), bonnet rows
+    (3.0, 0.0, 1000.0, 1.5, 0),
+    (5.0, 2.0, 900.0, 1.3, 60),
+    (1.5, -3.0, 1100.0, 1.8, 0),
+    (6.0, -1.0, 950.0, 3.0, 40),
+]
+
+
+@pytest.mark.parametrize(("pitch", "yaw", "focal", "height", "hood"), CAMERAS)
+def test_ground_truth_rows_fall_on_the_rendered_paint(pitch, yaw, focal, height, hood):
+    img = render_camera_road(
+        pitch_deg=pitch, yaw_deg=yaw, focal_px=focal, height_m=height, hood_px=hood, seed=1
+    )
+    rows = np.arange(400, 720, 10)
+    left, right = ego_lines_at_rows(
+        rows, pitch_deg=pitch, yaw_deg=yaw, focal_px=focal, height_m=height, hood_px=hood
+    )
+    seen = [(r, c) for r, c in zip(rows, left, strict=True) if c >= 0]
+    assert len(seen) >= 20
+    # the left line is solid yellow paint (BGR 40, 200, 230) on grey asphalt (~95)
+    b, g, rr = np.array([img[r, round(c)] for r, c in seen], float).T
+    assert np.median(rr - b) > 80 and np.median(g) > 150
+    # under the bonnet or off the frame there is no line to find
+    assert all(c == -2 for r, c in zip(rows, right, strict=True) if r >= 720 - hood)
+    assert all(c == -2 or 0 <= c < 1280 for c in right)
