@@ -14,8 +14,13 @@ rules (``clearlane eval lanes --camera auto``) on 56 rows from 50 m ahead to the
 bottom (the bonnet's rows hold no line). Also: the estimate's pitch, yaw and height
 against the truth (with the focal length unknown, pitch and height absorb its error).
 
-Nothing was chosen on this sweep before it was written (session 15); it is a measurement of
-cameras none of the code was tuned for.
+``--lens`` also rolls each camera up to 3 degrees and gives half of them a wide lens's
+barrel distortion (k1 -0.05..-0.3), as dashcams and phones have; the view set up assumes
+an ideal pinhole, so this measures what that assumption costs.
+
+Seed 0 was looked at while fixing what it showed (session 15: lines drawn onto the
+bonnet, high cameras over narrow lanes read at half height); seed 1 was measured only,
+before and after.
 
 Writes results/camera_sweep.json.
 """
@@ -58,11 +63,25 @@ def draw_camera(rng: np.random.Generator) -> dict:
         "lane_width_m": round(float(rng.uniform(3.0, 3.9)), 2),
         "outer_lines": bool(rng.random() < 0.5),
         "night": (["moderate", "heavy"][int(rng.integers(2))] if rng.random() < 0.25 else None),
+        "roll_deg": 0.0,
+        "k1": 0.0,
+    }
+
+
+GEOMETRY = ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px", "roll_deg", "k1")
+
+
+def draw_lens(rng: np.random.Generator) -> dict:
+    """``--lens``: a camera mounted a little askew, and for half of them a wide lens's
+    barrel distortion (dashcams and phones; OpenCV's k1)."""
+    return {
+        "roll_deg": round(float(rng.uniform(-3.0, 3.0)), 2),
+        "k1": round(float(rng.uniform(-0.3, -0.05)), 3) if rng.random() < 0.5 else 0.0,
     }
 
 
 def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
-    geometry = {k: cam[k] for k in ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px")}
+    geometry = {k: cam[k] for k in GEOMETRY}
     frames = [
         render_camera_road(
             **geometry,
@@ -89,7 +108,12 @@ def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
 def road_row(cam: dict, ahead_m: float) -> float:
     """The image row where the road straight ahead is ``ahead_m`` away."""
     hom = road_to_image(
-        tuple(cam["size"]), cam["focal_px"], cam["pitch_deg"], cam["yaw_deg"], cam["height_m"]
+        tuple(cam["size"]),
+        cam["focal_px"],
+        cam["pitch_deg"],
+        cam["yaw_deg"],
+        cam["height_m"],
+        cam["roll_deg"],
     )
     p = hom @ np.array([0.0, ahead_m, 1.0])
     return float(p[1] / p[2])
@@ -98,7 +122,7 @@ def road_row(cam: dict, ahead_m: float) -> float:
 def labels_for(cam: dict, frames: list[np.ndarray], root: Path) -> Path:
     """Frames as PNGs and their exact ego lines as a TuSimple label file under ``root``."""
     w, h = cam["size"]
-    geometry = {k: cam[k] for k in ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px")}
+    geometry = {k: cam[k] for k in GEOMETRY}
     # 56 rows as TuSimple's (every 10 px of 720), from where the road is MAX_AHEAD_M ahead
     # to the frame's bottom: how far a labeller follows a line is a convention, not a fact
     top = road_row(cam, MAX_AHEAD_M)
@@ -128,12 +152,19 @@ def main() -> None:
         ap.add_argument("--cameras", type=int, default=24, help="random cameras")
         ap.add_argument("--frames", type=int, default=10, help="frames per camera")
         ap.add_argument("--seed", type=int, default=0)
+        ap.add_argument(
+            "--lens",
+            action="store_true",
+            help="cameras rolled up to 3 degrees, half with barrel distortion (k1 -0.05..-0.3)",
+        )
 
     args = parse_args(__doc__, repeats=1, extra=extra)
     rng = np.random.default_rng(args.seed)
     rows = []
     for k in range(args.cameras):
         cam = draw_camera(rng)
+        if args.lens:  # its own stream: the cameras' other draws stay those of a plain run
+            cam.update(draw_lens(np.random.default_rng([args.seed, k, 1])))
         frames = render(cam, args.frames, seed=args.seed * 1000 + k)
         t0 = time.perf_counter()
         try:
@@ -166,7 +197,8 @@ def main() -> None:
             f"yaw {cam['yaw_deg']:5.1f}->{est.yaw_deg:5.1f} "
             f"height {cam['height_m']:4.2f}->{est.height_m:4.2f} hood {cam['hood_px']:>3} "
             f"lane {cam['lane_width_m']:.2f} outer {cam['outer_lines']!s:<5} "
-            f"night {cam['night'] or '-':<8} | ego {row['ego_accuracy']:.3f} "
+            f"night {cam['night'] or '-':<8} roll {cam['roll_deg']:5.1f} k1 {cam['k1']:6.3f} "
+            f"| ego {row['ego_accuracy']:.3f} "
             f"found {row['found_rate']:.2f} conf {est.confidence:.2f}",
             flush=True,
         )
@@ -179,10 +211,11 @@ def main() -> None:
         "ego_accuracy_median": float(np.median(acc)),
         "cameras_under_0.9": int(sum(a < 0.9 for a in acc)),
         "setup_failed": int(sum("error" in r for r in rows)),
+        "lens": args.lens,
     }
     print(json.dumps(summary, indent=2))
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"camera_sweep_seed{args.seed}.json"
+    path = args.out / f"camera_sweep_seed{args.seed}{'_lens' if args.lens else ''}.json"
     path.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2) + "\n")
     print(f"-> {path}", file=sys.stderr)
 

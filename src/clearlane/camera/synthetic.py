@@ -17,15 +17,47 @@ IMAGE_SIZE = (1280, 720)
 
 
 def road_to_image(
-    size: tuple[int, int], focal_px: float, pitch_deg: float, yaw_deg: float, height_m: float
+    size: tuple[int, int],
+    focal_px: float,
+    pitch_deg: float,
+    yaw_deg: float,
+    height_m: float,
+    roll_deg: float = 0.0,
 ) -> np.ndarray:
     """3x3 homography from road metres (X right, Y ahead) to the pixels of an ideal
-    ``size`` = (width, height) camera with its principal point at the centre."""
+    ``size`` = (width, height) camera with its principal point at the centre, turned
+    ``roll_deg`` clockwise about its optical axis (a dashcam mounted a little askew)."""
     w_img, h_img = size
     k = np.array([[focal_px, 0, (w_img - 1) / 2], [0, focal_px, (h_img - 1) / 2], [0, 0, 1.0]])
-    return road_to_image_homography(
+    hom = road_to_image_homography(
         k, pitch_rad=np.radians(pitch_deg), yaw_rad=np.radians(yaw_deg), height_m=height_m
     )
+    if roll_deg:
+        c, s = np.cos(np.radians(roll_deg)), np.sin(np.radians(roll_deg))
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        hom = k @ turn @ np.linalg.inv(k) @ hom
+    return hom
+
+
+def distort_px(points: np.ndarray, size: tuple[int, int], focal_px: float, k1: float) -> np.ndarray:
+    """Ideal pixels (N, 2) -> pixels of a lens with radial distortion ``k1`` (OpenCV's
+    model on normalised coordinates: r' = r (1 + k1 r^2); barrel for k1 < 0)."""
+    c = (np.asarray(size, float) - 1) / 2
+    n = (np.asarray(points, float) - c) / focal_px
+    return c + focal_px * n * (1 + k1 * (n**2).sum(axis=1, keepdims=True))
+
+
+def _distorted(ideal, size, focal_px, k1, margin):
+    """The frame a lens of ``k1`` sees, from an ideal frame rendered ``margin`` times as
+    large about the same centre (a barrel lens sees beyond the ideal frame's corners)."""
+    w, h = size
+    grid = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h)), -1).reshape(-1, 2)
+    c = (np.array([w, h], float) - 1) / 2
+    k = np.array([[focal_px, 0, c[0]], [0, focal_px, c[1]], [0, 0, 1.0]])
+    und = cv2.undistortPoints(grid.reshape(-1, 1, 2), k, np.array([k1, 0, 0, 0, 0.0]))
+    src = und.reshape(-1, 2) * focal_px + (np.array(ideal.shape[1::-1], float) - 1) / 2
+    mx, my = (src[:, i].reshape(h, w).astype(np.float32) for i in (0, 1))
+    return cv2.remap(ideal, mx, my, cv2.INTER_LINEAR, borderValue=(200, 170, 140))
 
 
 def render_camera_road(
@@ -40,6 +72,8 @@ def render_camera_road(
     frame: int = 0,
     seed: int = 0,
     outer_lines: bool = True,
+    roll_deg: float = 0.0,
+    k1: float = 0.0,
 ) -> np.ndarray:
     """A frame of a straight three-lane road filmed by a known ideal camera.
 
@@ -47,7 +81,8 @@ def render_camera_road(
     a line one lane further out on each side, road edges with verges beyond, and noise;
     ``frame`` moves the car 1.5 m forward per frame (the dashes and the noise move), and
     ``hood_px`` bottom rows show a static bonnet; ``outer_lines`` False leaves out the
-    lines one lane further out (the road edges stay).
+    lines one lane further out (the road edges stay). ``roll_deg`` turns the camera about
+    its axis; ``k1`` gives its lens radial distortion (:func:`distort_px`).
     """
     rng = np.random.default_rng([seed, frame])
     res_x, res_y = 0.02, 0.05  # metres per texture pixel across and along
@@ -78,11 +113,15 @@ def render_camera_road(
         on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
         c = col(x)
         tex[on, c - half : c + half] = colour
-    road_to_img = road_to_image(size, focal_px, pitch_deg, yaw_deg, height_m)
+    margin = 1.6 if k1 < 0 else 1.0
+    canvas = (round(size[0] * margin), round(size[1] * margin))
+    road_to_img = road_to_image(canvas, focal_px, pitch_deg, yaw_deg, height_m, roll_deg)
     tex_to_road = np.array([[res_x, 0, x0], [0, -res_y, y1], [0, 0, 1.0]])
     image = cv2.warpPerspective(
-        tex, road_to_img @ tex_to_road, size, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
+        tex, road_to_img @ tex_to_road, canvas, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
     )
+    if k1:
+        image = _distorted(image, size, focal_px, k1, margin)
     if hood_px:
         image[-hood_px:] = (30, 30, 35)
     return image
@@ -99,6 +138,8 @@ def ego_lines_at_rows(
     lane_width_m: float = 3.66,
     hood_px: int = 0,
     max_ahead_m: float = 160.0,
+    roll_deg: float = 0.0,
+    k1: float = 0.0,
 ) -> list[list[float]]:
     """Where the ego lane's two lines of :func:`render_camera_road` cross image rows: the
     ground truth in TuSimple's form (left line first; -2 where a line is not on the road in
@@ -111,13 +152,15 @@ def ego_lines_at_rows(
     Returns:
         Two lists of N image columns, px.
     """
-    h = road_to_image(size, focal_px, pitch_deg, yaw_deg, height_m)
+    h = road_to_image(size, focal_px, pitch_deg, yaw_deg, height_m, roll_deg)
     ahead = np.linspace(2.0, max_ahead_m, 4000)
     w_img, h_img = size
     out = []
     for x in (-lane_width_m / 2, lane_width_m / 2):
         p = h @ np.vstack([np.full_like(ahead, x), ahead, np.ones_like(ahead)])
         u, v = p[0] / p[2], p[1] / p[2]
+        if k1:
+            u, v = distort_px(np.column_stack([u, v]), size, focal_px, k1).T
         order = np.argsort(v)  # rows rise as the road comes nearer
         u, v = u[order], v[order]
         cols = []
