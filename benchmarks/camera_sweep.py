@@ -14,15 +14,16 @@ rules (``clearlane eval lanes --camera auto``) on 56 rows from 50 m ahead to the
 bottom (the bonnet's rows hold no line). Also: the estimate's pitch, yaw and height
 against the truth (with the focal length unknown, pitch and height absorb its error).
 
-``--lens`` also rolls each camera up to 3 degrees and gives half of them a wide lens's
-barrel distortion (k1 -0.05..-0.3), as dashcams and phones have; the view set up assumes
-an ideal pinhole, so this measures what that assumption costs.
+``--curves`` bends half the roads (radius 250-2000 m, either way). ``--lens`` also rolls
+each camera up to 3 degrees and gives half of them a wide lens's barrel distortion (k1
+-0.05..-0.3), as dashcams and phones have; the view set up assumes an ideal pinhole, so
+this measures what that assumption costs.
 
 Seed 0 was looked at while fixing what it showed (session 15: lines drawn onto the
 bonnet, high cameras over narrow lanes read at half height); seed 1 was measured only,
 before and after.
 
-Writes results/camera_sweep.json.
+Writes results/camera_sweep_seedN[_lens][_curves].json.
 """
 
 from __future__ import annotations
@@ -65,10 +66,12 @@ def draw_camera(rng: np.random.Generator) -> dict:
         "night": (["moderate", "heavy"][int(rng.integers(2))] if rng.random() < 0.25 else None),
         "roll_deg": 0.0,
         "k1": 0.0,
+        "curvature_per_m": 0.0,
     }
 
 
 GEOMETRY = ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px", "roll_deg", "k1")
+ROAD = ("lane_width_m", "curvature_per_m")
 
 
 def draw_lens(rng: np.random.Generator) -> dict:
@@ -80,13 +83,21 @@ def draw_lens(rng: np.random.Generator) -> dict:
     }
 
 
+def draw_curve(rng: np.random.Generator) -> dict:
+    """``--curves``: half the roads bend, radius 250-2000 m either way (highway curves)."""
+    if rng.random() < 0.5:
+        return {"curvature_per_m": 0.0}
+    radius = float(math.exp(rng.uniform(math.log(250), math.log(2000))))
+    return {"curvature_per_m": round(float(rng.choice([-1, 1])) / radius, 6)}
+
+
 def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
     geometry = {k: cam[k] for k in GEOMETRY}
     frames = [
         render_camera_road(
             **geometry,
             size=tuple(cam["size"]),
-            lane_width_m=cam["lane_width_m"],
+            **{k: cam[k] for k in ROAD},
             outer_lines=cam["outer_lines"],
             frame=i,
             seed=seed,
@@ -127,9 +138,8 @@ def labels_for(cam: dict, frames: list[np.ndarray], root: Path) -> Path:
     # to the frame's bottom: how far a labeller follows a line is a convention, not a fact
     top = road_row(cam, MAX_AHEAD_M)
     rows = np.unique(np.round(np.linspace(top, h - 1, 56)).astype(int))
-    lanes = ego_lines_at_rows(
-        rows, size=(w, h), lane_width_m=cam["lane_width_m"], max_ahead_m=MAX_AHEAD_M, **geometry
-    )
+    road = {k: cam[k] for k in ROAD}
+    lanes = ego_lines_at_rows(rows, size=(w, h), max_ahead_m=MAX_AHEAD_M, **road, **geometry)
     lines = []
     for i, f in enumerate(frames):
         write_image(root / f"{i:03d}.png", f)
@@ -153,6 +163,9 @@ def main() -> None:
         ap.add_argument("--frames", type=int, default=10, help="frames per camera")
         ap.add_argument("--seed", type=int, default=0)
         ap.add_argument(
+            "--curves", action="store_true", help="half the roads bend (radius 250-2000 m)"
+        )
+        ap.add_argument(
             "--lens",
             action="store_true",
             help="cameras rolled up to 3 degrees, half with barrel distortion (k1 -0.05..-0.3)",
@@ -165,6 +178,8 @@ def main() -> None:
         cam = draw_camera(rng)
         if args.lens:  # its own stream: the cameras' other draws stay those of a plain run
             cam.update(draw_lens(np.random.default_rng([args.seed, k, 1])))
+        if args.curves:
+            cam.update(draw_curve(np.random.default_rng([args.seed, k, 2])))
         frames = render(cam, args.frames, seed=args.seed * 1000 + k)
         t0 = time.perf_counter()
         try:
@@ -212,10 +227,12 @@ def main() -> None:
         "cameras_under_0.9": int(sum(a < 0.9 for a in acc)),
         "setup_failed": int(sum("error" in r for r in rows)),
         "lens": args.lens,
+        "curves": args.curves,
     }
     print(json.dumps(summary, indent=2))
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"camera_sweep_seed{args.seed}{'_lens' if args.lens else ''}.json"
+    tags = "".join(f"_{t}" for t in ("lens", "curves") if getattr(args, t))
+    path = args.out / f"camera_sweep_seed{args.seed}{tags}.json"
     path.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2) + "\n")
     print(f"-> {path}", file=sys.stderr)
 

@@ -31,16 +31,19 @@ def test_ground_truth_rows_fall_on_the_rendered_paint(pitch, yaw, focal, height,
     assert all(c == -2 or 0 <= c < 1280 for c in right)
 
 
-@pytest.mark.parametrize(("roll", "k1"), [(2.0, 0.0), (0.0, -0.2), (-1.5, -0.1)])
-def test_ground_truth_follows_a_rolled_camera_and_a_distorting_lens(roll, k1):
-    img = render_camera_road(focal_px=700.0, roll_deg=roll, k1=k1, outer_lines=False, seed=2)
+@pytest.mark.parametrize(
+    ("roll", "k1", "curve"), [(2.0, 0.0, 0.0), (0.0, -0.2, 0.0), (-1.5, -0.1, 0.0), (0, 0, -2e-3)]
+)
+def test_ground_truth_follows_a_rolled_camera_a_distorting_lens_and_a_curve(roll, k1, curve):
+    kw = {"focal_px": 700.0, "roll_deg": roll, "k1": k1, "curvature_per_m": curve}
+    img = render_camera_road(outer_lines=False, seed=2, **kw)
     rows = np.arange(420, 720, 8)
-    left, _ = ego_lines_at_rows(rows, focal_px=700.0, roll_deg=roll, k1=k1)
+    left, _ = ego_lines_at_rows(rows, **kw)
     seen = [(r, c) for r, c in zip(rows, left, strict=True) if c >= 0]
     assert len(seen) >= 25
     b, g, rr = np.array([img[r, round(c)] for r, c in seen], float).T
     assert np.median(rr - b) > 80 and np.median(g) > 150
     # and the lens bends the line: its columns are not those of the ideal camera
-    if k1:
+    if k1 or curve:
         ideal, _ = ego_lines_at_rows(rows, focal_px=700.0, roll_deg=roll)
         assert np.abs(np.subtract(left, ideal))[np.array(left) >= 0].max() > 2

@@ -74,8 +74,9 @@ def render_camera_road(
     outer_lines: bool = True,
     roll_deg: float = 0.0,
     k1: float = 0.0,
+    curvature_per_m: float = 0.0,
 ) -> np.ndarray:
-    """A frame of a straight three-lane road filmed by a known ideal camera.
+    """A frame of a three-lane road filmed by a known ideal camera.
 
     The road plane carries the ego lane's two lines (left solid yellow, right dashed white),
     a line one lane further out on each side, road edges with verges beyond, and noise;
@@ -83,6 +84,8 @@ def render_camera_road(
     ``hood_px`` bottom rows show a static bonnet; ``outer_lines`` False leaves out the
     lines one lane further out (the road edges stay). ``roll_deg`` turns the camera about
     its axis; ``k1`` gives its lens radial distortion (:func:`distort_px`).
+    ``curvature_per_m`` (1 / radius, positive to the right) bends the road: every line is
+    shifted by ``curvature_per_m * Y**2 / 2`` at ``Y`` m ahead (the car heading along it).
     """
     rng = np.random.default_rng([seed, frame])
     res_x, res_y = 0.02, 0.05  # metres per texture pixel across and along
@@ -113,6 +116,12 @@ def render_camera_road(
         on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
         c = col(x)
         tex[on, c - half : c + half] = colour
+    if curvature_per_m:
+        # shift each texture row sideways: the road, its lines and verges bend together
+        shift = curvature_per_m * ys**2 / 2 / res_x
+        mx = (np.arange(tw, dtype=np.float32)[None, :] - shift[:, None]).astype(np.float32)
+        my = np.repeat(np.arange(th, dtype=np.float32)[:, None], tw, axis=1)
+        tex = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     margin = 1.6 if k1 < 0 else 1.0
     canvas = (round(size[0] * margin), round(size[1] * margin))
     road_to_img = road_to_image(canvas, focal_px, pitch_deg, yaw_deg, height_m, roll_deg)
@@ -140,6 +149,7 @@ def ego_lines_at_rows(
     max_ahead_m: float = 160.0,
     roll_deg: float = 0.0,
     k1: float = 0.0,
+    curvature_per_m: float = 0.0,
 ) -> list[list[float]]:
     """Where the ego lane's two lines of :func:`render_camera_road` cross image rows: the
     ground truth in TuSimple's form (left line first; -2 where a line is not on the road in
@@ -157,7 +167,8 @@ def ego_lines_at_rows(
     w_img, h_img = size
     out = []
     for x in (-lane_width_m / 2, lane_width_m / 2):
-        p = h @ np.vstack([np.full_like(ahead, x), ahead, np.ones_like(ahead)])
+        lateral = x + curvature_per_m * ahead**2 / 2
+        p = h @ np.vstack([lateral, ahead, np.ones_like(ahead)])
         u, v = p[0] / p[2], p[1] / p[2]
         if k1:
             u, v = distort_px(np.column_stack([u, v]), size, focal_px, k1).T
