@@ -33,12 +33,13 @@ import math
 import sys
 import tempfile
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
 from clearlane.camera.auto import estimate_camera
-from clearlane.camera.synthetic import ego_lines_at_rows, render_camera_road, road_to_image
+from clearlane.camera.synthetic import SyntheticRoad
 from clearlane.errors import ClearlaneError
 from clearlane.evaluate import evaluate_lanes
 from clearlane.io.writers import write_image
@@ -70,10 +71,6 @@ def draw_camera(rng: np.random.Generator) -> dict:
     }
 
 
-GEOMETRY = ("pitch_deg", "yaw_deg", "focal_px", "height_m", "hood_px", "roll_deg", "k1")
-ROAD = ("lane_width_m", "curvature_per_m")
-
-
 def draw_lens(rng: np.random.Generator) -> dict:
     """``--lens``: a camera mounted a little askew, and for half of them a wide lens's
     barrel distortion (dashcams and phones; OpenCV's k1)."""
@@ -91,19 +88,14 @@ def draw_curve(rng: np.random.Generator) -> dict:
     return {"curvature_per_m": round(float(rng.choice([-1, 1])) / radius, 6)}
 
 
+def scene(cam: dict) -> SyntheticRoad:
+    keys = {f.name for f in fields(SyntheticRoad)}
+    return SyntheticRoad(**{k: tuple(v) if k == "size" else v for k, v in cam.items() if k in keys})
+
+
 def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
-    geometry = {k: cam[k] for k in GEOMETRY}
-    frames = [
-        render_camera_road(
-            **geometry,
-            size=tuple(cam["size"]),
-            **{k: cam[k] for k in ROAD},
-            outer_lines=cam["outer_lines"],
-            frame=i,
-            seed=seed,
-        )
-        for i in range(n)
-    ]
+    road = scene(cam)
+    frames = [road.render(frame=i, seed=seed) for i in range(n)]
     if cam["night"]:
         night = look_preset("low_light", cam["night"])
         rng = np.random.default_rng(seed)
@@ -118,28 +110,18 @@ def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
 
 def road_row(cam: dict, ahead_m: float) -> float:
     """The image row where the road straight ahead is ``ahead_m`` away."""
-    hom = road_to_image(
-        tuple(cam["size"]),
-        cam["focal_px"],
-        cam["pitch_deg"],
-        cam["yaw_deg"],
-        cam["height_m"],
-        cam["roll_deg"],
-    )
-    p = hom @ np.array([0.0, ahead_m, 1.0])
+    p = scene(cam).road_to_image() @ np.array([0.0, ahead_m, 1.0])
     return float(p[1] / p[2])
 
 
 def labels_for(cam: dict, frames: list[np.ndarray], root: Path) -> Path:
     """Frames as PNGs and their exact ego lines as a TuSimple label file under ``root``."""
-    w, h = cam["size"]
-    geometry = {k: cam[k] for k in GEOMETRY}
+    h = cam["size"][1]
     # 56 rows as TuSimple's (every 10 px of 720), from where the road is MAX_AHEAD_M ahead
     # to the frame's bottom: how far a labeller follows a line is a convention, not a fact
     top = road_row(cam, MAX_AHEAD_M)
     rows = np.unique(np.round(np.linspace(top, h - 1, 56)).astype(int))
-    road = {k: cam[k] for k in ROAD}
-    lanes = ego_lines_at_rows(rows, size=(w, h), max_ahead_m=MAX_AHEAD_M, **road, **geometry)
+    lanes = scene(cam).ego_lines_at_rows(rows, max_ahead_m=MAX_AHEAD_M)
     lines = []
     for i, f in enumerate(frames):
         write_image(root / f"{i:03d}.png", f)

@@ -8,6 +8,8 @@ pitch, yaw, height and focal length, and where each line falls in the image, are
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -60,33 +62,86 @@ def _distorted(ideal, size, focal_px, k1, margin):
     return cv2.remap(ideal, mx, my, cv2.INTER_LINEAR, borderValue=(200, 170, 140))
 
 
-def render_camera_road(
-    *,
-    pitch_deg: float = 3.0,
-    yaw_deg: float = 0.0,
-    focal_px: float = 1000.0,
-    height_m: float = 1.5,
-    size: tuple[int, int] = IMAGE_SIZE,
-    hood_px: int = 0,
-    lane_width_m: float = 3.66,
-    frame: int = 0,
-    seed: int = 0,
-    outer_lines: bool = True,
-    roll_deg: float = 0.0,
-    k1: float = 0.0,
-    curvature_per_m: float = 0.0,
-) -> np.ndarray:
-    """A frame of a three-lane road filmed by a known ideal camera.
+@dataclass(frozen=True)
+class SyntheticRoad:
+    """A three-lane road and the known camera filming it.
 
     The road plane carries the ego lane's two lines (left solid yellow, right dashed white),
-    a line one lane further out on each side, road edges with verges beyond, and noise;
-    ``frame`` moves the car 1.5 m forward per frame (the dashes and the noise move), and
-    ``hood_px`` bottom rows show a static bonnet; ``outer_lines`` False leaves out the
-    lines one lane further out (the road edges stay). ``roll_deg`` turns the camera about
-    its axis; ``k1`` gives its lens radial distortion (:func:`distort_px`).
-    ``curvature_per_m`` (1 / radius, positive to the right) bends the road: every line is
-    shifted by ``curvature_per_m * Y**2 / 2`` at ``Y`` m ahead (the car heading along it).
+    a line one lane further out on each side (``outer_lines``), road edges with verges
+    beyond, and noise.
+
+    Attributes:
+        pitch_deg, yaw_deg, roll_deg: the camera's angles (down, right, clockwise about its
+            axis: a dashcam mounted a little askew).
+        focal_px, size: an ideal pinhole of that focal length, principal point centred.
+        height_m: the camera above the road.
+        hood_px: the bottom rows show a static bonnet.
+        k1: its lens's radial distortion (:func:`distort_px`; barrel for k1 < 0).
+        lane_width_m: the ego lane's width, line centre to line centre.
+        curvature_per_m: 1 / radius, positive to the right: every line is shifted by
+            ``curvature_per_m * Y**2 / 2`` at ``Y`` m ahead (the car heading along it).
+        outer_lines: False leaves out the lines one lane further out (the edges stay).
     """
+
+    pitch_deg: float = 3.0
+    yaw_deg: float = 0.0
+    roll_deg: float = 0.0
+    focal_px: float = 1000.0
+    height_m: float = 1.5
+    size: tuple[int, int] = IMAGE_SIZE
+    hood_px: int = 0
+    k1: float = 0.0
+    lane_width_m: float = 3.66
+    curvature_per_m: float = 0.0
+    outer_lines: bool = True
+
+    def road_to_image(self, size: tuple[int, int] | None = None) -> np.ndarray:
+        """The camera's road-to-pixel homography (before the lens), for frames of ``size``
+        (default: the camera's) about the same centre."""
+        return road_to_image(
+            size or self.size,
+            self.focal_px,
+            self.pitch_deg,
+            self.yaw_deg,
+            self.height_m,
+            self.roll_deg,
+        )
+
+    def render(self, *, frame: int = 0, seed: int = 0) -> np.ndarray:
+        """Frame ``frame``: the car has moved 1.5 m forward per frame (the dashes and the
+        noise move). (H, W, 3) uint8 BGR."""
+        return _render(self, frame, seed)
+
+    def ego_lines_at_rows(
+        self, rows_px: np.ndarray, *, max_ahead_m: float = 160.0
+    ) -> list[list[float]]:
+        """Where the ego lane's two lines cross image rows: the ground truth in TuSimple's
+        form (left line first; -2 where a line is not on the road in view at that row:
+        above the horizon, beyond ``max_ahead_m``, under the bonnet or off the frame).
+
+        Args:
+            rows_px: (N,) image rows (TuSimple's ``h_samples``).
+
+        Returns:
+            Two lists of N image columns, px.
+        """
+        return _ego_lines(self, rows_px, max_ahead_m)
+
+
+def render_camera_road(*, frame: int = 0, seed: int = 0, **scene) -> np.ndarray:
+    """A frame of :class:`SyntheticRoad` ``(**scene)``."""
+    return SyntheticRoad(**scene).render(frame=frame, seed=seed)
+
+
+def ego_lines_at_rows(
+    rows_px: np.ndarray, *, max_ahead_m: float = 160.0, **scene
+) -> list[list[float]]:
+    """The ground truth of :class:`SyntheticRoad` ``(**scene)`` at image rows."""
+    return SyntheticRoad(**scene).ego_lines_at_rows(rows_px, max_ahead_m=max_ahead_m)
+
+
+def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
+    lane_width_m, size, k1 = road.lane_width_m, road.size, road.k1
     rng = np.random.default_rng([seed, frame])
     res_x, res_y = 0.02, 0.05  # metres per texture pixel across and along
     x0, x1, y0, y1 = -14.0, 14.0, 2.0, 160.0
@@ -109,74 +164,49 @@ def render_camera_road(
                 (-1.5 * lane_width_m, (225, 225, 225), True),
                 (1.5 * lane_width_m, (225, 225, 225), True),
             )
-            if outer_lines
+            if road.outer_lines
             else ()
         ),
     ):
         on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
         c = col(x)
         tex[on, c - half : c + half] = colour
-    if curvature_per_m:
+    if road.curvature_per_m:
         # shift each texture row sideways: the road, its lines and verges bend together
-        shift = curvature_per_m * ys**2 / 2 / res_x
+        shift = road.curvature_per_m * ys**2 / 2 / res_x
         mx = (np.arange(tw, dtype=np.float32)[None, :] - shift[:, None]).astype(np.float32)
         my = np.repeat(np.arange(th, dtype=np.float32)[:, None], tw, axis=1)
         tex = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     margin = 1.6 if k1 < 0 else 1.0
     canvas = (round(size[0] * margin), round(size[1] * margin))
-    road_to_img = road_to_image(canvas, focal_px, pitch_deg, yaw_deg, height_m, roll_deg)
+    road_to_img = road.road_to_image(canvas)
     tex_to_road = np.array([[res_x, 0, x0], [0, -res_y, y1], [0, 0, 1.0]])
     image = cv2.warpPerspective(
         tex, road_to_img @ tex_to_road, canvas, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
     )
     if k1:
-        image = _distorted(image, size, focal_px, k1, margin)
-    if hood_px:
-        image[-hood_px:] = (30, 30, 35)
+        image = _distorted(image, size, road.focal_px, k1, margin)
+    if road.hood_px:
+        image[-road.hood_px :] = (30, 30, 35)
     return image
 
 
-def ego_lines_at_rows(
-    rows_px: np.ndarray,
-    *,
-    pitch_deg: float = 3.0,
-    yaw_deg: float = 0.0,
-    focal_px: float = 1000.0,
-    height_m: float = 1.5,
-    size: tuple[int, int] = IMAGE_SIZE,
-    lane_width_m: float = 3.66,
-    hood_px: int = 0,
-    max_ahead_m: float = 160.0,
-    roll_deg: float = 0.0,
-    k1: float = 0.0,
-    curvature_per_m: float = 0.0,
-) -> list[list[float]]:
-    """Where the ego lane's two lines of :func:`render_camera_road` cross image rows: the
-    ground truth in TuSimple's form (left line first; -2 where a line is not on the road in
-    view at that row: above the horizon, beyond ``max_ahead_m``, under the bonnet or off the
-    frame).
-
-    Args:
-        rows_px: (N,) image rows (TuSimple's ``h_samples``).
-
-    Returns:
-        Two lists of N image columns, px.
-    """
-    h = road_to_image(size, focal_px, pitch_deg, yaw_deg, height_m, roll_deg)
+def _ego_lines(road: SyntheticRoad, rows_px, max_ahead_m: float) -> list[list[float]]:
+    h = road.road_to_image()
     ahead = np.linspace(2.0, max_ahead_m, 4000)
-    w_img, h_img = size
+    w_img, h_img = road.size
     out = []
-    for x in (-lane_width_m / 2, lane_width_m / 2):
-        lateral = x + curvature_per_m * ahead**2 / 2
+    for x in (-road.lane_width_m / 2, road.lane_width_m / 2):
+        lateral = x + road.curvature_per_m * ahead**2 / 2
         p = h @ np.vstack([lateral, ahead, np.ones_like(ahead)])
         u, v = p[0] / p[2], p[1] / p[2]
-        if k1:
-            u, v = distort_px(np.column_stack([u, v]), size, focal_px, k1).T
+        if road.k1:
+            u, v = distort_px(np.column_stack([u, v]), road.size, road.focal_px, road.k1).T
         order = np.argsort(v)  # rows rise as the road comes nearer
         u, v = u[order], v[order]
         cols = []
         for r in np.asarray(rows_px, float):
-            inside = v[0] <= r <= v[-1] and r < h_img - hood_px
+            inside = v[0] <= r <= v[-1] and r < h_img - road.hood_px
             c = float(np.interp(r, v, u)) if inside else -2.0
             cols.append(c if 0 <= c < w_img else -2.0)
         out.append(cols)
