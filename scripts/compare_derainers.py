@@ -4,7 +4,9 @@ The held-out frames and crops are those ``clearlane train`` validates on (the ru
 ``config.json``: its data, seed and looks); ``--patch`` sets the crop size, so that models
 trained on crops of different sizes meet on one set (a model that sees further needs
 larger crops to show it). Prints RGB PSNR per model and patch size, as the trainer's
-``val_psnr`` (the mean of per-crop PSNR), and writes them as JSON with ``-o``.
+``val_psnr`` (the mean of per-crop PSNR), then the same with the crops' clean frames as
+input (a network that leaves a dry frame alone scores high there), and writes them as
+JSON with ``-o``.
 
     python scripts/compare_derainers.py --run runs/s2_more --patch 96 128 \\
         --models rrbc_fast rrbc_fast_s2 runs/s4/s4.onnx [-o FILE.json]
@@ -57,9 +59,18 @@ def main() -> None:
                 np.mean([psnr_db(net.derain_float(it["rainy"]), it["clean"]) for it in items])
             )
         out["psnr_db"][str(patch)] = row
+        # the same crops with no rain: what a network takes from a dry frame (inf: nothing)
+        dry = {
+            name: float(
+                np.mean([psnr_db(net.derain_float(it["clean"]), it["clean"]) for it in items])
+            )
+            for name, net in nets.items()
+        }
+        out.setdefault("dry_psnr_db", {})[str(patch)] = dry
         print(
             f"{patch} px crops ({len(items)}): " + "  ".join(f"{k} {v:.2f}" for k, v in row.items())
         )
+        print(f"{patch} px, no rain: " + "  ".join(f"{k} {v:.2f}" for k, v in dry.items()))
     if args.output:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(json.dumps(out, indent=2) + "\n")

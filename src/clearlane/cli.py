@@ -891,6 +891,21 @@ def train(
         list[str] | None,
         typer.Option(help="A look the mix never draws (repeat); for leave-one-look-out."),
     ] = None,
+    dry: Annotated[
+        float,
+        typer.Option(help="Share of crops with no rain, to be left as they are."),
+    ] = _TRAIN.dry,
+    camera: Annotated[
+        float,
+        typer.Option(
+            help="Share of crops through another camera's processing (exposure, sharpening, "
+            "noise, JPEG) before the rain."
+        ),
+    ] = _TRAIN.camera,
+    soften: Annotated[
+        float,
+        typer.Option(help="Share of crops shrunk 1.25-2.5x and enlarged back (small footage)."),
+    ] = _TRAIN.soften,
     init: Annotated[
         Path | None,
         typer.Option(help="Warm start from a checkpoint (.pt) or exported model (.onnx)."),
@@ -922,6 +937,9 @@ def train(
         mix=mix,
         **({"looks": tuple(look)} if look else {}),
         exclude_looks=tuple(exclude_look or ()),
+        dry=dry,
+        camera=camera,
+        soften=soften,
         init=str(init) if init else "",
         seed=seed,
         threads=threads,

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -66,3 +67,53 @@ def test_scale_min_out_of_range_is_refused():
     frames = [np.zeros((100, 100, 3), np.uint8)]
     with pytest.raises(ClearlaneError, match="scale_min"):
         RainPairs(frames, patch_px=32, scale_min=0.0)
+
+
+@pytest.mark.parametrize("mix", [False, True])
+def test_dry_items_are_left_as_they_are_and_the_rest_keep_their_rain(frames, mix):
+    from clearlane.rain.looks import LookMix
+
+    looks = LookMix.of(("streaks", "texture")) if mix else None
+    ds = RainPairs(frames, patch_px=64, length=60, looks=looks, dry=0.3, seed=2)
+    items = [ds[i] for i in range(60)]
+    dry = [np.array_equal(it["rainy"], it["clean"]) for it in items]
+    assert 8 <= sum(dry) <= 30  # about 18 of 60
+    for it, d in zip(items, dry, strict=True):
+        np.testing.assert_allclose(it["clean"] + it["rain"], it["rainy"], atol=1e-6)
+        if not d:  # rain items still carry rain: bright streaks on average
+            assert it["rain"].mean() > 0
+
+
+def test_zero_shares_leave_items_as_before(frames):
+    plain = RainPairs(frames, patch_px=64, length=6, seed=3)
+    zero = RainPairs(frames, patch_px=64, length=6, dry=0.0, camera=0.0, soften=0.0, seed=3)
+    for i in range(6):
+        np.testing.assert_array_equal(plain[i]["rainy"], zero[i]["rainy"])
+
+
+def test_soften_blurs_rainy_and_clean_alike_and_camera_changes_the_scene():
+    rng = np.random.default_rng(7)
+    frames = [cv2.GaussianBlur(rng.integers(0, 255, (200, 300, 3), dtype=np.uint8), (3, 3), 0)]
+
+    def sharpness(a):
+        g = a.mean(axis=2)
+        return float(np.abs(np.diff(g, axis=1)).mean())
+
+    plain = RainPairs(frames, patch_px=96, length=12, seed=6)
+    soft = RainPairs(frames, patch_px=96, length=12, soften=1.0, seed=6)
+    cam = RainPairs(frames, patch_px=96, length=12, camera=1.0, seed=6)
+    for i in range(12):
+        assert sharpness(soft[i]["clean"]) < sharpness(plain[i]["clean"])
+        assert sharpness(soft[i]["rainy"]) < sharpness(plain[i]["rainy"])
+        np.testing.assert_allclose(soft[i]["clean"] + soft[i]["rain"], soft[i]["rainy"], atol=1e-6)
+    assert any(not np.array_equal(cam[i]["clean"], plain[i]["clean"]) for i in range(12))
+
+
+def test_shares_out_of_range_are_refused(frames):
+    from clearlane.derain.config import TrainConfig
+
+    for name in ("dry", "camera", "soften"):
+        with pytest.raises(ClearlaneError, match=name):
+            RainPairs(frames, patch_px=32, **{name: 1.5})
+        with pytest.raises(ClearlaneError, match=f"--{name}"):
+            TrainConfig(**{name: -0.1})

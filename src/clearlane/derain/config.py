@@ -26,6 +26,9 @@ class TrainConfig:
         looks: the looks the mix draws (default
             :data:`~clearlane.rain.looks.DERAIN_LOOKS`).
         exclude_looks: looks the mix never draws (leave-one-look-out validation).
+        dry, camera, soften: shares of training items with no rain, with another camera's
+            processing, and shrunk and enlarged back (see ``RainPairs``). The validation
+            keeps none of them, so runs with and without them validate on the same crops.
         init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
             of the same variant); empty for a fresh start.
         max_frames: at most this many clean frames are loaded.
@@ -50,6 +53,9 @@ class TrainConfig:
     mix: bool = False
     looks: tuple[str, ...] = DERAIN_LOOKS
     exclude_looks: tuple[str, ...] = ()
+    dry: float = 0.0
+    camera: float = 0.0
+    soften: float = 0.0
     init: str = ""
     max_frames: int = 2000
     seed: int = 0
@@ -72,6 +78,10 @@ class TrainConfig:
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a positive learning rate")
         if not 0 < self.scale_min <= 1:
             raise ClearlaneError(f"--scale-min {self.scale_min}: give a factor in (0, 1]")
+        for name in ("dry", "camera", "soften"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0 <= v <= 1):
+                raise ClearlaneError(f"--{name} {v}: give a share in 0..1")
         if not (math.isfinite(self.ssim_weight) and self.ssim_weight >= 0):
             raise ClearlaneError(f"--ssim-weight {self.ssim_weight}: give 0 or more")
 

@@ -101,6 +101,9 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         fog=config.fog,
         scale_min=config.scale_min,
         looks=mix,
+        dry=config.dry,
+        camera=config.camera,
+        soften=config.soften,
         seed=config.seed,
     )
     val_ds = validation_pairs(config, val_frames)

@@ -18,7 +18,7 @@ import numpy as np
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import VideoReader, is_video, read_image
-from .looks import LookMix, apply_looks
+from .looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
 from .model import PRESETS, RainParams, synthesize
 
 
@@ -115,6 +115,17 @@ class RainPairs:
             to keep them. 1 disables it.
         looks: draw every item's rain from this mix of looks (:class:`LookMix`) instead
             of the chapter's presets alone; ``presets`` and ``fog`` then do not apply.
+        dry: the share of items with no rain at all (the scene looks of the draw stay):
+            rainy == clean, so the network learns that a dry frame's fine bright texture
+            (asphalt grain, far lane dashes) is not rain. Without any, it had never seen a
+            frame it should leave alone, and forced on dry TuSimple frames it took the
+            road's grain and the thin far dashes out.
+        camera: the share of clean crops passed through
+            :func:`~clearlane.rain.looks.camera_jitter` (exposure, sharpening halos, sensor
+            noise, JPEG blocks) before the rain: other cameras' processing is not rain.
+        soften: the share of finished pairs shrunk by 1.25-2.5x and enlarged back (rainy
+            and clean alike): small footage that the pipeline enlarges before deraining
+            (``DERAIN_REFERENCE_WIDTH_PX``) arrives soft, streaks included.
         seed: the base seed.
 
     ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
@@ -133,6 +144,9 @@ class RainPairs:
         fog: bool = False,
         scale_min: float = 1.0,
         looks: LookMix | None = None,
+        dry: float = 0.0,
+        camera: float = 0.0,
+        soften: float = 0.0,
         seed: int = 0,
     ) -> None:
         if not frames:
@@ -154,6 +168,10 @@ class RainPairs:
             raise ClearlaneError(f"scale_min {scale_min}: use a value in 0.1..1")
         self.scale_min = scale_min
         self.looks = looks
+        for name, v in (("dry", dry), ("camera", camera), ("soften", soften)):
+            if not 0.0 <= v <= 1.0:
+                raise ClearlaneError(f"{name} {v}: give a share in 0..1")
+        self.dry, self.camera, self.soften = float(dry), float(camera), float(soften)
         self.seed = seed
 
     def __len__(self) -> int:
@@ -191,20 +209,37 @@ class RainPairs:
             bias = 255 * rng.uniform(-self.jitter, self.jitter) / 2
             crop = np.clip(crop.astype(np.float32) * gain + bias, 0, 255).astype(np.uint8)
         crop = np.ascontiguousarray(crop)
+        # a share of 0 draws nothing: items (and validations) stay those of earlier runs
+        dry, cam, soft = (v > 0 and rng.random() < v for v in (self.dry, self.camera, self.soften))
+        if cam:
+            crop = camera_jitter(crop, rng)
         if self.looks is not None:
             looks = self.looks.draw(rng)
+            if dry:
+                looks = [k for k in looks if getattr(type(k), "NAME", "") in SCENE_LOOKS]
             clean = crop.astype(np.float32) * np.float32(1 / 255)
             rainy, clean = apply_looks(clean, looks, rng, frame=(x, y, w, h))
-            # uint8 like a camera's frame, and so that rain == rainy - clean exactly
-            rainy = np.round(rainy * 255).astype(np.float32) / 255
-            clean = np.round(clean * 255).astype(np.float32) / 255
-            return {"rainy": rainy, "clean": clean, "rain": rainy - clean, "params": looks}
-        params = self.params_for(rng, w)
-        s = synthesize(crop, params, rng=rng)
-        clean = s.clean.astype(np.float32) / 255.0
-        return {
-            "rainy": s.rainy.astype(np.float32) / 255.0,
-            "clean": clean,
-            "rain": s.rain,
-            "params": params,
-        }
+            params = looks
+        elif dry:
+            rainy = clean = crop.astype(np.float32) * np.float32(1 / 255)
+            params = None
+        else:
+            params = self.params_for(rng, w)
+            s = synthesize(crop, params, rng=rng)
+            rainy, clean = s.rainy.astype(np.float32) / 255.0, s.clean.astype(np.float32) / 255.0
+        if soft:
+            k = float(rng.uniform(1.25, 2.5))
+            rainy, clean = (_soften(a, k) for a in (rainy, clean))
+        # uint8 like a camera's frame, and so that rain == rainy - clean exactly
+        rainy = np.round(rainy * 255).astype(np.float32) / 255
+        clean = np.round(clean * 255).astype(np.float32) / 255
+        return {"rainy": rainy, "clean": clean, "rain": rainy - clean, "params": params}
+
+
+def _soften(image: np.ndarray, factor: float) -> np.ndarray:
+    """``image`` shrunk by ``factor`` and enlarged back to its size (area down, bilinear
+    up, as the pipeline enlarges small footage)."""
+    h, w = image.shape[:2]
+    small = (max(1, round(w / factor)), max(1, round(h / factor)))
+    down = cv2.resize(image, small, interpolation=cv2.INTER_AREA)
+    return cv2.resize(down, (w, h), interpolation=cv2.INTER_LINEAR)
