@@ -33,8 +33,6 @@ import numpy as np
 from clearlane.camera.auto import estimate_camera
 from clearlane.evaluate import evaluate_lanes, label_images
 from clearlane.pipeline import LanePipeline
-from clearlane.rain.looks import apply_looks, look_preset
-from clearlane.rain.model import preset as streak_preset
 from clearlane.rain.model import synthesize
 from clearlane.runner import RunOptions, camera_for
 from common import parse_args
@@ -49,12 +47,7 @@ RAINS = [
 
 
 def rained(image: np.ndarray, look: str, preset: str, seed: int) -> np.ndarray:
-    if look == "streaks":
-        return synthesize(image, streak_preset(preset), seed=seed).rainy
-    out = apply_looks(
-        image.astype(np.float32) / 255, [look_preset(look, preset)], np.random.default_rng(seed)
-    )[0]
-    return np.round(np.clip(out, 0, 1) * 255).astype(np.uint8)
+    return synthesize(image, preset, look=look, seed=seed).rainy
 
 
 def offsets(est, dry) -> dict:

@@ -30,6 +30,8 @@ first model at x0.7 and the auto conditions, 3 TuSimple seeds, and skips the rea
 ``--sets udacity`` scores our own frames alone: a validation for choosing between models
 that never reads an evaluation set. ``--udacity-scale 0.4`` resizes those frames first, so
 that small footage (the TuSimple sample is 0.4-scale) is judged on frames of ours too.
+``--sets kitti`` does the same on another camera: KITTI road's marked frames from
+``clean/`` (training backgrounds, not an evaluation set), the view set up from them.
 
 Writes results/rain_lanes[_LOOK].json and results/rain_lanes[_LOOK].png (accuracy against
 rain intensity, a line per condition).
@@ -54,7 +56,7 @@ from clearlane.io.sources import iter_frames, read_image
 from clearlane.io.writers import write_image
 from clearlane.lanes.export import lanes_to_rows
 from clearlane.pipeline import LanePipeline
-from clearlane.rain.looks import LOOKS, apply_looks, look_preset
+from clearlane.rain.looks import LOOKS
 from clearlane.rain.model import PRESETS, synthesize
 from common import parse_args
 
@@ -76,7 +78,33 @@ def udacity_labels(data: Path, root: Path, scale: float = 1.0) -> Path:
             (n, cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
             for n, im in frames
         ]
-    pipe = LanePipeline("udacity", track=False)
+    return reference_labels(frames, "udacity", root, "udacity")
+
+
+def kitti_labels(data: Path, root: Path) -> tuple[Path, object]:
+    """KITTI road's marked-road frames of ``clean/`` (um_, umm_ of the commonest size,
+    1024x309: a camera no profile of ours is for; uu_ has no markings), with the view set up
+    from the frames themselves (``--camera auto``) and reference labels as
+    :func:`udacity_labels`.
+    Returns (labels, camera)."""
+    from clearlane.camera.auto import estimate_camera
+
+    paths = sorted((data / "clean" / "kitti_road").glob("um*_*.jpg"))
+    frames = [(p.stem, read_image(p)) for p in paths]
+    # one camera, one view: a few frames are a row taller
+    shapes = [im.shape for _, im in frames]
+    frames = [
+        f for f, sh in zip(frames, shapes, strict=True) if sh == max(shapes, key=shapes.count)
+    ]
+    est = estimate_camera([im for _, im in frames])
+    print(f"kitti: camera auto, confidence {est.confidence:.2f}", file=sys.stderr)
+    return reference_labels(frames, est.profile, root, "kitti"), est.profile
+
+
+def reference_labels(frames: list, camera, root: Path, tag: str) -> Path:
+    """Write ``(name, image)`` frames and TuSimple-format labels of the detector's answer on
+    each clean frame (``camera``'s view) under ``root``; frames with no answer are left out."""
+    pipe = LanePipeline(camera, track=False)
     lines = []
     for name, img in frames:
         h, w = img.shape[:2]
@@ -91,7 +119,7 @@ def udacity_labels(data: Path, root: Path, scale: float = 1.0) -> Path:
         )
     path = root / "labels.json"
     path.write_text("\n".join(lines) + "\n")
-    print(f"udacity: {len(lines)} of {len(frames)} frames have a clean reference", file=sys.stderr)
+    print(f"{tag}: {len(lines)} of {len(frames)} frames have a clean reference", file=sys.stderr)
     return path
 
 
@@ -112,14 +140,6 @@ def conditions(models: list[str], quick: bool = False, auto_model=None):
         out.append((f"{m} full", {"derain": m, "derain_region": "full", "derain_scale": 1.0}))
     out.append((AUTO, auto))
     return out
-
-
-def rain_of(look: str, level: str, img: np.ndarray, seed: int) -> np.ndarray:
-    if look == "streaks":
-        return synthesize(img, level, seed=seed).rainy
-    f = img.astype(np.float32) / 255
-    rainy, _ = apply_looks(f, [look_preset(look, level)], np.random.default_rng(seed))
-    return np.round(rainy * 255).astype(np.uint8)
 
 
 def score_set(labels, root, camera, presets, seeds, models, derainers, conds, look) -> dict:
@@ -153,7 +173,10 @@ def score_set(labels, root, camera, presets, seeds, models, derainers, conds, lo
     for preset in presets:
         row = {}
         for seed in seeds:
-            cache = {i: rain_of(look, preset, img, seed + i) for i, img in enumerate(clean_imgs)}
+            cache = {
+                i: synthesize(img, preset, look=look, seed=seed + i).rainy
+                for i, img in enumerate(clean_imgs)
+            }
 
             def transform(img, i, cache=cache):
                 return cache[i]
@@ -266,10 +289,11 @@ def main() -> None:
         ap.add_argument(
             "--sets",
             nargs="+",
-            choices=["tusimple", "udacity"],
+            choices=["tusimple", "udacity", "kitti"],
             default=["tusimple", "udacity"],
-            help="udacity alone: our own frames only, a validation that never reads an "
-            "evaluation set (for choosing between models)",
+            help="udacity and kitti: frames of ours only, a validation that never reads an "
+            "evaluation set (for choosing between models); kitti: KITTI road's marked "
+            "frames of clean/ under a view set up from them (another camera, 1024x309)",
         )
         ap.add_argument(
             "--udacity-scale",
@@ -324,11 +348,18 @@ def main() -> None:
                 conds,
                 args.look,
             )
+    if "kitti" in args.sets:
+        with tempfile.TemporaryDirectory() as tmp:
+            labels, camera = kitti_labels(data, Path(tmp))
+            print("kitti", file=sys.stderr)
+            result["kitti"] = score_set(
+                labels, tmp, camera, levels, seeds[:1], models, derainers, conds, args.look
+            )
     if not args.quick:
         print("real rain", file=sys.stderr)
         result["real_rain"] = real_rain(data, derainers)
 
-    sets = [k for k in ("tusimple", "udacity") if k in result]
+    sets = [k for k in ("tusimple", "udacity", "kitti") if k in result]
     goals = {}
     for name in sets:
         t = result[name]["table"]
@@ -352,7 +383,7 @@ def main() -> None:
         else (f"rain_lanes_{args.look}" + ("_quick" if args.quick else ""))
     ) + ("_camera_auto" if args.camera == "auto" else "")
     stem += "" if args.udacity_scale == 1.0 else f"_udacity_x{args.udacity_scale:g}"
-    stem += "" if len(sets) == 2 else f"_{sets[0]}_only"
+    stem += "" if sets == ["tusimple", "udacity"] else "_" + "_".join(sets) + "_only"
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2))
     plot(args.out / f"{stem}.png", {k: result[k] for k in sets})
 
