@@ -17,13 +17,14 @@ against the truth (with the focal length unknown, pitch and height absorb its er
 ``--curves`` bends half the roads (radius 250-2000 m, either way). ``--lens`` also rolls
 each camera up to 3 degrees and gives half of them a wide lens's barrel distortion (k1
 -0.05..-0.3), as dashcams and phones have; the view set up assumes an ideal pinhole, so
-this measures what that assumption costs.
+this measures what that assumption costs. ``--clutter`` adds what real roads have (worn
+paint, shadow bands, dark sealed cracks, lighter concrete, a car ahead), drawn per camera.
 
 Seed 0 was looked at while fixing what it showed (session 15: lines drawn onto the
 bonnet, high cameras over narrow lanes read at half height); seed 1 was measured only,
 before and after.
 
-Writes results/camera_sweep_seedN[_lens][_curves].json.
+Writes results/camera_sweep_seedN[_lens][_curves][_clutter].json.
 """
 
 from __future__ import annotations
@@ -148,6 +149,11 @@ def main() -> None:
             "--curves", action="store_true", help="half the roads bend (radius 250-2000 m)"
         )
         ap.add_argument(
+            "--clutter",
+            action="store_true",
+            help="worn paint, shadows, cracks, concrete and a car ahead (SyntheticRoad.clutter)",
+        )
+        ap.add_argument(
             "--lens",
             action="store_true",
             help="cameras rolled up to 3 degrees, half with barrel distortion (k1 -0.05..-0.3)",
@@ -162,6 +168,7 @@ def main() -> None:
             cam.update(draw_lens(np.random.default_rng([args.seed, k, 1])))
         if args.curves:
             cam.update(draw_curve(np.random.default_rng([args.seed, k, 2])))
+        cam["clutter"] = args.clutter
         frames = render(cam, args.frames, seed=args.seed * 1000 + k)
         t0 = time.perf_counter()
         try:
@@ -210,10 +217,11 @@ def main() -> None:
         "setup_failed": int(sum("error" in r for r in rows)),
         "lens": args.lens,
         "curves": args.curves,
+        "clutter": args.clutter,
     }
     print(json.dumps(summary, indent=2))
     args.out.mkdir(parents=True, exist_ok=True)
-    tags = "".join(f"_{t}" for t in ("lens", "curves") if getattr(args, t))
+    tags = "".join(f"_{t}" for t in ("lens", "curves", "clutter") if getattr(args, t))
     path = args.out / f"camera_sweep_seed{args.seed}{tags}.json"
     path.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2) + "\n")
     print(f"-> {path}", file=sys.stderr)

@@ -315,3 +315,25 @@ def test_a_high_camera_seen_in_rain_keeps_the_pair_first_measured():
     assert estimate_camera(frames, focal_px=1000.0).height_m == pytest.approx(2.6, rel=0.05)
     wet = estimate_camera(frames, focal_px=1000.0, rain_seen=True)
     assert wet.height_m == pytest.approx(1.3, rel=0.1)
+
+
+def test_a_pair_with_the_camera_a_quarter_off_its_centre_is_read_as_two_lanes():
+    from types import SimpleNamespace
+
+    from clearlane.camera.auto import _two_lanes_apart
+
+    def pairs(width, offset, confidence, n=8):
+        return [SimpleNamespace(width_m=width, offset_m=offset, confidence=confidence)] * n
+
+    def detect_with(here, doubled):
+        return lambda pitch, yaw, height: (None, doubled if height > 1.5 else here)
+
+    # the surer pair spans two lanes (the camera 0.26 of its width off centre), the doubled
+    # height's pair is centred: clutter made the wrong one surer, the offset tells
+    wide, ego = pairs(3.7, 0.95, 0.45), pairs(3.6, 0.05, 0.25)
+    height, found = _two_lanes_apart(detect_with(wide, ego), 0.03, 0.0, 1.1, wide, 3.66)
+    assert height == pytest.approx(2.2 * 3.66 / 3.6) and found is ego
+    # a driver well off centre in a real lane (0.11 of it) keeps the height measured
+    off = pairs(3.7, 0.4, 0.45)
+    height, found = _two_lanes_apart(detect_with(off, ego), 0.03, 0.0, 1.1, off, 3.66)
+    assert height == 1.1 and found is off

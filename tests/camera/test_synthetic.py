@@ -47,3 +47,16 @@ def test_ground_truth_follows_a_rolled_camera_a_distorting_lens_and_a_curve(roll
     if k1 or curve:
         ideal, _ = ego_lines_at_rows(rows, focal_px=700.0, roll_deg=roll)
         assert np.abs(np.subtract(left, ideal))[np.array(left) >= 0].max() > 2
+
+
+def test_clutter_is_one_draw_per_seed_that_moves_with_the_road():
+    from clearlane.camera.synthetic import SyntheticRoad
+
+    road = SyntheticRoad(clutter=True)
+    a, again, later = road.render(seed=3), road.render(seed=3), road.render(frame=2, seed=3)
+    np.testing.assert_array_equal(a, again)
+    assert not np.array_equal(a, SyntheticRoad().render(seed=3))
+    assert not np.array_equal(a, road.render(seed=4))
+    # the car ahead keeps its place in the frame while the road moves under it
+    dark = (a.max(axis=2) < 45) & (later.max(axis=2) < 45)
+    assert dark[: 720 // 2 + 60].sum() > 200

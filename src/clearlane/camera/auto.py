@@ -65,6 +65,11 @@ HEIGHT_RANGE_M = (0.8, 4.0)
 #: Real lane widths against the one assumed: 2.75-4.4 m around 3.66 (urban lanes to wide
 #: motorway ones); the doubled-height check accepts a pair in this range.
 LANE_RATIO_RANGE = (0.75, 1.2)
+#: The camera's median offset from a pair's centre, as a share of its width, that says the
+#: pair spans two lanes (a quarter when centred in one of them), and the most a pair one
+#: lane wide may show for the doubled height to stand on that evidence.
+OFF_CENTRE_TWO_LANES = 0.18
+OFF_CENTRE_ONE_LANE = 0.12
 #: A vanishing point fewer segments agree with (by length) is a guess: its confidence is
 #: LOW. Half the least any of our dry road sets gave (CamVid's 480x360 city frames, 0.105;
 #: Udacity, P1, KITTI, the rainy highway and the TuSimple sample 0.21-0.68).
@@ -580,10 +585,12 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
     on our synthetic roads). So the doubled height is tried. It stands when there the
     detector finds a pair a lane wide (:data:`LANE_RATIO_RANGE` of the width assumed:
     15 % refused 3.1 and 3.4 m lanes filmed from 3.2-3.3 m in ``camera_sweep.py``) in as
-    many frames, and more surely than at the height measured: then the first pair spanned
-    that lane and the next. From a camera
-    at the guessed height, the doubled one looks for lines a quarter of a real lane out;
-    on our dry road sets it found the real pair, two "lanes" wide, and was refused.
+    many frames, and either more surely than at the height measured, or centred where the
+    first pair had the camera a quarter of its width off centre
+    (:data:`OFF_CENTRE_TWO_LANES`): then the first pair spanned that lane and the next.
+    From a camera at the guessed height, the doubled one looks for lines a quarter of a
+    real lane out; on our dry road sets it found the real pair, two "lanes" wide, and was
+    refused.
     Rain residue does leave lines there (derained Udacity, P1 and TuSimple frames doubled
     in 11 of 30 set-ups before the confidence test), so the caller skips this when it saw
     rain.
@@ -604,7 +611,18 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
     def sureness(lanes):
         return float(np.median([ln.confidence for ln in lanes])) if lanes else 0.0
 
-    if len(doubled) < len(here) or sureness(doubled) <= sureness(here):
+    def off_centre(lanes):
+        return float(np.median([abs(ln.offset_m or 0.0) / ln.width_m for ln in lanes]))
+
+    if len(doubled) < len(here):
+        return height, found
+    # A pair two lanes wide has the camera a quarter of its width off its centre (0.25-0.28
+    # on our synthetic roads, where shadows and worn paint made the wide pair the surer);
+    # real ego pairs are within 0.04-0.11 on every dry set we have.
+    two_lanes = bool(here) and off_centre(here) >= OFF_CENTRE_TWO_LANES
+    if sureness(doubled) <= sureness(here) and not (
+        two_lanes and off_centre(doubled) <= OFF_CENTRE_ONE_LANE
+    ):
         return height, found
     return new_height, doubled
 

@@ -81,6 +81,9 @@ class SyntheticRoad:
         curvature_per_m: 1 / radius, positive to the right: every line is shifted by
             ``curvature_per_m * Y**2 / 2`` at ``Y`` m ahead (the car heading along it).
         outer_lines: False leaves out the lines one lane further out (the edges stay).
+        clutter: what real roads add, drawn once per seed and fixed on the road: worn paint,
+            shadow bands across the road, dark sealed cracks along it, a stretch of lighter
+            concrete, and a car ahead in the ego lane that hides part of the lines.
     """
 
     pitch_deg: float = 3.0
@@ -94,6 +97,7 @@ class SyntheticRoad:
     lane_width_m: float = 3.66
     curvature_per_m: float = 0.0
     outer_lines: bool = True
+    clutter: bool = False
 
     def road_to_image(self, size: tuple[int, int] | None = None) -> np.ndarray:
         """The camera's road-to-pixel homography (before the lens), for frames of ``size``
@@ -156,6 +160,22 @@ def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
     ys = y1 - np.arange(th) * res_y  # texture row -> metres ahead
     travelled = 1.5 * frame
     half = int(round(0.075 / res_x))
+    # the clip's clutter: one draw per seed, placed on the road (it moves with the dashes)
+    junk = np.random.default_rng([seed, 7]) if road.clutter else None
+    on_road = ys + travelled  # metres along the road
+    if junk is not None:
+        start = float(junk.uniform(0, 60))
+        patch = (on_road > start) & (on_road < start + junk.uniform(20, 60))
+        tex[patch, col(-edge) : col(edge)] = int(junk.uniform(130, 165))  # concrete
+        for _ in range(int(junk.integers(1, 4))):  # sealed cracks, wandering along the lane
+            x = float(junk.uniform(0.3, lane_width_m / 2 - 0.3)) * float(junk.choice([-1, 1]))
+            xs = x + 0.1 * np.sin(on_road / float(junk.uniform(4, 10)))
+            w = max(1, int(junk.uniform(0.04, 0.08) / res_x))
+            grey = int(junk.uniform(45, 65))
+            for r in range(0, th, 2):
+                c = col(xs[r])
+                tex[r : r + 2, c : c + w] = grey
+    wear = float(junk.uniform(0.0, 0.6)) if junk is not None else 0.0
     for x, colour, dashed in (
         (-lane_width_m / 2, (40, 200, 230), False),
         (lane_width_m / 2, (225, 225, 225), True),
@@ -170,7 +190,13 @@ def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
     ):
         on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
         c = col(x)
-        tex[on, c - half : c + half] = colour
+        paint = np.round((1 - wear) * np.array(colour) + wear * 95.0).astype(np.uint8)
+        tex[on, c - half : c + half] = paint
+    if junk is not None:  # shadow bands across the road and verges (trees, bridges)
+        for _ in range(int(junk.integers(3, 7))):
+            at, length = float(junk.uniform(0, 120)), float(junk.uniform(1, 6))
+            band = (on_road % 150 > at) & (on_road % 150 < at + length)
+            tex[band] = (tex[band] * junk.uniform(0.35, 0.65)).astype(np.uint8)
     if road.curvature_per_m:
         # shift each texture row sideways: the road, its lines and verges bend together
         shift = road.curvature_per_m * ys**2 / 2 / res_x
@@ -184,6 +210,18 @@ def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
     image = cv2.warpPerspective(
         tex, road_to_img @ tex_to_road, canvas, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
     )
+    if junk is not None:  # a car ahead in the ego lane, at a steady distance
+        ahead = float(junk.uniform(12, 35))
+        hom = road.road_to_image(canvas)
+        foot = hom @ np.array([[-0.9, 0.9], [ahead, ahead], [1.0, 1.0]])
+        (ua, ub), (va, _) = foot[0] / foot[2], foot[1] / foot[2]
+        tall = 1.4 * road.focal_px / ahead  # px: 1.4 m seen from ahead m away
+        box = np.round([ua, va - tall, ub, va]).astype(int)
+        cv2.rectangle(image, tuple(box[:2]), tuple(box[2:]), (35, 35, 40), -1)
+        lamp = max(2, int(0.15 * road.focal_px / ahead))
+        for u in (box[0] + lamp, box[2] - 2 * lamp):
+            y = int(va - 0.5 * tall)
+            cv2.rectangle(image, (u, y), (u + lamp, y + lamp), (30, 30, 200), -1)
     if k1:
         image = _distorted(image, size, road.focal_px, k1, margin)
     if road.hood_px:
