@@ -891,6 +891,12 @@ def train(
         list[str] | None,
         typer.Option(help="A look the mix never draws (repeat); for leave-one-look-out."),
     ] = None,
+    mark_weight: Annotated[
+        float,
+        typer.Option(
+            help="Extra loss weight on the clean crop's thin bright structures (lane paint)."
+        ),
+    ] = _TRAIN.mark_weight,
     dry: Annotated[
         float,
         typer.Option(help="Share of crops with no rain, to be left as they are."),
@@ -937,6 +943,7 @@ def train(
         mix=mix,
         **({"looks": tuple(look)} if look else {}),
         exclude_looks=tuple(exclude_look or ()),
+        mark_weight=mark_weight,
         dry=dry,
         camera=camera,
         soften=soften,

@@ -13,6 +13,7 @@ from clearlane.derain.model import (  # noqa: E402
     create_model,
     dilations_for_depth,
     list_models,
+    marking_weight,
     stagewise_loss,
 )
 from clearlane.errors import ClearlaneError  # noqa: E402
@@ -101,6 +102,30 @@ def test_ssim_term_is_an_option():
         rains, torch.zeros_like(x), ssim_weight=1.0, derained=derained, clean=x * 0.5
     )
     assert with_ssim > plain
+
+
+def test_marking_weight_falls_on_thin_bright_lines_only():
+    clean = torch.full((2, 3, 64, 64), 0.35)
+    clean[..., 20:24] = 0.9  # a lane line, 4 px
+    clean[..., 40:64] = 0.8  # sunlit concrete, wide
+    w = marking_weight(clean, extra=8.0)
+    assert w.shape == (2, 1, 64, 64)
+    assert torch.all(w[..., 18:26] == 9.0)  # the line and 2 px of its edges
+    assert torch.all(w[..., :15] == 1.0) and torch.all(w[..., 44:] == 1.0)
+
+
+def test_a_weighted_loss_counts_errors_on_the_weighted_pixels_more():
+    target = torch.zeros(1, 3, 16, 16)
+    err = torch.zeros(1, 3, 16, 16)
+    err[..., 5] = 0.1  # the network took something from column 5
+    weight = torch.ones(1, 1, 16, 16)
+    assert stagewise_loss([err], target, weight=weight) == pytest.approx(
+        float(stagewise_loss([err], target))
+    )
+    weight[..., 5] = 9.0
+    assert stagewise_loss([err], target, weight=weight) == pytest.approx(
+        9 * float(stagewise_loss([err], target))
+    )
 
 
 def test_onnx_export_matches_torch(tmp_path):

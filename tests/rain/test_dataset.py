@@ -117,3 +117,5 @@ def test_shares_out_of_range_are_refused(frames):
             RainPairs(frames, patch_px=32, **{name: 1.5})
         with pytest.raises(ClearlaneError, match=f"--{name}"):
             TrainConfig(**{name: -0.1})
+    with pytest.raises(ClearlaneError, match="--mark-weight"):
+        TrainConfig(mark_weight=-1.0)

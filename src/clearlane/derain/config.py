@@ -26,6 +26,8 @@ class TrainConfig:
         looks: the looks the mix draws (default
             :data:`~clearlane.rain.looks.DERAIN_LOOKS`).
         exclude_looks: looks the mix never draws (leave-one-look-out validation).
+        mark_weight: extra loss weight on the clean crop's thin bright structures, lane
+            paint among them (:func:`~clearlane.derain.model.marking_weight`); 0: off.
         dry, camera, soften: shares of training items with no rain, with another camera's
             processing, and shrunk and enlarged back (see ``RainPairs``). The validation
             keeps none of them, so runs with and without them validate on the same crops.
@@ -53,6 +55,7 @@ class TrainConfig:
     mix: bool = False
     looks: tuple[str, ...] = DERAIN_LOOKS
     exclude_looks: tuple[str, ...] = ()
+    mark_weight: float = 0.0
     dry: float = 0.0
     camera: float = 0.0
     soften: float = 0.0
@@ -82,6 +85,8 @@ class TrainConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):
                 raise ClearlaneError(f"--{name} {v}: give a share in 0..1")
+        if not (isinstance(self.mark_weight, int | float) and 0 <= self.mark_weight <= 1000):
+            raise ClearlaneError(f"--mark-weight {self.mark_weight}: give 0..1000")
         if not (math.isfinite(self.ssim_weight) and self.ssim_weight >= 0):
             raise ClearlaneError(f"--ssim-weight {self.ssim_weight}: give 0 or more")
 

@@ -226,15 +226,46 @@ def stagewise_loss(
     ssim_weight: float = 0.0,
     derained: torch.Tensor | None = None,
     clean: torch.Tensor | None = None,
+    weight: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Eq. 8: ``sum_m ||R_m - R||^2`` (mean over pixels), plus an optional SSIM term on the
-    final output (an ablation: ``ssim_weight * (1 - SSIM(B, clean))``)."""
-    loss = sum(F.mse_loss(r, target) for r in rains)
+    final output (an ablation: ``ssim_weight * (1 - SSIM(B, clean))``). ``weight`` (N, 1,
+    H, W), when given, weighs each pixel's squared error (see :func:`marking_weight`)."""
+    if weight is None:
+        loss = sum(F.mse_loss(r, target) for r in rains)
+    else:
+        loss = sum(torch.mean(weight * (r - target) ** 2) for r in rains)
     if ssim_weight > 0:
         if derained is None or clean is None:
             raise ValueError("the SSIM term needs derained and clean images")
         loss = loss + ssim_weight * (1 - ssim_torch(derained, clean))
     return loss
+
+
+def marking_weight(
+    clean: torch.Tensor, *, extra: float, kernel_px: int = 15, level: float = 0.08
+) -> torch.Tensor:
+    """1 + ``extra`` on the thin bright structures of the clean crops, 1 elsewhere.
+
+    What a streak remover must not take: lane paint, and anything else narrower than
+    ``kernel_px`` and ``level`` (0..1) brighter than its surroundings in the clean frame (a
+    white top-hat of the grey image, Eq. 27-28, grown by 2 px to take in the edges). The
+    network forced on dry frames of other cameras took the edges of lane dashes and the
+    far thin ones; a whole-crop loss barely sees those pixels.
+
+    Args:
+        clean: (N, 3, H, W) in 0..1.
+
+    Returns:
+        (N, 1, H, W).
+    """
+    grey = clean.mean(dim=1, keepdim=True)
+    pad = kernel_px // 2
+    eroded = -F.max_pool2d(-grey, kernel_px, stride=1, padding=pad)
+    opened = F.max_pool2d(eroded, kernel_px, stride=1, padding=pad)
+    mask = ((grey - opened) > level).to(clean.dtype)
+    mask = F.max_pool2d(mask, 5, stride=1, padding=2)
+    return 1.0 + extra * mask
 
 
 def ssim_torch(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

@@ -17,7 +17,7 @@ from ..rain.dataset import RainPairs, load_clean_frames, training_sources
 from ..rain.looks import LookMix
 from .config import TrainConfig
 from .export import load_checkpoint, load_onnx_weights, save_checkpoint
-from .model import count_parameters, create_model, stagewise_loss
+from .model import count_parameters, create_model, marking_weight, stagewise_loss
 
 
 def _batch(ds: RainPairs, indices: np.ndarray) -> tuple[torch.Tensor, ...]:
@@ -155,8 +155,14 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
             train_ds, order[step * config.batch : (step + 1) * config.batch]
         )
         derained, rains = model(rainy)
+        weight = marking_weight(clean, extra=config.mark_weight) if config.mark_weight else None
         loss = stagewise_loss(
-            rains, rain, ssim_weight=config.ssim_weight, derained=derained, clean=clean
+            rains,
+            rain,
+            ssim_weight=config.ssim_weight,
+            derained=derained,
+            clean=clean,
+            weight=weight,
         )
         opt.zero_grad()
         loss.backward()
