@@ -6,19 +6,21 @@ Each camera is drawn at random (seeded): image size (16:9 and 4:3, 640 to 1920 p
 horizontal field of view 45-95 degrees, pitch 0.5-7 degrees down, yaw -4..4 degrees,
 height 1.1-3.3 m (a car to a bus cab), a bonnet in the bottom 0-12 % of the frame for half
 of them, lane width 3.0-3.9 m, the lines one lane further out or not, and night (the
-low-light look, moderate or heavy) for a quarter of them. A straight road is rendered
-through it (``clearlane.camera.synthetic``: the car moves 1.5 m a frame), the view is set up
-from those frames alone with nothing given (the focal length assumed, as for a user's
-footage), and each frame's ego lanes are scored against the exact lines with the TuSimple
-rules (``clearlane eval lanes --camera auto``) on 56 rows from 50 m ahead to the frame's
-bottom (the bonnet's rows hold no line). Also: the estimate's pitch, yaw and height
-against the truth (with the focal length unknown, pitch and height absorb its error).
+low-light look's gain and tone curve, moderate or heavy, without its sensor noise) for a
+quarter of them. A straight road is rendered through it (``clearlane.camera.synthetic``:
+the car moves 1.5 m a frame), the view is set up from those frames alone with nothing
+given (the focal length assumed, as for a user's footage), and each frame's ego lanes are
+scored against the exact lines with the TuSimple rules (``clearlane eval lanes --camera
+auto``) on 56 rows from 50 m ahead to the frame's bottom (the bonnet's rows hold no line).
+Also: the estimate's pitch, yaw and height against the truth (with the focal length
+unknown, pitch and height absorb its error).
 
 ``--curves`` bends half the roads (radius 250-2000 m, either way). ``--lens`` also rolls
 each camera up to 3 degrees and gives half of them a wide lens's barrel distortion (k1
--0.05..-0.3), as dashcams and phones have; the view set up assumes an ideal pinhole, so
-this measures what that assumption costs. ``--clutter`` adds what real roads have (worn
-paint, shadow bands, dark sealed cracks, lighter concrete, a car ahead), drawn per camera.
+-0.05..-0.3, no stronger than the model allows over the frame), as dashcams and phones
+have; the view set up assumes an ideal pinhole, so this measures what that assumption
+costs. ``--clutter`` adds what real roads have (worn paint, shadow bands, dark sealed
+cracks, lighter concrete, a car ahead), drawn per camera.
 
 Seed 0 was looked at while fixing what it showed (session 15: lines drawn onto the
 bonnet, high cameras over narrow lanes read at half height); seed 1 was measured only,
@@ -40,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from clearlane.camera.auto import estimate_camera
-from clearlane.camera.synthetic import SyntheticRoad
+from clearlane.camera.synthetic import SyntheticRoad, max_barrel_k1
 from clearlane.errors import ClearlaneError
 from clearlane.evaluate import evaluate_lanes
 from clearlane.io.writers import write_image
@@ -72,12 +74,15 @@ def draw_camera(rng: np.random.Generator) -> dict:
     }
 
 
-def draw_lens(rng: np.random.Generator) -> dict:
+def draw_lens(rng: np.random.Generator, cam: dict) -> dict:
     """``--lens``: a camera mounted a little askew, and for half of them a wide lens's
-    barrel distortion (dashcams and phones; OpenCV's k1)."""
+    barrel distortion (dashcams and phones; OpenCV's k1), no stronger than the model
+    allows over the frame (``max_barrel_k1``: about -0.1 at 85 degrees)."""
+    limit = max_barrel_k1(tuple(cam["size"]), cam["focal_px"])
+    k1 = max(float(rng.uniform(-0.3, -0.05)), 0.95 * limit)
     return {
         "roll_deg": round(float(rng.uniform(-3.0, 3.0)), 2),
-        "k1": round(float(rng.uniform(-0.3, -0.05)), 3) if rng.random() < 0.5 else 0.0,
+        "k1": round(k1, 3) if rng.random() < 0.5 else 0.0,
     }
 
 
@@ -165,7 +170,7 @@ def main() -> None:
     for k in range(args.cameras):
         cam = draw_camera(rng)
         if args.lens:  # its own stream: the cameras' other draws stay those of a plain run
-            cam.update(draw_lens(np.random.default_rng([args.seed, k, 1])))
+            cam.update(draw_lens(np.random.default_rng([args.seed, k, 1]), cam))
         if args.curves:
             cam.update(draw_curve(np.random.default_rng([args.seed, k, 2])))
         cam["clutter"] = args.clutter

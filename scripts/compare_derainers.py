@@ -59,7 +59,7 @@ def main() -> None:
                 np.mean([psnr_db(net.derain_float(it["rainy"]), it["clean"]) for it in items])
             )
         out["psnr_db"][str(patch)] = row
-        # the same crops with no rain: what a network takes from a dry frame (inf: nothing)
+        # the same crops with no rain: what a network takes from a dry frame (100 dB: nothing)
         dry = {
             name: float(
                 np.mean([psnr_db(net.derain_float(it["clean"]), it["clean"]) for it in items])

@@ -404,3 +404,16 @@ def test_options_no_clip_could_run_with_are_refused_before_the_view_is_set_up(
     res = run("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), *args)
     assert_one_line_error(res, needle)
     assert "camera auto" not in res.stderr and not out.exists()
+
+
+def test_new_road_points_keep_the_bonnet_the_set_up_saw(tmp_path):
+    from dataclasses import replace
+
+    from clearlane.camera.profile import CameraProfile
+
+    cam = tmp_path / "camera.json"
+    replace(CameraProfile.load("udacity"), hood_row_px=668).save(cam)
+    out = tmp_path / "new.json"
+    res = run("view", str(cam), "--road-points", "204,719 583,460 700,460 1120,719", "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    assert CameraProfile.load(out).hood_row_px == 668

@@ -6,7 +6,7 @@ import json
 import math
 import os
 import sys
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Annotated
 
@@ -190,6 +190,7 @@ def view(
         raise ClearlaneError("writing a profile needs --road-points (or -o preview.png --frame)")
     check_not_input(output, *(p for p in (frame, Path(profile)) if p is not None))
     if road_points is not None:
+        hood = prof.hood_row_px  # new road points move the view, not the car's bonnet
         prof = profile_from_road_points(
             prof.calibration,
             _parse_points(road_points),
@@ -197,6 +198,7 @@ def view(
             lane_width_m=lane_width,
             size_px=_parse_pair(bev_size, "--bev-size"),
         )
+        prof = replace(prof, hood_row_px=hood)
     if not image_out:
         prof.save(output)
         typer.echo(
@@ -901,13 +903,13 @@ def train(
         float,
         typer.Option(help="Share of crops with no rain, to be left as they are."),
     ] = _TRAIN.dry,
-    camera: Annotated[
+    camera_jitter: Annotated[
         float,
         typer.Option(
             help="Share of crops through another camera's processing (exposure, sharpening, "
             "noise, JPEG) before the rain."
         ),
-    ] = _TRAIN.camera,
+    ] = _TRAIN.camera_jitter,
     soften: Annotated[
         float,
         typer.Option(help="Share of crops shrunk 1.25-2.5x and enlarged back (small footage)."),
@@ -945,7 +947,7 @@ def train(
         exclude_looks=tuple(exclude_look or ()),
         mark_weight=mark_weight,
         dry=dry,
-        camera=camera,
+        camera_jitter=camera_jitter,
         soften=soften,
         init=str(init) if init else "",
         seed=seed,

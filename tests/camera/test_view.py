@@ -145,6 +145,8 @@ def test_the_bonnet_row_round_trips_and_scales(tmp_path, udacity):
     again = CameraProfile.load(with_hood.save(tmp_path / "cam.json"))
     assert again.hood_row_px == 660
     assert again.for_image_size((640, 360)).hood_row_px == 330
+    # a bonnet in the last row stays a row of the smaller frame, as a profile file needs
+    assert replace(udacity, hood_row_px=719).for_image_size((640, 360)).hood_row_px == 359
 
 
 @pytest.mark.parametrize(

@@ -85,10 +85,19 @@ def test_dry_items_are_left_as_they_are_and_the_rest_keep_their_rain(frames, mix
 
 
 def test_zero_shares_leave_items_as_before(frames):
-    plain = RainPairs(frames, patch_px=64, length=6, seed=3)
-    zero = RainPairs(frames, patch_px=64, length=6, dry=0.0, camera=0.0, soften=0.0, seed=3)
-    for i in range(6):
-        np.testing.assert_array_equal(plain[i]["rainy"], zero[i]["rainy"])
+    # sums of the items as the trainer drew them before the dry, camera-jitter and soften
+    # shares existed: runs without them must keep drawing the same crops and rain
+    from clearlane.rain.looks import LookMix
+
+    before = {
+        None: [7102.008, 8796.7414, 6211.3845, 7520.1453],
+        ("streaks", "texture", "wet_road"): [7129.6943, 8941.5453, 6008.6864, 8101.5217],
+    }
+    for names, sums in before.items():
+        looks = LookMix.of(names) if names else None
+        ds = RainPairs(frames, patch_px=64, length=4, looks=looks, scale_min=0.5, seed=3)
+        got = [float(ds[i]["rainy"].astype(np.float64).sum()) for i in range(4)]
+        np.testing.assert_allclose(got, sums, atol=2e-3)
 
 
 def test_soften_blurs_rainy_and_clean_alike_and_camera_changes_the_scene():
@@ -101,7 +110,7 @@ def test_soften_blurs_rainy_and_clean_alike_and_camera_changes_the_scene():
 
     plain = RainPairs(frames, patch_px=96, length=12, seed=6)
     soft = RainPairs(frames, patch_px=96, length=12, soften=1.0, seed=6)
-    cam = RainPairs(frames, patch_px=96, length=12, camera=1.0, seed=6)
+    cam = RainPairs(frames, patch_px=96, length=12, camera_jitter=1.0, seed=6)
     for i in range(12):
         assert sharpness(soft[i]["clean"]) < sharpness(plain[i]["clean"])
         assert sharpness(soft[i]["rainy"]) < sharpness(plain[i]["rainy"])
@@ -112,10 +121,10 @@ def test_soften_blurs_rainy_and_clean_alike_and_camera_changes_the_scene():
 def test_shares_out_of_range_are_refused(frames):
     from clearlane.derain.config import TrainConfig
 
-    for name in ("dry", "camera", "soften"):
+    for name in ("dry", "camera_jitter", "soften"):
         with pytest.raises(ClearlaneError, match=name):
             RainPairs(frames, patch_px=32, **{name: 1.5})
-        with pytest.raises(ClearlaneError, match=f"--{name}"):
+        with pytest.raises(ClearlaneError, match=f"--{name.replace('_', '-')}"):
             TrainConfig(**{name: -0.1})
     with pytest.raises(ClearlaneError, match="--mark-weight"):
         TrainConfig(mark_weight=-1.0)

@@ -79,7 +79,12 @@ class CameraProfile:
                 f"({w0}x{h0}, another aspect ratio); {hint}"
             )
         s = (w / w0, h / h0)
-        hood = None if self.hood_row_px is None else round(self.hood_row_px * h / h0)
+        # inside the frame, as a profile file must hold it
+        hood = (
+            None
+            if self.hood_row_px is None
+            else min(max(round(self.hood_row_px * h / h0), 1), h - 1)
+        )
         return CameraProfile(
             self.name,
             self.calibration.scaled_to(size),

@@ -43,10 +43,23 @@ def road_to_image(
 
 def distort_px(points: np.ndarray, size: tuple[int, int], focal_px: float, k1: float) -> np.ndarray:
     """Ideal pixels (N, 2) -> pixels of a lens with radial distortion ``k1`` (OpenCV's
-    model on normalised coordinates: r' = r (1 + k1 r^2); barrel for k1 < 0)."""
+    model on normalised coordinates: r' = r (1 + k1 r^2); barrel for k1 < 0). Past the
+    radius where a barrel model folds back (r = 1 / sqrt(-3 k1)) no lens sees: NaN."""
     c = (np.asarray(size, float) - 1) / 2
     n = (np.asarray(points, float) - c) / focal_px
-    return c + focal_px * n * (1 + k1 * (n**2).sum(axis=1, keepdims=True))
+    r2 = (n**2).sum(axis=1, keepdims=True)
+    out = c + focal_px * n * (1 + k1 * r2)
+    if k1 < 0:
+        out[(r2 >= -1 / (3 * k1))[:, 0]] = np.nan
+    return out
+
+
+def max_barrel_k1(size: tuple[int, int], focal_px: float) -> float:
+    """The strongest barrel ``k1`` whose model is still one-to-one over the whole frame: its
+    fold radius maps beyond the frame's corner (fold r_f = 1 / sqrt(-3 k1) is seen at
+    2/3 r_f, so -4 / (27 r_corner^2))."""
+    corner = float(np.hypot(*(np.asarray(size, float) / 2))) / focal_px
+    return -4.0 / (27.0 * corner**2)
 
 
 def _distorted(ideal, size, focal_px, k1, margin):
@@ -76,7 +89,8 @@ class SyntheticRoad:
         focal_px, size: an ideal pinhole of that focal length, principal point centred.
         height_m: the camera above the road.
         hood_px: the bottom rows show a static bonnet.
-        k1: its lens's radial distortion (:func:`distort_px`; barrel for k1 < 0).
+        k1: its lens's radial distortion (:func:`distort_px`; barrel for k1 < 0, no
+            stronger than :func:`max_barrel_k1`, past which the model folds inside the frame).
         lane_width_m: the ego lane's width, line centre to line centre.
         curvature_per_m: 1 / radius, positive to the right: every line is shifted by
             ``curvature_per_m * Y**2 / 2`` at ``Y`` m ahead (the car heading along it).
@@ -240,6 +254,8 @@ def _ego_lines(road: SyntheticRoad, rows_px, max_ahead_m: float) -> list[list[fl
         u, v = p[0] / p[2], p[1] / p[2]
         if road.k1:
             u, v = distort_px(np.column_stack([u, v]), road.size, road.focal_px, road.k1).T
+            seen = np.isfinite(u)
+            u, v = u[seen], v[seen]
         order = np.argsort(v)  # rows rise as the road comes nearer
         u, v = u[order], v[order]
         cols = []

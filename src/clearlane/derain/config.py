@@ -28,7 +28,7 @@ class TrainConfig:
         exclude_looks: looks the mix never draws (leave-one-look-out validation).
         mark_weight: extra loss weight on the clean crop's thin bright structures, lane
             paint among them (:func:`~clearlane.derain.model.marking_weight`); 0: off.
-        dry, camera, soften: shares of training items with no rain, with another camera's
+        dry, camera_jitter, soften: shares of training items with no rain, with another camera's
             processing, and shrunk and enlarged back (see ``RainPairs``). The validation
             keeps none of them, so runs with and without them validate on the same crops.
         init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
@@ -57,7 +57,7 @@ class TrainConfig:
     exclude_looks: tuple[str, ...] = ()
     mark_weight: float = 0.0
     dry: float = 0.0
-    camera: float = 0.0
+    camera_jitter: float = 0.0
     soften: float = 0.0
     init: str = ""
     max_frames: int = 2000
@@ -81,10 +81,10 @@ class TrainConfig:
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a positive learning rate")
         if not 0 < self.scale_min <= 1:
             raise ClearlaneError(f"--scale-min {self.scale_min}: give a factor in (0, 1]")
-        for name in ("dry", "camera", "soften"):
+        for name in ("dry", "camera_jitter", "soften"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):
-                raise ClearlaneError(f"--{name} {v}: give a share in 0..1")
+                raise ClearlaneError(f"--{_flag(name)} {v}: give a share in 0..1")
         if not (isinstance(self.mark_weight, int | float) and 0 <= self.mark_weight <= 1000):
             raise ClearlaneError(f"--mark-weight {self.mark_weight}: give 0..1000")
         if not (math.isfinite(self.ssim_weight) and self.ssim_weight >= 0):

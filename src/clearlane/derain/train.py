@@ -102,7 +102,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
         scale_min=config.scale_min,
         looks=mix,
         dry=config.dry,
-        camera=config.camera,
+        camera_jitter=config.camera_jitter,
         soften=config.soften,
         seed=config.seed,
     )

@@ -115,12 +115,13 @@ class RainPairs:
             to keep them. 1 disables it.
         looks: draw every item's rain from this mix of looks (:class:`LookMix`) instead
             of the chapter's presets alone; ``presets`` and ``fog`` then do not apply.
-        dry: the share of items with no rain at all (the scene looks of the draw stay):
-            rainy == clean, so the network learns that a dry frame's fine bright texture
-            (asphalt grain, far lane dashes) is not rain. Without any, it had never seen a
+        dry: the share of items with no rain at all (the scene looks of the draw stay,
+            and with low light its sensor noise, which the network learns to take out):
+            otherwise rainy == clean, so the network learns that a dry frame's fine bright
+            texture (asphalt grain, far lane dashes) is not rain. Without any, it had never seen a
             frame it should leave alone, and forced on dry TuSimple frames it took the
             road's grain and the thin far dashes out.
-        camera: the share of clean crops passed through
+        camera_jitter: the share of clean crops passed through
             :func:`~clearlane.rain.looks.camera_jitter` (exposure, sharpening halos, sensor
             noise, JPEG blocks) before the rain: other cameras' processing is not rain.
         soften: the share of finished pairs shrunk by 1.25-2.5x and enlarged back (rainy
@@ -145,7 +146,7 @@ class RainPairs:
         scale_min: float = 1.0,
         looks: LookMix | None = None,
         dry: float = 0.0,
-        camera: float = 0.0,
+        camera_jitter: float = 0.0,
         soften: float = 0.0,
         seed: int = 0,
     ) -> None:
@@ -168,10 +169,10 @@ class RainPairs:
             raise ClearlaneError(f"scale_min {scale_min}: use a value in 0.1..1")
         self.scale_min = scale_min
         self.looks = looks
-        for name, v in (("dry", dry), ("camera", camera), ("soften", soften)):
+        for name, v in (("dry", dry), ("camera_jitter", camera_jitter), ("soften", soften)):
             if not 0.0 <= v <= 1.0:
                 raise ClearlaneError(f"{name} {v}: give a share in 0..1")
-        self.dry, self.camera, self.soften = float(dry), float(camera), float(soften)
+        self.dry, self.camera_jitter, self.soften = float(dry), float(camera_jitter), float(soften)
         self.seed = seed
 
     def __len__(self) -> int:
@@ -209,8 +210,10 @@ class RainPairs:
             bias = 255 * rng.uniform(-self.jitter, self.jitter) / 2
             crop = np.clip(crop.astype(np.float32) * gain + bias, 0, 255).astype(np.uint8)
         crop = np.ascontiguousarray(crop)
-        # a share of 0 draws nothing: items (and validations) stay those of earlier runs
-        dry, cam, soft = (v > 0 and rng.random() < v for v in (self.dry, self.camera, self.soften))
+        # a share of 0 draws nothing: rainy and clean crops (and validations) stay those of
+        # earlier runs
+        shares = (self.dry, self.camera_jitter, self.soften)
+        dry, cam, soft = (v > 0 and rng.random() < v for v in shares)
         if cam:
             crop = camera_jitter(crop, rng)
         if self.looks is not None:
