@@ -333,26 +333,19 @@ def main() -> None:
             conds,
             args.look,
         )
-    if "udacity" in args.sets:
+
+    def udacity_set(root: Path):
+        labels = udacity_labels(data, root, args.udacity_scale)
+        return labels, camera_of(args.camera, "udacity", labels, root)
+
+    # our own frames: labels written under a scratch folder, one seed
+    for name, labelled in (("udacity", udacity_set), ("kitti", lambda r: kitti_labels(data, r))):
+        if name not in args.sets:
+            continue
         with tempfile.TemporaryDirectory() as tmp:
-            labels = udacity_labels(data, Path(tmp), args.udacity_scale)
-            print("udacity", file=sys.stderr)
-            result["udacity"] = score_set(
-                labels,
-                tmp,
-                camera_of(args.camera, "udacity", labels, tmp),
-                levels,
-                seeds[:1],
-                models,
-                derainers,
-                conds,
-                args.look,
-            )
-    if "kitti" in args.sets:
-        with tempfile.TemporaryDirectory() as tmp:
-            labels, camera = kitti_labels(data, Path(tmp))
-            print("kitti", file=sys.stderr)
-            result["kitti"] = score_set(
+            labels, camera = labelled(Path(tmp))
+            print(name, file=sys.stderr)
+            result[name] = score_set(
                 labels, tmp, camera, levels, seeds[:1], models, derainers, conds, args.look
             )
     if not args.quick:

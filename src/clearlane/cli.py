@@ -6,7 +6,7 @@ import json
 import math
 import os
 import sys
-from dataclasses import fields, replace
+from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
 
@@ -190,15 +190,14 @@ def view(
         raise ClearlaneError("writing a profile needs --road-points (or -o preview.png --frame)")
     check_not_input(output, *(p for p in (frame, Path(profile)) if p is not None))
     if road_points is not None:
-        hood = prof.hood_row_px  # new road points move the view, not the car's bonnet
         prof = profile_from_road_points(
             prof.calibration,
             _parse_points(road_points),
             name=prof.name,
             lane_width_m=lane_width,
             size_px=_parse_pair(bev_size, "--bev-size"),
+            hood_row_px=prof.hood_row_px,  # new road points move the view, not the bonnet
         )
-        prof = replace(prof, hood_row_px=hood)
     if not image_out:
         prof.save(output)
         typer.echo(

@@ -372,15 +372,16 @@ def _profile(
     pitch: float,
     yaw: float,
     height_m: float,
-    bottom_row: float,
+    hood_row_px: int | None,
     *,
     lane_width_m: float,
     name: str,
 ) -> CameraProfile:
     """Ideal pinhole + a view from extrinsics: 3 lane widths across, from the nearest road
-    row the camera sees (above the bonnet, which starts at ``bottom_row`` when it is above
-    the frame's last row) to VIEW_LENGTH_M further or the horizon's edge."""
+    row the camera sees (above the bonnet, from ``hood_row_px`` down, when one was seen) to
+    VIEW_LENGTH_M further or the horizon's edge."""
     h = size[1]
+    bottom_row = float(h if hood_row_px is None else hood_row_px)
     cal = Calibration.ideal(size, focal_px=f)
     k = cal.camera_matrix
     img_to_road = np.linalg.inv(
@@ -412,8 +413,7 @@ def _profile(
         y_range_m=(near, far),
         size_px=(480, 480),
     )
-    hood = int(bottom_row) if bottom_row < h else None
-    return CameraProfile(name, cal, view, {}, hood)
+    return CameraProfile(name, cal, view, {}, hood_row_px)
 
 
 def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.ndarray]:
@@ -493,14 +493,13 @@ def estimate_camera(
         vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     pitch = math.atan((cy - vp[1]) / f)
     yaw = math.atan((cx - vp[0]) * math.cos(pitch) / f)
-    bottom = float(hood if hood is not None else h)
 
     # 2. detect with that view, then make the lines parallel and straight ahead
     lenient = PairCheckConfig(width_m=(1.0, 10.0), max_width_spread_m=3.0)
     k = Calibration.ideal((w, h), focal_px=f).camera_matrix
 
     def detect(p, y, height):
-        prof = _profile((w, h), f, p, y, height, bottom, lane_width_m=lane_width_m, name=name)
+        prof = _profile((w, h), f, p, y, height, hood, lane_width_m=lane_width_m, name=name)
         det = ProgressiveDetector(prof, pair_check=lenient, neighbours=NeighbourConfig(count=0))
         found = []
         for fr in frames:
@@ -544,7 +543,7 @@ def estimate_camera(
         measured = lane_width_m
         if not rain_seen:
             height, found = _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m)
-        prof = _profile((w, h), f, pitch, yaw, height, bottom, lane_width_m=lane_width_m, name=name)
+        prof = _profile((w, h), f, pitch, yaw, height, hood, lane_width_m=lane_width_m, name=name)
     found_share = len(found) / len(frames)
     # unmeasured parallelism is no evidence either way
     par = 0.5 if not math.isfinite(spread) else max(0.0, 1.0 - spread / 0.05)

@@ -218,6 +218,7 @@ def profile_from_road_points(
     size_px: tuple[int, int] = (480, 480),
     lane_columns_px: tuple[float, float] = (160.0, 320.0),
     notes: dict | None = None,
+    hood_row_px: int | None = None,
 ) -> CameraProfile:
     """A profile from four points on the lane lines of a straight, flat road.
 
@@ -229,6 +230,7 @@ def profile_from_road_points(
         size_px: bird's-eye (width, height); the far points land on row 0, the near ones on
             the last row.
         lane_columns_px: bird's-eye columns of the left and right line.
+        hood_row_px: the bonnet's first row, when known (:class:`CameraProfile`).
 
     The across-road scale comes from the lane width; the along-road scale from the
     intrinsics via :func:`~clearlane.camera.view.metric_aspect`.
@@ -253,7 +255,7 @@ def profile_from_road_points(
         "view_length_m": round(my * h, 2),
         "view_width_m": round(mx * w, 2),
     }
-    return CameraProfile(name, calibration, view, {**info, **(notes or {})})
+    return CameraProfile(name, calibration, view, {**info, **(notes or {})}, hood_row_px)
 
 
 def _check_road_points(pts: np.ndarray, image_size: tuple[int, int]) -> None:

@@ -9,10 +9,12 @@ pitch, yaw, height and focal length, and where each line falls in the image, are
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
+from .calibration import Calibration, distort_normalized, undistort_pixels
 from .view import road_to_image_homography
 
 IMAGE_SIZE = (1280, 720)
@@ -29,8 +31,7 @@ def road_to_image(
     """3x3 homography from road metres (X right, Y ahead) to the pixels of an ideal
     ``size`` = (width, height) camera with its principal point at the centre, turned
     ``roll_deg`` clockwise about its optical axis (a dashcam mounted a little askew)."""
-    w_img, h_img = size
-    k = np.array([[focal_px, 0, (w_img - 1) / 2], [0, focal_px, (h_img - 1) / 2], [0, 0, 1.0]])
+    k = Calibration.ideal(size, focal_px).camera_matrix
     hom = road_to_image_homography(
         k, pitch_rad=np.radians(pitch_deg), yaw_rad=np.radians(yaw_deg), height_m=height_m
     )
@@ -47,10 +48,9 @@ def distort_px(points: np.ndarray, size: tuple[int, int], focal_px: float, k1: f
     radius where a barrel model folds back (r = 1 / sqrt(-3 k1)) no lens sees: NaN."""
     c = (np.asarray(size, float) - 1) / 2
     n = (np.asarray(points, float) - c) / focal_px
-    r2 = (n**2).sum(axis=1, keepdims=True)
-    out = c + focal_px * n * (1 + k1 * r2)
+    out = c + focal_px * distort_normalized(n, np.array([k1, 0, 0, 0, 0.0]))
     if k1 < 0:
-        out[(r2 >= -1 / (3 * k1))[:, 0]] = np.nan
+        out[(n**2).sum(axis=1) >= -1 / (3 * k1)] = np.nan
     return out
 
 
@@ -62,17 +62,23 @@ def max_barrel_k1(size: tuple[int, int], focal_px: float) -> float:
     return -4.0 / (27.0 * corner**2)
 
 
-def _distorted(ideal, size, focal_px, k1, margin):
-    """The frame a lens of ``k1`` sees, from an ideal frame rendered ``margin`` times as
-    large about the same centre (a barrel lens sees beyond the ideal frame's corners)."""
+def _distorted(ideal: np.ndarray, size: tuple[int, int], focal_px: float, k1: float):
+    """The frame a lens of ``k1`` sees, from an ideal frame rendered larger about the same
+    centre (a barrel lens sees beyond the ideal frame's corners)."""
+    mx, my = _lens_maps(tuple(size), float(focal_px), float(k1), ideal.shape[1::-1])
+    return cv2.remap(ideal, mx, my, cv2.INTER_LINEAR, borderValue=(200, 170, 140))
+
+
+@lru_cache(maxsize=4)
+def _lens_maps(size, focal_px, k1, ideal_size) -> tuple[np.ndarray, np.ndarray]:
+    """Where each pixel of the lens's frame lies in the larger ideal frame; built once per
+    camera, not per frame (a sweep renders ten frames through each)."""
     w, h = size
     grid = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h)), -1).reshape(-1, 2)
-    c = (np.array([w, h], float) - 1) / 2
-    k = np.array([[focal_px, 0, c[0]], [0, focal_px, c[1]], [0, 0, 1.0]])
-    und = cv2.undistortPoints(grid.reshape(-1, 1, 2), k, np.array([k1, 0, 0, 0, 0.0]))
-    src = und.reshape(-1, 2) * focal_px + (np.array(ideal.shape[1::-1], float) - 1) / 2
-    mx, my = (src[:, i].reshape(h, w).astype(np.float32) for i in (0, 1))
-    return cv2.remap(ideal, mx, my, cv2.INTER_LINEAR, borderValue=(200, 170, 140))
+    cal = Calibration.ideal(size, focal_px)
+    und = undistort_pixels(grid, cal.camera_matrix, np.array([k1, 0, 0, 0, 0.0]))
+    src = und - cal.camera_matrix[:2, 2] + (np.array(ideal_size, float) - 1) / 2
+    return tuple(src[:, i].reshape(h, w).astype(np.float32) for i in (0, 1))
 
 
 @dataclass(frozen=True)
@@ -237,7 +243,7 @@ def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
             y = int(va - 0.5 * tall)
             cv2.rectangle(image, (u, y), (u + lamp, y + lamp), (30, 30, 200), -1)
     if k1:
-        image = _distorted(image, size, road.focal_px, k1, margin)
+        image = _distorted(image, size, road.focal_px, k1)
     if road.hood_px:
         image[-road.hood_px :] = (30, 30, 35)
     return image

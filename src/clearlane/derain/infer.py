@@ -223,6 +223,13 @@ class Derainer:
         x = bgr.astype(np.float32) / 255.0
         return np.ascontiguousarray(x[..., ::-1]) if self.rgb else x
 
+    def _blob_rain(self, bgr: np.ndarray) -> np.ndarray:
+        """One pass on a uint8 BGR image that fits a tile, handed to the network as one
+        blob (layout, scale and colour order in one OpenCV call): its rain layer,
+        (3, H, W) float32 in the model's colour order."""
+        blob = cv2.dnn.blobFromImage(bgr, 1.0 / 255.0, swapRB=self.rgb)
+        return (blob - self._run(blob))[0]
+
     def _heavy_layer(self, image: np.ndarray) -> np.ndarray | None:
         """The half-size pass's rain layer, at full size, when it finds heavy rain
         (:meth:`derain_float`); None without ``heavy_rain_levels`` or below them.
@@ -235,8 +242,7 @@ class Derainer:
             return None
         small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
         if small.dtype == np.uint8 and max(small.shape[:2]) <= self.tile_px:
-            blob = cv2.dnn.blobFromImage(small, 1.0 / 255.0, swapRB=self.rgb)
-            layer = cv2.merge(list((blob - self._run(blob))[0]))
+            layer = cv2.merge(list(self._blob_rain(small)))
         else:
             small = self._model_float(small) if small.dtype == np.uint8 else small
             layer = small - self._derain_once(small)
@@ -304,8 +310,7 @@ class Derainer:
         coarse = self._heavy_layer(a)
         # light rain and dry frames (the gate closed) take the one-blob path as well
         if coarse is None and 2 * self.margin_px <= min(h, w) and max(h, w) <= self.tile_px:
-            blob = cv2.dnn.blobFromImage(a, 1.0 / 255.0, swapRB=self.rgb)
-            rain = (blob - self._run(blob))[0]
+            rain = self._blob_rain(a)
             return cv2.merge(list(rain[::-1] if self.rgb else rain))
         x = self._model_float(a)
         rain = x - self._derain_after(x, coarse)
