@@ -1,7 +1,7 @@
 """The deraining table (issue 4; the chapter's Table 3, measured).
 
     python benchmarks/derain.py [--data ../shared/data] [--models rrbc_fast rrbc_lstm_d7 ...]
-        [--heavy-pass]
+        [--heavy-pass] [--flip-average]
 
 For every model (bundled names or .onnx files): PSNR on RGB and Y, SSIM on Y, on Rain12,
 Rain100H and a synthetic road split (heavy and moderate rain over frames the trainer held
@@ -76,6 +76,12 @@ def main() -> int:
             action="store_true",
             help="also score each model with clearlane derain's heavy-rain pass",
         )
+        ap.add_argument(
+            "--flip-average",
+            action="store_true",
+            help="also score each model averaged with its mirrored pass (with --heavy-pass: "
+            "both, as clearlane derain runs by default)",
+        )
 
     args = parse_args(__doc__, repeats=5, models=True, extra=extra)
     names = args.models or list(bundled_models())
@@ -99,11 +105,21 @@ def main() -> int:
         rows[name]["seconds_640x360"] = sec_bev
         rows[name]["parameters"] = net.meta.get("parameters")
         rows[name]["trained_steps"] = net.meta.get("trained_steps")
+        variants = {}
         if args.heavy_pass:  # as `clearlane derain` runs it (the lane pipeline: one pass)
-            heavy = Derainer(name, tile_px=1024, heavy_rain_levels=HEAVY_RAIN_LEVELS)
-            rows[f"{name} + heavy pass"] = {k: score(v, heavy) for k, v in sets.items()}
-            rows[f"{name} + heavy pass"]["seconds_480x320"] = median_seconds(
-                lambda net=heavy: net(probe), args.repeats
+            variants["heavy pass"] = {"heavy_rain_levels": HEAVY_RAIN_LEVELS}
+        if args.flip_average:
+            variants["flip average"] = {"flip_average": True}
+        if args.heavy_pass and args.flip_average:  # `clearlane derain`'s defaults
+            variants["heavy pass + flip average"] = {
+                "heavy_rain_levels": HEAVY_RAIN_LEVELS,
+                "flip_average": True,
+            }
+        for label, kw in variants.items():
+            other = Derainer(name, tile_px=1024, **kw)
+            rows[f"{name} + {label}"] = {k: score(v, other) for k, v in sets.items()}
+            rows[f"{name} + {label}"]["seconds_480x320"] = median_seconds(
+                lambda net=other: net(probe), args.repeats
             )
         if args.record:
             meta_path = net.path.with_suffix(".json")

@@ -149,6 +149,8 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         str(tmp_path / "r" / "best.pt"),
     )
     assert res.returncode == 0, res.stderr
+    narrow = (tmp_path / "r2" / "curve.csv").read_text().splitlines()
+    narrow_val = float(dict(zip(narrow[0].split(","), narrow[1].split(",")))["val_psnr"])
     res = run("export", str(tmp_path / "r2" / "best.pt"), "-o", str(tmp_path / "m.onnx"))
     assert res.returncode == 0, res.stderr
     meta = json.loads((tmp_path / "m.json").read_text())
@@ -167,6 +169,25 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     meta = json.loads((tmp_path / "m2.json").read_text())
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
     assert meta["trained_steps"] == shipped["trained_steps"] + 6
+    # a wider model of the same kind starts from that checkpoint as the same function: two
+    # steps as r2's, it validates as r2 did
+    res = run(
+        "train",
+        "--data",
+        str(samples / "frames"),
+        "-o",
+        str(tmp_path / "w"),
+        *small[:-1],
+        "2",
+        "--channels",
+        "16",
+        "--init",
+        str(tmp_path / "r" / "best.pt"),
+    )
+    assert res.returncode == 0, res.stderr
+    curve = (tmp_path / "w" / "curve.csv").read_text().splitlines()
+    row = dict(zip(curve[0].split(","), curve[1].split(",")))
+    assert abs(float(row["val_psnr"]) - narrow_val) < 0.05
 
 
 @pytest.mark.parametrize(

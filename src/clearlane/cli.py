@@ -1045,6 +1045,14 @@ def derain(
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
     device: DeviceOpt = "auto",
     heavy_pass: HeavyPassOpt = True,
+    flip_average: Annotated[
+        bool,
+        typer.Option(
+            "--flip-average/--no-flip-average",
+            help="Also derain the mirrored image and average the two (about 1.5x the time; "
+            "+0.4 dB on our validation).",
+        ),
+    ] = True,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path
@@ -1056,6 +1064,7 @@ def derain(
         tile_px=tile,
         device=device,
         heavy_pass=heavy_pass,
+        flip_average=flip_average,
         progress=_progress,
     )
     typer.echo(f"{r['frames']} frames derained with {r['model']} on {r['device']} -> {output}")

@@ -250,3 +250,30 @@ def test_the_pipelines_heavy_pass_matches_the_derain_commands():
         ref = (x - net.derain_float(x))[..., ::-1]
         assert np.abs(net.rain_layer(img) - ref).max() < 0.02
     assert net._heavy_layer(wet) is not None and net._heavy_layer(dry) is None
+
+
+@pytest.mark.parametrize("tile_px", [1280, 160])  # one pass, and tiles with margins
+def test_the_flip_average_is_mirror_symmetric_and_averages_the_two_passes(samples, tile_px):
+    from clearlane.metrics.image import psnr
+    from clearlane.rain.looks import apply_looks, look_preset
+
+    clean = cv2.resize(
+        cv2.imread(str(samples / "frames" / "test2.jpg")), (300, 170), interpolation=cv2.INTER_AREA
+    )
+    f = clean.astype(np.float32) / 255
+    wet, _ = apply_looks(f, [look_preset("streaks", "heavy")], np.random.default_rng(3))
+    rainy = np.round(wet * 255).astype(np.uint8)
+    one = Derainer("rrbc_fast_s2", threads=1, tile_px=tile_px)
+    both = Derainer("rrbc_fast_s2", threads=1, tile_px=tile_px, flip_average=True)
+    x = rainy.astype(np.float32)[..., ::-1] / 255  # RGB, as the model takes it
+    mean = 0.5 * (one.derain_float(x) + one.derain_float(x[:, ::-1].copy())[:, ::-1])
+    # whatever the network, the average of a frame and its mirror commutes with mirroring;
+    # tiles are laid from the left, so a mirrored frame's tiles differ: nearly, there
+    mirrored = both.derain_float(x[:, ::-1].copy())[:, ::-1]
+    for a, b in ((both.derain_float(x), mean), (mirrored, both.derain_float(x))):
+        diff = np.abs(a - b)
+        assert diff.max() < 1e-5 if tile_px == 1280 else diff.mean() < 2e-3
+    # and it still takes the rain out, no worse than one pass
+    got = psnr(both(rainy), clean, y_channel=True)
+    assert got > psnr(rainy, clean, y_channel=True) + 0.5
+    assert got > psnr(one(rainy), clean, y_channel=True) - 0.1

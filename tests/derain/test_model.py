@@ -209,6 +209,37 @@ def test_onnx_weights_warm_start_a_model(tmp_path):
         load_onnx_weights(create_model("rrbc_fast", channels=8), path)
 
 
+def test_widening_keeps_the_function_and_leaves_the_new_channels_to_train(tmp_path):
+    from clearlane.derain.export import export_onnx, load_onnx_weights
+
+    torch.manual_seed(2)
+    narrow = create_model("rrbc_fast_s2")
+    for p in narrow.parameters():
+        torch.nn.init.normal_(p, std=0.1)
+    path = export_onnx(narrow, tmp_path / "n.onnx", variant="rrbc_fast_s2", meta={})
+    wide = load_onnx_weights(create_model("rrbc_wide_s2"), path, widen=True)
+    x = torch.rand(2, 3, 40, 56)
+    with torch.no_grad():
+        a, b = narrow(x)[0], wide(x)[0]
+    assert torch.allclose(a, b, atol=1e-5)
+    # the new channels are not dead: a step of training moves the output
+    loss = (wide(x)[0] - x * 0.5).pow(2).mean()
+    loss.backward()
+    grad = wide.decode.weight.grad[:, 24:]
+    assert grad.abs().max() > 0
+    # without the flag, or into a narrower model, the shapes must match
+    with pytest.raises(ClearlaneError, match="do not fit"):
+        load_onnx_weights(create_model("rrbc_wide_s2"), path)
+    with pytest.raises(ClearlaneError, match="do not fit"):
+        load_onnx_weights(create_model("rrbc_fast_s2", channels=16), path, widen=True)
+    # nor into another space-to-depth factor, whose weights a slice would fit
+    small = export_onnx(
+        create_model("rrbc_fast", channels=8), tmp_path / "s.onnx", variant="rrbc_fast", meta={}
+    )
+    with pytest.raises(ClearlaneError, match="do not fit"):
+        load_onnx_weights(create_model("rrbc_fast_s2"), small, widen=True)
+
+
 def test_space_to_depth_sees_twice_as_far_and_takes_odd_sizes_through_the_derainer(tmp_path):
     from clearlane.derain.export import export_onnx
     from clearlane.derain.infer import Derainer

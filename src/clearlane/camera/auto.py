@@ -431,7 +431,11 @@ def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.nda
             if len(xy) < 4:
                 pair.append(np.nan)
                 continue
-            pair.append(np.polyfit(xy[:, 1], xy[:, 0], 1)[0])
+            # the least-squares slope of X on Y in closed form: np.polyfit's set-up cost
+            # was a seventh of the whole view set-up (61 pitches x 2 lines x 12 frames)
+            dy = xy[:, 1] - xy[:, 1].mean()
+            var = float(dy @ dy)
+            pair.append(float(dy @ (xy[:, 0] - xy[:, 0].mean())) / var if var > 0 else np.nan)
         out.append(pair)
     a = np.array(out, float).reshape(-1, 2)
     return a[:, 0], a[:, 1]

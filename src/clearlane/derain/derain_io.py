@@ -19,6 +19,7 @@ def derain_path(
     tile_px: int = 1280,
     device: str = "auto",
     heavy_pass: bool = True,
+    flip_average: bool = True,
     progress: Callable | None = None,
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
@@ -35,6 +36,9 @@ def derain_path(
         heavy_pass: in heavy rain, remove the half-size pass's rain layer first (see
             :meth:`Derainer.derain_float`; costs 1.25 passes). Ignored for a loaded
             :class:`Derainer`, which keeps its own setting.
+        flip_average: average each pass with the mirrored image's (see
+            :class:`Derainer`; about 1.5x the time). Ignored for a loaded
+            :class:`Derainer`, as ``heavy_pass``.
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
 
     Returns:
@@ -54,6 +58,7 @@ def derain_path(
             tile_px=tile_px,
             device=device,
             heavy_rain_levels=HEAVY_RAIN_LEVELS if heavy_pass else None,
+            flip_average=flip_average,
         )
     )
     n = 0

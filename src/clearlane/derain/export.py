@@ -66,9 +66,12 @@ def load_checkpoint(path: str | Path) -> tuple[RRBC, dict]:
     return model.eval(), ckpt
 
 
-def load_onnx_weights(model: RRBC, path: str | Path) -> RRBC:
+def load_onnx_weights(model: RRBC, path: str | Path, *, widen: bool = False) -> RRBC:
     """Copy an exported model's weights into ``model`` (the same variant and arguments): a
     warm start from the shipped ``.onnx`` files, which carry no checkpoint.
+
+    With ``widen``, a model with more channels per layer than the file's takes them too
+    (:func:`widen_state`): it starts as the same function and trains the new channels.
 
     Raises:
         ClearlaneError: unreadable file, or weights that do not fit ``model``.
@@ -87,15 +90,68 @@ def load_onnx_weights(model: RRBC, path: str | Path) -> RRBC:
         i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
         for i in graph.initializer
     }
+    return fit_weights(model, found, source=str(p), widen=widen)
+
+
+def fit_weights(model: RRBC, found: dict, *, source: str, widen: bool = False) -> RRBC:
+    """Load the tensors ``found`` (names as in ``model.state_dict()``) into ``model``, widened
+    where ``widen`` allows it (:func:`widen_state`).
+
+    Raises:
+        ClearlaneError: weights that do not fit ``model``.
+    """
+    from ..errors import ClearlaneError
+
     own = model.state_dict()
     missing = [k for k in own if k not in found or found[k].shape != own[k].shape]
+    if missing and widen and model.config["recurrence"] == "none":
+        grown = widen_state(own, found)
+        if grown is not None:
+            model.load_state_dict(grown)
+            return model
     if missing:
         raise ClearlaneError(
-            f"{p}: weights do not fit this model (first mismatch: {missing[0]}); "
+            f"{source}: weights do not fit this model (first mismatch: {missing[0]}); "
             "use the same variant and model arguments"
+            + (", or only more channels of a model without recurrence" if widen else "")
         )
     model.load_state_dict({k: found[k] for k in own})
     return model
+
+
+def widen_state(own: dict, found: dict) -> dict | None:
+    """``own`` (a wider model's fresh state) with a narrower model's weights ``found`` in its
+    leading channels, so that the wider model computes what the narrower one did
+    (function-preserving widening, after Chen et al.'s Net2Net, 2016).
+
+    Each tensor's first axis is the output channels and its second the input channels. An
+    old output channel keeps its weights and reads nothing from a new input channel (those
+    weights are zero). A new output channel keeps its fresh random weights: it reads
+    everything, and what it produces reaches the old channels only through zero weights,
+    which training then grows. That holds through the plain layers, the squeeze-and-
+    excitation's two 1x1 layers and the decoder, whose outputs keep their size. Recurrent
+    layers stack their gates along the first axis, so they cannot be widened this way.
+
+    Returns None when some tensor is missing, is not a leading slice of its wider twin, or
+    the image's channels differ (the first layer's input, the decoder's output: another
+    space-to-depth factor packs pixels differently, and no slice of it is the same model).
+    """
+    out = {}
+    for k, new in own.items():
+        old = found.get(k)
+        if old is None or old.dim() != new.dim():
+            return None
+        if any(o > n for o, n in zip(old.shape, new.shape)):
+            return None
+        image_axis = 1 if k == "layers.0.w.weight" else 0 if k.startswith("decode.") else None
+        if image_axis is not None and old.shape[image_axis] != new.shape[image_axis]:
+            return None
+        t = new.clone()
+        if t.dim() >= 2:
+            t[: old.shape[0], old.shape[1] :] = 0
+        t[tuple(slice(0, n) for n in old.shape)] = old
+        out[k] = t
+    return out
 
 
 def export_onnx(

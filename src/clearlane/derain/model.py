@@ -334,6 +334,16 @@ def rrbc_fast_s2(**kw) -> RRBC:
 
 
 @register_model
+def rrbc_wide_s2(**kw) -> RRBC:
+    """``rrbc_fast_s2`` with twice the channels (48 per layer), about 4x its cost: a quality
+    model for ``clearlane derain``. It can start as ``rrbc_fast_s2`` (``clearlane train
+    --init rrbc_fast_s2.onnx`` widens the narrower weights, which keeps their function)."""
+    return RRBC(
+        **{"recurrence": "none", "depth": 5, "stages": 2, "channels": 48, "space_to_depth": 2, **kw}
+    )
+
+
+@register_model
 def rrbc_fast_s4(**kw) -> RRBC:
     """``rrbc_fast_s2`` seeing twice as far again at about its cost: space to depth 4 (48
     channels in) and 48 per layer, so the 33 px receptive field covers 132 px of the frame.
