@@ -9,7 +9,7 @@ input (a network that leaves a dry frame alone scores high there), and writes th
 JSON with ``-o``.
 
     python scripts/compare_derainers.py --run runs/s2_more --patch 96 128 \\
-        --models rrbc_fast rrbc_fast_s2 runs/s4/s4.onnx [-o FILE.json]
+        --models rrbc_fast rrbc_fast_s2 runs/s4/s4.onnx [--flip-average] [-o FILE.json]
 """
 
 from __future__ import annotations
@@ -37,6 +37,11 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", required=True, help="bundled names or .onnx files")
     ap.add_argument("--patch", type=int, nargs="+", default=[96])
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(
+        "--flip-average",
+        action="store_true",
+        help="also score each model averaged with its mirrored pass (as clearlane derain)",
+    )
     ap.add_argument("-o", "--output", type=Path)
     args = ap.parse_args()
     config = TrainConfig(**{**json.loads((args.run / "config.json").read_text())})
@@ -45,6 +50,13 @@ def main() -> None:
     )
     _, held_out = split_frames(config, frames)
     nets = {m: Derainer(m, threads=args.threads, device="cpu") for m in args.models}
+    if args.flip_average:
+        nets.update(
+            {
+                f"{m} + flip": Derainer(m, threads=args.threads, device="cpu", flip_average=True)
+                for m in args.models
+            }
+        )
     out: dict = {"run": str(args.run), "held_out_frames": len(held_out), "psnr_db": {}}
     for patch in args.patch:
         pairs = validation_pairs(config, held_out, patch_px=patch)

@@ -170,7 +170,9 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
     assert meta["trained_steps"] == shipped["trained_steps"] + 6
     # a wider model of the same kind starts from that checkpoint as the same function: two
-    # steps as r2's, it validates as r2 did
+    # steps as r2's, it validates as r2 did (Adam moves the new channels' zero weights by
+    # about lr at once: 0.07 dB here; weights not carried over, or random where they should
+    # be zero, are dB away)
     res = run(
         "train",
         "--data",
@@ -187,7 +189,12 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     assert res.returncode == 0, res.stderr
     curve = (tmp_path / "w" / "curve.csv").read_text().splitlines()
     row = dict(zip(curve[0].split(","), curve[1].split(",")))
-    assert abs(float(row["val_psnr"]) - narrow_val) < 0.05
+    assert abs(float(row["val_psnr"]) - narrow_val) < 0.25
+    res = run("export", str(tmp_path / "w" / "last.pt"), "-o", str(tmp_path / "w.onnx"))
+    assert res.returncode == 0, res.stderr
+    meta = json.loads((tmp_path / "w.json").read_text())
+    assert meta["config"]["channels"] == 16
+    assert meta["warm_start"]["widened_from_channels"] == 12
 
 
 @pytest.mark.parametrize(

@@ -915,7 +915,10 @@ def train(
     ] = _TRAIN.soften,
     init: Annotated[
         Path | None,
-        typer.Option(help="Warm start from a checkpoint (.pt) or exported model (.onnx)."),
+        typer.Option(
+            help="Warm start from a checkpoint (.pt) or exported model (.onnx); a model "
+            "without recurrence may have more --channels than it (widened, same function)."
+        ),
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
     threads: Annotated[int, typer.Option(help="Torch threads.")] = _TRAIN.threads,
@@ -1049,8 +1052,8 @@ def derain(
         bool,
         typer.Option(
             "--flip-average/--no-flip-average",
-            help="Also derain the mirrored image and average the two (about 1.5x the time; "
-            "+0.4 dB on our validation).",
+            help="Also derain the mirrored image and average the two (twice the time; "
+            "+0.1-0.4 dB measured).",
         ),
     ] = True,
 ) -> None:

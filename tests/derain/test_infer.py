@@ -252,13 +252,16 @@ def test_the_pipelines_heavy_pass_matches_the_derain_commands():
     assert net._heavy_layer(wet) is not None and net._heavy_layer(dry) is None
 
 
-@pytest.mark.parametrize("tile_px", [1280, 160])  # one pass, and tiles with margins
-def test_the_flip_average_is_mirror_symmetric_and_averages_the_two_passes(samples, tile_px):
+@pytest.mark.parametrize(
+    ("tile_px", "size"),
+    [(1280, (300, 170)), (160, (300, 170)), (1280, (301, 171))],  # one pass, tiles, odd sides
+)
+def test_the_flip_average_is_mirror_symmetric_and_averages_the_two_passes(samples, tile_px, size):
     from clearlane.metrics.image import psnr
     from clearlane.rain.looks import apply_looks, look_preset
 
     clean = cv2.resize(
-        cv2.imread(str(samples / "frames" / "test2.jpg")), (300, 170), interpolation=cv2.INTER_AREA
+        cv2.imread(str(samples / "frames" / "test2.jpg")), size, interpolation=cv2.INTER_AREA
     )
     f = clean.astype(np.float32) / 255
     wet, _ = apply_looks(f, [look_preset("streaks", "heavy")], np.random.default_rng(3))

@@ -232,12 +232,21 @@ def test_widening_keeps_the_function_and_leaves_the_new_channels_to_train(tmp_pa
         load_onnx_weights(create_model("rrbc_wide_s2"), path)
     with pytest.raises(ClearlaneError, match="do not fit"):
         load_onnx_weights(create_model("rrbc_fast_s2", channels=16), path, widen=True)
-    # nor into another space-to-depth factor, whose weights a slice would fit
-    small = export_onnx(
-        create_model("rrbc_fast", channels=8), tmp_path / "s.onnx", variant="rrbc_fast", meta={}
-    )
+    # nor from any other model whose weights a slice would fit: another space-to-depth
+    # factor, depth, stage count or recurrence computes something else
+    others = {
+        "s1": create_model("rrbc_fast", channels=8),
+        "deeper": create_model("rrbc_fast_s2", depth=6),
+        "stages": create_model("rrbc_fast_s2", stages=3),
+        "gru": create_model("rrbc_gru_d7", channels=8, depth=5, stages=2, space_to_depth=2),
+    }
+    for name, other in others.items():
+        p = export_onnx(other, tmp_path / f"{name}.onnx", variant="x", meta={})
+        with pytest.raises(ClearlaneError, match="do not fit"):
+            load_onnx_weights(create_model("rrbc_wide_s2"), p, widen=True)
+    # and a deeper model's weights do not load into a shallower one, widened or not
     with pytest.raises(ClearlaneError, match="do not fit"):
-        load_onnx_weights(create_model("rrbc_fast_s2"), small, widen=True)
+        load_onnx_weights(create_model("rrbc_fast_s2"), tmp_path / "deeper.onnx")
 
 
 def test_space_to_depth_sees_twice_as_far_and_takes_odd_sizes_through_the_derainer(tmp_path):

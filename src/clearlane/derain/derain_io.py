@@ -37,7 +37,7 @@ def derain_path(
             :meth:`Derainer.derain_float`; costs 1.25 passes). Ignored for a loaded
             :class:`Derainer`, which keeps its own setting.
         flip_average: average each pass with the mirrored image's (see
-            :class:`Derainer`; about 1.5x the time). Ignored for a loaded
+            :class:`Derainer`; twice the time). Ignored for a loaded
             :class:`Derainer`, as ``heavy_pass``.
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
 

@@ -71,11 +71,19 @@ def load_onnx_weights(model: RRBC, path: str | Path, *, widen: bool = False) -> 
     warm start from the shipped ``.onnx`` files, which carry no checkpoint.
 
     With ``widen``, a model with more channels per layer than the file's takes them too
-    (:func:`widen_state`): it starts as the same function and trains the new channels.
+    (:func:`fit_weights`): it starts as the same function and trains the new channels.
 
     Raises:
         ClearlaneError: unreadable file, or weights that do not fit ``model``.
     """
+    found, config = _onnx_weights(path)
+    fit_weights(model, found, source=str(path), widen=widen, source_config=config)
+    return model
+
+
+def _onnx_weights(path: str | Path) -> tuple[dict, dict | None]:
+    """(the initializers of an exported model by parameter name, its metadata's model
+    config or None)."""
     import onnx
     from onnx import numpy_helper
 
@@ -90,33 +98,79 @@ def load_onnx_weights(model: RRBC, path: str | Path, *, widen: bool = False) -> 
         i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
         for i in graph.initializer
     }
-    return fit_weights(model, found, source=str(p), widen=widen)
+    try:
+        config = json.loads(p.with_suffix(".json").read_text()).get("config")
+    except (OSError, ValueError, AttributeError):
+        config = None  # no metadata: the weights can still load as they are, not widened
+    return found, config if isinstance(config, dict) else None
 
 
-def fit_weights(model: RRBC, found: dict, *, source: str, widen: bool = False) -> RRBC:
-    """Load the tensors ``found`` (names as in ``model.state_dict()``) into ``model``, widened
-    where ``widen`` allows it (:func:`widen_state`).
+def warm_start(model: RRBC, init: str | Path) -> int | None:
+    """Load ``init`` (an exported ``.onnx`` or a training checkpoint) into ``model``,
+    widened where ``model`` has more channels (:func:`fit_weights`).
+
+    Returns:
+        The channels the weights were widened from, or None when they loaded as they are.
 
     Raises:
-        ClearlaneError: weights that do not fit ``model``.
+        ClearlaneError: an unreadable file, or weights that do not fit ``model``.
+    """
+    if str(init).endswith(".onnx"):
+        found, config = _onnx_weights(init)
+    else:
+        _, ckpt = load_checkpoint(init)
+        found, config = ckpt["state_dict"], ckpt["config"]
+    return fit_weights(model, found, source=str(init), widen=True, source_config=config)
+
+
+def fit_weights(
+    model: RRBC,
+    found: dict,
+    *,
+    source: str,
+    widen: bool = False,
+    source_config: dict | None = None,
+) -> int | None:
+    """Load the tensors ``found`` (names as in ``model.state_dict()``) into ``model``, widened
+    where ``widen`` allows it: the weights' model (``source_config``, as in a checkpoint or
+    an export's metadata) must then be ``model``'s but for fewer channels, without
+    recurrence (:func:`widen_state`).
+
+    Returns:
+        The channels widened from, or None when the weights loaded as they are.
+
+    Raises:
+        ClearlaneError: weights that do not fit ``model``, or names it does not have.
     """
     from ..errors import ClearlaneError
 
     own = model.state_dict()
     missing = [k for k in own if k not in found or found[k].shape != own[k].shape]
-    if missing and widen and model.config["recurrence"] == "none":
-        grown = widen_state(own, found)
+    # a deeper model's extra layers would be dropped without a word
+    extra = [k for k in found if k.split(".")[0] in ("layers", "se", "decode") and k not in own]
+    if (missing or extra) and widen and _widenable(model.config, source_config):
+        grown = None if extra else widen_state(own, found)
         if grown is not None:
             model.load_state_dict(grown)
-            return model
-    if missing:
+            return int(source_config["channels"])
+    if missing or extra:
         raise ClearlaneError(
-            f"{source}: weights do not fit this model (first mismatch: {missing[0]}); "
+            f"{source}: weights do not fit this model (first mismatch: {(missing or extra)[0]}); "
             "use the same variant and model arguments"
             + (", or only more channels of a model without recurrence" if widen else "")
         )
     model.load_state_dict({k: found[k] for k in own})
-    return model
+    return None
+
+
+def _widenable(config: dict, source_config: dict | None) -> bool:
+    """The weights' model is ``config``'s with fewer channels, and neither has recurrence."""
+    if not isinstance(source_config, dict) or config.get("recurrence") != "none":
+        return False
+    rest = {k: v for k, v in config.items() if k != "channels"}
+    theirs = {k: v for k, v in source_config.items() if k != "channels"}
+    channels = source_config.get("channels")
+    return rest == theirs and isinstance(channels, int) and channels < config["channels"]
 
 
 def widen_state(own: dict, found: dict) -> dict | None:

@@ -74,8 +74,10 @@ class Derainer:
         flip_average: every pass also runs on the mirrored image (left to right), and the
             two results, mirrored back, are averaged: twice the time, for the quality
             path (``clearlane derain``). A mirrored road is still a road in rain, and the
-            two passes err differently: +0.37 dB on our validation crops with
-            ``rrbc_fast_s2`` (the usual "self-ensemble" of image restoration).
+            two passes err differently (the "self-ensemble" of image restoration): with
+            ``rrbc_fast_s2``, +0.28 / +0.37 dB on our validation's 96 / 128 px crops, where
+            it was chosen; measured after, Rain12 +0.19 dB, Rain100H +0.10
+            (docs/benchmarks.md).
 
     Raises:
         ClearlaneError: missing or corrupt model or metadata.
@@ -192,15 +194,23 @@ class Derainer:
             ) from None
 
     def _run(self, x: np.ndarray) -> np.ndarray:
+        if self.flip_average:
+            # Two runs, each padded on its own right edge: the average then commutes with
+            # mirroring exactly, even at odd sides of a space-to-depth model (a mirrored
+            # copy of a padded input would see its blocks shifted by a pixel), and a tile
+            # needs no more memory than one pass. A batch of two was no faster here: 120
+            # against 106 ms per 480x320 on one thread, 69 against 78 on two.
+            back = self._run_padded(np.ascontiguousarray(x[..., ::-1]))[..., ::-1]
+            return 0.5 * (self._run_padded(x) + back)
+        return self._run_padded(x)
+
+    def _run_padded(self, x: np.ndarray) -> np.ndarray:
         session = self.session  # a model that does not load says so itself
         m = self.multiple_px
         h, w = x.shape[2:]
         if h % m or w % m:  # a space-to-depth model takes sides of whole blocks
             pads = ((0, 0), (0, 0), (0, -h % m), (0, -w % m))
-            return self._run(np.pad(x, pads, mode="reflect"))[:, :, :h, :w]
-        n = x.shape[0]
-        if self.flip_average:  # one run of both: a batch of two costs less than two runs
-            x = np.concatenate([x, x[..., ::-1]])
+            return self._run_padded(np.pad(x, pads, mode="reflect"))[:, :, :h, :w]
         try:
             out = session.run(None, {"rainy": x})[0]
         except Exception as e:  # a model with another input name or rank
@@ -213,8 +223,6 @@ class Derainer:
                 f"{self.path}: the model returned shape {getattr(out, 'shape', None)} for input "
                 f"{x.shape}; a derainer must keep the image's size and channels"
             )
-        if self.flip_average:
-            out = 0.5 * (out[:n] + out[n:, ..., ::-1])
         return out
 
     def derain_float(self, rgb: np.ndarray) -> np.ndarray:

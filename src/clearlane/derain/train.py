@@ -16,7 +16,7 @@ from ..errors import ClearlaneError
 from ..rain.dataset import RainPairs, load_clean_frames, training_sources
 from ..rain.looks import LookMix
 from .config import TrainConfig
-from .export import fit_weights, load_checkpoint, load_onnx_weights, save_checkpoint
+from .export import load_checkpoint, save_checkpoint, warm_start
 from .model import count_parameters, create_model, marking_weight, stagewise_loss
 
 
@@ -110,11 +110,9 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     model = create_model(config.variant, **config.model_args)
     warm = warm_start_record(config.init)
     if config.init and not (resume and (out / "last.pt").exists()):
-        if config.init.endswith(".onnx"):
-            load_onnx_weights(model, config.init, widen=True)
-        else:
-            state = load_checkpoint(config.init)[0].state_dict()
-            fit_weights(model, state, source=config.init, widen=True)
+        widened = warm_start(model, config.init)
+        if warm is not None and widened is not None:  # its new channels start untrained
+            warm["widened_from_channels"] = widened
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     start, best, history = 0, -math.inf, []
     if resume and (out / "last.pt").exists():
