@@ -20,7 +20,7 @@ import time
 import cv2
 import numpy as np
 
-from clearlane.derain.infer import HEAVY_RAIN_LEVELS, Derainer, bundled_models
+from clearlane.derain.infer import DERAIN_HEAVY_RAIN_LEVELS, Derainer, bundled_models
 from clearlane.io.sources import VideoReader
 from clearlane.metrics.image import psnr, ssim
 from clearlane.rain.model import synthesize
@@ -107,12 +107,12 @@ def main() -> int:
         rows[name]["trained_steps"] = net.meta.get("trained_steps")
         variants = {}
         if args.heavy_pass:  # as `clearlane derain` runs it (the lane pipeline: one pass)
-            variants["heavy pass"] = {"heavy_rain_levels": HEAVY_RAIN_LEVELS}
+            variants["heavy pass"] = {"heavy_rain_levels": DERAIN_HEAVY_RAIN_LEVELS}
         if args.flip_average:
             variants["flip average"] = {"flip_average": True}
         if args.heavy_pass and args.flip_average:  # `clearlane derain`'s defaults
             variants["heavy pass + flip average"] = {
-                "heavy_rain_levels": HEAVY_RAIN_LEVELS,
+                "heavy_rain_levels": DERAIN_HEAVY_RAIN_LEVELS,
                 "flip_average": True,
             }
         for label, kw in variants.items():

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, output_names, read_raw, video_fps
 from ..io.writers import VideoWriter, check_not_input, write_image
-from .infer import DEFAULT_MODEL, HEAVY_RAIN_LEVELS, Derainer
+from .infer import DEFAULT_MODEL, DERAIN_HEAVY_RAIN_LEVELS, Derainer
 
 
 def derain_path(
@@ -57,7 +57,7 @@ def derain_path(
             model,
             tile_px=tile_px,
             device=device,
-            heavy_rain_levels=HEAVY_RAIN_LEVELS if heavy_pass else None,
+            heavy_rain_levels=DERAIN_HEAVY_RAIN_LEVELS if heavy_pass else None,
             flip_average=flip_average,
         )
     )

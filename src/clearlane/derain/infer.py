@@ -20,11 +20,18 @@ from ..errors import ClearlaneError
 #: strength but light texture, in 0.48-0.64 of its time (docs/benchmarks.md). Trained on in
 #: the same session to 28000 steps, it gave Rain100H 18.26 dB with the heavy pass.
 DEFAULT_MODEL = "rrbc_fast_s2"
-#: ``clearlane derain``'s heavy-rain pass: the half-size rain layer's mean, grey levels,
+#: The lane pipeline's heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
 #: Set on our own looks (session 11): light rain and the chapter's streaks stay under 4,
-#: moderate and heavy texture rain are over 18.
+#: moderate and heavy texture rain are over 18; kept for lanes on our Udacity frames in
+#: heavy texture rain (session 14: 0.786 -> 0.853 ego accuracy under ``auto``).
 HEAVY_RAIN_LEVELS = 10.0
+#: ``clearlane derain``'s gate for the same pass, chosen for PSNR on our validation (the
+#: look mix over the trainer's held-out frames, 150 crops of 304 px, ``rrbc_fast_s2``
+#: with the flip average; session 16): one pass 28.09 dB, the gate at 10 27.77 (it opens
+#: on a third of the crops, most of them worse for it), 20 28.01, 25-30 28.09 (it opens
+#: on 3-5 %), 40 28.07. So the pass is kept for the heaviest rain only.
+DERAIN_HEAVY_RAIN_LEVELS = 30.0
 
 
 def bundled_models() -> dict[str, Path]:
