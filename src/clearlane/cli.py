@@ -18,7 +18,7 @@ from .camera.calibration import calibrate_camera, list_images
 from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
 from .derain.config import TrainConfig
-from .derain.infer import DEFAULT_MODEL
+from .derain.infer import DEFAULT_MODEL, QUALITY_MODEL
 from .errors import WRITE_ERRNOS, ClearlaneError, write_error
 from .io.writers import check_not_input, write_text
 from .runner import RunOptions, camera_for, cameras_for, pipeline_for
@@ -1016,7 +1016,7 @@ def models(
     ] = False,
 ) -> None:
     """List the shipped deraining models: size, speed, training data and measured figures
-    (the default, used by `run` and `--derain auto`, is marked *)."""
+    (the default of `run` and `--derain auto` is marked *, that of `derain` +)."""
     from .derain.infer import model_cards
 
     cards = model_cards()
@@ -1033,18 +1033,22 @@ def models(
     for c in cards:
         ms = f"{c['ms_640x360']:.0f}" if c["ms_640x360"] is not None else "-"
         typer.echo(
-            f"{'*' if c['default'] else ' '} {c['name']:<14} {c['variant'] or '-':<13} "
+            f"{'*' if c['default'] else '+' if c['derain_default'] else ' '} "
+            f"{c['name']:<14} {c['variant'] or '-':<13} "
             f"{c['parameters'] or '-':>7} {ms:>10} {c['trained_steps'] or '-':>6} "
             f"{fig(c, 'rain12'):>7} {fig(c, 'rain100h'):>8}  {c['looks'] or '-'}"
         )
-    typer.echo("PSNR in dB on the Y channel (benchmarks/derain.py); * the default.")
+    typer.echo(
+        "PSNR in dB on the Y channel, one pass (benchmarks/derain.py); * the default of run "
+        "and --derain auto, + of derain."
+    )
 
 
 @app.command()
 def derain(
     input: Annotated[Path, typer.Argument(help="A rainy image, folder of images, or video.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
-    model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = DEFAULT_MODEL,
+    model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = QUALITY_MODEL,
     tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
     device: DeviceOpt = "auto",
     heavy_pass: HeavyPassOpt = True,

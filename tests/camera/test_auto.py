@@ -337,3 +337,27 @@ def test_a_pair_with_the_camera_a_quarter_off_its_centre_is_read_as_two_lanes():
     off = pairs(3.7, 0.4, 0.45)
     height, found = _two_lanes_apart(detect_with(off, ego), 0.03, 0.0, 1.1, off, 3.66)
     assert height == 1.1 and found is off
+
+
+def test_headings_are_each_lines_least_squares_slope_on_the_road():
+    from clearlane.camera.calibration import Calibration
+    from clearlane.camera.view import road_to_image_homography
+
+    rng = np.random.default_rng(0)
+    k = Calibration.ideal((1280, 720), focal_px=1100.0).camera_matrix
+    # lines of 2 to 29 points below the horizon; some too short to have a heading
+    lanes = [
+        tuple(rng.uniform([0, 430], [1280, 720], (int(rng.integers(2, 30)), 2)) for _ in "lr")
+        for _ in range(12)
+    ]
+    left, right = auto._headings(lanes, k, 0.03, 0.01, 1.5)
+    to_road = np.linalg.inv(road_to_image_homography(k, pitch_rad=0.03, yaw_rad=0.01, height_m=1.5))
+    for (pts_l, pts_r), got_l, got_r in zip(lanes, left, right):
+        for pts, got in ((pts_l, got_l), (pts_r, got_r)):
+            q = np.column_stack([pts, np.ones(len(pts))]) @ to_road.T
+            xy = q[q[:, 2] > 1e-9, :2] / q[q[:, 2] > 1e-9, 2:3]
+            if len(xy) < 4:
+                assert np.isnan(got)
+            else:
+                assert got == pytest.approx(np.polyfit(xy[:, 1], xy[:, 0], 1)[0], abs=1e-9)
+    assert auto._headings([], k, 0.03, 0.01, 1.5)[0].size == 0

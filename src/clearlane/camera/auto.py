@@ -417,27 +417,33 @@ def _profile(
 
 
 def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.ndarray]:
-    """Road headings dX/dY (left, right) of each frame's detected lines under a view."""
+    """Road headings dX/dY (left, right) of each frame's detected lines under a view: the
+    least-squares slope of X on Y of each line's points on the road, NaN for a line with
+    under 4 points in front of the camera (or no spread in Y).
+
+    All lines in one pass (the pitch search asks 61 views of the same 24 lines; a loop
+    over them with np.polyfit was a seventh of the whole set-up)."""
     img_to_road = np.linalg.inv(
         road_to_image_homography(k, pitch_rad=pitch, yaw_rad=yaw, height_m=height)
     )
-    out = []
-    for left, right in estimate_lanes:
-        pair = []
-        for pts in (left, right):
-            q = np.column_stack([pts, np.ones(len(pts))]) @ img_to_road.T
-            ok = q[:, 2] > 1e-9
-            xy = q[ok, :2] / q[ok, 2:3]
-            if len(xy) < 4:
-                pair.append(np.nan)
-                continue
-            # the least-squares slope of X on Y in closed form: np.polyfit's set-up cost
-            # was a seventh of the whole view set-up (61 pitches x 2 lines x 12 frames)
-            dy = xy[:, 1] - xy[:, 1].mean()
-            var = float(dy @ dy)
-            pair.append(float(dy @ (xy[:, 0] - xy[:, 0].mean())) / var if var > 0 else np.nan)
-        out.append(pair)
-    a = np.array(out, float).reshape(-1, 2)
+    lines = [np.asarray(pts, float).reshape(-1, 2) for pair in estimate_lanes for pts in pair]
+    n_lines = len(lines)
+    if not n_lines:
+        return np.empty(0), np.empty(0)
+    ids = np.repeat(np.arange(n_lines), [len(p) for p in lines])
+    pts = np.concatenate(lines)
+    q = pts @ img_to_road[:, :2].T + img_to_road[:, 2]
+    ok = q[:, 2] > 1e-9
+    ids = ids[ok]
+    x, y = q[ok, 0] / q[ok, 2], q[ok, 1] / q[ok, 2]
+    count = np.bincount(ids, minlength=n_lines)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dy = y - (np.bincount(ids, y, n_lines) / count)[ids]
+        dx = x - (np.bincount(ids, x, n_lines) / count)[ids]
+        var = np.bincount(ids, dy * dy, n_lines)
+        slope = np.bincount(ids, dy * dx, n_lines) / var
+    slope[(count < 4) | ~(var > 0)] = np.nan
+    a = slope.reshape(-1, 2)
     return a[:, 0], a[:, 1]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -311,6 +312,13 @@ class BirdsEyeMapper:
         inside = (sx >= 0) & (sx <= iw - 1) & (sy >= 0) & (sy <= ih - 1)
         self.valid = inside.astype(np.uint8) * 255
         self._source = np.dstack([sx, sy])
+        # what source_box needs, once: masked min and max in C (boolean indexing of the
+        # maps took 21 ms a call, two calls per detector, five detectors per view set-up)
+        self._extent = None
+        if cv2.countNonZero(self.valid):
+            x0, x1, _, _ = cv2.minMaxLoc(sx, mask=self.valid)
+            y0, y1, _, _ = cv2.minMaxLoc(sy, mask=self.valid)
+            self._extent = (x0, y0, x1, y1)
 
     def valid_mask(self, *, margin_px: int = 0) -> np.ndarray:
         """uint8 {0, 255} mask of bird's-eye pixels that come from inside the frame.
@@ -373,12 +381,12 @@ class BirdsEyeMapper:
         only this box is what the detector needs (Udacity: the 1280x260 below the horizon).
         """
         iw, ih = self.profile.image_size
-        xy = self._source[self.valid.astype(bool)]
-        if xy.size == 0:
+        if self._extent is None:
             return 0, 0, iw, ih
-        x0, y0 = np.floor(xy.min(0)).astype(int) - margin_px
-        x1, y1 = np.ceil(xy.max(0)).astype(int) + 1 + margin_px
-        return max(0, int(x0)), max(0, int(y0)), min(iw, int(x1)), min(ih, int(y1))
+        lo_x, lo_y, hi_x, hi_y = self._extent
+        x0, y0 = math.floor(lo_x) - margin_px, math.floor(lo_y) - margin_px
+        x1, y1 = math.ceil(hi_x) + 1 + margin_px, math.ceil(hi_y) + 1 + margin_px
+        return max(0, x0), max(0, y0), min(iw, x1), min(ih, y1)
 
     def horizon_row(self) -> float:
         """Image row (undistorted) where the road plane meets the horizon: the image of a

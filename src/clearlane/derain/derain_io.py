@@ -8,14 +8,14 @@ from pathlib import Path
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, output_names, read_raw, video_fps
 from ..io.writers import VideoWriter, check_not_input, write_image
-from .infer import DEFAULT_MODEL, DERAIN_HEAVY_RAIN_LEVELS, Derainer
+from .infer import DERAIN_HEAVY_RAIN_LEVELS, QUALITY_MODEL, Derainer
 
 
 def derain_path(
     input: str | Path,
     output: str | Path,
     *,
-    model: str | Path | Derainer = DEFAULT_MODEL,
+    model: str | Path | Derainer = QUALITY_MODEL,
     tile_px: int = 1280,
     device: str = "auto",
     heavy_pass: bool = True,

@@ -20,6 +20,10 @@ from ..errors import ClearlaneError
 #: strength but light texture, in 0.48-0.64 of its time (docs/benchmarks.md). Trained on in
 #: the same session to 28000 steps, it gave Rain100H 18.26 dB with the heavy pass.
 DEFAULT_MODEL = "rrbc_fast_s2"
+#: The model ``clearlane derain`` uses unless told otherwise: ``rrbc_fast_s2`` widened to 48
+#: channels and trained on (session 16), better on our validation by 0.15-0.18 dB (0.16-0.18
+#: with the flip average) at 2.3x its time; the quality path's budget is 0.5 s per 480x320.
+QUALITY_MODEL = "rrbc_wide_s2"
 #: The lane pipeline's heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
 #: Set on our own looks (session 11): light rain and the chapter's streaks stay under 4,
@@ -446,6 +450,7 @@ def model_card(path: str | Path) -> dict:
         "measured": sets,
         "input_psnr": {k: v for k, v in inputs.items() if number(v)} if inputs else None,
         "default": p.stem == DEFAULT_MODEL,
+        "derain_default": p.stem == QUALITY_MODEL,
     }
 
 

@@ -51,7 +51,8 @@ def check_not_input(out: str | Path, *inputs: str | Path) -> None:
 
 
 class JsonlWriter:
-    """One JSON object per line, flushed per frame."""
+    """One JSON object per line, written buffered to ``<path>.part``: renamed to ``path`` by
+    ``close()``, removed by ``close(complete=False)``."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
