@@ -52,7 +52,9 @@ def main() -> None:
     rows = []
     for i in range(len(pairs)):
         item = pairs[i]
-        x, clean = (np.ascontiguousarray(item[k][..., ::-1]) for k in ("rainy", "clean"))
+        # the trainer's crops are BGR; derain_float takes the model's colour order
+        order = (..., slice(None, None, -1)) if one.rgb else (...,)
+        x, clean = (np.ascontiguousarray(item[k][order]) for k in ("rainy", "clean"))
         coarse = always._heavy_layer(x)
         level = float(np.abs(coarse).mean() * 255) if coarse is not None else 0.0
         heavy = always._derain_after(x, coarse)

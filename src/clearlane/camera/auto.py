@@ -442,7 +442,9 @@ def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.nda
         dx = x - (np.bincount(ids, x, n_lines) / count)[ids]
         var = np.bincount(ids, dy * dy, n_lines)
         slope = np.bincount(ids, dy * dx, n_lines) / var
-    slope[(count < 4) | ~(var > 0)] = np.nan
+    # no spread in Y: what the mean leaves of identical points is rounding, not a heading
+    flat = ~(var > 1e-12 * np.bincount(ids, y * y, n_lines))
+    slope[(count < 4) | flat] = np.nan
     a = slope.reshape(-1, 2)
     return a[:, 0], a[:, 1]
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import ClearlaneError
 
-#: The model ``run``, ``derain`` and ``--derain auto`` use unless told otherwise. Chosen on
+#: The model ``run`` and ``--derain auto`` use unless told otherwise. Chosen on
 #: our own frames alone (session 14, ``rain_lanes.py --sets udacity`` at full and 0.4
 #: scale): under ``auto`` it kept as many lanes as ``rrbc_fast`` or more in every look and
 #: strength but light texture, in 0.48-0.64 of its time (docs/benchmarks.md). Trained on in
@@ -22,7 +22,8 @@ from ..errors import ClearlaneError
 DEFAULT_MODEL = "rrbc_fast_s2"
 #: The model ``clearlane derain`` uses unless told otherwise: ``rrbc_fast_s2`` widened to 48
 #: channels and trained on (session 16), better on our validation by 0.15-0.18 dB (0.16-0.18
-#: with the flip average) at 2.3x its time; the quality path's budget is 0.5 s per 480x320.
+#: with the flip average) at 3.3x its time (111 against 34 ms per 480x320, session 16's
+#: quiet spell); the quality path's budget is 0.5 s per 480x320.
 QUALITY_MODEL = "rrbc_wide_s2"
 #: The lane pipeline's heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
@@ -81,7 +82,8 @@ class Derainer:
             ``cuda`` (see :func:`clearlane.device.providers`); ``providers`` says what the
             session took.
         heavy_rain_levels: the heavy-rain pass's gate (:meth:`derain_float`); None: one
-            pass.
+            pass. Images larger than ``tile_px`` run tile by tile with one pass only: the
+            half-size copy of a very large image would not keep memory bounded.
         flip_average: every pass also runs on the mirrored image (left to right), and the
             two results, mirrored back, are averaged: twice the time, for the quality
             path (``clearlane derain``). A mirrored road is still a road in rain, and the

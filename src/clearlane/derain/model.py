@@ -336,7 +336,7 @@ def rrbc_fast_s2(**kw) -> RRBC:
 @register_model
 def rrbc_wide_s2(**kw) -> RRBC:
     """``rrbc_fast_s2`` with twice the channels (48 per layer) for ``clearlane derain``:
-    2.3x its time on onnxruntime here (146 against 61 ms per 480x320, two threads). It can
+    3.3x its time on onnxruntime here (111 against 34 ms per 480x320, two threads). It can
     start as ``rrbc_fast_s2``: ``clearlane train --variant rrbc_wide_s2 --init
     src/clearlane/data/weights/rrbc_fast_s2.onnx`` widens those weights, keeping their
     function (``export.fit_weights``)."""
