@@ -231,6 +231,9 @@ def test_sigterm_and_sighup_stop_like_ctrl_c(tmp_path, samples, sig):
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # a suite started under nohup or in the background hands its children SIGHUP or
+        # SIGINT ignored, and the CLI rightly keeps an ignored signal ignored
+        preexec_fn=lambda: signal.signal(sig, signal.SIG_DFL),
     )
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -622,6 +625,7 @@ def test_ctrl_c_during_synth_of_a_video_keeps_what_was_written(tmp_path, shared_
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as above
     )
     deadline = time.time() + 60
     while time.time() < deadline and not (
