@@ -186,9 +186,10 @@ def widen_state(own: dict, found: dict) -> dict | None:
     excitation's two 1x1 layers and the decoder, whose outputs keep their size. Recurrent
     layers stack their gates along the first axis, so they cannot be widened this way.
 
-    Returns None when some tensor is missing, is not a leading slice of its wider twin, or
-    the image's channels differ (the first layer's input, the decoder's output: another
-    space-to-depth factor packs pixels differently, and no slice of it is the same model).
+    Only for weights of the same model but for fewer channels (:func:`fit_weights` checks
+    the two configs first: another depth, stage count, recurrence or space-to-depth factor
+    would fit a slice too and compute something else). Returns None when some tensor is
+    missing or is not a leading slice of its wider twin.
     """
     out = {}
     for k, new in own.items():
@@ -196,9 +197,6 @@ def widen_state(own: dict, found: dict) -> dict | None:
         if old is None or old.dim() != new.dim():
             return None
         if any(o > n for o, n in zip(old.shape, new.shape)):
-            return None
-        image_axis = 1 if k == "layers.0.w.weight" else 0 if k.startswith("decode.") else None
-        if image_axis is not None and old.shape[image_axis] != new.shape[image_axis]:
             return None
         t = new.clone()
         if t.dim() >= 2:
