@@ -22,6 +22,16 @@ have; the view set up assumes an ideal pinhole, so this measures what that assum
 costs. ``--clutter`` adds what real roads have (worn paint, shadow bands, dark sealed
 cracks, lighter concrete, a car ahead), drawn per camera.
 
+``--night`` films every road at night by headlights instead: low beams that light the
+road to 15-35 m and fade beyond, a faint ambient light, street lamps and oncoming
+headlights as glows, the sensor's noise, and JPEG compression (a dashcam's frames); the
+camera's other draws stay those of a plain run.
+
+``--oracle`` also scores each camera through its true pinhole view (the focal length,
+pitch, yaw, height and bonnet it was rendered with, the view laid out as the set-up lays
+its own): what the detector does with a perfect set-up, so that a camera's loss splits
+into the set-up's share and the detector's.
+
 Seed 0 was looked at while fixing what it showed (session 15: lines drawn onto the
 bonnet, high cameras over narrow lanes read at half height); seed 1 was measured only,
 before and after.
@@ -39,6 +49,7 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from clearlane.camera.auto import estimate_camera
@@ -114,6 +125,47 @@ def render(cam: dict, n: int, seed: int) -> list[np.ndarray]:
     return frames
 
 
+def headlit(frames: list[np.ndarray], cam: dict, rng: np.random.Generator) -> list[np.ndarray]:
+    """``--night``: the frames as a dashcam films that road by its own low beams.
+
+    Light on the road falls off as 1 / (1 + (Y / reach)^2) ahead and as a Gaussian sideways
+    that widens with distance (the beam's cone, aimed a little right, as right-hand traffic
+    dips); everything else gets a faint ambient light. Lamps and oncoming headlights are
+    added as glows, then shot-like sensor noise (our low-light look's) and JPEG at 60-90.
+    The lens's distortion is ignored in the light's layout (the frames keep it)."""
+    w, h = cam["size"]
+    inv = np.linalg.inv(scene(cam).road_to_image())
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    q = np.tensordot(inv, np.stack([u, v, np.ones_like(u)]), axes=1)
+    ahead = q[2] > 1e-9
+    y_m = np.where(ahead, q[1] / np.where(ahead, q[2], 1), np.inf)
+    x_m = np.where(ahead, q[0] / np.where(ahead, q[2], 1), 0)
+    reach = float(rng.uniform(15, 35))
+    spread = 1.5 + 0.35 * np.minimum(y_m, 200)
+    beam = np.where(
+        ahead, np.exp(-0.5 * ((x_m - 0.8) / spread) ** 2) / (1 + (y_m / reach) ** 2), 0.0
+    )
+    ambient = float(rng.uniform(0.03, 0.12))
+    light = (ambient + float(rng.uniform(0.9, 1.4)) * beam).astype(np.float32)[..., None]
+    horizon = float(np.clip(road_row(cam, 1e4), 0, h - 1))
+    glow = np.zeros((h, w), np.float32)
+    for _ in range(int(rng.integers(2, 7))):  # lamps above the road, headlights on it
+        cx, cy = float(rng.uniform(0, w)), horizon + float(rng.uniform(-0.25, 0.04)) * h
+        r = float(rng.uniform(0.005, 0.02)) * w
+        glow += float(rng.uniform(0.5, 1.0)) * np.exp(
+            -((u - cx) ** 2 + (v - cy) ** 2) / (2 * r * r)
+        )
+    noise = look_preset("low_light", "moderate", noise=float(rng.uniform(0.01, 0.03)))
+    out = []
+    for f in frames:
+        img = f.astype(np.float32) / 255 * light + glow[..., None]
+        img = noise.sensor_noise(np.clip(img, 0, 1), rng)
+        img = np.round(np.clip(img, 0, 1) * 255).astype(np.uint8)
+        _, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(60, 91))])
+        out.append(cv2.imdecode(jpg, cv2.IMREAD_COLOR))
+    return out
+
+
 def road_row(cam: dict, ahead_m: float) -> float:
     """The image row where the road straight ahead is ``ahead_m`` away."""
     p = scene(cam).road_to_image() @ np.array([0.0, ahead_m, 1.0])
@@ -159,6 +211,16 @@ def main() -> None:
             help="worn paint, shadows, cracks, concrete and a car ahead (SyntheticRoad.clutter)",
         )
         ap.add_argument(
+            "--night",
+            action="store_true",
+            help="every road at night by headlights, with lamps, sensor noise and JPEG",
+        )
+        ap.add_argument(
+            "--oracle",
+            action="store_true",
+            help="also score through each camera's true pinhole view (set-up vs detector)",
+        )
+        ap.add_argument(
             "--lens",
             action="store_true",
             help="cameras rolled up to 3 degrees, half with barrel distortion (k1 -0.05..-0.3)",
@@ -174,18 +236,36 @@ def main() -> None:
         if args.curves:
             cam.update(draw_curve(np.random.default_rng([args.seed, k, 2])))
         cam["clutter"] = args.clutter
+        if args.night:  # headlights replace the plain run's dimmed quarter
+            cam["night"] = None
         frames = render(cam, args.frames, seed=args.seed * 1000 + k)
+        if args.night:
+            frames = headlit(frames, cam, np.random.default_rng([args.seed, k, 3]))
+            cam["night"] = "headlights"
         t0 = time.perf_counter()
         try:
             est = estimate_camera(frames)
         except ClearlaneError as e:
-            rows.append({"camera": cam, "error": str(e), "ego_accuracy": 0.0, "found_rate": 0.0})
+            row = {"camera": cam, "error": str(e), "ego_accuracy": 0.0, "found_rate": 0.0}
+            if args.oracle:
+                with tempfile.TemporaryDirectory() as tmp:
+                    labels = labels_for(cam, frames, Path(tmp))
+                    true = evaluate_lanes(
+                        labels, tmp, LanePipeline(scene(cam).true_profile(), track=False)
+                    )
+                    row["true_view_ego_accuracy"] = true.summary()["ego_lanes"]["accuracy"]
+            rows.append(row)
             print(f"{k:>2} {cam}: set-up failed: {e}", flush=True)
             continue
         setup_s = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             labels = labels_for(cam, frames, Path(tmp))
             s = evaluate_lanes(labels, tmp, LanePipeline(est.profile, track=False)).summary()
+            if args.oracle:
+                true = evaluate_lanes(
+                    labels, tmp, LanePipeline(scene(cam).true_profile(), track=False)
+                )
+                true_acc = true.summary()["ego_lanes"]["accuracy"]
         row = {
             "camera": cam,
             "ego_accuracy": s["ego_lanes"]["accuracy"],
@@ -199,6 +279,8 @@ def main() -> None:
             },
             "setup_s": round(setup_s, 2),
         }
+        if args.oracle:
+            row["true_view_ego_accuracy"] = true_acc
         rows.append(row)
         print(
             f"{k:>2} {cam['size'][0]}x{cam['size'][1]} hfov {cam['hfov_deg']:5.1f} "
@@ -208,7 +290,8 @@ def main() -> None:
             f"lane {cam['lane_width_m']:.2f} outer {cam['outer_lines']!s:<5} "
             f"night {cam['night'] or '-':<8} roll {cam['roll_deg']:5.1f} k1 {cam['k1']:6.3f} "
             f"| ego {row['ego_accuracy']:.3f} "
-            f"found {row['found_rate']:.2f} conf {est.confidence:.2f}",
+            f"found {row['found_rate']:.2f} conf {est.confidence:.2f}"
+            + (f" | true view {true_acc:.3f}" if args.oracle else ""),
             flush=True,
         )
     acc = [r["ego_accuracy"] for r in rows]
@@ -223,10 +306,17 @@ def main() -> None:
         "lens": args.lens,
         "curves": args.curves,
         "clutter": args.clutter,
+        "night": args.night,
     }
+    if args.oracle:
+        true_acc = [r["true_view_ego_accuracy"] for r in rows]
+        summary["true_view_ego_accuracy_mean"] = float(np.mean(true_acc))
+        summary["true_view_cameras_under_0.9"] = int(sum(a < 0.9 for a in true_acc))
     print(json.dumps(summary, indent=2))
     args.out.mkdir(parents=True, exist_ok=True)
-    tags = "".join(f"_{t}" for t in ("lens", "curves", "clutter") if getattr(args, t))
+    tags = "".join(
+        f"_{t}" for t in ("lens", "curves", "clutter", "night", "oracle") if getattr(args, t)
+    )
     path = args.out / f"camera_sweep_seed{args.seed}{tags}.json"
     path.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2) + "\n")
     print(f"-> {path}", file=sys.stderr)

@@ -8,6 +8,7 @@ pitch, yaw, height and focal length, and where each line falls in the image, are
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -101,7 +102,8 @@ class SyntheticRoad:
         curvature_per_m: 1 / radius, positive to the right: every line is shifted by
             ``curvature_per_m * Y**2 / 2`` at ``Y`` m ahead (the car heading along it).
         outer_lines: False leaves out the lines one lane further out (the edges stay).
-        clutter: what real roads add, drawn once per seed and fixed on the road: worn paint,
+        clutter: what real roads add, drawn once per seed and fixed on the road: worn paint
+            (the surface under it showing through),
             shadow bands across the road, dark sealed cracks along it, a stretch of lighter
             concrete, and a car ahead in the ego lane that hides part of the lines.
     """
@@ -129,6 +131,26 @@ class SyntheticRoad:
             self.yaw_deg,
             self.height_m,
             self.roll_deg,
+        )
+
+    def true_profile(self, name: str = "true"):
+        """The profile of this road's own camera, laid out as ``--camera auto`` lays its
+        estimate (:func:`clearlane.camera.auto.estimate_camera`): the ideal pinhole at
+        ``focal_px`` with the true pitch, yaw, height, bonnet row and lane width. What the
+        detector does through it is what a perfect set-up would give; roll and ``k1`` are
+        not in it (the set-up's model has neither)."""
+        from .auto import _profile
+
+        w, h = self.size
+        return _profile(
+            (w, h),
+            self.focal_px,
+            math.radians(self.pitch_deg),
+            math.radians(self.yaw_deg),
+            self.height_m,
+            h - self.hood_px if self.hood_px else None,
+            lane_width_m=self.lane_width_m,
+            name=name,
         )
 
     def render(self, *, frame: int = 0, seed: int = 0) -> np.ndarray:
@@ -210,8 +232,13 @@ def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
     ):
         on = np.ones(th, bool) if not dashed else ((ys + travelled) % 12.0) < 3.0
         c = col(x)
-        paint = np.round((1 - wear) * np.array(colour) + wear * 95.0).astype(np.uint8)
-        tex[on, c - half : c + half] = paint
+        # worn paint lets the surface under it show through: over concrete it stays a
+        # little brighter than the concrete, as over asphalt (blending towards a fixed
+        # asphalt grey made it vanish on concrete, leaving lines nobody could see labelled)
+        under = tex[on, c - half : c + half].astype(np.float32)
+        tex[on, c - half : c + half] = np.round(
+            (1 - wear) * np.array(colour, np.float32) + wear * under
+        ).astype(np.uint8)
     if junk is not None:  # shadow bands across the road and verges (trees, bridges)
         for _ in range(int(junk.integers(3, 7))):
             at, length = float(junk.uniform(0, 120)), float(junk.uniform(1, 6))
