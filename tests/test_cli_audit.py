@@ -641,3 +641,38 @@ def test_ctrl_c_during_synth_of_a_video_keeps_what_was_written(tmp_path, shared_
     assert 0 < count_frames(out / "rainy.mp4") < 200
     record = json.loads((out / "rain_params.json").read_text())
     assert record["interrupted_after_frames"] > 0
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("synth", "{img}", "-o", "{out}", "--seed", "-1"),
+        ("synth", "{img}", "-o", "{out}", "--look", "mix", "--seed", "-3"),
+        ("train", "--data", "{img}", "-o", "{out}", "--steps", "1", "--seed", "-1"),
+    ],
+)
+def test_a_negative_seed_is_refused_before_any_work(tmp_path, samples, args):
+    # numpy's generators take no negative seed: it used to end in their traceback
+    img, out = samples / "frames" / "test2.jpg", tmp_path / "o"
+    res = run(*(a.format(img=img, out=out) for a in args))
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and "--seed" in res.stderr
+    assert not out.exists()
+
+
+def test_a_bad_label_line_is_named_by_its_line_in_the_file(tmp_path):
+    from clearlane.errors import ClearlaneError
+    from clearlane.evaluate import read_labels
+
+    good = json.dumps({"raw_file": "a.jpg", "lanes": [], "h_samples": []})
+    path = tmp_path / "labels.json"
+    path.write_text(f"{good}\n\n{good}\nnot json\n{good}\n")
+    with pytest.raises(ClearlaneError, match="line 4 column 1"):
+        read_labels(path)
+    path.write_text(f"{good}\n{good}\n{good[:20]}")  # cut off in line 3
+    with pytest.raises(ClearlaneError, match="line 3 column"):
+        read_labels(path)
+    # one JSON list: json's own line count is the file's
+    path.write_text("[\n" + good + ",\n oops]\n")
+    with pytest.raises(ClearlaneError, match="line 3 column"):
+        read_labels(path)

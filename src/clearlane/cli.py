@@ -624,7 +624,7 @@ def eval_lanes(
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).", min=0)] = 0,
 ) -> None:
     """Score lane detection on TuSimple-format labels (accuracy, FP, FN; all and ego lanes),
     optionally with synthetic rain added and deraining first: one scorer for the pipeline."""
@@ -709,7 +709,7 @@ def synth(
             "coverage=[0.1,0.2]. `clearlane synth --look texture --param layers=5`."
         ),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed: the same seed gives the same rain.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed: the same seed gives the same rain.", min=0)] = 0,
     density: Annotated[float | None, typer.Option(help="Override: streaks per megapixel.")] = None,
     angle: Annotated[float | None, typer.Option(help="Override: degrees from vertical.")] = None,
     fog: Annotated[float | None, typer.Option(help="Override: alpha_0 of Eq. 7, 0..1.")] = None,
@@ -920,7 +920,7 @@ def train(
             "without recurrence may have more --channels than it (widened, same function)."
         ),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed.", min=0)] = 0,
     threads: Annotated[int, typer.Option(help="Torch threads.")] = _TRAIN.threads,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/last.pt.")] = False,
 ) -> None:

@@ -52,13 +52,27 @@ def read_labels(path: str | Path) -> list[dict]:
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such label file")
     text = p.read_text()
+
+    def bad(e: json.JSONDecodeError, line: int) -> ClearlaneError:
+        return ClearlaneError(
+            f"{p}: not TuSimple JSON lines ({e.msg}, line {line} column {e.colno})"
+        )
+
     try:
         if text.lstrip().startswith("["):
-            records = json.loads(text)
+            try:
+                records = json.loads(text)
+            except json.JSONDecodeError as e:
+                raise bad(e, e.lineno) from None
         else:
-            records = [json.loads(line) for line in text.splitlines() if line.strip()]
-    except json.JSONDecodeError as e:
-        raise ClearlaneError(f"{p}: not TuSimple JSON lines ({e.msg}, line {e.lineno})") from None
+            records = []
+            # json counts lines within what it is given: one line here, so count the file's
+            for number, line in enumerate(text.splitlines(), 1):
+                if line.strip():
+                    try:
+                        records.append(json.loads(line))
+                    except json.JSONDecodeError as e:
+                        raise bad(e, number) from None
     except RecursionError:
         raise ClearlaneError(f"{p}: JSON nested too deep to be TuSimple labels") from None
     if not isinstance(records, list):

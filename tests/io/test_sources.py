@@ -271,3 +271,15 @@ def test_run_ahead_closes_once_on_the_consumers_thread_normally():
         )
     )
     assert items == list(range(5)) and closed_on == [threading.current_thread().name]
+
+
+@pytest.mark.parametrize("suffix", [".3gp", ".MPG", ".flv"])
+def test_phone_and_old_camera_containers_are_read_as_video(samples, tmp_path, suffix):
+    # FFmpeg reads what is inside whatever the name; the suffix only says "a video"
+    import itertools
+    import shutil
+
+    clip = tmp_path / f"clip{suffix}"
+    shutil.copy(samples / "udacity_clip.mp4", clip)
+    frames = list(itertools.islice(iter_frames(clip), 3))
+    assert [f.index for f in frames] == [0, 1, 2] and frames[0].image.shape == (720, 1280, 3)

@@ -15,7 +15,23 @@ import numpy as np
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 
-VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".ts", ".mts", ".m2ts")
+VIDEO_SUFFIXES = (
+    ".mp4",
+    ".mov",
+    ".avi",
+    ".mkv",
+    ".webm",
+    ".m4v",
+    ".ts",
+    ".mts",
+    ".m2ts",
+    ".3gp",
+    ".3g2",
+    ".flv",
+    ".wmv",
+    ".mpg",
+    ".mpeg",
+)
 #: Live and remote sources: read through PyAV (FFmpeg), never looked up as files.
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
 

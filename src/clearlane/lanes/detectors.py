@@ -167,7 +167,9 @@ class ProgressiveDetector:
             y0, y1 = self._read_rows
             out = np.zeros_like(image)
             out[y0:y1] = cv2.convertScaleAbs(image[y0:y1], alpha=gain)
-        return out, f"dim frame, brightened x{gain:.1f}. "
+        # two decimals under x1.1: "x1.0" read as "not brightened" (a gain of 1.04)
+        shown = f"{gain:.2f}" if gain < 1.1 else f"{gain:.1f}"
+        return out, f"dim frame, brightened x{shown}. "
 
     def _binarize(self, bev: np.ndarray, valid: np.ndarray, use: str = "full") -> np.ndarray:
         return cv2.min(binarize(bev, self._thr[use]), valid)
