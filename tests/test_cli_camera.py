@@ -58,6 +58,9 @@ def test_detect_sets_up_the_view_by_default_and_writes_a_reusable_camera(road_cl
     )
     assert res.returncode == 0, res.stderr
     assert "camera auto" not in res.stderr
+    given = json.loads((again / "summary.json").read_text())
+    assert summary["camera_set_up"] and not given["camera_set_up"]
+    assert not given["warnings"]  # the profile's own size: nothing scaled
     a = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
     b = [json.loads(x) for x in (again / "lanes.jsonl").read_text().splitlines()]
     assert [r["offset_m"] for r in a] == [r["offset_m"] for r in b]
@@ -96,6 +99,11 @@ def test_plausibility_of_lane_widths():
     assert plausibility_warnings([2.51] * 10, "auto", auto=True)
     (w,) = plausibility_warnings([4.52] * 10, "udacity")
     assert "4.52 m" in w and "'udacity'" in w and "--camera auto" in w
+    (w,) = plausibility_warnings([4.52] * 10, "auto", auto=True)
+    assert "--focal-px" in w
+    # a camera.json of an earlier auto run was given: not "give a profile", it was one
+    (w,) = plausibility_warnings([4.52] * 10, "auto", reused_estimate=True)
+    assert "camera.json given" in w and "--camera auto" in w and "--focal-px" not in w
 
 
 def test_the_udacity_profile_on_the_p1_camera_is_called_implausible(shared_data, tmp_path):
@@ -108,6 +116,11 @@ def test_the_udacity_profile_on_the_p1_camera_is_called_implausible(shared_data,
     summary = json.loads((out / "summary.json").read_text())
     assert any("implausible" in w for w in summary["warnings"]), summary["warnings"]
     assert "warning: implausible lanes" in res.stdout
+    # and the scaling itself is said, whatever the lanes come out as
+    assert any(
+        "'udacity' is for 1280x720 frames and was scaled to 960x540" in w
+        for w in summary["warnings"]
+    ), summary["warnings"]
     auto = tmp_path / "auto"
     res = run("detect", str(clip), "-o", str(auto), "--no-video")
     summary = json.loads((auto / "summary.json").read_text())

@@ -255,10 +255,11 @@ LaneWidthOpt = Annotated[
     typer.Option(help="--camera auto: the lane width that sets the metric scale, m."),
 ]
 VideoScaleOpt = Annotated[
-    float,
+    float | None,
     typer.Option(
         help="The annotated video's size as a fraction of the input's (0.5: a quarter of "
-        "the pixels to draw and encode)."
+        "the pixels to draw and encode); for run's side by side, each panel's. Default: "
+        "the input's size; side-by-side panels 360 px high."
     ),
 ]
 LinesBeyondOpt = Annotated[
@@ -579,8 +580,8 @@ def _print_summary(s: dict) -> None:
     )
     typer.echo(
         f"\n{s['frames']} frames, both lanes found in {s['found']} "
-        f"({100 * s['found_rate']:.1f} %){derained}, {s['fps_processing']:.0f} frames/s "
-        f"processing ({s['fps_wall']:.0f} frames/s end to end)"
+        f"({100 * s['found_rate']:.1f} %){derained}, {s['fps_wall']:.0f} frames/s end to "
+        f"end ({s.get('work_ms_per_frame', 0):.1f} ms of work a frame, summed over threads)"
     )
     for w in s.get("warnings", []):
         typer.echo(f"warning: {w}")
@@ -624,7 +625,9 @@ def eval_lanes(
         str | None,
         typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).", min=0)] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).", min=0)
+    ] = 0,
 ) -> None:
     """Score lane detection on TuSimple-format labels (accuracy, FP, FN; all and ego lanes),
     optionally with synthetic rain added and deraining first: one scorer for the pipeline."""

@@ -115,7 +115,8 @@ class RunOptions:
         compare: write input | derained | lanes side by side when a derainer is set.
         report: write ``report/`` (plots, ``index.html``).
         video: a video's annotated mp4 (off: JSON lines and the summary only).
-        video_scale: its size as a fraction of the input's (1: the input's size).
+        video_scale: its size as a fraction of the input's; None: the input's size, and
+            for ``compare`` panels 360 px high (or the input's height, if less).
         debug: add the bird's-eye and binary panels.
         topic: a robot log's image topic (None: the only one).
     """
@@ -139,7 +140,7 @@ class RunOptions:
     compare: bool = True
     report: bool = True
     video: bool = True
-    video_scale: float = 1.0
+    video_scale: float | None = None
     debug: bool = False
     topic: str | None = None
 
@@ -307,8 +308,8 @@ def check_options(options: RunOptions) -> None:
     pipeline_for(options, camera, track=options.track)
 
 
-def check_video_scale(scale: float) -> None:
-    if not 0.1 <= scale <= 1.0:
+def check_video_scale(scale: float | None) -> None:
+    if scale is not None and not 0.1 <= scale <= 1.0:
         raise ClearlaneError(f"--video-scale {scale}: use 0.1..1 of the input's size")
 
 
@@ -386,7 +387,7 @@ def run_to_outputs(
     video: bool = True,
     compare: bool = False,
     report: bool = False,
-    video_scale: float = 1.0,
+    video_scale: float | None = None,
     camera_estimate=None,
     other_estimates: dict | None = None,
     view_fallbacks: dict | None = None,
@@ -405,8 +406,9 @@ def run_to_outputs(
             ``camera``, ``method``, ``track`` and ``derain``.
         compare: write rainy | derained | lanes side by side instead of the lanes alone.
         debug: add the bird's-eye and binary panels.
-        video_scale: the annotated video's (or images') size as a fraction of the input's
-            (``compare`` panels are 360 px high whatever it is).
+        video_scale: the annotated video's (or images') size as a fraction of the input's;
+            with ``compare``, each panel's. None: the input's size, and ``compare`` panels
+            360 px high (a side-by-side video at 3x the input's width is slow to encode).
         camera_estimate: the :class:`~clearlane.camera.auto.CameraEstimate` the profile
             came from, if ``--camera auto``: written to ``camera.json`` (a profile the next
             run can take with ``--camera``) and into the summary.
@@ -572,16 +574,22 @@ def run_to_outputs(
                 if complete:
                     files.warnings += stats.stamp_warnings()
                     files.warnings += stats.pair_warnings()
+                    if camera_estimate is None:
+                        files.warnings += stats.scaled_profile_warnings(pipe)
                     files.warnings += plausibility_warnings(
                         stats.widths,
                         pipe.camera.name,
-                        # a camera.json from an earlier auto run is an estimate too
-                        auto=camera_estimate is not None or pipe.camera.name == AUTO_NAME,
+                        auto=camera_estimate is not None,
+                        # a camera.json from an earlier auto run is an estimate too, of
+                        # other footage
+                        reused_estimate=camera_estimate is None and pipe.camera.name == AUTO_NAME,
                         lane_width_m=camera_estimate.target_lane_width_m
                         if camera_estimate is not None
                         else (pipe.camera.notes or {}).get("lane_width_m"),
                     )
-                    summary = stats.summary(shown, pipe, files.warnings)
+                    summary = stats.summary(
+                        shown, pipe, files.warnings, camera_set_up=camera_estimate is not None
+                    )
                     summary["fps_video"] = fps if video_in else None
                     # what the pictures show, left to right (the viewer crops one panel out)
                     summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
@@ -789,12 +797,20 @@ PLAUSIBLE_WIDTH_M = (2.7, 4.3)
 
 
 def plausibility_warnings(
-    widths: list[float], camera: str, *, auto: bool = False, lane_width_m: float | None = None
+    widths: list[float],
+    camera: str,
+    *,
+    auto: bool = False,
+    reused_estimate: bool = False,
+    lane_width_m: float | None = None,
 ) -> list[str]:
     """A warning when the lanes a profile gives cannot be right (median width outside
     :data:`PLAUSIBLE_WIDTH_M`): the profile is for another camera or mounting. A view set
     up from a given lane width (``--lane-width``, for roads of narrower or wider lanes)
-    has the range scaled to it: the user said what the lanes are."""
+    has the range scaled to it: the user said what the lanes are. The hint says what to
+    try: for a view set up from this footage (``auto``), a focal length or a profile; for
+    a ``camera.json`` an earlier ``--camera auto`` run wrote (``reused_estimate``) or any
+    other profile, setting the view up from this footage."""
     if len(widths) < 5:
         return []
     med = float(np.median(widths))
@@ -803,11 +819,15 @@ def plausibility_warnings(
         lo, hi = (round(v, 2) for v in width_range_for((lo, hi), lane_width_m))
     if lo <= med <= hi:
         return []
-    hint = (
-        "the view set up from the footage does not fit it: give --focal-px or a profile"
-        if auto
-        else f"camera profile '{camera}' may be for another camera: try --camera auto"
-    )
+    if auto:
+        hint = "the view set up from the footage does not fit it: give --focal-px or a profile"
+    elif reused_estimate:
+        hint = (
+            "the camera.json given was set up from other footage and may be for another "
+            "camera: try --camera auto"
+        )
+    else:
+        hint = f"camera profile '{camera}' may be for another camera: try --camera auto"
     return [
         f"implausible lanes: median lane width {med:.2f} m (real lanes are {lo}-{hi} m); {hint}"
     ]
@@ -827,6 +847,7 @@ class RunStats:
         self.timeline: list[dict] = []
         self.stamps_back = 0
         self.first_back = (0, 0.0)
+        self.sizes: set[tuple[int, int]] = set()  # (width, height) of the frames run
         self._last_stamp: int | None = None
         self._t0 = time.perf_counter()
 
@@ -834,6 +855,7 @@ class RunStats:
         """Count one frame; returns its JSON-lines record."""
         self.frames += 1
         self.processing_s += seconds
+        self.sizes.add((frame.image.shape[1], frame.image.shape[0]))
         self.found += lanes.found
         self.implausible += lanes.found and not lanes.plausible
         self.derained += lanes.derained
@@ -866,6 +888,24 @@ class RunStats:
             "view, or give --camera"
         ]
 
+    def scaled_profile_warnings(self, pipe) -> list[str]:
+        """A warning when a given profile was scaled to frames of another size: right for
+        the same camera at another resolution, wrong for another camera of the same aspect
+        ratio (which no check can tell apart). Views of their own (a mixed folder's) and
+        sizes with no view are not scaled."""
+        w, h = pipe.camera.image_size
+        scaled = sorted(
+            s for s in self.sizes if s != (w, h) and s not in pipe.cameras and s not in pipe.no_view
+        )
+        if not scaled:
+            return []
+        sizes = ", ".join(f"{a}x{b}" for a, b in scaled)
+        return [
+            f"camera profile '{pipe.camera.name}' is for {w}x{h} frames and was scaled to "
+            f"{sizes}: that fits only the same camera at another resolution; for another "
+            "camera use --camera auto"
+        ]
+
     def stamp_warnings(self) -> list[str]:
         """A warning when frame stamps went back (messages out of order in a log)."""
         if not self.stamps_back:
@@ -876,7 +916,7 @@ class RunStats:
             "frames were kept in log order"
         ]
 
-    def summary(self, src, pipe, warnings: list[str]) -> dict:
+    def summary(self, src, pipe, warnings: list[str], *, camera_set_up: bool = False) -> dict:
         n, wall = self.frames, time.perf_counter() - self._t0
         derain = None
         if pipe.derainer is not None:
@@ -886,6 +926,9 @@ class RunStats:
             "input": str(src),
             "method": pipe.method,
             "camera": pipe.camera.name,
+            # the view was set up from this footage (--camera auto), not given as a profile
+            # (a camera.json of an earlier auto run is named "auto" too)
+            "camera_set_up": camera_set_up,
             "tracking": pipe.track,
             "derain": derain,
             "derain_device": pipe.derain_device,
@@ -895,8 +938,12 @@ class RunStats:
             "implausible_frames": self.implausible,
             "derained_frames": self.derained,
             "derain_ran_frames": self.derain_ran,
+            # frames/s the stages' time allows, the network's on run-ahead workers
+            # included: under fps_wall when those workers ran in parallel
             "fps_processing": n / self.processing_s if self.processing_s else 0.0,
             "fps_wall": n / wall if wall else 0.0,
+            # the same time per frame, summed over the threads it ran on
+            "work_ms_per_frame": 1e3 * self.processing_s / n if n else 0.0,
             # each stage over the frames it ran on: the network's 50 ms on 40 of 1000
             # frames is 50 ms, not 2
             "stage_ms": {k: v / self.stage_frames[k] for k, v in self.stage_ms.items()},
@@ -911,14 +958,15 @@ class RunStats:
 class FrameRenderer:
     """The picture of one frame a run writes: the lanes drawn on what the detector read,
     with ``debug`` the bird's-eye and binary panels, with ``compare`` input | derained |
-    lanes side by side (panels 360 px high).
+    lanes side by side.
 
     Each picture is drawn at the size it is written: the frame is shrunk first and the
     lanes drawn on the small one (drawing at full size and shrinking cost 4 ms a frame).
 
     Args:
-        scale: the lanes picture's size as a fraction of the input (``compare`` sets its
-            own: 360 px high).
+        scale: the pictures' size as a fraction of the input's (with ``compare``, each
+            panel's); None: the input's size, and ``compare`` panels 360 px high (or the
+            input's height, if less).
     """
 
     def __init__(
@@ -927,7 +975,7 @@ class FrameRenderer:
         *,
         debug: bool = False,
         compare: bool = False,
-        scale: float = 1.0,
+        scale: float | None = None,
     ):
         check_video_scale(scale)
         self.pipe, self.debug, self.compare, self.scale = pipe, debug, compare, scale
@@ -936,7 +984,10 @@ class FrameRenderer:
     def __call__(self, frame, lanes, derained) -> np.ndarray:
         seen = derained if derained is not None else frame.image
         h = frame.image.shape[0]
-        s = min(360, h) / h if self.compare and not self.debug else self.scale
+        if self.scale is not None:
+            s = self.scale
+        else:
+            s = min(360, h) / h if self.compare and not self.debug else 1.0
         small = _shrink(seen, s)
         img = self.lanes_image = annotate(small, lanes, px_scale=s)
         size = (seen.shape[1], seen.shape[0])
@@ -949,7 +1000,7 @@ class FrameRenderer:
             img = side_by_side(
                 [raw, small, img],
                 ["input", "derained" if derained is not None else "not derained", "lanes"],
-                height_px=min(360, h),
+                height_px=min(360, h) if self.scale is None else round(h * self.scale),
             )
         return img
 

@@ -215,7 +215,7 @@ def test_a_pair_that_fails_its_sanity_check_is_kept_but_marked_implausible():
     assert bad.to_record()["plausible"] is False
 
     class Frame:
-        name, stamp_ns = "f", None
+        name, stamp_ns, image = "f", None, road.image
 
     stats = RunStats()
     for lanes in [ok] * 8 + [bad] * 2:

@@ -1,0 +1,36 @@
+"""The pictures a run writes (``FrameRenderer``): their size follows ``--video-scale``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clearlane.camera.synthetic import render_camera_road
+from clearlane.io.sources import Frame
+from clearlane.pipeline import LanePipeline
+from clearlane.runner import FrameRenderer
+
+
+@pytest.fixture(scope="module")
+def frame_and_lanes():
+    image = render_camera_road(seed=1)  # 1280x720, the bundled profile's camera
+    pipe = LanePipeline("udacity", track=False)
+    return pipe, Frame(0, image, "f"), pipe.process(image)
+
+
+@pytest.mark.parametrize(
+    ("compare", "scale", "shape"),
+    [
+        (False, None, (720, 1280)),  # detect: the input's size
+        (False, 0.5, (360, 640)),
+        (True, None, (360, 3 * 640)),  # run's side by side: panels 360 px high
+        (True, 0.25, (180, 3 * 320)),  # --video-scale sizes each panel too
+        (True, 1.0, (720, 3 * 1280)),  # the panels at the input's size, when asked
+    ],
+)
+def test_the_pictures_size_follows_the_video_scale(frame_and_lanes, compare, scale, shape):
+    pipe, frame, lanes = frame_and_lanes
+    derained = frame.image if compare else None
+    img = FrameRenderer(pipe, compare=compare, scale=scale)(frame, lanes, derained)
+    assert img.shape == (*shape, 3)
+    assert np.any(img != 0)
