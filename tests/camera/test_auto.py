@@ -159,6 +159,22 @@ def test_hood_needs_motion_to_be_seen():
     assert hood_row(moving[:3], horizon_row=307.0) is None  # too few frames to tell
 
 
+def test_a_bonnet_that_reflects_the_sky_is_still_a_bonnet():
+    # a polished bonnet's brightness follows the light: the Udacity clip's rows change
+    # 0.26-0.36 as much as the road's, and a bound of 0.3 on every row saw no bonnet
+    rng = np.random.default_rng(0)
+    frames = []
+    for i in range(12):
+        img = render_camera_road(hood_px=50, frame=i, seed=1).astype(np.float32)
+        # its lowest rows the most (they see the most sky)
+        img[-50:] = 60 + rng.random() * np.linspace(3, 6.5, 50)[:, None, None]
+        frames.append(img.clip(0, 255).astype(np.uint8))
+    assert hood_row(frames, horizon_row=307.0) == pytest.approx(670, abs=15)
+    # and a road whose near rows vary less than the rest is no bonnet
+    road = [render_camera_road(frame=i, seed=1) for i in range(12)]
+    assert hood_row(road, horizon_row=307.0) is None
+
+
 def test_sample_frames_spreads_through_a_clip_and_a_folder(samples):
     frames = sample_frames(samples / "udacity_clip.mp4", n=6)
     assert 1 <= len(frames) <= 12 and frames[0].shape == (720, 1280, 3)

@@ -354,11 +354,17 @@ def hood_row(frames: Sequence[np.ndarray], *, horizon_row: float) -> int | None:
     band = rows[top : int(0.85 * len(rows))]
     if band.size == 0:
         return None
-    thr = 0.3 * float(np.median(band))
+    # A bonnet may reflect the sky and the road, so its rows do change a little: each
+    # under 0.6 of the road's typical deviation, and together under 0.35 (the Udacity
+    # clip's bonnet: 0.26-0.36 of it row by row, 0.30 together; a bound of 0.3 on every
+    # row stopped at its lowest row and saw no bonnet at all).
+    typical = float(np.median(band))
     r = len(rows)
-    while r > top and rows[r - 1] < thr:
+    while r > top and rows[r - 1] < 0.6 * typical:
         r -= 1
     if r >= len(rows) - max(1, int(0.02 * len(rows))):  # under 2 % of the height: no hood
+        return None
+    if float(rows[r:].mean()) >= 0.35 * typical:
         return None
     return int(round(r / s))
 
