@@ -194,3 +194,31 @@ def test_eval_lanes_unknown_rain_preset(shared_data, tmp_path):
         "drizzle",
     )
     assert_one_line_error(res, "drizzle")
+
+
+def test_a_clip_of_variable_frame_rate_keeps_its_timing(tmp_path):
+    # phones drop the rate in the dark: the annotated video must stay in step with them
+    from fractions import Fraction
+
+    from synthetic import render_camera_road
+
+    times_s = [0.0, 0.033, 0.066, 0.2, 0.4, 0.433, 0.466, 0.7, 0.733, 0.9]
+    src = tmp_path / "vfr.mp4"
+    c = av.open(str(src), "w", format="mp4")
+    s = c.add_stream("libx264", rate=30)
+    s.width, s.height, s.pix_fmt = 1280, 720, "yuv420p"
+    s.codec_context.time_base = Fraction(1, 1000)
+    for i, t in enumerate(times_s):
+        vf = av.VideoFrame.from_ndarray(render_camera_road(frame=i, seed=1), format="bgr24")
+        vf.pts, vf.time_base = round(t * 1000), Fraction(1, 1000)
+        for p in s.encode(vf):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    out = tmp_path / "o"
+    res = run("detect", str(src), "-o", str(out), "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    with av.open(str(out / "annotated.mp4")) as c:
+        got = [round(f.time, 3) for f in c.decode(video=0)]
+    assert got == pytest.approx(times_s, abs=0.002)

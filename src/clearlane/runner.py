@@ -1068,7 +1068,7 @@ class RunOutputs:
                     "shows it scaled to the first frame's size"
                 )
             image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
-        self.video.write(image)
+        self.video.write(image, stamp_ns=frame.stamp_ns)
 
     def close(self, summary: dict | None, timeline: list[dict] | None) -> None:
         """Finalise: with a ``summary`` (a complete run) every file gets its real name

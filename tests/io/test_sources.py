@@ -283,3 +283,23 @@ def test_phone_and_old_camera_containers_are_read_as_video(samples, tmp_path, su
     shutil.copy(samples / "udacity_clip.mp4", clip)
     frames = list(itertools.islice(iter_frames(clip), 3))
     assert [f.index for f in frames] == [0, 1, 2] and frames[0].image.shape == (720, 1280, 3)
+
+
+@pytest.mark.parametrize("inline", [False, True])
+def test_the_video_keeps_the_frames_times(tmp_path, monkeypatch, inline):
+    # a phone's variable frame rate, then a stamp that goes back (a log's), then frames
+    # with no stamp: each at its own time, never two at one, the rest one period on
+    import av
+
+    from clearlane import threads
+
+    monkeypatch.setattr(threads, "thread_limit", lambda: 1 if inline else None)
+    stamps_s = [3.0, 3.01, 3.05, 3.25, 3.26, 3.2, None, None]
+    path = tmp_path / "v.mp4"
+    with VideoWriter(path, fps=25.0) as vid:
+        for i, t in enumerate(stamps_s):
+            img = np.full((64, 96, 3), 20 * i, np.uint8)
+            vid.write(img, stamp_ns=None if t is None else round(t * 1e9))
+    with av.open(str(path)) as c:
+        times = [round(f.time, 3) for f in c.decode(c.streams.video[0])]
+    assert times == [0.0, 0.01, 0.05, 0.25, 0.26, 0.26, 0.3, 0.34]

@@ -76,7 +76,7 @@ def derain_path(
                         h, w = frame.image.shape[:2]
                         if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
                             note = f"video written at {w - w % 2}x{h - h % 2} (input {w}x{h})"
-                    vid.write(net(frame.image))
+                    vid.write(net(frame.image), stamp_ns=frame.stamp_ns)
                     n += 1
                     if bar is not None:
                         bar.update(1)

@@ -94,6 +94,8 @@ class JsonlWriter:
 #: x264's preset for annotated videos, chosen by measurement (benchmarks/video_path.py,
 #: docs/benchmarks.md): speed against file size at one quality (crf).
 X264_PRESET = "ultrafast"
+#: The videos' clock, ticks per second (MPEG's 90 kHz): frame times to 11 us.
+PTS_HZ = 90000
 #: x264's quality for the annotated video (lanes drawn over the frames): 26 against x264's
 #: default 23 made files a third smaller and ``detect`` with video 3 % faster (1.3 ms less
 #: encoding a 1280x720 frame), at 40.8 dB Y-PSNR against the drawn frames (43.0 at 23).
@@ -105,9 +107,13 @@ class VideoWriter:
     """H.264 (libx264 inside PyAV) mp4 writer; encoding runs on a background thread (in
     line under a one-thread budget, :func:`clearlane.threads.set_threads`).
 
+    Frames keep the times they are given (:meth:`write`'s ``stamp_ns``): a phone's clip
+    of variable frame rate comes out in step with its input. Frames without one follow the
+    last at ``1 / fps``.
+
     Args:
         path: output .mp4.
-        fps: frame rate.
+        fps: frame rate (the nominal one, and the step for frames without a time).
         crf: x264 quality (lower is better and bigger; 23 is x264's default).
         preset: x264's speed preset (default :data:`X264_PRESET`).
     """
@@ -138,6 +144,8 @@ class VideoWriter:
         self._inline = thread_limit() == 1
         self._container = self._stream = None
         self.count = 0
+        self._first_ns: int | None = None  # the first stamp: the video starts at 0
+        self._last_pts = -1
 
     def _open(self, first: np.ndarray) -> None:
         from fractions import Fraction
@@ -153,25 +161,46 @@ class VideoWriter:
         )
         stream.width, stream.height = w - w % 2, h - h % 2
         stream.pix_fmt = "yuv420p"
+        # MPEG's 90 kHz clock: any frame time to 11 us, a constant rate included
+        stream.codec_context.time_base = Fraction(1, PTS_HZ)
         stream.options = {"crf": str(self.crf), "preset": self.preset}
         if thread_limit():
             stream.options = {**stream.options, "threads": str(thread_limit())}
         self._stream = stream
 
-    def _encode(self, frame: np.ndarray | None) -> None:
+    def _pts(self, stamp_ns: int | None) -> int:
+        """The frame's time in 90 kHz ticks, the first frame at 0: from its stamp, or one
+        frame period after the last; never at or before the last (a stamp that goes back,
+        as a log's may, takes the next tick)."""
+        step = max(1, round(PTS_HZ / self.fps))
+        nxt = 0 if self._last_pts < 0 else self._last_pts + step
+        if stamp_ns is None:
+            pts = nxt
+        else:
+            if self._first_ns is None:  # the first stamp lands where the frame would
+                self._first_ns = stamp_ns - round(nxt * 1e9 / PTS_HZ)
+            pts = round((stamp_ns - self._first_ns) * PTS_HZ / 1e9)
+        self._last_pts = max(pts, self._last_pts + 1)
+        return self._last_pts
+
+    def _encode(self, item: tuple[np.ndarray, int | None] | None) -> None:
+        from fractions import Fraction
+
         import av
 
         stream = self._stream
-        if frame is None:  # flush
+        if item is None:  # flush
             for packet in stream.encode():
                 self._container.mux(packet)
             self._container.close()
             return
+        frame, stamp_ns = item
         frame = np.ascontiguousarray(frame[: stream.height, : stream.width])
         # OpenCV's BT.601 conversion to the encoder's planes: 2.7x faster than PyAV's
         # swscale from bgr24 (1.4 vs 3.7 ms at 1280x720), within a level or two
         yuv = cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420)
         vf = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
+        vf.pts, vf.time_base = self._pts(stamp_ns), Fraction(1, PTS_HZ)
         for packet in stream.encode(vf):
             self._container.mux(packet)
 
@@ -186,10 +215,10 @@ class VideoWriter:
                 if self._closing.is_set() and self._q.empty():
                     return None
 
-    def _run(self, first: np.ndarray) -> None:
+    def _run(self, first: tuple[np.ndarray, int | None]) -> None:
         frame = first
         try:
-            self._open(first)
+            self._open(first[0])
             while frame is not None:
                 self._encode(frame)
                 frame = self._next()
@@ -207,22 +236,25 @@ class VideoWriter:
             return write_error(self.path, e)
         return ClearlaneError(f"{self.path}: video encoding failed ({e})")
 
-    def write(self, image: np.ndarray) -> None:
+    def write(self, image: np.ndarray, *, stamp_ns: int | None = None) -> None:
+        """Queue one (H, W, 3) uint8 BGR frame, shown at ``stamp_ns`` (ns, any origin: the
+        first frame's stamp is the video's 0) or one period after the last frame."""
         if self._error is not None:
             raise self._failure()
         if self._inline:
             try:
                 if self._container is None:
                     self._open(image)
-                self._encode(image)
+                self._encode((image, stamp_ns))
             except Exception as e:
                 self._error = e
                 raise self._failure() from None
         elif self._thread is None:
-            self._thread = threading.Thread(target=self._run, args=(image.copy(),), daemon=True)
+            first = (image.copy(), stamp_ns)
+            self._thread = threading.Thread(target=self._run, args=(first,), daemon=True)
             self._thread.start()
         else:
-            self._q.put(image)
+            self._q.put((image, stamp_ns))
         self.count += 1
 
     def close(self, *, complete: bool = True) -> None:

@@ -65,7 +65,7 @@ def synthesize_path(
                 for frame in frames:
                     f = frame.image.astype(np.float32) * np.float32(1 / 255)
                     rainy, _ = apply_looks(f, chosen, rng)
-                    vid.write(np.round(rainy * 255).astype(np.uint8))
+                    vid.write(np.round(rainy * 255).astype(np.uint8), stamp_ns=frame.stamp_ns)
                     record["frames"].append({"index": frame.index})
                     n += 1
                     if bar is not None:
@@ -75,7 +75,7 @@ def synthesize_path(
             with VideoWriter(out / "rainy.mp4", fps=video_fps(src)) as vid:
                 for frame in frames:
                     s = rain(frame.image)
-                    vid.write(s.rainy)
+                    vid.write(s.rainy, stamp_ns=frame.stamp_ns)
                     record["frames"].append(
                         {"index": frame.index, "angle_deg": round(s.params.angle_deg, 3)}
                     )
