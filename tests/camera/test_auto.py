@@ -159,6 +159,16 @@ def test_hood_needs_motion_to_be_seen():
     assert hood_row(moving[:3], horizon_row=307.0) is None  # too few frames to tell
 
 
+def test_a_parked_cars_clip_is_one_frames_evidence():
+    still = [render_camera_road(frame=0, seed=1)] * 12
+    est = estimate_camera(still, focal_px=1000.0)
+    assert est.distinct_frames == 1 and est.confidence <= 0.6
+    assert "12 sample frames (1 distinct)" in est.describe()
+    moving = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0), focal_px=1000.0)
+    assert moving.distinct_frames == moving.frames and moving.confidence > 0.9
+    assert "distinct" not in moving.describe()
+
+
 def test_a_bonnet_that_reflects_the_sky_is_still_a_bonnet():
     # a polished bonnet's brightness follows the light: the Udacity clip's rows change
     # 0.26-0.36 as much as the road's, and a bound of 0.3 on every row saw no bonnet

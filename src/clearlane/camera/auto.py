@@ -45,6 +45,8 @@ from .profile import AUTO_NAME, CameraProfile
 from .view import BirdsEyeView, road_to_image_homography
 
 DEFAULT_HFOV_DEG = 60.0
+#: Fewer distinct sample frames than this and the set-up's confidence is at most medium.
+MIN_DISTINCT_FRAMES = 3
 #: The height first assumed; the lane width then sets the real one.
 GUESS_HEIGHT_M = 1.5
 WORK_WIDTH_PX = 640
@@ -90,6 +92,8 @@ class CameraEstimate:
         lane_width_m: the width the scale was set from (None: not enough lanes seen, the
             assumed height stands).
         frames: frames the estimate used; ``segments`` line segments voted.
+        distinct_frames: how many of them differ from the others (a parked car's clip
+            gives one view many times: no more evidence than one frame).
         vp_inlier_share: share of segment length that agrees with the vanishing point.
         found_share: share of frames where the detector found both lines with this view.
         parallel_spread: median |difference of the two lines' headings| on the road
@@ -120,6 +124,7 @@ class CameraEstimate:
     confidence: float
     target_lane_width_m: float = LANE_WIDTH_M
     derained_frames: int = 0
+    distinct_frames: int | None = None
     notes: dict = field(default_factory=dict)
 
     def updated(self, **changes) -> CameraEstimate:
@@ -141,6 +146,7 @@ class CameraEstimate:
             "height_m": round(self.height_m, 3),
             "lane_width_m": self.lane_width_m,
             "frames": self.frames,
+            "distinct_frames": self.distinct_frames,
             "segments": self.segments,
             "vp_inlier_share": round(self.vp_inlier_share, 3),
             "found_share": round(self.found_share, 3),
@@ -166,12 +172,17 @@ class CameraEstimate:
             if self.derained_frames
             else ""
         )
+        same = (
+            f" ({self.distinct_frames} distinct)"
+            if self.distinct_frames is not None and self.distinct_frames < self.frames
+            else ""
+        )
         return (
             f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
             f"hood {hood}; {scale}\n"
             f"camera auto: confidence {self.confidence:.2f} ({level}): lanes in "
-            f"{100 * self.found_share:.0f} % of {self.frames} sample frames, "
+            f"{100 * self.found_share:.0f} % of {self.frames} sample frames{same}, "
             f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}"
         )
 
@@ -571,6 +582,9 @@ def estimate_camera(
     implausible = not HEIGHT_RANGE_M[0] <= height <= HEIGHT_RANGE_M[1]
     if not found or implausible or vp_share < MIN_VP_SHARE:
         confidence = min(confidence, 0.3)
+    distinct = distinct_frames(frames)
+    if distinct < MIN_DISTINCT_FRAMES:  # one view seen again and again: one frame's worth
+        confidence = min(confidence, 0.6)
     est = CameraEstimate(
         profile=prof,
         vanishing_point_px=(float(vp[0]), float(vp[1])),
@@ -582,6 +596,7 @@ def estimate_camera(
         height_m=height,
         lane_width_m=measured,
         frames=len(frames),
+        distinct_frames=distinct,
         segments=len(pooled),
         vp_inlier_share=vp_share,
         found_share=found_share,
@@ -590,6 +605,21 @@ def estimate_camera(
         target_lane_width_m=lane_width_m,
     )
     return est.updated()
+
+
+def distinct_frames(frames: Sequence[np.ndarray], *, min_diff: float = 1.0) -> int:
+    """How many frames differ from every frame before them: mean absolute difference of
+    64 px wide grey thumbnails of at least ``min_diff`` levels (a still camera's frames
+    differ by sensor noise only, well under that once shrunk)."""
+    kept: list[np.ndarray] = []
+    for f in frames:
+        h, w = f.shape[:2]
+        g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
+        thumb = cv2.resize(g, (64, max(1, round(64 * h / w))), interpolation=cv2.INTER_AREA)
+        thumb = thumb.astype(np.float32)
+        if all(float(np.abs(thumb - k).mean()) >= min_diff for k in kept):
+            kept.append(thumb)
+    return len(kept)
 
 
 def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
