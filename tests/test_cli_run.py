@@ -197,7 +197,8 @@ def test_eval_lanes_unknown_rain_preset(shared_data, tmp_path):
 
 
 def test_a_clip_of_variable_frame_rate_keeps_its_timing(tmp_path):
-    # phones drop the rate in the dark: the annotated video must stay in step with them
+    # phones drop the rate in the dark: synth's (and derain's) video stays in step with
+    # them; the annotated video is frame-indexed at the mean rate, as the viewer reads it
     from fractions import Fraction
 
     from synthetic import render_camera_road
@@ -216,9 +217,19 @@ def test_a_clip_of_variable_frame_rate_keeps_its_timing(tmp_path):
     for p in s.encode():
         c.mux(p)
     c.close()
+
+    def frame_times(path):
+        with av.open(str(path)) as c:
+            return [round(f.time, 3) for f in c.decode(video=0)]
+
+    res = run("synth", str(src), "-o", str(tmp_path / "s"), "--preset", "light")
+    assert res.returncode == 0, res.stderr
+    assert frame_times(tmp_path / "s" / "rainy.mp4") == pytest.approx(times_s, abs=0.002)
     out = tmp_path / "o"
     res = run("detect", str(src), "-o", str(out), "--camera", "udacity")
     assert res.returncode == 0, res.stderr
-    with av.open(str(out / "annotated.mp4")) as c:
-        got = [round(f.time, 3) for f in c.decode(video=0)]
-    assert got == pytest.approx(times_s, abs=0.002)
+    fps = json.loads((out / "summary.json").read_text())["fps_video"]
+    records = read_jsonl(out / "lanes.jsonl")
+    got = frame_times(out / "annotated.mp4")
+    assert got == pytest.approx([i / fps for i in range(len(times_s))], abs=0.002)
+    assert [r["stamp_ns"] / 1e9 for r in records] == pytest.approx(times_s, abs=0.002)

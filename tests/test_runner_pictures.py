@@ -34,3 +34,13 @@ def test_the_pictures_size_follows_the_video_scale(frame_and_lanes, compare, sca
     img = FrameRenderer(pipe, compare=compare, scale=scale)(frame, lanes, derained)
     assert img.shape == (*shape, 3)
     assert np.any(img != 0)
+
+
+def test_a_side_by_side_video_of_a_4k_clip_stays_playable(frame_and_lanes):
+    pipe, frame, lanes = frame_and_lanes
+    big = Frame(0, np.zeros((2160, 3840, 3), np.uint8), "f")
+    render = FrameRenderer(pipe, compare=True, scale=1.0)
+    img = render(big, lanes, big.image)
+    assert img.shape[1] <= 3840 and render.capped
+    render = FrameRenderer(pipe, compare=True)  # the default: 360 px panels, not capped
+    assert render(big, lanes, big.image).shape[:2] == (360, 3 * 640) and not render.capped

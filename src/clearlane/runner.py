@@ -576,6 +576,12 @@ def run_to_outputs(
                     files.warnings += stats.pair_warnings()
                     if camera_estimate is None:
                         files.warnings += stats.scaled_profile_warnings(pipe)
+                    if render.capped:
+                        files.warnings.append(
+                            f"the side-by-side video is at most {MAX_VIDEO_WIDTH_PX} px wide "
+                            "(browsers play no wider): its panels are smaller than "
+                            "--video-scale asked"
+                        )
                     files.warnings += plausibility_warnings(
                         stats.widths,
                         pipe.camera.name,
@@ -942,7 +948,8 @@ class RunStats:
             # included: under fps_wall when those workers ran in parallel
             "fps_processing": n / self.processing_s if self.processing_s else 0.0,
             "fps_wall": n / wall if wall else 0.0,
-            # the same time per frame, summed over the threads it ran on
+            # the same time per frame (detection, tracking, the rain score and the network;
+            # not decoding, drawing or encoding), summed over the threads it ran on
             "work_ms_per_frame": 1e3 * self.processing_s / n if n else 0.0,
             # each stage over the frames it ran on: the network's 50 ms on 40 of 1000
             # frames is 50 ms, not 2
@@ -980,12 +987,16 @@ class FrameRenderer:
         check_video_scale(scale)
         self.pipe, self.debug, self.compare, self.scale = pipe, debug, compare, scale
         self.lanes_image: np.ndarray | None = None  # the last frame's lanes, before panels
+        self.capped = False  # side-by-side panels made smaller than asked (see __call__)
 
     def __call__(self, frame, lanes, derained) -> np.ndarray:
         seen = derained if derained is not None else frame.image
         h = frame.image.shape[0]
+        w = frame.image.shape[1]
         if self.scale is not None:
             s = self.scale
+            if self.compare and not self.debug and 3 * w * s > MAX_VIDEO_WIDTH_PX:
+                s, self.capped = MAX_VIDEO_WIDTH_PX / (3 * w), True
         else:
             s = min(360, h) / h if self.compare and not self.debug else 1.0
         small = _shrink(seen, s)
@@ -1000,9 +1011,14 @@ class FrameRenderer:
             img = side_by_side(
                 [raw, small, img],
                 ["input", "derained" if derained is not None else "not derained", "lanes"],
-                height_px=min(360, h) if self.scale is None else round(h * self.scale),
+                height_px=min(360, h) if self.scale is None else round(h * s),
             )
         return img
+
+
+#: The widest side-by-side video written: three panels of a 4K clip would be 11520 px,
+#: which browsers do not play (H.264 in them goes to 4096).
+MAX_VIDEO_WIDTH_PX = 3840
 
 
 def _shrink(image: np.ndarray, s: float) -> np.ndarray:
@@ -1068,7 +1084,10 @@ class RunOutputs:
                     "shows it scaled to the first frame's size"
                 )
             image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
-        self.video.write(image, stamp_ns=frame.stamp_ns)
+        # frame-indexed at the clip's mean rate, not at the frames' stamps: the viewer, the
+        # report and batch map its time to records as index / fps (lanes.jsonl keeps each
+        # frame's true time in stamp_ns)
+        self.video.write(image)
 
     def close(self, summary: dict | None, timeline: list[dict] | None) -> None:
         """Finalise: with a ``summary`` (a complete run) every file gets its real name

@@ -177,7 +177,7 @@ def test_a_bonnet_that_reflects_the_sky_is_still_a_bonnet():
     for i in range(12):
         img = render_camera_road(hood_px=50, frame=i, seed=1).astype(np.float32)
         # its lowest rows the most (they see the most sky)
-        img[-50:] = 60 + rng.random() * np.linspace(3, 6.5, 50)[:, None, None]
+        img[-50:] = 60 + rng.random() * np.linspace(3, 5.5, 50)[:, None, None]
         frames.append(img.clip(0, 255).astype(np.uint8))
     assert hood_row(frames, horizon_row=307.0) == pytest.approx(670, abs=15)
     # and a road whose near rows vary less than the rest is no bonnet

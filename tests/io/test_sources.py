@@ -287,19 +287,21 @@ def test_phone_and_old_camera_containers_are_read_as_video(samples, tmp_path, su
 
 @pytest.mark.parametrize("inline", [False, True])
 def test_the_video_keeps_the_frames_times(tmp_path, monkeypatch, inline):
-    # a phone's variable frame rate, then a stamp that goes back (a log's), then frames
-    # with no stamp: each at its own time, never two at one, the rest one period on
+    # a phone's variable frame rate; then the clock jumps back (a log stitched from two)
+    # and later an hour ahead (a paused stream): each a break, after which the stamps
+    # count on from one period after the last frame; frames with no stamp one period on
     import av
 
     from clearlane import threads
 
     monkeypatch.setattr(threads, "thread_limit", lambda: 1 if inline else None)
-    stamps_s = [3.0, 3.01, 3.05, 3.25, 3.26, 3.2, None, None]
+    stamps_s = [3.0, 3.01, 3.05, 3.25, 3.26, 1.0, 1.04, 3605.0, 3605.04, None]
     path = tmp_path / "v.mp4"
     with VideoWriter(path, fps=25.0) as vid:
         for i, t in enumerate(stamps_s):
             img = np.full((64, 96, 3), 20 * i, np.uint8)
             vid.write(img, stamp_ns=None if t is None else round(t * 1e9))
+    assert vid.breaks == 2
     with av.open(str(path)) as c:
         times = [round(f.time, 3) for f in c.decode(c.streams.video[0])]
-    assert times == [0.0, 0.01, 0.05, 0.25, 0.26, 0.26, 0.3, 0.34]
+    assert times == [0.0, 0.01, 0.05, 0.25, 0.26, 0.3, 0.34, 0.38, 0.42, 0.46]

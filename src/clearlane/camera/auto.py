@@ -366,12 +366,13 @@ def hood_row(frames: Sequence[np.ndarray], *, horizon_row: float) -> int | None:
     if band.size == 0:
         return None
     # A bonnet may reflect the sky and the road, so its rows do change a little: each
-    # under 0.6 of the road's typical deviation, and together under 0.35 (the Udacity
+    # under 0.45 of the road's typical deviation, and together under 0.35 (the Udacity
     # clip's bonnet: 0.26-0.36 of it row by row, 0.30 together; a bound of 0.3 on every
-    # row stopped at its lowest row and saw no bonnet at all).
+    # row stopped at its lowest row and saw no bonnet at all). Near road that barely
+    # changes can reach 0.56 just above a bonnet: 0.6 took such rows in.
     typical = float(np.median(band))
     r = len(rows)
-    while r > top and rows[r - 1] < 0.6 * typical:
+    while r > top and rows[r - 1] < 0.45 * typical:
         r -= 1
     if r >= len(rows) - max(1, int(0.02 * len(rows))):  # under 2 % of the height: no hood
         return None

@@ -96,6 +96,9 @@ class JsonlWriter:
 X264_PRESET = "ultrafast"
 #: The videos' clock, ticks per second (MPEG's 90 kHz): frame times to 11 us.
 PTS_HZ = 90000
+#: A step between frame stamps longer than this (or 30 frame periods) is a break in the
+#: clock, not a pause to show.
+MAX_GAP_S = 2.0
 #: x264's quality for the annotated video (lanes drawn over the frames): 26 against x264's
 #: default 23 made files a third smaller and ``detect`` with video 3 % faster (1.3 ms less
 #: encoding a 1280x720 frame), at 40.8 dB Y-PSNR against the drawn frames (43.0 at 23).
@@ -144,8 +147,9 @@ class VideoWriter:
         self._inline = thread_limit() == 1
         self._container = self._stream = None
         self.count = 0
-        self._first_ns: int | None = None  # the first stamp: the video starts at 0
+        self._first_ns: int | None = None  # the stamp at the video's 0 (moved by breaks)
         self._last_pts = -1
+        self.breaks = 0  # stamps that jumped back or far ahead (see _pts)
 
     def _open(self, first: np.ndarray) -> None:
         from fractions import Fraction
@@ -170,18 +174,29 @@ class VideoWriter:
 
     def _pts(self, stamp_ns: int | None) -> int:
         """The frame's time in 90 kHz ticks, the first frame at 0: from its stamp, or one
-        frame period after the last; never at or before the last (a stamp that goes back,
-        as a log's may, takes the next tick)."""
+        frame period after the last. A stamp at or before the last one, or more than
+        :data:`MAX_GAP_S` (or 30 periods) after it, is a break in the clock (a reset, a
+        paused stream, a log stitched from two): the frame goes one period after the last
+        and later stamps count from there, so one break neither stacks the rest on one
+        instant nor holds a frame for an hour. ``breaks`` counts them."""
         step = max(1, round(PTS_HZ / self.fps))
         nxt = 0 if self._last_pts < 0 else self._last_pts + step
         if stamp_ns is None:
             pts = nxt
         else:
-            if self._first_ns is None:  # the first stamp lands where the frame would
+            pts = None if self._first_ns is None else self._ticks(stamp_ns)
+            gap = max(MAX_GAP_S * PTS_HZ, 30 * step)
+            if pts is not None and not 0 < pts - self._last_pts <= gap:
+                self.breaks += 1
+                pts = None
+            if pts is None:  # the first stamp, or a break: it lands where a frame would
                 self._first_ns = stamp_ns - round(nxt * 1e9 / PTS_HZ)
-            pts = round((stamp_ns - self._first_ns) * PTS_HZ / 1e9)
+                pts = nxt
         self._last_pts = max(pts, self._last_pts + 1)
         return self._last_pts
+
+    def _ticks(self, stamp_ns: int) -> int:
+        return round((stamp_ns - self._first_ns) * PTS_HZ / 1e9)
 
     def _encode(self, item: tuple[np.ndarray, int | None] | None) -> None:
         from fractions import Fraction

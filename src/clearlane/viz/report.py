@@ -147,7 +147,10 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         ("deraining", summary.get("derain") or "none"),
         ("camera / method", f"{summary.get('camera')} / {summary.get('method')}"),
         ("frames/s (end to end)", f"{summary.get('fps_wall', 0):.1f}"),
-        ("work per frame (ms, summed over threads)", f"{summary.get('work_ms_per_frame', 0):.1f}"),
+        (
+            "detection and deraining (ms a frame, summed over threads)",
+            f"{summary.get('work_ms_per_frame', 0):.1f}",
+        ),
     ]
     if summary.get("warnings"):
         rows.append(("warnings", "; ".join(summary["warnings"])))
