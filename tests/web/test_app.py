@@ -155,10 +155,12 @@ def test_an_upload_runs_to_the_end(client, runs_root, upload_clip):
     assert {"queued", "running"} & {m["status"] for m in seen[:-1]} or len(seen) == 1
     d = client.get(f"/api/runs/{rid}").json()
     assert d["status"] == "done" and d["upload"] == "evil name.mp4"
+    assert d["headline"]["input"] == "evil name.mp4"  # not the job's input.mp4
     assert d["summary"]["frames"] == 12
     assert len(client.get(f"/api/runs/{rid}/frames").json()["records"]) == 12
     listed = {x["id"]: x for x in client.get("/api/runs").json()["runs"]}
     assert listed[rid]["status"] == "done" and f"{rid}~run" not in listed
+    assert listed[rid]["headline"]["input"] == "evil name.mp4"
 
 
 def test_a_failed_upload_says_why(runs_root, tmp_path):
@@ -168,8 +170,7 @@ def test_a_failed_upload_says_why(runs_root, tmp_path):
     folder = runs_root / "uploads" / "deadbeef00000000"
     folder.mkdir(parents=True)
     write_state(folder, status="running", frames=3, total=10)
-    with TestClient(create_app(runs_root)) as c:
-        c.post("/api/runs", files={"file": ("x.mp4", b"")})  # the first upload starts the queue
+    with TestClient(create_app(runs_root)) as c:  # at the server's start, before any upload
         d = c.get("/api/runs/uploads~deadbeef00000000").json()
     assert d["status"] == "failed" and "stopped" in d["error"]
 
@@ -201,3 +202,54 @@ def test_poll_status_while_queued(client, upload_clip):
         assert d["progress"] is not None
         time.sleep(0.2)
     assert statuses[-1] == "done" and set(statuses) <= {"queued", "running", "done"}
+
+
+def test_a_robot_log_upload_is_read_as_a_log_not_as_a_video(client, runs_root, tmp_path):
+    # FFmpeg reads the JPEG messages of an .mcap as one video: two cameras interleaved
+    pytest.importorskip("rosbags")
+    import clearlane as cl
+    from logs import write_log
+
+    frames = [f.image for f in cl.iter_frames(cl.sample("frames"))][:4]
+    two = write_log(tmp_path / "two", frames, extra_topics=("/rear/image",))
+    one = write_log(tmp_path / "one", frames)
+    (mcap_two,), (mcap_one,) = two.glob("*.mcap"), one.glob("*.mcap")
+    r = client.post("/api/runs", files={"file": ("drive.mcap", mcap_two.read_bytes())})
+    assert r.status_code == 415, r.text
+    detail = r.json()["detail"]
+    assert "several image topics" in detail and "/rear/image" in detail
+    assert "--topic" in detail and str(tmp_path) not in detail and "probe" not in detail
+    r = client.post(
+        "/api/runs",
+        files={"file": ("drive.bin", mcap_one.read_bytes())},
+        data={"derain": "none", "camera": "udacity"},
+    )
+    assert r.status_code == 201, r.text
+    folder = runs_root / "uploads" / r.json()["id"].split("~")[1]
+    assert (folder / "input.mcap").is_file() and not list(folder.glob("probe*"))
+
+
+def test_stopping_the_queue_ends_a_running_job_and_says_so(tmp_path):
+    import shutil
+
+    import clearlane as cl
+    from clearlane.runner import RunOptions
+    from clearlane.web.jobs import JobQueue, read_state
+
+    q = JobQueue(tmp_path)
+    _, folder = q.new_folder()
+    shutil.copy(cl.sample("udacity_clip.mp4"), folder / "input.mp4")
+    # the network on every frame: a job long enough to be stopped in the middle
+    q.submit(folder, "input.mp4", RunOptions(derain="rrbc_fast", camera="udacity"))
+    deadline = time.time() + 60
+    while (read_state(folder) or {}).get("status") != "running" and time.time() < deadline:
+        time.sleep(0.1)
+    procs = list(q._pool._processes.values())
+    assert procs and all(p.is_alive() for p in procs)
+    t0 = time.time()
+    q.close()
+    for p in procs:
+        p.join(timeout=10)
+    assert time.time() - t0 < 10 and not any(p.is_alive() for p in procs)
+    state = read_state(folder)
+    assert state["status"] == "failed" and "stopped" in state["error"]

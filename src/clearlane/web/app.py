@@ -25,7 +25,15 @@ from fastapi.staticfiles import StaticFiles
 
 from ..errors import ClearlaneError
 from ..runner import RunOptions
-from .jobs import JOB_FILE, UPLOADS, JobQueue, probe_upload, read_state
+from .jobs import (
+    JOB_FILE,
+    UPLOADS,
+    JobQueue,
+    UnrunnableLog,
+    fail_orphans,
+    probe_upload,
+    read_state,
+)
 from .runs import FrameIndex, RunInfo, find_runs, jsonl_of, run_at, safe_path, timeline
 
 STATIC = Path(str(resources.files("clearlane") / "web" / "static"))
@@ -67,6 +75,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
+        fail_orphans(root)  # before any page asks about them
         if warm:
             threading.Thread(target=warm_up, daemon=True, name="clearlane-warm").start()
         yield
@@ -136,7 +145,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
         out.update(
             kind=info.kind,
             summary=info.summary,
-            headline=info.headline(),
+            headline=_named(info.headline(), state),
             run_id=to_id(info.id),
             video=url_of(outputs.get("video"), info) if info.kind == "video" else None,
             report=url_of(outputs.get("report"), info),
@@ -197,7 +206,9 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
                         "id": rid,
                         "kind": info.kind if info else "upload",
                         "status": st.get("status"),
-                        "headline": info.headline() if info else {"input": st.get("upload_name")},
+                        "headline": _named(info.headline(), st)
+                        if info
+                        else {"input": st.get("upload_name")},
                         "thumbnail": f"/api/runs/{rid}/thumbnail" if info else None,
                     }
                 )
@@ -231,6 +242,8 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
                 raise HTTPException(422, "the upload is empty")
             try:
                 suffix = await asyncio.to_thread(probe_upload, raw)
+            except UnrunnableLog as e:
+                raise HTTPException(415, str(e)) from None
             except ClearlaneError as e:
                 raise HTTPException(415, f"not a video or image clearlane can read: {e}") from None
         except HTTPException:
@@ -340,6 +353,12 @@ def from_id(rid: str) -> str:
     return "" if rid == ID_SEP else rid.replace(ID_SEP, "/")
 
 
+def _named(headline: dict, state: dict | None) -> dict:
+    """An upload's headline names the file as uploaded, not the job's ``input.mp4``."""
+    name = (state or {}).get("upload_name")
+    return {**headline, "input": name} if name else headline
+
+
 def _panels(summary: dict) -> list[str]:
     """The panels of a run's video, left to right."""
     panels = summary.get("panels")
@@ -441,4 +460,5 @@ def serve(
         )
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
     log(f"clearlane serve: {Path(root).resolve()} at http://{shown}:{port}/ (Ctrl-C stops)")
-    uvicorn.run(app, host=host, port=port, log_level="warning")
+    # an open event stream (a page watching a job) must not hold the stop for the job
+    uvicorn.run(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=3)

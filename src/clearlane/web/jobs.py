@@ -42,16 +42,34 @@ def read_state(folder: Path) -> dict | None:
     return d if isinstance(d, dict) else None
 
 
+#: Robot logs by their first bytes: FFmpeg would read the JPEG messages inside one as a
+#: video (every camera of the log interleaved, the stamps lost).
+LOG_MAGIC = ((b"\x89MCAP", ".mcap"), (b"#ROSBAG V2.0", ".bag"))
+
+
+class UnrunnableLog(ClearlaneError):
+    """An uploaded robot log the server cannot run (its message says why, whole)."""
+
+
 def probe_upload(path: Path) -> str:
     """What an uploaded file is, by its content (never its name): ``".png"`` for an
-    image (it is re-saved as PNG), or the suffix its video container gets.
+    image (it is re-saved as PNG), ``".mcap"`` or ``".bag"`` for a robot log with one image
+    topic, or the suffix its video container gets.
 
     Raises:
+        UnrunnableLog: a robot log with no image topic or several, or one the server
+            cannot read (the ``ros`` extra missing).
         ClearlaneError: neither a decodable image nor a video with a decodable frame.
     """
     import cv2
 
     from ..io.sources import read_image
+
+    with open(path, "rb") as fh:
+        head = fh.read(16)
+    for magic, suffix in LOG_MAGIC:
+        if head.startswith(magic):
+            return _probe_log(path, suffix)
 
     if cv2.haveImageReader(str(path)):
         read_image(path)  # decodes it: a truncated or oversized image says so here
@@ -71,6 +89,27 @@ def probe_upload(path: Path) -> str:
     except (av.FFmpegError, ValueError, OSError) as e:
         raise ClearlaneError(f"neither an image nor a video ({type(e).__name__})") from None
     return ".mp4" if "mp4" in fmt or "mov" in fmt else ".mkv"
+
+
+def _probe_log(path: Path, suffix: str) -> str:
+    """``suffix`` for a log the upload can run (one image topic: a form has no --topic)."""
+    import os
+
+    from ..io.logs import image_topics, pick_topic
+
+    named = path.with_name("probe" + suffix)  # the log readers go by the suffix
+    os.link(path, named)
+    try:
+        pick_topic(image_topics(named), None, source=f"the robot log ({suffix})")
+    except ClearlaneError as e:
+        why = str(e).replace(str(named), "the robot log")  # not the server's folders
+        raise UnrunnableLog(
+            f"{why}. The upload form takes a log with one image topic; `clearlane run` "
+            "takes any, with --topic"
+        ) from None
+    finally:
+        named.unlink()
+    return suffix
 
 
 def _run_job(folder: str, input_name: str, options: RunOptions) -> None:
@@ -107,6 +146,18 @@ def _run_job(folder: str, input_name: str, options: RunOptions) -> None:
     write_state(out, status="done", frames=summary["frames"], finished=time.time())
 
 
+def fail_orphans(root: Path) -> None:
+    """Jobs a previous server left queued or running will never finish: say so (at the
+    server's start, so that a page waiting on one is not left waiting)."""
+    folder = Path(root) / UPLOADS
+    if not folder.is_dir():
+        return
+    for d in folder.iterdir():
+        s = read_state(d) if d.is_dir() else None
+        if s and s.get("status") in ("queued", "running"):
+            write_state(d, status="failed", error="the server stopped before it finished")
+
+
 class JobQueue:
     """Runs uploaded clips ``jobs`` at a time in worker processes.
 
@@ -122,16 +173,8 @@ class JobQueue:
             max_workers=jobs, mp_context=multiprocessing.get_context("spawn")
         )
         self._futures: dict = {}
-        self._fail_orphans()
-
-    def _fail_orphans(self) -> None:
-        """Jobs a previous server left queued or running will never finish: say so."""
-        if not self.folder.is_dir():
-            return
-        for d in self.folder.iterdir():
-            s = read_state(d) if d.is_dir() else None
-            if s and s.get("status") in ("queued", "running"):
-                write_state(d, status="failed", error="the server stopped before it finished")
+        self._closing = False
+        fail_orphans(self.root)
 
     def new_folder(self) -> tuple[str, Path]:
         """A fresh job id and its folder (the id is random: no upload name in a path)."""
@@ -146,11 +189,32 @@ class JobQueue:
         self._futures[folder.name] = fut
 
         def done(f, folder=folder):
-            exc = f.exception()
-            if exc is not None:  # the worker process died (killed, out of memory)
+            exc = None if f.cancelled() else f.exception()
+            # the worker process died (killed, out of memory); not when close() ended it,
+            # which says so itself
+            if exc is not None and not self._closing:
                 write_state(folder, status="failed", error=f"worker stopped: {exc!r}")
 
         fut.add_done_callback(done)
 
     def close(self) -> None:
+        """Stop now: queued jobs are cancelled and running ones ended, each marked failed.
+        Waiting for a running job kept Ctrl-C waiting for minutes, and a second signal
+        then hung the interpreter's exit inside the pool's own join."""
+        self._closing = True
+        # Python 3.11 has no public way to end a pool's workers (3.14's kill_workers), and
+        # shutdown() forgets them: take them first. Killed, not asked: a run in a worker
+        # takes SIGTERM as a stop request and first finishes its outputs.
+        procs = list((getattr(self._pool, "_processes", None) or {}).values())
         self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.kill()
+        for name, fut in self._futures.items():
+            if not fut.done() or fut.cancelled():
+                state = read_state(self.folder / name) or {}
+                if state.get("status") in ("queued", "running"):
+                    write_state(
+                        self.folder / name,
+                        status="failed",
+                        error="the server was stopped before it finished",
+                    )

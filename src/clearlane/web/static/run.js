@@ -53,7 +53,7 @@ function show(d) {
   const s = d.summary;
   $("content").hidden = false;
   if (d.kind === "batch") return showBatch(d);
-  $("title").textContent = (s.input || runId).split("/").pop();
+  $("title").textContent = d.upload || (s.input || runId).split("/").pop();
   document.title = `clearlane: ${$("title").textContent}`;
   $("figures").innerHTML = [
     figure("frames", s.frames),
