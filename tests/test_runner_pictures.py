@@ -37,7 +37,7 @@ def test_the_pictures_size_follows_the_video_scale(frame_and_lanes, compare, sca
 
 
 def test_a_side_by_side_video_of_a_4k_clip_stays_playable(frame_and_lanes):
-    pipe, frame, lanes = frame_and_lanes
+    pipe, _, lanes = frame_and_lanes
     big = Frame(0, np.zeros((2160, 3840, 3), np.uint8), "f")
     render = FrameRenderer(pipe, compare=True, scale=1.0)
     img = render(big, lanes, big.image)
