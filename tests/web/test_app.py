@@ -43,6 +43,8 @@ def test_a_run_its_frames_and_its_timeline(client):
     assert recs["frames"] == 60 and len(recs["records"]) == 60
     page = client.get("/api/runs/drive/frames?start=58&count=5").json()["records"]
     assert [r["frame"] for r in page] == [58, 59]
+    page = client.get("/api/runs/drive/frames?start=-5&count=2").json()["records"]
+    assert [r["frame"] for r in page] == [0, 1]  # from the start, not 37 from the end
     one = client.get("/api/runs/drive/frames/3").json()
     assert one["frame"] == 3 and one["derain_ran"] is True
     assert client.get("/api/runs/drive/frames/60").status_code == 404

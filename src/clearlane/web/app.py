@@ -275,8 +275,9 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
     @app.get("/api/runs/{rid}/frames")
     def frames(rid: str, start: int = 0, count: int | None = None):
         recs = index.records(jsonl_for(rid))
+        start = max(0, start)  # a negative start counted from the end, like a slice
         end = len(recs) if count is None else start + max(0, count)
-        return {"frames": len(recs), "start": start, "records": recs[max(0, start) : end]}
+        return {"frames": len(recs), "start": start, "records": recs[start:end]}
 
     @app.get("/api/runs/{rid}/timeline")
     def run_timeline(rid: str, points: int = 1500):
