@@ -252,3 +252,31 @@ def test_an_odd_sized_video_is_derained_at_even_sides_and_says_so(tmp_path):
     with av.open(str(tmp_path / "v" / "derained.mp4")) as c:
         s = c.streams.video[0]
         assert (s.width, s.height) == (128, 72)
+
+
+def test_a_clips_audio_is_said_to_be_dropped(tmp_path):
+    import av
+
+    clip = tmp_path / "talk.mp4"
+    with av.open(str(clip), "w") as o:
+        v = o.add_stream("libx264", rate=10)
+        v.width, v.height, v.pix_fmt = 128, 72, "yuv420p"
+        a = o.add_stream("aac", rate=16000)
+        for k in range(3):
+            img = np.full((72, 128, 3), 60 + 40 * k, np.uint8)
+            for p in v.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                o.mux(p)
+        sound = av.AudioFrame.from_ndarray(
+            np.zeros((1, 1600), np.float32), format="fltp", layout="mono"
+        )
+        sound.sample_rate = 16000
+        for p in a.encode(sound):
+            o.mux(p)
+        for s in (v, a):
+            for p in s.encode():
+                o.mux(p)
+    res = run("derain", str(clip), "-o", str(tmp_path / "v"))
+    assert res.returncode == 0, res.stderr
+    assert "note: the input's audio is not kept" in res.stderr
+    res = run("derain", str(tmp_path / "v" / "derained.mp4"), "-o", str(tmp_path / "w"))
+    assert res.returncode == 0 and "audio" not in res.stderr  # no audio: nothing to say

@@ -80,6 +80,8 @@ def derain_path(
                     n += 1
                     if bar is not None:
                         bar.update(1)
+            if _has_audio(src):  # said, not silently lost
+                note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
         else:
             from ..camera.calibration import list_images
 
@@ -103,3 +105,19 @@ def derain_path(
             bar.close()
     result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}
     return result | ({"note": note} if note else {})
+
+
+def _has_audio(src) -> bool:
+    """Whether a video file (not a live stream or log) holds an audio stream."""
+    import av
+
+    from ..io.logs import is_log
+    from ..io.sources import is_stream
+
+    if is_stream(src) or is_log(src):
+        return False
+    try:
+        with av.open(str(src)) as c:
+            return bool(c.streams.audio)
+    except (av.FFmpegError, OSError, ValueError):
+        return False
