@@ -197,6 +197,16 @@ def labels_for(cam: dict, frames: list[np.ndarray], root: Path) -> Path:
     return path
 
 
+def score(cam: dict, frames: list[np.ndarray], *profiles) -> list[dict]:
+    """``eval lanes`` summaries of the frames against their exact lines, one per profile
+    (the labels written once)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        labels = labels_for(cam, frames, Path(tmp))
+        return [
+            evaluate_lanes(labels, tmp, LanePipeline(p, track=False)).summary() for p in profiles
+        ]
+
+
 def main() -> None:
     def extra(ap):
         ap.add_argument("--cameras", type=int, default=24, help="random cameras")
@@ -248,24 +258,14 @@ def main() -> None:
         except ClearlaneError as e:
             row = {"camera": cam, "error": str(e), "ego_accuracy": 0.0, "found_rate": 0.0}
             if args.oracle:
-                with tempfile.TemporaryDirectory() as tmp:
-                    labels = labels_for(cam, frames, Path(tmp))
-                    true = evaluate_lanes(
-                        labels, tmp, LanePipeline(scene(cam).true_profile(), track=False)
-                    )
-                    row["true_view_ego_accuracy"] = true.summary()["ego_lanes"]["accuracy"]
+                (true,) = score(cam, frames, scene(cam).true_profile())
+                row["true_view_ego_accuracy"] = true["ego_lanes"]["accuracy"]
             rows.append(row)
             print(f"{k:>2} {cam}: set-up failed: {e}", flush=True)
             continue
         setup_s = time.perf_counter() - t0
-        with tempfile.TemporaryDirectory() as tmp:
-            labels = labels_for(cam, frames, Path(tmp))
-            s = evaluate_lanes(labels, tmp, LanePipeline(est.profile, track=False)).summary()
-            if args.oracle:
-                true = evaluate_lanes(
-                    labels, tmp, LanePipeline(scene(cam).true_profile(), track=False)
-                )
-                true_acc = true.summary()["ego_lanes"]["accuracy"]
+        views = [est.profile] + ([scene(cam).true_profile()] if args.oracle else [])
+        s, *true = score(cam, frames, *views)
         row = {
             "camera": cam,
             "ego_accuracy": s["ego_lanes"]["accuracy"],
@@ -280,7 +280,7 @@ def main() -> None:
             "setup_s": round(setup_s, 2),
         }
         if args.oracle:
-            row["true_view_ego_accuracy"] = true_acc
+            row["true_view_ego_accuracy"] = true[0]["ego_lanes"]["accuracy"]
         rows.append(row)
         print(
             f"{k:>2} {cam['size'][0]}x{cam['size'][1]} hfov {cam['hfov_deg']:5.1f} "
@@ -291,7 +291,7 @@ def main() -> None:
             f"night {cam['night'] or '-':<8} roll {cam['roll_deg']:5.1f} k1 {cam['k1']:6.3f} "
             f"| ego {row['ego_accuracy']:.3f} "
             f"found {row['found_rate']:.2f} conf {est.confidence:.2f}"
-            + (f" | true view {true_acc:.3f}" if args.oracle else ""),
+            + (f" | true view {row['true_view_ego_accuracy']:.3f}" if args.oracle else ""),
             flush=True,
         )
     acc = [r["ego_accuracy"] for r in rows]

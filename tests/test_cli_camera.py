@@ -102,7 +102,7 @@ def test_plausibility_of_lane_widths():
     (w,) = plausibility_warnings([4.52] * 10, "auto", auto=True)
     assert "--focal-px" in w
     # a camera.json of an earlier auto run was given: not "give a profile", it was one
-    (w,) = plausibility_warnings([4.52] * 10, "auto", reused_estimate=True)
+    (w,) = plausibility_warnings([4.52] * 10, "auto")
     assert "camera.json given" in w and "--camera auto" in w and "--focal-px" not in w
 
 

@@ -586,9 +586,6 @@ def run_to_outputs(
                         stats.widths,
                         pipe.camera.name,
                         auto=camera_estimate is not None,
-                        # a camera.json from an earlier auto run is an estimate too, of
-                        # other footage
-                        reused_estimate=camera_estimate is None and pipe.camera.name == AUTO_NAME,
                         lane_width_m=camera_estimate.target_lane_width_m
                         if camera_estimate is not None
                         else (pipe.camera.notes or {}).get("lane_width_m"),
@@ -807,7 +804,6 @@ def plausibility_warnings(
     camera: str,
     *,
     auto: bool = False,
-    reused_estimate: bool = False,
     lane_width_m: float | None = None,
 ) -> list[str]:
     """A warning when the lanes a profile gives cannot be right (median width outside
@@ -815,8 +811,8 @@ def plausibility_warnings(
     up from a given lane width (``--lane-width``, for roads of narrower or wider lanes)
     has the range scaled to it: the user said what the lanes are. The hint says what to
     try: for a view set up from this footage (``auto``), a focal length or a profile; for
-    a ``camera.json`` an earlier ``--camera auto`` run wrote (``reused_estimate``) or any
-    other profile, setting the view up from this footage."""
+    a given profile, among them a ``camera.json`` an earlier ``--camera auto`` run wrote
+    (named :data:`AUTO_NAME`), setting the view up from this footage."""
     if len(widths) < 5:
         return []
     med = float(np.median(widths))
@@ -827,7 +823,7 @@ def plausibility_warnings(
         return []
     if auto:
         hint = "the view set up from the footage does not fit it: give --focal-px or a profile"
-    elif reused_estimate:
+    elif camera == AUTO_NAME:  # an estimate given back, of other footage
         hint = (
             "the camera.json given was set up from other footage and may be for another "
             "camera: try --camera auto"

@@ -184,7 +184,11 @@ class VideoWriter:
         if stamp_ns is None:
             pts = nxt
         else:
-            pts = None if self._first_ns is None else self._ticks(stamp_ns)
+            pts = (
+                None
+                if self._first_ns is None
+                else round((stamp_ns - self._first_ns) * PTS_HZ / 1e9)
+            )
             gap = max(MAX_GAP_S * PTS_HZ, 30 * step)
             if pts is not None and not 0 < pts - self._last_pts <= gap:
                 self.breaks += 1
@@ -194,9 +198,6 @@ class VideoWriter:
                 pts = nxt
         self._last_pts = max(pts, self._last_pts + 1)
         return self._last_pts
-
-    def _ticks(self, stamp_ns: int) -> int:
-        return round((stamp_ns - self._first_ns) * PTS_HZ / 1e9)
 
     def _encode(self, item: tuple[np.ndarray, int | None] | None) -> None:
         from fractions import Fraction

@@ -30,7 +30,6 @@ from .jobs import (
     UPLOADS,
     JobQueue,
     UnrunnableLog,
-    fail_orphans,
     probe_upload,
     read_state,
 )
@@ -75,7 +74,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
-        fail_orphans(root)  # before any page asks about them
+        jobs_queue()  # at start: it fails the jobs a previous server left unfinished
         if warm:
             threading.Thread(target=warm_up, daemon=True, name="clearlane-warm").start()
         yield

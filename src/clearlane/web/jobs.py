@@ -146,16 +146,12 @@ def _run_job(folder: str, input_name: str, options: RunOptions) -> None:
     write_state(out, status="done", frames=summary["frames"], finished=time.time())
 
 
-def fail_orphans(root: Path) -> None:
-    """Jobs a previous server left queued or running will never finish: say so (at the
-    server's start, so that a page waiting on one is not left waiting)."""
-    folder = Path(root) / UPLOADS
-    if not folder.is_dir():
-        return
-    for d in folder.iterdir():
+def _fail_unfinished(folders, error: str) -> None:
+    """Mark the jobs among ``folders`` still queued or running as failed, saying why."""
+    for d in folders:
         s = read_state(d) if d.is_dir() else None
         if s and s.get("status") in ("queued", "running"):
-            write_state(d, status="failed", error="the server stopped before it finished")
+            write_state(d, status="failed", error=error)
 
 
 class JobQueue:
@@ -174,7 +170,10 @@ class JobQueue:
         )
         self._futures: dict = {}
         self._closing = False
-        fail_orphans(self.root)
+        # jobs a previous server left will never finish (the app builds its queue at
+        # start, so that a page waiting on one is not left waiting)
+        if self.folder.is_dir():
+            _fail_unfinished(self.folder.iterdir(), "the server stopped before it finished")
 
     def new_folder(self) -> tuple[str, Path]:
         """A fresh job id and its folder (the id is random: no upload name in a path)."""
@@ -209,12 +208,7 @@ class JobQueue:
         self._pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             proc.kill()
-        for name, fut in self._futures.items():
-            if not fut.done() or fut.cancelled():
-                state = read_state(self.folder / name) or {}
-                if state.get("status") in ("queued", "running"):
-                    write_state(
-                        self.folder / name,
-                        status="failed",
-                        error="the server was stopped before it finished",
-                    )
+        _fail_unfinished(
+            (self.folder / name for name in self._futures),
+            "the server was stopped before it finished",
+        )
