@@ -704,7 +704,10 @@ def synth(
         ),
     ] = "streaks",
     preset: Annotated[
-        str, typer.Option(help="light | moderate | heavy (| storm for streaks).")
+        str,
+        typer.Option(
+            help="light | moderate | heavy (| storm for streaks, | downpour for texture)."
+        ),
     ] = "moderate",
     param: Annotated[
         list[str] | None,
@@ -896,6 +899,15 @@ def train(
         list[str] | None,
         typer.Option(help="A look the mix never draws (repeat); for leave-one-look-out."),
     ] = None,
+    downpour: Annotated[
+        float,
+        typer.Option(
+            help="Share of the mix's texture rain drawn as downpours (long, dense streaks "
+            "that lift the whole frame); the validation draws them too.",
+            min=0.0,
+            max=1.0,
+        ),
+    ] = _TRAIN.downpour,
     mark_weight: Annotated[
         float,
         typer.Option(
@@ -951,6 +963,7 @@ def train(
         mix=mix,
         **({"looks": tuple(look)} if look else {}),
         exclude_looks=tuple(exclude_look or ()),
+        downpour=downpour,
         mark_weight=mark_weight,
         dry=dry,
         camera_jitter=camera_jitter,

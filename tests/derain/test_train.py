@@ -31,3 +31,25 @@ def test_validation_crops_are_fixed_and_can_be_drawn_larger():
         assert np.array_equal(a[k]["rainy"], b[k]["rainy"])  # the same set every time
     big = validation_pairs(cfg, val, patch_px=128)
     assert big[0]["rainy"].shape == (128, 128, 3)
+
+
+def test_the_validation_draws_the_runs_downpours_and_a_share_is_checked():
+    import pytest
+
+    from clearlane.errors import ClearlaneError
+
+    val = _frames(3)
+    base = dict(seed=1, val_items=6, patch_px=64, mix=True, looks=("texture",))
+    plain = validation_pairs(TrainConfig(**base), val)
+    again = validation_pairs(TrainConfig(**base, downpour=0.0), val)
+    heavy = validation_pairs(TrainConfig(**base, downpour=1.0), val)
+
+    def lift(pairs, k):
+        return float(
+            pairs[k]["rainy"].astype(float).mean() - pairs[k]["clean"].astype(float).mean()
+        )
+
+    assert all(np.array_equal(plain[k]["rainy"], again[k]["rainy"]) for k in range(6))
+    assert np.mean([lift(heavy, k) for k in range(6)]) > np.mean([lift(plain, k) for k in range(6)])
+    with pytest.raises(ClearlaneError, match=r"--downpour 1\.5"):
+        TrainConfig(downpour=1.5)

@@ -65,11 +65,35 @@ def test_seeds_differ(name):
 def test_texture_screen_blend_never_darkens_and_presets_order_by_strength():
     img = as_float(scene(3, 240, 320))
     scores = []
-    for p in ("light", "moderate", "heavy"):
+    for p in ("light", "moderate", "heavy", "downpour"):
         rainy, clean = apply_looks(img, [look_preset("texture", p)], np.random.default_rng(0))
         assert (rainy >= clean - 1e-6).all()  # 1 - (1-B)(1-R) >= B for R in 0..1
         scores.append(psnr(rainy * 255, clean * 255))
-    assert scores[0] > scores[1] > scores[2]
+    assert scores[0] > scores[1] > scores[2] > scores[3]
+
+
+def test_downpours_lift_the_frame_beyond_the_random_range_and_only_where_asked():
+    img = as_float(scene(4, 240, 320))
+
+    def lift(look, seed):
+        rainy, clean = apply_looks(img, [look], np.random.default_rng(seed))
+        return 255 * float((rainy - clean).mean())
+
+    rng = np.random.default_rng(0)
+    usual = [lift(TextureRain.random(rng), k) for k in range(40)]
+    heavy = [lift(TextureRain.random(rng, downpour=True), k) for k in range(40)]
+    # the usual draws are mostly light; a downpour's median lift is several times theirs
+    assert np.median(heavy) > 20 and np.median(heavy) > 4 * np.median(usual)
+    assert np.percentile(heavy, 10) > np.median(usual)
+    looks = ("texture",)
+    never = [LookMix.of(looks).draw(np.random.default_rng(k))[0] for k in range(30)]
+    zero = [LookMix.of(looks, downpour=0.0).draw(np.random.default_rng(k))[0] for k in range(30)]
+    always = [LookMix.of(looks, downpour=1.0).draw(np.random.default_rng(k))[0] for k in range(30)]
+    assert never == zero  # no extra draw: runs without downpours keep their rain
+    assert all(lk.layers >= 3 and lk.length_frac[1] >= 0.1 for lk in always)
+    assert sum(lk.layers >= 3 and lk.length_frac[1] >= 0.1 for lk in never) < 15
+    with pytest.raises(ClearlaneError, match=r"downpour share 1\.5 must be 0\.\.1"):
+        LookMix.of(looks, downpour=1.5)
 
 
 @pytest.mark.parametrize("angle", [-25.0, 0.0, 20.0])

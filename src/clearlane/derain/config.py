@@ -26,6 +26,9 @@ class TrainConfig:
         looks: the looks the mix draws (default
             :data:`~clearlane.rain.looks.DERAIN_LOOKS`).
         exclude_looks: looks the mix never draws (leave-one-look-out validation).
+        downpour: the share of the mix's texture draws that are downpours (see
+            :meth:`~clearlane.rain.looks.TextureRain.random_downpour`); the validation
+            draws them too.
         mark_weight: extra loss weight on the clean crop's thin bright structures, lane
             paint among them (:func:`~clearlane.derain.model.marking_weight`); 0: off.
         dry, camera_jitter, soften: shares of training items with no rain, with another camera's
@@ -55,6 +58,7 @@ class TrainConfig:
     mix: bool = False
     looks: tuple[str, ...] = DERAIN_LOOKS
     exclude_looks: tuple[str, ...] = ()
+    downpour: float = 0.0
     mark_weight: float = 0.0
     dry: float = 0.0
     camera_jitter: float = 0.0
@@ -81,7 +85,7 @@ class TrainConfig:
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a positive learning rate")
         if not 0 < self.scale_min <= 1:
             raise ClearlaneError(f"--scale-min {self.scale_min}: give a factor in (0, 1]")
-        for name in ("dry", "camera_jitter", "soften"):
+        for name in ("dry", "camera_jitter", "soften", "downpour"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a share in 0..1")

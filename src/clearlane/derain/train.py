@@ -46,13 +46,20 @@ def split_frames(config: TrainConfig, frames: list) -> tuple[list, list]:
     return [frames[i] for i in split[n_val:]], [frames[i] for i in split[:n_val]]
 
 
+def look_mix(config: TrainConfig) -> LookMix | None:
+    """The run's mix of looks, or None for the chapter's streaks alone."""
+    if not config.mix:
+        return None
+    return LookMix.of(config.looks, exclude=config.exclude_looks, downpour=config.downpour)
+
+
 def validation_pairs(
     config: TrainConfig, val_frames: list, *, patch_px: int | None = None
 ) -> RainPairs:
     """The run's validation: ``config.val_items`` crops of the held-out frames with fixed
     seeds, no flips or jitter (``patch_px`` overrides the crop size, so that runs trained
     on crops of two sizes can be compared on one set)."""
-    mix = LookMix.of(config.looks, exclude=config.exclude_looks) if config.mix else None
+    mix = look_mix(config)
     return RainPairs(
         val_frames,
         patch_px=patch_px or config.patch_px,
@@ -92,7 +99,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     if len(frames) < 2:
         raise ClearlaneError("need at least two clean frames to hold one out for validation")
     frames_train, val_frames = split_frames(config, frames)
-    mix = LookMix.of(config.looks, exclude=config.exclude_looks) if config.mix else None
+    mix = look_mix(config)
     out.mkdir(parents=True, exist_ok=True)  # only once the data is known to be usable
     train_ds = RainPairs(
         frames_train,

@@ -144,7 +144,11 @@ class TextureRain:
         return self
 
     @classmethod
-    def random(cls, rng: np.random.Generator) -> TextureRain:
+    def random(cls, rng: np.random.Generator, *, downpour: bool = False) -> TextureRain:
+        """Random parameters from drizzle to heavy rain; ``downpour`` draws from beyond
+        that (see :meth:`random_downpour`)."""
+        if downpour:
+            return cls.random_downpour(rng)
         heavy = rng.random()  # one knob from drizzle to downpour moves everything together
         cov = 0.01 + 0.14 * heavy
         width = float(np.exp(rng.uniform(np.log(0.0015), np.log(0.008))))
@@ -159,6 +163,29 @@ class TextureRain:
             width_frac=(width * 0.6, width),
             intensity=(inten * 0.5, min(1.0, inten + 0.2)),
             gamma=float(rng.uniform(0.8, 2.0)),
+            tint=tuple(float(v) for v in 1 - rng.uniform(0, 0.08, 3)),
+        ).validate()
+
+    @classmethod
+    def random_downpour(cls, rng: np.random.Generator) -> TextureRain:
+        """A downpour: 3-7 layers of long (10-40 % of the frame's width), wide and bright
+        streaks, dense enough that they overlap everywhere and their screen blend lifts
+        the whole frame by tens of grey levels. :meth:`random` reaches this only at its
+        heavy end (about one draw in twenty lifts a frame by 40 levels), so a network
+        trained on it alone leaves much of such rain, and the light it adds, in place."""
+        cov = float(rng.uniform(0.1, 0.25))
+        width = float(np.exp(rng.uniform(np.log(0.003), np.log(0.009))))
+        length = float(np.exp(rng.uniform(np.log(0.1), np.log(0.4))))
+        inten = float(rng.uniform(0.5, 0.9))
+        return cls(
+            layers=int(rng.integers(3, 8)),
+            coverage=(cov * 0.6, cov),
+            angle_deg=float(rng.uniform(-25, 25)),
+            angle_spread_deg=float(rng.uniform(0, 10)),
+            length_frac=(length * 0.5, length),
+            width_frac=(width * 0.6, width),
+            intensity=(inten * 0.6, min(1.0, inten + 0.15)),
+            gamma=float(rng.uniform(0.8, 1.6)),
             tint=tuple(float(v) for v in 1 - rng.uniform(0, 0.08, 3)),
         ).validate()
 
@@ -585,6 +612,14 @@ TextureRain.PRESETS = {
         length_frac=(0.05, 0.2),
         angle_spread_deg=15,
     ),
+    "downpour": TextureRain(
+        layers=6,
+        coverage=(0.1, 0.2),
+        intensity=(0.45, 0.95),
+        width_frac=(0.005, 0.012),
+        length_frac=(0.15, 0.5),
+        angle_spread_deg=10,
+    ),
 }
 Veil.PRESETS = {
     "light": Veil(strength=0.15),
@@ -690,6 +725,8 @@ class LookMix:
             the primary rain; a draw always has at least one of them unless both are
             excluded or zero.
         exclude: looks never drawn (leave-one-look-out validation trains without one).
+        downpour: the share of texture draws that are downpours
+            (:meth:`TextureRain.random_downpour`); 0 keeps the draws of earlier runs.
     """
 
     probabilities: tuple[tuple[str, float], ...] = (
@@ -703,9 +740,10 @@ class LookMix:
         ("low_light", 0.15),
     )
     exclude: tuple[str, ...] = ()
+    downpour: float = 0.0
 
     @classmethod
-    def of(cls, looks, *, exclude=()) -> LookMix:
+    def of(cls, looks, *, exclude=(), downpour: float = 0.0) -> LookMix:
         """The default probabilities, restricted to ``looks``."""
         unknown = [n for n in looks if n not in ALL_LOOKS]
         if unknown:
@@ -713,6 +751,7 @@ class LookMix:
         return cls(
             probabilities=tuple((n, p) for n, p in cls().probabilities if n in looks),
             exclude=tuple(exclude),
+            downpour=downpour,
         )
 
     def __post_init__(self) -> None:
@@ -725,6 +764,8 @@ class LookMix:
         for name in self.exclude:
             if name not in known:
                 raise ClearlaneError(f"unknown rain look '{name}'; known: {', '.join(ALL_LOOKS)}")
+        if not 0 <= self.downpour <= 1:
+            raise ClearlaneError(f"downpour share {self.downpour} must be 0..1")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -743,7 +784,11 @@ class LookMix:
         # scene first (they change what the camera sees), then the rain in front of it
         for name in ("low_light", "wet_road", "motion_blur", "veil", "spray", "texture"):
             if name in chosen:
-                looks.append(LOOKS[name].random(rng))
+                # the extra draw only when asked: a mix without downpours keeps its stream
+                heavy = name == "texture" and self.downpour > 0 and rng.random() < self.downpour
+                looks.append(
+                    TextureRain.random(rng, downpour=True) if heavy else LOOKS[name].random(rng)
+                )
         if "streaks" in chosen:
             names = list(STREAK_PRESETS)
             base = STREAK_PRESETS[names[int(rng.integers(len(names)))]]
