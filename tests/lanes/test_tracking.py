@@ -93,6 +93,13 @@ def test_tracker_coasts_then_reports_the_lane_lost(tracker):
     assert tracker.prior() is None
 
 
+def test_a_coasted_frame_is_never_surer_than_the_detection_it_comes_from(tracker):
+    weak = replace(lanes(0, fit(160), fit(320)), confidence=0.3)
+    assert tracker.update(weak).confidence == pytest.approx(0.3)
+    coasted = [tracker.update(lanes(i, None, None, Origin.NONE)) for i in (1, 2)]
+    assert [c.confidence for c in coasted] == pytest.approx([0.3 * 0.6, 0.3 * 0.36])
+
+
 def test_tracker_rejects_a_sudden_jump(tracker):
     for i in range(5):
         tracker.update(lanes(i, fit(160), fit(320)))

@@ -63,6 +63,7 @@ class LaneTracker:
         self._neighbours.clear()
         self.coasting = 0
         self.trusted = False
+        self._confidence = 0.0  # of the last measured frame: what coasting decays from
 
     def _current(self, i: int, support: int = 0, rmse: float = 0.0) -> LaneFit | None:
         f = self._filters[i]
@@ -215,11 +216,14 @@ class LaneTracker:
         if verdict is not None and not sane and verdict.reason not in status:
             status = f"{status}; tracked pair: {verdict.reason}".lstrip("; ")
         if self.coasting:
-            origin, conf = Origin.PREDICTED, 0.6**self.coasting
+            # decayed from the last measured frame's trust, as the lines beyond are: a
+            # guess is never surer than the detection it comes from
+            origin, conf = Origin.PREDICTED, self._confidence * 0.6**self.coasting
         else:
             origin = lanes.origin if lanes.origin is not Origin.NONE else Origin.PREDICTED
             n_meas = sum(m is not None for m in measured)
             conf = lanes.confidence * (1.0 if n_meas == 2 else 0.6)
+            self._confidence = conf
         return replace(
             lanes,
             left=left,
