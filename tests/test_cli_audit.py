@@ -152,7 +152,7 @@ def test_bad_profiles_are_named(tmp_path, samples, text, needle):
     ("record", "needle"),
     [
         ({"raw_file": "../../etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
-        ({"raw_file": "/etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
+        ({"raw_file": "/etc/passwd", "lanes": [], "h_samples": []}, "not a readable image"),
         ({"raw_file": "a.jpg", "lanes": [[1, 2]] * 40, "h_samples": [1, 2]}, "40 lanes"),
         ({"raw_file": "a.jpg", "lanes": "x", "h_samples": [1]}, "lists of finite pixel numbers"),
         ({"raw_file": 5, "lanes": [], "h_samples": []}, "raw_file"),

@@ -249,6 +249,42 @@ def test_eval_lanes_with_camera_auto_sets_up_each_camera_of_a_mixed_label_file(t
     assert_one_line_error(res, "does not match camera profile 'udacity'")
 
 
+def test_eval_lanes_scores_what_it_finds_and_says_what_it_did_not(tmp_path):
+    import cv2
+
+    from clearlane.evaluate import frame_path
+
+    folder = tmp_path / "data" / "clips"
+    folder.mkdir(parents=True)
+    records = []
+    for k in range(4):
+        cv2.imwrite(str(folder / f"f{k}.png"), render_camera_road(size=(640, 360), frame=k))
+        records.append({"raw_file": f"clips/f{k}.png", "lanes": [], "h_samples": [200, 300]})
+    root = tmp_path / "data"
+    # a byte-order mark, one image labelled twice, one absolute path, one image missing
+    absolute = dict(records[1], raw_file=str(folder / "f1.png"))
+    gone = dict(records[0], raw_file="clips/gone.png")
+    labels = tmp_path / "labels.json"
+    rows = [records[0], absolute, records[2], records[3], records[3], gone]
+    labels.write_text("".join(json.dumps(r) + "\n" for r in rows), encoding="utf-8-sig")
+    args = ["eval", "lanes", "--gt", str(labels), "--camera", "auto"]
+    res = run(*args, "--root", str(root), "--json", str(tmp_path / "s.json"))
+    assert res.returncode == 0, res.stderr
+    assert "1 of 6 labelled images not found, scored as frames with no lanes" in res.stderr
+    assert "1 images labelled more than once" in res.stderr
+    scores = json.loads((tmp_path / "s.json").read_text())
+    assert scores["frames"] == 6 and scores["missing_images"] == 1
+    assert scores["found_rate"] == pytest.approx(5 / 6, abs=1e-4)
+    # the TuSimple habit of a path from the data set's top: read under --root
+    assert frame_path(root, "/clips/f2.png") == root / "clips" / "f2.png"
+    # a --root one folder too deep, or too high, is named with the one to pass
+    labels.write_text("".join(json.dumps(r) + "\n" for r in records))
+    res = run(*args, "--root", str(folder))
+    assert_one_line_error(res, "none of its 4 images", f"pass --root {root}")
+    res = run(*args, "--root", str(tmp_path))
+    assert_one_line_error(res, "none of its 4 images", f"pass --root {root}")
+
+
 def test_eval_lanes_lists_a_size_served_by_the_main_view(tmp_path):
     import cv2
 

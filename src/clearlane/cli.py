@@ -6,6 +6,7 @@ import json
 import math
 import os
 import sys
+from collections import Counter
 from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
@@ -21,7 +22,7 @@ from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL, QUALITY_MODEL
 from .errors import WRITE_ERRNOS, ClearlaneError, write_error
 from .io.writers import check_not_input, write_text
-from .runner import RunOptions, camera_for, cameras_for, pipeline_for
+from .runner import RunOptions, camera_for, cameras_for, pipeline_for, plausibility_warnings
 from .types import LANE_WIDTH_M
 
 app = typer.Typer(
@@ -662,6 +663,19 @@ def eval_lanes(
             f"  {f['status']}"
         )
     s = res.summary()
+    if res.missing:
+        _err(
+            f"warning: {len(res.missing)} of {s['frames']} labelled images not found, scored "
+            f"as frames with no lanes; first: {res.missing[0]}"
+        )
+    named = Counter(r["raw_file"] for r in res.per_frame)
+    twice = [k for k, n in named.items() if n > 1]
+    if twice:
+        _err(f"warning: {len(twice)} images labelled more than once, each label scored: {twice[0]}")
+    for w in plausibility_warnings(
+        res.widths_m, camera, auto=camera == "auto", lane_width_m=lane_width
+    ):
+        _err(f"warning: {w}")
     typer.echo(f"\n{s['frames']} frames  lanes found {100 * s['found_rate']:.0f} %")
     if s["psnr_y_db"] is not None:
         typer.echo(f"PSNR-Y of what the detector read (road box) {s['psnr_y_db']:.2f} dB")

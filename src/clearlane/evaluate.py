@@ -20,7 +20,13 @@ from .pipeline import LanePipeline
 
 @dataclass(frozen=True)
 class LaneEvalResult:
-    """Scores over a label file: all lanes and the two ego lanes, plus per-frame rows."""
+    """Scores over a label file: all lanes and the two ego lanes, plus per-frame rows.
+
+    ``missing``: the labelled images not found (each scored as a frame with no lanes, as
+    the official scorer scores a frame without predictions); ``implausible``: frames whose
+    pair failed the sanity check; ``widths_m``: the lane width of each frame with both
+    lines (a view that does not fit the camera shows in their median).
+    """
 
     all_lanes: LaneScore
     ego_lanes: LaneScore
@@ -30,10 +36,15 @@ class LaneEvalResult:
     predictions: list[dict] = field(default_factory=list)
     psnr_y_db: float | None = None
     derained_rate: float = 0.0
+    missing: list[str] = field(default_factory=list)
+    implausible: int = 0
+    widths_m: list[float] = field(default_factory=list)
 
     def summary(self) -> dict:
         return {
             "frames": self.frames,
+            "missing_images": len(self.missing),
+            "implausible_frames": self.implausible,
             "found_rate": round(self.found_rate, 4),
             "derained_rate": round(self.derained_rate, 4),
             "psnr_y_db": None if self.psnr_y_db is None else round(self.psnr_y_db, 3),
@@ -51,7 +62,7 @@ def read_labels(path: str | Path) -> list[dict]:
     p = Path(path)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such label file")
-    text = p.read_text()
+    text = p.read_text(encoding="utf-8-sig")  # a byte-order mark, as some editors write
 
     def bad(e: json.JSONDecodeError, line: int) -> ClearlaneError:
         return ClearlaneError(
@@ -115,12 +126,29 @@ def _check_record(r, where: str) -> None:
 
 
 def frame_path(root: Path, raw_file: str, *, where: str = "labels") -> Path:
-    """``root / raw_file``, refused when it points outside ``root`` (``..``, absolute)."""
+    """Where a label's image is: ``root / raw_file``; an absolute ``raw_file`` as it is,
+    or under ``root`` when it is not there (``/clips/...``, as some label files write a
+    path from the data set's top). A relative path that climbs out of ``root`` (``..``) is
+    refused."""
     p = Path(raw_file)
-    full = (root / p).resolve()
-    if p.is_absolute() or not full.is_relative_to(root.resolve()):
+    if p.is_absolute():
+        inside = root / p.relative_to(p.anchor)
+        return p if p.exists() or not inside.exists() else inside
+    if not (root / p).resolve().is_relative_to(root.resolve()):
         raise ClearlaneError(f"{where}: raw_file '{raw_file}' points outside --root {root}")
     return root / p
+
+
+def missing_hint(root: Path, raw_file: str) -> str:
+    """Why a labelled image may not be found, when the folders tell: the labels' paths
+    and ``--root`` name the same folder twice, or the images lie one folder further down."""
+    first = Path(raw_file).parts[0] if Path(raw_file).parts else ""
+    if first and root.name == first and (root.parent / raw_file).exists():
+        return f" (the paths start with '{first}/', as --root does: pass --root {root.parent})"
+    below = [d for d in sorted(root.iterdir()) if (d / raw_file).exists()] if root.is_dir() else []
+    if below:
+        return f" (found under {below[0]}: pass --root {below[0]})"
+    return ""
 
 
 def label_images(
@@ -133,9 +161,21 @@ def label_images(
     decoded."""
     from .camera.auto import samples_by_size
 
-    root = Path(root)
-    paths = [frame_path(root, r["raw_file"], where=str(labels)) for r in read_labels(labels)]
-    return samples_by_size(paths, n=limit)
+    paths = label_paths(labels, Path(root), read_labels(labels))
+    # the missing ones are scored as misses
+    return samples_by_size([q for q in paths if q.is_file()], n=limit)
+
+
+def label_paths(labels: str | Path, root: Path, records: list[dict]) -> list[Path]:
+    """Each record's image path (:func:`frame_path`); refused when none of them exists,
+    with a hint when the folders tell what ``root`` should have been."""
+    paths = [frame_path(root, r["raw_file"], where=str(labels)) for r in records]
+    if not any(q.is_file() for q in paths):
+        raise ClearlaneError(
+            f"{labels}: none of its {len(paths)} images is under --root {root}; first: "
+            f"{paths[0]}{missing_hint(root, records[0]['raw_file'])}"
+        )
+    return paths
 
 
 def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int], np.ndarray]:
@@ -162,7 +202,8 @@ def evaluate_lanes(
     """Run ``pipeline`` on every labelled frame (untracked: frames are unrelated) and score.
 
     Args:
-        labels: TuSimple label file; ``raw_file`` paths are relative to ``root``.
+        labels: TuSimple label file; ``raw_file`` paths are relative to ``root`` (see
+            :func:`frame_path`); an image not found is scored as a frame with no lanes.
         pipeline: the lane pipeline (its tracker is reset per frame).
         transform: optional ``f(image, index) -> image`` applied before detection (for
             example :func:`rain_transform`), so one scorer measures the whole pipeline.
@@ -176,11 +217,30 @@ def evaluate_lanes(
         raise ClearlaneError(
             f"{root}: no such folder (--root: the folder the labels' raw_file paths are under)"
         )
-    all_s, ego_s, per_frame, preds, psnrs = [], [], [], [], []
-    found = derained_n = 0
+    paths = label_paths(labels, root, records)
+    all_s, ego_s, per_frame, preds, psnrs, missing, widths = [], [], [], [], [], [], []
+    found = derained_n = implausible = 0
     it = progress(records) if progress else records
-    for i, rec in enumerate(it):
-        clean = img = read_image(frame_path(root, rec["raw_file"], where=str(labels)))
+    for i, (rec, path) in enumerate(zip(it, paths)):
+        rows = np.asarray(rec["h_samples"], float)
+        if not path.is_file():
+            missing.append(str(path))
+            # no predictions: every labelled lane missed (the ego pair's too)
+            nothing = score_frame([], rec["lanes"], rows)
+            all_s.append(nothing)
+            ego_s.append(nothing)
+            per_frame.append(
+                {
+                    "raw_file": rec["raw_file"],
+                    "found": False,
+                    "accuracy": 0.0,
+                    "ego_accuracy": 0.0,
+                    "status": "image missing",
+                }
+            )
+            preds.append({"raw_file": rec["raw_file"], "lanes": [], "h_samples": list(rows)})
+            continue
+        clean = img = read_image(path)
         if transform is not None:
             img = transform(img, i)
         h, w = img.shape[:2]
@@ -193,13 +253,15 @@ def evaluate_lanes(
             x0, y0, x1, y1 = pipeline.road_box((w, h))
             seen = derained if derained is not None else img
             psnrs.append(psnr(seen[y0:y1, x0:x1], clean[y0:y1, x0:x1], y_channel=True))
-        rows = np.asarray(rec["h_samples"], float)
         pred = []  # no lanes to place without a view
         if viewed:
             det = pipeline.detector_for((w, h))
             pred = lanes_to_rows(lanes, det.mapper, rows, image_width=w)  # lanes.lines' order
         run_ms = (time.perf_counter() - t0) * 1e3
         found += lanes.found
+        implausible += not lanes.plausible
+        if lanes.found and lanes.width_m is not None:
+            widths.append(lanes.width_m)
         gt = rec["lanes"]
         s_all = score_frame(pred, gt, rows, image_width=w)
         li, ri = ego_lane_indices(gt, rows, image_width=w, image_height=h)
@@ -235,6 +297,9 @@ def evaluate_lanes(
         preds,
         psnr_y_db=float(np.mean(psnrs)) if psnrs else None,
         derained_rate=derained_n / len(records),
+        missing=missing,
+        implausible=implausible,
+        widths_m=widths,
     )
 
 
