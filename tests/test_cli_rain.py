@@ -125,6 +125,39 @@ def test_eval_derain_strict_refuses_size_mismatch(pairs):
     )
 
 
+def test_eval_derain_strict_refuses_an_unpaired_image_and_scores_one_pair_of_files(pairs):
+    pred, gt = pairs
+    (pred / "9.png").rename(pred / "x9.png")  # a misnamed prediction: 9 in neither pair
+    res = run("eval", "derain", "--pred", str(pred), "--gt", str(gt))
+    assert res.returncode == 0 and "(3 pairs, 2 skipped)" in res.stdout
+    assert "0 px cropped at each border" in res.stdout  # the protocol is stated
+    assert_one_line_error(
+        run("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"),
+        "2 images have no partner",
+    )
+    one = run("eval", "derain", "--pred", str(pred / "0.png"), "--gt", str(gt / "0.png"))
+    assert one.returncode == 0 and "(1 pairs, 0 skipped)" in one.stdout
+
+
+def test_eval_derain_crops_mse_as_psnr_and_notes_a_grey_prediction(tmp_path):
+    from clearlane.evaluate import evaluate_derain
+
+    rng = np.random.default_rng(1)
+    (tmp_path / "p").mkdir()
+    (tmp_path / "g").mkdir()
+    clean = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
+    pred = clean.copy()
+    pred[:4] = 0  # wrong at the border only
+    cv2.imwrite(str(tmp_path / "g" / "a.png"), clean)
+    cv2.imwrite(str(tmp_path / "p" / "a.png"), pred)
+    cv2.imwrite(str(tmp_path / "g" / "b.png"), clean)
+    cv2.imwrite(str(tmp_path / "p" / "b.png"), cv2.cvtColor(clean, cv2.COLOR_BGR2GRAY))
+    whole = evaluate_derain(tmp_path / "p", tmp_path / "g")
+    cropped = evaluate_derain(tmp_path / "p", tmp_path / "g", crop_border=4)
+    assert whole.rows[0]["mse"] > 0 and cropped.rows[0]["mse"] == 0
+    assert cropped.notes == ["b.png: a grey image scored against a colour one"]
+
+
 def test_eval_derain_empty_folder(tmp_path):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()

@@ -778,8 +778,10 @@ def synth(
 
 @eval_app.command("derain")
 def eval_derain(
-    pred: Annotated[Path, typer.Option(help="Folder of derained (or rainy) images.")],
-    gt: Annotated[Path, typer.Option(help="Folder of clean ground truth, same file names.")],
+    pred: Annotated[Path, typer.Option(help="Folder of derained (or rainy) images, or one image.")],
+    gt: Annotated[
+        Path, typer.Option(help="Folder of clean ground truth, same file names, or one image.")
+    ],
     y_channel: Annotated[
         bool,
         typer.Option(
@@ -789,7 +791,11 @@ def eval_derain(
     ] = True,
     crop_border: Annotated[int, typer.Option(help="Pixels to ignore at each border.")] = 0,
     strict: Annotated[
-        bool, typer.Option(help="Refuse pairs of different sizes instead of skipping them.")
+        bool,
+        typer.Option(
+            help="Refuse pairs of different sizes, and images in one folder only, instead "
+            "of skipping them."
+        ),
     ] = False,
     csv: Annotated[Path | None, typer.Option(help="Write per-image rows as CSV.")] = None,
     json_out: Annotated[
@@ -812,6 +818,9 @@ def eval_derain(
     )
     for msg in res.skipped:
         typer.echo(f"skipped: {msg}", err=True)
+    for msg in res.notes:
+        typer.echo(f"note: {msg}", err=True)
+    typer.echo(res.protocol)
     space = "Y" if y_channel else "RGB"
     typer.echo(f"{'image':<12} {'PSNR ' + space:>10} {'SSIM ' + space:>10} {'MSE RGB':>10}")
     for r in res.rows:
@@ -838,6 +847,8 @@ def eval_derain(
                     {
                         "channel": space,
                         "crop_border": crop_border,
+                        "protocol": res.protocol,
+                        "notes": res.notes,
                         "mean": m,
                         "rows": res.rows,
                         "skipped": res.skipped,

@@ -311,6 +311,16 @@ class DerainEvalResult:
     skipped: list[str]
     y_channel: bool
     crop_border: int
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def protocol(self) -> str:
+        """How the figures were taken, in words, for the console and the JSON."""
+        space = "Y of BT.601 YCbCr (MATLAB rgb2ycbcr, 16-235)" if self.y_channel else "RGB (Eq. 34)"
+        return (
+            f"PSNR and SSIM on {space}; MSE on RGB (Eq. 33); {self.crop_border} px cropped at "
+            "each border; images read as 8-bit"
+        )
 
     @property
     def mean(self) -> dict:
@@ -321,13 +331,16 @@ class DerainEvalResult:
 def pair_images(
     pred_dir: str | Path, gt_dir: str | Path
 ) -> tuple[list[tuple[Path, Path]], list[str]]:
-    """Files of two folders paired by name stem (``1.png`` with ``1.jpg``)."""
+    """Files of two folders paired by name stem (``1.png`` with ``1.jpg``), or two image
+    files as one pair."""
     from .camera.calibration import list_images
 
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
+    if pred_dir.is_file() and gt_dir.is_file():
+        return [(pred_dir, gt_dir)], []
     for d in (pred_dir, gt_dir):
         if not d.is_dir():
-            raise ClearlaneError(f"{d}: not a folder")
+            raise ClearlaneError(f"{d}: not a folder (give two folders, or two image files)")
     preds = {p.stem: p for p in list_images(pred_dir)}
     gts = {p.stem: p for p in list_images(gt_dir)}
     if not preds:
@@ -358,7 +371,8 @@ def evaluate_derain(
 
     Args:
         y_channel: score PSNR/SSIM on BT.601 Y as papers do; False scores RGB (Eq. 33-34).
-        strict: refuse (raise) on a pair of different sizes instead of skipping it.
+        strict: refuse (raise) on a pair of different sizes, or an image in one folder
+            only, instead of skipping it: a mean over part of a benchmark is not its score.
 
     Raises:
         ClearlaneError: missing or empty folders, nothing in common, or a size mismatch
@@ -369,7 +383,12 @@ def evaluate_derain(
     if crop_border < 0:
         raise ClearlaneError(f"--crop-border {crop_border}: give 0 or more pixels")
     pairs, skipped = pair_images(pred_dir, gt_dir)
-    rows = []
+    if strict and skipped:
+        raise ClearlaneError(
+            f"{len(skipped)} images have no partner ({skipped[0]}); drop --strict to score "
+            "the pairs alone"
+        )
+    rows, notes = [], []
     it = progress(pairs) if progress else pairs
     for p, g in it:
         a, b = read_image(p), read_image(g)
@@ -392,14 +411,30 @@ def evaluate_derain(
                 raise ClearlaneError(msg + "; lower --crop-border or drop --strict")
             skipped.append(msg)
             continue
+        if grey(a) != grey(b):
+            notes.append(
+                f"{p.name}: a {'grey' if grey(a) else 'colour'} image scored against a "
+                f"{'grey' if grey(b) else 'colour'} one"
+            )
         rows.append(
             {
                 "name": p.stem,
                 "psnr": psnr(a, b, crop_border=crop_border, y_channel=y_channel),
                 "ssim": ssim(a, b, crop_border=crop_border, y_channel=y_channel),
-                "mse": mse(a, b),
+                "mse": mse(a, b, crop_border=crop_border),
             }
         )
     if not rows:
         raise ClearlaneError("no image pair could be scored: " + "; ".join(skipped[:3]))
-    return DerainEvalResult(rows, skipped, y_channel, crop_border)
+    return DerainEvalResult(rows, skipped, y_channel, crop_border, notes)
+
+
+def grey(image: np.ndarray) -> bool:
+    """True when a decoded (H, W, 3) image has no colour: its three channels are equal."""
+    return bool(
+        image.ndim == 2
+        or (
+            np.array_equal(image[..., 0], image[..., 1])
+            and np.array_equal(image[..., 1], image[..., 2])
+        )
+    )

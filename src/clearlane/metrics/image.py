@@ -46,9 +46,10 @@ def _prepare(
     return a, b
 
 
-def mse(img: np.ndarray, ref: np.ndarray) -> float:
-    """Mean squared error over all pixels and channels (Eq. 33: sum / (M x N x 3))."""
-    a, b = _prepare(img, ref, 0, False)
+def mse(img: np.ndarray, ref: np.ndarray, *, crop_border: int = 0) -> float:
+    """Mean squared error over all pixels and channels (Eq. 33: sum / (M x N x 3)), less
+    ``crop_border`` pixels at each edge."""
+    a, b = _prepare(img, ref, crop_border, False)
     return float(np.mean((a - b) ** 2))
 
 
