@@ -36,6 +36,27 @@ def test_derain_folder_keeps_names_and_sizes(samples, tmp_path):
     assert np.array_equal(cv2.imread(str(tmp_path / "one" / "a.png")), a)
 
 
+def test_derain_skips_a_folders_unreadable_image_and_writes_one_image_where_named(
+    samples, tmp_path
+):
+    src = tmp_path / "in"
+    src.mkdir()
+    img = cv2.resize(cv2.imread(str(samples / "frames" / "test2.jpg")), (160, 90))
+    cv2.imwrite(str(src / "a.jpg"), img)
+    (src / "b.jpg").write_bytes(b"not a jpeg")
+    cv2.imwrite(str(src / "c.jpg"), img)
+    res = run("derain", str(src), "-o", str(tmp_path / "out"), "--one-pass", "--no-flip-average")
+    assert res.returncode == 0, res.stderr
+    assert "2 images derained" in res.stdout
+    assert "1 unreadable skipped: b.jpg" in res.stderr and "written as PNG" in res.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "c.png"]
+    named = tmp_path / "named.jpg"
+    res = run("derain", str(src / "a.jpg"), "-o", str(named), "--one-pass", "--no-flip-average")
+    assert res.returncode == 0, res.stderr
+    assert "1 image derained" in res.stdout
+    assert named.is_file() and cv2.imread(str(named)).shape == img.shape  # a file, not a folder
+
+
 def test_derain_video(samples, tmp_path):
     import av
 

@@ -1116,7 +1116,10 @@ def derain(
         flip_average=flip_average,
         progress=_progress,
     )
-    typer.echo(f"{r['frames']} frames derained with {r['model']} on {r['device']} -> {output}")
+    n, what = r["frames"], "image" if r.get("images") else "frame"
+    typer.echo(
+        f"{n} {what}{'s' * (n != 1)} derained with {r['model']} on {r['device']} -> {output}"
+    )
     if r.get("note"):
         typer.echo(f"note: {r['note']}", err=True)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, output_names, read_raw, video_fps
 from ..io.writers import VideoWriter, check_not_input, write_image
@@ -26,7 +27,9 @@ def derain_path(
 
     A video becomes ``derained.mp4`` (H.264); images keep their stems as PNG (lossless,
     16-bit capable; ``<stem>_<ext>`` where two share a stem), read raw so that grey, alpha
-    and 16-bit inputs keep their format.
+    and 16-bit inputs keep their format. One image with an ``output`` that names an image
+    file is written there, in that file's format. A folder's unreadable images are
+    skipped and named in the note.
     Files are written under temporary names; a failed run leaves no complete-looking one.
 
     Args:
@@ -43,7 +46,8 @@ def derain_path(
 
     Returns:
         ``{"frames": n, "model": model file name, "device": "cpu" or "cuda", "output":
-        folder}``.
+        folder or file}``, with ``"images": True`` for images and a ``"note"`` when there
+        is something to say.
 
     Raises:
         ClearlaneError: unreadable input, an output that would overwrite an input, or a
@@ -64,6 +68,7 @@ def derain_path(
     n = 0
     bar = None
     note = None
+    images = False
     try:
         if is_video(src):
             check_not_input(out / "derained.mp4", src)
@@ -90,21 +95,65 @@ def derain_path(
             files = list_images(src)
             if not files:
                 raise ClearlaneError(f"{src}: folder holds no images")
-            first = read_raw(files[0])  # a bad input fails before any output exists
-            out.mkdir(parents=True, exist_ok=True)  # and a bad output before the network runs
-            bar = progress(len(files), src.name) if progress else None
-            for f, name in zip(files, output_names(files)):
-                img = first if n == 0 else read_raw(f)
-                check_not_input(out / f"{name}.png", f)
-                write_image(out / f"{name}.png", net(img))
-                n += 1
-                if bar is not None:
-                    bar.update(1)
+            images = True
+            if src.is_file() and out.suffix.lower() in IMAGE_SUFFIXES:
+                # one image to the file named; its format follows the name
+                check_not_input(out, src)
+                img = read_raw(src)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                write_image(out, net(img))
+                n = 1
+            else:
+                n, note = _derain_images(net, src, files, out, progress)
     finally:
         if bar is not None:
             bar.close()
     result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}
-    return result | ({"note": note} if note else {})
+    return result | ({"images": True} if images else {}) | ({"note": note} if note else {})
+
+
+def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tuple:
+    """A folder's images (or one) into ``out`` as PNG: (written, a note or None). A
+    folder's unreadable files are skipped and named; a single file's is an error."""
+    unreadable: list[str] = []
+    first = None
+    for k, f in enumerate(files):  # a bad input fails before any output exists
+        try:
+            first = k, read_raw(f)
+            break
+        except ClearlaneError:
+            if src.is_file():
+                raise
+            unreadable.append(f.name)
+    if first is None:
+        raise ClearlaneError(f"{src}: none of its {len(files)} images is readable")
+    out.mkdir(parents=True, exist_ok=True)  # and a bad output before the network runs
+    bar = progress(len(files), src.name) if progress else None
+    n = 0
+    try:
+        for k, (f, name) in enumerate(zip(files, output_names(files))):
+            if k < first[0]:
+                continue
+            try:
+                img = first[1] if k == first[0] else read_raw(f)
+            except ClearlaneError:
+                unreadable.append(f.name)
+                continue
+            check_not_input(out / f"{name}.png", f)
+            write_image(out / f"{name}.png", net(img))
+            n += 1
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    notes = []
+    if any(f.suffix.lower() != ".png" for f in files):
+        notes.append("written as PNG (lossless, the input's depth kept)")
+    if unreadable:
+        more = " ..." if len(unreadable) > 3 else ""
+        notes.append(f"{len(unreadable)} unreadable skipped: {', '.join(unreadable[:3])}{more}")
+    return n, "; ".join(notes) or None
 
 
 def _has_audio(src) -> bool:
