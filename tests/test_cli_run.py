@@ -76,6 +76,21 @@ def test_run_auto_on_clean_images_derains_nothing(samples, tmp_path):
     assert all(r["rain_score"] is not None for r in records)  # unrelated images: each scored
 
 
+def test_a_folders_unreadable_image_is_skipped_and_said(samples, tmp_path):
+    import shutil
+
+    src = tmp_path / "in"
+    shutil.copytree(samples / "frames", src)
+    (src / "broken.jpg").write_bytes(b"not a jpeg")
+    out = tmp_path / "o"
+    res = run("detect", str(src), "-o", str(out), "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    assert "1 unreadable images skipped: broken.jpg" in res.stdout + res.stderr
+    assert len(read_jsonl(out / "lanes.jsonl")) == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("broken.jpg" in w for w in summary["warnings"])
+
+
 def test_resolution_change_is_handled(tmp_path):
     # MPEG-TS can be concatenated: one file whose frames change size midway
     a = write_video(tmp_path / "a.ts", [(640, 360)] * 6, fmt="mpegts")

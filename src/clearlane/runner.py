@@ -455,7 +455,8 @@ def run_to_outputs(
         if reader is not None:  # refused before it was read
             reader.release()
         raise
-    source = open_frames(src, out, topic=topic, reader=reader)
+    unreadable: list[str] = []  # a folder's images that cannot be read: skipped, said
+    source = open_frames(src, out, topic=topic, reader=reader, unreadable=unreadable)
     first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
     size = (first.image.shape[1], first.image.shape[0])
@@ -540,6 +541,11 @@ def run_to_outputs(
             n = stats.frames
             failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
+        if unreadable:
+            more = " ..." if len(unreadable) > 3 else ""
+            files.warnings.append(
+                f"{len(unreadable)} unreadable images skipped: {'; '.join(unreadable[:3])}{more}"
+            )
         complete = True
         total = listed if video_in and not live else None
         n = stats.frames

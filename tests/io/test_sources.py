@@ -64,6 +64,33 @@ def test_empty_folder_and_unknown_kind(tmp_path):
         list(iter_frames(tmp_path / "notes.txt"))
 
 
+def test_a_folders_unreadable_image_is_skipped_only_when_asked_and_subfolders_are_hinted(
+    tmp_path,
+):
+    from clearlane.camera.auto import samples_by_size
+    from clearlane.io.sources import open_frames
+
+    for name in ("a", "c"):
+        cv2.imwrite(str(tmp_path / f"{name}.png"), np.full((20, 30, 3), 80, np.uint8))
+    (tmp_path / "b.png").write_bytes(b"\x89PNG broken")
+    with pytest.raises(ClearlaneError, match=r"b\.png"):
+        list(iter_frames(tmp_path))
+    skipped: list[str] = []
+    frames = list(iter_frames(tmp_path, unreadable=skipped))
+    assert [(f.index, f.name) for f in frames] == [(0, "a"), (1, "c")]  # no gap in the count
+    assert len(skipped) == 1 and skipped[0].startswith("b.png: not a readable image")
+    assert list(samples_by_size(sorted(tmp_path.glob("*.png")))) == [(30, 20)]
+    (tmp_path / "a.png").write_bytes(b"")
+    (tmp_path / "c.png").write_bytes(b"")
+    with pytest.raises(ClearlaneError, match="none of its images is readable"):
+        open_frames(tmp_path, unreadable=[])
+    top = tmp_path / "top"
+    (top / "clip").mkdir(parents=True)
+    cv2.imwrite(str(top / "clip" / "f.png"), np.zeros((8, 8, 3), np.uint8))
+    with pytest.raises(ClearlaneError, match="its subfolders do"):
+        list(iter_frames(top))
+
+
 def test_video_round_trip(tmp_path):
     path = tmp_path / "v.mp4"
     with VideoWriter(path, fps=25) as w:

@@ -134,7 +134,17 @@ def folder_images(folder: str | Path) -> list[Path]:
     p = Path(folder)
     files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
     if not files:
-        raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        below = (
+            sorted(
+                d
+                for d in p.iterdir()
+                if d.is_dir() and any(f.suffix.lower() in IMAGE_SUFFIXES for f in d.iterdir())
+            )
+            if p.is_dir()
+            else []
+        )
+        hint = f"; its subfolders do ({below[0]}, ...): give one of them" if below else ""
+        raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)}){hint}")
     return files
 
 
@@ -416,9 +426,16 @@ def run_ahead(frames, *, buffer: int, close, wait_s: float = 5.0) -> Iterator:
                 state["abandoned"] = True
 
 
-def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame]:
+def iter_frames(
+    path: str | Path, *, topic: str | None = None, unreadable: list[str] | None = None
+) -> Iterator[Frame]:
     """Frames of an image file, a folder of images (sorted by name), a video, or a robot
     log's image topic (``topic``; None: the only one; see :mod:`clearlane.io.logs`).
+
+    Args:
+        unreadable: when given, a folder's unreadable images are skipped and named here
+            (``"name: why"``) instead of stopping the frames; the frames stay numbered
+            without gaps.
 
     Raises:
         ClearlaneError: missing path, empty folder, unreadable file, unknown kind.
@@ -435,8 +452,17 @@ def iter_frames(path: str | Path, *, topic: str | None = None) -> Iterator[Frame
         yield from LogReader(p, topic=topic)
     elif p.is_dir():
         files = folder_images(p)
-        for i, (f, name) in enumerate(zip(files, output_names(files))):
-            yield Frame(i, read_image(f), name)
+        i = 0
+        for f, name in zip(files, output_names(files)):
+            try:
+                image = read_image(f)
+            except ClearlaneError as e:
+                if unreadable is None:
+                    raise
+                unreadable.append(f"{f.name}: {str(e).removeprefix(f'{f}: ')}")
+                continue
+            yield Frame(i, image, name)
+            i += 1
     elif is_video(p):
         yield from VideoReader(p)
     elif p.suffix.lower() in IMAGE_SUFFIXES:
@@ -490,11 +516,12 @@ def open_frames(
     *,
     topic: str | None = None,
     reader: VideoReader | None = None,
+    unreadable: list[str] | None = None,
 ) -> Iterator[Frame]:
     """:func:`iter_frames`, but the first frame is decoded now, so a bad input fails before
     any output exists; and an output folder that is the input folder is refused.
     ``reader``: ``path`` already open (a live source whose first seconds set the view up):
-    its frames, not a second connection.
+    its frames, not a second connection. ``unreadable``: as :func:`iter_frames`.
 
     Raises:
         ClearlaneError: as :func:`iter_frames`, or ``output`` is the input folder.
@@ -507,8 +534,12 @@ def open_frames(
         and Path(output).resolve() == Path(src).resolve()
     ):
         raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
-    frames = iter(reader) if reader is not None else iter_frames(src, topic=topic)
+    frames = (
+        iter(reader) if reader is not None else iter_frames(src, topic=topic, unreadable=unreadable)
+    )
     first = next(frames, None)
+    if first is None and unreadable:
+        raise ClearlaneError(f"{src}: none of its images is readable ({unreadable[0]})")
     if first is None:
         raise ClearlaneError(f"{src}: holds no frames (an empty or zero-length video)")
 
