@@ -100,6 +100,9 @@ def test_pipeline_with_derain_reports_it(frame):
     assert np.array_equal(derained[:y0], rainy[:y0])  # the sky is left alone
     rec = lanes.to_record()
     assert rec["derained"] is True and rec["rain_score"] is None
+    # polylines written as their tenths of a pixel, not float32's noise
+    points = [v for p in rec["left_image_px"] for v in p]
+    assert points and all(len(repr(v).split(".")[-1]) <= 2 for v in points)
 
 
 def test_auto_derains_rain_and_leaves_clean_frames(frame):

@@ -180,7 +180,8 @@ class Lanes:
             }
 
         def poly(p: np.ndarray | None) -> list | None:
-            return None if p is None else np.round(p, 1).tolist()
+            # in float64: a float32 0.1 written out is 0.10000000149011612
+            return None if p is None else np.round(np.asarray(p, np.float64), 1).tolist()
 
         def num(v: float | None, nd: int) -> float | None:
             return None if v is None or not np.isfinite(v) else round(float(v), nd)
