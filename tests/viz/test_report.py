@@ -129,3 +129,6 @@ def test_gallery_captions_say_why_a_pair_is_implausible_or_missing(tmp_path):
     assert caps[0] == "a: lanes found, width 3.60 m"
     assert caps[1].startswith("b: lanes found (implausible: width 6.6 m)")
     assert caps[2] == "c: not found (no view for 800x600)"
+    # a thumbnail opens the full-size picture, and the pictures' folder link is the folder
+    assert '<a href="../shots/a_lanes.jpg"><img src="images/a.jpg"' in html
+    assert 'href="../shots"' in html

@@ -5,6 +5,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,9 +28,10 @@ def _link_or_copy(src: Path, dst: Path) -> Path:
     return dst
 
 
-def _thumbnails(out: Path, image_dir: Path, records: Sequence[dict]) -> list[tuple[str, dict]]:
+def _thumbnails(out: Path, image_dir: Path, records: Sequence[dict]) -> list[tuple[str, str, dict]]:
     """Small JPEGs of an image run's pictures in ``out/images/`` (the report keeps them when
-    it is moved on its own); returns (thumbnail name, record) pairs."""
+    it is moved on its own); returns (thumbnail, the full-size picture, record), both
+    relative to ``out``."""
     import cv2
 
     thumbs = []
@@ -43,7 +45,8 @@ def _thumbnails(out: Path, image_dir: Path, records: Sequence[dict]) -> list[tup
         h, w = img.shape[:2]
         small = cv2.resize(img, (480, max(1, round(h * 480 / w))), interpolation=cv2.INTER_AREA)
         cv2.imwrite(str(out / "images" / f"{name}.jpg"), small, [cv2.IMWRITE_JPEG_QUALITY, 82])
-        thumbs.append((f"images/{name}.jpg", r))
+        full = Path(os.path.relpath(src.resolve(), out.resolve())).as_posix()
+        thumbs.append((f"images/{name}.jpg", full, r))
     return thumbs
 
 
@@ -159,7 +162,7 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         p = Path(value)
         try:
             rel = p.resolve().relative_to(out.resolve().parent)
-            href = "../" + rel.as_posix()
+            href = "../" + ("" if rel == Path(".") else rel.as_posix())
         except ValueError:
             href = p.resolve().as_uri()
         links.append(f'<li><a href="{html.escape(href)}">{html.escape(key)}</a></li>')
@@ -190,7 +193,7 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     if stills:
         thumbs = _thumbnails(out, Path(outputs["images"]), records)
         cells = "".join(
-            f'<figure><a href="{html.escape(t)}"><img src="{html.escape(t)}" alt=""></a>'
+            f'<figure><a href="{html.escape(full)}"><img src="{html.escape(t)}" alt=""></a>'
             f"<figcaption>{html.escape(str(r.get('name')))}: "
             f"{'lanes found' if r.get('found') else 'not found'}"
             + (
@@ -201,7 +204,7 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
             + (f", width {r['width_m']:.2f} m" if r.get("width_m") is not None else "")
             + (f", offset {r['offset_m']:.2f} m" if r.get("offset_m") is not None else "")
             + "</figcaption></figure>"
-            for t, r in thumbs
+            for t, full, r in thumbs
         )
         gallery = f'<h2>Images</h2><div class="gallery">{cells}</div>'
     table = "\n".join(
