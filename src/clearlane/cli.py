@@ -579,9 +579,11 @@ def _print_summary(s: dict) -> None:
         if s.get("derain")
         else ""
     )
+    odd = s.get("implausible_frames", 0)
+    odd = f" ({odd} of them implausible, drawn grey)" if odd else ""
     typer.echo(
         f"\n{s['frames']} frames, both lanes found in {s['found']} "
-        f"({100 * s['found_rate']:.1f} %){derained}, {s['fps_wall']:.0f} frames/s end to "
+        f"({100 * s['found_rate']:.1f} %){odd}{derained}, {s['fps_wall']:.0f} frames/s end to "
         f"end (detection and deraining {s.get('work_ms_per_frame', 0):.1f} ms a frame, summed "
         "over threads)"
     )
