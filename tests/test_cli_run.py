@@ -76,6 +76,26 @@ def test_run_auto_on_clean_images_derains_nothing(samples, tmp_path):
     assert all(r["rain_score"] is not None for r in records)  # unrelated images: each scored
 
 
+def test_max_frames_stops_early_without_calling_the_clip_truncated(samples, tmp_path):
+    out = tmp_path / "o"
+    res = run(
+        "detect",
+        str(samples / "udacity_clip.mp4"),
+        "-o",
+        str(out),
+        "--max-frames",
+        "5",
+        "--camera",
+        "udacity",
+    )
+    assert res.returncode == 0, res.stderr
+    assert [r["frame"] for r in read_jsonl(out / "lanes.jsonl")] == [0, 1, 2, 3, 4]
+    assert decoded_frames(out / "annotated.mp4") == 5
+    assert json.loads((out / "summary.json").read_text())["warnings"] == []
+    bad = run("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), "--max-frames", "0")
+    assert bad.returncode == 2 and "--max-frames" in bad.stderr
+
+
 def test_a_folders_unreadable_image_is_skipped_and_said(samples, tmp_path):
     import shutil
 

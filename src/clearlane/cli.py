@@ -306,6 +306,7 @@ def detect(
     sequence: SequenceOpt = False,
     threads: ThreadsOpt = None,
     topic: TopicOpt = None,
+    max_frames: MaxFramesOpt = None,
 ) -> None:
     """Detect lanes; write annotated images or an H.264 video, JSON lines and a summary."""
     from .runner import run_clip
@@ -367,6 +368,12 @@ TopicOpt = Annotated[
     str | None,
     typer.Option(help="A robot log's image topic (default: the only one; the error lists them)."),
 ]
+MaxFramesOpt = Annotated[
+    int | None,
+    typer.Option(
+        help="Stop after this many frames (a quick look at a long clip or a stream).", min=1
+    ),
+]
 ReportOpt = Annotated[
     bool,
     typer.Option(
@@ -401,6 +408,7 @@ def run(
     jsonl: JsonlOpt = None,
     threads: ThreadsOpt = None,
     topic: TopicOpt = None,
+    max_frames: MaxFramesOpt = None,
 ) -> None:
     """The main job: frames -> derain -> detect -> track; writes the annotated (side by side)
     video or images, JSON lines, summary.json and a report folder (an HTML page)."""

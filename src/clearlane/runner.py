@@ -119,6 +119,7 @@ class RunOptions:
             for ``compare`` panels 360 px high (or the input's height, if less).
         debug: add the bird's-eye and binary panels.
         topic: a robot log's image topic (None: the only one).
+        max_frames: stop after this many frames (None: all of them).
     """
 
     derain: str = "auto"
@@ -143,6 +144,7 @@ class RunOptions:
     video_scale: float | None = None
     debug: bool = False
     topic: str | None = None
+    max_frames: int | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -367,6 +369,7 @@ def run_clip(
             report=options.report,
             progress=progress,
             topic=options.topic,
+            max_frames=options.max_frames,
         )
     finally:
         if reader is not None:
@@ -394,6 +397,7 @@ def run_to_outputs(
     reader: VideoReader | None = None,
     progress: Callable | None = None,
     topic: str | None = None,
+    max_frames: int | None = None,
 ) -> dict:
     """Run lanes (optionally deraining first) on an image, folder or video; write outputs.
 
@@ -421,6 +425,8 @@ def run_to_outputs(
         reader: ``input`` (a live source) already open, perhaps with its first seconds
             read for the set-up (``VideoReader.head``): they are run first, and the
             source is not opened again. Closed at the end.
+        max_frames: stop after this many frames (None: all); a longer input is not
+            "truncated" for it.
         topic: a robot log's image topic (None: the only one). A log's outputs add
             ``lanes.mcap`` (Foxglove's image annotations and annotated images, and the
             lane records), at the input's stamps.
@@ -462,7 +468,7 @@ def run_to_outputs(
     size = (first.image.shape[1], first.image.shape[0])
     if size not in pipe.no_view:  # a size without a view has its frames run without lanes
         pipe.detector_for(size, source=shown)
-    frames = itertools.chain([first], source)
+    frames = itertools.islice(itertools.chain([first], source), max_frames)
     render = FrameRenderer(pipe, debug=debug, compare=compare, scale=video_scale)
     out.mkdir(parents=True, exist_ok=True)
     files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None, mcap=is_log(src))
@@ -470,7 +476,9 @@ def run_to_outputs(
     label = stream_name(src) if live else src.name
     # once: a log's count means opening it again (and a cut .mcap, reading it through)
     listed = count_frames(src, topic=topic)
-    bar = progress(listed, label) if progress else None
+    if max_frames is not None and listed is not None:
+        listed = min(listed, max_frames)
+    bar = progress(listed if listed is not None else max_frames, label) if progress else None
     watch = None
     if camera_estimate is None:
         # an earlier run's estimate given back with --camera: the view this run uses, so it
