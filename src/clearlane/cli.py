@@ -943,6 +943,13 @@ def train(
             max=1.0,
         ),
     ] = _TRAIN.downpour,
+    loss: Annotated[
+        str,
+        typer.Option(
+            help="mse (Eq. 8, pooled over the batch) or psnr (each crop's error in "
+            "decibels: heavy and light rain count alike)."
+        ),
+    ] = _TRAIN.loss,
     mark_weight: Annotated[
         float,
         typer.Option(
@@ -999,6 +1006,7 @@ def train(
         **({"looks": tuple(look)} if look else {}),
         exclude_looks=tuple(exclude_look or ()),
         downpour=downpour,
+        loss=loss,
         mark_weight=mark_weight,
         dry=dry,
         camera_jitter=camera_jitter,

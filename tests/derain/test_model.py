@@ -52,6 +52,27 @@ def test_every_variant_runs_forward_and_backward(name):
     assert torch.isfinite(derained).all()
 
 
+def test_the_decibel_loss_weighs_each_crop_alike_and_is_minus_their_mean_psnr():
+    target = torch.zeros(2, 3, 8, 8)
+    heavy, light = torch.full((1, 3, 8, 8), 0.1), torch.full((1, 3, 8, 8), 0.01)  # 20, 40 dB
+    rains = [torch.cat([heavy, light]).requires_grad_()]
+    pooled, per_item = (
+        stagewise_loss(rains, target),
+        stagewise_loss(rains, target, per_item_log=True),
+    )
+    # minus the mean PSNR over 10, the 1e-5 floor lowering the 40 dB crop's a little
+    expected = (np.log10(0.01 + 1e-5) + np.log10(1e-4 + 1e-5)) / 2
+    assert float(per_item) == pytest.approx(expected, abs=1e-4)
+    assert -3.0 < expected < -2.97
+    g_pooled = torch.autograd.grad(pooled, rains)[0].abs().flatten(1).mean(1)
+    g_item = torch.autograd.grad(per_item, rains)[0]
+    # pooled, the heavy crop's gradient is 10x the light one's; per item in dB, 1/10
+    assert float(g_pooled[0] / g_pooled[1]) == pytest.approx(10, rel=1e-3)
+    ratio = g_item.abs().flatten(1).mean(1)
+    # d log(m)/dx = (dm/dx) / m: 10x the error over 100x (+ the floor) the mean square
+    assert float(ratio[0] / ratio[1]) == pytest.approx(10 * (1e-4 + 1e-5) / (0.01 + 1e-5), rel=1e-3)
+
+
 def test_untrained_model_is_the_identity():
     model = create_model("rrbc_lstm_d5", **TINY).eval()
     x = torch.rand(1, 3, 24, 24)

@@ -29,6 +29,9 @@ class TrainConfig:
         downpour: the share of the mix's texture draws that are downpours (see
             :meth:`~clearlane.rain.looks.TextureRain.random_downpour`); the validation
             draws them too.
+        loss: ``mse``, Eq. 8 as the chapter pools it, or ``psnr``: each crop's error in
+            decibels (see :func:`~clearlane.derain.model.stagewise_loss`'s
+            ``per_item_log``).
         mark_weight: extra loss weight on the clean crop's thin bright structures, lane
             paint among them (:func:`~clearlane.derain.model.marking_weight`); 0: off.
         dry, camera_jitter, soften: shares of training items with no rain, with another camera's
@@ -59,6 +62,7 @@ class TrainConfig:
     looks: tuple[str, ...] = DERAIN_LOOKS
     exclude_looks: tuple[str, ...] = ()
     downpour: float = 0.0
+    loss: str = "mse"
     mark_weight: float = 0.0
     dry: float = 0.0
     camera_jitter: float = 0.0
@@ -85,6 +89,8 @@ class TrainConfig:
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a positive learning rate")
         if not 0 < self.scale_min <= 1:
             raise ClearlaneError(f"--scale-min {self.scale_min}: give a factor in (0, 1]")
+        if self.loss not in ("mse", "psnr"):
+            raise ClearlaneError(f"--loss {self.loss}: use mse or psnr")
         for name in ("dry", "camera_jitter", "soften", "downpour"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):

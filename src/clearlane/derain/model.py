@@ -227,14 +227,22 @@ def stagewise_loss(
     derained: torch.Tensor | None = None,
     clean: torch.Tensor | None = None,
     weight: torch.Tensor | None = None,
+    per_item_log: bool = False,
 ) -> torch.Tensor:
     """Eq. 8: ``sum_m ||R_m - R||^2`` (mean over pixels), plus an optional SSIM term on the
     final output (an ablation: ``ssim_weight * (1 - SSIM(B, clean))``). ``weight`` (N, 1,
-    H, W), when given, weighs each pixel's squared error (see :func:`marking_weight`)."""
-    if weight is None:
-        loss = sum(F.mse_loss(r, target) for r in rains)
+    H, W), when given, weighs each pixel's squared error (see :func:`marking_weight`).
+
+    ``per_item_log``: each stage's term is the batch mean of ``log10(MSE_i + 1e-5)`` over
+    its items instead of the pooled MSE, i.e. minus their mean PSNR over 10 (items past
+    50 dB count as 50). Pooled, a crop of downpour (20 dB) weighs as much as a hundred of
+    drizzle (40 dB) and the network trades light rain for heavy; in decibels each crop
+    counts alike, as the validation counts them."""
+    sq = [(r - target) ** 2 if weight is None else weight * (r - target) ** 2 for r in rains]
+    if per_item_log:
+        loss = sum(torch.log10(e.flatten(1).mean(1) + 1e-5).mean() for e in sq)
     else:
-        loss = sum(torch.mean(weight * (r - target) ** 2) for r in rains)
+        loss = sum(e.mean() for e in sq)
     if ssim_weight > 0:
         if derained is None or clean is None:
             raise ValueError("the SSIM term needs derained and clean images")

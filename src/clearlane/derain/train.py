@@ -169,6 +169,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
             derained=derained,
             clean=clean,
             weight=weight,
+            per_item_log=config.loss == "psnr",
         )
         opt.zero_grad()
         loss.backward()
