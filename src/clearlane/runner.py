@@ -861,7 +861,7 @@ class RunStats:
         self.widths: list[float] = []
         self.lines: dict[int, int] = {}  # frames each line index was known in
         self.timeline: list[dict] = []
-        self.stamps_back = 0
+        self.stamps_back = self.stamps_same = 0
         self.first_back = (0, 0.0)
         self.sizes: set[tuple[int, int]] = set()  # (width, height) of the frames run
         self._last_stamp: int | None = None
@@ -885,6 +885,8 @@ class RunStats:
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
         record = {**lanes.to_record(), "name": frame.name, "stamp_ns": frame.stamp_ns}
         if frame.stamp_ns is not None:
+            if frame.stamp_ns == self._last_stamp:
+                self.stamps_same += 1
             if self._last_stamp is not None and frame.stamp_ns < self._last_stamp:
                 self.stamps_back += 1
                 if self.stamps_back == 1:
@@ -923,14 +925,21 @@ class RunStats:
         ]
 
     def stamp_warnings(self) -> list[str]:
-        """A warning when frame stamps went back (messages out of order in a log)."""
-        if not self.stamps_back:
-            return []
-        i, ms = self.first_back
-        return [
-            f"stamps go back {self.stamps_back} time(s), first at frame {i} ({ms:.1f} ms): "
-            "frames were kept in log order"
-        ]
+        """Warnings when frame stamps went back (messages out of order in a log) or
+        repeated (a frozen clock): the tracker took such frames one interval apart."""
+        out = []
+        if self.stamps_back:
+            i, ms = self.first_back
+            out.append(
+                f"stamps go back {self.stamps_back} time(s), first at frame {i} ({ms:.1f} ms): "
+                "frames were kept in log order"
+            )
+        if self.stamps_same:
+            out.append(
+                f"stamps repeat {self.stamps_same} time(s) (a frozen clock?): those frames "
+                "were tracked one frame interval apart"
+            )
+        return out
 
     def summary(self, src, pipe, warnings: list[str], *, camera_set_up: bool = False) -> dict:
         n, wall = self.frames, time.perf_counter() - self._t0

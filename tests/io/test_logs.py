@@ -230,6 +230,7 @@ def test_stamps_drive_tracking_and_disorder_is_reported(tmp_path, frames):
     assert steps == pytest.approx(want)
     r = cli("detect", log, "-o", tmp_path / "o", "--camera", "udacity")
     assert r.returncode == 0 and "stamps go back 1 time(s), first at frame 5" in r.stdout
+    assert "stamps repeat 1 time(s)" in r.stdout
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["frames"] == N
 
 
