@@ -154,17 +154,17 @@ class TextureRain:
         width = float(np.exp(rng.uniform(np.log(0.0015), np.log(0.008))))
         length = float(np.exp(rng.uniform(np.log(0.02), np.log(0.25))))
         inten = 0.2 + 0.6 * float(rng.random())
-        return cls(
-            layers=int(rng.integers(1, 6)),
-            coverage=(cov * 0.5, cov),
-            angle_deg=float(rng.uniform(-35, 35)),
-            angle_spread_deg=float(rng.uniform(0, 25)),
-            length_frac=(length * 0.5, length),
-            width_frac=(width * 0.6, width),
-            intensity=(inten * 0.5, min(1.0, inten + 0.2)),
-            gamma=float(rng.uniform(0.8, 2.0)),
-            tint=tuple(float(v) for v in 1 - rng.uniform(0, 0.08, 3)),
-        ).validate()
+        return cls._drawn(
+            rng,
+            (cov * 0.5, cov),
+            width,
+            length,
+            (inten * 0.5, min(1.0, inten + 0.2)),
+            layers=(1, 6),
+            angle_deg=35,
+            spread_deg=25,
+            gamma=(0.8, 2.0),
+        )
 
     @classmethod
     def random_downpour(cls, rng: np.random.Generator) -> TextureRain:
@@ -177,15 +177,33 @@ class TextureRain:
         width = float(np.exp(rng.uniform(np.log(0.003), np.log(0.009))))
         length = float(np.exp(rng.uniform(np.log(0.1), np.log(0.4))))
         inten = float(rng.uniform(0.5, 0.9))
+        return cls._drawn(
+            rng,
+            (cov * 0.6, cov),
+            width,
+            length,
+            (inten * 0.6, min(1.0, inten + 0.15)),
+            layers=(3, 8),
+            angle_deg=25,
+            spread_deg=10,
+            gamma=(0.8, 1.6),
+        )
+
+    @classmethod
+    def _drawn(
+        cls, rng, coverage, width, length, intensity, *, layers, angle_deg, spread_deg, gamma
+    ):
+        """The rest of a random draw, in the order :meth:`random` has always drawn it (a
+        seed gives the rain it gave): layers, angle, spread, levels curve, tint."""
         return cls(
-            layers=int(rng.integers(3, 8)),
-            coverage=(cov * 0.6, cov),
-            angle_deg=float(rng.uniform(-25, 25)),
-            angle_spread_deg=float(rng.uniform(0, 10)),
+            layers=int(rng.integers(*layers)),
+            coverage=coverage,
+            angle_deg=float(rng.uniform(-angle_deg, angle_deg)),
+            angle_spread_deg=float(rng.uniform(0, spread_deg)),
             length_frac=(length * 0.5, length),
             width_frac=(width * 0.6, width),
-            intensity=(inten * 0.6, min(1.0, inten + 0.15)),
-            gamma=float(rng.uniform(0.8, 1.6)),
+            intensity=intensity,
+            gamma=float(rng.uniform(*gamma)),
             tint=tuple(float(v) for v in 1 - rng.uniform(0, 0.08, 3)),
         ).validate()
 
