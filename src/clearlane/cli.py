@@ -371,7 +371,9 @@ TopicOpt = Annotated[
 MaxFramesOpt = Annotated[
     int | None,
     typer.Option(
-        help="Stop after this many frames (a quick look at a long clip or a stream).", min=1
+        help="Stop after this many frames (a quick look at a long clip or a stream).",
+        min=1,
+        metavar="<int>",
     ),
 ]
 ReportOpt = Annotated[
