@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 import sys
@@ -698,6 +699,10 @@ def _run_on_dask(
             clips_bar.update(1)
     except KeyboardInterrupt:
         clips_bar.write("interrupted: cancelling the clips in flight")
+        # the event loop's callbacks fail as the cluster goes down under them, and tornado
+        # logs each with a traceback: we have said what happened, once
+        for name in ("tornado.application", "tornado.general", "distributed", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
         client.cancel(futures, force=True)
         raise
     finally:
