@@ -17,13 +17,16 @@ from ..errors import ClearlaneError
 #: The model ``run`` and ``--derain auto`` use unless told otherwise. Chosen on
 #: our own frames alone (session 14, ``rain_lanes.py --sets udacity`` at full and 0.4
 #: scale): under ``auto`` it kept as many lanes as ``rrbc_fast`` or more in every look and
-#: strength but light texture, in 0.48-0.64 of its time (docs/benchmarks.md). Trained on in
-#: the same session to 28000 steps, it gave Rain100H 18.26 dB with the heavy pass.
+#: strength but light texture, in 0.48-0.64 of its time (docs/benchmarks.md). Retrained in
+#: session 18 (downpours in the mix, the decibel loss; 35500 steps), chosen on our validation
+#: and our lanes in rain again.
 DEFAULT_MODEL = "rrbc_fast_s2"
 #: The model ``clearlane derain`` uses unless told otherwise: ``rrbc_fast_s2`` widened to 48
 #: channels and trained on (session 16), better on our validation by 0.15-0.18 dB (0.16-0.18
 #: with the flip average) at 3.3x its time (111 against 34 ms per 480x320, session 16's
-#: quiet spell); the quality path's budget is 0.5 s per 480x320.
+#: quiet spell); the quality path's budget is 0.5 s per 480x320. Retrained with the fast
+#: model in session 18 and still first on our validation (28.75 against 28.48 dB), though
+#: measured after the fast model scores higher on Rain12 and Rain100H.
 QUALITY_MODEL = "rrbc_wide_s2"
 #: The lane pipeline's heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
