@@ -25,7 +25,7 @@ DEFAULT_MODEL = "rrbc_fast_s2"
 #: channels and trained on (session 16), better on our validation by 0.15-0.18 dB (0.16-0.18
 #: with the flip average) at 3.3x its time (111 against 34 ms per 480x320, session 16's
 #: quiet spell); the quality path's budget is 0.5 s per 480x320. Retrained with the fast
-#: model in session 18 and still first on our validation (28.75 against 28.48 dB), though
+#: model in session 18 and still first on our validation (28.77 against 28.48 dB), though
 #: measured after the fast model scores higher on Rain12 and Rain100H.
 QUALITY_MODEL = "rrbc_wide_s2"
 #: The lane pipeline's heavy-rain pass: the half-size rain layer's mean, grey levels,
