@@ -728,28 +728,22 @@ def samples_by_size(paths, *, n: int = 12) -> dict[tuple[int, int], list[np.ndar
     (:func:`~clearlane.io.sources.image_size`), so only the chosen images are decoded."""
     from ..io.sources import image_size, read_image
 
-    def size_of(p):
+    def quietly(read, p):
+        """None for an unreadable image: a run skips it and says so (a header can read
+        over data that does not)."""
         try:
-            return image_size(p)
-        except ClearlaneError:  # unreadable: a run skips it and says so; no size here
-            return None
-
-    def readable(p):
-        try:
-            return read_image(p)
-        except ClearlaneError:  # a header that reads over data that does not
+            return read(p)
+        except ClearlaneError:
             return None
 
     paths = list(paths)
-    sizes = [size_of(p) for p in paths]
+    sizes = [quietly(image_size, p) for p in paths]
     kept = [i for i, size in enumerate(sizes) if size is not None]
-    if not kept:
-        raise ClearlaneError(f"none of the {len(paths)} images is readable, e.g. {paths[0]}")
     out = {}
     for size, idx in by_size(sizes[i] for i in kept).items():
-        images = [readable(paths[kept[idx[int(i)]]]) for i in evenly(len(idx), n)]
-        if any(im is not None for im in images):
-            out[size] = [im for im in images if im is not None]
+        images = [quietly(read_image, paths[kept[idx[int(i)]]]) for i in evenly(len(idx), n)]
+        if images := [im for im in images if im is not None]:
+            out[size] = images
     if not out:
         raise ClearlaneError(f"none of the {len(paths)} images is readable, e.g. {paths[0]}")
     return out

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from pathlib import Path
 
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
-from ..io.sources import count_frames, is_video, open_frames, output_names, read_raw, video_fps
+from ..io.sources import (
+    count_frames,
+    is_video,
+    open_frames,
+    read_raw,
+    readable_images,
+    video_fps,
+)
 from ..io.writers import VideoWriter, check_not_input, write_image
 from .infer import DERAIN_HEAVY_RAIN_LEVELS, QUALITY_MODEL, Derainer
 
@@ -115,30 +123,16 @@ def derain_path(
 def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tuple:
     """A folder's images (or one) into ``out`` as PNG: (written, a note or None). A
     folder's unreadable files are skipped and named; a single file's is an error."""
-    unreadable: list[str] = []
-    first = None
-    for k, f in enumerate(files):  # a bad input fails before any output exists
-        try:
-            first = k, read_raw(f)
-            break
-        except ClearlaneError:
-            if src.is_file():
-                raise
-            unreadable.append(f.name)
+    unreadable: list[str] | None = None if src.is_file() else []
+    images = readable_images(files, read_raw, unreadable)
+    first = next(images, None)  # a bad input fails before any output exists
     if first is None:
         raise ClearlaneError(f"{src}: none of its {len(files)} images is readable")
     out.mkdir(parents=True, exist_ok=True)  # and a bad output before the network runs
     bar = progress(len(files), src.name) if progress else None
     n = 0
     try:
-        for k, (f, name) in enumerate(zip(files, output_names(files))):
-            if k < first[0]:
-                continue
-            try:
-                img = first[1] if k == first[0] else read_raw(f)
-            except ClearlaneError:
-                unreadable.append(f.name)
-                continue
+        for f, name, img in itertools.chain([first], images):
             check_not_input(out / f"{name}.png", f)
             write_image(out / f"{name}.png", net(img))
             n += 1
@@ -151,8 +145,9 @@ def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tu
     if any(f.suffix.lower() != ".png" for f in files):
         notes.append("written as PNG (lossless, the input's depth kept)")
     if unreadable:
-        more = " ..." if len(unreadable) > 3 else ""
-        notes.append(f"{len(unreadable)} unreadable skipped: {', '.join(unreadable[:3])}{more}")
+        names = [u.split(": ")[0] for u in unreadable]  # the reasons are read_raw's one
+        more = " ..." if len(names) > 3 else ""
+        notes.append(f"{len(names)} unreadable skipped: {', '.join(names[:3])}{more}")
     return n, "; ".join(notes) or None
 
 

@@ -175,6 +175,21 @@ def output_names(files: list[Path]) -> list[str]:
     return [f.stem if stems[f.stem] == 1 else f"{f.stem}_{f.suffix[1:].lower()}" for f in files]
 
 
+def readable_images(files: list[Path], read, unreadable: list[str] | None):
+    """(file, output name, image) for each of ``files`` that ``read`` can read; with
+    ``unreadable`` a list, the others are skipped and named there (``"name: why"``),
+    otherwise the first one raises."""
+    for f, name in zip(files, output_names(files)):
+        try:
+            image = read(f)
+        except ClearlaneError as e:
+            if unreadable is None:
+                raise
+            unreadable.append(f"{f.name}: {str(e).removeprefix(f'{f}: ')}")
+            continue
+        yield f, name, image
+
+
 def read_raw(path: str | Path) -> np.ndarray:
     """Read an image keeping its depth and channels (grey, BGR, BGRA; 8 or 16 bit)."""
     p = Path(path)
@@ -452,17 +467,8 @@ def iter_frames(
         yield from LogReader(p, topic=topic)
     elif p.is_dir():
         files = folder_images(p)
-        i = 0
-        for f, name in zip(files, output_names(files)):
-            try:
-                image = read_image(f)
-            except ClearlaneError as e:
-                if unreadable is None:
-                    raise
-                unreadable.append(f"{f.name}: {str(e).removeprefix(f'{f}: ')}")
-                continue
+        for i, (_, name, image) in enumerate(readable_images(files, read_image, unreadable)):
             yield Frame(i, image, name)
-            i += 1
     elif is_video(p):
         yield from VideoReader(p)
     elif p.suffix.lower() in IMAGE_SUFFIXES:
