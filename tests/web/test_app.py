@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from pathlib import Path
 
 import pytest
 
@@ -231,6 +232,14 @@ def test_a_robot_log_upload_is_read_as_a_log_not_as_a_video(client, runs_root, t
     assert (folder / "input.mcap").is_file() and not list(folder.glob("probe*"))
 
 
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a zombie has ended)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def test_stopping_the_queue_ends_a_running_job_and_says_so(tmp_path):
     import shutil
 
@@ -250,8 +259,10 @@ def test_stopping_the_queue_ends_a_running_job_and_says_so(tmp_path):
     assert procs and all(p.is_alive() for p in procs)
     t0 = time.time()
     q.close()
-    for p in procs:
-        p.join(timeout=10)
-    assert time.time() - t0 < 10 and not any(p.is_alive() for p in procs)
+    # Not p.join()/is_alive(): the pool's own thread reaps its workers at the same time,
+    # and a join that loses that race returns at once and says "alive" (ECHILD).
+    while any(_alive(p.pid) for p in procs) and time.time() - t0 < 10:
+        time.sleep(0.05)
+    assert not any(_alive(p.pid) for p in procs)
     state = read_state(folder)
     assert state["status"] == "failed" and "stopped" in state["error"]

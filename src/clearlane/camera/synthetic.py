@@ -192,13 +192,14 @@ def _render(road: SyntheticRoad, frame: int, seed: int) -> np.ndarray:
     res_x, res_y = 0.02, 0.05  # metres per texture pixel across and along
     x0, x1, y0, y1 = -14.0, 14.0, 2.0, 160.0
     tw, th = int((x1 - x0) / res_x), int((y1 - y0) / res_y)
-    tex = np.empty((th, tw, 3), np.uint8)
     noise = rng.normal(95, 7, (th // 8, tw // 8)).clip(0, 255).astype(np.uint8)
-    tex[:] = cv2.resize(noise, (tw, th))[..., None]
+    # cv2 fills, not numpy broadcasts onto the colour axis: these two steps took 80 of a
+    # frame's 90 ms that way, the same pixels
+    tex = cv2.merge([cv2.resize(noise, (tw, th))] * 3)
     edge = 1.5 * lane_width_m + 0.8
     col = lambda x: int(round((x - x0) / res_x))  # noqa: E731
-    tex[:, : col(-edge)] = (60, 120, 70)  # verges
-    tex[:, col(edge) :] = (60, 120, 70)
+    cv2.rectangle(tex, (0, 0), (col(-edge) - 1, th - 1), (60, 120, 70), -1)  # verges
+    cv2.rectangle(tex, (col(edge), 0), (tw - 1, th - 1), (60, 120, 70), -1)
     ys = y1 - np.arange(th) * res_y  # texture row -> metres ahead
     travelled = 1.5 * frame
     half = int(round(0.075 / res_x))
