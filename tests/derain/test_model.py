@@ -171,6 +171,43 @@ def test_onnx_export_matches_torch(tmp_path):
     assert net.meta["parameters"] == count_parameters(model)
 
 
+def test_a_space_to_depth_export_matches_torch_and_stays_in_onnxruntimes_conv_layout(tmp_path):
+    """pixel_(un)shuffle exports as one-hot (transposed) convolutions, the squeeze as
+    GlobalAveragePool, and stage 1 reads O itself: the same numbers, none of the reshape,
+    transpose or reduce ops that took a tenth of the fast model's time, and the weights
+    still load back by name (a warm start from the .onnx)."""
+    onnx = pytest.importorskip("onnx")
+    from clearlane.derain.export import export_onnx, load_onnx_weights
+    from clearlane.derain.infer import Derainer
+
+    torch.manual_seed(4)
+    model = create_model("rrbc_fast_s2", channels=8)
+    for p in model.decode.parameters():
+        torch.nn.init.normal_(p, std=0.05)
+    path = export_onnx(model, tmp_path / "m.onnx", variant="rrbc_fast_s2", meta={})
+    ops = {n.op_type for n in onnx.load(str(path)).graph.node}
+    assert not ops & {"Transpose", "Reshape", "ReduceMean", "DepthToSpace", "ConstantOfShape"}
+    assert {"ConvTranspose", "GlobalAveragePool"} <= ops
+    x = np.random.default_rng(1).random((36, 50, 3), dtype=np.float32)
+    with torch.no_grad():
+        ref = model(torch.from_numpy(x.transpose(2, 0, 1)[None].copy()))[0].clamp(0, 1)
+    ours = Derainer(path).session.run(None, {"rainy": x.transpose(2, 0, 1)[None].copy()})[0]
+    assert np.abs(ours - ref.numpy()).max() < 1e-4
+    again = load_onnx_weights(create_model("rrbc_fast_s2", channels=8), path)
+    for a, b in zip(model.state_dict().values(), again.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_space_to_depth_weights_move_pixels_as_pixel_unshuffle_orders_them():
+    from clearlane.derain.model import _one_hot_blocks
+
+    x = torch.rand(2, 3, 8, 10)
+    w = _one_hot_blocks(3, 2, x)
+    unshuffled = torch.nn.functional.conv2d(x, w, stride=2)
+    assert torch.equal(unshuffled, torch.nn.functional.pixel_unshuffle(x, 2))
+    assert torch.equal(torch.nn.functional.conv_transpose2d(unshuffled, w, stride=2), x)
+
+
 def test_checkpoint_round_trip(tmp_path):
     from clearlane.derain.export import load_checkpoint, save_checkpoint
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -57,7 +58,14 @@ class SqueezeExcite(nn.Module):
         self.fc2 = nn.Conv2d(hidden, channels, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        w = torch.sigmoid(self.fc2(F.relu(self.fc1(x.mean(dim=(2, 3), keepdim=True)))))
+        # the same mean; exported as GlobalAveragePool, which onnxruntime runs in its
+        # blocked conv layout (ReduceMean made it reorder every layer's output)
+        pooled = (
+            F.adaptive_avg_pool2d(x, 1)
+            if torch.onnx.is_in_onnx_export()
+            else x.mean(dim=(2, 3), keepdim=True)
+        )
+        w = torch.sigmoid(self.fc2(F.relu(self.fc1(pooled))))
         return x * w
 
 
@@ -206,17 +214,51 @@ class RRBC(nn.Module):
     def forward(self, rainy: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         states: list = [None] * len(self.layers)
         s = self.s2d
-        o = F.pixel_unshuffle(rainy, s) if s > 1 else rainy
-        rain = torch.zeros_like(o)
+        o = space_to_depth(rainy, s, channels=3) if s > 1 else rainy
+        rain = None  # R_0 = 0
         rains = []
         for _ in range(self.stages):
-            x = o - rain  # O_m = O - R_{m-1} (Eq. 9), unshuffled pixels being the same pixels
+            # O_m = O - R_{m-1} (Eq. 9), unshuffled pixels being the same pixels
+            x = o if rain is None else o - rain
             for n, (layer, se) in enumerate(zip(self.layers, self.se)):
                 h, states[n] = layer(x, states[n])
                 x = se(h)
             rain = self.decode(x)
-            rains.append(F.pixel_shuffle(rain, s) if s > 1 else rain)
+            rains.append(depth_to_space(rain, s, channels=3) if s > 1 else rain)
         return rainy - rains[-1], rains
+
+
+def space_to_depth(x: torch.Tensor, s: int, *, channels: int) -> torch.Tensor:
+    """``F.pixel_unshuffle(x, s)`` of ``x`` (N, C, H, W), C = ``channels`` (an int, not
+    read from ``x``: a traced size would trace the weights' construction too): (N, C s^2,
+    H/s, W/s), channel
+    ``c s^2 + i s + j`` holding pixel ``(i, j)`` of each s x s block.
+
+    In an ONNX export it is the same as a stride-s convolution with one-hot weights:
+    pixel_unshuffle exports as reshapes around a 6-D transpose, which onnxruntime runs
+    outside its blocked conv layout (about a tenth of the fast model's time at 640x360)."""
+    if not torch.onnx.is_in_onnx_export():
+        return F.pixel_unshuffle(x, s)
+    return F.conv2d(x, _one_hot_blocks(channels, s, x), stride=s)
+
+
+def depth_to_space(x: torch.Tensor, s: int, *, channels: int) -> torch.Tensor:
+    """``F.pixel_shuffle(x, s)`` of ``x`` (N, C s^2, H, W) into ``channels`` = C, the
+    inverse of :func:`space_to_depth` (exported as the transposed one-hot convolution)."""
+    if not torch.onnx.is_in_onnx_export():
+        return F.pixel_shuffle(x, s)
+    return F.conv_transpose2d(x, _one_hot_blocks(channels, s, x), stride=s)
+
+
+def _one_hot_blocks(channels: int, s: int, like: torch.Tensor) -> torch.Tensor:
+    """(C s^2, C, s, s) weights: output channel ``c s^2 + i s + j`` reads pixel (i, j) of
+    channel c's block, as pixel_unshuffle orders them. Products with exact zeros and ones:
+    the convolution moves values, it does not round them."""
+    w = np.zeros((channels, s, s, channels, s, s), np.float32)
+    for c, i, j in np.ndindex(channels, s, s):
+        w[c, i, j, c, i, j] = 1.0
+    # built in numpy: a constant to the tracer, one initializer in the graph
+    return torch.from_numpy(w.reshape(channels * s * s, channels, s, s)).to(like)
 
 
 def stagewise_loss(
