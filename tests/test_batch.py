@@ -75,6 +75,9 @@ def test_inputs_are_folders_globs_and_manifests(tmp_path):
     assert expand_inputs([str(tmp_path / "list.txt")]) == [str(x), str(y)]
     (tmp_path / "list.csv").write_text("car,path\n7,a/sub/y.MOV\n")
     assert expand_inputs([str(tmp_path / "list.csv")]) == [str(y)]
+    # as Windows PowerShell's `>` writes it: UTF-16 with a byte-order mark, CRLF
+    (tmp_path / "ps.txt").write_bytes("a/x.mp4\r\na/sub/y.MOV\r\n".encode("utf-16"))
+    assert expand_inputs([str(tmp_path / "ps.txt")]) == [str(x), str(y)]
     for bad, why in [
         (tmp_path / "nope.mp4", "no such file"),
         (f"{a}/*.avi", "matches nothing"),
@@ -203,6 +206,9 @@ def test_batch_cli_exit_code_and_interrupt(tmp_path, sample_frames):
     )
     assert r.returncode == 1, r.stderr
     assert "failed: broken" in r.stdout and "complete from an earlier run" in r.stderr
+    said = [ln for ln in r.stderr.splitlines() if ln.startswith("failed: ")]
+    broken = f"{inputs / 'broken.mp4'}: "
+    assert len(said) == 1 and said[0].count(broken) == 1, said  # not "path: path: why"
     fleet = json.loads((out / "fleet_summary.json").read_text())
     assert fleet["done"] + fleet["skipped"] == 3 and fleet["skipped"] >= 1
     assert fleet["failed"] == 1

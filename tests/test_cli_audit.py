@@ -676,3 +676,30 @@ def test_a_bad_label_line_is_named_by_its_line_in_the_file(tmp_path):
     path.write_text("[\n" + good + ",\n oops]\n")
     with pytest.raises(ClearlaneError, match="line 3 column"):
         read_labels(path)
+
+
+def test_text_inputs_saved_as_utf_16_are_read_and_binary_ones_refused(tmp_path, samples):
+    """A profile and a label file that Windows PowerShell wrote (UTF-16 with a byte-order
+    mark) are read; an image given where text goes is one line, not a traceback."""
+    from importlib import resources
+
+    profile = (resources.files("clearlane") / "data" / "profiles" / "udacity.json").read_text()
+    (tmp_path / "u16.json").write_bytes(profile.encode("utf-16"))
+    res = run(
+        "detect",
+        str(samples / "udacity_clip.mp4"),
+        "--camera",
+        str(tmp_path / "u16.json"),
+        "-o",
+        str(tmp_path / "o"),
+        "--no-video",
+        "--max-frames",
+        "3",
+    )
+    assert res.returncode == 0, res.stderr
+    image = samples / "frames" / sorted(p.name for p in (samples / "frames").iterdir())[0]
+    res = run("detect", str(image), "--camera", str(image), "-o", str(tmp_path / "o2"))
+    assert_one_line_error(res, "not a text file")
+    res = run("eval", "lanes", "--gt", str(image), "--root", str(tmp_path))
+    assert_one_line_error(res, "not a text file")
+    assert not (tmp_path / "o2").exists()

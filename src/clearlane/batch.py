@@ -31,6 +31,7 @@ from pathlib import Path
 from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
+from .io.text import decode_text
 from .io.writers import write_text
 from .runner import RunOptions, check_options, folder_lock, run_clip
 
@@ -194,8 +195,8 @@ def _expand_one(item: str) -> list[str]:
 
 
 def _manifest_entries(fs, path: str, *, csv: bool) -> list[str]:
-    with fs.open(path, "r", encoding="utf-8") as fh:
-        text = fh.read()
+    with fs.open(path, "rb") as fh:
+        text = decode_text(fh.read(), source=path)
     lines = [ln.strip() for ln in text.splitlines()]
     lines = [ln for ln in lines if ln and not ln.startswith("#")]
     if not csv:
@@ -695,7 +696,9 @@ def _run_on_dask(
                 )
             results[job.name] = r
             if r.status == "failed":
-                clips_bar.write(f"failed: {job.source}: {r.error}", file=sys.stderr)
+                # most errors name their file themselves: once is enough
+                said = r.error if str(r.error).startswith(str(job.source)) else None
+                clips_bar.write(f"failed: {said or f'{job.source}: {r.error}'}", file=sys.stderr)
             clips_bar.update(1)
     except KeyboardInterrupt:
         clips_bar.write("interrupted: cancelling the clips in flight")

@@ -12,6 +12,7 @@ import numpy as np
 
 from .errors import ClearlaneError
 from .io.sources import read_image
+from .io.text import read_text
 from .lanes.export import lanes_to_rows
 from .metrics.image import psnr
 from .metrics.tusimple import LaneScore, ego_lane_indices, mean_score, score_frame
@@ -62,7 +63,7 @@ def read_labels(path: str | Path) -> list[dict]:
     p = Path(path)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such label file")
-    text = p.read_text(encoding="utf-8-sig")  # a byte-order mark, as some editors write
+    text = read_text(p)  # a byte-order mark too, as some editors write
 
     def bad(e: json.JSONDecodeError, line: int) -> ClearlaneError:
         return ClearlaneError(

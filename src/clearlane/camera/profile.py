@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from ..errors import ClearlaneError
+from ..io.text import read_text
 from ..types import LANE_WIDTH_M
 from .calibration import Calibration, distort_normalized, undistort_pixels
 from .view import BirdsEyeView, apply_homography, metric_aspect
@@ -200,7 +201,7 @@ class CameraProfile:
                     f"{p}: no such camera profile; use one of {', '.join(BUNDLED)} or a JSON "
                     "file written by 'clearlane calibrate'"
                 )
-            text, source = p.read_text(), str(p)
+            text, source = read_text(p), str(p)
         try:
             d = json.loads(text)
         except json.JSONDecodeError as e:
