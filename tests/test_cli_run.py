@@ -67,6 +67,39 @@ def test_run_on_rainy_clip_writes_side_by_side_jsonl_and_report(samples, tmp_pat
     assert summary["derained_frames"] >= 55 and "derain" in summary["stage_ms"]
 
 
+def test_rain_that_sets_in_after_the_first_frame_is_derained_when_the_set_up_saw_it(
+    samples, tmp_path
+):
+    """14 dry frames, then heavy rain. The first frame scores dry; the view's set-up,
+    sampling the whole clip, saw the rain, so ``auto`` scores every 24th frame, not every
+    240th (which never came in a 60-frame clip: nothing was derained)."""
+    from clearlane.io.sources import iter_frames
+    from clearlane.rain.model import synthesize
+    from clearlane.runner import RAIN_SEEN_EVERY, RunOptions, run_clip
+
+    path = tmp_path / "onset.mp4"
+    c = av.open(str(path), "w", format="mp4")
+    s = c.add_stream("libx264", rate=25)
+    s.width, s.height, s.pix_fmt = 640, 360, "yuv420p"
+    for k, f in enumerate(iter_frames(samples / "udacity_clip.mp4")):
+        img = f.image if k < 14 else synthesize(f.image, "heavy", seed=k).rainy
+        for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    logged = []
+    summary = run_clip(
+        path, tmp_path / "o", RunOptions(video=False), log=logged.append, progress=None
+    )
+    records = read_jsonl(tmp_path / "o" / "lanes.jsonl")
+    scored = [r["frame"] for r in records if r["rain_score"] is not None]
+    assert scored[:2] == [0, RAIN_SEEN_EVERY] and not records[0]["derained"]
+    assert all(r["derained"] for r in records[RAIN_SEEN_EVERY:])
+    assert summary["derained_frames"] == len(records) - RAIN_SEEN_EVERY
+    assert any("rain seen while setting up" in m for m in logged)
+
+
 def test_run_auto_on_clean_images_derains_nothing(samples, tmp_path):
     out = tmp_path / "o"
     res = run("run", str(samples / "frames"), "-o", str(out))

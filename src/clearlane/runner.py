@@ -254,6 +254,11 @@ def cameras_for(
     return out
 
 
+#: ``auto``'s scoring cadence, in frames, on a clip whose set-up saw rain (one score costs
+#: 14-18 ms at 1280x720; every 24th frame is under 1 ms a frame)
+RAIN_SEEN_EVERY = 24
+
+
 def pipeline_for(
     options: RunOptions,
     camera,
@@ -261,10 +266,16 @@ def pipeline_for(
     track: bool,
     cameras: dict | None = None,
     no_view: dict | None = None,
+    rain_seen: bool = False,
 ) -> LanePipeline:
     """The :class:`LanePipeline` ``options`` ask for, on ``camera`` (and ``cameras``, a
     profile per image size where they mix, and ``no_view``, the sizes none could be set up
-    for; see :class:`LanePipeline`)."""
+    for; see :class:`LanePipeline`).
+
+    ``rain_seen``: the view's set-up found rain in some of the frames it sampled through
+    the clip. ``auto`` then scores every :data:`RAIN_SEEN_EVERY`-th frame instead of the
+    default every 240th, so rain that sets in after the first frame is derained within a
+    second, not ten (or never, in a clip shorter than that)."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
     except ValueError as e:  # the range lives with the config
@@ -282,7 +293,11 @@ def pipeline_for(
         device=options.device,
         derain_region=options.region,
         derain_scale=options.scale,
-        rain_every=options.rain_every,
+        rain_every=(
+            min(options.rain_every, RAIN_SEEN_EVERY)
+            if rain_seen and options.rain_every == RunOptions.rain_every
+            else options.rain_every
+        ),
         rain_flicker=options.rain_flicker,
         derain_heavy_pass=options.heavy_pass,
         cameras=dict(cameras or {}),
@@ -352,7 +367,15 @@ def run_clip(
             images = first_seconds(reader) if reader and options.camera == "auto" else None
             camera, estimate = camera_for(options, input, images=images, log=log)
         others = {size: e.profile for size, e in views.items()}
-        pipe = pipeline_for(options, camera, track=track, cameras=others, no_view=unviewed)
+        rain_seen = any(e is not None and e.derained_frames for e in (estimate, *views.values()))
+        pipe = pipeline_for(
+            options, camera, track=track, cameras=others, no_view=unviewed, rain_seen=rain_seen
+        )
+        if rain_seen and pipe.rain_gate is not None and log is not None and track:
+            log(
+                "rain seen while setting up: the rain score runs every "
+                f"{pipe.rain_gate.every} frames"
+            )
         return run_to_outputs(
             input,
             output,
