@@ -157,6 +157,12 @@ def test_calibrate_cli_on_udacity_boards(tmp_path, shared_data):
     assert "skipped" in res.stderr and "RMS" in res.stdout
     prof = json.loads((tmp_path / "cam.json").read_text())
     assert prof["calibration"]["rms_px"] < 1.5
+    # no road points: the view is a guessed mounting, and the user is told how to check it
+    res = run(
+        "calibrate", str(shared_data / "udacity" / "camera_cal"), "-o", str(tmp_path / "g.json")
+    )
+    assert res.returncode == 0, res.stderr
+    assert "assumes the camera 2 deg down" in res.stderr and "clearlane view" in res.stderr
 
 
 @pytest.fixture

@@ -104,6 +104,9 @@ def test_plausibility_of_lane_widths():
     # a camera.json of an earlier auto run was given: not "give a profile", it was one
     (w,) = plausibility_warnings([4.52] * 10, "auto")
     assert "camera.json given" in w and "--camera auto" in w and "--focal-px" not in w
+    # calibrated here, the view guessed: the camera is likely right, the pitch is not
+    (w,) = plausibility_warnings([5.34] * 10, "cam", assumed_view=True)
+    assert "assumed pitch" in w and "--road-points" in w and "another camera" not in w
 
 
 def test_the_udacity_profile_on_the_p1_camera_is_called_implausible(shared_data, tmp_path):

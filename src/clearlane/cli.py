@@ -151,6 +151,14 @@ def calibrate(
         f"dist {np.round(cal.dist_coeffs, 4).tolist()}"
     )
     typer.echo(f"wrote {output}")
+    if not road_points:
+        typer.echo(
+            f"note: the bird's-eye view assumes the camera {pitch_deg:g} deg down, "
+            f"{yaw_deg:g} deg right, {height_m:g} m up; a wrong pitch makes lanes too wide or "
+            f"narrow. Check it with 'clearlane view {output} --frame FRAME.jpg', or give "
+            "--road-points",
+            err=True,
+        )
 
 
 @app.command()
@@ -685,7 +693,11 @@ def eval_lanes(
     if twice:
         _err(f"warning: {len(twice)} images labelled more than once, each label scored: {twice[0]}")
     for w in plausibility_warnings(
-        res.widths_m, camera, auto=camera == "auto", lane_width_m=lane_width
+        res.widths_m,
+        camera,
+        auto=camera == "auto",
+        lane_width_m=lane_width,
+        assumed_view=pipe.camera.notes.get("view") == "extrinsics",
     ):
         _err(f"warning: {w}")
     typer.echo(f"\n{s['frames']} frames  lanes found {100 * s['found_rate']:.0f} %")

@@ -623,6 +623,7 @@ def run_to_outputs(
                         stats.widths,
                         pipe.camera.name,
                         auto=camera_estimate is not None,
+                        assumed_view=pipe.camera.notes.get("view") == "extrinsics",
                         lane_width_m=camera_estimate.target_lane_width_m
                         if camera_estimate is not None
                         else (pipe.camera.notes or {}).get("lane_width_m"),
@@ -842,6 +843,7 @@ def plausibility_warnings(
     *,
     auto: bool = False,
     lane_width_m: float | None = None,
+    assumed_view: bool = False,
 ) -> list[str]:
     """A warning when the lanes a profile gives cannot be right (median width outside
     :data:`PLAUSIBLE_WIDTH_M`): the profile is for another camera or mounting. A view set
@@ -864,6 +866,12 @@ def plausibility_warnings(
         hint = (
             "the camera.json given was set up from other footage and may be for another "
             "camera: try --camera auto"
+        )
+    elif assumed_view:  # the camera may well be this one; its view is a guess
+        hint = (
+            f"camera profile '{camera}' has its view from an assumed pitch, yaw and height "
+            "(calibrated without --road-points): give calibrate --road-points (check them "
+            "with 'clearlane view'), or try --camera auto"
         )
     else:
         hint = f"camera profile '{camera}' may be for another camera: try --camera auto"
