@@ -387,3 +387,19 @@ def test_headings_are_each_lines_least_squares_slope_on_the_road():
             else:
                 assert got == pytest.approx(np.polyfit(xy[:, 1], xy[:, 0], 1)[0], abs=1e-9)
     assert auto._headings([], k, 0.03, 0.01, 1.5)[0].size == 0
+
+
+def test_portrait_video_assumes_the_field_of_view_across_its_long_side():
+    """A phone held upright: its camera's 60 degrees span the frame's height. Rendered so,
+    the assumed focal length is the camera's, and pitch and height come back."""
+    focal = 320 / math.tan(math.radians(30))  # 60 degrees across 640 rows
+    frames = frames_of(3.0, 0.0, focal, 1.5, 0, size=(360, 640))
+    est = estimate_camera(frames)
+    assert est.focal_px == pytest.approx(focal)
+    assert "ASSUMED 60 deg field of view across the height" in est.focal_source
+    assert est.pitch_deg == pytest.approx(3.0, abs=0.5)
+    assert est.height_m == pytest.approx(1.5, rel=0.1)
+    # a given field of view is horizontal, as its name says
+    assert estimate_camera(frames, hfov_deg=60.0).focal_px == pytest.approx(
+        180 / math.tan(math.radians(30))
+    )

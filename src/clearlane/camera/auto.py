@@ -12,8 +12,9 @@ most of the geometry the bird's-eye view needs (chapter Sect. 3.2.1, Eq. 20-22):
    centre, no roll): ``pitch = atan((c_y - v_y) / f)``, ``yaw = atan((c_x - v_x) cos(pitch)
    / f)``, the inverse of the road direction's projection ``K R (0, 1, 0)``.
 3. **Focal length**: given (``focal_px``, or ``hfov_deg``), else an assumed typical
-   dashcam field of view of 60 degrees. Only the along-road scale (so curvature) depends
-   on it; lane positions, offsets and widths do not, to first order.
+   dashcam field of view of 60 degrees across the frame's long side. Only the along-road
+   scale (so curvature) depends on it; lane positions, offsets and widths do not, to
+   first order.
 4. **Hood**: rows at the bottom that do not change between frames are the car's bonnet;
    the view stops above them.
 5. **Parallel lines.** With that view the detector runs on the sample frames; the pitch is
@@ -504,8 +505,18 @@ def estimate_camera(
         f, source = float(focal_px), "given"
     else:
         fov = hfov_deg if hfov_deg is not None else DEFAULT_HFOV_DEG
-        f = (w / 2) / math.tan(math.radians(fov) / 2)
-        source = f"{'given' if hfov_deg is not None else 'ASSUMED'} {fov:g} deg field of view"
+        # A typical camera's field of view spans its sensor's long side: in portrait video
+        # (a phone held upright) that is the height. Across the width it gave a phone clip
+        # half its focal length, and curves a sixth of their radius. A given --hfov-deg is
+        # horizontal, as it says.
+        across = max(w, h) if hfov_deg is None else w
+        f = (across / 2) / math.tan(math.radians(fov) / 2)
+        source = (
+            f"given {fov:g} deg field of view"
+            if hfov_deg is not None
+            else f"ASSUMED {fov:g} deg field of view"
+            + (" across the height (portrait)" if h > w else "")
+        )
     cx, cy = (w - 1) / 2, (h - 1) / 2
 
     # 1. vanishing point, above a first guess of the bonnet (none)
