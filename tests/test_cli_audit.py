@@ -498,6 +498,8 @@ def test_train_options_are_checked_before_anything_is_written(tmp_path, frame, a
         (["--pattern", "2x2"], "at least 3x3"),
         (["--square-size", "0"], "--square-size 0"),
         (["--square-size", "nan"], "--square-size nan"),
+        (["--bev-size", "10x"], "e.g. 480x480"),  # a size's example, not a chessboard's
+        (["--pattern", "9"], "e.g. 9x6"),
     ],
 )
 def test_calibrate_options_are_checked(tmp_path, frame, args, needle):

@@ -36,11 +36,11 @@ eval_app = typer.Typer(help="Score clearlane against labelled data.", no_args_is
 app.add_typer(eval_app, name="eval")
 
 
-def _parse_pair(text: str, what: str, cast=int) -> tuple:
+def _parse_pair(text: str, what: str, *, example: str, cast=int) -> tuple:
     try:
         a, b = (cast(v) for v in text.lower().replace(",", "x").split("x"))
     except ValueError:
-        raise ClearlaneError(f"{what} '{text}': expected AxB, e.g. 9x6") from None
+        raise ClearlaneError(f"{what} '{text}': expected AxB, e.g. {example}") from None
     if a <= 0 or b <= 0:
         raise ClearlaneError(f"{what} '{text}': both numbers must be positive")
     return a, b
@@ -105,8 +105,8 @@ def calibrate(
     The view is taken from --road-points when given (recommended), else from the camera's
     pitch, yaw and height (Eq. 20-22) over a road patch 11 m wide and 6-36 m ahead.
     """
-    cols_rows = _parse_pair(pattern, "--pattern")
-    size = _parse_pair(bev_size, "--bev-size")
+    cols_rows = _parse_pair(pattern, "--pattern", example="9x6")
+    size = _parse_pair(bev_size, "--bev-size", example="480x480")
     files = list_images(images)
     if not files:
         raise ClearlaneError("no images found in the given paths")
@@ -204,7 +204,7 @@ def view(
             _parse_points(road_points),
             name=prof.name,
             lane_width_m=lane_width,
-            size_px=_parse_pair(bev_size, "--bev-size"),
+            size_px=_parse_pair(bev_size, "--bev-size", example="480x480"),
             hood_row_px=prof.hood_row_px,  # new road points move the view, not the bonnet
         )
     if not image_out:
