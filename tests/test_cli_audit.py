@@ -513,6 +513,8 @@ def test_serve_refuses_a_bad_or_busy_port(tmp_path):
 
     res = run("serve", str(tmp_path), "--port", "99999")
     assert_one_line_error(res, "--port 99999")
+    res = run("serve", str(tmp_path), "--max-upload-mb", "-1")
+    assert_one_line_error(res, "--max-upload-mb -1")
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()

@@ -469,3 +469,6 @@ def test_new_road_points_keep_the_bonnet_the_set_up_saw(tmp_path):
     res = run("view", str(cam), "--road-points", "204,719 583,460 700,460 1120,719", "-o", str(out))
     assert res.returncode == 0, res.stderr
     assert CameraProfile.load(out).hood_row_px == 668
+    # new points with an image name and no frame: the .json is what was meant
+    res = run("view", str(cam), "--road-points", "204,719 583,460 700,460 1120,719", "-o", "n.png")
+    assert_one_line_error(res, "needs --frame", "write a .json")

@@ -194,7 +194,10 @@ def view(
     if not image_out and output.suffix.lower() != ".json":
         raise ClearlaneError(f"{output}: write a .json profile or a .png/.jpg preview")
     if image_out and frame is None:
-        raise ClearlaneError("a preview needs --frame F.jpg (a frame of this camera)")
+        raise ClearlaneError(
+            f"{output}: a preview needs --frame F.jpg (a frame of this camera)"
+            + ("; to save the view the road points set, write a .json" if road_points else "")
+        )
     if not image_out and road_points is None:
         raise ClearlaneError("writing a profile needs --road-points (or -o preview.png --frame)")
     check_not_input(output, *(p for p in (frame, Path(profile)) if p is not None))

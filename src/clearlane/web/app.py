@@ -442,6 +442,8 @@ def serve(
 
     if not 1 <= port <= 65535:
         raise ClearlaneError(f"--port {port}: give a port from 1 to 65535")
+    if not 0 < max_upload_mb < float("inf"):  # NaN fails too
+        raise ClearlaneError(f"--max-upload-mb {max_upload_mb:g}: give a size above 0 MB")
     try:
         info = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
         with socket.socket(info[0], socket.SOCK_STREAM) as probe:
