@@ -519,6 +519,7 @@ def batch(
         bool, typer.Option("--video/--no-video", help="Write each clip's annotated video.")
     ] = True,
     topic: TopicOpt = None,
+    max_frames: MaxFramesOpt = None,
 ) -> None:
     """`run` over many clips in parallel on Dask: OUT/<clip>/ per clip, OUT/fleet.parquet (a
     row per frame), fleet_summary.json and fleet.html. Run it again to resume: complete
