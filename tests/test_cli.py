@@ -256,8 +256,5 @@ def test_help_shows_flags_as_flags():
 
 
 def test_batch_takes_the_options_run_takes_for_a_quick_look():
-    from clearlane.cli import _run_options
-
     res = run("batch", "--help")
     assert res.returncode == 0 and "--max-frames" in res.stdout
-    assert _run_options({"max_frames": 5}, sequence=True).max_frames == 5

@@ -92,12 +92,18 @@ def test_rain_that_sets_in_after_the_first_frame_is_derained_when_the_set_up_saw
     summary = run_clip(
         path, tmp_path / "o", RunOptions(video=False), log=logged.append, progress=None
     )
+    assert summary["derain_ran_frames"] == summary["frames"] - RAIN_SEEN_EVERY
     records = read_jsonl(tmp_path / "o" / "lanes.jsonl")
     scored = [r["frame"] for r in records if r["rain_score"] is not None]
-    assert scored[:2] == [0, RAIN_SEEN_EVERY] and not records[0]["derained"]
-    assert all(r["derained"] for r in records[RAIN_SEEN_EVERY:])
-    assert summary["derained_frames"] == len(records) - RAIN_SEEN_EVERY
+    assert scored[:2] == [0, RAIN_SEEN_EVERY] and not records[0]["derain_ran"]
+    # ran on each (``derained`` says whether the derained frame's lanes won)
+    assert all(r["derain_ran"] for r in records[RAIN_SEEN_EVERY:])
+    assert not any(r["derain_ran"] for r in records[:RAIN_SEEN_EVERY])
     assert any("rain seen while setting up" in m for m in logged)
+    # a cadence the user gives is kept, rain seen or not
+    run_clip(path, tmp_path / "o2", RunOptions(video=False, rain_every=240), progress=None)
+    records = read_jsonl(tmp_path / "o2" / "lanes.jsonl")
+    assert [r["frame"] for r in records if r["rain_score"] is not None] == [0]
 
 
 def test_run_auto_on_clean_images_derains_nothing(samples, tmp_path):

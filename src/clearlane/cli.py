@@ -260,7 +260,10 @@ FocalOpt = Annotated[
 ]
 HfovOpt = Annotated[
     float | None,
-    typer.Option(help="--camera auto: the horizontal field of view, degrees (default 60)."),
+    typer.Option(
+        help="--camera auto: the horizontal field of view, degrees (default: 60 across the "
+        "frame's long side, so across the height of portrait video)."
+    ),
 ]
 LaneWidthOpt = Annotated[
     float,
@@ -344,7 +347,12 @@ ScaleOpt = Annotated[
     float, typer.Option(help="Run the derainer at this fraction of the camera's resolution.")
 ]
 RainEveryOpt = Annotated[
-    int, typer.Option(help="--derain auto on video: score the rain every N frames.")
+    int | None,
+    typer.Option(
+        help="--derain auto on video: score the rain every N frames (default 240, or 24 "
+        "when the view's set-up saw rain in the clip).",
+        show_default=False,
+    ),
 ]
 FlickerOpt = Annotated[
     bool,
@@ -701,7 +709,7 @@ def eval_lanes(
         camera,
         auto=camera == "auto",
         lane_width_m=lane_width,
-        assumed_view=pipe.camera.notes.get("view") == "extrinsics",
+        assumed_view=(pipe.camera.notes or {}).get("view") == "extrinsics",
     ):
         _err(f"warning: {w}")
     typer.echo(f"\n{s['frames']} frames  lanes found {100 * s['found_rate']:.0f} %")

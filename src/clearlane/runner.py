@@ -105,7 +105,9 @@ class RunOptions:
         device: where the network runs (``auto``, ``cpu``, ``cuda``).
         region, scale, rain_every, rain_flicker, heavy_pass: as
             :class:`~clearlane.pipeline.LanePipeline`'s ``derain_region``, ``derain_scale``,
-            ``rain_every``, ``rain_flicker`` and ``derain_heavy_pass``.
+            ``rain_every``, ``rain_flicker`` and ``derain_heavy_pass``; ``rain_every``
+            None is the pipeline's default, or :data:`RAIN_SEEN_EVERY` on a clip whose
+            set-up saw rain (see :func:`pipeline_for`).
         camera: ``auto`` (the view from the footage), a bundled profile or a profile file.
         focal_px, hfov_deg, lane_width_m: what ``auto`` may be told.
         lines_beyond: lines to find beyond each ego line (progressive method; see
@@ -127,7 +129,7 @@ class RunOptions:
     device: str = "auto"
     region: str = _PIPE["derain_region"]
     scale: float = _PIPE["derain_scale"]
-    rain_every: int = _PIPE["rain_every"]
+    rain_every: int | None = None
     rain_flicker: bool = _PIPE["rain_flicker"]
     heavy_pass: bool | None = _PIPE["derain_heavy_pass"]
     camera: str = "auto"
@@ -275,7 +277,8 @@ def pipeline_for(
     ``rain_seen``: the view's set-up found rain in some of the frames it sampled through
     the clip. ``auto`` then scores every :data:`RAIN_SEEN_EVERY`-th frame instead of the
     default every 240th, so rain that sets in after the first frame is derained within a
-    second, not ten (or never, in a clip shorter than that)."""
+    second, not ten (or never, in a clip shorter than that). A ``rain_every`` the options
+    give is kept either way."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
     except ValueError as e:  # the range lives with the config
@@ -294,9 +297,11 @@ def pipeline_for(
         derain_region=options.region,
         derain_scale=options.scale,
         rain_every=(
-            min(options.rain_every, RAIN_SEEN_EVERY)
-            if rain_seen and options.rain_every == RunOptions.rain_every
-            else options.rain_every
+            options.rain_every
+            if options.rain_every is not None
+            else RAIN_SEEN_EVERY
+            if rain_seen
+            else _PIPE["rain_every"]
         ),
         rain_flicker=options.rain_flicker,
         derain_heavy_pass=options.heavy_pass,
@@ -371,7 +376,13 @@ def run_clip(
         pipe = pipeline_for(
             options, camera, track=track, cameras=others, no_view=unviewed, rain_seen=rain_seen
         )
-        if rain_seen and pipe.rain_gate is not None and log is not None and track:
+        if (
+            rain_seen
+            and pipe.rain_gate is not None
+            and log is not None
+            and options.rain_every is None
+            and (track or is_video(input))
+        ):
             log(
                 "rain seen while setting up: the rain score runs every "
                 f"{pipe.rain_gate.every} frames"
@@ -623,7 +634,7 @@ def run_to_outputs(
                         stats.widths,
                         pipe.camera.name,
                         auto=camera_estimate is not None,
-                        assumed_view=pipe.camera.notes.get("view") == "extrinsics",
+                        assumed_view=(pipe.camera.notes or {}).get("view") == "extrinsics",
                         lane_width_m=camera_estimate.target_lane_width_m
                         if camera_estimate is not None
                         else (pipe.camera.notes or {}).get("lane_width_m"),

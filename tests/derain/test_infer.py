@@ -280,3 +280,16 @@ def test_the_flip_average_is_mirror_symmetric_and_averages_the_two_passes(sample
     got = psnr(both(rainy), clean, y_channel=True)
     assert got > psnr(rainy, clean, y_channel=True) + 0.5
     assert got > psnr(one(rainy), clean, y_channel=True) - 0.1
+
+
+def test_metadata_saved_as_utf_16_is_read_and_a_binary_one_refused(tmp_path):
+    import shutil
+
+    src = bundled_models()["rrbc_fast"]
+    shutil.copy(src, tmp_path / "m.onnx")
+    text = src.with_suffix(".json").read_text()
+    (tmp_path / "m.json").write_bytes(text.encode("utf-16"))
+    assert Derainer(tmp_path / "m.onnx").meta == json.loads(text)
+    (tmp_path / "m.json").write_bytes(b"\x89PNG\r\n\x1a\n")
+    with pytest.raises(ClearlaneError, match="not a text file"):
+        Derainer(tmp_path / "m.onnx")

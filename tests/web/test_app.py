@@ -240,6 +240,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 def test_stopping_the_queue_ends_a_running_job_and_says_so(tmp_path):
     import shutil
 

@@ -482,8 +482,8 @@ def estimate_camera(
     Args:
         frames: (H, W, 3) uint8 BGR frames of one camera, all one size; a dozen spread
             through a clip is plenty.
-        focal_px: the focal length if known; else from ``hfov_deg`` (not both); else 60
-            degrees.
+        focal_px: the focal length if known; else from ``hfov_deg`` (horizontal; not both);
+            else 60 degrees across the frame's long side.
         lane_width_m: the lane width the metric scale is set from.
         rain_seen: some frames were rainy (and derained): the check for a camera mounted
             high, which rain residue misleads, is skipped.

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..errors import ClearlaneError
+from ..io.text import read_text
 
 #: The model ``run`` and ``--derain auto`` use unless told otherwise. Chosen on
 #: our own frames alone (session 14, ``rain_lanes.py --sets udacity`` at full and 0.4
@@ -123,7 +124,7 @@ class Derainer:
         self.path = resolve_model(model)
         meta_path = self.path.with_suffix(".json")
         try:
-            self.meta = json.loads(meta_path.read_text())
+            self.meta = json.loads(read_text(meta_path))
         except FileNotFoundError:
             raise ClearlaneError(
                 f"{self.path}: its metadata {meta_path.name} is not beside it; models come "

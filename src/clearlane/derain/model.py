@@ -253,7 +253,8 @@ def depth_to_space(x: torch.Tensor, s: int, *, channels: int) -> torch.Tensor:
 def _one_hot_blocks(channels: int, s: int, like: torch.Tensor) -> torch.Tensor:
     """(C s^2, C, s, s) weights: output channel ``c s^2 + i s + j`` reads pixel (i, j) of
     channel c's block, as pixel_unshuffle orders them. Products with exact zeros and ones:
-    the convolution moves values, it does not round them."""
+    on finite inputs the float32 convolution moves values, it does not round them (an inf
+    or NaN would spread through its block, 0 * inf being NaN)."""
     w = np.zeros((channels, s, s, channels, s, s), np.float32)
     for c, i, j in np.ndindex(channels, s, s):
         w[c, i, j, c, i, j] = 1.0

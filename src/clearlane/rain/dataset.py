@@ -7,6 +7,7 @@ arrays; the training code wraps this class.
 
 from __future__ import annotations
 
+import io
 import itertools
 from collections.abc import Sequence
 from dataclasses import replace
@@ -18,6 +19,7 @@ import numpy as np
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import VideoReader, is_video, read_image
+from ..io.text import read_text
 from .looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
 from .model import PRESETS, RainParams, synthesize
 
@@ -79,8 +81,8 @@ def training_sources(sources: Sequence[str | Path]) -> list[dict]:
         entry: dict = {"path": str(p)}
         manifest = p / "MANIFEST.tsv" if p.is_dir() else None
         if manifest is not None and manifest.is_file():
-            with open(manifest, newline="") as fh:
-                rows = list(csv.DictReader(fh, delimiter="\t"))
+            text = read_text(manifest)  # not the locale's encoding; a BOM too
+            rows = list(csv.DictReader(io.StringIO(text, newline=""), delimiter="\t"))
             entry["images"] = len(rows)
             entry["licences"] = dict(Counter(r.get("licence", "unstated") for r in rows))
         else:
