@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from clearlane.derain.config import TrainConfig
 from clearlane.derain.infer import Derainer
-from clearlane.derain.train import split_frames, validation_pairs
+from clearlane.derain.train import held_out_indices, split_frames, validation_pairs
 from clearlane.rain.dataset import load_clean_frames
 
 
@@ -42,13 +43,34 @@ def main() -> None:
         action="store_true",
         help="also score each model averaged with its mirrored pass (as clearlane derain)",
     )
+    ap.add_argument(
+        "--held-out-by",
+        type=Path,
+        nargs="+",
+        default=[],
+        help="other runs (same data): keep only the frames each of them held out too, so "
+        "that no model compared trained on them (runs of other seeds hold out others)",
+    )
+    ap.add_argument("--items", type=int, help="crops to draw (default: the run's val_items)")
     ap.add_argument("-o", "--output", type=Path)
     args = ap.parse_args()
     config = TrainConfig(**{**json.loads((args.run / "config.json").read_text())})
+    if args.items:
+        config = replace(config, val_items=args.items)
     frames = load_clean_frames(
         config.data, video_stride=config.video_stride, max_frames=config.max_frames
     )
     _, held_out = split_frames(config, frames)
+    if args.held_out_by:
+        keep = set(held_out_indices(config, len(frames)).tolist())
+        for other in args.held_out_by:
+            cfg = TrainConfig(**json.loads((other / "config.json").read_text()))
+            if cfg.data != config.data or cfg.max_frames != config.max_frames:
+                raise SystemExit(f"{other}: trained on other data than {args.run}")
+            keep &= set(held_out_indices(cfg, len(frames)).tolist())
+        if not keep:
+            raise SystemExit("no frame is held out by every run given")
+        held_out = [frames[i] for i in held_out_indices(config, len(frames)) if i in keep]
     nets = {m: Derainer(m, threads=args.threads, device="cpu") for m in args.models}
     if args.flip_average:
         nets.update(

@@ -40,10 +40,22 @@ def _psnr(a: torch.Tensor, b: torch.Tensor) -> float:
 def split_frames(config: TrainConfig, frames: list) -> tuple[list, list]:
     """(training, held-out) frames: the first ``val_fraction`` of a permutation seeded by
     ``config.seed`` hold out (folders load in name order, so a tail would hold out one
-    source only). Runs of one seed and data hold out the same frames."""
-    n_val = max(1, int(round(len(frames) * config.val_fraction)))
-    split = np.random.default_rng(config.seed).permutation(len(frames))
-    return [frames[i] for i in split[n_val:]], [frames[i] for i in split[:n_val]]
+    source only). Runs of one seed and data hold out the same frames; runs of two seeds
+    hold out different ones, so each trains on most of the other's (see
+    :func:`held_out_indices`)."""
+    order, n_val = _split_order(config, len(frames))
+    return [frames[i] for i in order[n_val:]], [frames[i] for i in order[:n_val]]
+
+
+def held_out_indices(config: TrainConfig, count: int) -> np.ndarray:
+    """Indices of the frames (of ``count``, as loaded) the run holds out, in its order."""
+    order, n_val = _split_order(config, count)
+    return order[:n_val]
+
+
+def _split_order(config: TrainConfig, count: int) -> tuple[np.ndarray, int]:
+    n_val = max(1, int(round(count * config.val_fraction)))
+    return np.random.default_rng(config.seed).permutation(count), n_val
 
 
 def look_mix(config: TrainConfig) -> LookMix | None:
