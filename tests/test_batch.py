@@ -75,6 +75,8 @@ def test_inputs_are_folders_globs_and_manifests(tmp_path):
     assert expand_inputs([str(tmp_path / "list.txt")]) == [str(x), str(y)]
     (tmp_path / "list.csv").write_text("car,path\n7,a/sub/y.MOV\n")
     assert expand_inputs([str(tmp_path / "list.csv")]) == [str(y)]
+    (tmp_path / "videos.csv").write_text("Video,note\na/sub/y.MOV,rain\n")  # not "path"
+    assert expand_inputs([str(tmp_path / "videos.csv")]) == [str(y)]
     # as Windows PowerShell's `>` writes it: UTF-16 with a byte-order mark, CRLF
     (tmp_path / "ps.txt").write_bytes("a/x.mp4\r\na/sub/y.MOV\r\n".encode("utf-16"))
     assert expand_inputs([str(tmp_path / "ps.txt")]) == [str(x), str(y)]
@@ -83,6 +85,7 @@ def test_inputs_are_folders_globs_and_manifests(tmp_path):
         (f"{a}/*.avi", "matches nothing"),
         (a / "frames" / "1.jpg", "not a video"),
         (tmp_path / "empty", "names no video"),
+        ("nosuch://host/a.mp4", "Protocol not known"),  # one line, not fsspec's traceback
     ]:
         if str(bad).endswith("empty"):
             Path(bad).mkdir()

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
+from clearlane.errors import ClearlaneError
 from test_cli import assert_one_line_error, run
 
 
@@ -165,6 +166,23 @@ def test_eval_derain_empty_folder(tmp_path):
         run("eval", "derain", "--pred", str(tmp_path / "a"), "--gt", str(tmp_path / "b")),
         "holds no images",
     )
+
+
+def test_eval_derain_says_how_pairs_failed_to_form(tmp_path):
+    """A set's root (its images in subfolders), names that never match (Rain100H's
+    rain-001 / norain-001), and one name twice (001.jpg and 001.png: which to score?)."""
+    from clearlane.evaluate import pair_images
+
+    img = np.zeros((8, 8, 3), np.uint8)
+    for rel in ("set/rainy/rain-001.png", "set/clean/norain-001.png", "p/001.png", "p/001.jpg"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(tmp_path / rel), img)
+    with pytest.raises(ClearlaneError, match=r"no images; its subfolders clean/, rainy/ do"):
+        pair_images(tmp_path / "set", tmp_path / "set" / "clean")
+    with pytest.raises(ClearlaneError, match=r"first: 'rain-001' and 'norain-001'"):
+        pair_images(tmp_path / "set" / "rainy", tmp_path / "set" / "clean")
+    with pytest.raises(ClearlaneError, match=r"two images named '001' \(001.jpg, 001.png\)"):
+        pair_images(tmp_path / "p", tmp_path / "set" / "clean")
 
 
 def test_eval_derain_on_rain12_reproduces_the_input_figure(shared_data, tmp_path):

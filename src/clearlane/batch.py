@@ -105,10 +105,23 @@ class BatchResult:
 
 
 def _fs(url: str):
-    """(filesystem, path) of an input; plain paths are local."""
+    """(filesystem, path) of an input; plain paths are local.
+
+    Raises:
+        ClearlaneError: a URL scheme whose fsspec filesystem needs packages not installed
+            (http(s) needs aiohttp and requests, s3 s3fs, ...), named in one line.
+    """
     import fsspec
 
-    return fsspec.core.url_to_fs(url)
+    try:
+        return fsspec.core.url_to_fs(url)
+    except ImportError as e:
+        # fsspec's message names the packages ("HTTPFileSystem requires "requests" and
+        # "aiohttp" to be installed"); one line of it, without the traceback
+        why = " ".join(str(e).split()) or type(e).__name__
+        raise ClearlaneError(f"{url}: cannot read this kind of URL here ({why})") from None
+    except ValueError as e:  # an unknown protocol
+        raise ClearlaneError(f"{url}: {e}") from None
 
 
 def _is_url(s: str) -> bool:
@@ -194,6 +207,10 @@ def _expand_one(item: str) -> list[str]:
     )
 
 
+#: a CSV manifest's column of clips, by its header (the first found); none: the first column
+PATH_COLUMNS = ("path", "file", "video", "clip", "source", "url")
+
+
 def _manifest_entries(fs, path: str, *, csv: bool) -> list[str]:
     with fs.open(path, "rb") as fh:
         text = decode_text(fh.read(), source=path)
@@ -207,8 +224,9 @@ def _manifest_entries(fs, path: str, *, csv: bool) -> list[str]:
     if not rows:
         return []
     header = [h.strip().lower() for h in rows[0]]
-    if "path" in header:
-        col = header.index("path")
+    named = [h for h in PATH_COLUMNS if h in header]
+    if named:
+        col = header.index(named[0])
         rows = rows[1:]
     else:
         col = 0  # no header: the first column holds the paths

@@ -334,7 +334,6 @@ def pair_images(
 ) -> tuple[list[tuple[Path, Path]], list[str]]:
     """Files of two folders paired by name stem (``1.png`` with ``1.jpg``), or two image
     files as one pair."""
-    from .camera.calibration import list_images
 
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
     if pred_dir.is_file() and gt_dir.is_file():
@@ -342,21 +341,44 @@ def pair_images(
     for d in (pred_dir, gt_dir):
         if not d.is_dir():
             raise ClearlaneError(f"{d}: not a folder (give two folders, or two image files)")
-    preds = {p.stem: p for p in list_images(pred_dir)}
-    gts = {p.stem: p for p in list_images(gt_dir)}
-    if not preds:
-        raise ClearlaneError(f"{pred_dir}: folder holds no images")
-    if not gts:
-        raise ClearlaneError(f"{gt_dir}: folder holds no images")
+    preds, gts = _by_stem(pred_dir), _by_stem(gt_dir)
 
     def key(s: str):
         return (0, int(s), s) if s.isdigit() else (1, 0, s)
 
     common = sorted(set(preds) & set(gts), key=key)
     if not common:
-        raise ClearlaneError(f"no file names in common between {pred_dir} and {gt_dir}")
+        a, b = min(preds, key=key), min(gts, key=key)
+        raise ClearlaneError(
+            f"no file names in common between {pred_dir} and {gt_dir} (first: '{a}' and "
+            f"'{b}'): images pair by name without the extension; rename one side to match"
+        )
     missing = sorted(set(preds) ^ set(gts), key=key)
     return [(preds[k], gts[k]) for k in common], [f"{k}: only in one folder" for k in missing]
+
+
+def _by_stem(folder: Path) -> dict[str, Path]:
+    """A folder's images by name without extension.
+
+    Raises:
+        ClearlaneError: no images (naming the subfolders that hold some), or two images of
+            one name (``001.jpg`` and ``001.png``: which to score is not ours to guess).
+    """
+    from .camera.calibration import list_images
+
+    out: dict[str, Path] = {}
+    for p in list_images(folder):
+        if p.stem in out:
+            raise ClearlaneError(
+                f"{folder}: two images named '{p.stem}' ({out[p.stem].name}, {p.name}): "
+                "keep one, images pair by name without the extension"
+            )
+        out[p.stem] = p
+    if not out:
+        subs = sorted(d.name for d in folder.iterdir() if d.is_dir() and list_images(d))
+        hint = f"; its subfolders {', '.join(s + '/' for s in subs[:4])} do" if subs else ""
+        raise ClearlaneError(f"{folder}: folder holds no images{hint}")
+    return out
 
 
 def evaluate_derain(
