@@ -137,7 +137,7 @@ def test_eval_derain_strict_refuses_an_unpaired_image_and_scores_one_pair_of_fil
         "2 images have no partner",
     )
     one = run("eval", "derain", "--pred", str(pred / "0.png"), "--gt", str(gt / "0.png"))
-    assert one.returncode == 0 and "(1 pairs, 0 skipped)" in one.stdout
+    assert one.returncode == 0 and "(1 pair, 0 skipped)" in one.stdout
 
 
 def test_eval_derain_crops_mse_as_psnr_and_notes_a_grey_prediction(tmp_path):
@@ -173,7 +173,7 @@ def test_eval_derain_says_how_pairs_failed_to_form(tmp_path):
     rain-001 / norain-001), and one name twice (001.jpg and 001.png: which to score?)."""
     from clearlane.evaluate import pair_images
 
-    img = np.zeros((8, 8, 3), np.uint8)
+    img = np.zeros((32, 32, 3), np.uint8)
     for rel in ("set/rainy/rain-001.png", "set/clean/norain-001.png", "p/001.png", "p/001.jpg"):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(tmp_path / rel), img)
@@ -183,6 +183,16 @@ def test_eval_derain_says_how_pairs_failed_to_form(tmp_path):
         pair_images(tmp_path / "set" / "rainy", tmp_path / "set" / "clean")
     with pytest.raises(ClearlaneError, match=r"two images named '001' \(001.jpg, 001.png\)"):
         pair_images(tmp_path / "p", tmp_path / "set" / "clean")
+    res = run(
+        "eval",
+        "derain",
+        "--pred",
+        str(tmp_path / "set" / "clean"),
+        "--gt",
+        str(tmp_path / "set" / "clean"),
+    )
+    assert res.returncode == 0 and "are the same" in res.stdout + res.stderr
+    assert "(1 pair, 0 skipped)" in res.stdout
 
 
 def test_eval_derain_on_rain12_reproduces_the_input_figure(shared_data, tmp_path):

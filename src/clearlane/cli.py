@@ -864,7 +864,7 @@ def eval_derain(
     m = res.mean
     typer.echo(
         f"{'mean':<12} {m['psnr']:>10.2f} {m['ssim']:>10.4f} {m['mse']:>10.2f}   "
-        f"({len(res.rows)} pairs, {len(res.skipped)} skipped)"
+        f"({len(res.rows)} pair{'s' * (len(res.rows) != 1)}, {len(res.skipped)} skipped)"
     )
     if csv:
         check_not_input(csv, pred, gt)

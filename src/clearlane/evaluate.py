@@ -412,6 +412,8 @@ def evaluate_derain(
             "the pairs alone"
         )
     rows, notes = [], []
+    if Path(pred_dir).resolve() == Path(gt_dir).resolve():
+        notes.append("--pred and --gt are the same: every image is scored against itself")
     it = progress(pairs) if progress else pairs
     for p, g in it:
         a, b = read_image(p), read_image(g)
