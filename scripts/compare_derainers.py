@@ -23,7 +23,7 @@ import numpy as np
 
 from clearlane.derain.config import TrainConfig
 from clearlane.derain.infer import Derainer
-from clearlane.derain.train import held_out_indices, split_frames, validation_pairs
+from clearlane.derain.train import held_out_indices, validation_pairs
 from clearlane.rain.dataset import load_clean_frames
 
 
@@ -60,17 +60,16 @@ def main() -> None:
     frames = load_clean_frames(
         config.data, video_stride=config.video_stride, max_frames=config.max_frames
     )
-    _, held_out = split_frames(config, frames)
-    if args.held_out_by:
-        keep = set(held_out_indices(config, len(frames)).tolist())
-        for other in args.held_out_by:
-            cfg = TrainConfig(**json.loads((other / "config.json").read_text()))
-            if cfg.data != config.data or cfg.max_frames != config.max_frames:
-                raise SystemExit(f"{other}: trained on other data than {args.run}")
-            keep &= set(held_out_indices(cfg, len(frames)).tolist())
-        if not keep:
-            raise SystemExit("no frame is held out by every run given")
-        held_out = [frames[i] for i in held_out_indices(config, len(frames)) if i in keep]
+    order = held_out_indices(config, len(frames))  # split_frames' held-out frames
+    keep = set(order.tolist())
+    for other in args.held_out_by:
+        cfg = TrainConfig(**json.loads((other / "config.json").read_text()))
+        if cfg.data != config.data or cfg.max_frames != config.max_frames:
+            raise SystemExit(f"{other}: trained on other data than {args.run}")
+        keep &= set(held_out_indices(cfg, len(frames)).tolist())
+    if not keep:
+        raise SystemExit("no frame is held out by every run given")
+    held_out = [frames[i] for i in order if i in keep]
     nets = {m: Derainer(m, threads=args.threads, device="cpu") for m in args.models}
     if args.flip_average:
         nets.update(

@@ -715,8 +715,9 @@ def _run_on_dask(
             results[job.name] = r
             if r.status == "failed":
                 # most errors name their file themselves: once is enough
-                said = r.error if str(r.error).startswith(str(job.source)) else None
-                clips_bar.write(f"failed: {said or f'{job.source}: {r.error}'}", file=sys.stderr)
+                named = str(r.error).startswith(str(job.source))
+                said = r.error if named else f"{job.source}: {r.error}"
+                clips_bar.write(f"failed: {said}", file=sys.stderr)
             clips_bar.update(1)
     except KeyboardInterrupt:
         clips_bar.write("interrupted: cancelling the clips in flight")

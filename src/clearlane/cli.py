@@ -16,7 +16,7 @@ import typer
 
 from . import __version__
 from .camera.calibration import calibrate_camera, list_images
-from .camera.profile import BUNDLED, CameraProfile, profile_from_road_points
+from .camera.profile import ASSUMED_VIEW, BUNDLED, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView
 from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL, QUALITY_MODEL
@@ -133,7 +133,7 @@ def calibrate(
             cal,
             view,
             {
-                "view": "extrinsics",
+                "view": ASSUMED_VIEW,
                 "pitch_deg": pitch_deg,
                 "yaw_deg": yaw_deg,
                 "height_m": height_m,
@@ -709,7 +709,7 @@ def eval_lanes(
         camera,
         auto=camera == "auto",
         lane_width_m=lane_width,
-        assumed_view=(pipe.camera.notes or {}).get("view") == "extrinsics",
+        assumed_view=pipe.camera.view_assumed,
     ):
         _err(f"warning: {w}")
     typer.echo(f"\n{s['frames']} frames  lanes found {100 * s['found_rate']:.0f} %")

@@ -334,7 +334,6 @@ def pair_images(
 ) -> tuple[list[tuple[Path, Path]], list[str]]:
     """Files of two folders paired by name stem (``1.png`` with ``1.jpg``), or two image
     files as one pair."""
-
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
     if pred_dir.is_file() and gt_dir.is_file():
         return [(pred_dir, gt_dir)], []

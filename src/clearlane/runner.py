@@ -284,6 +284,9 @@ def pipeline_for(
     except ValueError as e:  # the range lives with the config
         raise ClearlaneError(f"--lines-beyond {options.lines_beyond}: {e}") from None
     detector = {"neighbours": beyond} if options.method == "progressive" else {}
+    every = options.rain_every
+    if every is None:
+        every = RAIN_SEEN_EVERY if rain_seen else _PIPE["rain_every"]
     if options.lane_width_m != LANE_WIDTH_M:  # the pair check follows the lanes given
         detector["pair_check"] = PairCheckConfig().for_lane_width(options.lane_width_m)
     return LanePipeline(
@@ -296,13 +299,7 @@ def pipeline_for(
         device=options.device,
         derain_region=options.region,
         derain_scale=options.scale,
-        rain_every=(
-            options.rain_every
-            if options.rain_every is not None
-            else RAIN_SEEN_EVERY
-            if rain_seen
-            else _PIPE["rain_every"]
-        ),
+        rain_every=every,
         rain_flicker=options.rain_flicker,
         derain_heavy_pass=options.heavy_pass,
         cameras=dict(cameras or {}),
@@ -634,7 +631,7 @@ def run_to_outputs(
                         stats.widths,
                         pipe.camera.name,
                         auto=camera_estimate is not None,
-                        assumed_view=(pipe.camera.notes or {}).get("view") == "extrinsics",
+                        assumed_view=pipe.camera.view_assumed,
                         lane_width_m=camera_estimate.target_lane_width_m
                         if camera_estimate is not None
                         else (pipe.camera.notes or {}).get("lane_width_m"),

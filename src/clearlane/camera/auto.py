@@ -509,14 +509,11 @@ def estimate_camera(
         # (a phone held upright) that is the height. Across the width it gave a phone clip
         # half its focal length, and curves a sixth of their radius. A given --hfov-deg is
         # horizontal, as it says.
-        across = max(w, h) if hfov_deg is None else w
-        f = (across / 2) / math.tan(math.radians(fov) / 2)
-        source = (
-            f"given {fov:g} deg field of view"
-            if hfov_deg is not None
-            else f"ASSUMED {fov:g} deg field of view"
-            + (" across the height (portrait)" if h > w else "")
-        )
+        given = hfov_deg is not None
+        f = ((w if given else max(w, h)) / 2) / math.tan(math.radians(fov) / 2)
+        source = f"{'given' if given else 'ASSUMED'} {fov:g} deg field of view"
+        if not given and h > w:
+            source += " across the height (portrait)"
     cx, cy = (w - 1) / 2, (h - 1) / 2
 
     # 1. vanishing point, above a first guess of the bonnet (none)

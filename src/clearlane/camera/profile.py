@@ -23,6 +23,9 @@ BUNDLED = ("udacity", "tusimple")
 #: The name :func:`clearlane.camera.auto.estimate_camera` gives the profiles it sets up
 #: (and so a ``camera.json`` it wrote, when given back with ``--camera``).
 AUTO_NAME = "auto"
+#: ``notes["view"]`` of a profile whose view comes from an assumed pitch, yaw and height
+#: (``clearlane calibrate`` without ``--road-points``), not from the road
+ASSUMED_VIEW = "extrinsics"
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,12 @@ class CameraProfile:
     @property
     def image_size(self) -> tuple[int, int]:
         return self.calibration.image_size
+
+    @property
+    def view_assumed(self) -> bool:
+        """Whether the view comes from an assumed mounting (:data:`ASSUMED_VIEW`): the
+        camera may be right and its pitch wrong."""
+        return (self.notes or {}).get("view") == ASSUMED_VIEW
 
     def for_image_size(
         self,

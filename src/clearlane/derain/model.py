@@ -231,8 +231,7 @@ class RRBC(nn.Module):
 def space_to_depth(x: torch.Tensor, s: int, *, channels: int) -> torch.Tensor:
     """``F.pixel_unshuffle(x, s)`` of ``x`` (N, C, H, W), C = ``channels`` (an int, not
     read from ``x``: a traced size would trace the weights' construction too): (N, C s^2,
-    H/s, W/s), channel
-    ``c s^2 + i s + j`` holding pixel ``(i, j)`` of each s x s block.
+    H/s, W/s), channel ``c s^2 + i s + j`` holding pixel ``(i, j)`` of each s x s block.
 
     In an ONNX export it is the same as a stride-s convolution with one-hot weights:
     pixel_unshuffle exports as reshapes around a 6-D transpose, which onnxruntime runs
