@@ -8,7 +8,13 @@ decoder, x264 and onnxruntime all taking both cores, spend their time switching.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable, Iterable
+from typing import TypeVar
+
 _LIMIT: int | None = None
+_T = TypeVar("_T")
+_R = TypeVar("_R")
 
 
 def set_threads(n: int | None) -> None:
@@ -32,3 +38,17 @@ def set_threads(n: int | None) -> None:
 def thread_limit() -> int | None:
     """The cap :func:`set_threads` set, or None."""
     return _LIMIT
+
+
+def thread_map(fn: Callable[[_T], _R], items: Iterable[_T]) -> list[_R]:
+    """``[fn(x) for x in items]``, in order, on up to :func:`thread_limit` threads (all
+    cores when unset): for work per frame that spends its time inside OpenCV and NumPy,
+    which release the GIL. Plain calls on one thread, or for one item."""
+    items = list(items)
+    workers = min(thread_limit() or os.cpu_count() or 1, len(items))
+    if workers <= 1:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(workers, thread_name_prefix="clearlane-map") as pool:
+        return list(pool.map(fn, items))

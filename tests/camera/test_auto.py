@@ -272,6 +272,33 @@ def test_an_all_keyframe_clip_is_sampled_across_its_length(tmp_path):
     assert levels[0] < 10 and levels[-1] > 240 and len(set(levels)) >= 10
 
 
+def test_a_long_gop_clip_keeps_its_keyframes_and_tops_up_from_its_start(tmp_path):
+    # three keyframes in 240 frames: the other nine samples come from the first seconds,
+    # one frame in six, so only 54 frames are decoded there
+    import av
+
+    from clearlane.camera.auto import sample_frames
+
+    path = tmp_path / "long_gop.mp4"
+    with av.open(str(path), "w") as c:
+        # lossless, and no keyframes at scene cuts: each frame's grey level is its index
+        opts = {"g": "100", "keyint_min": "100", "sc_threshold": "0", "qp": "0"}
+        s = c.add_stream("libx264", rate=25, options=opts)
+        s.width, s.height, s.pix_fmt = 96, 64, "yuv420p"
+        for i in range(240):
+            img = np.full((64, 96, 3), i, np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    # (the grey level is the index to a level or two: the YUV round trip)
+    got = [round(float(f[32, 48].mean())) for f in sample_frames(path, n=12)]
+    assert len(got) == 12
+    keys, head = got[: 12 - 9], got[12 - 9 :]
+    assert sorted(keys) == keys and keys[-1] >= 150  # the keyframes, through the clip
+    assert max(head) < 6 * 9 + 4 and len(set(head)) == 9  # 72 frames before
+
+
 def test_by_size_groups_indices_most_common_size_first():
     from clearlane.camera.auto import by_size
 

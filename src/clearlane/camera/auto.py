@@ -35,11 +35,13 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import cv2
 import numpy as np
 
 from ..errors import ClearlaneError
+from ..threads import thread_map
 from ..types import LANE_WIDTH_M
 from .calibration import Calibration
 from .profile import AUTO_NAME, CameraProfile
@@ -522,12 +524,13 @@ def estimate_camera(
         cap = max(60, 2 * int(np.median([len(s) for s in segs])))
         return np.vstack([s[:cap] for s in segs])
 
-    pooled = pool([line_segments(fr) for fr in frames])
+    # per frame, and mostly inside OpenCV: spread over the cores (a third of the set-up)
+    pooled = pool(thread_map(line_segments, frames))
     ahead = f * math.tan(math.radians(MAX_YAW_DEG))
     vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     hood = hood_row(frames, horizon_row=float(vp[1]))
     if hood is not None:  # vote again without the bonnet's edges
-        pooled = pool([line_segments(fr, bottom_px=hood) for fr in frames])
+        pooled = pool(thread_map(partial(line_segments, bottom_px=hood), frames))
         vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     pitch = math.atan((cy - vp[1]) / f)
     yaw = math.atan((cx - vp[0]) * math.cos(pitch) / f)
@@ -539,12 +542,9 @@ def estimate_camera(
     def detect(p, y, height):
         prof = _profile((w, h), f, p, y, height, hood, lane_width_m=lane_width_m, name=name)
         det = ProgressiveDetector(prof, pair_check=lenient, neighbours=NeighbourConfig(count=0))
-        found = []
-        for fr in frames:
-            lanes = describe(det(fr), det.mapper)
-            if lanes.found and lanes.width_m:
-                found.append(lanes)
-        return prof, found
+        # the detector keeps no state between frames without a prior
+        every = thread_map(lambda fr: describe(det(fr), det.mapper), frames)
+        return prof, [ln for ln in every if ln.found and ln.width_m]
 
     height = GUESS_HEIGHT_M
     prof, found = detect(pitch, yaw, height)
@@ -773,12 +773,12 @@ def first_seconds(reader, n: int = 12, *, frames: int = 72) -> list[np.ndarray]:
     return [planes_to_bgr(first[i]) for i in evenly(len(first), n)]
 
 
-def _first_seconds(source, n: int) -> list[np.ndarray]:
+def _first_seconds(source, n: int, frames: int = 72) -> list[np.ndarray]:
     from ..io.sources import VideoReader
 
     reader = VideoReader(source)
     try:
-        return first_seconds(reader, n)
+        return first_seconds(reader, n, frames=frames)
     finally:
         reader.close()
 
@@ -850,9 +850,11 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
     out = [planes_to_bgr(keys[i]) for i in idx] if keys else []
     if len(out) < min(n, 6):
         # few keyframes (a long GOP): decoding to spread-out frames would decode the whole
-        # clip, so take the first seconds as well, where the car has moved a few lengths
-        out = out + _first_seconds(p, n)
-        out = [out[i] for i in evenly(len(out), n)]
+        # clip, so the rest come from the first seconds, where the car moves a few lengths.
+        # One frame in 6 (a quarter second at 24 fps): decoding is a third of such a
+        # clip's set-up, and 72 frames for every missing one decoded frames never used.
+        missing = n - len(out)
+        out = out + _first_seconds(p, missing, frames=6 * missing)
     return out
 
 
