@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import cv2
 import numpy as np
@@ -157,6 +158,44 @@ def test_eval_derain_crops_mse_as_psnr_and_notes_a_grey_prediction(tmp_path):
     cropped = evaluate_derain(tmp_path / "p", tmp_path / "g", crop_border=4)
     assert whole.rows[0]["mse"] > 0 and cropped.rows[0]["mse"] == 0
     assert cropped.notes == ["b.png: a grey image scored against a colour one"]
+
+
+def test_eval_derain_trims_a_pair_a_few_pixels_apart_to_its_common_region(tmp_path):
+    # a network that needs a multiple of 8 px returns 40x32 for a 42x35 ground truth
+    from clearlane.evaluate import evaluate_derain
+
+    rng = np.random.default_rng(2)
+    for d in ("p", "g"):
+        (tmp_path / d).mkdir()
+    clean = rng.integers(0, 256, (35, 42, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "g" / "a.png"), clean)
+    cv2.imwrite(str(tmp_path / "p" / "a.png"), clean[:32, :40])
+    assert_one_line_error(
+        run("eval", "derain", "--pred", str(tmp_path / "p"), "--gt", str(tmp_path / "g")),
+        "--trim 3 scores it",
+    )
+    res = evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=3)
+    assert math.isinf(res.rows[0]["psnr"]) and res.rows[0]["mse"] == 0 and not res.skipped
+    assert "scored on the common 40x32 at the top left" in res.notes[0]
+    shifted = clean.copy()
+    shifted[:32, :40] = clean[1:33, 1:41]  # the common region must be the top left one
+    cv2.imwrite(str(tmp_path / "p" / "a.png"), shifted[:32, :40])
+    assert evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=3).rows[0]["mse"] > 0
+    with pytest.raises(ClearlaneError, match="--trim 3"):  # 3 px apart: not within 2
+        evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=2)
+    assert_one_line_error(
+        run(
+            "eval",
+            "derain",
+            "--pred",
+            str(tmp_path / "p"),
+            "--gt",
+            str(tmp_path / "g"),
+            "--trim",
+            "-1",
+        ),
+        "--trim -1",
+    )
 
 
 def test_eval_derain_empty_folder(tmp_path):

@@ -833,6 +833,13 @@ def eval_derain(
             "of skipping them."
         ),
     ] = False,
+    trim: Annotated[
+        int,
+        typer.Option(
+            help="Score a pair whose sizes differ by up to this many pixels on its common "
+            "top-left region (models that need a multiple of 4 or 8 px trim their output).",
+        ),
+    ] = 0,
     csv: Annotated[Path | None, typer.Option(help="Write per-image rows as CSV.")] = None,
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write the result as JSON.")
@@ -850,6 +857,7 @@ def eval_derain(
         y_channel=y_channel,
         crop_border=crop_border,
         strict=strict,
+        trim_px=trim,
         progress=lambda it: tqdm(it, desc="pairs", disable=None),
     )
     for msg in res.skipped:
@@ -883,6 +891,7 @@ def eval_derain(
                     {
                         "channel": space,
                         "crop_border": crop_border,
+                        "trim_px": trim,
                         "protocol": res.protocol,
                         "notes": res.notes,
                         "mean": m,

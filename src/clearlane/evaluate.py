@@ -387,6 +387,7 @@ def evaluate_derain(
     y_channel: bool = True,
     crop_border: int = 0,
     strict: bool = False,
+    trim_px: int = 0,
     progress: Callable | None = None,
 ) -> DerainEvalResult:
     """PSNR, SSIM and MSE of every predicted image against its ground truth.
@@ -395,6 +396,10 @@ def evaluate_derain(
         y_channel: score PSNR/SSIM on BT.601 Y as papers do; False scores RGB (Eq. 33-34).
         strict: refuse (raise) on a pair of different sizes, or an image in one folder
             only, instead of skipping it: a mean over part of a benchmark is not its score.
+        trim_px: a pair whose widths and heights differ by at most this many pixels is
+            scored on its common top-left region (a network that needs a multiple of 4 or
+            8 px trims its output's right and bottom edges), with a note; larger
+            differences are skipped (refused under ``strict``) as before.
 
     Raises:
         ClearlaneError: missing or empty folders, nothing in common, or a size mismatch
@@ -404,6 +409,8 @@ def evaluate_derain(
 
     if crop_border < 0:
         raise ClearlaneError(f"--crop-border {crop_border}: give 0 or more pixels")
+    if trim_px < 0:
+        raise ClearlaneError(f"--trim {trim_px}: give 0 or more pixels")
     pairs, skipped = pair_images(pred_dir, gt_dir)
     if strict and skipped:
         raise ClearlaneError(
@@ -421,10 +428,17 @@ def evaluate_derain(
                 f"{p.name}: size {a.shape[1]}x{a.shape[0]} differs from {g} "
                 f"({b.shape[1]}x{b.shape[0]})"
             )
-            if strict:
-                raise ClearlaneError(msg + "; drop --strict to skip such pairs")
-            skipped.append(msg)
-            continue
+            dh, dw = (abs(m - n) for m, n in zip(a.shape[:2], b.shape[:2]))
+            if a.ndim == b.ndim and max(dh, dw) <= trim_px:
+                h, w = (min(m, n) for m, n in zip(a.shape[:2], b.shape[:2]))
+                a, b = a[:h, :w], b[:h, :w]
+                notes.append(msg + f"; scored on the common {w}x{h} at the top left")
+            else:
+                hint = f"; --trim {max(dh, dw)} scores it on the common region"
+                if strict:
+                    raise ClearlaneError(msg + hint + ", or drop --strict to skip such pairs")
+                skipped.append(msg + hint)
+                continue
         h, w = (n - 2 * crop_border for n in a.shape[:2])
         if min(h, w) < 11:  # SSIM's 11x11 window
             msg = (
