@@ -472,3 +472,99 @@ def test_new_road_points_keep_the_bonnet_the_set_up_saw(tmp_path):
     # new points with an image name and no frame: the .json is what was meant
     res = run("view", str(cam), "--road-points", "204,719 583,460 700,460 1120,719", "-o", "n.png")
     assert_one_line_error(res, "needs --frame", "write a .json")
+
+
+def _culane_set(root, n: int = 6):
+    """CULane's layout at half its size: driver folders, a .lines.txt beside each frame
+    (the ego lines every 10 rows, as x y pairs), and a list of the frames from the top."""
+    import cv2
+
+    from synthetic import ego_lines_at_rows
+
+    scene = {"size": (820, 296), "focal_px": 710.0, "pitch_deg": 3.0}
+    clip = root / "driver_00_30frame" / "0001.MP4"
+    clip.mkdir(parents=True)
+    rows = np.arange(295.0, 0.0, -10.0)
+    names, tusimple = [], []
+    for k in range(n):
+        cv2.imwrite(str(clip / f"{k:05d}.jpg"), render_camera_road(frame=k, **scene))
+        lanes = ego_lines_at_rows(rows, **scene)
+        text = [" ".join(f"{x:.2f} {y:.0f}" for x, y in zip(xs, rows) if x >= 0) for xs in lanes]
+        (clip / f"{k:05d}.lines.txt").write_text("\n".join(text) + "\n")
+        names.append(f"/driver_00_30frame/0001.MP4/{k:05d}.jpg")
+        tusimple.append({"raw_file": names[-1][1:], "lanes": lanes, "h_samples": rows.tolist()})
+    (root / "list").mkdir()
+    (root / "list" / "test.txt").write_text("\n".join(names) + "\n")
+    return root / "list" / "test.txt", tusimple
+
+
+def test_eval_lanes_reads_culane_labels_and_scores_the_f_measure(tmp_path):
+    root = tmp_path / "CULane"
+    listing, tusimple = _culane_set(root)
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(listing),
+        "--root",
+        str(root),
+        "--json",
+        str(tmp_path / "c.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    assert "camera auto" in res.stderr  # CULane's camera is not TuSimple's: auto by default
+    assert "CULane F-measure" in res.stdout and "ego_lanes  F1" in res.stdout
+    c = json.loads((tmp_path / "c.json").read_text())
+    ego = c["culane_f1"]["ego_lanes"]
+    assert ego["tp"] + ego["fn"] == 12  # two ego lines labelled in each of 6 frames
+    assert ego["f1"] >= 0.9
+    # the same labels in TuSimple's form, at the same rows: the same TuSimple figures
+    labels = tmp_path / "same.json"
+    labels.write_text("".join(json.dumps(r) + "\n" for r in tusimple))
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(labels),
+        "--root",
+        str(root),
+        "--camera",
+        "auto",
+        "--json",
+        str(tmp_path / "t.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    t = json.loads((tmp_path / "t.json").read_text())
+    assert t["ego_lanes"] == pytest.approx(c["ego_lanes"], abs=1e-3)
+    assert "culane_f1" not in t
+    # a folder of CULane frames works as its list does
+    res = run(
+        "eval",
+        "lanes",
+        "--gt",
+        str(root / "driver_00_30frame"),
+        "--root",
+        str(root),
+        "--json",
+        str(tmp_path / "f.json"),
+    )
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "f.json").read_text())["culane_f1"] == c["culane_f1"]
+
+
+def test_eval_lanes_refuses_broken_culane_labels_in_one_line(tmp_path):
+    root = tmp_path / "CULane"
+    listing, _ = _culane_set(root, n=2)
+    clip = root / "driver_00_30frame" / "0001.MP4"
+    args = ["eval", "lanes", "--gt", str(listing), "--root", str(root)]
+    (clip / "00001.lines.txt").write_text("10 20 30\n")  # an x without its y
+    assert_one_line_error(run(*args), "00001.lines.txt: line 1 is not 'x y x y ...'")
+    (clip / "00001.lines.txt").unlink()
+    assert_one_line_error(run(*args), "00001.lines.txt: no such label file")
+    (tmp_path / "empty").mkdir()
+    assert_one_line_error(
+        run("eval", "lanes", "--gt", str(tmp_path / "empty"), "--root", str(tmp_path)),
+        "no image with a .lines.txt beside it",
+    )
+    listing.write_text("\n")
+    assert_one_line_error(run(*args), "lists no images")

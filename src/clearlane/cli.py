@@ -633,12 +633,25 @@ def _print_summary(s: dict) -> None:
 
 @eval_app.command("lanes")
 def eval_lanes(
-    gt: Annotated[Path, typer.Option(help="TuSimple label file (JSON lines).")],
-    root: Annotated[Path, typer.Option(help="Folder the labels' raw_file paths are under.")],
+    gt: Annotated[
+        Path,
+        typer.Option(
+            help="TuSimple label file (JSON lines), or CULane labels: a list of images "
+            "(list/test.txt, list/test_split/test8_night.txt) or a folder, each image with "
+            "its .lines.txt beside it."
+        ),
+    ],
+    root: Annotated[
+        Path,
+        typer.Option(help="Folder the labels' image paths are under (CULane: the data set's top)."),
+    ],
     camera: Annotated[
-        str,
-        typer.Option(help="Camera profile, or auto: set up from the labelled frames alone."),
-    ] = "tusimple",
+        str | None,
+        typer.Option(
+            help="Camera profile, or auto: set up from the labelled frames alone. "
+            "Default: tusimple for TuSimple labels, auto for CULane's."
+        ),
+    ] = None,
     focal_px: FocalOpt = None,
     hfov_deg: HfovOpt = None,
     lane_width: LaneWidthOpt = LANE_WIDTH_M,
@@ -663,12 +676,15 @@ def eval_lanes(
         int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).", min=0)
     ] = 0,
 ) -> None:
-    """Score lane detection on TuSimple-format labels (accuracy, FP, FN; all and ego lanes),
-    optionally with synthetic rain added and deraining first: one scorer for the pipeline."""
+    """Score lane detection on TuSimple labels (accuracy, FP, FN; all and ego lanes) or
+    CULane labels (the F-measure as well), optionally with synthetic rain added and
+    deraining first: one scorer for the pipeline."""
     from tqdm import tqdm
 
-    from .evaluate import evaluate_lanes, rain_transform
+    from .evaluate import evaluate_lanes, is_culane, rain_transform
 
+    if camera is None:  # CULane's 1640x590 camera is not TuSimple's
+        camera = "auto" if is_culane(gt) else "tusimple"
     options = _run_options(locals(), rain_every=1)
     cameras, views, fallbacks, unviewed = {}, {}, {}, {}
     if camera == "auto":
@@ -722,6 +738,13 @@ def eval_lanes(
         typer.echo(
             f"{key:<10} accuracy {100 * v['accuracy']:.2f} %  FP {v['fp']:.3f}  FN {v['fn']:.3f}"
         )
+    if "culane_f1" in s:
+        typer.echo(s["culane_protocol"])
+        for key, v in s["culane_f1"].items():
+            typer.echo(
+                f"{key:<10} F1 {100 * v['f1']:.2f} %  precision {100 * v['precision']:.2f} %  "
+                f"recall {100 * v['recall']:.2f} %  (TP {v['tp']}, FP {v['fp']}, FN {v['fn']})"
+            )
     if save_pred:
         check_not_input(save_pred, gt)
         save_pred.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""Scoring the pipeline on labelled frames (TuSimple format)."""
+"""Scoring the pipeline on labelled frames (TuSimple or CULane labels) and derained images."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ from .errors import ClearlaneError
 from .io.sources import read_image
 from .io.text import read_text
 from .lanes.export import lanes_to_rows
+from .metrics.culane import LaneCounts, rows_to_points
+from .metrics.culane import score_frame as culane_frame
 from .metrics.image import psnr
 from .metrics.tusimple import LaneScore, ego_lane_indices, mean_score, score_frame
 from .pipeline import LanePipeline
@@ -40,8 +42,14 @@ class LaneEvalResult:
     missing: list[str] = field(default_factory=list)
     implausible: int = 0
     widths_m: list[float] = field(default_factory=list)
+    #: CULane labels: the F-measure's counts over the set, all lanes and ego lanes
+    culane: dict[str, LaneCounts] | None = None
 
     def summary(self) -> dict:
+        extra = {}
+        if self.culane is not None:
+            extra["culane_f1"] = {k: c.to_dict() for k, c in self.culane.items()}
+            extra["culane_protocol"] = CULANE_PROTOCOL
         return {
             "frames": self.frames,
             "missing_images": len(self.missing),
@@ -55,12 +63,31 @@ class LaneEvalResult:
             "ego_lanes": {
                 k: round(getattr(self.ego_lanes, k), 4) for k in ("accuracy", "fp", "fn")
             },
+            **extra,
         }
 
 
-def read_labels(path: str | Path) -> list[dict]:
-    """TuSimple label lines (one JSON object per line, or one JSON list)."""
+#: how the CULane figures were taken, for the console and the JSON
+CULANE_PROTOCOL = (
+    "CULane F-measure: lanes drawn 30 px wide at 1640 px (scaled with the width) as "
+    "polylines through their points (the official tool draws splines), matched one to one "
+    "at IoU > 0.5"
+)
+
+
+def is_culane(path: str | Path) -> bool:
+    """CULane labels: a list of images (``list/test.txt``, ``test_split/test8_night.txt``)
+    or a folder, each image with its ``.lines.txt`` beside it; else TuSimple JSON lines."""
     p = Path(path)
+    return p.is_dir() or p.suffix.lower() == ".txt"
+
+
+def read_labels(path: str | Path, root: str | Path | None = None) -> list[dict]:
+    """TuSimple label lines (one JSON object per line, or one JSON list), or CULane labels
+    (see :func:`read_culane`, which needs ``root``)."""
+    p = Path(path)
+    if is_culane(p):
+        return read_culane(p, Path(root) if root is not None else p)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such label file")
     text = read_text(p)  # a byte-order mark too, as some editors write
@@ -98,6 +125,91 @@ def read_labels(path: str | Path) -> list[dict]:
 
 #: TuSimple frames are labelled with at most five lanes; its accuracy divides by min(4, n).
 MAX_LABEL_LANES = 6
+
+
+def read_culane(path: Path, root: Path) -> list[dict]:
+    """CULane labels as records of :func:`read_labels`' form, with each lane's points kept
+    under ``points`` for the F-measure (:mod:`~clearlane.metrics.culane`).
+
+    ``path`` is a list file (one image path per line, relative to ``root`` or from its top
+    as CULane writes them, ``/driver_37_30frame/...``; words after the path are ignored, as
+    in ``train_gt.txt``), or a folder searched for images with a ``.lines.txt`` beside them.
+    A ``.lines.txt`` holds one lane per line, ``x y x y ...`` in px. ``h_samples`` are the
+    rows the labels name; each lane's x between its ends is interpolated there (-2 outside).
+
+    Raises:
+        ClearlaneError: no list or folder, no images, a missing or malformed ``.lines.txt``.
+    """
+    from .io.sources import IMAGE_SUFFIXES
+
+    if path.is_dir():
+        images = sorted(
+            q
+            for q in path.rglob("*")
+            if q.suffix.lower() in IMAGE_SUFFIXES
+            and not any(part.startswith(".") for part in q.relative_to(path).parts)
+            and culane_label_path(q).is_file()
+        )
+        if not images:
+            raise ClearlaneError(
+                f"{path}: no image with a .lines.txt beside it (CULane labels: 00000.jpg "
+                "and 00000.lines.txt)"
+            )
+        base = root if all(q.is_relative_to(root) for q in images) else path
+        names = [q.relative_to(base).as_posix() for q in images]
+    else:
+        if not path.is_file():
+            raise ClearlaneError(f"{path}: no such label list")
+        words = [ln.split() for ln in read_text(path).splitlines()]
+        names = [w[0] for w in words if w and not w[0].startswith("#")]
+        if not names:
+            raise ClearlaneError(f"{path}: lists no images (CULane: one image path per line)")
+        base = root
+    records = []
+    for name in names:
+        image = frame_path(base, name, where=str(path))
+        label = culane_label_path(image)
+        if not label.is_file():
+            raise ClearlaneError(
+                f"{label}: no such label file (CULane labels lie beside each image, "
+                f"{image.stem}.lines.txt){missing_hint(base, name)}"
+            )
+        lanes = []
+        for number, line in enumerate(read_text(label).splitlines(), 1):
+            try:
+                v = [float(x) for x in line.split()]
+            except ValueError:
+                v = None
+            if v is None or len(v) % 2 or not all(abs(x) < 1e5 for x in v):
+                raise ClearlaneError(f"{label}: line {number} is not 'x y x y ...' pixel pairs")
+            if len(v) >= 4:
+                lanes.append(np.asarray(v).reshape(-1, 2))
+        if len(lanes) > MAX_LABEL_LANES:
+            raise ClearlaneError(f"{label}: {len(lanes)} lanes; CULane labels hold at most 4")
+        rows = np.unique(np.round(np.concatenate([ln[:, 1] for ln in lanes]))) if lanes else []
+        records.append(
+            {
+                "raw_file": name if base == root else str(image),
+                "h_samples": [float(y) for y in rows],
+                "lanes": [_x_at_rows(ln, np.asarray(rows, float)) for ln in lanes],
+                "points": [ln.tolist() for ln in lanes],
+            }
+        )
+    return records
+
+
+def culane_label_path(image: Path) -> Path:
+    """Where CULane keeps an image's labels: ``00000.jpg`` -> ``00000.lines.txt``."""
+    return image.with_name(image.stem + ".lines.txt")
+
+
+def _x_at_rows(points: np.ndarray, rows: np.ndarray) -> list[float]:
+    """A lane's x at ``rows`` (linear between its points), -2 beyond its ends."""
+    order = np.argsort(points[:, 1])
+    y, x = points[order, 1], points[order, 0]
+    xs = np.interp(rows, y, x)
+    inside = (rows >= y[0]) & (rows <= y[-1])
+    return [float(v) if ok else -2.0 for v, ok in zip(xs, inside)]
 
 
 def _check_record(r, where: str) -> None:
@@ -162,7 +274,7 @@ def label_images(
     decoded."""
     from .camera.auto import samples_by_size
 
-    paths = label_paths(labels, Path(root), read_labels(labels))
+    paths = label_paths(labels, Path(root), read_labels(labels, root))
     # the missing ones are scored as misses
     return samples_by_size([q for q in paths if q.is_file()], n=limit)
 
@@ -205,6 +317,8 @@ def evaluate_lanes(
     Args:
         labels: TuSimple label file; ``raw_file`` paths are relative to ``root`` (see
             :func:`frame_path`); an image not found is scored as a frame with no lanes.
+            Or CULane labels (:func:`read_culane`): then ``culane`` holds the F-measure's
+            counts as well, the TuSimple figures being taken at the labels' own rows.
         pipeline: the lane pipeline (its tracker is reset per frame).
         transform: optional ``f(image, index) -> image`` applied before detection (for
             example :func:`rain_transform`), so one scorer measures the whole pipeline.
@@ -212,15 +326,16 @@ def evaluate_lanes(
             detector read (the rainy or derained frame), over the road box it reads.
         progress: optional wrapper around the record iterator (e.g. tqdm).
     """
-    records = read_labels(labels)
     root = Path(root)
     if not root.is_dir():
         raise ClearlaneError(
             f"{root}: no such folder (--root: the folder the labels' raw_file paths are under)"
         )
+    records = read_labels(labels, root)
     paths = label_paths(labels, root, records)
     all_s, ego_s, per_frame, preds, psnrs, missing, widths = [], [], [], [], [], [], []
     found = derained_n = implausible = 0
+    culane = {"all_lanes": LaneCounts(), "ego_lanes": LaneCounts()} if is_culane(labels) else None
     it = progress(records) if progress else records
     for i, (rec, path) in enumerate(zip(it, paths)):
         rows = np.asarray(rec["h_samples"], float)
@@ -228,6 +343,11 @@ def evaluate_lanes(
             missing.append(str(path))
             # no predictions: every labelled lane missed (the ego pair's too)
             nothing = score_frame([], rec["lanes"], rows)
+            if culane is not None:
+                # which lanes are ego needs the frame's width: a frame of two or more
+                # labelled lanes has two
+                culane["all_lanes"] += LaneCounts(fn=len(rec["points"]))
+                culane["ego_lanes"] += LaneCounts(fn=min(2, len(rec["points"])))
             all_s.append(nothing)
             ego_s.append(nothing)
             per_frame.append(
@@ -272,15 +392,29 @@ def evaluate_lanes(
         s_ego = score_frame(pred_ego, gt_ego, rows, image_width=w)
         all_s.append(s_all)
         ego_s.append(s_ego)
-        per_frame.append(
-            {
-                "raw_file": rec["raw_file"],
-                "found": lanes.found,
-                "accuracy": round(s_all.accuracy, 4),
-                "ego_accuracy": round(s_ego.accuracy, 4),
-                "status": lanes.status,
-            }
-        )
+        row = {
+            "raw_file": rec["raw_file"],
+            "found": lanes.found,
+            "accuracy": round(s_all.accuracy, 4),
+            "ego_accuracy": round(s_ego.accuracy, 4),
+            "status": lanes.status,
+        }
+        if culane is not None:
+            # predictions every 10 rows down the frame, as CULane's labels are given
+            grid = np.arange(h - 1, -1, -10, dtype=float)
+            lines = lanes_to_rows(lanes, det.mapper, grid, image_width=w) if viewed else []
+            pts = [rows_to_points(xs, grid) for xs in lines]
+            gt_pts = [np.asarray(q, float) for q in rec["points"]]
+            c_all = culane_frame(pts, gt_pts, (h, w))
+            c_ego = culane_frame(
+                [q for q, line in zip(pts, lanes.lines) if line.ego],
+                [gt_pts[k] for k in (li, ri) if k is not None],
+                (h, w),
+            )
+            culane["all_lanes"] += c_all
+            culane["ego_lanes"] += c_ego
+            row |= {"culane_tp": c_all.tp, "culane_fp": c_all.fp, "culane_fn": c_all.fn}
+        per_frame.append(row)
         preds.append(
             {
                 "raw_file": rec["raw_file"],
@@ -301,6 +435,7 @@ def evaluate_lanes(
         missing=missing,
         implausible=implausible,
         widths_m=widths,
+        culane=culane,
     )
 
 
