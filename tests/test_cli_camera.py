@@ -550,6 +550,18 @@ def test_eval_lanes_reads_culane_labels_and_scores_the_f_measure(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     assert json.loads((tmp_path / "f.json").read_text())["culane_f1"] == c["culane_f1"]
+    # predictions in CULane's own form, scored again as labels: every lane matches itself
+    pred = tmp_path / "pred"
+    res = run("eval", "lanes", "--gt", str(listing), "--root", str(root), "--save-pred", str(pred))
+    assert res.returncode == 0 and "6 .lines.txt files under" in res.stdout, res.stderr
+    from clearlane.evaluate import read_culane
+
+    again = read_culane(listing, pred)  # the predictions, read as labels (images not needed)
+    assert len(again) == 6 and sum(len(r["points"]) for r in again) >= 12
+    assert_one_line_error(
+        run("eval", "lanes", "--gt", str(listing), "--root", str(root), "--save-pred", str(root)),
+        "would overwrite the labels",
+    )
 
 
 def test_eval_lanes_refuses_broken_culane_labels_in_one_line(tmp_path):

@@ -658,7 +658,11 @@ def eval_lanes(
     lines_beyond: LinesBeyondOpt = _RUN.lines_beyond,
     method: Annotated[str, typer.Option(help="progressive | basic")] = "progressive",
     save_pred: Annotated[
-        Path | None, typer.Option(help="Write predictions in TuSimple's format.")
+        Path | None,
+        typer.Option(
+            help="Write predictions in TuSimple's format (a .json file); for CULane labels, "
+            "a folder gets a .lines.txt per image, as CULane's evaluator reads them."
+        ),
     ] = None,
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write the scores as JSON.")
@@ -745,7 +749,13 @@ def eval_lanes(
                 f"{key:<10} F1 {100 * v['f1']:.2f} %  precision {100 * v['precision']:.2f} %  "
                 f"recall {100 * v['recall']:.2f} %  (TP {v['tp']}, FP {v['fp']}, FN {v['fn']})"
             )
-    if save_pred:
+    if save_pred and res.culane is not None and save_pred.suffix.lower() not in (".json", ".jsonl"):
+        from .evaluate import write_culane_predictions
+
+        check_not_input(save_pred, gt)
+        n = write_culane_predictions(res.predictions, save_pred, root)
+        typer.echo(f"predictions: {n} .lines.txt files under {save_pred} (CULane's form)")
+    elif save_pred:
         check_not_input(save_pred, gt)
         save_pred.parent.mkdir(parents=True, exist_ok=True)
         write_text(save_pred, "".join(json.dumps(p) + "\n" for p in res.predictions))

@@ -169,6 +169,10 @@ def read_culane(path: Path, root: Path) -> list[dict]:
     for name in names:
         image = frame_path(base, name, where=str(path))
         label = culane_label_path(image)
+        if not label.is_file() and Path(name).is_absolute():
+            # a path from the data set's top whose image is gone: its label may remain
+            inside = base / Path(name).relative_to(Path(name).anchor)
+            label = culane_label_path(inside) if culane_label_path(inside).is_file() else label
         if not label.is_file():
             raise ClearlaneError(
                 f"{label}: no such label file (CULane labels lie beside each image, "
@@ -196,6 +200,33 @@ def read_culane(path: Path, root: Path) -> list[dict]:
             }
         )
     return records
+
+
+def write_culane_predictions(predictions: list[dict], folder: Path, root: Path) -> int:
+    """Each prediction of CULane labels as ``folder / <image path>.lines.txt`` (the image's
+    path as the labels name it, under ``folder``), CULane's own form, which its official
+    evaluator reads; returns how many were written.
+
+    Raises:
+        ClearlaneError: a file would land on a label (``folder`` is the data set's root),
+            before anything is written.
+    """
+    outs = []
+    for p in predictions:
+        rel = Path(p["raw_file"])
+        rel = rel.relative_to(rel.anchor) if rel.is_absolute() else rel
+        out = culane_label_path(folder / rel)
+        label = culane_label_path(frame_path(root, p["raw_file"]))
+        if out.resolve() == label.resolve():
+            raise ClearlaneError(
+                f"--save-pred {folder}: would overwrite the labels ({label}); give another folder"
+            )
+        outs.append(out)
+    for p, out in zip(predictions, outs):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        lines = [" ".join(f"{x:.1f} {y:.0f}" for x, y in lane) for lane in p["points"] if lane]
+        out.write_text("".join(ln + "\n" for ln in lines), encoding="utf-8")
+    return len(predictions)
 
 
 def culane_label_path(image: Path) -> Path:
@@ -359,7 +390,8 @@ def evaluate_lanes(
                     "status": "image missing",
                 }
             )
-            preds.append({"raw_file": rec["raw_file"], "lanes": [], "h_samples": list(rows)})
+            nil = {"points": []} if culane is not None else {}
+            preds.append({"raw_file": rec["raw_file"], "lanes": [], "h_samples": list(rows), **nil})
             continue
         clean = img = read_image(path)
         if transform is not None:
@@ -421,6 +453,7 @@ def evaluate_lanes(
                 "lanes": pred,
                 "h_samples": list(rec["h_samples"]),
                 "run_time": round(run_ms, 3),
+                **({"points": [q.tolist() for q in pts]} if culane is not None else {}),
             }
         )
     return LaneEvalResult(
