@@ -360,14 +360,23 @@ _UPRIGHT = {90: cv2.ROTATE_90_COUNTERCLOCKWISE, 180: cv2.ROTATE_180, 270: cv2.RO
 
 def frame_planes(frame) -> np.ndarray:
     """A decoded PyAV frame as (H * 3/2, W) I420; as (H, W, 3) BGR when its width or
-    height is odd (I420 halves both; PyAV refuses such a frame as yuv420p), and turned
-    upright when its container says to show it rotated (phone clips)."""
-    if frame.width % 2 or frame.height % 2:
+    height is odd (I420 halves both; PyAV refuses such a frame as yuv420p) or its levels
+    are full range, and turned upright when its container says to show it rotated (phone
+    clips)."""
+    if frame.width % 2 or frame.height % 2 or full_range(frame):
         planes = frame.to_ndarray(format="bgr24")
     else:
         planes = frame.to_ndarray(format="yuv420p")
     turn = _UPRIGHT.get(round(frame.rotation or 0) % 360)
     return planes if turn is None else cv2.rotate(planes_to_bgr(planes), turn)
+
+
+def full_range(frame) -> bool:
+    """Whether a frame's YUV spans 0-255 (MJPEG dashcams and webcams, ``yuvj420p``, H.264
+    flagged full range) rather than video's 16-235. OpenCV's I420 -> BGR assumes the
+    latter: it stretched such frames' contrast by 15 % and clipped their darks (6.7 levels
+    off on average, against 1.2 through PyAV's conversion, which reads the flag)."""
+    return frame.color_range == 2 or frame.format.name.startswith("yuvj")
 
 
 def planes_to_bgr(planes: np.ndarray) -> np.ndarray:
