@@ -356,3 +356,23 @@ def test_full_range_video_keeps_its_levels(tmp_path, codec, suffix):
     got = next(iter_frames(path)).image
     assert np.abs(got.astype(int) - img).mean() < 3.0  # 6-7 levels off when read as 16-235
     assert abs(float(got.std()) - float(img.std())) < 2.0
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+def test_a_photo_is_read_as_its_exif_orientation_says(tmp_path, orientation):
+    # a phone stores its pixels as the sensor saw them and tags how to show them
+    from PIL import Image, ImageOps
+
+    rng = np.random.default_rng(orientation)
+    rgb = np.zeros((40, 64, 3), np.uint8)
+    rgb[:10, :20] = (255, 0, 0)  # a corner that shows where the top left went
+    rgb += rng.integers(0, 30, rgb.shape, dtype=np.uint8)
+    im = Image.fromarray(rgb)
+    exif = im.getexif()
+    exif[0x0112] = orientation
+    path = tmp_path / f"o{orientation}.png"  # lossless, so pixels compare exactly
+    im.save(path, exif=exif)
+    want = np.asarray(ImageOps.exif_transpose(Image.open(path)))[..., ::-1]  # as BGR
+    got = read_image(path)
+    assert got.shape == want.shape and np.array_equal(got, want)
+    assert image_size(path) == (got.shape[1], got.shape[0])

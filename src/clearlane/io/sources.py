@@ -149,9 +149,9 @@ def folder_images(folder: str | Path) -> list[Path]:
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
-    """(width, height) of an image file as :func:`read_image` reads it (EXIF orientation
-    not applied), from its header where Pillow knows the format: sorting a folder's or a
-    label file's images by camera should not decode them all.
+    """(width, height) of an image file as :func:`read_image` reads it (upright, by its
+    EXIF orientation), from its header where Pillow knows the format: sorting a folder's
+    or a label file's images by camera should not decode them all.
 
     Raises:
         ClearlaneError: as :func:`read_image`, for a file Pillow cannot open.
@@ -160,7 +160,8 @@ def image_size(path: str | Path) -> tuple[int, int]:
         from PIL import Image
 
         with Image.open(path) as im:
-            return int(im.size[0]), int(im.size[1])
+            w, h = int(im.size[0]), int(im.size[1])
+            return (h, w) if im.getexif().get(0x0112, 1) in (5, 6, 7, 8) else (w, h)
     except Exception:  # not a format Pillow knows (or a broken header): decode it
         img = read_raw(path)
         return int(img.shape[1]), int(img.shape[0])
@@ -209,7 +210,42 @@ def read_raw(path: str | Path) -> np.ndarray:
         ) from None
     if img is None:
         raise ClearlaneError(f"{p}: not a readable image (corrupt, empty or not an image)")
-    return img
+    return upright(img, exif_orientation(p))
+
+
+def exif_orientation(path: str | Path) -> int:
+    """The EXIF orientation tag (1-8; 1 when absent or unreadable): how a phone or camera
+    that stored its pixels sideways says to show them. OpenCV's unchanged read ignores it,
+    and a phone photo was read sideways, its lanes drawn across the trees."""
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            value = im.getexif().get(0x0112, 1)
+    except Exception:  # not a format Pillow reads, or a broken header: no tag to apply
+        return 1
+    return value if isinstance(value, int) and 1 <= value <= 8 else 1
+
+
+def upright(image: np.ndarray, orientation: int) -> np.ndarray:
+    """``image`` (H, W[, C]) as EXIF ``orientation`` says to show it (as Pillow's
+    ``ImageOps.exif_transpose``)."""
+    a = image
+    if orientation in (5, 6, 7, 8):
+        a = a.swapaxes(0, 1)  # the transpose; then a flip gives the three others
+    flip = {
+        2: (False, True),
+        3: (True, True),
+        4: (True, False),
+        6: (False, True),
+        7: (True, True),
+        8: (True, False),
+    }.get(orientation, (False, False))
+    if flip[0]:
+        a = a[::-1]
+    if flip[1]:
+        a = a[:, ::-1]
+    return np.ascontiguousarray(a) if a is not image else image
 
 
 def is_video(path: str | Path) -> bool:
