@@ -376,3 +376,12 @@ def test_a_photo_is_read_as_its_exif_orientation_says(tmp_path, orientation):
     got = read_image(path)
     assert got.shape == want.shape and np.array_equal(got, want)
     assert image_size(path) == (got.shape[1], got.shape[0])
+
+
+def test_a_numbered_sequence_is_read_in_numeric_order(tmp_path):
+    from clearlane.io.sources import folder_images
+
+    for name in ("frame_1.png", "frame_10.png", "frame_2.png", "Frame_3.png", "frame_02.png"):
+        cv2.imwrite(str(tmp_path / name), np.zeros((4, 4, 3), np.uint8))
+    names = [f.name for f in folder_images(tmp_path)]
+    assert names == ["frame_1.png", "frame_02.png", "frame_2.png", "Frame_3.png", "frame_10.png"]

@@ -126,13 +126,15 @@ def read_image(path: str | Path) -> np.ndarray:
 
 
 def folder_images(folder: str | Path) -> list[Path]:
-    """The images of a folder (not its subfolders), sorted by name: a folder input's frames.
+    """The images of a folder (not its subfolders), in natural order of their names
+    (``frame_2`` before ``frame_10``, as a numbered sequence is meant): a folder input's
+    frames, and the order ``--sequence`` tracks them in.
 
     Raises:
         ClearlaneError: the folder holds none.
     """
     p = Path(folder)
-    files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+    files = sorted((f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES), key=natural_key)
     if not files:
         below = (
             sorted(
@@ -146,6 +148,13 @@ def folder_images(folder: str | Path) -> list[Path]:
         hint = f"; its subfolders do ({below[0]}, ...): give one of them" if below else ""
         raise ClearlaneError(f"{p}: folder holds no images ({', '.join(IMAGE_SUFFIXES)}){hint}")
     return files
+
+
+def natural_key(path: Path) -> tuple:
+    """Sort key of a file name with its digit runs read as numbers, case folded:
+    ``frame_9`` < ``frame_10``; plain text order breaks ties (``01`` and ``1``)."""
+    parts = re.split(r"(\d+)", path.name.casefold())
+    return tuple((0, int(t), "") if t.isdigit() else (1, 0, t) for t in parts), path.name
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
