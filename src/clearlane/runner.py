@@ -34,9 +34,9 @@ from .io.sources import (
     is_stream,
     is_video,
     open_frames,
+    probe_video,
     redact,
     stream_name,
-    video_fps,
 )
 from .io.writers import (
     ANNOTATED_CRF,
@@ -485,8 +485,12 @@ def run_to_outputs(
             for target in (jsonl_path, *RunOutputs.fixed_names(out)):
                 check_not_input(target, src)
         # before the stream opens: one device, one user
-        fps = (
-            reader.fps if reader is not None else video_fps(src, topic=topic) if video_in else 25.0
+        fps, stream_note = (
+            (reader.fps, None)
+            if reader is not None
+            else probe_video(src, topic=topic)
+            if video_in
+            else (25.0, None)
         )
     except BaseException:
         if reader is not None:  # refused before it was read
@@ -504,6 +508,8 @@ def run_to_outputs(
     out.mkdir(parents=True, exist_ok=True)
     files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None, mcap=is_log(src))
     stats = RunStats()
+    if stream_note:
+        files.warnings.append(stream_note)
     label = stream_name(src) if live else src.name
     # once: a log's count means opening it again (and a cut .mcap, reading it through)
     listed = count_frames(src, topic=topic)

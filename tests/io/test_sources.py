@@ -385,3 +385,31 @@ def test_a_numbered_sequence_is_read_in_numeric_order(tmp_path):
         cv2.imwrite(str(tmp_path / name), np.zeros((4, 4, 3), np.uint8))
     names = [f.name for f in folder_images(tmp_path)]
     assert names == ["frame_1.png", "frame_02.png", "frame_2.png", "Frame_3.png", "frame_10.png"]
+
+
+def test_the_largest_video_stream_is_read_and_named(tmp_path):
+    # a thumbnail stream first (some dashcams and exports), the video second
+    import av
+
+    path = tmp_path / "two.mkv"
+    with av.open(str(path), "w") as c:
+        small = c.add_stream("mjpeg", rate=25)
+        small.width, small.height, small.pix_fmt = 160, 90, "yuvj420p"
+        big = c.add_stream("libx264", rate=25)
+        big.width, big.height, big.pix_fmt = 320, 180, "yuv420p"
+        for i in range(4):
+            for s in (small, big):
+                img = np.full((s.height, s.width, 3), 40 * i, np.uint8)
+                for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                    c.mux(p)
+        for s in (small, big):
+            for p in s.encode():
+                c.mux(p)
+    reader = VideoReader(path)
+    assert reader.size == (320, 180)
+    assert reader.stream_note.startswith("2 video streams: reading stream 1 (320x180")
+    reader.close()
+    assert {f.image.shape for f in iter_frames(path)} == {(180, 320, 3)}
+    from clearlane.camera.auto import sample_frames
+
+    assert {f.shape for f in sample_frames(path, n=2)} == {(180, 320, 3)}

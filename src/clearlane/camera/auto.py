@@ -800,6 +800,7 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         is_stream,
         is_video,
         iter_frames,
+        main_video_stream,
         planes_to_bgr,
     )
 
@@ -824,9 +825,9 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         raise ClearlaneError(f"{p}: not a readable video ({e})") from None
     keys: list = []
     try:
-        if not container.streams.video:
+        stream = main_video_stream(container)
+        if stream is None:
             raise ClearlaneError(f"{p}: has no video stream")
-        stream = container.streams.video[0]
         # keyframes only: the decoder skips the rest, so a long clip costs little
         stream.codec_context.skip_frame = "NONKEY"
         duration_s = _duration_s(container, stream)

@@ -265,6 +265,28 @@ def is_video(path: str | Path) -> bool:
     return is_stream(path) or Path(path).suffix.lower() in VIDEO_SUFFIXES or is_log(path)
 
 
+def main_video_stream(container):
+    """The video stream to read: of those that are not a cover picture, the one of most
+    pixels (the first of equals); None when there is none. A file holding a thumbnail
+    stream before its video (dashcams, some exports) was read at 160x90."""
+    streams = [v for v in container.streams.video if not v.disposition & v.disposition.attached_pic]
+    if not streams:
+        return None
+    return max(streams, key=lambda v: (v.codec_context.width or 0) * (v.codec_context.height or 0))
+
+
+def stream_note(container, stream) -> str | None:
+    """A line naming the video stream read, when the file holds several; else None."""
+    n = len(container.streams.video)
+    if n < 2:
+        return None
+    cc = stream.codec_context
+    return (
+        f"{n} video streams: reading stream {stream.index} ({cc.width}x{cc.height}, the "
+        "largest that is not a cover picture)"
+    )
+
+
 class VideoReader:
     """Decodes a video with PyAV on a background thread (frame-threaded decoder).
 
@@ -304,10 +326,13 @@ class VideoReader:
                 self._container = av.open(str(self.path))
             except (av.FFmpegError, ValueError) as e:
                 raise ClearlaneError(f"{self.path}: not a readable video ({e})") from None
-        if not self._container.streams.video:
+        stream = main_video_stream(self._container)
+        if stream is None:
             self._container.close()
             raise ClearlaneError(f"{self.label}: has no video stream")
-        self._stream = self._container.streams.video[0]
+        self._stream = stream
+        #: what to tell the user about the stream chosen, when there was a choice
+        self.stream_note = stream_note(self._container, stream)
         from ..threads import thread_limit
 
         self._stream.thread_type = "AUTO"
@@ -563,11 +588,17 @@ def count_frames(path: str | Path, *, topic: str | None = None) -> int | None:
 def video_fps(path: str | Path, *, topic: str | None = None) -> float:
     """Frame rate of a video (25 when the container does not say), or the message rate of
     a log's image topic."""
+    return probe_video(path, topic=topic)[0]
+
+
+def probe_video(path: str | Path, *, topic: str | None = None) -> tuple[float, str | None]:
+    """(:func:`video_fps`, the stream chosen when a file holds several: see
+    :func:`stream_note`)."""
     from .logs import LogReader, is_log
 
     reader = LogReader(path, topic=topic) if is_log(path) else VideoReader(path)
     reader.close()
-    return reader.fps
+    return reader.fps, getattr(reader, "stream_note", None)
 
 
 def open_frames(

@@ -76,12 +76,14 @@ def probe_upload(path: Path) -> str:
         return ".png"
     import av
 
+    from ..io.sources import main_video_stream
+
     try:
         with av.open(str(path)) as container:
-            if not container.streams.video:
+            stream = main_video_stream(container)
+            if stream is None:
                 raise ClearlaneError("the file holds no video stream")
             fmt = container.format.name
-            stream = container.streams.video[0]
             for _ in container.decode(stream):
                 break
             else:
