@@ -268,6 +268,34 @@ def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
     assert any("truncated" in w for w in summary["warnings"])
 
 
+def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, samples):
+    # Matroska lists no frame count; its header's duration still says what it held
+    from fractions import Fraction
+
+    import av
+
+    mkv = tmp_path / "full.mkv"
+    with av.open(str(samples / "udacity_clip.mp4")) as src, av.open(str(mkv), "w") as dst:
+        s = dst.add_stream("libx264", rate=25)
+        s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
+        for k, frame in enumerate(src.decode(video=0)):
+            small = frame.reformat(width=320, height=180, format="yuv420p")
+            small.pts, small.time_base = k, Fraction(1, 25)
+            for p in s.encode(small):
+                dst.mux(p)
+        for p in s.encode():
+            dst.mux(p)
+    data = mkv.read_bytes()
+    cut = tmp_path / "cut.mkv"
+    cut.write_bytes(data[: len(data) // 2])
+    res = run("detect", str(cut), "-o", str(tmp_path / "o"), "--camera", "udacity", "--no-video")
+    assert_one_line_error(res, "cut.mkv", "frames its duration implies")
+    res = run("derain", str(cut), "-o", str(tmp_path / "d"))
+    assert_one_line_error(res, "cut.mkv", "frames its duration implies", "derained.mp4 holds")
+    whole = run("detect", str(mkv), "-o", str(tmp_path / "w"), "--camera", "udacity", "--no-video")
+    assert whole.returncode == 0, whole.stderr
+
+
 def test_detect_after_run_leaves_no_stale_report(tmp_path, samples):
     out = tmp_path / "o"
     clip = samples / "udacity_clip.mp4"

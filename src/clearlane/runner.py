@@ -30,6 +30,7 @@ from .io.mcap_out import LanesMcapWriter
 from .io.sources import (
     VideoReader,
     count_frames,
+    cut_short,
     folder_images,
     is_stream,
     is_video,
@@ -592,21 +593,18 @@ def run_to_outputs(
                 f"{len(unreadable)} unreadable images skipped: {'; '.join(unreadable[:3])}{more}"
             )
         complete = True
-        total = listed if video_in and not live else None
+        video_file = video_in and not live
         n = stats.frames
         damage = log_damage(src) if failure is None and is_log(src) else None
         if damage is not None:  # an .mcap cut short: its messages up to the cut were read
             failure = ClearlaneError(f"{src}: the log is cut short: {damage}; outputs hold them")
             files.warnings.append(f"truncated log: {damage}")
-        if failure is None and total and n < 0.95 * total - 2:
-            # a file cut short (a web-layout mp4 keeps its index first): the container
-            # still says how many frames it should hold. Some count a few frames the
-            # decoder never gives (the Udacity shadow clip: 162 listed, 160 decoded).
+        short = cut_short(src, n, limit=max_frames) if failure is None and video_file else None
+        if short:
             failure = ClearlaneError(
-                f"{shown}: ended after {n} of the {total} frames its container lists (a "
-                f"truncated file?); outputs hold the {n} frames read"
+                f"{shown}: {short} (a truncated file?); outputs hold the {n} frames read"
             )
-            files.warnings.append(f"truncated: {n} of {total} frames")
+            files.warnings.append(f"truncated: {short}")
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
         files.warnings.append(f"interrupted after {stats.frames} frames")

@@ -795,6 +795,7 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
 
     from ..io.logs import LogReader, is_log
     from ..io.sources import (
+        duration_s,
         folder_images,
         frame_planes,
         is_stream,
@@ -830,7 +831,7 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
             raise ClearlaneError(f"{p}: has no video stream")
         # keyframes only: the decoder skips the rest, so a long clip costs little
         stream.codec_context.skip_frame = "NONKEY"
-        duration_s = _duration_s(container, stream)
+        duration = duration_s(container, stream)
         stride = 1
         for i, frame in enumerate(container.decode(stream)):
             if i % stride:
@@ -838,10 +839,10 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
             keys.append(frame_planes(frame))
             if len(keys) >= 4 * n:  # bounded memory: keep every other one, and thin later ones
                 keys, stride = keys[::2], stride * 2
-            if duration_s and i + 1 >= 8 * n and (frame.time or 0) < 0.1 * duration_s:
+            if duration and i + 1 >= 8 * n and (frame.time or 0) < 0.1 * duration:
                 # every frame a keyframe (MJPEG dashcams, all-intra exports): reading them
                 # all decodes the whole clip, so jump to spread-out times instead
-                keys = _seek_spread(container, stream, n, duration_s) or keys
+                keys = _seek_spread(container, stream, n, duration) or keys
                 break
     except av.FFmpegError:
         pass  # a damaged tail: the keyframes before it still serve
@@ -857,12 +858,6 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         missing = n - len(out)
         out = out + _first_seconds(p, missing, frames=6 * missing)
     return out
-
-
-def _duration_s(container, stream) -> float | None:
-    if stream.duration and stream.time_base:
-        return float(stream.duration * stream.time_base)
-    return container.duration / 1e6 if container.duration else None
 
 
 def _seek_spread(container, stream, n: int, duration_s: float) -> list[np.ndarray]:

@@ -10,6 +10,7 @@ from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import (
     count_frames,
+    cut_short,
     is_video,
     open_frames,
     read_raw,
@@ -95,6 +96,12 @@ def derain_path(
                         bar.update(1)
             if _has_audio(src):  # said, not silently lost
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
+            short = cut_short(src, n)
+            if short:  # as run and detect say it: the file, not the derainer, ended early
+                raise ClearlaneError(
+                    f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds the "
+                    f"{n} frames read"
+                )
         else:
             from ..camera.calibration import list_images
 

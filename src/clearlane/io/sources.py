@@ -265,6 +265,48 @@ def is_video(path: str | Path) -> bool:
     return is_stream(path) or Path(path).suffix.lower() in VIDEO_SUFFIXES or is_log(path)
 
 
+def duration_s(container, stream) -> float | None:
+    """A video's duration as its stream or container header says, s; None when neither
+    does."""
+    if stream.duration and stream.time_base:
+        return float(stream.duration * stream.time_base)
+    return container.duration / 1e6 if container.duration else None
+
+
+def cut_short(path: str | Path, decoded: int, *, limit: int | None = None) -> str | None:
+    """Why a video file that gave ``decoded`` frames looks cut short, or None: it lists
+    more frames (an mp4's index, kept first in web layout, outlives a cut), or its
+    header's duration at its rate implies more (Matroska and WebM list no count). Lenient:
+    some files list a few frames the decoder never gives (the Udacity shadow clip: 162
+    listed, 160 decoded), and a variable rate makes the duration's count a guess.
+    ``limit``: the frames the caller meant to read at most (``--max-frames``)."""
+    if is_stream(path) or not (Path(path).is_file() and is_video(path)):
+        return None
+    from .logs import is_log
+
+    if is_log(path):
+        return None
+    try:
+        reader = VideoReader(path)
+    except ClearlaneError:
+        return None
+    reader.close()
+    cap = limit if limit is not None else float("inf")
+    if reader.frame_count:
+        listed = min(reader.frame_count, cap)
+        if decoded < 0.95 * listed - 2:
+            return f"ended after {decoded} of the {listed} frames its container lists"
+        return None
+    if reader.duration_s:
+        implied = min(round(reader.duration_s * reader.fps), cap)
+        if decoded < 0.8 * implied - 2:
+            return (
+                f"ended after {decoded} of about {implied} frames its duration implies "
+                f"({reader.duration_s:.1f} s at {reader.fps:g} frames/s)"
+            )
+    return None
+
+
 def main_video_stream(container):
     """The video stream to read: of those that are not a cover picture, the one of most
     pixels (the first of equals); None when there is none. A file holding a thumbnail
@@ -341,6 +383,7 @@ class VideoReader:
         rate = self._stream.average_rate or self._stream.guessed_rate
         self.fps = float(rate) if rate else 25.0
         self.frame_count = int(self._stream.frames or 0)
+        self.duration_s = duration_s(self._container, self._stream)
         self.size = (self._stream.codec_context.width, self._stream.codec_context.height)
         self._buffer = buffer
         self.iterated = False
