@@ -21,7 +21,7 @@ from .camera.view import BirdsEyeView
 from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL, QUALITY_MODEL
 from .errors import WRITE_ERRNOS, ClearlaneError, write_error
-from .io.writers import check_not_input, write_text
+from .io.writers import check_not_input, check_writable, write_text
 from .runner import RunOptions, camera_for, cameras_for, pipeline_for, plausibility_warnings
 from .types import LANE_WIDTH_M
 
@@ -687,6 +687,11 @@ def eval_lanes(
 
     from .evaluate import evaluate_lanes, is_culane, rain_transform
 
+    for target, option in ((json_out, "--json"), (save_pred, "--save-pred")):
+        if target is not None:  # before the work, not after it
+            check_writable(
+                target, folder=option == "--save-pred" and not target.suffix, option=option
+            )
     if camera is None:  # CULane's 1640x590 camera is not TuSimple's
         camera = "auto" if is_culane(gt) else "tusimple"
     options = _run_options(locals(), rain_every=1)
@@ -884,6 +889,9 @@ def eval_derain(
 
     from .evaluate import evaluate_derain
 
+    for target, option in ((csv, "--csv"), (json_out, "--json"), (plot, "--plot")):
+        if target is not None:  # before the work, not after it
+            check_writable(target, option=option)
     res = evaluate_derain(
         pred,
         gt,

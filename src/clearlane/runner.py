@@ -44,6 +44,7 @@ from .io.writers import (
     JsonlWriter,
     VideoWriter,
     check_not_input,
+    check_writable,
     write_image,
     write_text,
 )
@@ -78,6 +79,7 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
         out = Path(output) if output is not None else Path("clearlane-out") / stream_name(input)
         if out.exists() and not out.is_dir():
             raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
+        check_writable(out, folder=True)
         return out
     src = Path(input)
     if not src.exists():
@@ -87,6 +89,7 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
     if src.is_dir() and out.resolve() == src.resolve():
         raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
+    check_writable(out, folder=True)
     return out
 
 

@@ -17,7 +17,7 @@ from ..io.sources import (
     readable_images,
     video_fps,
 )
-from ..io.writers import VideoWriter, check_not_input, write_image
+from ..io.writers import VideoWriter, check_not_input, check_writable, write_image
 from .infer import DERAIN_HEAVY_RAIN_LEVELS, QUALITY_MODEL, Derainer
 
 
@@ -63,6 +63,7 @@ def derain_path(
         write that failed.
     """
     src, out = Path(input), Path(output)
+    check_writable(out, folder=out.suffix.lower() not in IMAGE_SUFFIXES)  # before loading
     net = (
         model
         if isinstance(model, Derainer)

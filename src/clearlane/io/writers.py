@@ -30,8 +30,10 @@ def _discard(path: Path) -> None:
 
 
 def check_not_input(out: str | Path, *inputs: str | Path) -> None:
-    """Refuse to write over an input: a file given as input, or an existing file inside a
-    folder given as input (ground-truth images, chessboard photos, label files).
+    """Refuse to write over an input: a file given as input, or an existing file in a
+    folder given as input (ground-truth images, chessboard photos, label files). Folder
+    inputs are read at their top level only, so a file in a subfolder (an earlier run's
+    ``-o frames/out``) is no input: refusing it made a command fail the second time.
 
     Raises:
         ClearlaneError: naming the output and what to do.
@@ -44,10 +46,38 @@ def check_not_input(out: str | Path, *inputs: str | Path) -> None:
         if not i.exists():
             continue
         src = i.resolve()
-        if target == src or (i.is_dir() and target.is_relative_to(src) and o.is_file()):
+        if target == src or (i.is_dir() and target.parent == src and o.is_file()):
             raise ClearlaneError(
                 f"{out}: would overwrite an input ({i}); choose another output path"
             )
+
+
+def check_writable(path: str | Path, *, folder: bool = False, option: str = "-o") -> None:
+    """Refuse, before any work, an output that cannot be written: below a file, on a
+    read-only file system, or where this user may not write (a long evaluation found out
+    only when it saved its scores). ``folder``: ``path`` is a folder to create or fill,
+    else a file to write; ``option``: the option that named it, for the hint.
+
+    Raises:
+        ClearlaneError: naming the output, the reason and the option to change.
+    """
+    import os
+
+    p = Path(path).absolute()
+    hint = f"; choose another path for {option}"
+    if not folder and p.is_dir():
+        raise ClearlaneError(f"{path}: is a folder; give {option} a file name")
+    where = p if folder else p.parent
+    while not where.exists():
+        where = where.parent
+    if not where.is_dir():
+        raise ClearlaneError(f"{path}: cannot be written: {where} is a file, not a folder{hint}")
+    if os.statvfs(where).f_flag & os.ST_RDONLY:
+        raise ClearlaneError(
+            f"{path}: cannot be written: {where} is on a read-only file system{hint}"
+        )
+    if not os.access(where, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ClearlaneError(f"{path}: cannot be written: no permission in {where}{hint}")
 
 
 class JsonlWriter:

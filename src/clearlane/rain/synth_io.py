@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ClearlaneError
 from ..io.sources import count_frames, is_video, open_frames, video_fps
-from ..io.writers import VideoWriter, check_not_input, write_image, write_text
+from ..io.writers import VideoWriter, check_not_input, check_writable, write_image, write_text
 from .looks import LookMix, apply_looks, look_preset, look_to_dict
 from .model import RainVideo, synthesize
 
@@ -42,6 +42,7 @@ def synthesize_path(
     else:
         params = look_preset(look, preset, **(overrides or {}))
     src, out = Path(input), Path(output)
+    check_writable(out, folder=True)
     frames = open_frames(src, out)
     out.mkdir(parents=True, exist_ok=True)
     bar = progress(count_frames(src), src.name) if progress else None

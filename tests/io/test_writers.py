@@ -1,0 +1,34 @@
+import pytest
+
+from clearlane.errors import ClearlaneError
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(tmp_path):
+    import os
+
+    from clearlane.io.writers import check_writable
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(ClearlaneError, match="is a file, not a folder"):
+        check_writable(blocker / "sub" / "scores.json")
+    with pytest.raises(ClearlaneError, match="is a folder; give -o a file name"):
+        check_writable(tmp_path)
+    check_writable(tmp_path / "new" / "deeper" / "scores.json")  # made on the way
+    check_writable(tmp_path / "out", folder=True)
+    if os.geteuid() != 0:  # root may write anywhere
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o555)
+        with pytest.raises(ClearlaneError, match="no permission"):
+            check_writable(locked / "s.json")
+
+
+def test_an_earlier_runs_output_inside_an_input_folder_is_no_input(tmp_path):
+    from clearlane.io.writers import check_not_input
+
+    (tmp_path / "a.png").write_bytes(b"x")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "lanes.jsonl").write_text("{}")
+    check_not_input(tmp_path / "out" / "lanes.jsonl", tmp_path)  # the folder reads its top
+    with pytest.raises(ClearlaneError, match="would overwrite an input"):
+        check_not_input(tmp_path / "a.png", tmp_path)
