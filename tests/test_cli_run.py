@@ -162,6 +162,12 @@ def test_resolution_change_is_handled(tmp_path):
     assert "resolution changed at frame 6" in res.stdout
     assert len(read_jsonl(out / "lanes.jsonl")) == 12
     assert decoded_frames(out / "annotated.mp4") == 12
+    # said from the input, not from a picture's size: no picture, or run's 360 px panels
+    res = run("detect", str(both), "-o", str(tmp_path / "j"), "--no-video")
+    assert (
+        res.returncode == 0
+        and "resolution changed at frame 6 (320x180, from 640x360)" in res.stdout
+    )
 
 
 def test_video_with_no_frames_is_refused(tmp_path):

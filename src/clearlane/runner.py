@@ -978,7 +978,8 @@ class RunStats:
             i, ms = self.first_back
             out.append(
                 f"stamps go back {self.stamps_back} time(s), first at frame {i} ({ms:.1f} ms): "
-                "frames were kept in log order"
+                "frames were kept in the order read (clips joined end to end, or a log's "
+                "messages out of order)"
             )
         if self.stamps_same:
             out.append(
@@ -1114,6 +1115,7 @@ class RunOutputs:
         self.video = VideoWriter(out / "annotated.mp4", fps=fps, crf=ANNOTATED_CRF) if fps else None
         self.mcap = LanesMcapWriter(out / "lanes.mcap") if mcap else None
         self._size = None
+        self._input_size: tuple[int, int] | None = None
 
     @staticmethod
     def fixed_names(out: Path) -> tuple[Path, ...]:
@@ -1131,6 +1133,18 @@ class RunOutputs:
         self.jsonl.write(record)
         if self.mcap is not None:
             self.mcap.write(record, lanes_image)
+        size = (frame.image.shape[1], frame.image.shape[0])
+        if self._input_size is None:
+            self._input_size = size
+        elif size != self._input_size and not any("resolution" in w for w in self.warnings):
+            # said from the input, whatever is drawn: run's panels are 360 px high either way,
+            # so a change from 1280x720 to 640x360 showed in no picture size
+            shown = "; the video shows it scaled to the first frame's size" if self.video else ""
+            w0, h0 = self._input_size
+            self.warnings.append(
+                f"resolution changed at frame {frame.index} ({size[0]}x{size[1]}, from "
+                f"{w0}x{h0}){shown}"
+            )
         if image is None:
             return
         if self.video is None:
@@ -1142,12 +1156,6 @@ class RunOutputs:
             self._size = (image.shape[1], image.shape[0])
         elif (image.shape[1], image.shape[0]) != self._size:
             # one H.264 stream has one size; later frames are scaled to the first
-            if not any("resolution" in w for w in self.warnings):
-                self.warnings.append(
-                    f"resolution changed at frame {frame.index} "
-                    f"({frame.image.shape[1]}x{frame.image.shape[0]}); the video "
-                    "shows it scaled to the first frame's size"
-                )
             image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
         # frame-indexed at the clip's mean rate, not at the frames' stamps: the viewer, the
         # report and batch map its time to records as index / fps (lanes.jsonl keeps each
