@@ -44,3 +44,15 @@ def test_a_side_by_side_video_of_a_4k_clip_stays_playable(frame_and_lanes):
     assert img.shape[1] <= 3840 and render.capped
     render = FrameRenderer(pipe, compare=True)  # the default: 360 px panels, not capped
     assert render(big, lanes, big.image).shape[:2] == (360, 3 * 640) and not render.capped
+
+
+@pytest.mark.parametrize(("compare", "shape"), [(False, (360, 640)), (True, (360, 3 * 640))])
+def test_a_tiny_clip_is_drawn_large_enough_to_read(frame_and_lanes, compare, shape):
+    # 160x90: the status text needs about 400 px; a 480x90 side by side cut it off
+    import cv2
+
+    pipe, frame, lanes = frame_and_lanes
+    tiny = Frame(0, cv2.resize(frame.image, (160, 90), interpolation=cv2.INTER_AREA), "f")
+    img = FrameRenderer(pipe, compare=compare)(tiny, lanes, tiny.image if compare else None)
+    assert img.shape == (*shape, 3)
+    assert FrameRenderer(pipe, scale=1.0)(tiny, lanes, None).shape == (90, 160, 3)  # as asked

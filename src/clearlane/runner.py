@@ -1039,7 +1039,8 @@ class FrameRenderer:
     Args:
         scale: the pictures' size as a fraction of the input's (with ``compare``, each
             panel's); None: the input's size, and ``compare`` panels 360 px high (or the
-            input's height, if less).
+            input's height, if less); input under :data:`MIN_PICTURE_HEIGHT_PX` high is
+            drawn 360 px high.
     """
 
     def __init__(
@@ -1063,6 +1064,8 @@ class FrameRenderer:
             s = self.scale
             if self.compare and not self.debug and 3 * w * s > MAX_VIDEO_WIDTH_PX:
                 s, self.capped = MAX_VIDEO_WIDTH_PX / (3 * w), True
+        elif h < MIN_PICTURE_HEIGHT_PX and not self.debug:
+            s = 360 / h  # drawn larger: a 160x90 clip's status text ran off its picture
         else:
             s = min(360, h) / h if self.compare and not self.debug else 1.0
         small = _shrink(seen, s)
@@ -1077,7 +1080,7 @@ class FrameRenderer:
             img = side_by_side(
                 [raw, small, img],
                 ["input", "derained" if derained is not None else "not derained", "lanes"],
-                height_px=min(360, h) if self.scale is None else round(h * s),
+                height_px=round(h * s),
             )
         return img
 
@@ -1087,11 +1090,17 @@ class FrameRenderer:
 MAX_VIDEO_WIDTH_PX = 3840
 
 
+#: Pictures of smaller input are drawn 360 px high (unless ``--video-scale`` says
+#: otherwise): the status text needs about 400 px of width.
+MIN_PICTURE_HEIGHT_PX = 240
+
+
 def _shrink(image: np.ndarray, s: float) -> np.ndarray:
     if s == 1.0:
         return image
     h, w = image.shape[:2]
-    return cv2.resize(image, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
+    how = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
+    return cv2.resize(image, (round(w * s), round(h * s)), interpolation=how)
 
 
 class RunOutputs:
