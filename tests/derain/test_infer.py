@@ -143,9 +143,18 @@ def test_a_lazy_derainer_loads_its_session_on_the_first_image(tmp_path, samples)
         late(img)
 
 
-def test_float_images_are_refused(net):
-    with pytest.raises(ClearlaneError, match="uint8 or uint16"):
-        net(np.zeros((10, 10, 3), np.float32))
+def test_float_images_are_derained_as_float_and_other_types_refused(net):
+    # a float TIFF (values 0..1) derains as its 8-bit copy does, and stays float
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    as_float = img.astype(np.float32) / 255
+    out = net(as_float)
+    assert out.dtype == np.float32 and out.shape == img.shape
+    assert np.abs(out * 255 - net(img).astype(np.float32)).max() < 1.0  # rounding apart
+    as_float[0, 0] = np.nan  # a bad pixel is read as black, not spread by the network
+    assert np.isfinite(net(as_float)).all()
+    with pytest.raises(ClearlaneError, match="8 or 16 bit or float"):
+        net(np.zeros((10, 10, 3), np.int32))
 
 
 @pytest.mark.parametrize("tile_px", [128, 1280])

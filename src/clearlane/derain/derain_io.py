@@ -129,8 +129,9 @@ def derain_path(
 
 
 def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tuple:
-    """A folder's images (or one) into ``out`` as PNG: (written, a note or None). A
-    folder's unreadable files are skipped and named; a single file's is an error."""
+    """A folder's images (or one) into ``out`` as PNG, or as TIFF for float images (PNG
+    holds no float): (written, a note or None). A folder's unreadable files are skipped
+    and named; a single file's is an error."""
     unreadable: list[str] | None = None if src.is_file() else []
     images = readable_images(files, read_raw, unreadable)
     first = next(images, None)  # a bad input fails before any output exists
@@ -138,11 +139,13 @@ def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tu
         raise ClearlaneError(f"{src}: none of its {len(files)} images is readable")
     out.mkdir(parents=True, exist_ok=True)  # and a bad output before the network runs
     bar = progress(len(files), src.name) if progress else None
-    n = 0
+    n, written = 0, set()
     try:
         for f, name, img in itertools.chain([first], images):
-            check_not_input(out / f"{name}.png", f)
-            write_image(out / f"{name}.png", net(img))
+            target = out / f"{name}{'.tif' if img.dtype.kind == 'f' else '.png'}"
+            check_not_input(target, f)
+            write_image(target, net(img))
+            written.add(target.suffix)
             n += 1
             if bar is not None:
                 bar.update(1)
@@ -150,7 +153,9 @@ def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tu
         if bar is not None:
             bar.close()
     notes = []
-    if any(f.suffix.lower() != ".png" for f in files):
+    if ".tif" in written:
+        notes.append("float images written as float TIFF")
+    if ".png" in written and any(f.suffix.lower() != ".png" for f in files):
         notes.append("written as PNG (lossless, the input's depth kept)")
     if unreadable:
         names = [u.split(": ")[0] for u in unreadable]  # the reasons are read_raw's one

@@ -357,25 +357,30 @@ class Derainer:
     def __call__(self, image: np.ndarray) -> np.ndarray:
         """Derain an image, keeping its size, dtype and channels.
 
-        Accepts (H, W) grey, (H, W, 3) BGR or (H, W, 4) BGRA, uint8 or uint16; grey is
-        derained as three equal channels, alpha passes through untouched.
+        Accepts (H, W) grey, (H, W, 3) BGR or (H, W, 4) BGRA, uint8, uint16 or float in
+        [0, 1] (a float TIFF; kept as float, clipped to [0, 1]); grey is derained as three
+        equal channels, alpha passes through untouched.
         """
         a = np.asarray(image)
         if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)):
             raise ClearlaneError(f"cannot derain an array of shape {a.shape}")
-        if a.dtype not in (np.uint8, np.uint16):
-            raise ClearlaneError(f"derain needs uint8 or uint16 images, not {a.dtype}")
-        scale = 255.0 if a.dtype == np.uint8 else 65535.0
+        if a.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
+            raise ClearlaneError(f"derain needs 8 or 16 bit or float images, not {a.dtype}")
+        scale = {np.uint8: 255.0, np.uint16: 65535.0}.get(a.dtype.type, 1.0)
         grey = a.ndim == 2 or a.shape[2] == 1
         h, w = a.shape[:2]
 
         def to_float(px: np.ndarray) -> np.ndarray:
             bgr = np.repeat(px.reshape(px.shape[0], px.shape[1], 1), 3, 2) if grey else px[..., :3]
             f = bgr.astype(np.float32) / scale
+            f = np.clip(np.nan_to_num(f), 0.0, 1.0) if a.dtype.kind == "f" else f  # NaN, HDR
             return np.ascontiguousarray(f[..., ::-1] if self.rgb else f)
 
         def to_input_type(y: np.ndarray) -> np.ndarray:
             y = y[..., ::-1] if self.rgb else y
+            if a.dtype.kind == "f":
+                q = np.clip(y, 0.0, 1.0).astype(a.dtype)
+                return q.mean(axis=2).astype(a.dtype) if grey else q
             q = np.clip(np.round(y * scale), 0, scale).astype(a.dtype)
             return q.mean(axis=2).round().astype(a.dtype) if grey else q
 
