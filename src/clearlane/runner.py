@@ -510,7 +510,9 @@ def run_to_outputs(
     frames = itertools.islice(itertools.chain([first], source), max_frames)
     render = FrameRenderer(pipe, debug=debug, compare=compare, scale=video_scale)
     out.mkdir(parents=True, exist_ok=True)
-    files = RunOutputs(out, jsonl_path, fps=fps if video_in and video else None, mcap=is_log(src))
+    files = RunOutputs(
+        out, jsonl_path, fps=fps if video_in and video else None, mcap=is_log(src), in_time=video_in
+    )
     stats = RunStats()
     if stream_note:
         files.warnings.append(stream_note)
@@ -1110,9 +1112,16 @@ class RunOutputs:
     and removes what an earlier run there wrote that this one did not replace."""
 
     def __init__(
-        self, out: Path, jsonl_path: Path, *, fps: float | None, mcap: bool = False
+        self,
+        out: Path,
+        jsonl_path: Path,
+        *,
+        fps: float | None,
+        mcap: bool = False,
+        in_time: bool = True,
     ) -> None:
         self.out = out
+        self.in_time = in_time  # a video or log: a change of frame size is news
         self.lock_name = ".clearlane.lock"
         self.lock = folder_lock(out, name=self.lock_name)
         self.previous = _previous_outputs(out)
@@ -1145,7 +1154,11 @@ class RunOutputs:
         size = (frame.image.shape[1], frame.image.shape[0])
         if self._input_size is None:
             self._input_size = size
-        elif size != self._input_size and not any("resolution" in w for w in self.warnings):
+        elif (
+            self.in_time
+            and size != self._input_size
+            and not any("resolution" in w for w in self.warnings)
+        ):
             # said from the input, whatever is drawn: run's panels are 360 px high either way,
             # so a change from 1280x720 to 640x360 showed in no picture size
             shown = "; the video shows it scaled to the first frame's size" if self.video else ""

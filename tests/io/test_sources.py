@@ -413,3 +413,20 @@ def test_the_largest_video_stream_is_read_and_named(tmp_path):
     from clearlane.camera.auto import sample_frames
 
     assert {f.shape for f in sample_frames(path, n=2)} == {(180, 320, 3)}
+
+
+def test_hidden_files_are_no_frames_and_a_folder_of_videos_points_to_batch(tmp_path):
+    from clearlane.camera.calibration import list_images
+    from clearlane.io.sources import count_frames, folder_images
+
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((4, 4, 3), np.uint8))
+    (tmp_path / "._a.png").write_bytes(b"\x00\x05\x16\x07 AppleDouble")  # macOS metadata
+    (tmp_path / ".hidden.jpg").write_bytes(b"")
+    assert [f.name for f in folder_images(tmp_path)] == ["a.png"]
+    assert [f.name for f in list_images(tmp_path)] == ["a.png"]
+    assert count_frames(tmp_path) == 1
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    (videos / "drive.mp4").write_bytes(b"")
+    with pytest.raises(ClearlaneError, match="clearlane batch"):
+        folder_images(videos)

@@ -68,8 +68,12 @@ def list_images(source: str | Path | Sequence[str | Path]) -> list[Path]:
     files: list[Path] = []
     for item in items:
         p = Path(item)
-        if p.is_dir():
-            files += sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+        if p.is_dir():  # not hidden files (macOS's '._name.jpg' metadata beside each)
+            files += sorted(
+                f
+                for f in p.iterdir()
+                if f.suffix.lower() in IMAGE_SUFFIXES and not f.name.startswith(".")
+            )
         elif p.exists():
             files.append(p)
         else:

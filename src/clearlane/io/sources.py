@@ -134,8 +134,25 @@ def folder_images(folder: str | Path) -> list[Path]:
         ClearlaneError: the folder holds none.
     """
     p = Path(folder)
-    files = sorted((f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES), key=natural_key)
+    # hidden files are no frames: macOS leaves a '._name.jpg' of metadata beside each image
+    # copied to another disk, which was reported as an unreadable image
+    files = sorted(
+        (
+            f
+            for f in p.iterdir()
+            if f.suffix.lower() in IMAGE_SUFFIXES and not f.name.startswith(".")
+        ),
+        key=natural_key,
+    )
     if not files:
+        videos = (
+            [f for f in p.iterdir() if f.suffix.lower() in VIDEO_SUFFIXES] if p.is_dir() else []
+        )
+        if videos:
+            raise ClearlaneError(
+                f"{p}: folder holds no images but {len(videos)} video(s) ({videos[0].name}, "
+                "...): give one video, or run them all with clearlane batch"
+            )
         below = (
             sorted(
                 d
@@ -205,6 +222,8 @@ def read_raw(path: str | Path) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such file")
+    if p.suffix.lower() in VIDEO_SUFFIXES:
+        raise ClearlaneError(f"{p}: is a video, not an image; give one of its frames as an image")
     try:
         data = np.fromfile(str(p), np.uint8)
     except OSError as e:
@@ -617,7 +636,10 @@ def count_frames(path: str | Path, *, topic: str | None = None) -> int | None:
         reader.close()
         return reader.frame_count or None
     if p.is_dir():
-        return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+        try:
+            return len(folder_images(p))
+        except ClearlaneError:
+            return None
     if p.is_file() and is_video(p):
         try:
             reader = VideoReader(p)
