@@ -537,6 +537,13 @@ def run_to_outputs(
             f" for the {w}x{h} images": e for (w, h), e in (other_estimates or {}).items()
         }
         for where, est in sized.items():
+            if est.upside_down:
+                files.warnings.append(
+                    f"camera auto: the frames{where} look upside down (turned over, "
+                    f"{100 * (est.turned_share or 0):.0f} % of their segments agree on one road "
+                    f"direction, {100 * est.vp_inlier_share:.0f} % as they are): turn the video "
+                    "(ffmpeg -vf hflip,vflip), or give --camera"
+                )
             if est.confidence < 0.4:
                 files.warnings.append(
                     f"camera auto is unsure{where} (confidence {est.confidence:.2f}): check "

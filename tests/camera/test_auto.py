@@ -192,6 +192,23 @@ def test_sample_frames_spreads_through_a_clip_and_a_folder(samples):
     assert len(sample_frames(samples / "frames", n=2)) == 2
 
 
+def test_a_camera_mounted_upside_down_is_told_apart_and_trusted_little(samples):
+    # the road at the top and the sky below: as given, a view was set up in the sky
+    frames = sample_frames(samples / "udacity_clip.mp4")
+    upright = auto.estimate_camera(frames)
+    assert not upright.upside_down and upright.confidence > 0.7
+    turned = auto.estimate_camera([np.ascontiguousarray(f[::-1, ::-1]) for f in frames])
+    assert turned.upside_down and turned.confidence <= 0.3
+    assert turned.turned_share > 2.5 * turned.vp_inlier_share
+    assert "UPSIDE DOWN" in turned.describe() and turned.to_dict()["upside_down"]
+    assert auto.looks_upside_down(0.1, 0.5) and not auto.looks_upside_down(0.1, 0.2)
+    assert not auto.looks_upside_down(0.3, 0.6)  # twice as good is not enough
+    # a synthetic road's plain sky gives no vanishing point at all: the error says why
+    road = [np.ascontiguousarray(render_camera_road(frame=k)[::-1, ::-1]) for k in range(6)]
+    with pytest.raises(ClearlaneError, match="look upside down"):
+        auto.estimate_camera(road)
+
+
 def test_a_camera_is_recovered_at_night():
     # a tenth of the light, a steep tone curve and sensor noise (the low-light look): the
     # road spans about 20 grey levels, too few for Canny's fixed thresholds unstretched

@@ -108,6 +108,8 @@ class CameraEstimate:
             outside :data:`HEIGHT_RANGE_M` or an inlier share under :data:`MIN_VP_SHARE`).
         derained_frames: how many of the frames had their rain taken out first (the rain
             score called them rainy; see :func:`rain_cleared`).
+        turned_share: ``vp_inlier_share`` of the frames turned 180 degrees, where it was
+            measured (see :func:`turned_share`); None where the share as given settles it.
     """
 
     profile: CameraProfile
@@ -128,7 +130,16 @@ class CameraEstimate:
     target_lane_width_m: float = LANE_WIDTH_M
     derained_frames: int = 0
     distinct_frames: int | None = None
+    turned_share: float | None = None
     notes: dict = field(default_factory=dict)
+
+    @property
+    def upside_down(self) -> bool:
+        """The frames turned over agree with one road direction far better than as given
+        (see :func:`turned_share`): the video looks upside down."""
+        return self.turned_share is not None and looks_upside_down(
+            self.vp_inlier_share, self.turned_share
+        )
 
     def updated(self, **changes) -> CameraEstimate:
         """A copy with ``changes``, its profile's notes (what ``camera.json`` records of how
@@ -158,6 +169,8 @@ class CameraEstimate:
             else round(self.parallel_spread, 4),
             "confidence": round(self.confidence, 3),
             "derained_frames": self.derained_frames,
+            "turned_share": None if self.turned_share is None else round(self.turned_share, 3),
+            "upside_down": self.upside_down,
         }
 
     def describe(self) -> str:
@@ -180,13 +193,20 @@ class CameraEstimate:
             if self.distinct_frames is not None and self.distinct_frames < self.frames
             else ""
         )
+        turned = (
+            "\ncamera auto: the frames look UPSIDE DOWN: turned over, "
+            f"{100 * (self.turned_share or 0):.0f} % of their segments agree on one road "
+            "direction; turn the video, or give --camera"
+            if self.upside_down
+            else ""
+        )
         return (
             f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
             f"hood {hood}; {scale}\n"
             f"camera auto: confidence {self.confidence:.2f} ({level}): lanes in "
             f"{100 * self.found_share:.0f} % of {self.frames} sample frames{same}, "
-            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}"
+            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}{turned}"
         )
 
 
@@ -339,6 +359,47 @@ def vanishing_point(
         best = refined
     share = float(length[agree(best)].sum() / length.sum())
     return best, share
+
+
+#: An estimate is called upside down when the frames turned over agree on one road
+#: direction this many times better than as given, and at least :data:`MIN_TURNED_SHARE` of
+#: their segment length does. As given, 12 frames of every upright clip we have agree
+#: 2.7-17 times better than turned over (turned: at most 0.17); the Udacity clip filmed
+#: upside down agreed 0.11 as given and 0.53 turned. Single photographs (40 CamVid, KITTI
+#: and others from ``clean/``) came out turned at 0.21 at most.
+TURNED_RATIO = 2.5
+MIN_TURNED_SHARE = 0.25
+
+
+def looks_upside_down(share: float, turned: float) -> bool:
+    """Whether a turned-over share says the frames are upside down (see
+    :data:`TURNED_RATIO`)."""
+    return turned >= MIN_TURNED_SHARE and turned >= TURNED_RATIO * share
+
+
+def turned_share(
+    frames: Sequence[np.ndarray], share: float, *, max_offset_px: float
+) -> float | None:
+    """The share of segment length agreeing on one vanishing point in ``frames`` turned
+    180 degrees, or None when ``share`` (as given) already rules an upside-down video out.
+
+    A camera mounted upside down sees the road at the top of the frame, where the
+    set-up does not look, and the sky below: the view found there drew lanes in the sky
+    and called them plausible. Turned over, its road lines meet again.
+    """
+    if TURNED_RATIO * share > 1.0:  # no share could be that much larger
+        return None
+    # every other frame and half the trials: a tenth of a second less, and the turned
+    # shares below were measured so
+    turned = [np.ascontiguousarray(f[::-1, ::-1]) for f in frames[::2]]
+    segs = thread_map(line_segments, turned)
+    cap = max(60, 2 * int(np.median([len(s) for s in segs])))
+    pooled = np.vstack([s[:cap] for s in segs])
+    h, w = frames[0].shape[:2]
+    try:
+        return vanishing_point(pooled, (w, h), max_offset_px=max_offset_px, iterations=200)[1]
+    except ClearlaneError:
+        return 0.0
 
 
 # -- hood ----------------------------------------------------------------------------------
@@ -527,13 +588,24 @@ def estimate_camera(
     # per frame, and mostly inside OpenCV: spread over the cores (a third of the set-up)
     pooled = pool(thread_map(line_segments, frames))
     ahead = f * math.tan(math.radians(MAX_YAW_DEG))
-    vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
+    try:
+        vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
+    except ClearlaneError as e:
+        turned = turned_share(frames, 0.0, max_offset_px=ahead) or 0.0
+        if turned < MIN_TURNED_SHARE:
+            raise
+        raise ClearlaneError(
+            f"cannot set up the view: the frames look upside down (turned over, "
+            f"{100 * turned:.0f} % of their line segments meet on one road direction): turn "
+            "the video (ffmpeg -vf hflip,vflip), or give --camera"
+        ) from e
     hood = hood_row(frames, horizon_row=float(vp[1]))
     if hood is not None:  # vote again without the bonnet's edges
         pooled = pool(thread_map(partial(line_segments, bottom_px=hood), frames))
         vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     pitch = math.atan((cy - vp[1]) / f)
     yaw = math.atan((cx - vp[0]) * math.cos(pitch) / f)
+    turned = turned_share(frames, vp_share, max_offset_px=ahead)
 
     # 2. detect with that view, then make the lines parallel and straight ahead
     lenient = PairCheckConfig(width_m=(1.0, 10.0), max_width_spread_m=3.0)
@@ -594,6 +666,8 @@ def estimate_camera(
     distinct = distinct_frames(frames)
     if distinct < MIN_DISTINCT_FRAMES:  # one view seen again and again: one frame's worth
         confidence = min(confidence, 0.6)
+    if turned is not None and looks_upside_down(vp_share, turned):
+        confidence = min(confidence, 0.3)
     est = CameraEstimate(
         profile=prof,
         vanishing_point_px=(float(vp[0]), float(vp[1])),
@@ -612,6 +686,7 @@ def estimate_camera(
         parallel_spread=spread if math.isfinite(spread) else None,
         confidence=confidence,
         target_lane_width_m=lane_width_m,
+        turned_share=turned,
     )
     return est.updated()
 
