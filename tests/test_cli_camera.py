@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import av
 import numpy as np
 import pytest
 
+from clearlane.errors import ClearlaneError
 from synthetic import render_camera_road
 from test_cli import assert_one_line_error, run
 
@@ -580,3 +582,30 @@ def test_eval_lanes_refuses_broken_culane_labels_in_one_line(tmp_path):
     )
     listing.write_text("\n")
     assert_one_line_error(run(*args), "lists no images")
+
+
+def test_culane_labels_are_found_and_kept_however_the_paths_are_spelled(tmp_path, monkeypatch):
+    from clearlane.evaluate import read_culane, write_culane_predictions
+
+    root = tmp_path / "CULane"
+    listing, _ = _culane_set(root, n=2)
+    clip = root / "driver_00_30frame" / "0001.MP4"
+    monkeypatch.chdir(tmp_path)
+    # a relative folder under an absolute root: named from the root all the same
+    rel = read_culane(Path("CULane/driver_00_30frame"), root)
+    assert [r["raw_file"] for r in rel] == [
+        f"driver_00_30frame/0001.MP4/0000{k}.jpg" for k in (0, 1)
+    ]
+    # an image gone, its label left: predictions for it must not land on that label
+    (clip / "00001.jpg").unlink()
+    records = read_culane(listing, root)
+    preds = [
+        dict(points=[], culane_name=r["culane_name"], label_file=r["label_file"]) for r in records
+    ]
+    label = clip / "00001.lines.txt"
+    before = label.read_text()
+    with pytest.raises(ClearlaneError, match="would overwrite the labels"):
+        write_culane_predictions(preds, root)
+    assert label.read_text() == before
+    assert write_culane_predictions(preds, tmp_path / "pred") == 2
+    assert (tmp_path / "pred" / "driver_00_30frame" / "0001.MP4" / "00001.lines.txt").is_file()

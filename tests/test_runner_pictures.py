@@ -56,3 +56,5 @@ def test_a_tiny_clip_is_drawn_large_enough_to_read(frame_and_lanes, compare, sha
     img = FrameRenderer(pipe, compare=compare)(tiny, lanes, tiny.image if compare else None)
     assert img.shape == (*shape, 3)
     assert FrameRenderer(pipe, scale=1.0)(tiny, lanes, None).shape == (90, 160, 3)  # as asked
+    strip = Frame(0, np.zeros((200, 1280, 3), np.uint8), "f")  # drawn larger, but playable
+    assert FrameRenderer(pipe, compare=True)(strip, lanes, strip.image).shape[1] <= 3840

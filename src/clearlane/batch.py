@@ -30,7 +30,7 @@ from pathlib import Path
 
 from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
-from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
+from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES, visible
 from .io.text import decode_text
 from .io.writers import write_text
 from .runner import RunOptions, check_options, folder_lock, run_clip
@@ -175,7 +175,8 @@ def _expand_one(item: str) -> list[str]:
     if not url and is_log(path):  # a ROS 2 bag folder (or a .bag / .mcap file) is one clip
         return [name(path)]
     if fs.isdir(path):
-        files = sorted(fs.find(path))
+        # not hidden files: macOS's '._clip.mp4' metadata beside each copied clip
+        files = sorted(f for f in fs.find(path) if visible(Path(f).name))
         if not url:  # a bag folder below is one clip, not its storage files
             bags = sorted({str(Path(f).parent) for f in files if Path(f).name == "metadata.yaml"})
             files = [f for f in files if not any(f.startswith(b + "/") for b in bags)]

@@ -687,11 +687,19 @@ def eval_lanes(
 
     from .evaluate import evaluate_lanes, is_culane, rain_transform
 
+    # CULane's predictions go to a folder of .lines.txt, unless a JSON file is named
+    pred_folder = (
+        save_pred is not None
+        and is_culane(gt)
+        and save_pred.suffix.lower()
+        not in (
+            ".json",
+            ".jsonl",
+        )
+    )
     for target, option in ((json_out, "--json"), (save_pred, "--save-pred")):
         if target is not None:  # before the work, not after it
-            check_writable(
-                target, folder=option == "--save-pred" and not target.suffix, option=option
-            )
+            check_writable(target, folder=option == "--save-pred" and pred_folder, option=option)
     if camera is None:  # CULane's 1640x590 camera is not TuSimple's
         camera = "auto" if is_culane(gt) else "tusimple"
     options = _run_options(locals(), rain_every=1)
@@ -754,11 +762,11 @@ def eval_lanes(
                 f"{key:<10} F1 {100 * v['f1']:.2f} %  precision {100 * v['precision']:.2f} %  "
                 f"recall {100 * v['recall']:.2f} %  (TP {v['tp']}, FP {v['fp']}, FN {v['fn']})"
             )
-    if save_pred and res.culane is not None and save_pred.suffix.lower() not in (".json", ".jsonl"):
+    if save_pred and pred_folder:
         from .evaluate import write_culane_predictions
 
         check_not_input(save_pred, gt)
-        n = write_culane_predictions(res.predictions, save_pred, root)
+        n = write_culane_predictions(res.predictions, save_pred)
         typer.echo(f"predictions: {n} .lines.txt files under {save_pred} (CULane's form)")
     elif save_pred:
         check_not_input(save_pred, gt)

@@ -87,7 +87,7 @@ def read_labels(path: str | Path, root: str | Path | None = None) -> list[dict]:
     (see :func:`read_culane`, which needs ``root``)."""
     p = Path(path)
     if is_culane(p):
-        return read_culane(p, Path(root) if root is not None else p)
+        return read_culane(p, Path(root) if root is not None else p if p.is_dir() else p.parent)
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such label file")
     text = read_text(p)  # a byte-order mark too, as some editors write
@@ -140,14 +140,14 @@ def read_culane(path: Path, root: Path) -> list[dict]:
     Raises:
         ClearlaneError: no list or folder, no images, a missing or malformed ``.lines.txt``.
     """
-    from .io.sources import IMAGE_SUFFIXES
+    from .io.sources import IMAGE_SUFFIXES, visible
 
     if path.is_dir():
         images = sorted(
             q
             for q in path.rglob("*")
             if q.suffix.lower() in IMAGE_SUFFIXES
-            and not any(part.startswith(".") for part in q.relative_to(path).parts)
+            and all(visible(part) for part in q.relative_to(path).parts)
             and culane_label_path(q).is_file()
         )
         if not images:
@@ -155,7 +155,10 @@ def read_culane(path: Path, root: Path) -> list[dict]:
                 f"{path}: no image with a .lines.txt beside it (CULane labels: 00000.jpg "
                 "and 00000.lines.txt)"
             )
-        base = root if all(q.is_relative_to(root) for q in images) else path
+        # as locations, not as spellings: a relative --gt under an absolute --root
+        images = [q.resolve() for q in images]
+        under_root = all(q.is_relative_to(root.resolve()) for q in images)
+        base = root.resolve() if under_root else path.resolve()
         names = [q.relative_to(base).as_posix() for q in images]
     else:
         if not path.is_file():
@@ -189,7 +192,10 @@ def read_culane(path: Path, root: Path) -> list[dict]:
             if len(v) >= 4:
                 lanes.append(np.asarray(v).reshape(-1, 2))
         if len(lanes) > MAX_LABEL_LANES:
-            raise ClearlaneError(f"{label}: {len(lanes)} lanes; CULane labels hold at most 4")
+            raise ClearlaneError(
+                f"{label}: {len(lanes)} lanes; CULane labels hold 4 at most, and scoring more "
+                f"than {MAX_LABEL_LANES} is refused"
+            )
         rows = np.unique(np.round(np.concatenate([ln[:, 1] for ln in lanes]))) if lanes else []
         records.append(
             {
@@ -197,15 +203,21 @@ def read_culane(path: Path, root: Path) -> list[dict]:
                 "h_samples": [float(y) for y in rows],
                 "lanes": [_x_at_rows(ln, np.asarray(rows, float)) for ln in lanes],
                 "points": [ln.tolist() for ln in lanes],
+                # where this frame's predictions go under --save-pred, and what they must
+                # not overwrite
+                "culane_name": Path(name).relative_to(Path(name).anchor).as_posix()
+                if Path(name).is_absolute()
+                else name,
+                "label_file": str(label),
             }
         )
     return records
 
 
-def write_culane_predictions(predictions: list[dict], folder: Path, root: Path) -> int:
+def write_culane_predictions(predictions: list[dict], folder: Path) -> int:
     """Each prediction of CULane labels as ``folder / <image path>.lines.txt`` (the image's
-    path as the labels name it, under ``folder``), CULane's own form, which its official
-    evaluator reads; returns how many were written.
+    path as the list names it, or relative to the folder read), CULane's own form, which
+    its official evaluator reads; returns how many were written.
 
     Raises:
         ClearlaneError: a file would land on a label (``folder`` is the data set's root),
@@ -213,10 +225,8 @@ def write_culane_predictions(predictions: list[dict], folder: Path, root: Path) 
     """
     outs = []
     for p in predictions:
-        rel = Path(p["raw_file"])
-        rel = rel.relative_to(rel.anchor) if rel.is_absolute() else rel
-        out = culane_label_path(folder / rel)
-        label = culane_label_path(frame_path(root, p["raw_file"]))
+        out = culane_label_path(folder / p["culane_name"])
+        label = Path(p["label_file"])
         if out.resolve() == label.resolve():
             raise ClearlaneError(
                 f"--save-pred {folder}: would overwrite the labels ({label}); give another folder"
@@ -227,6 +237,15 @@ def write_culane_predictions(predictions: list[dict], folder: Path, root: Path) 
         lines = [" ".join(f"{x:.1f} {y:.0f}" for x, y in lane) for lane in p["points"] if lane]
         out.write_text("".join(ln + "\n" for ln in lines), encoding="utf-8")
     return len(predictions)
+
+
+def _culane_entry(record: dict, points) -> dict:
+    """What a CULane frame's prediction carries for :func:`write_culane_predictions`."""
+    return {
+        "points": [np.asarray(q).tolist() for q in points],
+        "culane_name": record["culane_name"],
+        "label_file": record["label_file"],
+    }
 
 
 def culane_label_path(image: Path) -> Path:
@@ -390,7 +409,7 @@ def evaluate_lanes(
                     "status": "image missing",
                 }
             )
-            nil = {"points": []} if culane is not None else {}
+            nil = _culane_entry(rec, []) if culane is not None else {}
             preds.append({"raw_file": rec["raw_file"], "lanes": [], "h_samples": list(rows), **nil})
             continue
         clean = img = read_image(path)
@@ -453,7 +472,7 @@ def evaluate_lanes(
                 "lanes": pred,
                 "h_samples": list(rec["h_samples"]),
                 "run_time": round(run_ms, 3),
-                **({"points": [q.tolist() for q in pts]} if culane is not None else {}),
+                **(_culane_entry(rec, pts) if culane is not None else {}),
             }
         )
     return LaneEvalResult(
@@ -510,8 +529,7 @@ def pair_images(
             raise ClearlaneError(f"{d}: not a folder (give two folders, or two image files)")
     preds, gts = _by_stem(pred_dir), _by_stem(gt_dir)
 
-    def key(s: str):
-        return (0, int(s), s) if s.isdigit() else (1, 0, s)
+    from .io.sources import natural_key as key
 
     common = sorted(set(preds) & set(gts), key=key)
     if not common:
@@ -597,7 +615,7 @@ def evaluate_derain(
                 f"({b.shape[1]}x{b.shape[0]})"
             )
             dh, dw = (abs(m - n) for m, n in zip(a.shape[:2], b.shape[:2]))
-            if a.ndim == b.ndim and max(dh, dw) <= trim_px:
+            if max(dh, dw) <= trim_px:
                 h, w = (min(m, n) for m, n in zip(a.shape[:2], b.shape[:2]))
                 a, b = a[:h, :w], b[:h, :w]
                 notes.append(msg + f"; scored on the common {w}x{h} at the top left")

@@ -538,12 +538,7 @@ def run_to_outputs(
         }
         for where, est in sized.items():
             if est.upside_down:
-                files.warnings.append(
-                    f"camera auto: the frames{where} look upside down (turned over, "
-                    f"{100 * (est.turned_share or 0):.0f} % of their segments agree on one road "
-                    f"direction, {100 * est.vp_inlier_share:.0f} % as they are): turn the video "
-                    "(ffmpeg -vf hflip,vflip), or give --camera"
-                )
+                files.warnings.append(f"camera auto{where}: {est.upside_down_note}")
             if est.confidence < 0.4:
                 files.warnings.append(
                     f"camera auto is unsure{where} (confidence {est.confidence:.2f}): check "
@@ -1074,7 +1069,10 @@ class FrameRenderer:
             if self.compare and not self.debug and 3 * w * s > MAX_VIDEO_WIDTH_PX:
                 s, self.capped = MAX_VIDEO_WIDTH_PX / (3 * w), True
         elif h < MIN_PICTURE_HEIGHT_PX and not self.debug:
-            s = 360 / h  # drawn larger: a 160x90 clip's status text ran off its picture
+            # drawn larger: a 160x90 clip's status text ran off its picture; a wide strip's
+            # panels still stay within what browsers play
+            panels = 3 if self.compare else 1
+            s = min(360 / h, max(1.0, MAX_VIDEO_WIDTH_PX / (panels * w)))
         else:
             s = min(360, h) / h if self.compare and not self.debug else 1.0
         small = _shrink(seen, s)
@@ -1141,6 +1139,7 @@ class RunOutputs:
         self.mcap = LanesMcapWriter(out / "lanes.mcap") if mcap else None
         self._size = None
         self._input_size: tuple[int, int] | None = None
+        self._resized_said = False
 
     @staticmethod
     def fixed_names(out: Path) -> tuple[Path, ...]:
@@ -1161,11 +1160,8 @@ class RunOutputs:
         size = (frame.image.shape[1], frame.image.shape[0])
         if self._input_size is None:
             self._input_size = size
-        elif (
-            self.in_time
-            and size != self._input_size
-            and not any("resolution" in w for w in self.warnings)
-        ):
+        elif self.in_time and size != self._input_size and not self._resized_said:
+            self._resized_said = True
             # said from the input, whatever is drawn: run's panels are 360 px high either way,
             # so a change from 1280x720 to 640x360 showed in no picture size
             shown = "; the video shows it scaled to the first frame's size" if self.video else ""

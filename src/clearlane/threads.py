@@ -40,12 +40,20 @@ def thread_limit() -> int | None:
     return _LIMIT
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (a taskset or container limit), not the machine's."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def thread_map(fn: Callable[[_T], _R], items: Iterable[_T]) -> list[_R]:
     """``[fn(x) for x in items]``, in order, on up to :func:`thread_limit` threads (all
     cores when unset): for work per frame that spends its time inside OpenCV and NumPy,
     which release the GIL. Plain calls on one thread, or for one item."""
     items = list(items)
-    workers = min(thread_limit() or os.cpu_count() or 1, len(items))
+    workers = min(thread_limit() or usable_cores(), len(items))
     if workers <= 1:
         return [fn(x) for x in items]
     from concurrent.futures import ThreadPoolExecutor

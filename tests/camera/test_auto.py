@@ -313,7 +313,8 @@ def test_a_long_gop_clip_keeps_its_keyframes_and_tops_up_from_its_start(tmp_path
     assert len(got) == 12
     keys, head = got[: 12 - 9], got[12 - 9 :]
     assert sorted(keys) == keys and keys[-1] >= 150  # the keyframes, through the clip
-    assert max(head) < 6 * 9 + 4 and len(set(head)) == 9  # 72 frames before
+    assert max(head) < 6 * 10 + 4 and len(set(head)) == 9  # 72 frames before
+    assert len(set(got)) == 12  # frame 0, a keyframe, is not taken twice
 
 
 def test_by_size_groups_indices_most_common_size_first():

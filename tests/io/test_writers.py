@@ -32,3 +32,18 @@ def test_an_earlier_runs_output_inside_an_input_folder_is_no_input(tmp_path):
     check_not_input(tmp_path / "out" / "lanes.jsonl", tmp_path)  # the folder reads its top
     with pytest.raises(ClearlaneError, match="would overwrite an input"):
         check_not_input(tmp_path / "a.png", tmp_path)
+
+
+def test_a_float_image_is_written_scaled_not_black(tmp_path):
+    import cv2
+    import numpy as np
+
+    from clearlane.io.writers import write_image
+
+    img = np.full((4, 6, 3), 0.7, np.float32)
+    png = cv2.imread(str(write_image(tmp_path / "a.png", img)), cv2.IMREAD_UNCHANGED)
+    assert png.dtype == np.uint16 and int(png.max()) == round(0.7 * 65535)
+    tif = cv2.imread(str(write_image(tmp_path / "a.tif", img)), cv2.IMREAD_UNCHANGED)
+    assert tif.dtype == np.float32 and np.allclose(tif, 0.7)
+    jpg = cv2.imread(str(write_image(tmp_path / "a.jpg", img)))
+    assert abs(int(jpg.mean()) - 178) <= 2

@@ -134,6 +134,15 @@ class CameraEstimate:
     notes: dict = field(default_factory=dict)
 
     @property
+    def upside_down_note(self) -> str:
+        """What the terminal and the run's warnings say of an upside-down estimate."""
+        return (
+            f"the frames look UPSIDE DOWN (turned over, {100 * (self.turned_share or 0):.0f} % "
+            f"of their segments agree on one road direction, {100 * self.vp_inlier_share:.0f} "
+            "% as they are): turn the video (ffmpeg -vf hflip,vflip), or give --camera"
+        )
+
+    @property
     def upside_down(self) -> bool:
         """The frames turned over agree with one road direction far better than as given
         (see :func:`turned_share`): the video looks upside down."""
@@ -193,13 +202,7 @@ class CameraEstimate:
             if self.distinct_frames is not None and self.distinct_frames < self.frames
             else ""
         )
-        turned = (
-            "\ncamera auto: the frames look UPSIDE DOWN: turned over, "
-            f"{100 * (self.turned_share or 0):.0f} % of their segments agree on one road "
-            "direction; turn the video, or give --camera"
-            if self.upside_down
-            else ""
-        )
+        turned = f"\ncamera auto: {self.upside_down_note}" if self.upside_down else ""
         return (
             f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
@@ -268,6 +271,13 @@ def _stretched(grey: np.ndarray, y0: int) -> np.ndarray:
     gain = MIN_SPAN_LEVELS / span
     # saturating (convertScaleAbs would fold the levels below lo back up as |x|)
     return cv2.addWeighted(grey, gain, grey, 0.0, -gain * float(lo))
+
+
+def pooled_segments(segs: list[np.ndarray]) -> np.ndarray:
+    """Frames' segments in one (N, 4) array; no frame may outvote the rest: each keeps at
+    most twice the median count (and 60 at least)."""
+    cap = max(60, 2 * int(np.median([len(s) for s in segs])))
+    return np.vstack([s[:cap] for s in segs])
 
 
 def _lines(seg: np.ndarray) -> np.ndarray:
@@ -392,9 +402,7 @@ def turned_share(
     # every other frame and half the trials: a tenth of a second less, and the turned
     # shares below were measured so
     turned = [np.ascontiguousarray(f[::-1, ::-1]) for f in frames[::2]]
-    segs = thread_map(line_segments, turned)
-    cap = max(60, 2 * int(np.median([len(s) for s in segs])))
-    pooled = np.vstack([s[:cap] for s in segs])
+    pooled = pooled_segments(thread_map(line_segments, turned))
     h, w = frames[0].shape[:2]
     try:
         return vanishing_point(pooled, (w, h), max_offset_px=max_offset_px, iterations=200)[1]
@@ -580,13 +588,8 @@ def estimate_camera(
     cx, cy = (w - 1) / 2, (h - 1) / 2
 
     # 1. vanishing point, above a first guess of the bonnet (none)
-    def pool(segs: list[np.ndarray]) -> np.ndarray:
-        # no frame may outvote the rest: each keeps at most twice the median count
-        cap = max(60, 2 * int(np.median([len(s) for s in segs])))
-        return np.vstack([s[:cap] for s in segs])
-
     # per frame, and mostly inside OpenCV: spread over the cores (a third of the set-up)
-    pooled = pool(thread_map(line_segments, frames))
+    pooled = pooled_segments(thread_map(line_segments, frames))
     ahead = f * math.tan(math.radians(MAX_YAW_DEG))
     try:
         vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
@@ -601,7 +604,7 @@ def estimate_camera(
         ) from e
     hood = hood_row(frames, horizon_row=float(vp[1]))
     if hood is not None:  # vote again without the bonnet's edges
-        pooled = pool(thread_map(partial(line_segments, bottom_px=hood), frames))
+        pooled = pooled_segments(thread_map(partial(line_segments, bottom_px=hood), frames))
         vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     pitch = math.atan((cy - vp[1]) / f)
     yaw = math.atan((cx - vp[0]) * math.cos(pitch) / f)
@@ -931,7 +934,10 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
         # One frame in 6 (a quarter second at 24 fps): decoding is a third of such a
         # clip's set-up, and 72 frames for every missing one decoded frames never used.
         missing = n - len(out)
-        out = out + _first_seconds(p, missing, frames=6 * missing)
+        head = _first_seconds(p, missing + 1, frames=6 * (missing + 1))
+        if out and head and np.array_equal(out[0], head[0]):  # frame 0, a keyframe too
+            head = head[1:]
+        out = out + head[:missing]
     return out
 
 

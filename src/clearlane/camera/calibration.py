@@ -68,11 +68,11 @@ def list_images(source: str | Path | Sequence[str | Path]) -> list[Path]:
     files: list[Path] = []
     for item in items:
         p = Path(item)
-        if p.is_dir():  # not hidden files (macOS's '._name.jpg' metadata beside each)
+        if p.is_dir():
+            from ..io.sources import visible
+
             files += sorted(
-                f
-                for f in p.iterdir()
-                if f.suffix.lower() in IMAGE_SUFFIXES and not f.name.startswith(".")
+                f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES and visible(f)
             )
         elif p.exists():
             files.append(p)

@@ -364,7 +364,7 @@ class Derainer:
         a = np.asarray(image)
         if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)):
             raise ClearlaneError(f"cannot derain an array of shape {a.shape}")
-        if a.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
+        if a.dtype not in (np.uint8, np.uint16, np.float16, np.float32, np.float64):
             raise ClearlaneError(f"derain needs 8 or 16 bit or float images, not {a.dtype}")
         scale = {np.uint8: 255.0, np.uint16: 65535.0}.get(a.dtype.type, 1.0)
         grey = a.ndim == 2 or a.shape[2] == 1

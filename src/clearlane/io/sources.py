@@ -134,19 +134,15 @@ def folder_images(folder: str | Path) -> list[Path]:
         ClearlaneError: the folder holds none.
     """
     p = Path(folder)
-    # hidden files are no frames: macOS leaves a '._name.jpg' of metadata beside each image
-    # copied to another disk, which was reported as an unreadable image
     files = sorted(
-        (
-            f
-            for f in p.iterdir()
-            if f.suffix.lower() in IMAGE_SUFFIXES and not f.name.startswith(".")
-        ),
+        (f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES and visible(f)),
         key=natural_key,
     )
     if not files:
         videos = (
-            [f for f in p.iterdir() if f.suffix.lower() in VIDEO_SUFFIXES] if p.is_dir() else []
+            [f for f in p.iterdir() if f.suffix.lower() in VIDEO_SUFFIXES and visible(f)]
+            if p.is_dir()
+            else []
         )
         if videos:
             raise ClearlaneError(
@@ -167,11 +163,20 @@ def folder_images(folder: str | Path) -> list[Path]:
     return files
 
 
-def natural_key(path: Path) -> tuple:
-    """Sort key of a file name with its digit runs read as numbers, case folded:
-    ``frame_9`` < ``frame_10``; plain text order breaks ties (``01`` and ``1``)."""
-    parts = re.split(r"(\d+)", path.name.casefold())
-    return tuple((0, int(t), "") if t.isdigit() else (1, 0, t) for t in parts), path.name
+def natural_key(name: str | Path) -> tuple:
+    """Sort key of a file name (or a path's name) with its runs of 0-9 read as numbers,
+    case folded: ``frame_9`` < ``frame_10``; plain text order breaks ties (``01``, ``1``).
+    Other digits (``²``) sort as text: ``int`` refuses some that ``str.isdigit`` accepts."""
+    text = name.name if isinstance(name, Path) else name
+    parts = re.split(r"([0-9]+)", text.casefold())
+    key = tuple((0, int(t), "") if t[:1].isascii() and t.isdigit() else (1, 0, t) for t in parts)
+    return key, text
+
+
+def visible(path: str | Path) -> bool:
+    """Not a hidden file: macOS leaves a ``._name.jpg`` of metadata beside every file it
+    copies to another disk, which was read as an unreadable image or a broken clip."""
+    return not Path(path).name.startswith(".")
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
@@ -238,17 +243,25 @@ def read_raw(path: str | Path) -> np.ndarray:
         ) from None
     if img is None:
         raise ClearlaneError(f"{p}: not a readable image (corrupt, empty or not an image)")
-    return upright(img, exif_orientation(p))
+    return upright(img, exif_orientation(data))
 
 
-def exif_orientation(path: str | Path) -> int:
-    """The EXIF orientation tag (1-8; 1 when absent or unreadable): how a phone or camera
-    that stored its pixels sideways says to show them. OpenCV's unchanged read ignores it,
-    and a phone photo was read sideways, its lanes drawn across the trees."""
+def exif_orientation(data: bytes | np.ndarray) -> int:
+    """The EXIF orientation tag of an image file's bytes (1-8; 1 when absent or
+    unreadable): how a phone or camera that stored its pixels sideways says to show them.
+    OpenCV's unchanged read ignores it, and a phone photo was read sideways, its lanes
+    drawn across the trees. Pillow parses only files that can carry the tag (an EXIF block
+    in the first 64 kB, or TIFF): a tenth of a frame's read time otherwise."""
+    head = bytes(data[:65536])
+    tiff = head[:4] in (b"II*\x00", b"MM\x00*")
+    if not (tiff or b"Exif" in head or b"EXIF" in head or b"eXIf" in head):
+        return 1
     try:
+        import io
+
         from PIL import Image
 
-        with Image.open(path) as im:
+        with Image.open(io.BytesIO(bytes(data))) as im:
             value = im.getexif().get(0x0112, 1)
     except Exception:  # not a format Pillow reads, or a broken header: no tag to apply
         return 1
@@ -338,8 +351,8 @@ def main_video_stream(container):
 
 def stream_note(container, stream) -> str | None:
     """A line naming the video stream read, when the file holds several; else None."""
-    n = len(container.streams.video)
-    if n < 2:
+    n = sum(not v.disposition & v.disposition.attached_pic for v in container.streams.video)
+    if n < 2:  # a cover picture beside one video is no choice
         return None
     cc = stream.codec_context
     return (

@@ -366,8 +366,16 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 def write_image(path: str | Path, image: np.ndarray) -> Path:
-    """Write an image atomically (temporary name, then rename)."""
+    """Write an image atomically (temporary name, then rename). A float image (0..1) goes
+    to TIFF as float and to PNG as 16 bit; OpenCV would write it to PNG as 8 bit unscaled,
+    0.7 as 1 (black)."""
     path = Path(path)
+    suffix = (path.suffix or ".png").lower()
+    if image.dtype.kind == "f" and suffix not in (".tif", ".tiff"):
+        full = 65535 if suffix == ".png" else 255
+        image = np.round(np.clip(np.nan_to_num(image), 0, 1) * full).astype(
+            np.uint16 if full == 65535 else np.uint8
+        )
     ok, buf = cv2.imencode(path.suffix or ".png", image)
     if not ok:
         raise ClearlaneError(f"{path}: cannot encode an image with this extension")

@@ -17,6 +17,7 @@ Two choices of ours, stated wherever the figures are printed:
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -98,10 +99,21 @@ def iou_matrix(
 def best_assignment(iou: np.ndarray) -> list[tuple[int, int]]:
     """The one-to-one pairs (row, column) with the largest total IoU. Exhaustive: frames
     hold a handful of lanes (:data:`~clearlane.evaluate.MAX_LABEL_LANES` at most labelled),
-    and 7 predictions against 6 labels is 5040 pairings."""
+    and 7 predictions against 6 labels is 5040 pairings; past 100000 pairings, greedy (the
+    best pair first)."""
     rows, cols = iou.shape
     if not rows or not cols:
         return []
+    if math.perm(max(rows, cols), min(rows, cols)) > 100_000:
+        # more lines than any label holds (``--lines-beyond`` raised): best pairs first
+        pairs, used_r, used_c = [], set(), set()
+        for flat in np.argsort(-iou, axis=None):
+            r, c = divmod(int(flat), cols)
+            if r not in used_r and c not in used_c:
+                pairs.append((r, c))
+                used_r.add(r)
+                used_c.add(c)
+        return pairs
     if rows >= cols:
         perms = itertools.permutations(range(rows), cols)
         best = max(perms, key=lambda p: iou[list(p), range(cols)].sum())
