@@ -373,10 +373,10 @@ def vanishing_point(
 
 #: An estimate is called upside down when the frames turned over agree on one road
 #: direction this many times better than as given, and at least :data:`MIN_TURNED_SHARE` of
-#: their segment length does. As given, 12 frames of every upright clip we have agree
-#: 2.7-17 times better than turned over (turned: at most 0.17); the Udacity clip filmed
-#: upside down agreed 0.11 as given and 0.53 turned. Single photographs (40 CamVid, KITTI
-#: and others from ``clean/``) came out turned at 0.21 at most.
+#: their segment length does. Upright, every clip we have agrees as well or better as given
+#: (turned over at most 0.32, the rainy highway's streaks, against 0.35 as given); the
+#: Udacity clip filmed upside down agreed 0.17 as given and 0.57 turned. Single
+#: photographs (40 CamVid, KITTI and others from ``clean/``) came out turned at 0.21 at most.
 TURNED_RATIO = 2.5
 MIN_TURNED_SHARE = 0.25
 
@@ -399,8 +399,8 @@ def turned_share(
     """
     if TURNED_RATIO * share > 1.0:  # no share could be that much larger
         return None
-    # every other frame and half the trials: a tenth of a second less, and the turned
-    # shares below were measured so
+    # every other frame and half the trials: a tenth of a second less (the thresholds
+    # above were set from shares measured so)
     turned = [np.ascontiguousarray(f[::-1, ::-1]) for f in frames[::2]]
     pooled = pooled_segments(thread_map(line_segments, turned))
     h, w = frames[0].shape[:2]
