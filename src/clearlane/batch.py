@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import shutil
 import sys
 import tempfile
@@ -643,7 +642,9 @@ def _run_on_dask(
     cluster = None
     if scheduler is None:
         # no more workers than clips: each costs a process start
-        n = min(workers or os.cpu_count() or 1, len(todo))
+        from .threads import usable_cores
+
+        n = min(workers or usable_cores(), len(todo))
         cluster = LocalCluster(
             n_workers=n,
             threads_per_worker=1,

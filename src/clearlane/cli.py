@@ -688,15 +688,8 @@ def eval_lanes(
     from .evaluate import evaluate_lanes, is_culane, rain_transform
 
     # CULane's predictions go to a folder of .lines.txt, unless a JSON file is named
-    pred_folder = (
-        save_pred is not None
-        and is_culane(gt)
-        and save_pred.suffix.lower()
-        not in (
-            ".json",
-            ".jsonl",
-        )
-    )
+    json_named = save_pred is not None and save_pred.suffix.lower() in (".json", ".jsonl")
+    pred_folder = save_pred is not None and is_culane(gt) and not json_named
     for target, option in ((json_out, "--json"), (save_pred, "--save-pred")):
         if target is not None:  # before the work, not after it
             check_writable(target, folder=option == "--save-pred" and pred_folder, option=option)

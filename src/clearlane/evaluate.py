@@ -140,16 +140,14 @@ def read_culane(path: Path, root: Path) -> list[dict]:
     Raises:
         ClearlaneError: no list or folder, no images, a missing or malformed ``.lines.txt``.
     """
-    from .io.sources import IMAGE_SUFFIXES, visible
+    from .io.sources import IMAGE_SUFFIXES, visible_files
 
     if path.is_dir():
-        images = sorted(
+        images = [
             q
-            for q in path.rglob("*")
-            if q.suffix.lower() in IMAGE_SUFFIXES
-            and all(visible(part) for part in q.relative_to(path).parts)
-            and culane_label_path(q).is_file()
-        )
+            for q in visible_files(path)
+            if q.suffix.lower() in IMAGE_SUFFIXES and culane_label_path(q).is_file()
+        ]
         if not images:
             raise ClearlaneError(
                 f"{path}: no image with a .lines.txt beside it (CULane labels: 00000.jpg "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import queue
 import threading
 from collections.abc import Iterable, Iterator
@@ -376,13 +375,13 @@ class LanePipeline:
         """
         from collections import deque
 
-        from .threads import thread_limit
+        from .threads import thread_limit, usable_cores
 
         limit = thread_limit()
         if self.derainer is None or limit == 1:
             yield from ((f, None) for f in frames)
             return
-        cores = limit or os.cpu_count() or 1
+        cores = limit or usable_cores()
         workers = min(2, cores)
         net = self._ahead_net(max(1, cores // workers))
         pending: deque = deque()

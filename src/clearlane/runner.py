@@ -75,19 +75,15 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
     Raises:
         ClearlaneError: with what to do.
     """
-    if is_stream(input):
-        out = Path(output) if output is not None else Path("clearlane-out") / stream_name(input)
-        if out.exists() and not out.is_dir():
-            raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
-        check_writable(out, folder=True)
-        return out
+    live = is_stream(input)
     src = Path(input)
-    if not src.exists():
+    if not live and not src.exists():
         raise ClearlaneError(f"{src}: no such file or folder")
-    out = Path(output) if output is not None else Path("clearlane-out") / src.stem
+    stem = stream_name(input) if live else src.stem
+    out = Path(output) if output is not None else Path("clearlane-out") / stem
     if out.exists() and not out.is_dir():
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
-    if src.is_dir() and out.resolve() == src.resolve():
+    if not live and src.is_dir() and out.resolve() == src.resolve():
         raise ClearlaneError(f"{out}: is the input folder; choose another output folder")
     check_writable(out, folder=True)
     return out

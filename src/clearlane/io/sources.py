@@ -179,6 +179,16 @@ def visible(path: str | Path) -> bool:
     return not Path(path).name.startswith(".")
 
 
+def visible_files(folder: Path) -> list[Path]:
+    """The files in ``folder`` and its subfolders, sorted, none hidden or under a hidden
+    folder: what reading a whole tree (training data, CULane labels) takes."""
+    return sorted(
+        f
+        for f in folder.rglob("*")
+        if f.is_file() and all(visible(part) for part in f.relative_to(folder).parts)
+    )
+
+
 def image_size(path: str | Path) -> tuple[int, int]:
     """(width, height) of an image file as :func:`read_image` reads it (upright, by its
     EXIF orientation), from its header where Pillow knows the format: sorting a folder's
@@ -192,7 +202,7 @@ def image_size(path: str | Path) -> tuple[int, int]:
 
         with Image.open(path) as im:
             w, h = int(im.size[0]), int(im.size[1])
-            return (h, w) if im.getexif().get(0x0112, 1) in (5, 6, 7, 8) else (w, h)
+            return (h, w) if im.getexif().get(0x0112, 1) in TRANSPOSED else (w, h)
     except Exception:  # not a format Pillow knows (or a broken header): decode it
         img = read_raw(path)
         return int(img.shape[1]), int(img.shape[0])
@@ -268,11 +278,15 @@ def exif_orientation(data: bytes | np.ndarray) -> int:
     return value if isinstance(value, int) and 1 <= value <= 8 else 1
 
 
+#: EXIF orientations that swap width and height
+TRANSPOSED = (5, 6, 7, 8)
+
+
 def upright(image: np.ndarray, orientation: int) -> np.ndarray:
     """``image`` (H, W[, C]) as EXIF ``orientation`` says to show it (as Pillow's
     ``ImageOps.exif_transpose``)."""
     a = image
-    if orientation in (5, 6, 7, 8):
+    if orientation in TRANSPOSED:
         a = a.swapaxes(0, 1)  # the transpose; then a flip gives the three others
     flip = {
         2: (False, True),
@@ -339,11 +353,16 @@ def cut_short(path: str | Path, decoded: int, *, limit: int | None = None) -> st
     return None
 
 
+def _moving_streams(container) -> list:
+    """A file's video streams that are not a cover picture (``attached_pic``)."""
+    return [v for v in container.streams.video if not v.disposition & v.disposition.attached_pic]
+
+
 def main_video_stream(container):
     """The video stream to read: of those that are not a cover picture, the one of most
     pixels (the first of equals); None when there is none. A file holding a thumbnail
     stream before its video (dashcams, some exports) was read at 160x90."""
-    streams = [v for v in container.streams.video if not v.disposition & v.disposition.attached_pic]
+    streams = _moving_streams(container)
     if not streams:
         return None
     return max(streams, key=lambda v: (v.codec_context.width or 0) * (v.codec_context.height or 0))
@@ -351,7 +370,7 @@ def main_video_stream(container):
 
 def stream_note(container, stream) -> str | None:
     """A line naming the video stream read, when the file holds several; else None."""
-    n = sum(not v.disposition & v.disposition.attached_pic for v in container.streams.video)
+    n = len(_moving_streams(container))
     if n < 2:  # a cover picture beside one video is no choice
         return None
     cc = stream.codec_context

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
-from ..io.sources import VideoReader, is_video, read_image, visible
+from ..io.sources import VideoReader, is_video, read_image, visible_files
 from ..io.text import read_text
 from .looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
 from .model import PRESETS, RainParams, synthesize
@@ -51,15 +51,7 @@ def load_clean_frames(
         p = Path(src)
         if not p.exists():
             raise ClearlaneError(f"{p}: no such file or folder")
-        files = (
-            sorted(
-                f
-                for f in p.rglob("*")
-                if f.is_file() and all(visible(part) for part in f.relative_to(p).parts)
-            )
-            if p.is_dir()
-            else [p]
-        )
+        files = visible_files(p) if p.is_dir() else [p]
         for f in files:
             if len(frames) >= max_frames:
                 return frames
