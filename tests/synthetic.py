@@ -105,3 +105,23 @@ def render_road(
         big, h_img, IMAGE_SIZE, flags=cv2.INTER_AREA, borderValue=(200, 170, 140)
     )
     return Road(image, left, right)
+
+
+def encode_video(path, frames, *, codec="libx264", pix_fmt="yuv420p", rate=25, options=None):
+    """Encode (H, W, 3) BGR ``frames`` into ``path``, one per 1/``rate`` s; returns the path."""
+    from fractions import Fraction
+
+    import av
+
+    with av.open(str(path), "w") as c:
+        s = c.add_stream(codec, rate=rate, options=options or {})
+        s.height, s.width = frames[0].shape[:2]
+        s.pix_fmt = pix_fmt
+        for k, img in enumerate(frames):
+            frame = av.VideoFrame.from_ndarray(img, format="bgr24")
+            frame.pts, frame.time_base = k, Fraction(1, rate)
+            for p in s.encode(frame):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    return path

@@ -270,21 +270,13 @@ def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
 
 def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, samples):
     # Matroska lists no frame count; its header's duration still says what it held
-    from fractions import Fraction
+    import cv2
 
-    import av
+    from clearlane.io.sources import iter_frames
+    from synthetic import encode_video
 
-    mkv = tmp_path / "full.mkv"
-    with av.open(str(samples / "udacity_clip.mp4")) as src, av.open(str(mkv), "w") as dst:
-        s = dst.add_stream("libx264", rate=25)
-        s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
-        for k, frame in enumerate(src.decode(video=0)):
-            small = frame.reformat(width=320, height=180, format="yuv420p")
-            small.pts, small.time_base = k, Fraction(1, 25)
-            for p in s.encode(small):
-                dst.mux(p)
-        for p in s.encode():
-            dst.mux(p)
+    small = [cv2.resize(f.image, (320, 180)) for f in iter_frames(samples / "udacity_clip.mp4")]
+    mkv = encode_video(tmp_path / "full.mkv", small)
     data = mkv.read_bytes()
     cut = tmp_path / "cut.mkv"
     cut.write_bytes(data[: len(data) // 2])

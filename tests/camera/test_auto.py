@@ -292,22 +292,13 @@ def test_an_all_keyframe_clip_is_sampled_across_its_length(tmp_path):
 def test_a_long_gop_clip_keeps_its_keyframes_and_tops_up_from_its_start(tmp_path):
     # three keyframes in 240 frames: the other nine samples come from the first seconds,
     # one frame in six, so only 54 frames are decoded there
-    import av
-
     from clearlane.camera.auto import sample_frames
+    from synthetic import encode_video
 
-    path = tmp_path / "long_gop.mp4"
-    with av.open(str(path), "w") as c:
-        # lossless, and no keyframes at scene cuts: each frame's grey level is its index
-        opts = {"g": "100", "keyint_min": "100", "sc_threshold": "0", "qp": "0"}
-        s = c.add_stream("libx264", rate=25, options=opts)
-        s.width, s.height, s.pix_fmt = 96, 64, "yuv420p"
-        for i in range(240):
-            img = np.full((64, 96, 3), i, np.uint8)
-            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                c.mux(p)
-        for p in s.encode():
-            c.mux(p)
+    # lossless, and no keyframes at scene cuts: each frame's grey level is its index
+    opts = {"g": "100", "keyint_min": "100", "sc_threshold": "0", "qp": "0"}
+    frames = [np.full((64, 96, 3), i, np.uint8) for i in range(240)]
+    path = encode_video(tmp_path / "long_gop.mp4", frames, options=opts)
     # (the grey level is the index to a level or two: the YUV round trip)
     got = [round(float(f[32, 48].mean())) for f in sample_frames(path, n=12)]
     assert len(got) == 12

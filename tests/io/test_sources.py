@@ -337,22 +337,15 @@ def test_the_video_keeps_the_frames_times(tmp_path, monkeypatch, inline):
 @pytest.mark.parametrize(("codec", "suffix"), [("libx264", ".mp4"), ("mjpeg", ".avi")])
 def test_full_range_video_keeps_its_levels(tmp_path, codec, suffix):
     # yuvj420p (MJPEG dashcams, webcams): 0-255 luma, where OpenCV's I420 assumes 16-235
-    import av
+    from synthetic import encode_video
 
     rng = np.random.default_rng(0)
     ramp = np.tile(np.linspace(0, 255, 128)[None, :, None], (96, 1, 3))
     img = (ramp + rng.normal(0, 2, ramp.shape)).clip(0, 255).astype(np.uint8)
-    path = tmp_path / f"full{suffix}"
-    with av.open(str(path), "w") as c:
-        s = c.add_stream(codec, rate=25)
-        s.width, s.height, s.pix_fmt = 128, 96, "yuvj420p"
-        if codec == "libx264":
-            s.options = {"crf": "0"}
-        for _ in range(2):
-            for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
-                c.mux(p)
-        for p in s.encode():
-            c.mux(p)
+    lossless = {"crf": "0"} if codec == "libx264" else None
+    path = encode_video(
+        tmp_path / f"full{suffix}", [img, img], codec=codec, pix_fmt="yuvj420p", options=lossless
+    )
     got = next(iter_frames(path)).image
     assert np.abs(got.astype(int) - img).mean() < 3.0  # 6-7 levels off when read as 16-235
     assert abs(float(got.std()) - float(img.std())) < 2.0
