@@ -51,8 +51,9 @@ from clearlane.viz.annotate import annotate, side_by_side
 from common import parse_args, short_clip
 
 PRESETS = ("veryfast", "superfast", "ultrafast")
-#: (preset, crf) rows of the encoder table beyond crf 23
-CRF_ROWS = (("ultrafast", 26), ("ultrafast", 28))
+#: (preset, rate control, value) rows of the encoder table beyond the presets at crf 23;
+#: qp 26 is what annotated videos use (writers.ANNOTATED_QP)
+RATE_ROWS = (("ultrafast", "crf", 26), ("ultrafast", "crf", 28), ("ultrafast", "qp", 26))
 
 
 def per_frame_ms(fn, n: int, repeats: int) -> float:
@@ -64,8 +65,9 @@ def per_frame_ms(fn, n: int, repeats: int) -> float:
     return round(1000 * statistics.median(times) / n, 3)
 
 
-def encode(frames, preset: str, path: Path, crf: int = 23) -> None:
-    with writers.VideoWriter(path, fps=25, preset=preset, crf=crf) as w:
+def encode(frames, preset: str, path: Path, rate: str = "crf", value: int = 23) -> None:
+    rc = {"crf": value} if rate == "crf" else {"qp": value}
+    with writers.VideoWriter(path, fps=25, preset=preset, **rc) as w:
         for f in frames:
             w.write(f)
 
@@ -217,10 +219,12 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for preset, crf in [(p, 23) for p in PRESETS] + list(CRF_ROWS):
-            name = preset if crf == 23 else f"{preset} crf {crf}"
-            path = tmp / f"{preset}{crf}.mp4"
-            t = per_frame_ms(lambda p=preset, c=crf, f=path: encode(drawn, p, f, c), n, 1)
+        for preset, rate, value in [(p, "crf", 23) for p in PRESETS] + list(RATE_ROWS):
+            name = preset if (rate, value) == ("crf", 23) else f"{preset} {rate} {value}"
+            path = tmp / f"{preset}{rate}{value}.mp4"
+            t = per_frame_ms(
+                lambda p=preset, r=rate, v=value, f=path: encode(drawn, p, f, r, v), n, 1
+            )
             res["x264"][name] = {
                 "ms_per_frame": t,  # the I420 conversion included
                 "kb_per_frame": round(path.stat().st_size / n / 1000, 1),

@@ -68,6 +68,7 @@ def test_detect_bundled_clip_end_to_end(samples, tmp_path):
         stream = c.streams.video[0]
         assert stream.codec_context.name == "h264"
         assert sum(1 for _ in c.decode(stream)) == 60
+    assert b"rc=cqp" in (out / "annotated.mp4").read_bytes()  # writers.ANNOTATED_QP
     assert "frames/s" in res.stdout
     assert not list(out.glob("*.part"))
 

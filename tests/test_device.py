@@ -65,3 +65,33 @@ def test_a_lazy_network_a_dry_clip_never_needed_reports_no_device():
     assert net.device_used is None
     net(np.full((32, 32, 3), 100, np.uint8))
     assert net.device_used == "cpu"
+
+
+def test_the_blocked_layout_is_kept_only_where_its_block_divides_the_channels():
+    from clearlane.device import nchwc_block, unblocked_optimizers
+
+    avx2 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 fma\n\nprocessor\t: 1\nflags\t\t: fpu\n"
+    assert nchwc_block(avx2) == 8
+    assert nchwc_block(avx2.replace("avx2", "avx2 avx512f")) == 16
+    assert nchwc_block(avx2.replace("avx2", "sse4_1")) == 1
+    assert nchwc_block("processor\t: 0\n") == 8  # x86 flags that cannot be read
+    assert unblocked_optimizers(12, block=8) == ["NchwcTransformer"]
+    assert unblocked_optimizers(24, block=8) == unblocked_optimizers(48, block=16) == []
+    assert unblocked_optimizers(24, block=16) == ["NchwcTransformer"]
+    assert unblocked_optimizers(12, block=1) == []  # no blocked layout: nothing to turn off
+    assert unblocked_optimizers(None) == unblocked_optimizers(True) == []
+
+
+@pytest.mark.parametrize("model", ["rrbc_fast", "rrbc_fast_s2"])
+def test_the_layout_chosen_leaves_the_networks_output_as_it_was(model):
+    """Turning the blocked layout off (or keeping it) is a matter of speed alone."""
+    from clearlane.device import session
+
+    net = Derainer(model, threads=1)
+    x = np.random.default_rng(0).random((1, 3, 64, 96), dtype=np.float32)
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    blocked = session(net.path, so, "cpu", channels=48).run(None, {"rainy": x})[0]
+    plain = session(net.path, so, "cpu", channels=7).run(None, {"rainy": x})[0]
+    assert np.abs(net.session.run(None, {"rainy": x})[0] - blocked).max() < 1e-5
+    assert np.abs(plain - blocked).max() < 1e-5

@@ -1055,7 +1055,17 @@ def train(
             "without recurrence may have more --channels than it (widened, same function)."
         ),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed.", min=0)] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the held-out frames and, by default, of the rain.", min=0)
+    ] = 0,
+    draw_seed: Annotated[
+        int | None,
+        typer.Option(
+            help="Seed of the rain drawn and of the crops' order (default: --seed). A warm "
+            "start with a new one sees fresh rain and keeps --seed's held-out frames.",
+            min=0,
+        ),
+    ] = None,
     threads: Annotated[int, typer.Option(help="Torch threads.")] = _TRAIN.threads,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/last.pt.")] = False,
 ) -> None:
@@ -1090,6 +1100,7 @@ def train(
         soften=soften,
         init=str(init) if init else "",
         seed=seed,
+        draw_seed=draw_seed,
         threads=threads,
     )
     if init is not None and not init.is_file():

@@ -40,7 +40,7 @@ from .io.sources import (
     stream_name,
 )
 from .io.writers import (
-    ANNOTATED_CRF,
+    ANNOTATED_QP,
     JsonlWriter,
     VideoWriter,
     check_not_input,
@@ -1131,7 +1131,7 @@ class RunOutputs:
         self.paths: dict[str, str] = {}
         self.warnings: list[str] = []
         self.jsonl = JsonlWriter(jsonl_path)
-        self.video = VideoWriter(out / "annotated.mp4", fps=fps, crf=ANNOTATED_CRF) if fps else None
+        self.video = VideoWriter(out / "annotated.mp4", fps=fps, qp=ANNOTATED_QP) if fps else None
         self.mcap = LanesMcapWriter(out / "lanes.mcap") if mcap else None
         self._size = None
         self._input_size: tuple[int, int] | None = None

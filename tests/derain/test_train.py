@@ -1,7 +1,7 @@
 import numpy as np
 
 from clearlane.derain.config import TrainConfig
-from clearlane.derain.train import split_frames, validation_pairs
+from clearlane.derain.train import split_frames, training_pairs, validation_pairs
 
 
 def _frames(n: int) -> list[np.ndarray]:
@@ -53,3 +53,24 @@ def test_the_validation_draws_the_runs_downpours_and_a_share_is_checked():
     assert np.mean([lift(heavy, k) for k in range(6)]) > np.mean([lift(plain, k) for k in range(6)])
     with pytest.raises(ClearlaneError, match=r"--downpour 1\.5"):
         TrainConfig(downpour=1.5)
+
+
+def test_a_draw_seed_gives_fresh_rain_over_the_same_held_out_frames():
+    import pytest
+
+    from clearlane.errors import ClearlaneError
+
+    frames = _frames(10)
+    base = dict(seed=1, val_fraction=0.2, steps=2, batch=2, patch_px=48)
+    plain, fresh = TrainConfig(**base), TrainConfig(**base, draw_seed=7)
+    assert [id(f) for f in split_frames(plain, frames)[1]] == [
+        id(f) for f in split_frames(fresh, frames)[1]
+    ]
+    train = split_frames(plain, frames)[0]
+    (a, order_a), (b, order_b) = training_pairs(plain, train), training_pairs(fresh, train)
+    same, _ = training_pairs(TrainConfig(**base, draw_seed=1), train)
+    assert sorted(order_a) == sorted(order_b) == list(range(4))
+    assert all(np.array_equal(a[k]["rainy"], same[k]["rainy"]) for k in range(4))
+    assert not any(np.array_equal(a[k]["rainy"], b[k]["rainy"]) for k in range(4))
+    with pytest.raises(ClearlaneError, match="--draw-seed -1"):
+        TrainConfig(draw_seed=-1)

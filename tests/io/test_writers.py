@@ -47,3 +47,20 @@ def test_a_float_image_is_written_scaled_not_black(tmp_path):
     assert tif.dtype == np.float32 and np.allclose(tif, 0.7)
     jpg = cv2.imread(str(write_image(tmp_path / "a.jpg", img)))
     assert abs(int(jpg.mean()) - 178) <= 2
+
+
+def test_a_constant_quantiser_replaces_crf_where_asked(tmp_path):
+    import numpy as np
+
+    from clearlane.io.writers import ANNOTATED_QP, VideoWriter
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (72, 128, 3), dtype=np.uint8) for _ in range(3)]
+    for name, rate in (("crf.mp4", {}), ("qp.mp4", {"qp": ANNOTATED_QP})):
+        with VideoWriter(tmp_path / name, fps=25, **rate) as w:
+            for f in frames:
+                w.write(f)
+    # x264 writes its settings into the stream (an SEI message of the first frame)
+    crf, qp = (tmp_path / "crf.mp4").read_bytes(), (tmp_path / "qp.mp4").read_bytes()
+    assert b"rc=crf" in crf and b"crf=23.0" in crf and b"rc=cqp" not in crf
+    assert b"rc=cqp" in qp and f"qp={ANNOTATED_QP}".encode() in qp

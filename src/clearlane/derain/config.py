@@ -40,6 +40,9 @@ class TrainConfig:
         init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
             of the same variant); empty for a fresh start.
         max_frames: at most this many clean frames are loaded.
+        seed, draw_seed: ``seed`` picks the held-out frames; ``draw_seed`` (default:
+            ``seed``) the rain drawn and the crops' order, so that a warm start can see
+            fresh rain and still validate on frames no run of ``seed`` trained on.
     """
 
     variant: str = "rrbc_fast"
@@ -70,6 +73,7 @@ class TrainConfig:
     init: str = ""
     max_frames: int = 2000
     seed: int = 0
+    draw_seed: int | None = None
     threads: int = 2
 
     def __post_init__(self) -> None:
@@ -81,6 +85,10 @@ class TrainConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a whole number of 1 or more")
+        if self.draw_seed is not None and not (
+            isinstance(self.draw_seed, int) and self.draw_seed >= 0
+        ):
+            raise ClearlaneError(f"--draw-seed {self.draw_seed}: give a whole number of 0 or more")
         if self.patch_px < 16:
             raise ClearlaneError(f"--patch {self.patch_px}: crops under 16 px hold no streak")
         for name in ("lr", "lr_min"):

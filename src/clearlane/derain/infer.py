@@ -202,7 +202,9 @@ class Derainer:
         try:
             from ..device import session
 
-            return session(self.path, so, self.device)
+            config = self.meta.get("config")
+            channels = config.get("channels") if isinstance(config, dict) else None
+            return session(self.path, so, self.device, channels=channels)
         except ClearlaneError:
             raise
         except Exception as e:  # onnxruntime raises its own exception types

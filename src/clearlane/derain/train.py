@@ -85,6 +85,27 @@ def validation_pairs(
     )
 
 
+def training_pairs(config: TrainConfig, frames_train: list) -> tuple[RainPairs, np.ndarray]:
+    """The run's training crops (``steps * batch`` of them over ``frames_train``) and the
+    order they are drawn in, both from ``config.draw_seed`` (default: ``config.seed``)."""
+    # the held-out frames follow --seed alone, so that a warm start on fresh rain
+    # (another draw seed) is still validated on frames no run of that seed trained on
+    draws = config.seed if config.draw_seed is None else config.draw_seed
+    pairs = RainPairs(
+        frames_train,
+        patch_px=config.patch_px,
+        length=config.steps * config.batch,
+        fog=config.fog,
+        scale_min=config.scale_min,
+        looks=look_mix(config),
+        dry=config.dry,
+        camera_jitter=config.camera_jitter,
+        soften=config.soften,
+        seed=draws,
+    )
+    return pairs, np.random.default_rng(draws).permutation(len(pairs))
+
+
 def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -> dict:
     """Train, validate every ``val_every`` steps, checkpoint, and write the curve.
 
@@ -111,20 +132,8 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     if len(frames) < 2:
         raise ClearlaneError("need at least two clean frames to hold one out for validation")
     frames_train, val_frames = split_frames(config, frames)
-    mix = look_mix(config)
     out.mkdir(parents=True, exist_ok=True)  # only once the data is known to be usable
-    train_ds = RainPairs(
-        frames_train,
-        patch_px=config.patch_px,
-        length=config.steps * config.batch,
-        fog=config.fog,
-        scale_min=config.scale_min,
-        looks=mix,
-        dry=config.dry,
-        camera_jitter=config.camera_jitter,
-        soften=config.soften,
-        seed=config.seed,
-    )
+    train_ds, order = training_pairs(config, frames_train)
     val_ds = validation_pairs(config, val_frames)
     model = create_model(config.variant, **config.model_args)
     warm = warm_start_record(config.init)
@@ -151,7 +160,6 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     sources = training_sources(config.data)
     (out / "config.json").write_text(json.dumps(asdict(config), indent=2))
     val = _batch(val_ds, np.arange(len(val_ds)))
-    order = np.random.default_rng(config.seed).permutation(len(train_ds))
     t0 = time.perf_counter()
     bar = tqdm(
         range(start, config.steps),

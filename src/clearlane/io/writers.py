@@ -129,11 +129,13 @@ PTS_HZ = 90000
 #: A step between frame stamps longer than this (or 30 frame periods) is a break in the
 #: clock, not a pause to show.
 MAX_GAP_S = 2.0
-#: x264's quality for the annotated video (lanes drawn over the frames): 26 against x264's
-#: default 23 made files a third smaller and ``detect`` with video 3 % faster (1.3 ms less
-#: encoding a 1280x720 frame), at 40.8 dB Y-PSNR against the drawn frames (43.0 at 23).
-#: Videos that are results themselves (``derain``, ``synth``) keep 23.
-ANNOTATED_CRF = 26
+#: x264's constant quantiser for the annotated video (lanes drawn over the frames). At
+#: ``ultrafast``, crf's rate control is a fifth of the encoder's time (its look at each
+#: frame's complexity): qp 26 encoded a 1280x720 frame in 3.8 against 4.8 ms at crf 26,
+#: with files of the same size (13.3 against 13.7 kB a frame) and the same Y-PSNR against
+#: the drawn frames (40.9 against 41.1 dB; docs/benchmarks.md, session 21). Videos that
+#: are results themselves (``derain``, ``synth``) keep crf 23.
+ANNOTATED_QP = 26
 
 
 class VideoWriter:
@@ -148,6 +150,8 @@ class VideoWriter:
         path: output .mp4.
         fps: frame rate (the nominal one, and the step for frames without a time).
         crf: x264 quality (lower is better and bigger; 23 is x264's default).
+        qp: a constant quantiser instead of ``crf`` (cheaper: no rate control), for
+            videos of drawings over frames (:data:`ANNOTATED_QP`).
         preset: x264's speed preset (default :data:`X264_PRESET`).
     """
 
@@ -157,6 +161,7 @@ class VideoWriter:
         *,
         fps: float,
         crf: int = 23,
+        qp: int | None = None,
         preset: str | None = None,
         buffer: int = 16,
     ) -> None:
@@ -168,7 +173,7 @@ class VideoWriter:
         except OSError as e:
             raise write_error(self.path, e) from None
         self.fps = fps
-        self.crf = crf
+        self.crf, self.qp = crf, qp
         self.preset = preset or X264_PRESET
         self._q: queue.Queue = queue.Queue(maxsize=buffer)
         self._closing = threading.Event()
@@ -197,7 +202,8 @@ class VideoWriter:
         stream.pix_fmt = "yuv420p"
         # MPEG's 90 kHz clock: any frame time to 11 us, a constant rate included
         stream.codec_context.time_base = Fraction(1, PTS_HZ)
-        stream.options = {"crf": str(self.crf), "preset": self.preset}
+        rate = {"crf": str(self.crf)} if self.qp is None else {"qp": str(self.qp)}
+        stream.options = {**rate, "preset": self.preset}
         if thread_limit():
             stream.options = {**stream.options, "threads": str(thread_limit())}
         self._stream = stream
