@@ -44,3 +44,18 @@ def test_thread_map_raises_what_a_call_raised(limit):
 
     with pytest.raises(ValueError, match="two"):
         threads.thread_map(bad, [1, 2, 3])
+
+
+def test_codecs_run_on_one_thread_on_two_cores_and_follow_the_cap(limit, monkeypatch, samples):
+    from clearlane.io.sources import VideoReader
+
+    limit(None)
+    monkeypatch.setattr(threads, "usable_cores", lambda: 2)
+    assert threads.codec_threads() == 1
+    reader = VideoReader(samples / "udacity_clip.mp4")
+    assert reader._stream.codec_context.thread_count == 1
+    reader.close()
+    monkeypatch.setattr(threads, "usable_cores", lambda: 8)
+    assert threads.codec_threads() is None  # the codec's own choice
+    limit(3)
+    assert threads.codec_threads() == 3

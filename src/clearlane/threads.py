@@ -40,6 +40,17 @@ def thread_limit() -> int | None:
     return _LIMIT
 
 
+def codec_threads() -> int | None:
+    """Threads for one video decoder or encoder: the :func:`set_threads` cap; else one on
+    a machine of two cores or fewer, where a run's decoder, detector and encoder already
+    run side by side on threads of their own and a codec's own frame threads only add
+    their hand-overs (single-threaded codecs took ``detect`` with video from 89 to 102
+    frames/s there, docs/benchmarks.md, session 21); else None, the codec's own choice."""
+    if _LIMIT is not None:
+        return _LIMIT
+    return 1 if usable_cores() <= 2 else None
+
+
 def usable_cores() -> int:
     """The cores this process may run on (a taskset or container limit), not the machine's."""
     try:

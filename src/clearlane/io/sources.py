@@ -426,11 +426,11 @@ class VideoReader:
         self._stream = stream
         #: what to tell the user about the stream chosen, when there was a choice
         self.stream_note = stream_note(self._container, stream)
-        from ..threads import thread_limit
+        from ..threads import codec_threads
 
         self._stream.thread_type = "AUTO"
-        if thread_limit():
-            self._stream.codec_context.thread_count = thread_limit()
+        if codec_threads():
+            self._stream.codec_context.thread_count = codec_threads()
         rate = self._stream.average_rate or self._stream.guessed_rate
         self.fps = float(rate) if rate else 25.0
         self.frame_count = int(self._stream.frames or 0)

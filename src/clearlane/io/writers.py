@@ -191,7 +191,7 @@ class VideoWriter:
 
         import av
 
-        from ..threads import thread_limit
+        from ..threads import codec_threads
 
         h, w = first.shape[:2]
         self._container = av.open(str(_part(self.path)), mode="w", format="mp4")
@@ -204,8 +204,8 @@ class VideoWriter:
         stream.codec_context.time_base = Fraction(1, PTS_HZ)
         rate = {"crf": str(self.crf)} if self.qp is None else {"qp": str(self.qp)}
         stream.options = {**rate, "preset": self.preset}
-        if thread_limit():
-            stream.options = {**stream.options, "threads": str(thread_limit())}
+        if codec_threads():
+            stream.options = {**stream.options, "threads": str(codec_threads())}
         self._stream = stream
 
     def _pts(self, stamp_ns: int | None) -> int:
