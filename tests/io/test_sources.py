@@ -423,3 +423,42 @@ def test_hidden_files_are_no_frames_and_a_folder_of_videos_points_to_batch(tmp_p
     (videos / "drive.mp4").write_bytes(b"")
     with pytest.raises(ClearlaneError, match="clearlane batch"):
         folder_images(videos)
+
+
+@pytest.mark.parametrize(
+    ("suffix", "codec", "pix_fmt"),
+    [
+        (".mp4", "libx264", "yuv420p"),
+        (".mov", "libx264", "yuv420p"),
+        (".mkv", "libx264", "yuv420p"),
+        (".avi", "mjpeg", "yuvj420p"),
+        (".ts", "mpeg2video", "yuv420p"),
+        (".flv", "flv", "yuv420p"),
+    ],
+)
+def test_a_video_without_its_suffix_is_known_by_its_first_bytes(tmp_path, suffix, codec, pix_fmt):
+    from clearlane.io.sources import is_video, iter_frames, looks_like_video
+    from tests.synthetic import encode_video
+
+    # 30 frames: FFmpeg cannot probe a transport stream of three tiny ones, suffix or not
+    frames = [np.full((48, 64, 3), 8 * k, np.uint8) for k in range(30)]
+    named = encode_video(tmp_path / f"clip{suffix}", frames, codec=codec, pix_fmt=pix_fmt)
+    bare = named.rename(tmp_path / "clip_0001")
+    assert looks_like_video(bare) and is_video(bare)
+    assert len(list(iter_frames(bare))) == 30
+
+
+def test_pictures_and_other_files_without_a_suffix_are_not_taken_for_video(tmp_path):
+    import cv2
+
+    from clearlane.io.sources import is_video, looks_like_video
+
+    img = np.zeros((32, 32, 3), np.uint8)
+    for ext in (".jpg", ".png", ".tif"):
+        (tmp_path / f"still{ext[1:]}").write_bytes(cv2.imencode(ext, img)[1].tobytes())
+    (tmp_path / "heic").write_bytes(b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00mif1heic" * 4)
+    (tmp_path / "notes").write_text("lanes, not a video\n" * 20)
+    (tmp_path / "tiny").write_bytes(b"\x1a\x45")
+    for f in tmp_path.iterdir():
+        assert not looks_like_video(f) and not is_video(f), f.name
+    assert not looks_like_video(tmp_path) and not looks_like_video(tmp_path / "missing")

@@ -304,11 +304,47 @@ def upright(image: np.ndarray, orientation: int) -> np.ndarray:
 
 
 def is_video(path: str | Path) -> bool:
-    """A sequence in time: a video file (by its suffix), a live/remote stream, or a robot
-    log (``.bag``, ``.mcap``, a ROS 2 bag folder)."""
+    """A sequence in time: a video file (by its suffix, or by its first bytes when its
+    suffix is neither a video's nor an image's), a live/remote stream, or a robot log
+    (``.bag``, ``.mcap``, a ROS 2 bag folder)."""
     from .logs import is_log
 
-    return is_stream(path) or Path(path).suffix.lower() in VIDEO_SUFFIXES or is_log(path)
+    if is_stream(path):
+        return True
+    suffix = Path(path).suffix.lower()
+    if suffix in VIDEO_SUFFIXES or is_log(path):
+        return True
+    return suffix not in IMAGE_SUFFIXES and looks_like_video(path)
+
+
+#: ISO media brands of still pictures (HEIF, AVIF), not of video
+_STILL_BRANDS = (b"heic", b"heix", b"heim", b"heis", b"mif1", b"msf1", b"avif", b"avis")
+
+
+def looks_like_video(path: str | Path) -> bool:
+    """Whether a file starts as a video container does: ISO media (mp4, mov, 3gp),
+    Matroska/WebM, AVI, FLV, ASF (wmv), MPEG program or transport streams. For files
+    without a video's suffix: a camera's ``clip_0001``, a download saved as ``video.bin``."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(200)
+    except OSError:  # a folder, a missing file: not a video file
+        return False
+    if len(head) < 12:
+        return False
+    if head[4:8] == b"ftyp" and head[8:12] in _STILL_BRANDS:
+        return False  # HEIF and AVIF photographs share the ISO media boxes
+    return (
+        head[4:8] in (b"ftyp", b"moov", b"mdat", b"wide", b"free", b"skip")
+        or head.startswith(b"\x1a\x45\xdf\xa3")  # EBML: Matroska, WebM
+        or (head.startswith(b"RIFF") and head[8:12] == b"AVI ")
+        or head.startswith(b"FLV\x01")
+        or head.startswith(b"\x30\x26\xb2\x75\x8e\x66\xcf\x11")  # ASF
+        or head.startswith((b"\x00\x00\x01\xba", b"\x00\x00\x01\xb3"))  # MPEG PS, ES
+        # MPEG-TS: a sync byte every 188 bytes (Blu-ray's M2TS: after a 4-byte stamp)
+        or (len(head) > 188 and head[0] == head[188] == 0x47)
+        or (len(head) > 196 and head[4] == head[196] == 0x47)
+    )
 
 
 def duration_s(container, stream) -> float | None:
