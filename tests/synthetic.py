@@ -107,8 +107,11 @@ def render_road(
     return Road(image, left, right)
 
 
-def encode_video(path, frames, *, codec="libx264", pix_fmt="yuv420p", rate=25, options=None):
-    """Encode (H, W, 3) BGR ``frames`` into ``path``, one per 1/``rate`` s; returns the path."""
+def encode_video(
+    path, frames, *, codec="libx264", pix_fmt="yuv420p", rate=25, options=None, stamps_ms=None
+):
+    """Encode (H, W, 3) BGR ``frames`` into ``path``, one per 1/``rate`` s, or at
+    ``stamps_ms`` (ms, a variable rate; ``rate`` stays the nominal one); returns the path."""
     from fractions import Fraction
 
     import av
@@ -117,9 +120,12 @@ def encode_video(path, frames, *, codec="libx264", pix_fmt="yuv420p", rate=25, o
         s = c.add_stream(codec, rate=rate, options=options or {})
         s.height, s.width = frames[0].shape[:2]
         s.pix_fmt = pix_fmt
+        tb = Fraction(1, rate) if stamps_ms is None else Fraction(1, 1000)
+        if stamps_ms is not None:
+            s.codec_context.time_base = s.time_base = tb
         for k, img in enumerate(frames):
             frame = av.VideoFrame.from_ndarray(img, format="bgr24")
-            frame.pts, frame.time_base = k, Fraction(1, rate)
+            frame.pts, frame.time_base = (k if stamps_ms is None else stamps_ms[k]), tb
             for p in s.encode(frame):
                 c.mux(p)
         for p in s.encode():

@@ -281,11 +281,20 @@ def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, sample
     cut = tmp_path / "cut.mkv"
     cut.write_bytes(data[: len(data) // 2])
     res = run("detect", str(cut), "-o", str(tmp_path / "o"), "--camera", "udacity", "--no-video")
-    assert_one_line_error(res, "cut.mkv", "frames its duration implies")
+    assert_one_line_error(res, "cut.mkv", "s into its 2.4 s")
     res = run("derain", str(cut), "-o", str(tmp_path / "d"))
-    assert_one_line_error(res, "cut.mkv", "frames its duration implies", "derained.mp4 holds")
+    assert_one_line_error(res, "cut.mkv", "s into its 2.4 s", "derained.mp4 holds")
     whole = run("detect", str(mkv), "-o", str(tmp_path / "w"), "--camera", "udacity", "--no-video")
     assert whole.returncode == 0, whole.stderr
+    # a variable rate (a phone's, a screen recorder's): 20 frames cover the whole 1.2 s
+    # that the header says, which its nominal 30 frames/s would count as 35 frames
+    steps = np.random.default_rng(1).choice([33, 33, 66, 100], 20)
+    vfr = encode_video(
+        tmp_path / "vfr.mkv", small[:20], rate=30, stamps_ms=[0, *np.cumsum(steps)[:-1]]
+    )
+    for cmd, *more in (("detect", "--camera", "udacity", "--no-video"), ("derain",)):
+        res = run(cmd, str(vfr), "-o", str(tmp_path / f"v{cmd}"), *more)
+        assert res.returncode == 0 and "truncated file" not in res.stdout + res.stderr, res.stderr
 
 
 def test_detect_after_run_leaves_no_stale_report(tmp_path, samples):

@@ -602,7 +602,11 @@ def run_to_outputs(
         if damage is not None:  # an .mcap cut short: its messages up to the cut were read
             failure = ClearlaneError(f"{src}: the log is cut short: {damage}; outputs hold them")
             files.warnings.append(f"truncated log: {damage}")
-        short = cut_short(src, n, limit=max_frames) if failure is None and video_file else None
+        short = (
+            cut_short(src, n, limit=max_frames, stamps_ns=stats.stamp_span)
+            if failure is None and video_file
+            else None
+        )
         if short:
             failure = ClearlaneError(
                 f"{shown}: {short} (a truncated file?); outputs hold the {n} frames read"
@@ -910,6 +914,7 @@ class RunStats:
         self.stamps_back = self.stamps_same = 0
         self.first_back = (0, 0.0)
         self.sizes: set[tuple[int, int]] = set()  # (width, height) of the frames run
+        self._first_stamp: int | None = None
         self._last_stamp: int | None = None
         self._t0 = time.perf_counter()
 
@@ -931,6 +936,8 @@ class RunStats:
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
         record = {**lanes.to_record(), "name": frame.name, "stamp_ns": frame.stamp_ns}
         if frame.stamp_ns is not None:
+            if self._first_stamp is None:
+                self._first_stamp = frame.stamp_ns
             if frame.stamp_ns == self._last_stamp:
                 self.stamps_same += 1
             if self._last_stamp is not None and frame.stamp_ns < self._last_stamp:
@@ -940,6 +947,13 @@ class RunStats:
             self._last_stamp = max(frame.stamp_ns, self._last_stamp or frame.stamp_ns)
         self.timeline.append({k: record[k] for k in _TIMELINE_KEYS})
         return record
+
+    @property
+    def stamp_span(self) -> tuple[int, int] | None:
+        """The first frame's stamp and the latest, ns; None without stamps."""
+        if self._first_stamp is None or self._last_stamp is None:
+            return None
+        return self._first_stamp, self._last_stamp
 
     def pair_warnings(self) -> list[str]:
         """A warning when many frames' pairs fail the sanity check (a width or parallelism

@@ -462,3 +462,28 @@ def test_pictures_and_other_files_without_a_suffix_are_not_taken_for_video(tmp_p
     for f in tmp_path.iterdir():
         assert not looks_like_video(f) and not is_video(f), f.name
     assert not looks_like_video(tmp_path) and not looks_like_video(tmp_path / "missing")
+
+
+@pytest.mark.parametrize("cap", [1, 2, None])
+def test_a_cut_files_partial_last_packet_ends_it_whatever_the_decoders_threads(
+    tmp_path, samples, cap
+):
+    """Whether the decoder called the partial packet invalid depended on its thread count
+    (and, with FFmpeg's own count, on the machine); now it ends the frames, and cut_short
+    names the cut."""
+    from clearlane import threads
+    from clearlane.io.sources import cut_short
+    from test_cli_stream import faststart_copy
+
+    full = faststart_copy(samples / "udacity_clip.mp4", tmp_path / "web.mp4")
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 2])  # the index first: the start still plays
+    before = threads.thread_limit()
+    threads.set_threads(cap)
+    try:
+        n = sum(1 for _ in VideoReader(cut))
+    finally:
+        threads.set_threads(before)
+    assert 20 < n < 60
+    assert "of the 60 frames its container lists" in cut_short(cut, n)

@@ -76,6 +76,7 @@ def derain_path(
         )
     )
     n = 0
+    span = None  # the first and last frames' stamps, for cut_short
     bar = None
     note = None
     images = False
@@ -92,12 +93,14 @@ def derain_path(
                         if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
                             note = f"video written at {w - w % 2}x{h - h % 2} (input {w}x{h})"
                     vid.write(net(frame.image), stamp_ns=frame.stamp_ns)
+                    if frame.stamp_ns is not None:
+                        span = (frame.stamp_ns if span is None else span[0], frame.stamp_ns)
                     n += 1
                     if bar is not None:
                         bar.update(1)
             if _has_audio(src):  # said, not silently lost
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
-            short = cut_short(src, n)
+            short = cut_short(src, n, stamps_ns=span)
             if short:  # as run and detect say it: the file, not the derainer, ended early
                 raise ClearlaneError(
                     f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds the "

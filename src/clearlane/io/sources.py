@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import re
 import threading
@@ -355,13 +356,26 @@ def duration_s(container, stream) -> float | None:
     return container.duration / 1e6 if container.duration else None
 
 
-def cut_short(path: str | Path, decoded: int, *, limit: int | None = None) -> str | None:
+def cut_short(
+    path: str | Path,
+    decoded: int,
+    *,
+    limit: int | None = None,
+    stamps_ns: tuple[int, int] | None = None,
+) -> str | None:
     """Why a video file that gave ``decoded`` frames looks cut short, or None: it lists
     more frames (an mp4's index, kept first in web layout, outlives a cut), or its
-    header's duration at its rate implies more (Matroska and WebM list no count). Lenient:
-    some files list a few frames the decoder never gives (the Udacity shadow clip: 162
-    listed, 160 decoded), and a variable rate makes the duration's count a guess.
-    ``limit``: the frames the caller meant to read at most (``--max-frames``)."""
+    header's duration says more than the frames cover (Matroska and WebM list no count).
+    Lenient: some files list a few frames the decoder never gives (the Udacity shadow
+    clip: 162 listed, 160 decoded).
+
+    Args:
+        limit: the frames the caller meant to read at most (``--max-frames``).
+        stamps_ns: the first and last decoded frames' stamps, ns. Against the duration
+            they are the measure for a variable frame rate (a phone's or a screen
+            recorder's clip), where the nominal rate times the duration counts frames
+            that were never there; without them, that count is the measure.
+    """
     if is_stream(path) or not (Path(path).is_file() and is_video(path)):
         return None
     from .logs import is_log
@@ -378,6 +392,11 @@ def cut_short(path: str | Path, decoded: int, *, limit: int | None = None) -> st
         listed = min(reader.frame_count, cap)
         if decoded < 0.95 * listed - 2:
             return f"ended after {decoded} of the {listed} frames its container lists"
+        return None
+    if reader.duration_s and limit is None and stamps_ns is not None and decoded > 1:
+        covered_s = (stamps_ns[1] - stamps_ns[0]) / 1e9 * decoded / (decoded - 1)
+        if covered_s < 0.8 * reader.duration_s - 2 / reader.fps:
+            return f"ended {covered_s:.1f} s into its {reader.duration_s:.1f} s ({decoded} frames)"
         return None
     if reader.duration_s:
         implied = min(round(reader.duration_s * reader.fps), cap)
@@ -527,10 +546,27 @@ class VideoReader:
         import av
 
         decoded = 0
+        packets = self._container.demux(self._stream)
         try:
-            for frame in self._container.decode(self._stream):
-                yield frame
-                decoded += 1
+            for packet in packets:
+                try:
+                    frames = packet.decode()
+                except (av.FFmpegError, OSError):
+                    if self.live:
+                        raise
+                    # A cut file's last packet is partial: whether the decoder says so
+                    # depended on its thread count. The frames before it stand, and
+                    # cut_short then names the cut; an error with packets after it is
+                    # damage inside the file, and says so.
+                    tail = next(packets, None)
+                    if tail is not None and tail.size:
+                        raise
+                    frames = []
+                    with contextlib.suppress(av.FFmpegError, OSError):
+                        frames = tail.decode() if tail is not None else []
+                for frame in frames:
+                    yield frame
+                    decoded += 1
         except (av.FFmpegError, OSError) as e:
             what = "the stream broke off" if self.live else "failed to decode"
             e = str(e).replace(self._url, self.label)  # FFmpeg names the URL as given
