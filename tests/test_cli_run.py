@@ -313,3 +313,24 @@ def test_a_clip_of_variable_frame_rate_keeps_its_timing(tmp_path):
     got = frame_times(out / "annotated.mp4")
     assert got == pytest.approx([i / fps for i in range(len(times_s))], abs=0.002)
     assert [r["stamp_ns"] / 1e9 for r in records] == pytest.approx(times_s, abs=0.002)
+
+
+def test_frames_the_tracker_coasted_through_are_counted_apart(tmp_path, samples):
+    """A covered lens: the tracker predicts the lanes for a few frames. They count as
+    found (a controller gets lanes), and the summary says how many had no paint seen."""
+    from clearlane.io.sources import iter_frames
+    from synthetic import encode_video
+
+    frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:30]
+    rng = np.random.default_rng(0)
+    for k in range(8, 22):
+        frames[k] = np.clip(rng.normal((40, 50, 70), 4, frames[k].shape), 0, 255).astype(np.uint8)
+    clip = encode_video(tmp_path / "covered.mp4", frames)
+    out = tmp_path / "o"
+    res = run("detect", str(clip), "-o", str(out), "--camera", "udacity", "--no-video")
+    assert res.returncode == 0, res.stderr
+    records = read_jsonl(out / "lanes.jsonl")
+    coasted = sum(r["found"] and r["origin"] == "predicted" for r in records)
+    summary = json.loads((out / "summary.json").read_text())
+    assert 1 <= coasted == summary["predicted_frames"] < summary["found"]
+    assert f"{coasted} of them predicted, no paint seen" in res.stdout

@@ -609,11 +609,15 @@ def _print_summary(s: dict) -> None:
         if s.get("derain")
         else ""
     )
-    odd = s.get("implausible_frames", 0)
-    odd = f" ({odd} of them implausible, drawn grey)" if odd else ""
+    notes = []
+    if s.get("predicted_frames"):
+        notes.append(f"{s['predicted_frames']} of them predicted, no paint seen")
+    if s.get("implausible_frames"):
+        notes.append(f"{s['implausible_frames']} of them implausible, drawn grey")
+    odd = "".join(f"; {n}" for n in notes)
     typer.echo(
         f"\n{s['frames']} frames, both lanes found in {s['found']} "
-        f"({100 * s['found_rate']:.1f} %){odd}{derained}, {s['fps_wall']:.0f} frames/s end to "
+        f"({100 * s['found_rate']:.1f} %{odd}){derained}, {s['fps_wall']:.0f} frames/s end to "
         f"end (detection and deraining {s.get('work_ms_per_frame', 0):.1f} ms a frame, summed "
         "over threads)"
     )

@@ -905,6 +905,7 @@ class RunStats:
 
     def __init__(self) -> None:
         self.frames = self.found = self.implausible = self.derained = self.derain_ran = 0
+        self.predicted = 0  # found frames the tracker coasted through, no paint seen
         self.stage_ms: dict[str, float] = {}
         self.stage_frames: dict[str, int] = {}
         self.processing_s = 0.0
@@ -925,6 +926,7 @@ class RunStats:
         self.sizes.add((frame.image.shape[1], frame.image.shape[0]))
         self.found += lanes.found
         self.implausible += lanes.found and not lanes.plausible
+        self.predicted += lanes.found and lanes.origin == "predicted"
         self.derained += lanes.derained
         self.derain_ran += lanes.derain_ran
         if lanes.found and lanes.width_m is not None:
@@ -1021,6 +1023,9 @@ class RunStats:
             "frames": n,
             "found": self.found,
             "found_rate": self.found / n if n else 0.0,
+            # of the found frames, those the tracker coasted through on its prediction
+            # alone (no paint seen: a covered lens, a gap in the markings)
+            "predicted_frames": self.predicted,
             "implausible_frames": self.implausible,
             "derained_frames": self.derained,
             "derain_ran_frames": self.derain_ran,

@@ -131,10 +131,12 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         (out / "annotated.mp4").unlink()
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
+    predicted = (summary.get("predicted_frames") or 0) / max(summary.get("frames") or 1, 1)
     rows = [
         ("input", summary.get("input")),
         ("frames", summary.get("frames")),
         ("both lanes found", f"{100 * summary.get('found_rate', 0):.1f} %"),
+        ("of them predicted (no paint seen)", f"{100 * predicted:.1f} %"),
         (
             "lines beyond the lane",
             ", ".join(
