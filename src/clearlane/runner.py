@@ -535,6 +535,8 @@ def run_to_outputs(
         for where, est in sized.items():
             if est.upside_down:
                 files.warnings.append(f"camera auto{where}: {est.upside_down_note}")
+            if est.aside_deg is not None:
+                files.warnings.append(f"camera auto{where}: {est.aside_note}")
             if est.confidence < 0.4:
                 files.warnings.append(
                     f"camera auto is unsure{where} (confidence {est.confidence:.2f}): check "

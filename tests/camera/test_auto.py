@@ -62,6 +62,7 @@ def test_a_known_camera_is_recovered(pitch, yaw, focal, height, hood):
     vy = 359.5 - focal * math.tan(math.radians(pitch))
     assert est.vanishing_point_px[1] == pytest.approx(vy, abs=4)
     assert est.confidence > 0.8 and est.found_share == 1.0
+    assert est.aside_deg is None
 
 
 def test_without_the_focal_length_lanes_still_come_out_right():
@@ -439,3 +440,17 @@ def test_portrait_video_assumes_the_field_of_view_across_its_long_side():
     assert estimate_camera(frames, hfov_deg=60.0).focal_px == pytest.approx(
         180 / math.tan(math.radians(30))
     )
+
+
+def test_a_road_that_runs_to_the_side_of_the_search_makes_the_view_doubtful(samples):
+    """A frame cropped off centre (or a camera turned beyond MAX_YAW_DEG): the lines meet
+    where a forward camera's do not, and the view found within the bound is not trusted."""
+    frames = sample_frames(samples / "udacity_clip.mp4")
+    assert auto.estimate_camera(frames).aside_deg is None
+    cropped = auto.estimate_camera([np.ascontiguousarray(f[:, 380:]) for f in frames])
+    assert cropped.aside_deg < -auto.MAX_YAW_DEG and cropped.confidence <= 0.3
+    assert "deg to the left" in cropped.describe() and cropped.to_dict()["aside_deg"] < 0
+    # a synthetic road has no lines but the road's: none meet within the bound, and the
+    # error says where they do
+    with pytest.raises(ClearlaneError, match="meet 16 deg to the left"):
+        estimate_camera(frames_of(3.0, 16.0, 1000.0, 1.5, 0), focal_px=1000.0)
