@@ -736,3 +736,33 @@ def test_text_inputs_saved_as_utf_16_are_read_and_binary_ones_refused(tmp_path, 
     res = run("eval", "lanes", "--gt", str(image), "--root", str(tmp_path))
     assert_one_line_error(res, "not a text file")
     assert not (tmp_path / "o2").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "{clip}", "-o", ""],
+        ["detect", "{clip}", "--output=", "--no-video"],
+        ["derain", "{frame}", "-o", "  "],
+    ],
+)
+def test_an_empty_output_path_is_refused_not_read_as_the_working_folder(tmp_path, samples, args):
+    clip, frame = samples / "udacity_clip.mp4", samples / "frames" / "test2.jpg"
+    args = [a.format(clip=clip, frame=frame) for a in args]
+    res = subprocess.run(
+        [sys.executable, "-m", "clearlane", *args], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert_one_line_error(res, "an empty path")
+    assert not list(tmp_path.iterdir())  # nothing written where it ran
+
+
+@pytest.mark.parametrize(
+    ("derain", "needle"), [("none", "no network runs"), ("rrbc_fast", "names its model itself")]
+)
+def test_a_model_that_would_be_ignored_is_refused(tmp_path, samples, derain, needle):
+    clip = samples / "udacity_clip.mp4"
+    res = run(
+        "run", str(clip), "-o", str(tmp_path / "o"), "--derain", derain, "--model", "rrbc_fast"
+    )
+    assert_one_line_error(res, "--model rrbc_fast", needle)
+    assert not (tmp_path / "o").exists()

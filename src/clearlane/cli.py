@@ -332,7 +332,11 @@ def detect(
 
 DerainOpt = Annotated[str, typer.Option(help=DERAIN_HELP)]
 ModelOpt = Annotated[
-    str, typer.Option(help="The model --derain auto uses (bundled name or .onnx).")
+    str | None,
+    typer.Option(
+        help="The model --derain auto uses (bundled name or .onnx; default "
+        f"{DEFAULT_MODEL}); a model named by --derain derains every frame."
+    ),
 ]
 DeviceOpt = Annotated[
     str,
@@ -408,7 +412,7 @@ def run(
     input: InputArg,
     output: OutputOpt = None,
     derain: DerainOpt = "auto",
-    model: ModelOpt = DEFAULT_MODEL,
+    model: ModelOpt = None,
     device: DeviceOpt = "auto",
     region: RegionOpt = _RUN.region,
     scale: ScaleOpt = _RUN.scale,
@@ -451,11 +455,30 @@ def _finite_json(value):
     return value
 
 
+def _model_for(derain: str | None, model: str | None) -> str:
+    """The network ``--derain auto`` runs: ``--model`` or the default. A model given where
+    it would be ignored (no network, or one named by ``--derain``) is refused."""
+    if model is None:
+        return DEFAULT_MODEL
+    if derain == "none":
+        raise ClearlaneError(
+            f"--model {model}: no network runs with --derain none; use --derain auto "
+            f"(rainy frames), or --derain {model} (every frame)"
+        )
+    if derain != "auto":
+        raise ClearlaneError(
+            f"--model {model}: goes with --derain auto; --derain {derain} names its model itself"
+        )
+    return model
+
+
 def _run_options(params: dict, **fixed) -> RunOptions:
     """The :class:`RunOptions` of a command's parameters (``locals()`` on entry), named as
     the command line spells them (``--lane-width``, ``--no-track``), with ``fixed`` on top."""
     names = {f.name for f in fields(RunOptions)}
     kw = {k: v for k, v in params.items() if k in names}
+    if "model" in params:
+        kw["model"] = _model_for(params.get("derain"), params["model"])
     if "lane_width" in params:
         kw["lane_width_m"] = params["lane_width"]
     if "no_track" in params:
@@ -507,7 +530,7 @@ def batch(
         bool, typer.Option("--dashboard/--no-dashboard", help="Serve the local Dask dashboard.")
     ] = True,
     derain: DerainOpt = "auto",
-    model: ModelOpt = DEFAULT_MODEL,
+    model: ModelOpt = None,
     device: DeviceOpt = "auto",
     region: RegionOpt = _RUN.region,
     scale: ScaleOpt = _RUN.scale,
@@ -672,7 +695,7 @@ def eval_lanes(
         Path | None, typer.Option("--json", help="Write the scores as JSON.")
     ] = None,
     derain: Annotated[str, typer.Option(help=DERAIN_HELP)] = "none",
-    model: Annotated[str, typer.Option(help="The model --derain auto uses.")] = DEFAULT_MODEL,
+    model: ModelOpt = None,
     region: Annotated[str, typer.Option(help="road | full")] = _RUN.region,
     scale: Annotated[float, typer.Option(help="Derainer resolution fraction.")] = _RUN.scale,
     heavy_pass: PipeHeavyPassOpt = _RUN.heavy_pass,
@@ -1299,6 +1322,22 @@ def _command():
     return cmd
 
 
+_OUTPUT_FLAGS = ("-o", "--output", "--out")
+
+
+def _empty_output(argv: list[str]) -> str | None:
+    """The output option given an empty (or blank) value, as typed, or None."""
+    for k, arg in enumerate(argv):
+        if arg == "--":
+            break
+        flag, eq, value = arg.partition("=")
+        if eq and flag in _OUTPUT_FLAGS[1:] and not value.strip():
+            return flag
+        if arg in _OUTPUT_FLAGS and k + 1 < len(argv) and not argv[k + 1].strip():
+            return arg
+    return None
+
+
 def _as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -1314,6 +1353,11 @@ def main() -> None:
         if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) is signal.SIG_DFL:
             signal.signal(getattr(signal, name), _as_interrupt)
     try:
+        empty = _empty_output(sys.argv[1:])
+        if empty:  # typer reads "" as Path("."): the outputs landed in the working folder
+            raise ClearlaneError(
+                f"{empty}: an empty path (an unset shell variable?); give a folder or file name"
+            )
         # Outside standalone mode typer turns Ctrl-C and typer.Exit into a returned code.
         rc = _command().main(standalone_mode=False)
         if isinstance(rc, int) and rc:
