@@ -56,5 +56,7 @@ def test_a_tiny_clip_is_drawn_large_enough_to_read(frame_and_lanes, compare, sha
     img = FrameRenderer(pipe, compare=compare)(tiny, lanes, tiny.image if compare else None)
     assert img.shape == (*shape, 3)
     assert FrameRenderer(pipe, scale=1.0)(tiny, lanes, None).shape == (90, 160, 3)  # as asked
+    # a scale that would leave nothing to see stops at MIN_DRAWN_HEIGHT_PX (was 16x9 here)
+    assert FrameRenderer(pipe, scale=0.1)(tiny, lanes, None).shape == (90, 160, 3)
     strip = Frame(0, np.zeros((200, 1280, 3), np.uint8), "f")  # drawn larger, but playable
     assert FrameRenderer(pipe, compare=True)(strip, lanes, strip.image).shape[1] <= 3840

@@ -274,7 +274,8 @@ VideoScaleOpt = Annotated[
     typer.Option(
         help="The annotated video's size as a fraction of the input's (0.5: a quarter of "
         "the pixels to draw and encode); for run's side by side, each panel's. Default: "
-        "the input's size; side-by-side panels 360 px high."
+        "the input's size (input under 240 px high: 360 px high); side-by-side panels 360 "
+        "px high. Pictures are never drawn under 90 px high."
     ),
 ]
 LinesBeyondOpt = Annotated[
@@ -639,7 +640,7 @@ def _print_summary(s: dict) -> None:
         notes.append(f"{s['implausible_frames']} of them implausible, drawn grey")
     odd = "".join(f"; {n}" for n in notes)
     typer.echo(
-        f"\n{s['frames']} frames, both lanes found in {s['found']} "
+        f"\n{s['frames']} frame{'' if s['frames'] == 1 else 's'}, both lanes found in {s['found']} "
         f"({100 * s['found_rate']:.1f} %{odd}){derained}, {s['fps_wall']:.0f} frames/s end to "
         f"end (detection and deraining {s.get('work_ms_per_frame', 0):.1f} ms a frame, summed "
         "over threads)"

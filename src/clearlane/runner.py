@@ -281,8 +281,10 @@ def pipeline_for(
     give is kept either way."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
-    except ValueError as e:  # the range lives with the config
-        raise ClearlaneError(f"--lines-beyond {options.lines_beyond}: {e}") from None
+    except ValueError:  # the range lives with the config
+        raise ClearlaneError(
+            f"--lines-beyond {options.lines_beyond}: give 0, 1 or 2 lines beyond each ego line"
+        ) from None
     detector = {"neighbours": beyond} if options.method == "progressive" else {}
     every = options.rain_every
     if every is None:
@@ -1092,6 +1094,8 @@ class FrameRenderer:
             s = min(360 / h, max(1.0, MAX_VIDEO_WIDTH_PX / (panels * w)))
         else:
             s = min(360, h) / h if self.compare and not self.debug else 1.0
+        # a 64x36 clip at --video-scale 0.1 came out 6x4 px: nothing anyone can look at
+        s = max(s, MIN_DRAWN_HEIGHT_PX / h)
         small = _shrink(seen, s)
         img = self.lanes_image = annotate(small, lanes, px_scale=s)
         size = (seen.shape[1], seen.shape[0])
@@ -1117,6 +1121,10 @@ MAX_VIDEO_WIDTH_PX = 3840
 #: Pictures of smaller input are drawn 360 px high (unless ``--video-scale`` says
 #: otherwise): the status text needs about 400 px of width.
 MIN_PICTURE_HEIGHT_PX = 240
+
+
+#: No picture is drawn under this height, whatever ``--video-scale`` asks.
+MIN_DRAWN_HEIGHT_PX = 90
 
 
 def _shrink(image: np.ndarray, s: float) -> np.ndarray:

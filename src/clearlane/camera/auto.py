@@ -221,7 +221,8 @@ class CameraEstimate:
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
             f"hood {hood}; {scale}\n"
             f"camera auto: confidence {self.confidence:.2f} ({level}): lanes in "
-            f"{100 * self.found_share:.0f} % of {self.frames} sample frames{same}, "
+            f"{100 * self.found_share:.0f} % of {self.frames} sample frame"
+            f"{'' if self.frames == 1 else 's'}{same}, "
             f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}{turned}"
         )
 
