@@ -44,6 +44,9 @@ def main() -> None:
     ap.add_argument("--channels", default="12,24,32,48", help="per stride-2 layer")
     ap.add_argument("--fade", type=float, default=0.5, help="share of rain drawn fainter")
     ap.add_argument("--fade-min", type=float, default=0.15, help="faintest share of contrast kept")
+    ap.add_argument(
+        "--night", type=float, default=0.2, help="share of dry and rainy versions recorded at night"
+    )
     ap.add_argument("--init", type=Path, help="an exported score (.onnx) to train on from")
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seed", type=int, default=0)
@@ -66,9 +69,11 @@ def main() -> None:
         repeats=args.repeats,
         fade=args.fade,
         fade_min=args.fade_min,
+        night=args.night,
         seed=args.seed,
     )
-    vx, vy = render_pool(val, mix, repeats=1, seed=args.seed + 1)
+    # the held-out dry renders (the calibration's) are recorded at night as often
+    vx, vy = render_pool(val, mix, repeats=1, night=args.night, seed=args.seed + 1)
     init = rain_net_from_onnx(args.init) if args.init else None
     channels = (
         tuple(c.out_channels for c in init.convs)
@@ -113,6 +118,7 @@ def main() -> None:
             "lr": args.lr,
             "fade": args.fade,
             "fade_min": args.fade_min,
+            "night": args.night,
             "final_loss": curve[-1]["loss"] if curve else None,
             "minutes": round((time.perf_counter() - t0) / 60, 1),
             "torch": torch.__version__,

@@ -74,6 +74,32 @@ def test_faded_rain_sits_closer_to_its_dry_sibling():
     assert faint < 0.6 * full
 
 
+def test_night_recordings_come_to_dry_and_rainy_versions_alike():
+    """Noise on the dry side only would teach that noise is dry; on the rainy side only,
+    that it is rain (the shipped score's fault: 90 % of dark noisy dry frames rainy)."""
+    from clearlane.rain.score_net import night_sensor
+
+    def roughness(x):
+        return float(np.abs(np.diff(np.asarray(x, float), axis=1)).mean())
+
+    img = scenes(1)[0]
+    rng = np.random.default_rng(0)
+    dark = [night_sensor(img, rng) for _ in range(20)]
+    assert all(d.shape == img.shape and d.dtype == np.uint8 for d in dark)
+    assert max(float(d.mean()) for d in dark) < 0.4 * float(img.mean()) + 10  # 5-40 % light
+    # and noise on top: at least 2 levels, 2.3 of mean step, over the scene's own steps
+    assert min(roughness(d) for d in dark) > 0.4 * roughness(img) + 1.5
+    mix = LookMix(probabilities=(("texture", 1.0),))
+    plain = render_pool(scenes(8), mix, repeats=1, seed=5, progress=False)[0]
+    night = render_pool(scenes(8), mix, repeats=1, seed=5, progress=False, night=1.0)[0]
+    # the inputs are standardised (no brightness left): the noise shows as fine texture,
+    # on the dry versions (even places) and the rainy ones (odd places) alike
+    for side in (0, 1):
+        assert np.median([roughness(x) for x in night[side::2]]) > 1.5 * np.median(
+            [roughness(x) for x in plain[side::2]]
+        )
+
+
 @pytest.mark.parametrize("channels", [(8, 16, 24, 32), (8, 12, 16, 24, 32)])
 def test_rain_net_is_fully_convolutional(channels):
     m = RainNet(channels).eval()

@@ -62,6 +62,16 @@ def rain_net_from_onnx(path: str | Path) -> RainNet:
     return model
 
 
+def night_sensor(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A uint8 frame as a cheap camera records it at night: 5-40 % of the light, and
+    2-10 grey levels of sensor noise on top. Far darker and noisier than the ``low_light``
+    look's dusk: the score called such dry frames rainy (the Udacity clip at 10 % light and
+    10 levels of noise: 90 % of them) and derained every one."""
+    out = img.astype(np.float32) * np.float32(rng.uniform(0.05, 0.4))
+    out += rng.normal(0.0, rng.uniform(2.0, 10.0), out.shape).astype(np.float32)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
 def render_pool(
     frames: Sequence[np.ndarray],
     mix: LookMix,
@@ -69,6 +79,7 @@ def render_pool(
     repeats: int = 2,
     fade: float = 0.0,
     fade_min: float = 0.15,
+    night: float = 0.0,
     seed: int = 0,
     progress: bool = True,
 ) -> tuple[list[np.ndarray], np.ndarray]:
@@ -78,7 +89,9 @@ def render_pool(
     converted to the network input (grey, 640 px wide, standardised). With probability
     ``fade`` a rainy version keeps only a share of its rain's contrast, drawn uniformly
     from ``fade_min`` to 1. (Fainter rain made training fail: with 70 % faded, drawn
-    log-uniformly from 0.05, the loss stayed at chance, 0.68-0.69, for 6000 steps.)
+    log-uniformly from 0.05, the loss stayed at chance, 0.68-0.69, for 6000 steps.) With
+    probability ``night`` each version, dry or rainy alike, is recorded at night
+    (:func:`night_sensor`), so that a dark, noisy frame is not taken for rain.
 
     Returns:
         (list of (H, 640) float32 inputs, (N,) labels 1 rainy / 0 dry).
@@ -93,7 +106,8 @@ def render_pool(
         for _ in range(repeats):
             looks = scene.draw(rng)  # no primary rain in this mix: only scene looks
             dry = apply_looks(f, looks, rng)[0] if looks else f
-            xs.append(net_input(camera_jitter(np.round(dry * 255).astype(np.uint8), rng)))
+            dry8 = camera_jitter(np.round(dry * 255).astype(np.uint8), rng)
+            xs.append(net_input(night_sensor(dry8, rng) if rng.random() < night else dry8))
             ys.append(0)
             wet, base = apply_looks(f, mix.draw(rng), rng)
             if rng.random() < fade:
@@ -101,7 +115,8 @@ def render_pool(
                 # shutter): the same rain at a fraction of its contrast is still rain
                 wet = base + float(rng.uniform(fade_min, 1.0)) * (wet - base)
             rainy = np.round(np.clip(wet, 0, 1) * 255).astype(np.uint8)
-            xs.append(net_input(camera_jitter(rainy, rng) if rng.random() < 0.5 else rainy))
+            rainy = camera_jitter(rainy, rng) if rng.random() < 0.5 else rainy
+            xs.append(net_input(night_sensor(rainy, rng) if rng.random() < night else rainy))
             ys.append(1)
     return xs, np.array(ys, np.float32)
 
