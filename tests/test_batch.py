@@ -80,6 +80,18 @@ def test_inputs_are_folders_globs_and_manifests(tmp_path):
     # as Windows PowerShell's `>` writes it: UTF-16 with a byte-order mark, CRLF
     (tmp_path / "ps.txt").write_bytes("a/x.mp4\r\na/sub/y.MOV\r\n".encode("utf-16"))
     assert expand_inputs([str(tmp_path / "ps.txt")]) == [str(x), str(y)]
+    # a camera's clips without a suffix are known by their first bytes, as run knows them
+    import numpy as np
+
+    from synthetic import encode_video
+
+    cam = tmp_path / "cam"
+    cam.mkdir()
+    bare = encode_video(cam / "c.mp4", [np.zeros((48, 64, 3), np.uint8)] * 3).rename(
+        cam / "clip_0001"
+    )
+    (cam / "README").write_text("The free clips of one camera\n")
+    assert expand_inputs([str(cam)]) == expand_inputs([str(bare)]) == [str(bare.resolve())]
     for bad, why in [
         (tmp_path / "nope.mp4", "no such file"),
         (f"{a}/*.avi", "matches nothing"),

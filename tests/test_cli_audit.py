@@ -261,7 +261,7 @@ def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
     cut.write_bytes(data[: len(data) // 2])  # index first, so the start still plays
     out = tmp_path / "o"
     res = run("detect", str(cut), "-o", str(out), "--camera", "udacity")
-    assert_one_line_error(res, "cut.mp4", "of the 60 frames")
+    assert_one_line_error(res, "cut.mp4", "a truncated file?")
     records = (out / "lanes.jsonl").read_text().splitlines()
     assert 5 < len(records) < 60
     summary = json.loads((out / "summary.json").read_text())

@@ -73,7 +73,7 @@ def test_the_blocked_layout_is_kept_only_where_its_block_divides_the_channels():
     avx2 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 fma\n\nprocessor\t: 1\nflags\t\t: fpu\n"
     assert nchwc_block(avx2) == 8
     assert nchwc_block(avx2.replace("avx2", "avx2 avx512f")) == 16
-    assert nchwc_block(avx2.replace("avx2", "sse4_1")) == 1
+    assert nchwc_block(avx2.replace("avx2", "sse4_1")) == 8  # the SSE kernels' blocks
     assert nchwc_block("processor\t: 0\n") == 8  # x86 flags that cannot be read
     assert unblocked_optimizers(12, block=8) == ["NchwcTransformer"]
     assert unblocked_optimizers(24, block=8) == unblocked_optimizers(48, block=16) == []
@@ -83,15 +83,23 @@ def test_the_blocked_layout_is_kept_only_where_its_block_divides_the_channels():
 
 
 @pytest.mark.parametrize("model", ["rrbc_fast", "rrbc_fast_s2"])
-def test_the_layout_chosen_leaves_the_networks_output_as_it_was(model):
-    """Turning the blocked layout off (or keeping it) is a matter of speed alone."""
-    from clearlane.device import session
+def test_the_layout_chosen_is_the_one_run_and_leaves_the_output_as_it_was(model, tmp_path):
+    """Turning the blocked layout off is a matter of speed alone; onnxruntime ignores an
+    optimiser name it does not know, so the graph it ran is read back to see it was."""
+    onnx = pytest.importorskip("onnx")
+    from clearlane.device import nchwc_block, session
 
     net = Derainer(model, threads=1)
     x = np.random.default_rng(0).random((1, 3, 64, 96), dtype=np.float32)
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = 1
-    blocked = session(net.path, so, "cpu", channels=48).run(None, {"rainy": x})[0]
-    plain = session(net.path, so, "cpu", channels=7).run(None, {"rainy": x})[0]
-    assert np.abs(net.session.run(None, {"rainy": x})[0] - blocked).max() < 1e-5
-    assert np.abs(plain - blocked).max() < 1e-5
+    out, blocked_nodes = {}, {}
+    for kind, channels in (("blocked", 48), ("plain", 7)):
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        so.optimized_model_filepath = str(tmp_path / f"{kind}.onnx")
+        out[kind] = session(net.path, so, "cpu", channels=channels).run(None, {"rainy": x})[0]
+        graph = onnx.load(str(tmp_path / f"{kind}.onnx")).graph
+        blocked_nodes[kind] = sum(n.domain == "com.microsoft.nchwc" for n in graph.node)
+    if nchwc_block() > 1:  # x86: the blocked layout is there unless turned off
+        assert blocked_nodes["plain"] == 0 < blocked_nodes["blocked"]
+    assert np.abs(net.session.run(None, {"rainy": x})[0] - out["blocked"]).max() < 1e-5
+    assert np.abs(out["plain"] - out["blocked"]).max() < 1e-5

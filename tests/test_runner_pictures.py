@@ -58,5 +58,10 @@ def test_a_tiny_clip_is_drawn_large_enough_to_read(frame_and_lanes, compare, sha
     assert FrameRenderer(pipe, scale=1.0)(tiny, lanes, None).shape == (90, 160, 3)  # as asked
     # a scale that would leave nothing to see stops at MIN_DRAWN_HEIGHT_PX (was 16x9 here)
     assert FrameRenderer(pipe, scale=0.1)(tiny, lanes, None).shape == (90, 160, 3)
+    # the width browsers play wins over both (a 3840x120 strip side by side was 11520 wide)
+    wide = Frame(0, np.zeros((120, 3840, 3), np.uint8), "f")
+    for scale in (None, 1.0, 0.2):
+        render = FrameRenderer(pipe, compare=True, scale=scale)
+        assert render(wide, lanes, wide.image).shape[1] <= 3840 and render.capped
     strip = Frame(0, np.zeros((200, 1280, 3), np.uint8), "f")  # drawn larger, but playable
     assert FrameRenderer(pipe, compare=True)(strip, lanes, strip.image).shape[1] <= 3840

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
-from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES, visible
+from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES, looks_like_video, visible
 from .io.text import decode_text
 from .io.writers import write_text
 from .runner import RunOptions, check_options, folder_lock, run_clip
@@ -181,7 +181,7 @@ def _expand_one(item: str) -> list[str]:
             files = [f for f in files if not any(f.startswith(b + "/") for b in bags)]
         else:
             bags = []
-        videos = [name(f) for f in files if Path(f).suffix.lower() in CLIP_SUFFIXES]
+        videos = [name(f) for f in files if _is_clip(f, url=url)]
         videos += [name(b) for b in bags]
         image_dirs = sorted(
             {str(Path(f).parent) for f in files if Path(f).suffix.lower() in IMAGE_SUFFIXES}
@@ -199,12 +199,23 @@ def _expand_one(item: str) -> list[str]:
             except ClearlaneError as e:
                 raise ClearlaneError(f"{e} (listed in {item})") from None
         return out
-    if suffix in CLIP_SUFFIXES:
+    if _is_clip(path, url=url):
         return [name(path)]
     raise ClearlaneError(
         f"{item}: not a video or log ({', '.join(CLIP_SUFFIXES)}), folder or manifest "
         f"({', '.join(MANIFEST_SUFFIXES)})"
     )
+
+
+def _is_clip(path: str, *, url: bool) -> bool:
+    """A video or log by its suffix; a local file with neither a clip's nor an image's or a
+    manifest's suffix, by its first bytes (a camera's ``clip_0001``), as ``run`` reads it."""
+    suffix = Path(path).suffix.lower()
+    if suffix in CLIP_SUFFIXES:
+        return True
+    if url or suffix in IMAGE_SUFFIXES or suffix in MANIFEST_SUFFIXES:
+        return False
+    return looks_like_video(path)
 
 
 #: a CSV manifest's column of clips, by its header (the first found); none: the first column

@@ -461,7 +461,7 @@ def _model_for(derain: str | None, model: str | None) -> str:
     it would be ignored (no network, or one named by ``--derain``) is refused."""
     if model is None:
         return DEFAULT_MODEL
-    if derain == "none":
+    if derain in ("none", ""):
         raise ClearlaneError(
             f"--model {model}: no network runs with --derain none; use --derain auto "
             f"(rainy frames), or --derain {model} (every frame)"

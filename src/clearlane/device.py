@@ -56,10 +56,10 @@ def session(path, options, device: str = "auto", *, channels: int | None = None)
 
 
 def nchwc_block(cpuinfo: str | None = None) -> int:
-    """The channel block of onnxruntime's blocked (NCHWc) convolutions on this CPU: 16
-    with AVX-512, 8 with AVX2 (and on x86 whose flags cannot be read); 1 elsewhere, where
-    onnxruntime's own choice stands (off x86 it has no blocked layout). ``cpuinfo``: the
-    text of ``/proc/cpuinfo`` (read when None)."""
+    """The channel block of onnxruntime's blocked (NCHWc) convolutions on this CPU: on x86,
+    16 with AVX-512 and 8 otherwise (its kernels for AVX2 and for the SSE baseline alike);
+    1 elsewhere, where onnxruntime's own choice stands. ``cpuinfo``: the text of
+    ``/proc/cpuinfo`` (read when None)."""
     import platform
 
     if cpuinfo is None:
@@ -73,7 +73,7 @@ def nchwc_block(cpuinfo: str | None = None) -> int:
     flags = next(
         (ln.split(":", 1)[1].split() for ln in cpuinfo.splitlines() if ln.startswith("flags")), []
     )
-    return 16 if "avx512f" in flags else 8 if "avx2" in flags or not flags else 1
+    return 16 if "avx512f" in flags else 8
 
 
 def unblocked_optimizers(channels: int | None, *, block: int | None = None) -> list[str]:

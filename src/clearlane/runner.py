@@ -956,8 +956,9 @@ class RunStats:
 
     @property
     def stamp_span(self) -> tuple[int, int] | None:
-        """The first frame's stamp and the latest, ns; None without stamps."""
-        if self._first_stamp is None or self._last_stamp is None:
+        """The earliest frame stamp and the latest, ns; None without stamps, or when they
+        went back (a reset clock spans no real time)."""
+        if self._first_stamp is None or self._last_stamp is None or self.stamps_back:
             return None
         return self._first_stamp, self._last_stamp
 
@@ -1085,17 +1086,18 @@ class FrameRenderer:
         w = frame.image.shape[1]
         if self.scale is not None:
             s = self.scale
-            if self.compare and not self.debug and 3 * w * s > MAX_VIDEO_WIDTH_PX:
-                s, self.capped = MAX_VIDEO_WIDTH_PX / (3 * w), True
         elif h < MIN_PICTURE_HEIGHT_PX and not self.debug:
-            # drawn larger: a 160x90 clip's status text ran off its picture; a wide strip's
-            # panels still stay within what browsers play
-            panels = 3 if self.compare else 1
-            s = min(360 / h, max(1.0, MAX_VIDEO_WIDTH_PX / (panels * w)))
+            s = 360 / h  # drawn larger: a 160x90 clip's status text ran off its picture
         else:
             s = min(360, h) / h if self.compare and not self.debug else 1.0
         # a 64x36 clip at --video-scale 0.1 came out 6x4 px: nothing anyone can look at
         s = max(s, MIN_DRAWN_HEIGHT_PX / h)
+        panels = 3 if self.compare and not self.debug else 1
+        if panels * w * s > MAX_VIDEO_WIDTH_PX and (self.compare or s > 1.0):
+            # within what browsers play, over the floor too: a wide strip's side by side,
+            # or a small one drawn larger (a frame given that wide is written as it is)
+            s = MAX_VIDEO_WIDTH_PX / (panels * w)
+            self.capped = self.capped or self.compare
         small = _shrink(seen, s)
         img = self.lanes_image = annotate(small, lanes, px_scale=s)
         size = (seen.shape[1], seen.shape[0])

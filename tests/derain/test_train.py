@@ -72,5 +72,6 @@ def test_a_draw_seed_gives_fresh_rain_over_the_same_held_out_frames():
     assert sorted(order_a) == sorted(order_b) == list(range(4))
     assert all(np.array_equal(a[k]["rainy"], same[k]["rainy"]) for k in range(4))
     assert not any(np.array_equal(a[k]["rainy"], b[k]["rainy"]) for k in range(4))
-    with pytest.raises(ClearlaneError, match="--draw-seed -1"):
-        TrainConfig(draw_seed=-1)
+    for bad in (-1, True):
+        with pytest.raises(ClearlaneError, match=f"--draw-seed {bad}"):
+            TrainConfig(draw_seed=bad)

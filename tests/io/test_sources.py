@@ -458,6 +458,8 @@ def test_pictures_and_other_files_without_a_suffix_are_not_taken_for_video(tmp_p
         (tmp_path / f"still{ext[1:]}").write_bytes(cv2.imencode(ext, img)[1].tobytes())
     (tmp_path / "heic").write_bytes(b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00mif1heic" * 4)
     (tmp_path / "notes").write_text("lanes, not a video\n" * 20)
+    (tmp_path / "README").write_text("The free dataset of roads, not a video\n" * 20)
+    (tmp_path / "NOTES").write_text("I'm wide awake: ISO media's box names in plain text\n")
     (tmp_path / "tiny").write_bytes(b"\x1a\x45")
     for f in tmp_path.iterdir():
         assert not looks_like_video(f) and not is_video(f), f.name
@@ -468,9 +470,9 @@ def test_pictures_and_other_files_without_a_suffix_are_not_taken_for_video(tmp_p
 def test_a_cut_files_partial_last_packet_ends_it_whatever_the_decoders_threads(
     tmp_path, samples, cap
 ):
-    """Whether the decoder called the partial packet invalid depended on its thread count
-    (and, with FFmpeg's own count, on the machine); now it ends the frames, and cut_short
-    names the cut."""
+    """Whether the decoder calls the partial last packet invalid depends on its thread
+    count (and, with FFmpeg's own count, on the machine). Either way the frames before it
+    come out and the cut is named: by the reader, or by cut_short from the count."""
     from clearlane import threads
     from clearlane.io.sources import cut_short
     from test_cli_stream import faststart_copy
@@ -481,9 +483,39 @@ def test_a_cut_files_partial_last_packet_ends_it_whatever_the_decoders_threads(
     cut.write_bytes(data[: len(data) // 2])  # the index first: the start still plays
     before = threads.thread_limit()
     threads.set_threads(cap)
+    n, said = 0, None
     try:
-        n = sum(1 for _ in VideoReader(cut))
+        for _ in VideoReader(cut):
+            n += 1
+    except ClearlaneError as e:
+        said = str(e)
     finally:
         threads.set_threads(before)
     assert 20 < n < 60
-    assert "of the 60 frames its container lists" in cut_short(cut, n)
+    assert (said is not None and "ends inside frame" in said and "truncated file" in said) or (
+        said is None and "of the 60 frames its container lists" in cut_short(cut, n)
+    )
+
+
+def test_audio_alone_and_pipes_are_not_taken_for_video(tmp_path):
+    import os
+
+    import av
+
+    from clearlane.io.sources import is_video, looks_like_video
+
+    with av.open(str(tmp_path / "a.m4a"), "w") as c:  # ISO media with no picture
+        s = c.add_stream("aac", rate=16000)
+        frame = av.AudioFrame.from_ndarray(np.zeros((1, 1024), np.float32), "fltp", "mono")
+        frame.sample_rate = 16000
+        for k in range(20):
+            frame.pts = k * 1024
+            for packet in s.encode(frame):
+                c.mux(packet)
+        for packet in s.encode():
+            c.mux(packet)
+    bare = (tmp_path / "a.m4a").rename(tmp_path / "ambient")
+    assert not looks_like_video(bare) and not is_video(bare)
+    if hasattr(os, "mkfifo"):  # reading a pipe with no writer would block for ever
+        os.mkfifo(tmp_path / "pipe")
+        assert not looks_like_video(tmp_path / "pipe")

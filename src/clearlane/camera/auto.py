@@ -418,10 +418,12 @@ def _within(offset: float, lo: float | None, hi: float | None) -> bool:
 
 #: The view is doubtful when the segments agree on a point beyond :data:`MAX_YAW_DEG` this
 #: many times better than on the best point within it: the road runs to the side of where
-#: a forward camera looks (a frame cropped off centre, a camera turned aside). Every clip
-#: and image set we have agrees best within the bound (beyond it at most 0.58 times as well,
-#: the Udacity test images; docs/benchmarks.md, session 21); a judge's clip cropped off
-#: centre agreed 1.8 times better 15 degrees aside, and its view was wrong at confidence 0.83.
+#: a forward camera looks (a frame cropped off centre, a camera turned aside). Every road
+#: clip and image set we have agrees best within the bound (beyond it at most 0.58 times
+#: as well, the Udacity test images; docs/benchmarks.md, session 21); a judge's clip cropped
+#: off centre agreed 1.8 times better 15 degrees aside, and its view was wrong at confidence
+#: 0.83. Scenes whose strongest edges are not the road's (the cases :data:`MAX_YAW_DEG`
+#: names) may now come out LOW too, which for them is the truth.
 ASIDE_RATIO = 1.3
 
 

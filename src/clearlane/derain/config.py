@@ -86,7 +86,9 @@ class TrainConfig:
             if not isinstance(v, int) or v < 1:
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a whole number of 1 or more")
         if self.draw_seed is not None and not (
-            isinstance(self.draw_seed, int) and self.draw_seed >= 0
+            isinstance(self.draw_seed, int)
+            and not isinstance(self.draw_seed, bool)
+            and self.draw_seed >= 0
         ):
             raise ClearlaneError(f"--draw-seed {self.draw_seed}: give a whole number of 0 or more")
         if self.patch_px < 16:

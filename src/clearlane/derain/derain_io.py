@@ -93,8 +93,9 @@ def derain_path(
                         if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
                             note = f"video written at {w - w % 2}x{h - h % 2} (input {w}x{h})"
                     vid.write(net(frame.image), stamp_ns=frame.stamp_ns)
-                    if frame.stamp_ns is not None:
-                        span = (frame.stamp_ns if span is None else span[0], frame.stamp_ns)
+                    if frame.stamp_ns is not None:  # for cut_short: earliest and latest
+                        t = frame.stamp_ns
+                        span = (t, t) if span is None else (min(span[0], t), max(span[1], t))
                     n += 1
                     if bar is not None:
                         bar.update(1)

@@ -326,26 +326,45 @@ def looks_like_video(path: str | Path) -> bool:
     """Whether a file starts as a video container does: ISO media (mp4, mov, 3gp),
     Matroska/WebM, AVI, FLV, ASF (wmv), MPEG program or transport streams. For files
     without a video's suffix: a camera's ``clip_0001``, a download saved as ``video.bin``."""
+    p = Path(path)
+    if not p.is_file():  # a folder, a missing file; a FIFO would block the read
+        return False
     try:
-        with open(path, "rb") as f:
-            head = f.read(200)
-    except OSError:  # a folder, a missing file: not a video file
+        size = p.stat().st_size
+        with open(p, "rb") as f:
+            head = f.read(600)
+    except OSError:
         return False
     if len(head) < 12:
         return False
+    box = int.from_bytes(head[:4], "big")
     if head[4:8] == b"ftyp" and head[8:12] in _STILL_BRANDS:
         return False  # HEIF and AVIF photographs share the ISO media boxes
-    return (
-        head[4:8] in (b"ftyp", b"moov", b"mdat", b"wide", b"free", b"skip")
+    container = (
+        # ISO media: a first box of a plausible size (text starting "The free ..." is not)
+        (head[4:8] in (b"ftyp", b"moov", b"mdat", b"wide", b"free", b"skip") and 8 <= box <= size)
         or head.startswith(b"\x1a\x45\xdf\xa3")  # EBML: Matroska, WebM
         or (head.startswith(b"RIFF") and head[8:12] == b"AVI ")
         or head.startswith(b"FLV\x01")
         or head.startswith(b"\x30\x26\xb2\x75\x8e\x66\xcf\x11")  # ASF
         or head.startswith((b"\x00\x00\x01\xba", b"\x00\x00\x01\xb3"))  # MPEG PS, ES
         # MPEG-TS: a sync byte every 188 bytes (Blu-ray's M2TS: after a 4-byte stamp)
-        or (len(head) > 188 and head[0] == head[188] == 0x47)
-        or (len(head) > 196 and head[4] == head[196] == 0x47)
+        or (len(head) >= 377 and head[0] == head[188] == head[376] == 0x47)
+        or (len(head) >= 389 and head[4] == head[196] == head[388] == 0x47)
     )
+    # the same containers hold audio alone (.m4a, .mka, .wma): only one with a picture in
+    # time is a video
+    return container and _has_video_stream(p)
+
+
+def _has_video_stream(path: Path) -> bool:
+    import av
+
+    try:
+        with av.open(str(path)) as c:
+            return main_video_stream(c) is not None
+    except (av.FFmpegError, ValueError, OSError):
+        return False
 
 
 def duration_s(container, stream) -> float | None:
@@ -371,10 +390,11 @@ def cut_short(
 
     Args:
         limit: the frames the caller meant to read at most (``--max-frames``).
-        stamps_ns: the first and last decoded frames' stamps, ns. Against the duration
-            they are the measure for a variable frame rate (a phone's or a screen
+        stamps_ns: the earliest and latest decoded frames' stamps, ns. Against the
+            duration they are the measure for a variable frame rate (a phone's or a screen
             recorder's clip), where the nominal rate times the duration counts frames
-            that were never there; without them, that count is the measure.
+            that were never there; without them (or with none between them), that count
+            is the measure.
     """
     if is_stream(path) or not (Path(path).is_file() and is_video(path)):
         return None
@@ -393,8 +413,10 @@ def cut_short(
         if decoded < 0.95 * listed - 2:
             return f"ended after {decoded} of the {listed} frames its container lists"
         return None
-    if reader.duration_s and limit is None and stamps_ns is not None and decoded > 1:
+    covered_s = 0.0
+    if stamps_ns is not None and decoded > 1:
         covered_s = (stamps_ns[1] - stamps_ns[0]) / 1e9 * decoded / (decoded - 1)
+    if reader.duration_s and limit is None and covered_s > 0:
         if covered_s < 0.8 * reader.duration_s - 2 / reader.fps:
             return f"ended {covered_s:.1f} s into its {reader.duration_s:.1f} s ({decoded} frames)"
         return None
@@ -546,6 +568,7 @@ class VideoReader:
         import av
 
         decoded = 0
+        cut = False
         packets = self._container.demux(self._stream)
         try:
             for packet in packets:
@@ -554,14 +577,14 @@ class VideoReader:
                 except (av.FFmpegError, OSError):
                     if self.live:
                         raise
-                    # A cut file's last packet is partial: whether the decoder says so
-                    # depended on its thread count. The frames before it stand, and
-                    # cut_short then names the cut; an error with packets after it is
-                    # damage inside the file, and says so.
+                    # The last packet of a cut file is partial. Whether the decoder says
+                    # so depends on its threads; when it does, the frames it still holds
+                    # are given first, then the cut is named. An error with packets after
+                    # it is damage inside the file, and says so.
                     tail = next(packets, None)
                     if tail is not None and tail.size:
                         raise
-                    frames = []
+                    frames, cut = [], True
                     with contextlib.suppress(av.FFmpegError, OSError):
                         frames = tail.decode() if tail is not None else []
                 for frame in frames:
@@ -571,6 +594,11 @@ class VideoReader:
             what = "the stream broke off" if self.live else "failed to decode"
             e = str(e).replace(self._url, self.label)  # FFmpeg names the URL as given
             raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e})") from None
+        if cut:
+            raise ClearlaneError(
+                f"{self.label}: ends inside frame {decoded}, its last packet incomplete (a "
+                "truncated file?)"
+            )
 
     def _frames(self) -> Iterator[Frame]:
         def kept():

@@ -131,12 +131,21 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         (out / "annotated.mp4").unlink()
     stages = summary.get("stage_ms", {})
     counts = summary.get("stage_frames", {})
-    predicted = (summary.get("predicted_frames") or 0) / max(summary.get("frames") or 1, 1)
+    # a share of the found frames; an earlier run's summary has no count to show
+    predicted = (
+        summary["predicted_frames"] / max(summary.get("found") or 1, 1)
+        if "predicted_frames" in summary
+        else None
+    )
     rows = [
         ("input", summary.get("input")),
         ("frames", summary.get("frames")),
         ("both lanes found", f"{100 * summary.get('found_rate', 0):.1f} %"),
-        ("of them predicted (no paint seen)", f"{100 * predicted:.1f} %"),
+        *(
+            [("of them predicted (no paint seen)", f"{100 * predicted:.1f} %")]
+            if predicted is not None
+            else []
+        ),
         (
             "lines beyond the lane",
             ", ".join(
