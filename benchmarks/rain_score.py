@@ -27,6 +27,10 @@ dry), the same dry pairs with fresh rain of the left-out look in each frame, and
 highway clip (a wet road; whether rain falls in a frame is not labelled). The flicker's
 numbers were chosen on our own synthetic pairs, never on these.
 
+At night: every other dry road frame at 5-15 % of its light with 6-10 grey levels of
+sensor noise, and the same frames in rain of the left-out look, then at night: the share
+called rainy of each (a cheap camera's night, which the score once took for rain).
+
 Writes results/rain_score.json.
 """
 
@@ -81,6 +85,22 @@ def with_look(imgs: list[np.ndarray], look: str, seed: int = 0) -> list[np.ndarr
         rainy, _ = apply_looks(img.astype(np.float32) / 255, [lk], np.random.default_rng(seed + i))
         out.append(np.round(rainy * 255).astype(np.uint8))
     return out
+
+
+def at_night(imgs: list[np.ndarray], light: float, noise: float, seed: int = 0) -> list:
+    """The frames as a cheap camera records them at night: ``light`` of their light and
+    ``noise`` grey levels of Gaussian sensor noise (fixed seeds)."""
+    rng = np.random.default_rng(seed)
+    return [
+        np.clip(i.astype(np.float32) * light + rng.normal(0, noise, i.shape), 0, 255).astype(
+            np.uint8
+        )
+        for i in imgs
+    ]
+
+
+#: (share of light, grey levels of noise) of the night rows
+NIGHTS = ((0.15, 10.0), (0.1, 6.0), (0.1, 10.0), (0.05, 10.0))
 
 
 def auto_fps(frames, repeats: int = 3) -> list[float]:
@@ -152,6 +172,17 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         f"tusimple vs {label}": pair(with_look(tu, left_out), tu),
         "nturain vs dry road frames": pair(ntu, dry_road_frames(data)),
     }
+    # dry road frames at night (never fitted on: the score sees clean/ only), and the same
+    # frames in rain of the left-out look, then at night: what the dark and the noise do
+    road = dry_road_frames(data)[::2]
+    wet = with_look(road, left_out, seed=7)
+    night = {
+        f"{100 * light:g} % light, {noise:g} levels of noise": {
+            "dry_called_rainy": share(at_night(road, light, noise)),
+            f"{left_out}_rain_called_rainy": share(at_night(wet, light, noise, seed=1)),
+        }
+        for light, noise in NIGHTS
+    }
     video, dry_pairs = {}, []
     for rel in DRY_CLIPS:
         path = data / rel
@@ -216,6 +247,7 @@ def measure(data: Path, scorer: RainScorer) -> dict:
         "left_out_look": left_out,
         "sets": sets,
         "balanced_accuracy": float(np.mean([s["balanced"] for s in sets.values()])),
+        "night": night,
         "dry_video": video,
         "dry_video_called_rainy": float(np.mean(dry)) if dry else None,
         "ms_per_score_1280x720": 1000 * statistics.median(times),
@@ -245,6 +277,8 @@ def main() -> None:
         )
     print(f"balanced accuracy (mean of the four) {result['balanced_accuracy']:.3f}")
     print(f"one score: {result['ms_per_score_1280x720']:.1f} ms per 1280x720 frame")
+    for name, v in result["night"].items():
+        print(f"night, {name:<32} " + "  ".join(f"{k} {x:.3f}" for k, x in v.items()))
     for name, v in result["dry_video"].items():
         print(
             f"dry {name:<28} called rainy {v['called_rainy']:.3f}  gate {v['gate_derains']:.3f}"
