@@ -45,7 +45,7 @@ def main() -> None:
     ap.add_argument("--fade", type=float, default=0.5, help="share of rain drawn fainter")
     ap.add_argument("--fade-min", type=float, default=0.15, help="faintest share of contrast kept")
     ap.add_argument(
-        "--night", type=float, default=0.2, help="share of dry and rainy versions recorded at night"
+        "--night", type=float, default=0.0, help="share of dry and rainy versions recorded at night"
     )
     ap.add_argument("--init", type=Path, help="an exported score (.onnx) to train on from")
     ap.add_argument("--lr", type=float, default=2e-3)

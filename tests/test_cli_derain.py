@@ -26,7 +26,7 @@ def test_derain_folder_keeps_names_and_sizes(samples, tmp_path):
     cv2.imwrite(str(src / "g.png"), cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
     res = run("derain", str(src), "-o", str(tmp_path / "out"))
     assert res.returncode == 0, res.stderr
-    assert "with rrbc_wide_s2.onnx" in res.stdout  # the quality model, not the pipeline's
+    assert "with rrbc_fast_s2.onnx" in res.stdout  # derain's default (derain_io.QUALITY_MODEL)
     a = cv2.imread(str(tmp_path / "out" / "a.png"), cv2.IMREAD_UNCHANGED)
     g = cv2.imread(str(tmp_path / "out" / "g.png"), cv2.IMREAD_UNCHANGED)
     assert a.shape == img.shape and g.shape == img.shape[:2]

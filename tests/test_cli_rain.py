@@ -340,9 +340,9 @@ def test_models_lists_the_shipped_models_with_the_default_marked():
     cards = json.loads(res.stdout)
     assert cards and all("name" in c for c in cards)
     assert [c["name"] for c in cards if c["default"]] == ["rrbc_fast_s2"]
-    assert [c["name"] for c in cards if c["derain_default"]] == ["rrbc_wide_s2"]
+    assert [c["name"] for c in cards if c["derain_default"]] == ["rrbc_fast_s2"]
     for c in cards:
         assert c["parameters"] > 0 and c["ms_640x360"] > 0 and c["trained_steps"] > 0
     table = run("models")
-    assert table.returncode == 0 and "* rrbc_fast_s2" in table.stdout
-    assert "+ rrbc_wide_s2" in table.stdout
+    assert table.returncode == 0 and "*+ rrbc_fast_s2" in table.stdout
+    assert "   rrbc_wide_s2" in table.stdout

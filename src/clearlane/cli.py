@@ -1204,12 +1204,12 @@ def models(
         v = card["measured"].get(name, {}).get("psnr_y")
         return f"{v:.2f}" if isinstance(v, int | float) else "-"
 
-    head = f"  {'name':<14} {'variant':<13} {'params':>7} {'ms/640x360':>10} {'steps':>6}"
+    head = f"   {'name':<14} {'variant':<13} {'params':>7} {'ms/640x360':>10} {'steps':>6}"
     typer.echo(f"{head} {'Rain12':>7} {'Rain100H':>8}  training rain")
     for c in cards:
         ms = f"{c['ms_640x360']:.0f}" if c["ms_640x360"] is not None else "-"
         typer.echo(
-            f"{'*' if c['default'] else '+' if c['derain_default'] else ' '} "
+            f"{'*' if c['default'] else ' '}{'+' if c['derain_default'] else ' '} "
             f"{c['name']:<14} {c['variant'] or '-':<13} "
             f"{c['parameters'] or '-':>7} {ms:>10} {c['trained_steps'] or '-':>6} "
             f"{fig(c, 'rain12'):>7} {fig(c, 'rain100h'):>8}  {c['looks'] or '-'}"

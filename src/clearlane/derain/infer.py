@@ -22,13 +22,13 @@ from ..io.text import read_text
 #: session 18 (downpours in the mix, the decibel loss; 35500 steps), chosen on our validation
 #: and our lanes in rain again.
 DEFAULT_MODEL = "rrbc_fast_s2"
-#: The model ``clearlane derain`` uses unless told otherwise: ``rrbc_fast_s2`` widened to 48
-#: channels and trained on (session 16), better on our validation by 0.15-0.18 dB (0.16-0.18
-#: with the flip average) at 3.3x its time (111 against 34 ms per 480x320, session 16's
-#: quiet spell); the quality path's budget is 0.5 s per 480x320. Retrained with the fast
-#: model in session 18 and still first on our validation (28.77 against 28.48 dB), though
-#: measured after the fast model scores higher on Rain12 and Rain100H.
-QUALITY_MODEL = "rrbc_wide_s2"
+#: The model ``clearlane derain`` uses unless told otherwise. ``rrbc_wide_s2`` (48 channels)
+#: was it from session 16, first on our validation by 0.15-0.18 dB. Since session 21 it is
+#: ``rrbc_fast_s2`` again: retrained, it leads on the only frames neither model trained on
+#: (29.84 against 29.77 dB at 96 px and 29.20 against 29.15 at 128, both with the flip
+#: average; 43.98 against 42.86 on dry crops; docs/benchmarks.md), at about a third of the
+#: time. ``--model rrbc_wide_s2`` still runs the wide one.
+QUALITY_MODEL = "rrbc_fast_s2"
 #: The lane pipeline's heavy-rain pass: the half-size rain layer's mean, grey levels,
 #: above which it is taken out before the full-size pass (:meth:`Derainer.derain_float`).
 #: Set on our own looks (session 11): light rain and the chapter's streaks stay under 4,
