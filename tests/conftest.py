@@ -32,3 +32,17 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def samples() -> Path:
     return SAMPLES
+
+
+@pytest.fixture(autouse=True)
+def _thread_budget():
+    """A test that sets the library's thread budget (``process_clip`` in process sets 1,
+    as a batch worker's) leaves it as it found it: under 1, ``run_ahead`` reads in line, and
+    a later test of the decoder thread failed by the order the tests ran in."""
+    from clearlane import threads
+
+    before = threads.thread_limit()
+    yield
+    if threads.thread_limit() != before:
+        threads.set_threads(before)
+        cv2.setNumThreads(1)  # this file's, which set_threads(None) hands back to OpenCV

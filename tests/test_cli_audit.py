@@ -749,9 +749,7 @@ def test_text_inputs_saved_as_utf_16_are_read_and_binary_ones_refused(tmp_path, 
 def test_an_empty_output_path_is_refused_not_read_as_the_working_folder(tmp_path, samples, args):
     clip, frame = samples / "udacity_clip.mp4", samples / "frames" / "test2.jpg"
     args = [a.format(clip=clip, frame=frame) for a in args]
-    res = subprocess.run(
-        [sys.executable, "-m", "clearlane", *args], capture_output=True, text=True, cwd=tmp_path
-    )
+    res = run(*args, cwd=tmp_path)
     assert_one_line_error(res, "an empty path")
     assert not list(tmp_path.iterdir())  # nothing written where it ran
 

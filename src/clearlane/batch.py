@@ -29,7 +29,7 @@ from pathlib import Path
 
 from .errors import ClearlaneError
 from .io.logs import LOG_SUFFIXES, is_log
-from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES, looks_like_video, visible
+from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES, is_video, visible
 from .io.text import decode_text
 from .io.writers import write_text
 from .runner import RunOptions, check_options, folder_lock, run_clip
@@ -208,14 +208,9 @@ def _expand_one(item: str) -> list[str]:
 
 
 def _is_clip(path: str, *, url: bool) -> bool:
-    """A video or log by its suffix; a local file with neither a clip's nor an image's or a
-    manifest's suffix, by its first bytes (a camera's ``clip_0001``), as ``run`` reads it."""
-    suffix = Path(path).suffix.lower()
-    if suffix in CLIP_SUFFIXES:
-        return True
-    if url or suffix in IMAGE_SUFFIXES or suffix in MANIFEST_SUFFIXES:
-        return False
-    return looks_like_video(path)
+    """A video or log by its suffix; a local file also as ``run`` knows one (``is_video``:
+    a camera's ``clip_0001`` by its first bytes)."""
+    return Path(path).suffix.lower() in CLIP_SUFFIXES or (not url and is_video(path))
 
 
 #: a CSV manifest's column of clips, by its header (the first found); none: the first column

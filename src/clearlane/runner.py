@@ -51,7 +51,7 @@ from .io.writers import (
 from .lanes.geometry import PairCheckConfig, width_range_for
 from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
-from .types import LANE_WIDTH_M
+from .types import LANE_WIDTH_M, Origin
 from .viz.annotate import annotate, debug_mosaic, side_by_side
 from .viz.report import write_report
 
@@ -930,7 +930,7 @@ class RunStats:
         self.sizes.add((frame.image.shape[1], frame.image.shape[0]))
         self.found += lanes.found
         self.implausible += lanes.found and not lanes.plausible
-        self.predicted += lanes.found and lanes.origin == "predicted"
+        self.predicted += lanes.found and lanes.origin is Origin.PREDICTED
         self.derained += lanes.derained
         self.derain_ran += lanes.derain_ran
         if lanes.found and lanes.width_m is not None:

@@ -213,9 +213,10 @@ class CameraEstimate:
             if self.distinct_frames is not None and self.distinct_frames < self.frames
             else ""
         )
-        turned = f"\ncamera auto: {self.upside_down_note}" if self.upside_down else ""
+        doubts = [self.upside_down_note] if self.upside_down else []
         if self.aside_deg is not None:
-            turned += f"\ncamera auto: {self.aside_note}"
+            doubts.append(self.aside_note)
+        said = "".join(f"\ncamera auto: {d}" for d in doubts)
         return (
             f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
@@ -223,7 +224,7 @@ class CameraEstimate:
             f"camera auto: confidence {self.confidence:.2f} ({level}): lanes in "
             f"{100 * self.found_share:.0f} % of {self.frames} sample frame"
             f"{'' if self.frames == 1 else 's'}{same}, "
-            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}{turned}"
+            f"{100 * self.vp_inlier_share:.0f} % of {self.segments} segments agree{rain}{said}"
         )
 
 

@@ -506,8 +506,9 @@ class VideoReader:
         from ..threads import codec_threads
 
         self._stream.thread_type = "AUTO"
-        if codec_threads():
-            self._stream.codec_context.thread_count = codec_threads()
+        threads = codec_threads()
+        if threads:
+            self._stream.codec_context.thread_count = threads
         rate = self._stream.average_rate or self._stream.guessed_rate
         self.fps = float(rate) if rate else 25.0
         self.frame_count = int(self._stream.frames or 0)

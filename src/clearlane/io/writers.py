@@ -204,8 +204,9 @@ class VideoWriter:
         stream.codec_context.time_base = Fraction(1, PTS_HZ)
         rate = {"crf": str(self.crf)} if self.qp is None else {"qp": str(self.qp)}
         stream.options = {**rate, "preset": self.preset}
-        if codec_threads():
-            stream.options = {**stream.options, "threads": str(codec_threads())}
+        threads = codec_threads()
+        if threads:
+            stream.options = {**stream.options, "threads": str(threads)}
         self._stream = stream
 
     def _pts(self, stamp_ns: int | None) -> int:
