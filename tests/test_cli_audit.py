@@ -268,6 +268,28 @@ def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
     assert any("truncated" in w for w in summary["warnings"])
 
 
+def test_a_short_truncated_clip_sets_up_its_camera_from_the_frames_before_the_cut(
+    tmp_path, samples
+):
+    """The set-up's first seconds reach the cut of a clip this short: the frames before it
+    set the view up, and the run ends as with a profile, outputs kept and the cut named."""
+    from test_cli_stream import faststart_copy
+
+    full = faststart_copy(samples / "udacity_clip.mp4", tmp_path / "web.mp4")
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "o"
+    res = run("detect", str(cut), "-o", str(out), "--no-video")
+    assert_one_line_error(res, "cut.mp4", "a truncated file?")
+    assert "camera auto: confidence" in res.stdout + res.stderr
+    records = (out / "lanes.jsonl").read_text().splitlines()
+    assert 5 < len(records) < 60 and (out / "camera.json").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == len(records)
+    assert any("truncated" in w for w in summary["warnings"])
+
+
 def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, samples):
     # Matroska lists no frame count; its header's duration still says what it held
     import cv2

@@ -535,10 +535,7 @@ def run_to_outputs(
             f" for the {w}x{h} images": e for (w, h), e in (other_estimates or {}).items()
         }
         for where, est in sized.items():
-            if est.upside_down:
-                files.warnings.append(f"camera auto{where}: {est.upside_down_note}")
-            if est.aside_deg is not None:
-                files.warnings.append(f"camera auto{where}: {est.aside_note}")
+            files.warnings.extend(f"camera auto{where}: {d}" for d in est.doubts)
             if est.confidence < 0.4:
                 files.warnings.append(
                     f"camera auto is unsure{where} (confidence {est.confidence:.2f}): check "

@@ -454,3 +454,21 @@ def test_a_road_that_runs_to_the_side_of_the_search_makes_the_view_doubtful(samp
     # error says where they do
     with pytest.raises(ClearlaneError, match="meet 16 deg to the left"):
         estimate_camera(frames_of(3.0, 16.0, 1000.0, 1.5, 0), focal_px=1000.0)
+
+
+def test_frames_too_small_to_see_far_lines_are_not_trusted_highly():
+    """The same road at full size and shrunk to 256 px wide: both set up, the small one at
+    most medium, with a line that says why (the terminal's and the run's warnings)."""
+    import cv2
+
+    from clearlane.camera.auto import MIN_CONFIDENT_WIDTH_PX
+
+    frames = frames_of(3.0, 0.0, 1000.0, 1.5, 0)
+    full = estimate_camera(frames)
+    assert full.confidence >= 0.7 and not full.narrow and full.doubts == []
+    small = [cv2.resize(f, (256, 144), interpolation=cv2.INTER_AREA) for f in frames]
+    assert 256 < MIN_CONFIDENT_WIDTH_PX
+    est = estimate_camera(small)
+    assert est.narrow and 0.4 <= est.confidence <= 0.6
+    assert est.doubts == [est.narrow_note] and "256 px wide" in est.describe()
+    assert "(medium)" in est.describe()

@@ -497,6 +497,32 @@ def test_a_cut_files_partial_last_packet_ends_it_whatever_the_decoders_threads(
     )
 
 
+def test_head_of_a_cut_clip_gives_the_frames_before_the_cut_and_iteration_names_it(
+    tmp_path, samples
+):
+    """head() asked for more frames than a cut clip holds returns those it has (a short
+    clip's set-up); iteration then gives the same frames and ends as without a head."""
+    from clearlane.io.sources import cut_short
+    from test_cli_stream import faststart_copy
+
+    full = faststart_copy(samples / "udacity_clip.mp4", tmp_path / "web.mp4")
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
+    reader = VideoReader(cut)
+    head = reader.head(72)
+    assert 20 < len(head) < 60
+    n, said = 0, None
+    try:
+        for _ in reader:
+            n += 1
+    except ClearlaneError as e:
+        said = str(e)
+    assert n == len(head)
+    assert (said is not None and "truncated file" in said) or (
+        said is None and "of the 60 frames its container lists" in cut_short(cut, n)
+    )
+
+
 def test_audio_alone_and_pipes_are_not_taken_for_video(tmp_path):
     import os
 

@@ -62,6 +62,10 @@ VIEW_LENGTH_M = 30.0
 #: our heavy rain, Rain12's photographs, NTURain's bus stops), while every road camera we
 #: have is within 2 degrees. A dashcam turned further than this is not a forward camera.
 MAX_YAW_DEG = 12.0
+#: Frames narrower than this set up a view of at most medium confidence: across the assumed
+#: 60 degrees, a 15 cm line 20 m ahead is under 2 px wide, so the far lines the pitch is
+#: refined on are a pixel's guess (our smallest real frames, CamVid's, are 480 px wide).
+MIN_CONFIDENT_WIDTH_PX = 320
 #: Camera heights of road vehicles, m (a low car's dashcam to a bus or truck cab), as
 #: measured: the height scales with the lane width assumed (3.66 m), so a 3.3 m cab over
 #: 3.1 m lanes reads 3.9 m. An estimate outside them is a view the footage does not
@@ -144,6 +148,28 @@ class CameraEstimate:
         return f"{aside_phrase(self.aside_deg or 0.0)}: check the lanes, or give --camera"
 
     @property
+    def doubts(self) -> list[str]:
+        """What the terminal and the run's warnings say against this view, if anything."""
+        out = [self.upside_down_note] if self.upside_down else []
+        if self.aside_deg is not None:
+            out.append(self.aside_note)
+        if self.narrow:
+            out.append(self.narrow_note)
+        return out
+
+    @property
+    def narrow(self) -> bool:
+        """The frames are under :data:`MIN_CONFIDENT_WIDTH_PX` wide."""
+        return self.profile.image_size[0] < MIN_CONFIDENT_WIDTH_PX
+
+    @property
+    def narrow_note(self) -> str:
+        return (
+            f"the frames are only {self.profile.image_size[0]} px wide: far lines are a pixel "
+            "or two, so the view is rough; give the full-size video if there is one"
+        )
+
+    @property
     def upside_down_note(self) -> str:
         """What the terminal and the run's warnings say of an upside-down estimate."""
         return (
@@ -213,10 +239,7 @@ class CameraEstimate:
             if self.distinct_frames is not None and self.distinct_frames < self.frames
             else ""
         )
-        doubts = [self.upside_down_note] if self.upside_down else []
-        if self.aside_deg is not None:
-            doubts.append(self.aside_note)
-        said = "".join(f"\ncamera auto: {d}" for d in doubts)
+        said = "".join(f"\ncamera auto: {d}" for d in self.doubts)
         return (
             f"camera auto: vanishing point ({vx:.0f}, {vy:.0f}) px, pitch {self.pitch_deg:.2f}, "
             f"yaw {self.yaw_deg:.2f} deg; focal {self.focal_px:.0f} px ({self.focal_source}); "
@@ -736,6 +759,8 @@ def estimate_camera(
         confidence = min(confidence, 0.3)
     if aside is not None:
         confidence = min(confidence, 0.3)
+    if w < MIN_CONFIDENT_WIDTH_PX:
+        confidence = min(confidence, 0.6)
     est = CameraEstimate(
         profile=prof,
         vanishing_point_px=(float(vp[0]), float(vp[1])),

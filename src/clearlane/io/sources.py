@@ -518,6 +518,7 @@ class VideoReader:
         self.iterated = False
         self._gen = None  # the one decoding pass: head(), planes() and iteration share it
         self._head: list[tuple[np.ndarray, float | None]] = []
+        self._broke: ClearlaneError | None = None  # where head() met the end of a damaged file
 
     def close(self) -> None:
         self._container.close()
@@ -545,22 +546,32 @@ class VideoReader:
         iteration yields them first. A live stream is then set up from its first seconds
         and run on one connection, with no frame lost. Fewer than ``n`` when the stream
         ends, or when they would hold over ``max_bytes`` (72 frames of 4K I420 are 900 MB).
+        A file that breaks off or fails to decode after some frames gives those: its error
+        is raised where iteration reaches it, as without the head (a short, cut clip's
+        camera is set up from the frames before the cut).
 
         Raises:
-            ClearlaneError: a frame fails to decode.
+            ClearlaneError: the first frame fails to decode.
         """
         taken = sum(p.nbytes for p, _ in self._head)
-        if len(self._head) < n and taken < max_bytes:
-            for frame in self._decoding():
-                planes = frame_planes(frame)
-                self._head.append((planes, frame.time))
-                taken += planes.nbytes
-                if len(self._head) >= n or taken >= max_bytes:
-                    break
+        if len(self._head) < n and taken < max_bytes and self._broke is None:
+            try:
+                for frame in self._decoding():
+                    planes = frame_planes(frame)
+                    self._head.append((planes, frame.time))
+                    taken += planes.nbytes
+                    if len(self._head) >= n or taken >= max_bytes:
+                        break
+            except ClearlaneError as e:
+                if not self._head or self.live:
+                    raise
+                self._broke = e
         return [p for p, _ in self._head[:n]]
 
     def _decoding(self):
         """The decoder's frames from where the last reader of them stopped."""
+        if self._broke is not None:
+            raise self._broke
         if self._gen is None:
             self._gen = self._decoded()
         return self._gen
