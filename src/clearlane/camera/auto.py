@@ -368,30 +368,47 @@ def vanishing_point(
     pl, pr = length[left] / length[left].sum(), length[~left] / length[~left].sum()
     il, ir = np.flatnonzero(left), np.flatnonzero(~left)
 
-    def agree(p: np.ndarray) -> np.ndarray:
-        to = p[None, :] - mid
-        d = np.hypot(to[:, 0], to[:, 1])
-        cos = np.abs((to * unit).sum(1)) / np.maximum(d, 1e-9)
-        return (cos > cos_tol) & (p[1] < np.minimum(seg[:, 1], seg[:, 3]) + 2)
+    top = np.minimum(seg[:, 1], seg[:, 3]) + 2
 
-    best, best_score = None, -1.0
-    for _ in range(iterations):
-        a, b = rng.choice(il, p=pl), rng.choice(ir, p=pr)
-        x = np.cross(lines[a], lines[b])
-        if abs(x[2]) < 1e-12:
-            continue
-        p = x[:2] / x[2]
-        if not (-0.5 * w < p[0] < 1.5 * w and -0.5 * h < p[1] < 0.9 * h):
-            continue
-        if not _within(p[0] - (w - 1) / 2, min_offset_px, max_offset_px):
-            continue
-        ok = agree(p)
-        # both sides must agree: one side's lines alone meet almost anywhere (a long solid
-        # line agrees with every point of its own extension), so a candidate is as good as
-        # its weaker side
-        score = float(min(length[ok & left].sum(), length[ok & ~left].sum()))
-        if score > 0 and score > best_score:
-            best, best_score = p, score
+    def agree(p: np.ndarray) -> np.ndarray:
+        """(N,) which segments agree with a point (2,); (K, N) for points (K, 2)."""
+        to = p[..., None, :] - mid
+        d = np.hypot(to[..., 0], to[..., 1])
+        cos = np.abs((to * unit).sum(-1)) / np.maximum(d, 1e-9)
+        return (cos > cos_tol) & (p[..., 1, None] < top)
+
+    # One left- and one right-leaning segment per candidate, drawn by length, as
+    # Generator.choice(il, p=pl) draws them (one uniform each, in turn): all at once, and
+    # all candidates scored in one pass (the loop was a seventh of the set-up).
+    u = rng.random((iterations, 2))
+    cl, cr = np.cumsum(pl), np.cumsum(pr)
+    a = il[np.searchsorted(cl / cl[-1], u[:, 0], side="right")]
+    b = ir[np.searchsorted(cr / cr[-1], u[:, 1], side="right")]
+    x = np.cross(lines[a], lines[b])
+    x = x[np.abs(x[:, 2]) >= 1e-12]
+    cand = x[:, :2] / x[:, 2:]
+    off = np.abs(cand[:, 0] - (w - 1) / 2)
+    keep = (
+        (-0.5 * w < cand[:, 0])
+        & (cand[:, 0] < 1.5 * w)
+        & (-0.5 * h < cand[:, 1])
+        & (cand[:, 1] < 0.9 * h)
+        & (off >= (min_offset_px if min_offset_px is not None else -np.inf))
+        & (off <= (max_offset_px if max_offset_px is not None else np.inf))
+    )
+    cand = cand[keep]
+    best = None
+    if len(cand):
+        scores = np.empty(len(cand))
+        for lo in range(0, len(cand), 128):  # bounded memory: 128 x N at a time
+            ok = agree(cand[lo : lo + 128])
+            # both sides must agree: one side's lines alone meet almost anywhere (a long
+            # solid line agrees with every point of its own extension), so a candidate is
+            # as good as its weaker side
+            scores[lo : lo + 128] = np.minimum((ok & left) @ length, (ok & ~left) @ length)
+        i = int(np.argmax(scores))  # the first of the best, as the loop kept it
+        if scores[i] > 0:
+            best = cand[i]
     if best is None:
         raise ClearlaneError(
             "cannot set up the view: no vanishing point found; pass a camera profile (--camera)"
