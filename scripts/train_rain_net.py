@@ -33,6 +33,31 @@ from clearlane.rain.score_net import (
 )
 
 
+def held_out_report(
+    model, val: list[np.ndarray], mix: LookMix, *, false_rainy: float, seed: int
+) -> dict:
+    """Calibrate on the held-out photographs (never an evaluation set) and score them.
+
+    The offset puts ``false_rainy`` of the dry versions recorded by day over the threshold,
+    whatever share of night the score was trained with. Calibrating on night renders as
+    well (session 21's trial, trained with ``--night 0.2``) raised the offset 0.14 -> 0.97,
+    and rain recall fell with it: Rain100H 0.940 -> 0.895. The night versions are scored
+    at that offset, as a separate figure."""
+    vx, vy = render_pool(val, mix, repeats=1, seed=seed)
+    day = logits(model, vx)
+    offset = calibrate(day[vy == 0], false_rainy=false_rainy)
+    nx, ny = render_pool(val, mix, repeats=1, night=1.0, seed=seed + 1)
+    night = logits(model, nx) - offset > 0
+    return {
+        "logit_offset": offset,
+        "held_out_accuracy": round(float(((day - offset > 0) == (vy == 1)).mean()), 4),
+        "held_out_accuracy_uncalibrated": round(accuracy(model, vx, vy), 4),
+        "held_out_accuracy_night": round(float((night == (ny == 1)).mean()), 4),
+        "held_out_night_dry_called_rainy": round(float(night[ny == 0].mean()), 4),
+        "calibration": f"logit offset at {false_rainy:.0%} of held-out dry inputs by day",
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=Path("../shared/data/clean"))
@@ -72,8 +97,6 @@ def main() -> None:
         night=args.night,
         seed=args.seed,
     )
-    # the held-out dry renders (the calibration's) are recorded at night as often
-    vx, vy = render_pool(val, mix, repeats=1, night=args.night, seed=args.seed + 1)
     init = rain_net_from_onnx(args.init) if args.init else None
     channels = (
         tuple(c.out_channels for c in init.convs)
@@ -90,16 +113,12 @@ def main() -> None:
         lr=args.lr,
         init=init,
     )
-    # calibrate on the held-out photographs (never an evaluation set): 2 % of dry ones rainy
-    val_logits = logits(model, vx)
-    offset = calibrate(val_logits[vy == 0], false_rainy=args.false_rainy)
-    held_out = float(((val_logits - offset > 0) == (vy == 1)).mean())
-    raw = accuracy(model, vx, vy)
+    report = held_out_report(model, val, mix, false_rainy=args.false_rainy, seed=args.seed + 1)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     export_rain_net(model, args.output)
     info = {
         "threshold": 0.5,
-        "logit_offset": offset,
+        "logit_offset": report.pop("logit_offset"),
         "info": {
             "model": "clearlane.rain.score_net.RainNet",
             "parameters": sum(p.numel() for p in model.parameters()),
@@ -110,9 +129,7 @@ def main() -> None:
             "sources": training_sources([args.data]),
             "photographs": len(train),
             "held_out_photographs": len(val),
-            "held_out_accuracy": round(held_out, 4),
-            "held_out_accuracy_uncalibrated": round(raw, 4),
-            "calibration": f"logit offset at {args.false_rainy:.0%} of held-out dry inputs",
+            **report,
             "steps": args.steps,
             "init": str(args.init) if args.init else None,
             "lr": args.lr,
@@ -126,7 +143,11 @@ def main() -> None:
         },
     }
     args.output.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
-    print(f"held-out accuracy {held_out:.4f} calibrated, {raw:.4f} at 0.5 ({len(vx)} inputs)")
+    print(
+        f"held-out accuracy {report['held_out_accuracy']:.4f} by day, "
+        f"{report['held_out_accuracy_night']:.4f} at night; "
+        f"{report['held_out_night_dry_called_rainy']:.0%} of dry night renders called rainy"
+    )
     print(f"-> {args.output}")
 
 

@@ -42,6 +42,27 @@ def test_rain_crosses_the_default_score_on_the_bundled_frames(samples):
             assert rainy > 0.5 > clean, (path.name, preset, clean, rainy)
 
 
+def test_the_bundled_frames_filmed_at_night_are_not_taken_for_rain(samples):
+    """A cheap camera's night: a tenth of the light, 10 grey levels of sensor noise. The
+    score shipped before session 22 called these frames rainy (0.40-0.68; 76 % of the
+    Udacity and P1 frames), and derained every one. Rain at the same night still counts."""
+    from clearlane.io.sources import iter_frames
+
+    scorer = default_scorer()
+    imgs = [read_image(p) for p in sorted((samples / "frames").glob("*.jpg"))]
+    imgs += [f.image for f in iter_frames(samples / "udacity_clip.mp4")][::10]
+    rng = np.random.default_rng(0)
+
+    def night(img):
+        dark = img.astype(np.float32) * 0.1 + rng.normal(0, 10, img.shape)
+        return np.clip(dark, 0, 255).astype(np.uint8)
+
+    dry = [scorer(night(img)) for img in imgs]
+    assert max(dry) < 0.5, np.round(dry, 2)
+    rainy = [scorer(night(synthesize(img, "heavy", seed=3).rainy)) for img in imgs[:3]]
+    assert min(rainy) > 0.5, np.round(rainy, 2)
+
+
 def test_rain_raises_the_logistic_fallback_score(samples):
     scorer = RainScorer.load()
     for path in sorted((samples / "frames").glob("*.jpg")):
