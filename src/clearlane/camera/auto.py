@@ -1094,8 +1094,9 @@ def rain_cleared(
     outvoted the road: heavy streaks over the P1 clip set the view 21 degrees aside, and
     texture rain over the TuSimple sample moved its horizon by 80 px (of 288). With the
     rain taken out first (the network at the set-up's own 640 px width, see
-    :func:`~clearlane.pipeline.derain_box`), the vanishing point was within 0.7 degrees of
-    the dry one in every case of ``benchmarks/camera_rain.py``. A dry frame costs its
+    :func:`~clearlane.pipeline.derain_box`), the vanishing point was within 1.0 degree of
+    the dry one in every case of ``benchmarks/camera_rain.py`` (0.7 with the network
+    before session 21's retraining). A dry frame costs its
     score (3 ms). Needs no PyTorch (onnxruntime).
     """
     from ..pipeline import derain_box
