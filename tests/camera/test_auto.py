@@ -458,17 +458,24 @@ def test_a_road_that_runs_to_the_side_of_the_search_makes_the_view_doubtful(samp
 
 def test_frames_too_small_to_see_far_lines_are_not_trusted_highly():
     """The same road at full size and shrunk to 256 px wide: both set up, the small one at
-    most medium, with a line that says why (the terminal's and the run's warnings)."""
+    most medium, with a line that says why (the terminal's and the run's warnings). The
+    rule is the focal length's: a wide lens on a 320 px frame is as rough, and a portrait
+    frame of the same width is not."""
     import cv2
 
-    from clearlane.camera.auto import MIN_CONFIDENT_WIDTH_PX
+    from clearlane.camera.auto import MIN_CONFIDENT_FOCAL_PX
 
     frames = frames_of(3.0, 0.0, 1000.0, 1.5, 0)
     full = estimate_camera(frames)
     assert full.confidence >= 0.7 and not full.narrow and full.doubts == []
     small = [cv2.resize(f, (256, 144), interpolation=cv2.INTER_AREA) for f in frames]
-    assert 256 < MIN_CONFIDENT_WIDTH_PX
     est = estimate_camera(small)
+    assert est.focal_px < MIN_CONFIDENT_FOCAL_PX
     assert est.narrow and 0.4 <= est.confidence <= 0.6
-    assert est.doubts == [est.narrow_note] and "256 px wide" in est.describe()
+    assert est.doubts == [est.narrow_note] and "256x144 px" in est.describe()
     assert "(medium)" in est.describe()
+    wide = estimate_camera(small, focal_px=300.0)  # the lens told: far lines are wider
+    assert not wide.narrow and wide.doubts == []
+    mid = [cv2.resize(f, (400, 225), interpolation=cv2.INTER_AREA) for f in frames]
+    assert not estimate_camera(mid).narrow
+    assert estimate_camera(mid, hfov_deg=120.0).narrow

@@ -62,10 +62,12 @@ VIEW_LENGTH_M = 30.0
 #: our heavy rain, Rain12's photographs, NTURain's bus stops), while every road camera we
 #: have is within 2 degrees. A dashcam turned further than this is not a forward camera.
 MAX_YAW_DEG = 12.0
-#: Frames narrower than this set up a view of at most medium confidence: across the assumed
-#: 60 degrees, a 15 cm line 20 m ahead is under 2 px wide, so the far lines the pitch is
-#: refined on are a pixel's guess (our smallest real frames, CamVid's, are 480 px wide).
-MIN_CONFIDENT_WIDTH_PX = 320
+#: A view whose focal length is under this sets up at most medium confidence: a 15 cm line
+#: 20 m ahead is then under 2 px wide, so the far lines the pitch is refined on are a
+#: pixel's guess. (320 px across the assumed 60 degrees is 277 px; our smallest real frames,
+#: CamVid's, 480 px wide, 416 px.) The focal length, not the width, because a wide lens or
+#: a portrait frame changes it.
+MIN_CONFIDENT_FOCAL_PX = 2 * 20.0 / 0.15
 #: Camera heights of road vehicles, m (a low car's dashcam to a bus or truck cab), as
 #: measured: the height scales with the lane width assumed (3.66 m), so a 3.3 m cab over
 #: 3.1 m lanes reads 3.9 m. An estimate outside them is a view the footage does not
@@ -159,14 +161,17 @@ class CameraEstimate:
 
     @property
     def narrow(self) -> bool:
-        """The frames are under :data:`MIN_CONFIDENT_WIDTH_PX` wide."""
-        return self.profile.image_size[0] < MIN_CONFIDENT_WIDTH_PX
+        """The focal length is under :data:`MIN_CONFIDENT_FOCAL_PX`: far lines are a pixel
+        or two wide."""
+        return self.focal_px < MIN_CONFIDENT_FOCAL_PX
 
     @property
     def narrow_note(self) -> str:
+        w, h = self.profile.image_size
         return (
-            f"the frames are only {self.profile.image_size[0]} px wide: far lines are a pixel "
-            "or two, so the view is rough; give the full-size video if there is one"
+            f"at {w}x{h} px and a focal length of {self.focal_px:.0f} px, a line 20 m ahead "
+            f"is {0.15 * self.focal_px / 20:.1f} px wide: the view is rough; give the "
+            "full-size video if there is one"
         )
 
     @property
@@ -776,7 +781,7 @@ def estimate_camera(
         confidence = min(confidence, 0.3)
     if aside is not None:
         confidence = min(confidence, 0.3)
-    if w < MIN_CONFIDENT_WIDTH_PX:
+    if f < MIN_CONFIDENT_FOCAL_PX:
         confidence = min(confidence, 0.6)
     est = CameraEstimate(
         profile=prof,
