@@ -290,6 +290,27 @@ def test_a_short_truncated_clip_sets_up_its_camera_from_the_frames_before_the_cu
     assert any("truncated" in w for w in summary["warnings"])
 
 
+def test_run_with_the_network_keeps_every_frame_before_a_cut(tmp_path, samples):
+    """The frames the network still had in flight when the reader hit the cut were dropped
+    (a 10-frame cut kept 8): run keeps as many as detect."""
+    from test_cli_stream import faststart_copy
+
+    full = faststart_copy(samples / "udacity_clip.mp4", tmp_path / "web.mp4")
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 4])
+    counts = {}
+    for cmd, *more in (("detect", "--no-video"), ("run", "--derain", "rrbc_fast_s2")):
+        out = tmp_path / cmd
+        res = run(
+            cmd, str(cut), "-o", str(out), "--camera", "udacity", "--video-scale", "0.25", *more
+        )
+        assert_one_line_error(res, "cut.mp4", "a truncated file?")
+        counts[cmd] = len((out / "lanes.jsonl").read_text().splitlines())
+        assert f"the {counts[cmd]} frames" in res.stderr
+    assert counts["run"] == counts["detect"] > 3, counts
+
+
 def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, samples):
     # Matroska lists no frame count; its header's duration still says what it held
     import cv2

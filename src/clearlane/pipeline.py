@@ -391,8 +391,19 @@ class LanePipeline:
             f, score, job, ms = pending.popleft()
             return f, Prepared(score, job.result() if job is not None else None, ms)
 
+        it = iter(frames)
         try:
-            for f in frames:
+            while True:
+                try:
+                    f = next(it)
+                except StopIteration:
+                    break
+                except Exception:
+                    # the input broke off (a cut file): the frames read before it still
+                    # come out, then the error (they were dropped: a 10-frame cut kept 8)
+                    while pending:
+                        yield done()
+                    raise
                 name = f"{label}: {f.name}" if label else f.name
                 rainy, score, ms = self._gate(f.image)
                 job = pool.submit(self._derain, f.image, net, ms, source=name) if rainy else None

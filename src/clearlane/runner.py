@@ -589,7 +589,8 @@ def run_to_outputs(
                 raise
             # keep what was processed: the outputs are valid up to the last good frame
             n = stats.frames
-            failure = ClearlaneError(f"{e}; outputs hold the {n} frames before it")
+            held = "the frame" if n == 1 else f"the {n} frames"
+            failure = ClearlaneError(f"{e}; outputs hold {held} before it")
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
         if unreadable:
             more = " ..." if len(unreadable) > 3 else ""
@@ -610,7 +611,8 @@ def run_to_outputs(
         )
         if short:
             failure = ClearlaneError(
-                f"{shown}: {short} (a truncated file?); outputs hold the {n} frames read"
+                f"{shown}: {short} (a truncated file?); outputs hold "
+                f"{'the frame' if n == 1 else f'the {n} frames'} read"
             )
             files.warnings.append(f"truncated: {short}")
     except KeyboardInterrupt:
