@@ -293,6 +293,7 @@ def test_a_short_truncated_clip_sets_up_its_camera_from_the_frames_before_the_cu
 def test_run_with_the_network_keeps_every_frame_before_a_cut(tmp_path, samples):
     """The frames the network still had in flight when the reader hit the cut were dropped
     (a 10-frame cut kept 8): run keeps as many as detect."""
+    from clearlane.io.sources import iter_frames
     from test_cli_stream import faststart_copy
 
     full = faststart_copy(samples / "udacity_clip.mp4", tmp_path / "web.mp4")
@@ -309,6 +310,11 @@ def test_run_with_the_network_keeps_every_frame_before_a_cut(tmp_path, samples):
         counts[cmd] = len((out / "lanes.jsonl").read_text().splitlines())
         assert f"the {counts[cmd]} frames" in res.stderr
     assert counts["run"] == counts["detect"] > 3, counts
+    # derain's video of the frames before the cut is kept too (it was deleted)
+    res = run("derain", str(cut), "-o", str(tmp_path / "d"))
+    assert_one_line_error(res, "cut.mp4", "a truncated file?", "derained.mp4 holds")
+    frames = list(iter_frames(tmp_path / "d" / "derained.mp4"))
+    assert len(frames) == counts["detect"]
 
 
 def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, samples):

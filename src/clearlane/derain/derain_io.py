@@ -86,8 +86,19 @@ def derain_path(
             frames = open_frames(src, out)
             out.mkdir(parents=True, exist_ok=True)
             bar = progress(count_frames(src), src.name) if progress else None
+            broke = None  # where the input broke off (a cut file) after some frames
+            it = iter(frames)
             with VideoWriter(out / "derained.mp4", fps=video_fps(src)) as vid:
-                for frame in frames:
+                while True:
+                    try:
+                        frame = next(it)
+                    except StopIteration:
+                        break
+                    except ClearlaneError as e:
+                        if n == 0:
+                            raise
+                        broke = e  # the frames before it are a valid video: kept, as run keeps
+                        break
                     if n == 0:
                         h, w = frame.image.shape[:2]
                         if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
@@ -99,13 +110,15 @@ def derain_path(
                     n += 1
                     if bar is not None:
                         bar.update(1)
+            held = "the frame" if n == 1 else f"the {n} frames"
+            if broke is not None:
+                raise ClearlaneError(f"{broke}; {out / 'derained.mp4'} holds {held} before it")
             if _has_audio(src):  # said, not silently lost
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
             short = cut_short(src, n, stamps_ns=span)
             if short:  # as run and detect say it: the file, not the derainer, ended early
                 raise ClearlaneError(
-                    f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds the "
-                    f"{n} frames read"
+                    f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds {held} read"
                 )
         else:
             from ..camera.calibration import list_images
