@@ -23,7 +23,8 @@ default in ``run``).
 Video pairs (the flicker needs two consecutive frames): each pair is called rainy by the
 single-frame score of its first frame, or by the gate's rule with the flicker. NTURain's 59
 consecutive pairs (rainy) against pairs from the dry clips (every 5th frame and the next;
-dry), the same dry pairs with fresh rain of the left-out look in each frame, and the rainy
+dry), the same dry pairs with fresh rain of the left-out look in each frame, every other
+dry pair at night (10 % light, 8 levels of noise, fresh in each frame), and the rainy
 highway clip (a wet road; whether rain falls in a frame is not labelled). The flicker's
 numbers were chosen on our own synthetic pairs, never on these.
 
@@ -209,6 +210,12 @@ def measure(data: Path, scorer: RainScorer) -> dict:
             scorer,
             flicker,
             [tuple(with_look(list(p), left_out, 31 * i)) for i, p in enumerate(dry_pairs[::4])],
+        ),
+        # a night camera's noise is fresh in every frame, as rain is: the flicker's trap
+        "dry clips at night, 10 % light, 8 levels of noise (dry)": pair_calls(
+            scorer,
+            flicker,
+            [tuple(at_night(list(p), 0.1, 8.0, seed=i)) for i, p in enumerate(dry_pairs[::2])],
         ),
     }
     hw = data / "real-rain" / "rainy_highway.mp4"

@@ -276,8 +276,29 @@ def test_flicker_tells_fresh_rain_from_a_moving_dry_scene(samples, name, look):
     wet_a = synthesize(img, look=look, seed=1).rainy
     wet_b = synthesize(nxt, look=look, seed=2).rainy
     assert flicker.correlation(wet_a, wet_b) < 0.3 and flicker(wet_a, wet_b) > 0.99
+    assert flicker.structure(wet_a, wet_b) > flicker.min_structure > flicker.structure(img, nxt)
     # the same rain in both frames (drops on the glass) is no flicker
     assert flicker.correlation(wet_a, wet_a) > 0.99
+
+
+@pytest.mark.parametrize("name", ["test2.jpg", "straight_lines1.jpg"])
+def test_a_night_cameras_fresh_noise_is_not_taken_for_fresh_rain(samples, name):
+    """A tenth of the light and 8 levels of noise, drawn anew in each frame: the rain
+    layers no longer correlate, as in rain (the correlation alone derained 59 of 60 such
+    frames), but what changed between them is fine-grained, not streaks."""
+    from clearlane.rain.score import RainFlicker
+
+    flicker = RainFlicker(threads=1)
+    rng = np.random.default_rng(0)
+
+    def night(img):
+        return np.clip(img * 0.1 + rng.normal(0, 8, img.shape), 0, 255).astype(np.uint8)
+
+    img = read_image(samples / "frames" / name)
+    a, b = night(img.astype(np.float32)), night(_moved(img, 2.0, 1.01).astype(np.float32))
+    assert flicker.correlation(a, b) < 0.3  # what the correlation alone calls rain
+    assert flicker.structure(a, b) < 0.7 * flicker.min_structure
+    assert flicker(a, b) < 0.01
 
 
 def test_flicker_refuses_frames_of_two_sizes_and_bad_options(samples):

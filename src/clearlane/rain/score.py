@@ -339,12 +339,17 @@ class RainFlicker:
         min_logit: the gate asks the cue only about frames whose single-frame logit is at
             least this (and under the rainy line): on a frame the score is sure is dry,
             two network passes buy nothing.
+        min_structure: P(rain) is at most 0.5 where :meth:`structure` is under this: just
+            over the highest of our dry pairs whose layers do not correlate (0.21), under
+            the median of every rain of ours (0.25-0.43).
         threads: onnxruntime threads of the cue's own derainer session (built on first use).
     """
 
     MARGIN_PX = 16
     MIN_ROWS = 64  # 4 margins: a frame this short holds too little to correlate
     SCALE = 0.05  # correlation per unit of logit: 0.58 and 0.62 are the gate's on and off
+    STRUCTURE_SIGMA_PX = 2.0
+    STRUCTURE_SCALE = 0.01  # structure per unit of logit
 
     def __init__(
         self,
@@ -353,6 +358,7 @@ class RainFlicker:
         width_px: int = WIDTH_PX,
         max_correlation: float = 0.6,
         min_logit: float = -4.0,
+        min_structure: float = 0.22,
         threads: int | None = None,
     ) -> None:
         if not -1 < max_correlation < 1:
@@ -363,6 +369,7 @@ class RainFlicker:
         self.width_px = int(width_px)
         self.max_correlation = float(max_correlation)
         self.min_score = float(1.0 / (1.0 + np.exp(-min_logit)))
+        self.min_structure = float(min_structure)
         self.threads = threads
         self._derainer = None
         self._flow = None
@@ -393,11 +400,30 @@ class RainFlicker:
         one size), the second warped onto the first: near 1 for a dry scene, low in rain.
         A frame under ``MIN_ROWS`` rows at the working width (a strip, not a view) gives
         1.0: no evidence of rain."""
+        pair = self._layers(first, second)
+        return 1.0 if pair is None else _correlation(*pair)
+
+    def structure(self, first: np.ndarray, second: np.ndarray) -> float:
+        """Share of the variance of what changed between the two rain layers (the first's
+        minus the second's, warped) that a Gaussian of ``STRUCTURE_SIGMA_PX`` keeps: fresh
+        rain streaks are lines, so much of theirs stays; sensor noise and the flow's small
+        misses are fine-grained, so little does. Over pairs of the Udacity and P1 clips
+        (docs/benchmarks.md, session 22): rain 0.21-0.48 (texture rain at a quarter and
+        half contrast, medians 0.39 and 0.43; the chapter's streaks, light to heavy, at
+        half and full contrast, medians 0.25-0.28); dry pairs 0.11-0.24, and those whose
+        layers do not correlate (a night camera's noise, raw or through H.264) 0.11-0.21.
+        0.0 where :meth:`correlation` gives 1.0."""
+        pair = self._layers(first, second)
+        return 0.0 if pair is None else _low_share(pair[0] - pair[1], self.STRUCTURE_SIGMA_PX)
+
+    def _layers(self, first: np.ndarray, second: np.ndarray):
+        """The two rain layers inside the margin, the second warped onto the first, as
+        float32; None for a strip or a shape DIS refuses (no evidence)."""
         if first.shape[:2] != second.shape[:2]:
             raise ClearlaneError(f"frames of two sizes: {first.shape[:2]} and {second.shape[:2]}")
         h0, w0 = first.shape[:2]
         if round(h0 * self.width_px / w0) < self.MIN_ROWS:
-            return 1.0
+            return None
         with self._lock:
             if self._derainer is None:
                 from ..derain.infer import Derainer
@@ -414,22 +440,47 @@ class RainFlicker:
             except cv2.error:
                 # DIS refuses some shapes; its object is not safe to reuse after that
                 self._flow = None
-                return 1.0
+                return None
             gx, gy = self._grid(ga.shape)
         warped = cv2.remap(rb, gx + flow[..., 0], gy + flow[..., 1], cv2.INTER_LINEAR)
         m = self.MARGIN_PX
-        x = ra[m:-m, m:-m].astype(np.float64)
-        y = warped[m:-m, m:-m].astype(np.float64)
-        x -= x.mean()
-        y -= y.mean()
-        denom = float(np.sqrt((x * x).sum() * (y * y).sum()))
-        # a blank pair (no layer at all) is a static scene, not rain
-        return float((x * y).sum() / denom) if denom > 1e-12 else 1.0
+        return (
+            np.ascontiguousarray(ra[m:-m, m:-m], np.float32),
+            np.ascontiguousarray(warped[m:-m, m:-m], np.float32),
+        )
 
     def __call__(self, first: np.ndarray, second: np.ndarray) -> float:
-        """P(rain) of a pair of consecutive frames from their rain layers' correlation."""
-        z = (self.max_correlation - self.correlation(first, second)) / self.SCALE
-        return float(1.0 / (1.0 + np.exp(-np.clip(z, -50, 50))))
+        """P(rain) of a pair of consecutive frames: the rain layers do not correlate
+        (:meth:`correlation`), and what changed between them is streak-like
+        (:meth:`structure`); the lesser of the two. The correlation alone read a night
+        camera's fresh sensor noise as fresh rain (an outside review's dark H.264 clips: 59
+        of 60 dry frames derained), and the structure tells them apart."""
+        pair = self._layers(first, second)
+        if pair is None:
+            return _sigmoid((self.max_correlation - 1.0) / self.SCALE)
+        by_corr = _sigmoid((self.max_correlation - _correlation(*pair)) / self.SCALE)
+        low = _low_share(pair[0] - pair[1], self.STRUCTURE_SIGMA_PX)
+        by_structure = _sigmoid((low - self.min_structure) / self.STRUCTURE_SCALE)
+        return min(by_corr, by_structure)
+
+
+def _sigmoid(z: float) -> float:
+    return float(1.0 / (1.0 + np.exp(-np.clip(z, -50, 50))))
+
+
+def _correlation(x: np.ndarray, y: np.ndarray) -> float:
+    x = x.astype(np.float64) - x.mean()
+    y = y.astype(np.float64) - y.mean()
+    denom = float(np.sqrt((x * x).sum() * (y * y).sum()))
+    # a blank pair (no layer at all) is a static scene, not rain
+    return float((x * y).sum() / denom) if denom > 1e-12 else 1.0
+
+
+def _low_share(d: np.ndarray, sigma_px: float) -> float:
+    """Share of ``d``'s variance that a Gaussian blur of ``sigma_px`` keeps (white noise
+    keeps about 1 / (4 pi sigma^2) of it; a thin line much more)."""
+    var = float(d.var())
+    return float(cv2.GaussianBlur(d, (0, 0), sigma_px).var() / var) if var > 1e-12 else 0.0
 
 
 def bundled_rain_net() -> Path | None:
