@@ -323,13 +323,16 @@ class RainFlicker:
     derainer's rain layer (Eq. 6, 9) is taken from two consecutive frames, the second is
     warped onto the first by dense optical flow (DIS) of the frames, and the two layers'
     correlation is measured inside a 16 px margin: what the network removes from a dry
-    scene (fine texture) correlates (0.73-0.92 on our dry clips), fresh rain does not.
+    scene (fine texture) correlates (0.73-0.92 on our dry clips), fresh rain does not. Nor
+    does a night camera's sensor noise, drawn anew in each frame; so what changed between
+    the layers must also be streak-like (:meth:`structure`), which noise is not.
 
     The cue's numbers were chosen on our own pairs only (160 photographs of ``clean/``,
     the second frame a small zoom and shift of the first, each with its own camera jitter,
     rainy ones with a fresh draw of the look mix at 5-100 % contrast): ``max_correlation``
     0.6 is the 2nd percentile of the dry pairs, ``min_logit`` -4 their median score. See
-    docs/benchmarks.md (issue 12, session 12).
+    docs/benchmarks.md (issue 12, session 12; ``min_structure``: session 22, on pairs of
+    the Udacity and P1 clips).
 
     Args:
         model: the derainer whose rain layer is read (the numbers hold for ``rrbc_fast``,
