@@ -346,3 +346,33 @@ def test_models_lists_the_shipped_models_with_the_default_marked():
     table = run("models")
     assert table.returncode == 0 and "*+ rrbc_fast_s2" in table.stdout
     assert "   rrbc_wide_s2" in table.stdout
+
+
+def test_run_auto_leaves_a_dry_night_clip_alone(samples, tmp_path):
+    """The bundled clip as a cheap camera films it at night (a tenth of the light, 8 levels
+    of fresh noise in every frame, H.264): no frame is rainy, so none is derained. Before
+    session 22 the flicker cue took the fresh noise for fresh rain and derained 59 of 60
+    such frames; heavy rain in the same clip is still derained."""
+    from clearlane.io.sources import iter_frames
+    from clearlane.rain.model import synthesize
+    from synthetic import encode_video
+
+    rng = np.random.default_rng(0)
+
+    def night(img):
+        dark = img.astype(np.float32) * 0.1 + rng.normal(0, 8, img.shape)
+        return np.clip(dark, 0, 255).astype(np.uint8)
+
+    frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:30]
+    clip = encode_video(tmp_path / "night.mp4", [night(f) for f in frames])
+    res = run("run", str(clip), "-o", str(tmp_path / "o"), "--camera", "udacity", "--no-report")
+    assert res.returncode == 0, res.stderr
+    records = [json.loads(x) for x in (tmp_path / "o" / "lanes.jsonl").read_text().splitlines()]
+    assert len(records) == 30 and not any(r["derained"] for r in records)
+    wet = encode_video(
+        tmp_path / "wet.mp4", [synthesize(f, "heavy", seed=i).rainy for i, f in enumerate(frames)]
+    )
+    res = run("run", str(wet), "-o", str(tmp_path / "w"), "--camera", "udacity", "--no-report")
+    assert res.returncode == 0, res.stderr
+    records = [json.loads(x) for x in (tmp_path / "w" / "lanes.jsonl").read_text().splitlines()]
+    assert sum(r["derained"] for r in records) >= 25
