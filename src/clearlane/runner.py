@@ -28,10 +28,12 @@ from .errors import ClearlaneError, WriteError, write_error
 from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import (
+    StampSpan,
     VideoReader,
     count_frames,
     cut_short,
     folder_images,
+    frames_held,
     is_stream,
     is_video,
     open_frames,
@@ -589,8 +591,7 @@ def run_to_outputs(
                 raise
             # keep what was processed: the outputs are valid up to the last good frame
             n = stats.frames
-            held = "the frame" if n == 1 else f"the {n} frames"
-            failure = ClearlaneError(f"{e}; outputs hold {held} before it")
+            failure = ClearlaneError(f"{e}; outputs hold {frames_held(n)} before it")
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
         if unreadable:
             more = " ..." if len(unreadable) > 3 else ""
@@ -611,8 +612,7 @@ def run_to_outputs(
         )
         if short:
             failure = ClearlaneError(
-                f"{shown}: {short} (a truncated file?); outputs hold "
-                f"{'the frame' if n == 1 else f'the {n} frames'} read"
+                f"{shown}: {short} (a truncated file?); outputs hold {frames_held(n)} read"
             )
             files.warnings.append(f"truncated: {short}")
     except KeyboardInterrupt:
@@ -915,11 +915,10 @@ class RunStats:
         self.widths: list[float] = []
         self.lines: dict[int, int] = {}  # frames each line index was known in
         self.timeline: list[dict] = []
-        self.stamps_back = self.stamps_same = 0
+        self.stamps_same = 0
         self.first_back = (0, 0.0)
         self.sizes: set[tuple[int, int]] = set()  # (width, height) of the frames run
-        self._first_stamp: int | None = None
-        self._last_stamp: int | None = None
+        self._stamps = StampSpan()
         self._t0 = time.perf_counter()
 
     def add(self, frame, lanes, seconds: float) -> dict:
@@ -940,26 +939,24 @@ class RunStats:
             self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
         record = {**lanes.to_record(), "name": frame.name, "stamp_ns": frame.stamp_ns}
-        if frame.stamp_ns is not None:
-            if self._first_stamp is None:
-                self._first_stamp = frame.stamp_ns
-            if frame.stamp_ns == self._last_stamp:
+        last = self._stamps.last
+        if frame.stamp_ns is not None and last is not None:
+            if frame.stamp_ns == last:
                 self.stamps_same += 1
-            if self._last_stamp is not None and frame.stamp_ns < self._last_stamp:
-                self.stamps_back += 1
-                if self.stamps_back == 1:
-                    self.first_back = (frame.index, (self._last_stamp - frame.stamp_ns) / 1e6)
-            self._last_stamp = max(frame.stamp_ns, self._last_stamp or frame.stamp_ns)
+            if frame.stamp_ns < last and not self._stamps.back:
+                self.first_back = (frame.index, (last - frame.stamp_ns) / 1e6)
+        self._stamps.add(frame.stamp_ns)
         self.timeline.append({k: record[k] for k in _TIMELINE_KEYS})
         return record
 
     @property
+    def stamps_back(self) -> int:
+        return self._stamps.back
+
+    @property
     def stamp_span(self) -> tuple[int, int] | None:
-        """The earliest frame stamp and the latest, ns; None without stamps, or when they
-        went back (a reset clock spans no real time)."""
-        if self._first_stamp is None or self._last_stamp is None or self.stamps_back:
-            return None
-        return self._first_stamp, self._last_stamp
+        """The earliest frame stamp and the latest, ns (see :class:`StampSpan`)."""
+        return self._stamps.span
 
     def pair_warnings(self) -> list[str]:
         """A warning when many frames' pairs fail the sanity check (a width or parallelism

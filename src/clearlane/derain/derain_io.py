@@ -9,8 +9,10 @@ from pathlib import Path
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import (
+    StampSpan,
     count_frames,
     cut_short,
+    frames_held,
     is_video,
     open_frames,
     read_raw,
@@ -76,7 +78,7 @@ def derain_path(
         )
     )
     n = 0
-    span = None  # the first and last frames' stamps, for cut_short
+    stamps = StampSpan()  # for cut_short
     bar = None
     note = None
     images = False
@@ -104,18 +106,16 @@ def derain_path(
                         if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
                             note = f"video written at {w - w % 2}x{h - h % 2} (input {w}x{h})"
                     vid.write(net(frame.image), stamp_ns=frame.stamp_ns)
-                    if frame.stamp_ns is not None:  # for cut_short: earliest and latest
-                        t = frame.stamp_ns
-                        span = (t, t) if span is None else (min(span[0], t), max(span[1], t))
+                    stamps.add(frame.stamp_ns)
                     n += 1
                     if bar is not None:
                         bar.update(1)
-            held = "the frame" if n == 1 else f"the {n} frames"
+            held = frames_held(n)
             if broke is not None:
                 raise ClearlaneError(f"{broke}; {out / 'derained.mp4'} holds {held} before it")
             if _has_audio(src):  # said, not silently lost
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
-            short = cut_short(src, n, stamps_ns=span)
+            short = cut_short(src, n, stamps_ns=stamps.span)
             if short:  # as run and detect say it: the file, not the derainer, ended early
                 raise ClearlaneError(
                     f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds {held} read"

@@ -375,6 +375,39 @@ def duration_s(container, stream) -> float | None:
     return container.duration / 1e6 if container.duration else None
 
 
+class StampSpan:
+    """The earliest and the latest frame stamp of one pass over a video, ns, for
+    :func:`cut_short`; how often the stamps went back is counted too."""
+
+    def __init__(self) -> None:
+        self.first: int | None = None
+        self.last: int | None = None  # the latest so far
+        self.back = 0
+
+    def add(self, stamp_ns: int | None) -> None:
+        if stamp_ns is None:
+            return
+        if self.first is None:
+            self.first = stamp_ns
+        if self.last is not None and stamp_ns < self.last:
+            self.back += 1
+        self.last = stamp_ns if self.last is None else max(self.last, stamp_ns)
+
+    @property
+    def span(self) -> tuple[int, int] | None:
+        """(first, latest), or None without stamps or when they went back (a reset clock
+        spans no real time)."""
+        if self.first is None or self.last is None or self.back:
+            return None
+        return self.first, self.last
+
+
+def frames_held(n: int) -> str:
+    """How the messages of a cut input name what its outputs hold: "the frame", "the 3
+    frames"."""
+    return "the frame" if n == 1 else f"the {n} frames"
+
+
 def cut_short(
     path: str | Path,
     decoded: int,
