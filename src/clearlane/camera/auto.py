@@ -62,12 +62,14 @@ VIEW_LENGTH_M = 30.0
 #: our heavy rain, Rain12's photographs, NTURain's bus stops), while every road camera we
 #: have is within 2 degrees. A dashcam turned further than this is not a forward camera.
 MAX_YAW_DEG = 12.0
-#: A view whose focal length is under this sets up at most medium confidence: a 15 cm line
-#: 20 m ahead is then under 2 px wide, so the far lines the pitch is refined on are a
-#: pixel's guess. (320 px across the assumed 60 degrees is 277 px; our smallest real frames,
-#: CamVid's, 480 px wide, 416 px.) The focal length, not the width, because a wide lens or
-#: a portrait frame changes it.
-MIN_CONFIDENT_FOCAL_PX = 2 * 20.0 / 0.15
+#: A lane line's painted width, m, and how far ahead the set-up still needs to see it, m.
+PAINT_WIDTH_M, FAR_AHEAD_M = 0.15, 20.0
+#: A view whose focal length is under this sets up at most medium confidence: a line
+#: :data:`FAR_AHEAD_M` ahead is then under 2 px wide, so the far lines the pitch is refined
+#: on are a pixel's guess. (320 px across the assumed 60 degrees is 277 px; our smallest
+#: real frames, CamVid's, 480 px wide, 416 px.) The focal length, not the width, because a
+#: wide lens or a portrait frame changes it.
+MIN_CONFIDENT_FOCAL_PX = 2 * FAR_AHEAD_M / PAINT_WIDTH_M
 #: Camera heights of road vehicles, m (a low car's dashcam to a bus or truck cab), as
 #: measured: the height scales with the lane width assumed (3.66 m), so a 3.3 m cab over
 #: 3.1 m lanes reads 3.9 m. An estimate outside them is a view the footage does not
@@ -169,8 +171,9 @@ class CameraEstimate:
     def narrow_note(self) -> str:
         w, h = self.profile.image_size
         return (
-            f"at {w}x{h} px and a focal length of {self.focal_px:.0f} px, a line 20 m ahead "
-            f"is {0.15 * self.focal_px / 20:.1f} px wide: the view is rough; give the "
+            f"at {w}x{h} px and a focal length of {self.focal_px:.0f} px, a line "
+            f"{FAR_AHEAD_M:g} m ahead is {PAINT_WIDTH_M * self.focal_px / FAR_AHEAD_M:.1f} px "
+            "wide: the view is rough; give the "
             "full-size video if there is one"
         )
 
@@ -392,14 +395,12 @@ def vanishing_point(
     x = np.cross(lines[a], lines[b])
     x = x[np.abs(x[:, 2]) >= 1e-12]
     cand = x[:, :2] / x[:, 2:]
-    off = np.abs(cand[:, 0] - (w - 1) / 2)
     keep = (
         (-0.5 * w < cand[:, 0])
         & (cand[:, 0] < 1.5 * w)
         & (-0.5 * h < cand[:, 1])
         & (cand[:, 1] < 0.9 * h)
-        & (off >= (min_offset_px if min_offset_px is not None else -np.inf))
-        & (off <= (max_offset_px if max_offset_px is not None else np.inf))
+        & _within(cand[:, 0] - (w - 1) / 2, min_offset_px, max_offset_px)
     )
     cand = cand[keep]
     best = None
@@ -458,8 +459,11 @@ def aside_phrase(deg: float) -> str:
     )
 
 
-def _within(offset: float, lo: float | None, hi: float | None) -> bool:
-    return (lo is None or abs(offset) >= lo) and (hi is None or abs(offset) <= hi)
+def _within(offset, lo: float | None, hi: float | None):
+    """Whether ``|offset|`` (a number or an array of them) is within ``lo`` and ``hi``
+    (either None: unbounded on that side)."""
+    a = np.abs(offset)
+    return (a >= (-np.inf if lo is None else lo)) & (a <= (np.inf if hi is None else hi))
 
 
 #: The view is doubtful when the segments agree on a point beyond :data:`MAX_YAW_DEG` this
