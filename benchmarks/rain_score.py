@@ -49,7 +49,7 @@ import numpy as np
 
 from clearlane.io.sources import iter_frames, read_image
 from clearlane.pipeline import LanePipeline
-from clearlane.rain.looks import apply_looks, look_preset
+from clearlane.rain.looks import apply_looks, look_preset, night_sensor
 from clearlane.rain.score import (
     RainFlicker,
     RainGate,
@@ -92,12 +92,7 @@ def at_night(imgs: list[np.ndarray], light: float, noise: float, seed: int = 0) 
     """The frames as a cheap camera records them at night: ``light`` of their light and
     ``noise`` grey levels of Gaussian sensor noise (fixed seeds)."""
     rng = np.random.default_rng(seed)
-    return [
-        np.clip(i.astype(np.float32) * light + rng.normal(0, noise, i.shape), 0, 255).astype(
-            np.uint8
-        )
-        for i in imgs
-    ]
+    return [night_sensor(i, rng, light=light, noise=noise) for i in imgs]
 
 
 #: (share of light, grey levels of noise) of the night rows

@@ -354,14 +354,14 @@ def test_run_auto_leaves_a_dry_night_clip_alone(samples, tmp_path):
     session 22 the flicker cue took the fresh noise for fresh rain and derained 59 of 60
     such frames; heavy rain in the same clip is still derained."""
     from clearlane.io.sources import iter_frames
+    from clearlane.rain.looks import night_sensor
     from clearlane.rain.model import synthesize
     from synthetic import encode_video
 
     rng = np.random.default_rng(0)
 
     def night(img):
-        dark = img.astype(np.float32) * 0.1 + rng.normal(0, 8, img.shape)
-        return np.clip(dark, 0, 255).astype(np.uint8)
+        return night_sensor(img, rng, light=0.1, noise=8.0)
 
     frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:30]
     clip = encode_video(tmp_path / "night.mp4", [night(f) for f in frames])

@@ -10,6 +10,7 @@ import pytest
 
 from clearlane.errors import ClearlaneError
 from clearlane.io.sources import read_image
+from clearlane.rain.looks import night_sensor
 from clearlane.rain.model import synthesize
 from clearlane.rain.score import (
     FEATURES,
@@ -54,8 +55,7 @@ def test_the_bundled_frames_filmed_at_night_are_not_taken_for_rain(samples):
     rng = np.random.default_rng(0)
 
     def night(img):
-        dark = img.astype(np.float32) * 0.1 + rng.normal(0, 10, img.shape)
-        return np.clip(dark, 0, 255).astype(np.uint8)
+        return night_sensor(img, rng, light=0.1, noise=10.0)
 
     dry = [scorer(night(img)) for img in imgs]
     assert max(dry) < 0.5, np.round(dry, 2)
@@ -292,10 +292,10 @@ def test_a_night_cameras_fresh_noise_is_not_taken_for_fresh_rain(samples, name):
     rng = np.random.default_rng(0)
 
     def night(img):
-        return np.clip(img * 0.1 + rng.normal(0, 8, img.shape), 0, 255).astype(np.uint8)
+        return night_sensor(img, rng, light=0.1, noise=8.0)
 
     img = read_image(samples / "frames" / name)
-    a, b = night(img.astype(np.float32)), night(_moved(img, 2.0, 1.01).astype(np.float32))
+    a, b = night(img), night(_moved(img, 2.0, 1.01))
     assert flicker.correlation(a, b) < 0.3  # what the correlation alone calls rain
     assert flicker.structure(a, b) < 0.7 * flicker.min_structure
     assert flicker(a, b) < 0.01

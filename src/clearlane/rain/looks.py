@@ -838,6 +838,25 @@ def camera_jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
+def night_sensor(
+    img: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    light: float | None = None,
+    noise: float | None = None,
+) -> np.ndarray:
+    """A uint8 frame as a cheap camera records it at night: ``light`` of the light (drawn
+    from 5-40 % when None), and ``noise`` grey levels of sensor noise on top (drawn from
+    2-10). Far darker and noisier than the ``low_light`` look's dusk: the score called such
+    dry frames rainy (the Udacity clip at 10 % light and 10 levels of noise: 90 % of them)
+    and derained every one."""
+    light = rng.uniform(0.05, 0.4) if light is None else light
+    noise = rng.uniform(2.0, 10.0) if noise is None else noise
+    out = img.astype(np.float32) * np.float32(light)
+    out += rng.normal(0.0, noise, out.shape).astype(np.float32)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
 def apply_looks(
     clean: np.ndarray, looks, rng: np.random.Generator, *, frame: Frame | None = None
 ) -> tuple[np.ndarray, np.ndarray]:

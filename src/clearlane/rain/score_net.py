@@ -26,7 +26,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
+from .looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter, night_sensor
 from .score import WIDTH_PX, net_input
 
 
@@ -60,16 +60,6 @@ def rain_net_from_onnx(path: str | Path) -> RainNet:
     model = RainNet(channels)
     model.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in weights.items()})
     return model
-
-
-def night_sensor(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A uint8 frame as a cheap camera records it at night: 5-40 % of the light, and
-    2-10 grey levels of sensor noise on top. Far darker and noisier than the ``low_light``
-    look's dusk: the score called such dry frames rainy (the Udacity clip at 10 % light and
-    10 levels of noise: 90 % of them) and derained every one."""
-    out = img.astype(np.float32) * np.float32(rng.uniform(0.05, 0.4))
-    out += rng.normal(0.0, rng.uniform(2.0, 10.0), out.shape).astype(np.float32)
-    return np.clip(out, 0, 255).astype(np.uint8)
 
 
 def render_pool(
