@@ -170,6 +170,16 @@ def test_a_parked_cars_clip_is_one_frames_evidence():
     assert "distinct" not in moving.describe()
 
 
+def test_a_few_frames_set_up_at_most_medium_and_say_so():
+    # a clip cut after a few frames: each is a fair road view, but few are little evidence
+    few = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:4], focal_px=1000.0)
+    assert few.distinct_frames == 4 and 0.4 <= few.confidence <= 0.6
+    assert few.few and any("4 distinct frames only" in d for d in few.doubts)
+    assert "(medium)" in few.describe() and "4 distinct frames only" in few.describe()
+    enough = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:6], focal_px=1000.0)
+    assert not enough.few and enough.confidence > 0.7 and enough.doubts == []
+
+
 def test_a_bonnet_that_reflects_the_sky_is_still_a_bonnet():
     # a polished bonnet's brightness follows the light: the Udacity clip's rows change
     # 0.26-0.36 as much as the road's, and a bound of 0.3 on every row saw no bonnet

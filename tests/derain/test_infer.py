@@ -113,6 +113,17 @@ def test_grey_alpha_and_16bit(net, kind):
         assert np.array_equal(out[..., 3], img[..., 3])
 
 
+def test_a_12_bit_image_in_16_bits_is_derained_at_its_own_scale(net, samples):
+    frame = cv2.imread(str(sorted((samples / "frames").glob("*.jpg"))[0]))
+    img8 = cv2.resize(frame, (96, 64), interpolation=cv2.INTER_AREA)
+    img12 = (img8.astype(np.uint32) * 4095 // 255).astype(np.uint16)
+    out12 = net(img12)
+    assert out12.dtype == np.uint16 and out12.max() <= 4095
+    # the network saw the picture, not a black frame: as the 8-bit one, to a level or so
+    as8 = out12.astype(np.float32) * 255 / 4095
+    assert np.abs(as8 - net(img8).astype(np.float32)).mean() < 1.0
+
+
 def test_unknown_model_lists_the_bundled_ones():
     with pytest.raises(ClearlaneError, match="bundled"):
         Derainer("rrbc_nonexistent")

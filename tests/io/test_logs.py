@@ -120,6 +120,8 @@ def test_raw_encodings_come_back_as_bgr(frames):
     sixteen = grey.astype(np.uint16) << 8
     assert np.array_equal(to_bgr(msg(sixteen, "mono16"), t)[..., 0], grey)
     assert np.array_equal(to_bgr(msg(sixteen.byteswap(), "mono16", big=1), t)[..., 0], grey)
+    twelve = np.maximum(grey.astype(np.uint16) << 4, 2048)  # a 12-bit camera's mono16
+    assert np.array_equal(to_bgr(msg(twelve, "mono16"), t)[..., 0], twelve >> 4)
     # Bayer: a flat colour mosaicked in each ROS pattern comes back as that colour (a
     # pattern mapped wrongly swaps red and blue)
     flat = np.zeros((16, 16, 3), np.uint8)

@@ -56,6 +56,24 @@ def test_16bit_png_reads_as_8bit(tmp_path):
     assert out.dtype == np.uint8 and out.shape == (3, 4, 3)
 
 
+@pytest.mark.parametrize("bits", [10, 12, 16])
+def test_16bit_pngs_of_10_and_12_bit_sensors_read_at_their_own_scale(tmp_path, bits):
+    from clearlane.io.sources import sensor_bits
+
+    rng = np.random.default_rng(bits)
+    full = (1 << bits) - 1
+    img = rng.integers(0, full + 1, (20, 30, 3)).astype(np.uint16)
+    img[0, 0] = full  # the sensor's white
+    cv2.imwrite(str(tmp_path / "deep.png"), img)
+    out = read_image(tmp_path / "deep.png")
+    assert sensor_bits(img) == bits and out[0, 0].tolist() == [255, 255, 255]
+    expected = img.astype(np.uint32) * 255 // full  # the same levels as an 8-bit sensor
+    np.testing.assert_array_equal(out, expected.astype(np.uint8))
+    # 8-bit values in a 16-bit file stay as they are; an empty frame stays black
+    assert to_bgr8(np.full((4, 5, 3), 200, np.uint16)).max() == 200
+    assert to_bgr8(np.zeros((4, 5, 3), np.uint16)).max() == 0
+
+
 def test_empty_folder_and_unknown_kind(tmp_path):
     with pytest.raises(ClearlaneError, match="holds no images"):
         list(iter_frames(tmp_path))

@@ -48,8 +48,10 @@ from .profile import AUTO_NAME, CameraProfile
 from .view import BirdsEyeView, road_to_image_homography
 
 DEFAULT_HFOV_DEG = 60.0
-#: Fewer distinct sample frames than this and the set-up's confidence is at most medium.
-MIN_DISTINCT_FRAMES = 3
+#: Fewer distinct sample frames than this and the set-up's confidence is at most medium:
+#: half the 12 a clip is sampled at. A clip cut after 3 frames (0.12 s of driving) set up
+#: "high" from them, where one dashed line's gap can decide which lines are found.
+MIN_DISTINCT_FRAMES = 6
 #: The height first assumed; the lane width then sets the real one.
 GUESS_HEIGHT_M = 1.5
 WORK_WIDTH_PX = 640
@@ -159,7 +161,18 @@ class CameraEstimate:
             out.append(self.aside_note)
         if self.narrow:
             out.append(self.narrow_note)
+        if self.few:
+            n = self.distinct_frames
+            out.append(
+                f"set up from {n} distinct frame{'' if n == 1 else 's'} only: a first guess; "
+                "a longer clip (or more images of the camera) sets it up better"
+            )
         return out
+
+    @property
+    def few(self) -> bool:
+        """Under :data:`MIN_DISTINCT_FRAMES` distinct frames: little evidence for a view."""
+        return self.distinct_frames is not None and self.distinct_frames < MIN_DISTINCT_FRAMES
 
     @property
     def narrow(self) -> bool:

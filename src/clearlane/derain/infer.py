@@ -361,14 +361,20 @@ class Derainer:
 
         Accepts (H, W) grey, (H, W, 3) BGR or (H, W, 4) BGRA, uint8, uint16 or float in
         [0, 1] (a float TIFF; kept as float, clipped to [0, 1]); grey is derained as three
-        equal channels, alpha passes through untouched.
+        equal channels, alpha passes through untouched. 16-bit images are taken at the
+        depth their values use (:func:`clearlane.io.sources.sensor_bits`: a 12-bit
+        sensor's 4095 is white) and stay within it.
         """
         a = np.asarray(image)
         if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)):
             raise ClearlaneError(f"cannot derain an array of shape {a.shape}")
         if a.dtype not in (np.uint8, np.uint16, np.float16, np.float32, np.float64):
             raise ClearlaneError(f"derain needs 8 or 16 bit or float images, not {a.dtype}")
-        scale = {np.uint8: 255.0, np.uint16: 65535.0}.get(a.dtype.type, 1.0)
+        scale = 1.0
+        if a.dtype.kind == "u":  # a 16-bit file of a 10 or 12-bit sensor keeps its own white
+            from ..io.sources import sensor_bits
+
+            scale = 255.0 if a.dtype == np.uint8 else float((1 << sensor_bits(a)) - 1)
         grey = a.ndim == 2 or a.shape[2] == 1
         h, w = a.shape[:2]
 

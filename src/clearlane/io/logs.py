@@ -250,7 +250,9 @@ def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
     rows = data[: h * step].reshape(h, step)
     if enc in ("mono16", "16UC1"):
         px = rows[:, : w * 2].copy().view(">u2" if msg.is_bigendian else "<u2")
-        return cv2.cvtColor((px >> 8).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+        from .sources import sensor_bits  # a 12-bit camera's mono16 is white at 4095
+
+        return cv2.cvtColor((px >> (sensor_bits(px) - 8)).astype(np.uint8), cv2.COLOR_GRAY2BGR)
     if enc in ("yuv422", "uyvy", "yuv422_yuy2", "yuyv"):
         code = cv2.COLOR_YUV2BGR_UYVY if enc in ("yuv422", "uyvy") else cv2.COLOR_YUV2BGR_YUYV
         return cv2.cvtColor(rows[:, : w * 2].reshape(h, w, 2), code)

@@ -91,8 +91,8 @@ class Frame:
 def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
     """Normalise any decoded image to (H, W, 3) uint8 BGR.
 
-    Grayscale is replicated, alpha dropped, 16-bit scaled by 1/257 (65535 -> 255) and float
-    images in [0, 1] scaled by 255.
+    Grayscale is replicated, alpha dropped, 16-bit scaled to 8 (see :func:`sensor_bits`)
+    and float images in [0, 1] scaled by 255.
 
     Raises:
         ClearlaneError: an array that is not an image.
@@ -105,7 +105,8 @@ def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
     if min(a.shape[:2]) < 2:
         raise ClearlaneError(f"{source}: {a.shape[1]}x{a.shape[0]} px is too small (2x2 at least)")
     if a.dtype == np.uint16:
-        a = (a.astype(np.uint32) * 255 // 65535).astype(np.uint8)
+        full = (1 << sensor_bits(a)) - 1
+        a = (np.minimum(a, full).astype(np.uint32) * 255 // full).astype(np.uint8)
     elif a.dtype.kind == "f":
         a = np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8)
     elif a.dtype != np.uint8:
@@ -115,6 +116,19 @@ def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
     elif a.shape[2] == 4:
         a = a[..., :3]
     return np.ascontiguousarray(a)
+
+
+def sensor_bits(image: np.ndarray) -> int:
+    """The bits a 16-bit image's values use: 8, 10 or 12 when its largest value fits them,
+    else 16. Machine-vision and raw dashcam dumps store 10 or 12-bit sensor values in
+    16-bit PNGs (unscaled, mostly without the PNG's sBIT chunk, which OpenCV ignores
+    anyway): read as 16-bit they were at most 4 or 16 levels of 255, a black frame. A true
+    16-bit frame whose brightest pixel is under 1/16 of full scale was black to the eye
+    too, so scaling it up loses nothing. Per frame: the brightest pixel of a 12-bit clip
+    dipping under 1024 reads it 4x brighter, which the detector's thresholds (relative to
+    each frame) absorb."""
+    top = int(image.max()) if image.size else 0
+    return next((b for b in (8, 10, 12) if top < 1 << b), 16)
 
 
 def read_image(path: str | Path) -> np.ndarray:
