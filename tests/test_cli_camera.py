@@ -290,6 +290,31 @@ def test_eval_lanes_scores_what_it_finds_and_says_what_it_did_not(tmp_path):
     assert_one_line_error(res, "none of its 4 images", f"pass --root {root}")
 
 
+def test_eval_lanes_says_when_labels_lie_outside_their_images(tmp_path):
+    import cv2
+
+    from clearlane.evaluate import label_outside
+
+    cv2.imwrite(str(tmp_path / "f.png"), render_camera_road(size=(640, 360), frame=0))
+    rows = [200, 250, 300, 350]
+    fits = {"raw_file": "f.png", "lanes": [[-2, 250, 200, 150]], "h_samples": rows}
+    assert label_outside(fits, (640, 360)) is None
+    # the same frame's labels at 1280x720, as the TuSimple sample's labels are to its frames
+    big = {"raw_file": "f.png", "lanes": [[-2, 700, 900, 1100]], "h_samples": [r * 2 for r in rows]}
+    assert label_outside(big, (640, 360)) == "x up to 1100 in a 640 px wide image"
+    low = {"raw_file": "f.png", "lanes": [[-2, 100, 100, -2]], "h_samples": [300, 400, 500, 900]}
+    assert label_outside(low, (640, 360)) == "rows down to 500 in a 360 px high image"
+    labels = tmp_path / "labels.json"
+    labels.write_text(json.dumps(big) + "\n" + json.dumps(fits) + "\n")
+    args = ["eval", "lanes", "--gt", str(labels), "--root", str(tmp_path), "--camera", "auto"]
+    res = run(*args, "--json", str(tmp_path / "s.json"))
+    assert res.returncode == 0, res.stderr
+    assert "labels of 1 of 2 frames lie outside their images (f.png: x up to 1100" in res.stderr
+    assert json.loads((tmp_path / "s.json").read_text())["labels_outside_image"] == 1
+    labels.write_text(json.dumps(fits) + "\n")
+    assert "outside" not in run(*args).stderr
+
+
 def test_eval_lanes_lists_a_size_served_by_the_main_view(tmp_path):
     import cv2
 

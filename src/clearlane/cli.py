@@ -636,6 +636,8 @@ def _print_summary(s: dict) -> None:
     notes = []
     if s.get("predicted_frames"):
         notes.append(f"{s['predicted_frames']} of them predicted, no paint seen")
+    if s.get("one_line_predicted_frames"):
+        notes.append(f"{s['one_line_predicted_frames']} with one line predicted")
     if s.get("implausible_frames"):
         notes.append(f"{s['implausible_frames']} of them implausible, drawn grey")
     odd = "".join(f"; {n}" for n in notes)
@@ -753,6 +755,12 @@ def eval_lanes(
         _err(
             f"warning: {len(res.missing)} of {s['frames']} labelled images not found, scored "
             f"as frames with no lanes; first: {res.missing[0]}"
+        )
+    if res.outside:
+        _err(
+            f"warning: the labels of {len(res.outside)} of {s['frames']} frames lie outside "
+            f"their images ({res.outside[0]}): labels made at another image size? Scale them "
+            "or give the frames they were made on"
         )
     named = Counter(r["raw_file"] for r in res.per_frame)
     twice = [k for k, n in named.items() if n > 1]

@@ -44,6 +44,8 @@ class LaneEvalResult:
     widths_m: list[float] = field(default_factory=list)
     #: CULane labels: the F-measure's counts over the set, all lanes and ego lanes
     culane: dict[str, LaneCounts] | None = None
+    #: labelled frames with label points beyond their image (see :func:`label_outside`)
+    outside: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
         extra = {}
@@ -53,6 +55,7 @@ class LaneEvalResult:
         return {
             "frames": self.frames,
             "missing_images": len(self.missing),
+            "labels_outside_image": len(self.outside),
             "implausible_frames": self.implausible,
             "found_rate": round(self.found_rate, 4),
             "derained_rate": round(self.derained_rate, 4),
@@ -352,6 +355,21 @@ def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int],
     return add_rain
 
 
+def label_outside(rec: dict, size: tuple[int, int]) -> str | None:
+    """Why a frame's labels do not fit its ``size`` (w, h) image, or None: a point more than
+    a pixel beyond its right edge or a labelled row below its bottom. Labels made at
+    another size (the TuSimple sample's frames are 0.4 of the labels' 1280x720) scored
+    "33 %" against the wrong frame, with no word that they did not belong to it."""
+    w, h = size
+    xs = [x for lane in rec["lanes"] for x in lane if x >= 0]  # -2: no point on that row
+    rows = [r for r, *on in zip(rec["h_samples"], *rec["lanes"]) if any(x >= 0 for x in on)]
+    if xs and max(xs) > w:
+        return f"x up to {max(xs):.0f} in a {w} px wide image"
+    if rows and max(rows) > h:
+        return f"rows down to {max(rows):.0f} in a {h} px high image"
+    return None
+
+
 def evaluate_lanes(
     labels: str | Path,
     root: str | Path,
@@ -382,6 +400,7 @@ def evaluate_lanes(
     records = read_labels(labels, root)
     paths = label_paths(labels, root, records)
     all_s, ego_s, per_frame, preds, psnrs, missing, widths = [], [], [], [], [], [], []
+    outside = []
     found = derained_n = implausible = 0
     culane = {"all_lanes": LaneCounts(), "ego_lanes": LaneCounts()} if is_culane(labels) else None
     it = progress(records) if progress else records
@@ -414,6 +433,9 @@ def evaluate_lanes(
         if transform is not None:
             img = transform(img, i)
         h, w = img.shape[:2]
+        why = label_outside(rec, (w, h))
+        if why:
+            outside.append(f"{rec['raw_file']}: {why}")
         pipeline.reset()
         t0 = time.perf_counter()
         lanes, derained = pipeline.process_frame(img, i, source=str(rec["raw_file"]))
@@ -486,6 +508,7 @@ def evaluate_lanes(
         implausible=implausible,
         widths_m=widths,
         culane=culane,
+        outside=outside,
     )
 
 

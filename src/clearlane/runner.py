@@ -909,6 +909,7 @@ class RunStats:
     def __init__(self) -> None:
         self.frames = self.found = self.implausible = self.derained = self.derain_ran = 0
         self.predicted = 0  # found frames the tracker coasted through, no paint seen
+        self.one_predicted = 0  # found frames with one line measured, the other carried
         self.stage_ms: dict[str, float] = {}
         self.stage_frames: dict[str, int] = {}
         self.processing_s = 0.0
@@ -929,6 +930,9 @@ class RunStats:
         self.found += lanes.found
         self.implausible += lanes.found and not lanes.plausible
         self.predicted += lanes.found and lanes.origin is Origin.PREDICTED
+        self.one_predicted += (
+            lanes.found and lanes.origin is not Origin.PREDICTED and bool(lanes.predicted_lines)
+        )
         self.derained += lanes.derained
         self.derain_ran += lanes.derain_ran
         if lanes.found and lanes.width_m is not None:
@@ -1027,6 +1031,8 @@ class RunStats:
             # of the found frames, those the tracker coasted through on its prediction
             # alone (no paint seen: a covered lens, a gap in the markings)
             "predicted_frames": self.predicted,
+            # ... and those with one line measured, the other carried unseen
+            "one_line_predicted_frames": self.one_predicted,
             "implausible_frames": self.implausible,
             "derained_frames": self.derained,
             "derain_ran_frames": self.derain_ran,

@@ -128,6 +128,9 @@ class Lanes:
         plausible: False when both lines are known but fail the pair's sanity check
             (width, parallelism: ``status`` says which); they are kept, at half the
             confidence, since one bad width does not make both lines wrong.
+        predicted_lines: ego lines (-1 left, +1 right) carried on the tracker's
+            prediction this frame, no paint seen, while the other was measured: in
+            :attr:`lines` their origin is PREDICTED (``origin`` is the measured line's).
     """
 
     frame_index: int
@@ -147,6 +150,7 @@ class Lanes:
     derain_ran: bool = False
     neighbours: tuple[LaneLine, ...] = ()
     plausible: bool = True
+    predicted_lines: tuple[int, ...] = ()
 
     @property
     def lines(self) -> tuple[LaneLine, ...]:
@@ -158,7 +162,8 @@ class Lanes:
         ):
             if fit is not None:
                 conf = self.confidence if self.origin is not Origin.NONE else 0.0
-                ego.append(LaneLine(index, fit, self.origin, conf, poly))
+                origin = Origin.PREDICTED if index in self.predicted_lines else self.origin
+                ego.append(LaneLine(index, fit, origin, conf, poly))
         return tuple(sorted((*self.neighbours, *ego), key=lambda ln: ln.index))
 
     @property

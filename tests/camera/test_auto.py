@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -218,6 +219,22 @@ def test_a_camera_mounted_upside_down_is_told_apart_and_trusted_little(samples):
     road = [np.ascontiguousarray(render_camera_road(frame=k)[::-1, ::-1]) for k in range(6)]
     with pytest.raises(ClearlaneError, match="look upside down"):
         auto.estimate_camera(road)
+
+
+@pytest.mark.parametrize("turn", [cv2.ROTATE_90_CLOCKWISE, cv2.ROTATE_90_COUNTERCLOCKWISE])
+def test_a_clip_filmed_on_its_side_is_told_apart_and_trusted_little(samples, turn):
+    # the bundled clip turned a quarter (a phone's rotation flag lost): as given, a view
+    # was set up "high" on the verge
+    frames = sample_frames(samples / "udacity_clip.mp4")
+    upright = auto.estimate_camera(frames)
+    assert upright.sideways_deg is None and upright.to_dict()["sideways_deg"] is None
+    side = auto.estimate_camera([cv2.rotate(f, turn) for f in frames])
+    back = 90 if turn == cv2.ROTATE_90_CLOCKWISE else 270  # counter-clockwise, to undo it
+    assert side.sideways_deg == back and side.confidence <= 0.3
+    assert side.sideways_share >= auto.SIDEWAYS_RATIO * side.vp_inlier_share
+    said = " ".join(side.doubts)
+    assert "SIDE" in said and ("transpose=2" if back == 90 else "transpose=1") in said
+    assert "SIDE" in side.describe() and side.to_dict()["sideways_deg"] == back
 
 
 def test_a_camera_is_recovered_at_night():

@@ -100,6 +100,34 @@ def test_a_coasted_frame_is_never_surer_than_the_detection_it_comes_from(tracker
     assert [c.confidence for c in coasted] == pytest.approx([0.3 * 0.6, 0.3 * 0.36])
 
 
+def test_a_line_unseen_beside_a_measured_one_is_predicted_then_dropped(tracker):
+    # the right line is painted over for 6 frames while the left is seen on every one
+    for i in range(3):
+        tracker.update(lanes(i, fit(160), fit(320)))
+    gone = [tracker.update(lanes(i, fit(160), None)) for i in range(3, 9)]
+    for out in gone[:3]:  # carried max_coast frames, said to be predicted
+        assert out.found and out.predicted_lines == (1,) and out.origin is Origin.SEARCH
+        assert [ln.origin for ln in out.lines] == [Origin.SEARCH, Origin.PREDICTED]
+        assert out.right.support == 0 and abs(out.right.x_at(479.0) - 320) < 1
+    for out in gone[3:]:  # then dropped: the left line alone, as measured
+        assert not out.found and out.right is None and out.predicted_lines == ()
+        assert out.left is not None and [ln.origin for ln in out.lines] == [Origin.SEARCH]
+    # a lone fit where the line was is no pair: it does not bring the line back...
+    assert not tracker.update(lanes(9, fit(160), fit(200))).found
+    # ...a pair that passes the checks does, measured
+    back = tracker.update(lanes(10, fit(160), fit(322)))
+    assert back.found and back.predicted_lines == () and back.origin is Origin.SEARCH
+    assert abs(back.right.x_at(479.0) - 322) < 1e-6
+    assert tracker.update(lanes(11, fit(160), fit(322))).found
+
+
+def test_both_lines_coasting_are_not_one_line_predicted(tracker):
+    tracker.update(lanes(0, fit(160), fit(320)))
+    out = tracker.update(lanes(1, None, None, Origin.NONE))
+    assert out.origin is Origin.PREDICTED and out.predicted_lines == ()
+    assert [ln.origin for ln in out.lines] == [Origin.PREDICTED] * 2
+
+
 def test_tracker_rejects_a_sudden_jump(tracker):
     for i in range(5):
         tracker.update(lanes(i, fit(160), fit(320)))

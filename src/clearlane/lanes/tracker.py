@@ -19,7 +19,10 @@ class LaneTracker:
     :meth:`prior` offers the prediction so the detector searches only a band around it.
     A side that is missing, or jumps more than ``max_jump_px`` from its prediction, coasts
     on the prediction; after ``max_coast`` frames without a trusted pair the lane is
-    reported lost (origin NONE) and the filters restart.
+    reported lost (origin NONE) and the filters restart. While the other side is measured,
+    a side unseen is carried as predicted (:attr:`Lanes.predicted_lines`) for
+    ``max_coast`` frames, then dropped until it is seen again: a line no frame shows is
+    not reported for as long as its neighbour is.
 
     Lines beyond the ego pair (:attr:`Lanes.neighbours`) get a filter each, by index,
     gated and coasted the same way; they are dropped with the ego lane, since they are
@@ -62,6 +65,7 @@ class LaneTracker:
             f.reset()
         self._neighbours.clear()
         self.coasting = 0
+        self.unseen = [0, 0]  # frames each side went unmeasured while the other was seen
         self.trusted = False
         self._confidence = 0.0  # of the last measured frame: what coasting decays from
 
@@ -177,21 +181,33 @@ class LaneTracker:
             f.predict(steps)
         gate = self.max_jump_px * float(np.sqrt(steps))
         measured = [lanes.left, lanes.right]
-        tracking = self.coasting == 0 and all(f.initialised for f in self._filters)
+        live = [f.initialised for f in self._filters]
+        # a track lives on one side too: the other was dropped, unseen (see below)
+        tracking = self.coasting == 0 and any(live)
         for i, fit in enumerate(measured):
-            if fit is not None and tracking and self._filters[i].innovation_px(fit) > gate:
-                measured[i] = None
+            if fit is not None and tracking and live[i]:
+                if self._filters[i].innovation_px(fit) > gate:
+                    measured[i] = None
         pair_ok = (
             measured[0] is not None
             and measured[1] is not None
             and check_pair(measured[0], measured[1], self.view, self.pair_check).ok
         )
-        if pair_ok or (tracking and any(m is not None for m in measured)):
+        confirms = any(m is not None and live[i] for i, m in enumerate(measured))
+        if pair_ok or (tracking and confirms):
             # Either a clean pair, or one side confirms a live track: update what we have.
+            # A side dropped earlier starts afresh only in a pair that passes the checks:
+            # with no prediction to gate it, a lone fit may be any line.
             for i, fit in enumerate(measured):
-                if fit is not None:
-                    self._filters[i].update(fit)
+                if fit is not None and not (live[i] or pair_ok):
+                    measured[i] = None
+                if measured[i] is not None:
+                    self._filters[i].update(measured[i])
             self.coasting = 0
+            for i, fit in enumerate(measured):
+                self.unseen[i] = 0 if fit is not None else self.unseen[i] + max(1, round(steps))
+                if self.unseen[i] > self.max_coast and self._filters[i].initialised:
+                    self._filters[i].reset()  # searched for afresh, as a new line
         else:
             self.coasting += max(1, round(steps))
         if self.coasting > self.max_coast or not any(f.initialised for f in self._filters):
@@ -224,6 +240,15 @@ class LaneTracker:
             n_meas = sum(m is not None for m in measured)
             conf = lanes.confidence * (1.0 if n_meas == 2 else 0.6)
             self._confidence = conf
+        carried = (
+            ()
+            if self.coasting
+            else tuple(
+                index
+                for index, fit, seen in ((-1, left, measured[0]), (1, right, measured[1]))
+                if fit is not None and seen is None
+            )
+        )
         return replace(
             lanes,
             left=left,
@@ -235,6 +260,7 @@ class LaneTracker:
             ),
             plausible=sane or not both,  # of the pair reported: the filtered one
             status=status,
+            predicted_lines=carried,
         )
 
 

@@ -76,13 +76,14 @@ def annotate(
             layer = roi.copy()
             cv2.fillPoly(layer, [poly - (x0, y0)], colour)
             cv2.addWeighted(layer, alpha, roi, 1 - alpha, 0, dst=roi)
-    for line in (lanes.left_image, lanes.right_image):
+    for index, line in ((-1, lanes.left_image), (1, lanes.right_image)):
         if line is not None:
             cv2.polylines(
                 out,
                 [px(line)],
                 False,
-                (255, 80, 0),
+                # a line carried on the track, unseen, in the predicted lines' orange
+                (0, 170, 255) if index in lanes.predicted_lines else (255, 80, 0),
                 max(2, int(3 * scale)),
                 cv2.LINE_AA,
             )

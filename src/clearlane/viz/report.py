@@ -146,6 +146,16 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
             if predicted is not None
             else []
         ),
+        *(
+            [
+                (
+                    "of them with one line predicted",
+                    f"{100 * summary['one_line_predicted_frames'] / summary['found']:.1f} %",
+                )
+            ]
+            if summary.get("one_line_predicted_frames") and summary.get("found")
+            else []
+        ),
         (
             "lines beyond the lane",
             ", ".join(
