@@ -652,6 +652,17 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     assert "under the 11x11" in res.stderr  # the 4x4 pair is skipped, said so
     scores = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert scores["rows"][0]["psnr"] is None and "identical" in scores["note"]
+    # one identical pair among others: the mean PSNR is theirs, not infinite
+    noisy = np.clip(big.astype(int) + rng.integers(-3, 4, big.shape), 0, 255).astype(np.uint8)
+    _pngs(tmp_path / "p2", [big, noisy])
+    _pngs(tmp_path / "g2", [big, big])
+    args = ["eval", "derain", "--pred", str(tmp_path / "p2"), "--gt", str(tmp_path / "g2")]
+    res = run(*args, "--json", str(out), "--plot", str(tmp_path / "psnr.png"))
+    assert res.returncode == 0, res.stderr
+    assert "1 of 2 pairs are identical" in res.stderr and "Warning" not in res.stderr
+    scores = json.loads(out.read_text())
+    assert scores["mean"]["psnr"] == pytest.approx(scores["rows"][1]["psnr"])
+    assert (tmp_path / "psnr.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("value", ["NaN", "1e300"])

@@ -157,7 +157,8 @@ def test_eval_derain_crops_mse_as_psnr_and_notes_a_grey_prediction(tmp_path):
     whole = evaluate_derain(tmp_path / "p", tmp_path / "g")
     cropped = evaluate_derain(tmp_path / "p", tmp_path / "g", crop_border=4)
     assert whole.rows[0]["mse"] > 0 and cropped.rows[0]["mse"] == 0
-    assert cropped.notes == ["b.png: a grey image scored against a colour one"]
+    assert cropped.notes[0] == "b.png: a grey image scored against a colour one"
+    assert cropped.notes[1].startswith("1 of 2 pairs are identical (a: PSNR infinite)")
 
 
 def test_eval_derain_trims_a_pair_a_few_pixels_apart_to_its_common_region(tmp_path):

@@ -109,6 +109,22 @@ def test_the_default_output_folder_of_a_url_is_named_after_it(server, tmp_path):
     assert "s3cret" not in summary + res.stderr + res.stdout
 
 
+def test_a_file_url_is_the_local_file_it_names(tmp_path, samples):
+    from clearlane.io.sources import file_url_path
+
+    # as a file manager copies it: a space quoted as %20
+    clip = tmp_path / "my clips" / "a.mp4"
+    clip.parent.mkdir()
+    clip.write_bytes((samples / "udacity_clip.mp4").read_bytes())
+    url = "file://" + str(clip).replace(" ", "%20")
+    assert file_url_path(url) == str(clip) and file_url_path("file://localhost/x") == "/x"
+    res = run("detect", url, "-o", str(tmp_path / "o"), "--no-video", "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "o" / "lanes.jsonl").is_file()
+    res = run("detect", "file://far/x.mp4", "-o", str(tmp_path / "p"))
+    assert_one_line_error(res, "a file on another host (far)")
+
+
 def test_a_url_that_is_not_there_is_a_one_line_error(server, tmp_path):
     out = tmp_path / "o"
     url = server.replace("http://", "http://viewer:s3cret@") + "/missing.mp4"

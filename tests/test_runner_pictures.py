@@ -56,6 +56,8 @@ def test_a_tiny_clip_is_drawn_large_enough_to_read(frame_and_lanes, compare, sha
     img = FrameRenderer(pipe, compare=compare)(tiny, lanes, tiny.image if compare else None)
     assert img.shape == (*shape, 3)
     assert FrameRenderer(pipe, scale=1.0)(tiny, lanes, None).shape == (90, 160, 3)  # as asked
+    # the debug mosaic too: its lanes panel 360 px high (it was 90, the text unreadable)
+    assert FrameRenderer(pipe, debug=True)(tiny, lanes, None).shape[0] == 360
     # a scale that would leave nothing to see stops at MIN_DRAWN_HEIGHT_PX (was 16x9 here)
     assert FrameRenderer(pipe, scale=0.1)(tiny, lanes, None).shape == (90, 160, 3)
     # the width browsers play wins over both (a 3840x120 strip side by side was 11520 wide)

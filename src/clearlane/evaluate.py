@@ -533,8 +533,14 @@ class DerainEvalResult:
 
     @property
     def mean(self) -> dict:
-        keys = ("psnr", "ssim", "mse")
-        return {k: float(np.mean([r[k] for r in self.rows])) for k in keys} if self.rows else {}
+        """Means over the rows; PSNR over its finite values (a pair scored against itself
+        is infinitely good, and one such pair made the whole mean infinite), infinite only
+        when every pair is identical."""
+        if not self.rows:
+            return {}
+        out = {k: float(np.mean([r[k] for r in self.rows])) for k in ("ssim", "mse")}
+        finite = [r["psnr"] for r in self.rows if np.isfinite(r["psnr"])]
+        return {"psnr": float(np.mean(finite)) if finite else float("inf"), **out}
 
 
 def pair_images(
@@ -671,6 +677,12 @@ def evaluate_derain(
         )
     if not rows:
         raise ClearlaneError("no image pair could be scored: " + "; ".join(skipped[:3]))
+    same = [r["name"] for r in rows if not np.isfinite(r["psnr"])]
+    if same and len(same) < len(rows):
+        notes.append(
+            f"{len(same)} of {len(rows)} pairs are identical ({same[0]}: PSNR infinite), "
+            "left out of the mean PSNR; SSIM and MSE average every pair"
+        )
     return DerainEvalResult(rows, skipped, y_channel, crop_border, notes)
 
 

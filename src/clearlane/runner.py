@@ -32,6 +32,7 @@ from .io.sources import (
     VideoReader,
     count_frames,
     cut_short,
+    file_url_path,
     folder_images,
     frames_held,
     is_stream,
@@ -354,6 +355,7 @@ def run_clip(
     Returns:
         The run's summary.
     """
+    input = file_url_path(input)
     output_folder(input, output)  # refuse a bad input or output before setting up
     check_options(options)  # and options no clip could run with: set-up takes a second
     track = options.track and (is_video(input) or options.sequence)
@@ -474,6 +476,7 @@ def run_to_outputs(
         The summary: frames, lanes found, frames/s, mean ms per stage, output paths.
     """
     try:
+        input = file_url_path(input)
         live = is_stream(input)
         src = input if live else Path(input)
         shown = redact(src) if live else str(src)  # no stream password in messages or files
@@ -1088,7 +1091,7 @@ class FrameRenderer:
         w = frame.image.shape[1]
         if self.scale is not None:
             s = self.scale
-        elif h < MIN_PICTURE_HEIGHT_PX and not self.debug:
+        elif h < MIN_PICTURE_HEIGHT_PX:
             s = 360 / h  # drawn larger: a 160x90 clip's status text ran off its picture
         else:
             s = min(360, h) / h if self.compare and not self.debug else 1.0

@@ -49,6 +49,24 @@ def is_stream(source: str | Path) -> bool:
     )
 
 
+def file_url_path(source: str | Path) -> str | Path:
+    """A ``file://`` URL (what a browser or file manager copies) as the local path it
+    names; anything else as given. As a path it collapsed to ``file:/...``, "no such file".
+
+    Raises:
+        ClearlaneError: a ``file://`` URL of another host.
+    """
+    s = str(source)
+    if not s.lower().startswith("file://"):
+        return source
+    from urllib.parse import unquote, urlparse
+
+    url = urlparse(s)
+    if url.netloc not in ("", "localhost"):
+        raise ClearlaneError(f"{s}: a file on another host ({url.netloc}); copy it here first")
+    return unquote(url.path)
+
+
 def redact(source: str | Path) -> str:
     """``source`` as messages and summaries show it: a URL's password replaced by ``***``
     (``rtsp://user:***@cam/live``); anything else as given."""

@@ -26,6 +26,16 @@ def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: f
     """
     lines = [text] if isinstance(text, str) else list(text)
     font = cv2.FONT_HERSHEY_SIMPLEX
+    room = img.shape[1] - org[0] - 4
+
+    def widest(ls: list[str], sc: float) -> int:
+        return max(cv2.getTextSize(t, font, sc, 1)[0][0] for t in ls)
+
+    if widest(lines, scale) > room:
+        # a narrow picture (a portrait clip's panel is 202 px wide): the fields of each
+        # line (two spaces apart) on lines of their own, then smaller type, so none is cut
+        lines = [part for t in lines for part in t.split("  ")]
+        scale = max(0.3, min(scale, scale * room / max(1, widest(lines, scale))))
     (_, th), base = cv2.getTextSize("Ag", font, scale, 1)
     step = int(th * 1.9)
     width = max(cv2.getTextSize(t, font, scale, 1)[0][0] for t in lines)

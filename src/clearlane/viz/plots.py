@@ -14,7 +14,11 @@ def bar_plot(
     ylabel: str,
     title: str,
 ) -> Path:
-    """A per-item bar chart with the mean drawn across, saved as PNG."""
+    """A per-item bar chart with the mean drawn across, saved as PNG. Values that are not
+    finite (an image scored against itself has an infinite PSNR) get no bar and stay out
+    of the mean."""
+    import math
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -23,9 +27,10 @@ def bar_plot(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(max(6.0, 0.12 * len(values) + 3), 3.6), dpi=120)
-    ax.bar(range(len(values)), values, color="#3b7dd8")
-    if values:
-        m = sum(values) / len(values)
+    finite = [v for v in values if math.isfinite(v)]
+    ax.bar(range(len(values)), [v if math.isfinite(v) else 0.0 for v in values], color="#3b7dd8")
+    if finite:
+        m = sum(finite) / len(finite)
         ax.axhline(m, color="#d84b3b", lw=1.5, label=f"mean {m:.2f}")
         ax.legend(loc="lower right")
     step = max(1, len(names) // 25)
