@@ -634,3 +634,23 @@ def test_culane_labels_are_found_and_kept_however_the_paths_are_spelled(tmp_path
     assert label.read_text() == before
     assert write_culane_predictions(preds, tmp_path / "pred") == 2
     assert (tmp_path / "pred" / "driver_00_30frame" / "0001.MP4" / "00001.lines.txt").is_file()
+
+
+def test_the_headline_says_when_lanes_come_from_a_view_set_up_with_low_confidence(capsys):
+    from clearlane.cli import _print_summary
+
+    s = {
+        "frames": 6,
+        "found": 6,
+        "found_rate": 1.0,
+        "fps_wall": 5.0,
+        "stage_ms": {},
+        "outputs": {},
+        "camera_auto": {"confidence": 0.3},
+    }
+    _print_summary(s)
+    assert "(100.0 %; in a view set up with LOW confidence" in capsys.readouterr().out
+    _print_summary({**s, "camera_auto": {"confidence": 0.85}})
+    assert "LOW" not in capsys.readouterr().out
+    _print_summary({**s, "found": 0, "found_rate": 0.0})  # nothing found: nothing to doubt
+    assert "LOW" not in capsys.readouterr().out

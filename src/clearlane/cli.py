@@ -640,6 +640,11 @@ def _print_summary(s: dict) -> None:
         notes.append(f"{s['one_line_predicted_frames']} with one line predicted")
     if s.get("implausible_frames"):
         notes.append(f"{s['implausible_frames']} of them implausible, drawn grey")
+    view = s.get("camera_auto") or {}
+    if s.get("found") and isinstance(view.get("confidence"), float) and view["confidence"] < 0.4:
+        # lanes found in a view the footage barely supports (photographs that are no road,
+        # a clip on its side) are no finding: the headline says so, not a warning after it
+        notes.append("in a view set up with LOW confidence: they may be no lanes")
     odd = "".join(f"; {n}" for n in notes)
     typer.echo(
         f"\n{s['frames']} frame{'' if s['frames'] == 1 else 's'}, both lanes found in {s['found']} "
@@ -883,7 +888,8 @@ def synth(
         progress=_progress,
     )
     what = "a random mix of looks" if look == "mix" else f"'{preset}' {look}"
-    typer.echo(f"{info['frames']} frames with {what} (seed {seed}) -> {output}")
+    n = info["frames"]
+    typer.echo(f"{n} frame{'' if n == 1 else 's'} with {what} (seed {seed}) -> {output}")
     typer.echo(f"parameters: {output / 'rain_params.json'}")
 
 

@@ -280,7 +280,10 @@ def _check_road_points(pts: np.ndarray, image_size: tuple[int, int]) -> None:
     nl, fl, fr, nr = pts
     d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)[np.triu_indices(4, 1)]
     if (d < 2).any():
-        raise ClearlaneError("road points coincide; give four distinct points on the lane lines")
+        raise ClearlaneError(
+            "road points coincide (two are under 2 px apart); give four distinct points on "
+            "the lane lines"
+        )
     if not (nl[0] < nr[0] and fl[0] < fr[0] and max(fl[1], fr[1]) < min(nl[1], nr[1])):
         raise ClearlaneError(
             "road points must be near-left, far-left, far-right, near-right: the far pair "
