@@ -665,6 +665,32 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     assert (tmp_path / "psnr.png").stat().st_size > 0
 
 
+def test_eval_derain_reads_a_16_bit_pair_at_one_scale(tmp_path):
+    # a rainy 16-bit frame whose streak pixels reach 30000, and its derained copy without
+    # them, under 4096: read each at its own depth, the copy came out 16x brighter
+    rng = np.random.default_rng(3)
+    clean = rng.integers(0, 4096, (64, 64, 3)).astype(np.uint16)
+    rainy = clean.copy()
+    rainy[10:40, 20] = 30000
+    _pngs(tmp_path / "g", [rainy])
+    _pngs(tmp_path / "p", [clean])
+    out = tmp_path / "s.json"
+    res = run(
+        "eval",
+        "derain",
+        "--pred",
+        str(tmp_path / "p"),
+        "--gt",
+        str(tmp_path / "g"),
+        "--json",
+        str(out),
+    )
+    assert res.returncode == 0, res.stderr
+    assert (
+        json.loads(out.read_text())["mean"]["psnr"] > 25
+    )  # the streak alone; 7.3 dB each at its own depth
+
+
 @pytest.mark.parametrize("value", ["NaN", "1e300"])
 def test_label_coordinates_must_be_finite_pixels(tmp_path, value):
     labels = tmp_path / "l.json"

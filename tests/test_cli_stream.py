@@ -110,6 +110,7 @@ def test_the_default_output_folder_of_a_url_is_named_after_it(server, tmp_path):
 
 
 def test_a_file_url_is_the_local_file_it_names(tmp_path, samples):
+    from clearlane.errors import ClearlaneError
     from clearlane.io.sources import file_url_path
 
     # as a file manager copies it: a space quoted as %20
@@ -118,6 +119,9 @@ def test_a_file_url_is_the_local_file_it_names(tmp_path, samples):
     clip.write_bytes((samples / "udacity_clip.mp4").read_bytes())
     url = "file://" + str(clip).replace(" ", "%20")
     assert file_url_path(url) == str(clip) and file_url_path("file://localhost/x") == "/x"
+    assert file_url_path("file:/x/a.mp4") == "/x/a.mp4"  # RFC 8089's short form
+    with pytest.raises(ClearlaneError, match="quote"):
+        file_url_path("file:///tmp/what?.mp4")  # a ? must be %3F: not cut off silently
     res = run("detect", url, "-o", str(tmp_path / "o"), "--no-video", "--camera", "udacity")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "o" / "lanes.jsonl").is_file()

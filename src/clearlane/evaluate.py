@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ClearlaneError
-from .io.sources import read_image
+from .io.sources import read_image, read_raw, sensor_bits, to_bgr8
 from .io.text import read_text
 from .lanes.export import lanes_to_rows
 from .metrics.culane import LaneCounts, rows_to_points
@@ -635,7 +635,11 @@ def evaluate_derain(
         notes.append("--pred and --gt are the same: every image is scored against itself")
     it = progress(pairs) if progress else pairs
     for p, g in it:
-        a, b = read_image(p), read_image(g)
+        a, b = read_raw(p), read_raw(g)
+        # one scale for the pair: a prediction whose streaks (its brightest pixels) are
+        # gone may fall under the depth its ground truth's values reach
+        bits = max(sensor_bits(a), sensor_bits(b)) if a.dtype == b.dtype == np.uint16 else None
+        a, b = to_bgr8(a, source=str(p), bits=bits), to_bgr8(b, source=str(g), bits=bits)
         if a.shape != b.shape:
             msg = (
                 f"{p.name}: size {a.shape[1]}x{a.shape[0]} differs from {g} "

@@ -179,6 +179,9 @@ def test_a_few_frames_set_up_at_most_medium_and_say_so():
     assert "(medium)" in few.describe() and "4 distinct frames only" in few.describe()
     enough = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:6], focal_px=1000.0)
     assert not enough.few and enough.confidence > 0.7 and enough.doubts == []
+    # a single image says it is one frame already: no doubt repeated for it
+    one = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:1], focal_px=1000.0)
+    assert not one.few and one.confidence <= 0.6 and one.doubts == []
 
 
 def test_a_bonnet_that_reflects_the_sky_is_still_a_bonnet():
@@ -235,6 +238,8 @@ def test_a_clip_filmed_on_its_side_is_told_apart_and_trusted_little(samples, tur
     said = " ".join(side.doubts)
     assert "SIDE" in said and ("transpose=2" if back == 90 else "transpose=1") in said
     assert "SIDE" in side.describe() and side.to_dict()["sideways_deg"] == back
+    # one still image is not judged: a street's facades and kerbs agree turned too
+    assert auto.estimate_camera([cv2.rotate(frames[0], turn)]).sideways_deg is None
 
 
 def test_a_camera_is_recovered_at_night():

@@ -57,7 +57,7 @@ def test_16bit_png_reads_as_8bit(tmp_path):
 
 
 @pytest.mark.parametrize("bits", [10, 12, 16])
-def test_16bit_pngs_of_10_and_12_bit_sensors_read_at_their_own_scale(tmp_path, bits):
+def test_16bit_pngs_of_12_bit_sensors_read_at_their_own_scale(tmp_path, bits):
     from clearlane.io.sources import sensor_bits
 
     rng = np.random.default_rng(bits)
@@ -66,11 +66,15 @@ def test_16bit_pngs_of_10_and_12_bit_sensors_read_at_their_own_scale(tmp_path, b
     img[0, 0] = full  # the sensor's white
     cv2.imwrite(str(tmp_path / "deep.png"), img)
     out = read_image(tmp_path / "deep.png")
-    assert sensor_bits(img) == bits and out[0, 0].tolist() == [255, 255, 255]
-    expected = img.astype(np.uint32) * 255 // full  # the same levels as an 8-bit sensor
+    # 10 and 12-bit data share one scale, so a clip's frames never jump between two
+    white = 4095 if bits < 16 else 65535
+    assert sensor_bits(img) == (12 if bits < 16 else 16)
+    expected = img.astype(np.uint32) * 255 // white
     np.testing.assert_array_equal(out, expected.astype(np.uint8))
-    # 8-bit values in a 16-bit file stay as they are; an empty frame stays black
-    assert to_bgr8(np.full((4, 5, 3), 200, np.uint16)).max() == 200
+    assert out[0, 0, 0] == (63 if bits == 10 else 255)
+    # the alpha of a BGRA image is no colour: opaque (65535) it does not make it 16-bit
+    bgra = np.dstack([img, np.full(img.shape[:2], 65535, np.uint16)])
+    np.testing.assert_array_equal(to_bgr8(bgra), out)
     assert to_bgr8(np.zeros((4, 5, 3), np.uint16)).max() == 0
 
 

@@ -168,8 +168,8 @@ class CameraEstimate:
             out.append(
                 f"the frames look turned on their SIDE (turned a quarter {way}, "
                 f"{100 * (self.sideways_share or 0):.0f} % of their segments agree on one road "
-                f"direction, {100 * self.vp_inlier_share:.0f} % as they are): turn the video "
-                f"(ffmpeg -vf {ffmpeg}), or give --camera"
+                f"direction, {100 * self.vp_inlier_share:.0f} % as they are): turn the footage "
+                f"(a video: ffmpeg -vf {ffmpeg}), or give --camera"
             )
         if self.aside_deg is not None:
             out.append(self.aside_note)
@@ -185,8 +185,10 @@ class CameraEstimate:
 
     @property
     def few(self) -> bool:
-        """Under :data:`MIN_DISTINCT_FRAMES` distinct frames: little evidence for a view."""
-        return self.distinct_frames is not None and self.distinct_frames < MIN_DISTINCT_FRAMES
+        """Several frames, under :data:`MIN_DISTINCT_FRAMES` of them distinct: little
+        evidence for a view (a single image is said to be one by the line above)."""
+        n = self.distinct_frames
+        return self.frames > 1 and n is not None and n < MIN_DISTINCT_FRAMES
 
     @property
     def narrow(self) -> bool:
@@ -775,7 +777,13 @@ def estimate_camera(
     turned = turned_share(frames, vp_share, max_offset_px=ahead)
     aside = _aside(pooled, (w, h), ahead, f, vp_share)
     sideways, sideways_share = None, None
-    if turned is None or not looks_upside_down(vp_share, turned):
+    # a still image's own edges (a street's kerbs and facades) agreed up to 6x better
+    # turned a quarter (a reviewer's CamVid and nuScenes photographs): only footage of
+    # several distinct frames is judged sideways
+    distinct = distinct_frames(frames)
+    if distinct >= MIN_DISTINCT_FRAMES and (
+        turned is None or not looks_upside_down(vp_share, turned)
+    ):
         for quarter in (90, 270):
             q = turned_share(frames, vp_share, max_offset_px=ahead, turn=quarter)
             if q is not None and q >= MIN_TURNED_SHARE and q >= SIDEWAYS_RATIO * vp_share:
@@ -838,7 +846,6 @@ def estimate_camera(
     implausible = not HEIGHT_RANGE_M[0] <= height <= HEIGHT_RANGE_M[1]
     if not found or implausible or vp_share < MIN_VP_SHARE:
         confidence = min(confidence, 0.3)
-    distinct = distinct_frames(frames)
     if distinct < MIN_DISTINCT_FRAMES:  # one view seen again and again: one frame's worth
         confidence = min(confidence, 0.6)
     if turned is not None and looks_upside_down(vp_share, turned):

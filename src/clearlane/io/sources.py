@@ -57,14 +57,17 @@ def file_url_path(source: str | Path) -> str | Path:
         ClearlaneError: a ``file://`` URL of another host.
     """
     s = str(source)
-    if not s.lower().startswith("file://"):
+    if not s.lower().startswith("file:/"):  # file:/x too (RFC 8089; Java writes it)
         return source
-    from urllib.parse import unquote, urlparse
+    from urllib.parse import urlparse
+    from urllib.request import url2pathname
 
     url = urlparse(s)
     if url.netloc not in ("", "localhost"):
         raise ClearlaneError(f"{s}: a file on another host ({url.netloc}); copy it here first")
-    return unquote(url.path)
+    if url.query or url.fragment:  # a ? or # in a file's name must be quoted (%3F, %23)
+        raise ClearlaneError(f"{s}: a file URL with a query or fragment; quote ? as %3F, # as %23")
+    return url2pathname(url.path)
 
 
 def redact(source: str | Path) -> str:
@@ -106,11 +109,11 @@ class Frame:
     stamp_ns: int | None = None
 
 
-def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
+def to_bgr8(image: np.ndarray, *, source: str = "image", bits: int | None = None) -> np.ndarray:
     """Normalise any decoded image to (H, W, 3) uint8 BGR.
 
-    Grayscale is replicated, alpha dropped, 16-bit scaled to 8 (see :func:`sensor_bits`)
-    and float images in [0, 1] scaled by 255.
+    Grayscale is replicated, alpha dropped, 16-bit scaled to 8 (the white of ``bits``
+    bits; None: :func:`sensor_bits`) and float images in [0, 1] scaled by 255.
 
     Raises:
         ClearlaneError: an array that is not an image.
@@ -123,7 +126,7 @@ def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
     if min(a.shape[:2]) < 2:
         raise ClearlaneError(f"{source}: {a.shape[1]}x{a.shape[0]} px is too small (2x2 at least)")
     if a.dtype == np.uint16:
-        full = (1 << sensor_bits(a)) - 1
+        full = (1 << (bits or sensor_bits(a))) - 1
         a = (np.minimum(a, full).astype(np.uint32) * 255 // full).astype(np.uint8)
     elif a.dtype.kind == "f":
         a = np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8)
@@ -137,16 +140,16 @@ def to_bgr8(image: np.ndarray, *, source: str = "image") -> np.ndarray:
 
 
 def sensor_bits(image: np.ndarray) -> int:
-    """The bits a 16-bit image's values use: 8, 10 or 12 when its largest value fits them,
-    else 16. Machine-vision and raw dashcam dumps store 10 or 12-bit sensor values in
-    16-bit PNGs (unscaled, mostly without the PNG's sBIT chunk, which OpenCV ignores
-    anyway): read as 16-bit they were at most 4 or 16 levels of 255, a black frame. A true
-    16-bit frame whose brightest pixel is under 1/16 of full scale was black to the eye
-    too, so scaling it up loses nothing. Per frame: the brightest pixel of a 12-bit clip
-    dipping under 1024 reads it 4x brighter, which the detector's thresholds (relative to
-    each frame) absorb."""
-    top = int(image.max()) if image.size else 0
-    return next((b for b in (8, 10, 12) if top < 1 << b), 16)
+    """The bits a 16-bit image's values are taken to use: 12 when its colour (not its
+    alpha) stays under 4096, else 16. Machine-vision and raw dashcam dumps store 12-bit
+    (or 10-bit) sensor values in 16-bit PNGs, unscaled and mostly without the PNG's sBIT
+    chunk (which OpenCV ignores anyway): read as 16-bit, a 12-bit frame's white was 16
+    levels of 255, a black frame. One boundary only, so a 12 or 10-bit clip is read at one
+    scale on every frame (a 10-bit one at a quarter of the range, which the detector's
+    exposure gain lifts); a true 16-bit frame whose brightest pixel is under 1/16 of full
+    scale, black to the eye, is read 16x brighter."""
+    colour = image[..., :3] if image.ndim == 3 and image.shape[2] == 4 else image
+    return 12 if colour.size and int(colour.max()) < 1 << 12 else 16
 
 
 def read_image(path: str | Path) -> np.ndarray:

@@ -36,6 +36,18 @@ def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: f
         # line (two spaces apart) on lines of their own, then smaller type, so none is cut
         lines = [part for t in lines for part in t.split("  ")]
         scale = max(0.3, min(scale, scale * room / max(1, widest(lines, scale))))
+        if widest(lines, scale) > room:  # still too wide at the smallest type: by words
+            wrapped = []
+            for t in lines:
+                line = ""
+                for word in t.split(" "):
+                    more = f"{line} {word}".strip()
+                    if line and cv2.getTextSize(more, font, scale, 1)[0][0] > room:
+                        wrapped.append(line)
+                        more = word
+                    line = more
+                wrapped.append(line)
+            lines = wrapped
     (_, th), base = cv2.getTextSize("Ag", font, scale, 1)
     step = int(th * 1.9)
     width = max(cv2.getTextSize(t, font, scale, 1)[0][0] for t in lines)
