@@ -91,6 +91,7 @@ EXPECTED = {
     "score_frame",
     "ssim",
     "synthesize",
+    "to_bgr8",
     "top_hat",
 }
 

@@ -80,6 +80,12 @@ def test_inputs_are_folders_globs_and_manifests(tmp_path):
     # as Windows PowerShell's `>` writes it: UTF-16 with a byte-order mark, CRLF
     (tmp_path / "ps.txt").write_bytes("a/x.mp4\r\na/sub/y.MOV\r\n".encode("utf-16"))
     assert expand_inputs([str(tmp_path / "ps.txt")]) == [str(x), str(y)]
+    # a clip a fleet's list names but that is gone is kept, to fail alone in the run
+    (tmp_path / "gone.txt").write_text("a/x.mp4\na/deleted.mp4\n")
+    gone = str((a / "deleted.mp4").resolve())
+    assert expand_inputs([str(tmp_path / "gone.txt")]) == [str(x), gone]
+    jobs = plan([str(tmp_path / "gone.txt")], tmp_path / "o", RunOptions())
+    assert [j.source for j in jobs] == [str(x), gone] and jobs[1].size == 0
     # a camera's clips without a suffix are known by their first bytes, as run knows them
     import numpy as np
 

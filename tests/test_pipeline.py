@@ -213,3 +213,14 @@ def test_a_refused_frame_in_the_prepared_stage_reaches_the_caller(frame):
     odd = np.zeros((100, 333, 3), np.uint8)  # another aspect ratio than the profile's
     with pytest.raises(ClearlaneError, match="--camera auto"):
         list(pipe.run([Frame(0, frame, "a"), Frame(1, odd, "b")]))
+
+
+def test_a_frame_that_is_not_bgr8_is_a_clear_error():
+    import clearlane as cl
+    from clearlane.errors import ClearlaneError
+
+    pipe = cl.LanePipeline(camera="udacity", derain="none")
+    grey = np.zeros((720, 1280), np.uint8)
+    with pytest.raises(ClearlaneError, match=r"\(H, W, 3\) uint8 BGR, not uint8 \(720, 1280\)"):
+        pipe.process(grey)
+    assert pipe.process(cl.to_bgr8(grey)).frame_index == 0  # as the hint says

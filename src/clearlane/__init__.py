@@ -19,7 +19,7 @@ from .camera.view import BirdsEyeView, image_to_road_eq20, road_to_image_homogra
 from .derain.infer import Derainer
 from .errors import ClearlaneError
 from .evaluate import DerainEvalResult, LaneEvalResult, evaluate_derain, evaluate_lanes
-from .io.sources import Frame, VideoReader, iter_frames, read_image
+from .io.sources import Frame, VideoReader, iter_frames, read_image, to_bgr8
 from .io.writers import JsonlWriter, VideoWriter
 from .lanes.binarize import binarize, cross_threshold, lab_b, top_hat
 from .lanes.detectors import BasicDetector, ProgressiveDetector, SearchConfig, ThresholdConfig
@@ -148,5 +148,6 @@ __all__ = [
     "score_frame",
     "ssim",
     "synthesize",
+    "to_bgr8",
     "top_hat",
 ]

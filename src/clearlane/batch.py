@@ -138,7 +138,8 @@ def expand_inputs(inputs: Iterable[str], *, exclude: str | Path | None = None) -
     take its own videos as input.
 
     Raises:
-        ClearlaneError: an input that does not exist, or names no clip.
+        ClearlaneError: an input that does not exist, or names no clip. A local path a
+            manifest lists that does not exist is kept, so that it fails alone.
     """
     skip = Path(exclude).resolve() if exclude is not None else None
     clips: list[str] = []
@@ -194,6 +195,12 @@ def _expand_one(item: str) -> list[str]:
         for entry in _manifest_entries(fs, path, csv=suffix == ".csv"):
             if not _is_url(entry) and not entry.startswith("/"):
                 entry = f"{base}/{entry}" if url else str(Path(base) / entry)
+            local = not url and not _is_url(entry)
+            if local and not any(ch in entry for ch in "*?[") and not Path(entry).exists():
+                # a fleet's list outlives some of its clips: that clip fails alone (its
+                # error names it), the rest run, as a broken clip does
+                out.append(str(Path(entry).resolve()))
+                continue
             try:
                 out += _expand_one(entry)
             except ClearlaneError as e:
@@ -243,6 +250,8 @@ def _identity(source: str) -> dict:
     """What changes when the input changes: size and modification time (for a folder, of
     each file in it: the images of a sequence, or a ROS 2 bag's storage)."""
     fs, path = _fs(source)
+    if not fs.exists(path):  # a manifest's entry gone missing: its run fails alone
+        return {"size": 0, "missing": True}
     if fs.isdir(path):
         files = [f for f in fs.ls(path, detail=True) if f["type"] == "file"]
         return {

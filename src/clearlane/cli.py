@@ -649,8 +649,8 @@ def _print_summary(s: dict) -> None:
     typer.echo(
         f"\n{s['frames']} frame{'' if s['frames'] == 1 else 's'}, both lanes found in {s['found']} "
         f"({100 * s['found_rate']:.1f} %{odd}){derained}, {s['fps_wall']:.0f} frames/s end to "
-        f"end (detection and deraining {s.get('work_ms_per_frame', 0):.1f} ms a frame, summed "
-        "over threads)"
+        f"end ({'detection and deraining' if s.get('derain') else 'detection'} "
+        f"{s.get('work_ms_per_frame', 0):.1f} ms a frame, summed over threads)"
     )
     for w in s.get("warnings", []):
         typer.echo(f"warning: {w}")

@@ -450,7 +450,18 @@ class LanePipeline:
 
         ``stamp_ns``, when the frames have times (video, robot logs), makes tracking use the
         real gaps between frames: see :meth:`steps` and :meth:`LaneTracker.update`.
-        ``prepared``: this frame's :meth:`prepare` when it already ran (:meth:`ahead`)."""
+        ``prepared``: this frame's :meth:`prepare` when it already ran (:meth:`ahead`).
+
+        Raises:
+            ClearlaneError: an array that is not (H, W, 3) uint8 (a grey frame raised
+                numpy's IndexError from deep in the detector).
+        """
+        a = np.asarray(image)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3 or min(a.shape[:2]) < 2:
+            raise ClearlaneError(
+                f"{source}: a frame must be (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}; "
+                "clearlane.to_bgr8 converts grey, BGRA, 16-bit and float images"
+            )
         steps = self.steps(stamp_ns)
         size = (image.shape[1], image.shape[0])
         if size in self.no_view:

@@ -119,7 +119,10 @@ class Lanes:
         confidence: 0..1; 0 when ``origin`` is NONE.
         timings_ms: wall time per stage for this frame.
         status: why the frame came out as it did (gate verdict, fit failures), for humans.
-        rain_score: P(rain) of this frame when ``--derain auto`` scored it, else None.
+        rain_score: the P(rain) that took effect at this frame under ``--derain auto``,
+            else None. A frame the single-frame score is unsure of is decided with the
+            next one (the rain flicker of the pair), and the score lands on that next
+            frame's record.
         derained: whether the lanes reported came from a derained frame.
         derain_ran: whether the network ran on this frame at all (``auto`` may then
             still keep the raw frame's lanes: ``derained`` False).

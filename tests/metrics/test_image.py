@@ -84,3 +84,19 @@ def test_published_input_figures(shared_data, name, want_psnr, want_ssim):
         s.append(ssim(a, b, y_channel=True))
     assert np.mean(p) == pytest.approx(want_psnr, abs=0.01)
     assert np.mean(s) == pytest.approx(want_ssim, abs=0.01)
+
+
+def test_every_image_type_scores_as_the_same_picture_in_8_bits():
+    rng = np.random.default_rng(7)
+    a = rng.integers(0, 256, (32, 40, 3)).astype(np.uint8)
+    b = np.clip(a.astype(int) + rng.integers(-9, 10, a.shape), 0, 255).astype(np.uint8)
+    want_p, want_s = psnr(a, b, y_channel=True), ssim(a, b, y_channel=True)
+    for conv in (
+        lambda x: x.astype(np.uint16) * 257,  # 16 bits of the same picture
+        lambda x: x.astype(np.float32) / 255.0,  # floats in [0, 1], as a derainer returns
+        lambda x: x.astype(np.float64),  # floats in 0..255
+    ):
+        assert psnr(conv(a), conv(b), y_channel=True) == pytest.approx(want_p, abs=1e-4)
+        assert ssim(conv(a), conv(b), y_channel=True) == pytest.approx(want_s, abs=1e-4)
+    with pytest.raises(ValueError, match="two types"):
+        psnr(a, b.astype(np.float32) / 255.0)  # scored 13.1 dB, silently

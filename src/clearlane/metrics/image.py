@@ -1,8 +1,10 @@
 """Image-quality metrics: the chapter's MSE/PSNR (Eq. 33-34) and the field's Y-channel
 PSNR/SSIM, so clearlane's numbers compare with published deraining results.
 
-Images are (H, W, 3) BGR as OpenCV reads them (or (H, W) single channel), uint8 or float
-in the 0..255 range. ``y_channel=True`` converts with ITU-R BT.601 in MATLAB's
+Images are (H, W, 3) BGR as OpenCV reads them (or (H, W) single channel), both of one
+type: uint8, uint16 (scored at its own full scale, as the same picture in 8 bits), or
+float in the 0..255 range (floats that all stay within [0, 1], as a derainer returns for
+float input, are taken as that range). ``y_channel=True`` converts with ITU-R BT.601 in MATLAB's
 ``rgb2ycbcr`` convention (Y in [16, 235]), which is how PReNet, RESCAN and Restormer report.
 Y is kept unrounded, as BasicSR computes it: that reproduces the published input figures of
 Rain100H (13.55 dB / 0.379) and Rain12 (30.14 dB / 0.855); rounding Y to 8 bits as MATLAB
@@ -30,12 +32,29 @@ def rgb2y(image_bgr: np.ndarray, *, round_to_uint8: bool = False) -> np.ndarray:
     return np.round(y) if round_to_uint8 else y
 
 
+def _to_255(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Both images on the 0..255 scale the formulas use, and whether they were moved to it
+    (then the peak is 255 whatever ``bit_depth`` says). A float pair in [0, 1] scored
+    76.6 dB where the same pair in 8 bits scored 28.5, and 8 bits against float 13.1: a
+    pair of two types is refused."""
+    if a.dtype != b.dtype and not (a.dtype.kind == b.dtype.kind == "f"):
+        raise ValueError(f"images of two types ({a.dtype}, {b.dtype}): convert one to the other")
+    if a.dtype == np.uint16:
+        return a / 257.0, b / 257.0, True
+    if a.dtype.kind == "f" and a.size and max(float(a.max()), float(b.max())) <= 1.0:
+        return a * 255.0, b * 255.0, True
+    return a, b, a.dtype == np.uint8
+
+
 def _prepare(
     img: np.ndarray, ref: np.ndarray, crop_border: int, y_channel: bool
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Both as float64 on the 0..255 scale (Y of them with ``y_channel``), cropped, and
+    whether :func:`_to_255` fixed their scale."""
     a, b = np.asarray(img), np.asarray(ref)
     if a.shape != b.shape:
         raise ValueError(f"image shapes differ: {a.shape} vs {b.shape}")
+    a, b, scaled = _to_255(a, b)
     if y_channel and a.ndim == 3 and a.shape[2] == 3:
         a, b = rgb2y(a), rgb2y(b)
     else:
@@ -43,13 +62,13 @@ def _prepare(
     if crop_border:
         c = int(crop_border)
         a, b = a[c:-c, c:-c], b[c:-c, c:-c]
-    return a, b
+    return a, b, scaled
 
 
 def mse(img: np.ndarray, ref: np.ndarray, *, crop_border: int = 0) -> float:
     """Mean squared error over all pixels and channels (Eq. 33: sum / (M x N x 3)), less
     ``crop_border`` pixels at each edge."""
-    a, b = _prepare(img, ref, crop_border, False)
+    a, b, _ = _prepare(img, ref, crop_border, False)
     return float(np.mean((a - b) ** 2))
 
 
@@ -61,12 +80,14 @@ def psnr(
     y_channel: bool = False,
     bit_depth: int = 8,
 ) -> float:
-    """Peak signal-to-noise ratio in dB (Eq. 34: ``10 lg((2^n - 1)^2 / MSE)``); inf if equal."""
-    a, b = _prepare(img, ref, crop_border, y_channel)
+    """Peak signal-to-noise ratio in dB (Eq. 34: ``10 lg((2^n - 1)^2 / MSE)``); inf if equal.
+    ``bit_depth`` is that of float images in 0..2^n - 1; integer images and floats in
+    [0, 1] carry their own."""
+    a, b, scaled = _prepare(img, ref, crop_border, y_channel)
     err = float(np.mean((a - b) ** 2))
     if err == 0:
         return float("inf")
-    peak = float(2**bit_depth - 1)
+    peak = 255.0 if scaled else float(2**bit_depth - 1)
     return float(10.0 * np.log10(peak * peak / err))
 
 
@@ -94,7 +115,7 @@ def ssim(
     """Structural similarity (Wang et al. 2004): 11x11 Gaussian window, sigma 1.5,
     K1 = 0.01, K2 = 0.03, L = 255, mean over the valid region; colour images average the
     per-channel SSIM."""
-    a, b = _prepare(img, ref, crop_border, y_channel)
+    a, b, _ = _prepare(img, ref, crop_border, y_channel)
     if min(a.shape[:2]) < 11:
         raise ValueError(f"SSIM needs images of at least 11x11, got {a.shape[1]}x{a.shape[0]}")
     if a.ndim == 2:
