@@ -192,6 +192,7 @@ def _expand_one(item: str) -> list[str]:
     if suffix in MANIFEST_SUFFIXES:
         base = item.rsplit("/", 1)[0] if url else str(Path(path).resolve().parent)
         out: list[str] = []
+        gone: list[str] = []
         for entry in _manifest_entries(fs, path, csv=suffix == ".csv"):
             if not _is_url(entry) and not entry.startswith("/"):
                 entry = f"{base}/{entry}" if url else str(Path(base) / entry)
@@ -200,11 +201,17 @@ def _expand_one(item: str) -> list[str]:
                 # a fleet's list outlives some of its clips: that clip fails alone (its
                 # error names it), the rest run, as a broken clip does
                 out.append(str(Path(entry).resolve()))
+                gone.append(entry)
                 continue
             try:
                 out += _expand_one(entry)
             except ClearlaneError as e:
                 raise ClearlaneError(f"{e} (listed in {item})") from None
+        if gone and len(gone) == len(out):  # none there: a list read from the wrong folder
+            raise ClearlaneError(
+                f"{gone[0]}: no such file or folder (listed in {item}, none of whose "
+                f"{len(gone)} clip{'' if len(gone) == 1 else 's'} is there)"
+            )
         return out
     if _is_clip(path, url=url):
         return [name(path)]
