@@ -238,6 +238,11 @@ def test_a_clip_filmed_on_its_side_is_told_apart_and_trusted_little(samples, tur
     said = " ".join(side.doubts)
     assert "SIDE" in said and ("transpose=2" if back == 90 else "transpose=1") in said
     assert "SIDE" in side.describe() and side.to_dict()["sideways_deg"] == back
+    # the sky above the road says upright at once (the quarter turns are skipped)...
+    assert auto.light_falls_down(frames)
+    assert not auto.light_falls_down([cv2.rotate(f, turn) for f in frames])
+    # ...and where the light says nothing (a flat grey frame) the turns are asked
+    assert not auto.light_falls_down([np.full((90, 160, 3), 90, np.uint8)] * 3)
     # one still image is not judged: a street's facades and kerbs agree turned too
     assert auto.estimate_camera([cv2.rotate(frames[0], turn)]).sideways_deg is None
 

@@ -534,41 +534,83 @@ def looks_upside_down(share: float, turned: float) -> bool:
     return turned >= MIN_TURNED_SHARE and turned >= TURNED_RATIO * share
 
 
-_QUARTER = {90: cv2.ROTATE_90_COUNTERCLOCKWISE, 270: cv2.ROTATE_90_CLOCKWISE}
-
-
 def turned_share(
-    frames: Sequence[np.ndarray], share: float, *, max_offset_px: float, turn: int = 180
+    frames: Sequence[np.ndarray], share: float, *, max_offset_px: float
 ) -> float | None:
     """The share of segment length agreeing on one vanishing point in ``frames`` turned
-    ``turn`` degrees counter-clockwise (180, 90 or 270), or None when ``share`` (as given)
-    already rules such a video out.
+    180 degrees, or None when ``share`` (as given) already rules an upside-down video out.
 
     A camera mounted upside down sees the road at the top of the frame, where the
     set-up does not look, and the sky below: the view found there drew lanes in the sky
-    and called them plausible. Turned over, its road lines meet again. A clip filmed on
-    its side (a phone's rotation flag lost) was set up "high" on its verge, and its lanes
-    drawn there; turned back a quarter, its road lines meet.
+    and called them plausible. Turned over, its road lines meet again.
     """
     if TURNED_RATIO * share > 1.0:  # no share could be that much larger
         return None
     # every other frame and half the trials: a tenth of a second less (the thresholds
     # above were set from shares measured so)
-    if turn == 180:
-        turned = [np.ascontiguousarray(f[::-1, ::-1]) for f in frames[::2]]
-    else:
-        # shrunk first to the work width along the long side: a landscape frame turned
-        # upright would be read at 640 px wide, 3x the pixels of the frame as given
-        s = min(1.0, WORK_WIDTH_PX / max(frames[0].shape[:2]))
-        small = [cv2.resize(f, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) for f in frames[::2]]
-        turned = [cv2.rotate(f, _QUARTER[turn]) for f in small]
-        max_offset_px *= s
+    turned = [np.ascontiguousarray(f[::-1, ::-1]) for f in frames[::2]]
     pooled = pooled_segments(thread_map(line_segments, turned))
-    h, w = turned[0].shape[:2]
+    return _agreement(pooled, turned[0].shape[:2], max_offset_px)
+
+
+def _agreement(pooled: np.ndarray, hw: tuple[int, int], max_offset_px: float) -> float:
     try:
-        return vanishing_point(pooled, (w, h), max_offset_px=max_offset_px, iterations=200)[1]
+        return vanishing_point(pooled, hw[::-1], max_offset_px=max_offset_px, iterations=200)[1]
     except ClearlaneError:
         return 0.0
+
+
+#: The quarter-turn test (:func:`quarter_shares`, a tenth of a second) is skipped when the
+#: frames' light falls from top to bottom (sky over road) more than this many times as
+#: much as across them, by 10 grey levels at least: upright clips and images fell 3-200
+#: times more down than across (the rainy highway 5x, a TuSimple frame 3x), sideways ones
+#: 10-200 times more across.
+UPRIGHT_LIGHT_RATIO, UPRIGHT_LIGHT_LEVELS = 2.0, 10.0
+
+
+def light_falls_down(frames: Sequence[np.ndarray]) -> bool:
+    """Whether the frames' brightness differs far more between their top and bottom
+    thirds than between their left and right ones (see :data:`UPRIGHT_LIGHT_RATIO`):
+    the sky above, as an upright camera sees it."""
+    down = across = 0.0
+    for f in frames:
+        g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
+        g = cv2.resize(g, (48, 48), interpolation=cv2.INTER_AREA).astype(np.float32)
+        down += float(g[:16].mean() - g[-16:].mean())
+        across += float(g[:, :16].mean() - g[:, -16:].mean())
+    down, across = abs(down) / len(frames), abs(across) / len(frames)
+    return down >= UPRIGHT_LIGHT_LEVELS and down >= UPRIGHT_LIGHT_RATIO * across
+
+
+def quarter_shares(
+    frames: Sequence[np.ndarray], share: float, *, max_offset_px: float
+) -> tuple[float, float] | None:
+    """The shares of segment length agreeing on one vanishing point in ``frames`` turned a
+    quarter counter-clockwise and clockwise, or None where ``share`` rules a turned video
+    out (as for :func:`turned_share`).
+
+    A clip filmed on its side (a phone's rotation flag lost) was set up "high" on its
+    verge, and its lanes drawn there; turned back a quarter, its road lines meet. The two
+    turns are one turned over from the other, so the segments are found once, on the
+    whole of the frames turned counter-clockwise, and each turn keeps those below the
+    top 30 % of its own frame, as :func:`line_segments` does: half the time of finding
+    them twice. The frames are first shrunk to the work width along their long side (a
+    landscape frame turned upright would be read at 640 px wide, 3x the pixels).
+    """
+    if TURNED_RATIO * share > 1.0:
+        return None
+    s = min(1.0, WORK_WIDTH_PX / max(frames[0].shape[:2]))
+    small = [cv2.resize(f, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) for f in frames[::2]]
+    turned = [cv2.rotate(f, cv2.ROTATE_90_COUNTERCLOCKWISE) for f in small]
+    h, w = turned[0].shape[:2]
+    segs = thread_map(partial(line_segments, top_frac=0.0), turned)
+    over = np.array([w - 1, h - 1, w - 1, h - 1], float)
+    out = []
+    for flip in (False, True):
+        kept = [(over - g if flip else g) for g in segs]
+        kept = [g[(g[:, 1] >= 0.3 * h) & (g[:, 3] >= 0.3 * h)] for g in kept]
+        out.append(_agreement(pooled_segments(kept), (h, w), max_offset_px * s))
+    return out[0], out[1]
 
 
 # -- hood ----------------------------------------------------------------------------------
@@ -781,12 +823,14 @@ def estimate_camera(
     # turned a quarter (a reviewer's CamVid and nuScenes photographs): only footage of
     # several distinct frames is judged sideways
     distinct = distinct_frames(frames)
-    if distinct >= MIN_DISTINCT_FRAMES and (
-        turned is None or not looks_upside_down(vp_share, turned)
+    if (
+        distinct >= MIN_DISTINCT_FRAMES
+        and (turned is None or not looks_upside_down(vp_share, turned))
+        and not light_falls_down(frames)
     ):
-        for quarter in (90, 270):
-            q = turned_share(frames, vp_share, max_offset_px=ahead, turn=quarter)
-            if q is not None and q >= MIN_TURNED_SHARE and q >= SIDEWAYS_RATIO * vp_share:
+        quarters = quarter_shares(frames, vp_share, max_offset_px=ahead)
+        for quarter, q in zip((90, 270), quarters or ()):
+            if q >= MIN_TURNED_SHARE and q >= SIDEWAYS_RATIO * vp_share:
                 if sideways_share is None or q > sideways_share:
                     sideways, sideways_share = quarter, q
 
