@@ -562,9 +562,9 @@ def _agreement(pooled: np.ndarray, hw: tuple[int, int], max_offset_px: float) ->
 
 #: The quarter-turn test (:func:`quarter_shares`, a tenth of a second) is skipped when the
 #: frames' light falls from top to bottom (sky over road) more than this many times as
-#: much as across them, by 10 grey levels at least: upright clips and images fell 3-200
-#: times more down than across (the rainy highway 5x, a TuSimple frame 3x), sideways ones
-#: 10-200 times more across.
+#: much as across them, by 10 grey levels at least: in upright clips and images it changed
+#: 3 or more times as much down as across (the rainy highway 5x, a TuSimple frame 3x), in
+#: sideways ones 10 or more times as much across.
 UPRIGHT_LIGHT_RATIO, UPRIGHT_LIGHT_LEVELS = 2.0, 10.0
 
 
