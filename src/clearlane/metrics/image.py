@@ -4,11 +4,11 @@ PSNR/SSIM, so clearlane's numbers compare with published deraining results.
 Images are (H, W, 3) BGR as OpenCV reads them (or (H, W) single channel), both of one
 type: uint8, uint16 (scored at its own full scale, as the same picture in 8 bits), or
 float in the 0..255 range (floats that all stay within [0, 1], as a derainer returns for
-float input, are taken as that range). ``y_channel=True`` converts with ITU-R BT.601 in MATLAB's
-``rgb2ycbcr`` convention (Y in [16, 235]), which is how PReNet, RESCAN and Restormer report.
-Y is kept unrounded, as BasicSR computes it: that reproduces the published input figures of
-Rain100H (13.55 dB / 0.379) and Rain12 (30.14 dB / 0.855); rounding Y to 8 bits as MATLAB
-does for uint8 input moves them by up to 0.01 dB.
+float input, are taken as that range). ``y_channel=True`` converts with ITU-R BT.601 in
+MATLAB's ``rgb2ycbcr`` convention (Y in [16, 235]), which is how PReNet, RESCAN and
+Restormer report. Y is kept unrounded, as BasicSR computes it: that reproduces the
+published input figures of Rain100H (13.55 dB / 0.379) and Rain12 (30.14 dB / 0.855);
+rounding Y to 8 bits as MATLAB does for uint8 input moves them by up to 0.01 dB.
 """
 
 from __future__ import annotations
