@@ -613,6 +613,11 @@ def test_derain_refuses_a_tile_smaller_than_its_overlap(tmp_path, frame):
     assert_one_line_error(res, "--tile 8")
 
 
+def _eval_derain(tmp_path, *args):
+    """``eval derain`` of the ``p`` folder against the ``g`` folder under ``tmp_path``."""
+    return run("eval", "derain", "--pred", str(tmp_path / "p"), "--gt", str(tmp_path / "g"), *args)
+
+
 def _pngs(folder, arrays):
     import cv2
 
@@ -626,28 +631,9 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     big = rng.integers(0, 255, (64, 64, 3), dtype=np.uint8)
     _pngs(tmp_path / "p", [big, np.zeros((4, 4, 3), np.uint8)])
     _pngs(tmp_path / "g", [big, np.zeros((4, 4, 3), np.uint8)])
-    res = run(
-        "eval",
-        "derain",
-        "--pred",
-        str(tmp_path / "p"),
-        "--gt",
-        str(tmp_path / "g"),
-        "--crop-border",
-        "-5",
-    )
-    assert_one_line_error(res, "--crop-border -5")
+    assert_one_line_error(_eval_derain(tmp_path, "--crop-border", "-5"), "--crop-border -5")
     out = tmp_path / "scores.json"
-    res = run(
-        "eval",
-        "derain",
-        "--pred",
-        str(tmp_path / "p"),
-        "--gt",
-        str(tmp_path / "g"),
-        "--json",
-        str(out),
-    )
+    res = _eval_derain(tmp_path, "--json", str(out))
     assert res.returncode == 0, res.stderr
     assert "under the 11x11" in res.stderr  # the 4x4 pair is skipped, said so
     scores = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
@@ -675,20 +661,10 @@ def test_eval_derain_reads_a_16_bit_pair_at_one_scale(tmp_path):
     _pngs(tmp_path / "g", [rainy])
     _pngs(tmp_path / "p", [clean])
     out = tmp_path / "s.json"
-    res = run(
-        "eval",
-        "derain",
-        "--pred",
-        str(tmp_path / "p"),
-        "--gt",
-        str(tmp_path / "g"),
-        "--json",
-        str(out),
-    )
+    res = _eval_derain(tmp_path, "--json", str(out))
     assert res.returncode == 0, res.stderr
-    assert (
-        json.loads(out.read_text())["mean"]["psnr"] > 25
-    )  # the streak alone; 7.3 dB each at its own depth
+    # the streak alone keeps them apart; read each at its own depth: 7.3 dB
+    assert json.loads(out.read_text())["mean"]["psnr"] > 25
 
 
 @pytest.mark.parametrize("value", ["NaN", "1e300"])

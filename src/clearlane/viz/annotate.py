@@ -50,7 +50,7 @@ def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: f
             lines = wrapped
     (_, th), base = cv2.getTextSize("Ag", font, scale, 1)
     step = int(th * 1.9)
-    width = max(cv2.getTextSize(t, font, scale, 1)[0][0] for t in lines)
+    width = widest(lines, scale)
     pad = max(3, th // 3)
     h, w = img.shape[:2]
     x0, y0 = max(0, org[0] - pad), max(0, org[1] - th - pad)
