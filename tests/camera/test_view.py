@@ -1,9 +1,11 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
-from clearlane.camera.calibration import Calibration, distort_normalized
+from clearlane.camera.calibration import Calibration, distort_normalized, fold_radius2
 from clearlane.camera.profile import BirdsEyeMapper, CameraProfile
 from clearlane.camera.view import (
     BirdsEyeView,
@@ -70,6 +72,47 @@ def test_image_bev_round_trip_with_distortion(udacity):
     bev = np.column_stack([np.linspace(20, 460, 30), np.linspace(10, 470, 30)])
     back = m.image_to_bev(m.bev_to_image(bev))
     np.testing.assert_allclose(back, bev, atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        [-0.25, 0, 0, 0, 0],
+        [-0.24667, -0.02544, -0.00067, 0.00013, 0.010666],  # the Udacity lens
+        [-0.1, 0.02, 0, 0, -0.01],
+    ],
+)
+def test_the_fold_is_where_the_lens_model_stops_growing(dist):
+    r2 = fold_radius2(np.array(dist))
+    r = np.linspace(0, 1.5 * math.sqrt(r2), 4001)
+    xy = np.column_stack([r, np.zeros_like(r)])
+    grown = distort_normalized(xy, np.array(dist[:2] + [0, 0] + dist[4:]))[:, 0]
+    rising = np.diff(grown) > 0
+    assert rising[r[1:] ** 2 < r2].all()  # one-to-one up to the fold
+    assert not rising[r[:-1] ** 2 > r2 * 1.01].any()  # and turned back past it
+    if dist[1:] == [0, 0, 0, 0]:
+        assert r2 == pytest.approx(-1 / (3 * dist[0]))
+
+
+def test_no_fold_without_barrel_distortion():
+    assert fold_radius2(np.zeros(5)) == math.inf
+    assert fold_radius2(np.array([0.1, 0.01, 0, 0, 0])) == math.inf
+
+
+def test_points_past_the_lens_fold_map_to_nothing(udacity):
+    # a line a view's width to the left runs off the frame's side; past the fold the
+    # polynomial would bring it back into the picture (the demo's line -2 did)
+    m = BirdsEyeMapper(udacity)
+    w, h = m.view.size_px
+    bev = np.column_stack([np.full(200, -1.0 * w), np.linspace(0, h - 1, 200)])
+    img = m.bev_to_image(bev)
+    ok = np.isfinite(img).all(axis=1)
+    assert 0 < ok.sum() < len(ok)
+    norm = (apply_homography(m.view.inverse, bev) - m._k[:2, 2]) / np.diag(m._k)[:2]
+    np.testing.assert_array_equal(
+        ~ok, (norm**2).sum(axis=1) >= fold_radius2(udacity.calibration.dist_coeffs)
+    )
+    assert np.all(np.diff(img[ok, 0]) < 0)  # nearer is further left: it never turns back
 
 
 def test_warp_samples_where_bev_to_image_says(udacity):

@@ -185,6 +185,21 @@ def distort_normalized(xy: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
     return np.stack([xd, yd], axis=-1)
 
 
+def fold_radius2(dist_coeffs: np.ndarray) -> float:
+    """The squared normalised radius past which the radial model (Eq. 23-24) stops growing
+    with the ideal radius (``inf`` if it never does).
+
+    A barrel lens's polynomial, fitted to the frame, turns back outside it: ideal points
+    beyond ``r^2 = fold_radius2`` land back inside the picture, where no lens sees them.
+    d/dr [r (1 + k1 r^2 + k2 r^4 + k3 r^6)] = 1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3 with s = r^2:
+    the smallest positive root of that.
+    """
+    k1, k2, _, _, k3 = (float(v) for v in np.asarray(dist_coeffs, float).ravel()[:5])
+    roots = np.roots([7 * k3, 5 * k2, 3 * k1, 1.0]) if (k1 or k2 or k3) else []
+    real = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0]
+    return min(real, default=math.inf)
+
+
 def undistort_pixels(
     points_px: np.ndarray, camera_matrix: np.ndarray, dist_coeffs: np.ndarray
 ) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import ClearlaneError
 from ..io.text import read_text
 from ..types import LANE_WIDTH_M
-from .calibration import Calibration, distort_normalized, undistort_pixels
+from .calibration import Calibration, distort_normalized, fold_radius2, undistort_pixels
 from .view import BirdsEyeView, apply_homography, metric_aspect
 
 BUNDLED = ("udacity", "tusimple")
@@ -309,6 +309,7 @@ class BirdsEyeMapper:
         self._k_inv = np.linalg.inv(self._k)
         self._dist = profile.calibration.dist_coeffs
         self._h_inv = self.view.inverse
+        self._fold_r2 = fold_radius2(self._dist)
         w, h = self.view.size_px
         # OpenCV's rectification map reads pixel (u, v) of the output from
         # distort(inv(P R) [u, v, 1]) through K: with P = I and R = H K that is
@@ -377,11 +378,17 @@ class BirdsEyeMapper:
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=border)
 
     def bev_to_image(self, points: np.ndarray) -> np.ndarray:
-        """(N, 2) bird's-eye px -> (N, 2) raw image px (distortion applied, Eq. 23-26)."""
+        """(N, 2) bird's-eye px -> (N, 2) raw image px (distortion applied, Eq. 23-26).
+
+        NaN where the point lies past the lens model's fold (:func:`fold_radius2`): the
+        polynomial would put it back inside the frame, at a place that shows something else.
+        """
         und = apply_homography(self._h_inv, points)
         norm = und @ self._k_inv[:2, :2].T + self._k_inv[:2, 2]
         dist = distort_normalized(norm, self._dist)
-        return dist @ self._k[:2, :2].T + self._k[:2, 2]
+        out = dist @ self._k[:2, :2].T + self._k[:2, 2]
+        out[(norm**2).sum(axis=-1) >= self._fold_r2] = np.nan
+        return out
 
     def image_to_bev(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) raw image px -> (N, 2) bird's-eye px (distortion removed first)."""

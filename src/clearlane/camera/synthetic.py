@@ -15,7 +15,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from .calibration import Calibration, distort_normalized, undistort_pixels
+from .calibration import Calibration, distort_normalized, fold_radius2, undistort_pixels
 from .view import road_to_image_homography
 
 IMAGE_SIZE = (1280, 720)
@@ -49,9 +49,9 @@ def distort_px(points: np.ndarray, size: tuple[int, int], focal_px: float, k1: f
     radius where a barrel model folds back (r = 1 / sqrt(-3 k1)) no lens sees: NaN."""
     c = (np.asarray(size, float) - 1) / 2
     n = (np.asarray(points, float) - c) / focal_px
-    out = c + focal_px * distort_normalized(n, np.array([k1, 0, 0, 0, 0.0]))
-    if k1 < 0:
-        out[(n**2).sum(axis=1) >= -1 / (3 * k1)] = np.nan
+    dist = np.array([k1, 0, 0, 0, 0.0])
+    out = c + focal_px * distort_normalized(n, dist)
+    out[(n**2).sum(axis=1) >= fold_radius2(dist)] = np.nan
     return out
 
 

@@ -74,6 +74,19 @@ def side_confidence(fit: LaneFit | None) -> float:
     return float(min(1.0, fit.support / 800.0) * np.exp(-fit.rmse_px / 10.0))
 
 
+def _finite_run(points: np.ndarray) -> np.ndarray | None:
+    """The longest run of consecutive finite rows of an (N, 2) polyline (None if under 2)."""
+    ok = np.isfinite(points).all(axis=1)
+    if ok.all():
+        return points
+    edges = np.flatnonzero(np.diff(np.r_[0, ok.astype(np.int8), 0]))
+    starts, stops = edges[::2], edges[1::2]
+    if starts.size == 0:
+        return None
+    k = int(np.argmax(stops - starts))
+    return points[starts[k] : stops[k]] if stops[k] - starts[k] >= 2 else None
+
+
 def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lanes:
     """Fill in metric geometry and image-space polylines from the bird's-eye fits."""
     view = mapper.view
@@ -88,7 +101,8 @@ def describe(lanes: Lanes, mapper: BirdsEyeMapper, *, n_points: int = 24) -> Lan
         if known
         else ()
     )
-    it = iter(pts)
+    # points past the lens model's fold are NaN; a polyline keeps its longest finite run
+    it = (_finite_run(p) for p in pts)
     polylines = [None if f is None else next(it) for f in fits]
     curv = offset = width = None
     if lanes.left is not None and lanes.right is not None:
@@ -429,6 +443,7 @@ class BasicDetector:
             ]
         )
         poly = self.mapper.bev_to_image(border)
+        poly = poly[np.isfinite(poly).all(axis=1)]
         mask = np.zeros((h, w), np.uint8)
         cv2.fillPoly(mask, [np.round(poly).astype(np.int32)], 255)
         rows = np.flatnonzero(mask.any(axis=1))

@@ -232,6 +232,7 @@ def view_preview(
             line = mapper.bev_to_image(
                 np.column_stack([np.full(20, x), np.linspace(0, bh - 1, 20)])
             )
+            line = line[np.isfinite(line).all(axis=1)]
             cv2.polylines(left, [line.astype(np.int32)], False, (255, 200, 0), 1, cv2.LINE_AA)
     for j in range(1, int(bh * my / grid_m) + 1):
         y = bh - 1 - j * grid_m / my
