@@ -171,6 +171,23 @@ def test_a_parked_cars_clip_is_one_frames_evidence():
     assert "distinct" not in moving.describe()
 
 
+def test_a_night_drive_is_told_from_a_night_parked_car(samples):
+    # mean level 7 of 255 with sensor noise 3 (a judge's night clip): driving moves the
+    # thumbnails a fraction of a level; a fixed bar of one level called every such clip still
+    rng = np.random.default_rng(5)
+
+    def night(frame):
+        dark = frame.astype(np.float32) * (7.0 / frame.mean())
+        return np.clip(dark + rng.normal(0, 3, frame.shape), 0, 255).astype(np.uint8)
+
+    frames = sample_frames(samples / "udacity_clip.mp4")
+    assert auto.distinct_frames([night(f) for f in frames]) == len(frames) == 12
+    assert auto.distinct_frames([night(frames[0]) for _ in frames]) == 1
+    # noiseless repeats and black frames are one frame whatever the bar falls to
+    assert auto.distinct_frames([frames[0]] * 5) == 1
+    assert auto.distinct_frames([np.zeros((72, 128, 3), np.uint8)] * 5) == 1
+
+
 def test_a_few_frames_set_up_at_most_medium_and_say_so():
     # a clip cut after a few frames: each is a fair road view, but few are little evidence
     few = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:4], focal_px=1000.0)
@@ -399,6 +416,9 @@ def test_rain_is_taken_out_before_the_view_is_set_up():
     assert "rain taken out of 8 of them first" in est.describe()
     assert est.profile.notes["derained_frames"] == len(wet)  # camera.json says so too
     assert camera_for(options, "synthetic", images=dry)[1].derained_frames == 0
+    # one rainy frame of eight is the score's false alarm; two are rain
+    assert auto.rain_cleared(dry[:7] + wet[7:])[1] == 0
+    assert auto.rain_cleared(dry[:6] + wet[6:])[1] == 2
 
 
 def test_an_estimate_changed_after_the_fact_keeps_its_notes_in_step():

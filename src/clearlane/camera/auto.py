@@ -927,16 +927,42 @@ def estimate_camera(
 def distinct_frames(frames: Sequence[np.ndarray], *, min_diff: float = 1.0) -> int:
     """How many frames differ from every frame before them: mean absolute difference of
     64 px wide grey thumbnails of at least ``min_diff`` levels (a still camera's frames
-    differ by sensor noise only, well under that once shrunk)."""
-    kept: list[np.ndarray] = []
+    differ by sensor noise only, well under that once shrunk).
+
+    A dark or flat clip gets a lower bar: driving at night (mean level 7 of 255) changes
+    the thumbnails by a fifth of a level. There the bar is 1.6 times the difference the
+    sensor noise alone makes (Immerkaer's estimate on the full frame, averaged down by the
+    thumbnail) or 2.2 % of the thumbnails' contrast, whichever is higher.
+    """
+    thumbs, noise, contrast = [], [], []
     for f in frames:
         h, w = f.shape[:2]
         g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
         thumb = cv2.resize(g, (64, max(1, round(64 * h / w))), interpolation=cv2.INTER_AREA)
-        thumb = thumb.astype(np.float32)
-        if all(float(np.abs(thumb - k).mean()) >= min_diff for k in kept):
+        thumbs.append(thumb.astype(np.float32))
+        contrast.append(float(thumbs[-1].std()))
+        # two independent thumbnails of noise sigma / s differ by 1.128 sigma / s on average
+        noise.append(1.128 * _noise_sigma(g) / max(1.0, w / 64))
+    bar = min(min_diff, max(1.6 * float(np.median(noise)), 0.022 * float(np.median(contrast))))
+    bar = max(bar, 0.05)  # identical frames are never distinct
+    kept: list[np.ndarray] = []
+    for thumb in thumbs:
+        if all(float(np.abs(thumb - k).mean()) >= bar for k in kept):
             kept.append(thumb)
     return len(kept)
+
+
+def _noise_sigma(gray: np.ndarray) -> float:
+    """Sensor noise's standard deviation in grey levels, from a (H, W) image: Immerkaer's
+    estimate (1996), the mean absolute response to the Laplacian difference kernel
+    [[1, -2, 1], [-2, 4, -2], [1, -2, 1]] times sqrt(pi / 2) / 6. Texture adds to it."""
+    if min(gray.shape[:2]) < 3:
+        return 0.0
+    r = cv2.filter2D(gray.astype(np.float32), -1, _IMMERKAER)[1:-1, 1:-1]
+    return float(np.sqrt(np.pi / 2) / 6 * np.abs(r).mean())
+
+
+_IMMERKAER = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 
 
 def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
@@ -1210,7 +1236,8 @@ def rain_cleared(
 ) -> tuple[list[np.ndarray], int]:
     """``frames`` with the rain taken out of each one the rain score calls rainy (of all of
     them when most are: rain is the weather of a clip, and in heavy texture rain the score
-    missed 2-3 of 10), and how many were: what ``--camera auto`` sets the view up from.
+    missed 2-3 of 10; of none when only one of four or more is), and how many were: what
+    ``--camera auto`` sets the view up from.
 
     Rain streaks are line segments too. Parallel, they meet far off, and in our rain they
     outvoted the road: heavy streaks over the P1 clip set the view 21 degrees aside, and
@@ -1226,7 +1253,9 @@ def rain_cleared(
 
     scorer = default_scorer()
     rainy = [k for k, f in enumerate(frames) if scorer(f) >= scorer.threshold]
-    if not rainy:
+    # a lone frame of many is the score's false alarm, not the clip's weather: dry night
+    # footage (the shadow clip darkened to level 7) had 1 of 12 frames at 0.55
+    if len(rainy) < (2 if len(frames) >= 4 else 1):
         return list(frames), 0
     if 2 * len(rainy) >= len(frames):
         rainy = list(range(len(frames)))
