@@ -918,6 +918,7 @@ class RunStats:
         self.processing_s = 0.0
         self.widths: list[float] = []
         self.lines: dict[int, int] = {}  # frames each line index was known in
+        self.lines_seen: dict[int, int] = {}  # ... and measured in (not carried, predicted)
         self.timeline: list[dict] = []
         self.stamps_same = 0
         self.first_back = (0, 0.0)
@@ -942,6 +943,8 @@ class RunStats:
             self.widths.append(lanes.width_m)
         for ln in lanes.lines:
             self.lines[ln.index] = self.lines.get(ln.index, 0) + 1
+            if ln.origin in (Origin.SEARCH, Origin.PRIOR):
+                self.lines_seen[ln.index] = self.lines_seen.get(ln.index, 0) + 1
         for k, v in lanes.timings_ms.items():
             self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
@@ -1053,6 +1056,7 @@ class RunStats:
             "median_width_m": float(np.median(self.widths)) if self.widths else None,
             # by index, left to right (-1/+1 the ego pair): frames each line was known in
             "lines_frames": {str(i): self.lines[i] for i in sorted(self.lines)},
+            "lines_seen_frames": {str(i): self.lines_seen.get(i, 0) for i in sorted(self.lines)},
             "warnings": warnings,
         }
 

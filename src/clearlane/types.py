@@ -25,6 +25,9 @@ class Origin(StrEnum):
     SEARCH = "search"  # full histogram + sliding-window search
     PRIOR = "prior"  # band search around the tracker's prediction
     PREDICTED = "predicted"  # no usable measurement: the tracker coasted
+    # a line beyond the ego pair not searched this frame (video searches them every n-th
+    # frame), moved with the measured ego lane on its track since the last look saw it
+    CARRIED = "carried"
     NONE = "none"  # nothing trusted
 
 

@@ -106,11 +106,14 @@ def test_tracked_lines_beyond_keep_their_place_between_measurements(profile):
     assert all(set(s) == {-2, 2} for s in seen)
     origins = [s[2].origin for s in seen[1:]]
     # tracked: measured around their own prediction every n-th frame, carried in between
-    assert Origin.PRIOR in origins and Origin.PREDICTED in origins
-    assert origins.count(Origin.PREDICTED) == len(origins) - len(origins) // every
+    assert Origin.PRIOR in origins and Origin.CARRIED in origins
+    assert origins.count(Origin.CARRIED) == len(origins) - len(origins) // every
     for s in seen:
         assert abs(s[2].fit.x_at(400.0) - expected_x(profile, 1.5)) < 3.0
         assert s[2].confidence > 0
+    # a carried line is less sure than the search before it, never more
+    looked = seen[every][2].confidence
+    assert all(s[2].confidence < looked for s in seen[every + 1 : 2 * every])
 
 
 def test_lines_beyond_are_dropped_with_the_ego_lane(profile):

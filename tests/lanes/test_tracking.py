@@ -157,15 +157,36 @@ def test_carried_lines_beyond_move_with_the_ego_lane(tracker):
 
     for i in range(3):
         tracker.update(frame(i, True), neighbours_measured=True)
-    for i in range(3, 7):
+    for i in range(3, 6):  # max_coast frames
         out = tracker.update(frame(i, False), neighbours_measured=False)
         (carried,) = out.neighbours
-        assert carried.origin is Origin.PREDICTED
+        assert carried.origin is Origin.CARRIED
+        assert carried.confidence == pytest.approx(0.8 * 0.9 ** (i - 2))
         # it keeps its place beside the ego line, which the filters follow every frame
         gap = carried.fit.x_at(479.0) - out.right.x_at(479.0)
         assert abs(gap - 160.0) < 2.0
     prior = tracker.neighbour_priors()[2]
     assert abs(prior.x_at(479.0) - out.right.x_at(479.0) - 160.0) < 2.0
+
+
+def test_a_line_beyond_seen_once_is_dropped_max_coast_frames_later():
+    # searched every 4th frame: the frames between searches count as unseen too (one
+    # sighting was once carried 4 searches, 20 frames)
+    tracker = LaneTracker(synthetic_profile().view, max_coast=5)
+
+    def frame(i, seen):
+        beyond = (LaneLine(2, fit(480), Origin.SEARCH, 0.8),) if seen else ()
+        return replace(lanes(i, fit(160), fit(320)), neighbours=beyond)
+
+    tracker.update(frame(0, True))
+    origins = []
+    for i in range(1, 12):
+        out = tracker.update(frame(i, False), neighbours_measured=i % 4 == 0)
+        origins.append([ln.origin for ln in out.neighbours])
+    assert origins[:3] == [[Origin.CARRIED]] * 3  # not searched: carried
+    assert origins[3:5] == [[Origin.PREDICTED]] * 2  # searched on frame 4, missed
+    assert origins[5:] == [[]] * 6  # frame 6: more than 5 frames unseen, dropped
+    assert 2 not in tracker.neighbour_priors()
 
 
 def test_plausible_speaks_of_the_pair_reported(tracker):

@@ -25,11 +25,14 @@ class LaneTracker:
     not reported for as long as its neighbour is.
 
     Lines beyond the ego pair (:attr:`Lanes.neighbours`) get a filter each, by index,
-    gated and coasted the same way; they are dropped with the ego lane, since they are
-    searched from it. Their filters hold the line's offset from the ego line on its side
-    (``x_line - x_ego`` as a quadratic), not its place: when the car drifts or the road
-    bends, the ego lines, measured every frame, move the lines beyond with them, and the
-    offset (about a lane width) barely changes between the frames that measure it.
+    gated the same way and dropped ``max_coast`` frames after they were last seen, or with
+    the ego lane, since they are searched from it. On frames the detector does not search
+    them they are ``carried`` (confidence x 0.9 a frame since seen); after a search that
+    missed them, ``predicted`` (x 0.6 a frame, as the ego lines coast). Their filters
+    hold the line's offset from the ego line on its side (``x_line - x_ego`` as a
+    quadratic), not its place: when the car drifts or the road bends, the ego lines,
+    measured every frame, move the lines beyond with them, and the offset (about a lane
+    width) barely changes between the frames that measure it.
 
     Args:
         view: the bird's-eye view the fits live in.
@@ -94,7 +97,7 @@ class LaneTracker:
         return {
             i: self._fit(t.filter, base=ego[i > 0])
             for i, t in self._neighbours.items()
-            if t.coasting == 0
+            if not t.missed
         }
 
     def _fit(
@@ -123,8 +126,9 @@ class LaneTracker:
         """One frame of the lines beyond the pair: update, coast or drop each track.
 
         ``ego``: this frame's tracked (left, right), which the lines' offsets are from.
-        ``measured`` False: the detector did not look this frame, so the tracks are
-        carried as they are (predicted, their confidence kept) rather than coasted."""
+        ``measured`` False: the detector did not look this frame; a track whose last look
+        saw it is carried (Origin.CARRIED), one whose last look missed it stays predicted.
+        Either way the frames since it was seen count towards ``max_coast``."""
         gate = self.max_jump_px * float(np.sqrt(steps))
         seen = {}
         for ln in lines:
@@ -148,20 +152,22 @@ class LaneTracker:
             if index in seen:
                 ln, offset = seen[index]
                 track.filter.update(offset)
-                track.coasting, track.confidence = 0, ln.confidence
+                track.coasting, track.confidence, track.missed = 0, ln.confidence, False
                 out.append(
                     LaneLine(
                         index, self._fit(track.filter, ln.fit, base=base), ln.origin, ln.confidence
                     )
                 )
                 continue
-            if measured:
-                track.coasting += max(1, round(steps))
-                if track.coasting > self.max_coast:
-                    del self._neighbours[index]
-                    continue
-            conf = track.confidence * 0.6**track.coasting
-            out.append(LaneLine(index, self._fit(track.filter, base=base), Origin.PREDICTED, conf))
+            # one sighting carried over 4 searches of 4 frames each was 20 frames' guess
+            track.coasting += max(1, round(steps))
+            track.missed |= measured
+            if track.coasting > self.max_coast:
+                del self._neighbours[index]
+                continue
+            origin = Origin.PREDICTED if track.missed else Origin.CARRIED
+            conf = track.confidence * (0.6 if track.missed else 0.9) ** track.coasting
+            out.append(LaneLine(index, self._fit(track.filter, base=base), origin, conf))
         return tuple(out)
 
     def update(
@@ -266,11 +272,13 @@ class LaneTracker:
 
 @dataclass
 class _Track:
-    """A line beyond the ego pair: its filter, frames coasted and last measured trust."""
+    """A line beyond the ego pair: its filter, frames since it was seen, whether a search
+    since then missed it, and its trust when last seen."""
 
     filter: LineKalman
     coasting: int = 0
     confidence: float = 0.0
+    missed: bool = False
 
 
 def _stats(fit: LaneFit | None) -> tuple[int, float]:

@@ -109,6 +109,8 @@ def annotate(
                 max(2, int(3 * scale)),
                 cv2.LINE_AA,
             )
+    # a line beyond carried between searches keeps the seen colour: orange is for a search
+    # that missed it
     for ln in lanes.neighbours:
         if ln.image_px is not None:
             cv2.polylines(
