@@ -274,6 +274,9 @@ def test_eval_lanes_unknown_rain_preset(shared_data, tmp_path):
         "drizzle",
     )
     assert_one_line_error(res, "drizzle")
+    common = ["eval", "lanes", "--gt", str(root / "label_data.json"), "--root", str(root)]
+    assert_one_line_error(run(*common, "--look", "texture"), "--rain PRESET")
+    assert_one_line_error(run(*common, "--rain", "heavy", "--look", "hail"), "hail")
 
 
 def test_a_clip_of_variable_frame_rate_keeps_its_timing(tmp_path):

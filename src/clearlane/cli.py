@@ -228,6 +228,11 @@ def view(
 _TRAIN = TrainConfig()  # the training defaults, in one place
 _RUN = RunOptions()  # the run defaults (the pipeline's among them), likewise
 
+LOOKS_HELP = (
+    "streaks (the chapter's Eq. 1-7) | texture (streak texture, as public benchmarks draw "
+    "it) | veil | drops | spray | wet_road | motion_blur | low_light | mix (a random draw "
+    "of all, as in training)."
+)
 DERAIN_HELP = (
     "none | auto (derain only frames the rain score calls rainy) | a bundled model "
     "(rrbc_fast_s2, rrbc_fast, ...) | FILE.onnx"
@@ -709,8 +714,15 @@ def eval_lanes(
     heavy_pass: PipeHeavyPassOpt = _RUN.heavy_pass,
     rain: Annotated[
         str | None,
-        typer.Option(help="Add synthetic rain before scoring: light | moderate | heavy | storm"),
+        typer.Option(
+            help="Add synthetic rain before scoring, at this preset: light | moderate | heavy "
+            "(| storm for streaks, | downpour for texture)."
+        ),
     ] = None,
+    look: Annotated[
+        str,
+        typer.Option(help="The rain --rain draws: " + LOOKS_HELP),
+    ] = "streaks",
     seed: Annotated[
         int, typer.Option(help="Seed of the synthetic rain (frame k: seed + k).", min=0)
     ] = 0,
@@ -728,6 +740,10 @@ def eval_lanes(
     for target, option in ((json_out, "--json"), (save_pred, "--save-pred")):
         if target is not None:  # before the work, not after it
             check_writable(target, folder=option == "--save-pred" and pred_folder, option=option)
+    if look != "streaks" and rain is None:
+        raise ClearlaneError(f"--look {look}: give --rain PRESET too (e.g. --rain heavy)")
+    if rain is not None:
+        rain_transform(rain, look=look)  # an unknown look or preset fails before the set-up
     if camera is None:  # CULane's 1640x590 camera is not TuSimple's
         camera = "auto" if is_culane(gt) else "tusimple"
     options = _run_options(locals(), rain_every=1)
@@ -747,7 +763,7 @@ def eval_lanes(
         gt,
         root,
         pipe,
-        transform=rain_transform(rain, seed=seed) if rain else None,
+        transform=rain_transform(rain, look=look, seed=seed) if rain else None,
         progress=lambda it: tqdm(it, desc="frames", unit="frame", disable=None),
     )
     for f in res.per_frame:
@@ -827,11 +843,7 @@ def synth(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
     look: Annotated[
         str,
-        typer.Option(
-            help="streaks (the chapter's Eq. 1-7) | texture (streak texture, as public "
-            "benchmarks draw it) | veil | drops | spray | wet_road | motion_blur | low_light "
-            "| mix (a random draw of all, as in training)."
-        ),
+        typer.Option(help=LOOKS_HELP),
     ] = "streaks",
     preset: Annotated[
         str,
@@ -852,6 +864,13 @@ def synth(
     fog: Annotated[float | None, typer.Option(help="Override: alpha_0 of Eq. 7, 0..1.")] = None,
     save_layers: Annotated[
         bool, typer.Option(help="Also write clean and rain-layer images.")
+    ] = False,
+    recursive: Annotated[
+        bool,
+        typer.Option(
+            help="Every image in the folder's tree, written to the same relative path and "
+            "format under OUT (a TuSimple clips/ tree: its label file scores the copy)."
+        ),
     ] = False,
 ) -> None:
     """Add synthetic rain (the chapter's Eq. 1-7 or another look) to images or a video;
@@ -885,6 +904,7 @@ def synth(
         seed=seed,
         overrides=overrides,
         save_layers=save_layers,
+        recursive=recursive,
         progress=_progress,
     )
     what = "a random mix of looks" if look == "mix" else f"'{preset}' {look}"

@@ -342,15 +342,20 @@ def label_paths(labels: str | Path, root: Path, records: list[dict]) -> list[Pat
     return paths
 
 
-def rain_transform(preset: str, *, seed: int = 0) -> Callable[[np.ndarray, int], np.ndarray]:
-    """``f(image, k)``: ``image`` with synthetic rain of ``preset``, seed ``seed + k``."""
-    from .rain.model import preset as rain_preset
+def rain_transform(
+    preset: str, *, look: str = "streaks", seed: int = 0
+) -> Callable[[np.ndarray, int], np.ndarray]:
+    """``f(image, k)``: ``image`` with synthetic rain of ``look`` (the chapter's streaks, a
+    look of :mod:`clearlane.rain.looks`, or ``mix``: a fresh draw of looks per frame, the
+    preset unused) at ``preset``, seed ``seed + k``."""
+    from .rain.looks import look_preset
     from .rain.model import synthesize
 
-    params = rain_preset(preset)  # fails now on an unknown name, not at the first frame
+    # fails now on an unknown name, not at the first frame
+    params = None if look == "mix" else look_preset(look, preset)
 
     def add_rain(image: np.ndarray, k: int) -> np.ndarray:
-        return synthesize(image, params, seed=seed + k).rainy
+        return synthesize(image, params, look=look, seed=seed + k).rainy
 
     return add_rain
 

@@ -9,7 +9,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ClearlaneError
-from ..io.sources import count_frames, is_video, open_frames, video_fps
+from ..io.sources import (
+    IMAGE_SUFFIXES,
+    Frame,
+    count_frames,
+    is_video,
+    natural_key,
+    open_frames,
+    read_image,
+    video_fps,
+    visible_files,
+)
 from ..io.writers import VideoWriter, check_not_input, check_writable, write_image, write_text
 from .looks import LookMix, apply_looks, look_preset, look_to_dict
 from .model import RainVideo, synthesize
@@ -24,13 +34,16 @@ def synthesize_path(
     seed: int = 0,
     overrides: dict | None = None,
     save_layers: bool = False,
+    recursive: bool = False,
     progress: Callable | None = None,
 ) -> dict:
     """Write rainy versions of every frame under ``output`` and ``rain_params.json``.
 
     Images keep their names (PNG, lossless); a video becomes ``rainy.mp4`` (H.264). Image
     ``k`` of a folder uses seed ``seed + k``; a video uses one :class:`RainVideo` (steady
-    wind, fresh streaks each frame).
+    wind, fresh streaks each frame). ``recursive``: every image in the folder's tree, written
+    to the same relative path and format under ``output`` (JPEG at OpenCV's quality 95),
+    so the label file of a TuSimple or CULane tree scores the rainy copy with ``--root``.
 
     Raises:
         ClearlaneError: unreadable input, bad parameters, or an output inside the input.
@@ -43,9 +56,15 @@ def synthesize_path(
         params = look_preset(look, preset, **(overrides or {}))
     src, out = Path(input), Path(output)
     check_writable(out, folder=True)
-    frames = open_frames(src, out)
+    if recursive:
+        files = tree_images(src, out)
+        frames = (Frame(k, read_image(src / f), f.as_posix()) for k, f in enumerate(files))
+        total = len(files)
+    else:
+        frames = open_frames(src, out)
+        total = count_frames(src)
     out.mkdir(parents=True, exist_ok=True)
-    bar = progress(count_frames(src), src.name) if progress else None
+    bar = progress(total, src.name) if progress else None
     record = {
         "input": str(src),
         "look": look,
@@ -85,13 +104,16 @@ def synthesize_path(
                         bar.update(1)
         else:
             for k, frame in enumerate(frames):
-                check_not_input(out / f"{frame.name}.png", src)
+                # a tree keeps each file's relative path and format; a folder writes PNG
+                name = Path(frame.name).with_suffix("") if recursive else Path(frame.name)
+                ext = Path(frame.name).suffix if recursive else ".png"
+                check_not_input(out / f"{name}{ext}", src)
                 s = synthesize(frame.image, params, look=look, seed=seed + k)
-                write_image(out / f"{frame.name}.png", s.rainy)
+                write_image(out / f"{name}{ext}", s.rainy)
                 if save_layers:
-                    write_image(out / f"{frame.name}_clean.png", s.clean)
+                    write_image(out / f"{name}_clean{ext}", s.clean)
                     layer = np.clip(np.abs(s.rain) * 255 * 2, 0, 255).astype(np.uint8)
-                    write_image(out / f"{frame.name}_rain.png", layer)
+                    write_image(out / f"{name}_rain.png", layer)
                 entry = {"name": frame.name, "seed": seed + k}
                 if look == "mix":
                     entry["looks"] = [look_to_dict(lk) for lk in s.params]
@@ -109,3 +131,28 @@ def synthesize_path(
             bar.close()
     write_text(out / "rain_params.json", json.dumps(record, indent=2))
     return {"frames": n, "params": params}
+
+
+def tree_images(folder: Path, output: Path) -> list[Path]:
+    """Every image under ``folder`` (hidden files and folders left out), as paths relative
+    to it in natural order.
+
+    Raises:
+        ClearlaneError: not a folder, no image in it, or ``output`` inside it (the rainy
+            copies would be read as inputs the next time).
+    """
+    if not folder.is_dir():
+        raise ClearlaneError(f"{folder}: --recursive needs a folder")
+    if output.resolve().is_relative_to(folder.resolve()):
+        raise ClearlaneError(f"{output}: is inside the input tree {folder}; write it elsewhere")
+    files = sorted(
+        (
+            f.relative_to(folder)
+            for f in visible_files(folder)
+            if f.suffix.lower() in IMAGE_SUFFIXES
+        ),
+        key=lambda f: [natural_key(part) for part in f.parts],
+    )
+    if not files:
+        raise ClearlaneError(f"{folder}: no images in it or under it ({', '.join(IMAGE_SUFFIXES)})")
+    return files
