@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -193,7 +194,7 @@ def test_batch_on_local_clusters_isolates_failures_and_resumes(tmp_path, clips, 
 def test_batch_cli_exit_code_and_interrupt(tmp_path, sample_frames):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     exe = [sys.executable, "-m", "clearlane", "batch"]
-    inputs = tmp_path / "in"
+    inputs = tmp_path / "in clips"  # the command the summary records, pasted back, runs
     for k in range(3):
         write_clip(inputs / f"long{k}.mp4", sample_frames)
     out = tmp_path / "out"
@@ -233,6 +234,8 @@ def test_batch_cli_exit_code_and_interrupt(tmp_path, sample_frames):
     fleet = json.loads((out / "fleet_summary.json").read_text())
     assert fleet["done"] + fleet["skipped"] == 3 and fleet["skipped"] >= 1
     assert fleet["failed"] == 1
+    again = [str(inputs), "-o", str(out), "--workers", "2", "--no-dashboard"]
+    assert shlex.split(fleet["command"]) == ["clearlane", "batch", *again]
 
 
 def test_batch_refuses_bad_settings(tmp_path, clips):

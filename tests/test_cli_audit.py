@@ -585,6 +585,19 @@ def test_calibrate_options_are_checked(tmp_path, frame, args, needle):
     assert_one_line_error(res, needle)
 
 
+def test_serve_refuses_a_folder_that_is_not_there_and_makes_none(tmp_path):
+    pytest.importorskip("fastapi")
+    res = run("serve", str(tmp_path / "rusn"))
+    assert_one_line_error(res, "rusn: no such folder", "mkdir -p")
+    assert not (tmp_path / "rusn").exists()
+
+
+def test_a_missing_profile_file_is_called_missing(tmp_path, samples):
+    frame = str(samples / "frames" / "test2.jpg")
+    res = run("detect", frame, "--camera", str(tmp_path / "camera.json"), "-o", str(tmp_path))
+    assert_one_line_error(res, "camera.json: no such file", "--camera auto wrote")
+
+
 def test_serve_refuses_a_bad_or_busy_port(tmp_path):
     pytest.importorskip("fastapi")
     import socket
@@ -649,6 +662,25 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     scores = json.loads(out.read_text())
     assert scores["mean"]["psnr"] == pytest.approx(scores["rows"][1]["psnr"])
     assert (tmp_path / "psnr.png").stat().st_size > 0
+
+
+def test_eval_derain_keeps_its_columns_with_long_names(tmp_path):
+    import cv2
+
+    rng = np.random.default_rng(1)
+    for folder in ("p", "g"):
+        (tmp_path / folder).mkdir()
+    for name in ("a.png", "a_rather_long_file_name_from_a_benchmark.png"):
+        clean = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+        cv2.imwrite(str(tmp_path / "g" / name), clean)
+        cv2.imwrite(
+            str(tmp_path / "p" / name), np.clip(clean.astype(int) + 3, 0, 255).astype(np.uint8)
+        )
+    res = _eval_derain(tmp_path)
+    assert res.returncode == 0, res.stderr
+    table = [ln for ln in res.stdout.splitlines() if ln.split()[:1] in (["image"], ["a"], ["mean"])]
+    table += [ln for ln in res.stdout.splitlines() if ln.startswith("a_rather")]
+    assert len(table) == 4 and len({len(ln.split("   (")[0]) for ln in table}) == 1
 
 
 def test_eval_derain_reads_a_16_bit_pair_at_one_scale(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shlex
 import sys
 from collections import Counter
 from dataclasses import fields
@@ -575,7 +576,7 @@ def batch(
             scheduler=scheduler,
             dashboard=dashboard,
             log=_err,
-            command="clearlane " + " ".join(sys.argv[1:]),
+            command=shlex.join(["clearlane", *sys.argv[1:]]),  # pasted back, it runs
         )
     except KeyboardInterrupt:
         typer.echo(
@@ -626,6 +627,11 @@ def serve(
     if jobs < 1:
         raise ClearlaneError(f"--jobs {jobs}: need at least one")
     if not runs_dir.exists():
+        if runs_dir != Path("clearlane-out"):  # a typo should not make a folder and serve it
+            raise ClearlaneError(
+                f"{runs_dir}: no such folder; give the folder your runs are in, or make it "
+                f"first (mkdir -p {shlex.quote(str(runs_dir))}) to start an empty viewer"
+            )
         _err(f"{runs_dir}: no such folder; created it empty (runs uploaded in the page go there)")
     runs_dir.mkdir(parents=True, exist_ok=True)
     serve_app(runs_dir, host=host, port=port, max_upload_mb=max_upload_mb, jobs=jobs, log=_err)
@@ -970,12 +976,14 @@ def eval_derain(
         typer.echo(f"note: {msg}", err=True)
     typer.echo(res.protocol)
     space = "Y" if y_channel else "RGB"
-    typer.echo(f"{'image':<12} {'PSNR ' + space:>10} {'SSIM ' + space:>10} {'MSE RGB':>10}")
+    # the name column as wide as the longest name: a fixed 12 broke the columns
+    nw = max([12, *(len(str(r["name"])) for r in res.rows)])
+    typer.echo(f"{'image':<{nw}} {'PSNR ' + space:>10} {'SSIM ' + space:>10} {'MSE RGB':>10}")
     for r in res.rows:
-        typer.echo(f"{r['name']:<12} {r['psnr']:>10.2f} {r['ssim']:>10.4f} {r['mse']:>10.2f}")
+        typer.echo(f"{r['name']:<{nw}} {r['psnr']:>10.2f} {r['ssim']:>10.4f} {r['mse']:>10.2f}")
     m = res.mean
     typer.echo(
-        f"{'mean':<12} {m['psnr']:>10.2f} {m['ssim']:>10.4f} {m['mse']:>10.2f}   "
+        f"{'mean':<{nw}} {m['psnr']:>10.2f} {m['ssim']:>10.4f} {m['mse']:>10.2f}   "
         f"({len(res.rows)} pair{'s' * (len(res.rows) != 1)}, {len(res.skipped)} skipped)"
     )
     if csv:
@@ -1334,10 +1342,14 @@ def demo(
 
 def _command():
     """The click command behind ``app``, with on/off options shown as flags in ``--help``
-    (typer 0.29 prints a ``<bool>`` value placeholder after them, as if they took one)."""
+    (typer 0.29 prints a ``<bool>`` value placeholder after them, as if they took one), and
+    each command's line in the list reflowed (rich help keeps the docstring's line breaks,
+    which broke lines mid-sentence there)."""
     cmd = typer.main.get_command(app)
 
     def flags(c) -> None:
+        if c.help and not c.short_help:
+            c.short_help = " ".join(c.help.split("\n\n")[0].split())
         for p in getattr(c, "params", []):
             if getattr(p, "is_flag", False):
                 p.metavar = ""

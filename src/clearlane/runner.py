@@ -536,7 +536,10 @@ def run_to_outputs(
         files.save_camera(camera_estimate.profile)
         for (w, h), prof in pipe.cameras.items():  # the other cameras of a mixed folder
             files.paths[f"camera_{w}x{h}"] = str(prof.save(out / f"camera_{w}x{h}.json"))
-        sized = {"": camera_estimate} | {
+        # in a mixed folder every warning names the size it is about, the first one too
+        w0, h0 = camera_estimate.profile.image_size
+        first = f" for the {w0}x{h0} images" if other_estimates else ""
+        sized = {first: camera_estimate} | {
             f" for the {w}x{h} images": e for (w, h), e in (other_estimates or {}).items()
         }
         for where, est in sized.items():

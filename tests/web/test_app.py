@@ -190,6 +190,35 @@ def test_serve_binds_loopback_and_warns_otherwise(monkeypatch, runs_root):
     assert calls[-1]["host"] == "0.0.0.0" and any("warning" in s for s in said)
 
 
+def test_a_run_cut_short_and_a_broken_summary_are_said(monkeypatch, runs_root, tmp_path):
+    import shutil
+
+    import uvicorn
+
+    root = tmp_path / "runs"
+    shutil.copytree(runs_root / "photos", root / "photos")
+    # a copy of the drive whose lanes.jsonl stopped after 20 frames, mid-line
+    shutil.copytree(runs_root / "drive", root / "drive")
+    lines = (runs_root / "drive" / "lanes.jsonl").read_text().splitlines(keepends=True)
+    (root / "drive" / "lanes.jsonl").write_text("".join(lines[:20]) + lines[20][:40])
+    (root / "broken").mkdir()
+    (root / "broken" / "summary.json").write_text('{"frames": 3, "outp')
+    with TestClient(create_app(root, warm=False)) as c:
+        d = c.get("/api/runs/drive").json()
+        assert any("holds 20 readable frames of the 60" in w for w in d["summary"]["warnings"])
+        assert not any(
+            "readable" in w for w in c.get("/api/runs/photos").json()["summary"].get("warnings", [])
+        )
+        assert {r["id"] for r in c.get("/api/runs").json()["runs"]} == {"drive", "photos"}
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: None)
+    said: list[str] = []
+    serve(root, log=said.append)
+    assert [s for s in said if "warning" in s] == [
+        f"warning: {root / 'broken' / 'summary.json'}: not a run's summary (not JSON, or cut "
+        "short); that run is left out"
+    ]
+
+
 def test_poll_status_while_queued(client, upload_clip):
     with open(upload_clip, "rb") as fh:
         rid = client.post(

@@ -206,9 +206,17 @@ class CameraProfile:
             text, source = ref.read_text(), f"bundled profile '{name_or_path}'"
         else:
             if not p.is_file():
+                what = (
+                    "is a folder, not a camera profile"
+                    if p.is_dir()
+                    else "no such file"
+                    if p.suffix.lower() == ".json"
+                    else "no such camera profile"
+                )
                 raise ClearlaneError(
-                    f"{p}: no such camera profile; use one of {', '.join(BUNDLED)} or a JSON "
-                    "file written by 'clearlane calibrate'"
+                    f"{p}: {what}; use one of {', '.join(BUNDLED)} or a JSON file: the "
+                    "camera.json --camera auto wrote to a run's folder, or one 'clearlane "
+                    "calibrate' wrote"
                 )
             text, source = read_text(p), str(p)
         try:

@@ -55,7 +55,7 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
     root = Path(root).resolve()
     if not root.is_dir():
         raise ClearlaneError(f"{root}: no such folder to serve")
-    limit = int(max_upload_mb * 1024 * 1024)
+    limit = int(max_upload_mb * 1_000_000)  # MB as it says, not MiB
     index = FrameIndex()
     queue: dict = {}  # made on the first upload: no worker process until one is needed
     queue_lock = threading.Lock()
@@ -156,7 +156,25 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
                 {**c, "id": _clip_id(info, c)} for c in info.summary.get("per_clip", [])
             ]
             out["fleet_report"] = url_of(info.folder / "fleet.html", info)
+        else:
+            short = _jsonl_short(info)
+            if short:
+                out["summary"] = {**info.summary, "warnings": [*_warnings(info.summary), short]}
         return out
+
+    def _jsonl_short(info) -> str | None:
+        """What the page says when lanes.jsonl holds fewer readable frames than the run
+        wrote (a copy cut short, a line damaged): its timelines stop early otherwise."""
+        path, total = jsonl_of(info), info.summary.get("frames")
+        if path is None or not isinstance(total, int):
+            return None
+        got = len(index.light(path)[0])
+        if got >= total:
+            return None
+        return (
+            f"lanes.jsonl holds {got} readable frames of the {total} this run wrote (cut short "
+            "or damaged): the timelines and the per-frame results stop there"
+        )
 
     def jsonl_for(rid: str) -> Path:
         _, info, _state = lookup(rid)
@@ -455,6 +473,10 @@ def serve(
             "or --host"
         ) from None
     app = create_app(root, max_upload_mb=max_upload_mb, jobs=jobs)
+    unreadable: list[Path] = []
+    find_runs(root, unreadable=unreadable)
+    for path in unreadable:
+        log(f"warning: {path}: not a run's summary (not JSON, or cut short); that run is left out")
     if host not in ("127.0.0.1", "localhost", "::1"):
         log(
             f"warning: serving on {host}: anyone who can reach this machine can see the runs "
@@ -464,3 +486,8 @@ def serve(
     log(f"clearlane serve: {Path(root).resolve()} at http://{shown}:{port}/ (Ctrl-C stops)")
     # an open event stream (a page watching a job) must not hold the stop for the job
     uvicorn.run(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=3)
+
+
+def _warnings(summary: dict) -> list:
+    w = summary.get("warnings")
+    return list(w) if isinstance(w, list) else []

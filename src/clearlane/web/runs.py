@@ -66,8 +66,10 @@ def _read_json(path: Path) -> dict | None:
     return d if isinstance(d, dict) else None
 
 
-def run_at(root: Path, folder: Path) -> RunInfo | None:
-    """The run in ``folder`` (inside ``root``), or None if it holds none."""
+def run_at(root: Path, folder: Path, unreadable: list[Path] | None = None) -> RunInfo | None:
+    """The run in ``folder`` (inside ``root``), or None if it holds none. ``unreadable``:
+    where given, a summary file that is there but not a run's (cut short, edited) is
+    added to it."""
     rel = folder.resolve().relative_to(root.resolve()).as_posix()
     rid = "" if rel == "." else rel
     fleet = _read_json(folder / "fleet_summary.json")
@@ -75,20 +77,27 @@ def run_at(root: Path, folder: Path) -> RunInfo | None:
         return RunInfo(rid, folder, "batch", fleet)
     s = _read_json(folder / "summary.json")
     if s is None or not isinstance(s.get("outputs"), dict):
+        if unreadable is not None:
+            unreadable.extend(
+                f for f in (folder / "fleet_summary.json", folder / "summary.json") if f.is_file()
+            )
         return None
     outputs = s["outputs"]
     kind = "video" if "video" in outputs else "images" if "images" in outputs else "frames"
     return RunInfo(rid, folder, kind, s)
 
 
-def find_runs(root: str | Path, *, max_depth: int = 4) -> list[RunInfo]:
+def find_runs(
+    root: str | Path, *, max_depth: int = 4, unreadable: list[Path] | None = None
+) -> list[RunInfo]:
     """Every run under ``root`` (``root`` itself included), newest first. Symlinked
-    folders are not followed: what is served stays inside ``root``."""
+    folders are not followed: what is served stays inside ``root``. ``unreadable``: as
+    :func:`run_at`, for every folder looked in."""
     root = Path(root)
     found: list[RunInfo] = []
 
     def walk(folder: Path, depth: int) -> None:
-        info = run_at(root, folder)
+        info = run_at(root, folder, unreadable)
         if info is not None:
             found.append(info)
         if depth >= max_depth:
