@@ -34,6 +34,22 @@ def samples() -> Path:
     return SAMPLES
 
 
+@pytest.fixture(scope="session")
+def rainy_clip_dir(tmp_path_factory) -> Path:
+    """``clearlane synth`` of the bundled clip, heavy streaks at -15 degrees: the folder
+    (``rainy.mp4``, ``rain_params.json``). Made once; the tests that read it only read it."""
+    import subprocess
+
+    out = tmp_path_factory.mktemp("rainy") / "rain"
+    clip = SAMPLES / "udacity_clip.mp4"
+    cmd = ["synth", str(clip), "-o", str(out), "--preset", "heavy", "--angle", "-15"]
+    res = subprocess.run(
+        [sys.executable, "-m", "clearlane", *cmd], capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode == 0, res.stderr
+    return out
+
+
 @pytest.fixture(autouse=True)
 def _thread_budget():
     """A test that sets the library's thread budget (``process_clip`` in process sets 1,

@@ -128,11 +128,21 @@ def test_train_then_export_then_derain(tmp_path, samples):
     assert "MIT" in next(iter(meta["sources"][0]["licences"]))
 
 
+def cli(*args: str):
+    """The command line in this process: seven runs of it here each paid 3 s to import
+    PyTorch as subprocesses. ``test_train_then_export_then_derain`` runs it as users do."""
+    from typer.testing import CliRunner
+
+    from clearlane.cli import app
+
+    return CliRunner().invoke(app, list(args), catch_exceptions=False)
+
+
 def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, samples):
     pytest.importorskip("torch")
     from clearlane.derain.infer import bundled_models
 
-    res = run(
+    res = cli(
         "train",
         "--data",
         str(samples / "frames"),
@@ -146,12 +156,14 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         "48",
         "--val-every",
         "2",
+        "--threads",
+        "1",
         "--init",
         str(bundled_models()["rrbc_fast"]),
         "--exclude-look",
         "texture",
     )
-    assert res.returncode == 0, res.stderr
+    assert res.exit_code == 0, res.output
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     assert cfg["exclude_looks"] == ["texture"] and cfg["init"].endswith("rrbc_fast.onnx")
     curve = (tmp_path / "r" / "curve.csv").read_text().splitlines()
@@ -159,8 +171,8 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     row = dict(zip(curve[0].split(","), curve[1].split(",")))
     assert float(row["val_psnr"]) > float(row["val_input_psnr"])
     # a run warm-started from that checkpoint counts every step behind it on export
-    small = ["--batch", "2", "--patch", "48", "--val-every", "2", "--steps", "2"]
-    res = run(
+    small = ["--batch", "2", "--patch", "48", "--val-every", "2", "--threads", "1", "--steps", "2"]
+    res = cli(
         "train",
         "--data",
         str(samples / "frames"),
@@ -170,24 +182,24 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         "--init",
         str(tmp_path / "r" / "best.pt"),
     )
-    assert res.returncode == 0, res.stderr
+    assert res.exit_code == 0, res.output
     narrow = (tmp_path / "r2" / "curve.csv").read_text().splitlines()
     narrow_val = float(dict(zip(narrow[0].split(","), narrow[1].split(",")))["val_psnr"])
-    res = run("export", str(tmp_path / "r2" / "best.pt"), "-o", str(tmp_path / "m.onnx"))
-    assert res.returncode == 0, res.stderr
+    res = cli("export", str(tmp_path / "r2" / "best.pt"), "-o", str(tmp_path / "m.onnx"))
+    assert res.exit_code == 0, res.output
     meta = json.loads((tmp_path / "m.json").read_text())
     shipped = json.loads(bundled_models()["rrbc_fast"].with_suffix(".json").read_text())
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
     assert meta["trained_steps"] == shipped["trained_steps"] + 4
     # resumed (no --init needed) to 4 steps, it still counts the steps it began from
     small[-1] = "4"
-    res = run(
+    res = cli(
         "train", "--data", str(samples / "frames"), "-o", str(tmp_path / "r2"), *small, "--resume"
     )
-    assert res.returncode == 0, res.stderr
+    assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "r2" / "config.json").read_text())["init"].endswith("best.pt")
-    res = run("export", str(tmp_path / "r2" / "last.pt"), "-o", str(tmp_path / "m2.onnx"))
-    assert res.returncode == 0, res.stderr
+    res = cli("export", str(tmp_path / "r2" / "last.pt"), "-o", str(tmp_path / "m2.onnx"))
+    assert res.exit_code == 0, res.output
     meta = json.loads((tmp_path / "m2.json").read_text())
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
     assert meta["trained_steps"] == shipped["trained_steps"] + 6
@@ -195,7 +207,7 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     # steps as r2's, it validates as r2 did (Adam moves the new channels' zero weights by
     # about lr at once: 0.07 dB here; weights not carried over, or random where they should
     # be zero, are dB away)
-    res = run(
+    res = cli(
         "train",
         "--data",
         str(samples / "frames"),
@@ -208,12 +220,12 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         "--init",
         str(tmp_path / "r" / "best.pt"),
     )
-    assert res.returncode == 0, res.stderr
+    assert res.exit_code == 0, res.output
     curve = (tmp_path / "w" / "curve.csv").read_text().splitlines()
     row = dict(zip(curve[0].split(","), curve[1].split(",")))
     assert abs(float(row["val_psnr"]) - narrow_val) < 0.25
-    res = run("export", str(tmp_path / "w" / "last.pt"), "-o", str(tmp_path / "w.onnx"))
-    assert res.returncode == 0, res.stderr
+    res = cli("export", str(tmp_path / "w" / "last.pt"), "-o", str(tmp_path / "w.onnx"))
+    assert res.exit_code == 0, res.output
     meta = json.loads((tmp_path / "w.json").read_text())
     assert meta["config"]["channels"] == 16
     assert meta["warm_start"]["widened_from_channels"] == 12

@@ -39,24 +39,15 @@ def test_synth_folder_is_reproducible_and_records_parameters(samples, tmp_path):
     assert rainy.shape == clean.shape and not np.array_equal(rainy, clean)
 
 
-def test_synth_video(samples, tmp_path):
-    res = run(
-        "synth",
-        str(samples / "udacity_clip.mp4"),
-        "-o",
-        str(tmp_path / "v"),
-        "--preset",
-        "light",
-        "--angle",
-        "-15",
-    )
-    assert res.returncode == 0, res.stderr
+def test_synth_video(rainy_clip_dir):
+    # the shared clip is `synth udacity_clip.mp4 --preset heavy --angle -15`
     import av
 
-    with av.open(str(tmp_path / "v" / "rainy.mp4")) as c:
+    with av.open(str(rainy_clip_dir / "rainy.mp4")) as c:
         assert sum(1 for _ in c.decode(video=0)) == 60
-    rec = json.loads((tmp_path / "v" / "rain_params.json").read_text())
+    rec = json.loads((rainy_clip_dir / "rain_params.json").read_text())
     assert rec["params"]["angle_deg"] == -15 and len(rec["frames"]) == 60
+    assert rec["preset"] == "heavy"
 
 
 @pytest.mark.parametrize(
@@ -349,14 +340,13 @@ def test_models_lists_the_shipped_models_with_the_default_marked():
     assert "   rrbc_wide_s2" in table.stdout
 
 
-def test_run_auto_leaves_a_dry_night_clip_alone(samples, tmp_path):
+def test_run_auto_leaves_a_dry_night_clip_alone(samples, tmp_path, rainy_clip_dir):
     """The bundled clip as a cheap camera films it at night (a tenth of the light, 8 levels
     of fresh noise in every frame, H.264): no frame is rainy, so none is derained. Before
     session 22 the flicker cue took the fresh noise for fresh rain and derained 59 of 60
     such frames; heavy rain in the same clip is still derained."""
     from clearlane.io.sources import iter_frames
     from clearlane.rain.looks import night_sensor
-    from clearlane.rain.model import synthesize
     from synthetic import encode_video
 
     rng = np.random.default_rng(0)
@@ -366,14 +356,13 @@ def test_run_auto_leaves_a_dry_night_clip_alone(samples, tmp_path):
 
     frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:30]
     clip = encode_video(tmp_path / "night.mp4", [night(f) for f in frames])
-    res = run("run", str(clip), "-o", str(tmp_path / "o"), "--camera", "udacity", "--no-report")
+    fast = ["--camera", "udacity", "--no-report", "--video-scale", "0.25"]
+    res = run("run", str(clip), "-o", str(tmp_path / "o"), *fast)
     assert res.returncode == 0, res.stderr
     records = [json.loads(x) for x in (tmp_path / "o" / "lanes.jsonl").read_text().splitlines()]
     assert len(records) == 30 and not any(r["derained"] for r in records)
-    wet = encode_video(
-        tmp_path / "wet.mp4", [synthesize(f, "heavy", seed=i).rainy for i, f in enumerate(frames)]
-    )
-    res = run("run", str(wet), "-o", str(tmp_path / "w"), "--camera", "udacity", "--no-report")
+    wet = rainy_clip_dir / "rainy.mp4"  # the same clip in heavy streaks
+    res = run("run", str(wet), "-o", str(tmp_path / "w"), *fast, "--max-frames", "30")
     assert res.returncode == 0, res.stderr
     records = [json.loads(x) for x in (tmp_path / "w" / "lanes.jsonl").read_text().splitlines()]
-    assert sum(r["derained"] for r in records) >= 25
+    assert len(records) == 30 and sum(r["derained"] for r in records) >= 25

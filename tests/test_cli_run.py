@@ -43,12 +43,9 @@ def read_jsonl(path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
-def test_run_on_rainy_clip_writes_side_by_side_jsonl_and_report(samples, tmp_path):
-    rainy = tmp_path / "rain"
-    res = run("synth", str(samples / "udacity_clip.mp4"), "-o", str(rainy), "--preset", "heavy")
-    assert res.returncode == 0, res.stderr
+def test_run_on_rainy_clip_writes_side_by_side_jsonl_and_report(rainy_clip_dir, tmp_path):
     out = tmp_path / "out"
-    res = run("run", str(rainy / "rainy.mp4"), "-o", str(out), "--rain-every", "5")
+    res = run("run", str(rainy_clip_dir / "rainy.mp4"), "-o", str(out), "--rain-every", "5")
     assert res.returncode == 0, res.stderr
     records = read_jsonl(out / "lanes.jsonl")
     assert [r["frame"] for r in records] == list(range(60))
