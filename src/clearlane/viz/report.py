@@ -137,6 +137,8 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         if "predicted_frames" in summary
         else None
     )
+    n_frames = max(summary.get("frames") or 1, 1)
+    seen = summary.get("lines_seen_frames") or {}  # not in an earlier run's summary
     rows = [
         ("input", summary.get("input")),
         ("frames", summary.get("frames")),
@@ -157,10 +159,10 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
             else []
         ),
         (
-            "lines beyond the lane",
+            "lines beyond the lane (listed, measured)",
             ", ".join(
                 f"{'left' if int(i) < 0 else 'right'} {abs(int(i)) - 1}: "
-                f"{100 * n / max(summary.get('frames') or 1, 1):.0f} %"
+                f"{100 * n / n_frames:.0f} % ({100 * seen.get(i, 0) / n_frames:.0f} %)"
                 for i, n in (summary.get("lines_frames") or {}).items()
                 if abs(int(i)) > 1
             )
