@@ -131,11 +131,16 @@ def test_train_then_export_then_derain(tmp_path, samples):
 def cli(*args: str):
     """The command line in this process: seven runs of it here each paid 3 s to import
     PyTorch as subprocesses. ``test_train_then_export_then_derain`` runs it as users do."""
+    import torch
     from typer.testing import CliRunner
 
     from clearlane.cli import app
 
-    return CliRunner().invoke(app, list(args), catch_exceptions=False)
+    threads = torch.get_num_threads()  # train sets them; the tests after keep theirs
+    try:
+        return CliRunner().invoke(app, list(args), catch_exceptions=False)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, samples):

@@ -23,7 +23,14 @@ from .derain.config import TrainConfig
 from .derain.infer import DEFAULT_MODEL, QUALITY_MODEL
 from .errors import WRITE_ERRNOS, ClearlaneError, write_error
 from .io.writers import check_not_input, check_writable, write_text
-from .runner import RunOptions, camera_for, cameras_for, pipeline_for, plausibility_warnings
+from .runner import (
+    DEFAULT_OUT,
+    RunOptions,
+    camera_for,
+    cameras_for,
+    pipeline_for,
+    plausibility_warnings,
+)
 from .types import LANE_WIDTH_M
 
 app = typer.Typer(
@@ -607,7 +614,7 @@ def batch(
 def serve(
     runs_dir: Annotated[
         Path, typer.Argument(help="The folder whose runs to show (run, detect, batch outputs).")
-    ] = Path("clearlane-out"),
+    ] = DEFAULT_OUT,
     host: Annotated[
         str, typer.Option(help="Address to bind; anything but loopback is reachable by others.")
     ] = "127.0.0.1",
@@ -627,7 +634,7 @@ def serve(
     if jobs < 1:
         raise ClearlaneError(f"--jobs {jobs}: need at least one")
     if not runs_dir.exists():
-        if runs_dir != Path("clearlane-out"):  # a typo should not make a folder and serve it
+        if runs_dir != DEFAULT_OUT:  # a typo should not make a folder and serve it
             raise ClearlaneError(
                 f"{runs_dir}: no such folder; give the folder your runs are in, or make it "
                 f"first (mkdir -p {shlex.quote(str(runs_dir))}) to start an empty viewer"
@@ -722,7 +729,7 @@ def eval_lanes(
         str | None,
         typer.Option(
             help="Add synthetic rain before scoring, at this preset: light | moderate | heavy "
-            "(| storm for streaks, | downpour for texture)."
+            "(| storm for streaks, | downpour for texture; --look mix draws its own)."
         ),
     ] = None,
     look: Annotated[

@@ -71,6 +71,10 @@ _TIMELINE_KEYS = (
 )
 
 
+#: Where a run writes when no -o is given (OUT/<input name>), and what serve shows.
+DEFAULT_OUT = Path("clearlane-out")
+
+
 def output_folder(input: str | Path, output: str | Path | None) -> Path:
     """The output folder a run on ``input`` writes (default ``./clearlane-out/<stem>``),
     checked before any work: the input exists, the output is not a file or the input folder.
@@ -83,7 +87,7 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
     if not live and not src.exists():
         raise ClearlaneError(f"{src}: no such file or folder")
     stem = stream_name(input) if live else src.stem
-    out = Path(output) if output is not None else Path("clearlane-out") / stem
+    out = Path(output) if output is not None else DEFAULT_OUT / stem
     if out.exists() and not out.is_dir():
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
     if not live and src.is_dir() and out.resolve() == src.resolve():

@@ -84,8 +84,10 @@ class LaneLine:
             ones after (two lanes over).
         fit: the line in the ego bird's-eye view's pixels (columns may lie outside that
             view for neighbours: the same homography maps them).
-        origin: measured by a search, by a band around a prediction, or predicted only.
-        confidence: 0..1 from support and residual (halved while predicted).
+        origin: measured by a search, by a band around a prediction, predicted only, or
+            (a line beyond the ego pair) carried between the frames that search for it.
+        confidence: 0..1 from support and residual, decayed each frame it is predicted or
+            carried (see :class:`~clearlane.lanes.tracker.LaneTracker`).
         image_px: (N, 2) float32 polyline in input-image pixels, or None before
             :func:`~clearlane.lanes.detectors.describe`.
     """

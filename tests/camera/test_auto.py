@@ -17,8 +17,9 @@ from clearlane.camera.auto import (
     vanishing_point,
 )
 from clearlane.errors import ClearlaneError
+from clearlane.io.sources import iter_frames
 from clearlane.lanes.detectors import ProgressiveDetector, describe
-from synthetic import render_camera_road
+from synthetic import encode_video, render_camera_road
 
 CAMERAS = [
     # pitch, yaw (deg), focal (px), height (m), bonnet rows
@@ -171,7 +172,7 @@ def test_a_parked_cars_clip_is_one_frames_evidence():
     assert "distinct" not in moving.describe()
 
 
-def test_a_night_drive_is_told_from_a_night_parked_car(samples):
+def test_a_night_drive_is_told_from_a_night_parked_car(samples, tmp_path):
     # mean level 7 of 255 with sensor noise 3 (a judge's night clip): driving moves the
     # thumbnails a fraction of a level; a fixed bar of one level called every such clip still
     rng = np.random.default_rng(5)
@@ -183,6 +184,12 @@ def test_a_night_drive_is_told_from_a_night_parked_car(samples):
     frames = sample_frames(samples / "udacity_clip.mp4")
     assert auto.distinct_frames([night(f) for f in frames]) == len(frames) == 12
     assert auto.distinct_frames([night(frames[0]) for _ in frames]) == 1
+    # encoded, the fine noise is smoothed away and coarse noise stays: a still camera's
+    # copies differed by up to 0.22 levels, and counted 3-10 distinct of 12 without a floor
+    drive = encode_video(tmp_path / "drive.mp4", [night(f) for f in frames])
+    parked = encode_video(tmp_path / "parked.mp4", [night(frames[0]) for _ in frames])
+    assert auto.distinct_frames([f.image for f in iter_frames(drive)]) >= auto.MIN_DISTINCT_FRAMES
+    assert auto.distinct_frames([f.image for f in iter_frames(parked)]) == 1
     # noiseless repeats and black frames are one frame whatever the bar falls to
     assert auto.distinct_frames([frames[0]] * 5) == 1
     assert auto.distinct_frames([np.zeros((72, 128, 3), np.uint8)] * 5) == 1

@@ -187,6 +187,13 @@ def test_a_line_beyond_seen_once_is_dropped_max_coast_frames_later():
     assert origins[3:5] == [[Origin.PREDICTED]] * 2  # searched on frame 4, missed
     assert origins[5:] == [[]] * 6  # frame 6: more than 5 frames unseen, dropped
     assert 2 not in tracker.neighbour_priors()
+    # half the messages lost (steps 2): a line seen at every 4th message, 8 frames apart,
+    # is carried between, never dropped before the search that sees it again
+    tracker = LaneTracker(synthetic_profile().view, max_coast=5)
+    for i in range(13):
+        out = tracker.update(frame(i, i % 4 == 0), steps=2.0, neighbours_measured=i % 4 == 0)
+        want = Origin.SEARCH if i % 4 == 0 else Origin.CARRIED
+        assert [ln.origin for ln in out.neighbours] == [want], i
 
 
 def test_plausible_speaks_of_the_pair_reported(tracker):

@@ -214,8 +214,8 @@ def test_a_run_cut_short_and_a_broken_summary_are_said(monkeypatch, runs_root, t
     said: list[str] = []
     serve(root, log=said.append)
     assert [s for s in said if "warning" in s] == [
-        f"warning: {root / 'broken' / 'summary.json'}: not a run's summary (not JSON, or cut "
-        "short); that run is left out"
+        f"warning: {root / 'broken' / 'summary.json'}: not a run's summary (unreadable, not "
+        "JSON, or without its outputs); that run is left out"
     ]
 
 

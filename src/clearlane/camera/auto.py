@@ -924,16 +924,30 @@ def estimate_camera(
     return est.updated()
 
 
+#: The lowest bar of :func:`distinct_frames`, in grey levels. Compression smooths away the
+#: fine noise the noise estimate reads but not the coarse noise that survives into the
+#: thumbnails: one night frame (level 7) repeated with fresh noise 1-3 and encoded (H.264,
+#: MPEG-4) differed by up to 0.22, and counted 3-10 distinct of 12 without this floor. The
+#: bundled clip darkened so, driving, differed by 0.24 and more (10-12 of 12 at 0.25).
+NOISE_FLOOR_LEVELS = 0.25
+#: The bar above the sensor noise's own thumbnail difference, and as a share of the
+#: thumbnails' contrast (a daylight clip's contrast, 45 levels, gives the old 1 level).
+NOISE_MARGIN, CONTRAST_SHARE = 1.6, 0.022
+
+
 def distinct_frames(frames: Sequence[np.ndarray], *, min_diff: float = 1.0) -> int:
     """How many frames differ from every frame before them: mean absolute difference of
     64 px wide grey thumbnails of at least ``min_diff`` levels (a still camera's frames
     differ by sensor noise only, well under that once shrunk).
 
     A dark or flat clip gets a lower bar: driving at night (mean level 7 of 255) changes
-    the thumbnails by a fifth of a level. There the bar is 1.6 times the difference the
+    the thumbnails by a quarter of a level. There the bar is 1.6 times the difference the
     sensor noise alone makes (Immerkaer's estimate on the full frame, averaged down by the
-    thumbnail) or 2.2 % of the thumbnails' contrast, whichever is higher.
+    thumbnail) or 2.2 % of the thumbnails' contrast, whichever is higher, and never under
+    :data:`NOISE_FLOOR_LEVELS`.
     """
+    if not frames:
+        return 0
     thumbs, noise, contrast = [], [], []
     for f in frames:
         h, w = f.shape[:2]
@@ -941,10 +955,12 @@ def distinct_frames(frames: Sequence[np.ndarray], *, min_diff: float = 1.0) -> i
         thumb = cv2.resize(g, (64, max(1, round(64 * h / w))), interpolation=cv2.INTER_AREA)
         thumbs.append(thumb.astype(np.float32))
         contrast.append(float(thumbs[-1].std()))
-        # two independent thumbnails of noise sigma / s differ by 1.128 sigma / s on average
-        noise.append(1.128 * _noise_sigma(g) / max(1.0, w / 64))
-    bar = min(min_diff, max(1.6 * float(np.median(noise)), 0.022 * float(np.median(contrast))))
-    bar = max(bar, 0.05)  # identical frames are never distinct
+        # two independent thumbnails of noise sigma / s differ by 1.128 sigma / s on average;
+        # the middle of the frame tells the noise as well as all of it (4K: 36 ms a frame)
+        y0, x0 = max(0, h // 2 - 180), max(0, w // 2 - 320)
+        noise.append(1.128 * _noise_sigma(g[y0 : y0 + 360, x0 : x0 + 640]) / max(1.0, w / 64))
+    bar = max(NOISE_MARGIN * float(np.median(noise)), CONTRAST_SHARE * float(np.median(contrast)))
+    bar = max(min(bar, min_diff), min(NOISE_FLOOR_LEVELS, min_diff))
     kept: list[np.ndarray] = []
     for thumb in thumbs:
         if all(float(np.abs(thumb - k).mean()) >= bar for k in kept):

@@ -197,7 +197,7 @@ def fold_radius2(dist_coeffs: np.ndarray) -> float:
     k1, k2, _, _, k3 = (float(v) for v in np.asarray(dist_coeffs, float).ravel()[:5])
     roots = np.roots([7 * k3, 5 * k2, 3 * k1, 1.0]) if (k1 or k2 or k3) else []
     real = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0]
-    return min(real, default=math.inf)
+    return float(min(real, default=math.inf))
 
 
 def undistort_pixels(

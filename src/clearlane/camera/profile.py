@@ -327,6 +327,16 @@ class BirdsEyeMapper:
         sx, sy = cv2.initUndistortRectifyMap(
             self._k, self._dist, self.view.homography @ self._k, np.eye(3), (w, h), cv2.CV_32FC1
         )
+        if math.isfinite(self._fold_r2):
+            # past the lens model's fold the maps read the frame again at a place that
+            # shows something else, as bev_to_image would: there they read nothing
+            m = (self._k_inv @ self._h_inv).astype(np.float32)  # bird's-eye px -> normalised
+            u = np.arange(w, dtype=np.float32)[None, :]
+            v = np.arange(h, dtype=np.float32)[:, None]
+            x, y, z = (m[i, 0] * u + (m[i, 1] * v + m[i, 2]) for i in range(3))
+            past = x * x + y * y >= self._fold_r2 * (z * z)
+            sx[past] = -1.0
+            sy[past] = -1.0
         # Fixed-point maps make remap ~2x faster than float maps at equal output.
         self._map1, self._map2 = cv2.convertMaps(sx, sy, cv2.CV_16SC2)
         self._row_maps = {1: (self._map1, self._map2)}

@@ -85,7 +85,7 @@ LANES_SCHEMA = {
         "stamp_ns": {"type": ["integer", "null"]},
         "found": {"type": "boolean"},
         "plausible": {"type": "boolean"},
-        "origin": {"type": "string", "enum": ["search", "prior", "predicted", "carried", "none"]},
+        "origin": {"type": "string", "enum": ["search", "prior", "predicted", "none"]},
         "confidence": {"type": "number"},
         "curvature_m": _NUM,
         "offset_m": _NUM,

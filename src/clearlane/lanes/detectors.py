@@ -445,7 +445,8 @@ class BasicDetector:
         poly = self.mapper.bev_to_image(border)
         poly = poly[np.isfinite(poly).all(axis=1)]
         mask = np.zeros((h, w), np.uint8)
-        cv2.fillPoly(mask, [np.round(poly).astype(np.int32)], 255)
+        if len(poly) >= 3:  # none is left when the whole border is past the lens's fold
+            cv2.fillPoly(mask, [np.round(poly).astype(np.int32)], 255)
         rows = np.flatnonzero(mask.any(axis=1))
         if rows.size == 0:
             raise ValueError("the camera profile's bird's-eye view is not inside the image")

@@ -25,14 +25,14 @@ class LaneTracker:
     not reported for as long as its neighbour is.
 
     Lines beyond the ego pair (:attr:`Lanes.neighbours`) get a filter each, by index,
-    gated the same way and dropped ``max_coast`` frames after they were last seen, or with
-    the ego lane, since they are searched from it. On frames the detector does not search
-    them they are ``carried`` (confidence x 0.9 a frame since seen); after a search that
-    missed them, ``predicted`` (x 0.6 a frame, as the ego lines coast). Their filters
-    hold the line's offset from the ego line on its side (``x_line - x_ego`` as a
-    quadratic), not its place: when the car drifts or the road bends, the ego lines,
-    measured every frame, move the lines beyond with them, and the offset (about a lane
-    width) barely changes between the frames that measure it.
+    gated the same way. On frames the detector does not search them they are ``carried``
+    (confidence x 0.9 a frame); after a search that missed them, ``predicted`` (x 0.6 a
+    frame, as the ego lines coast), and dropped once more than ``max_coast`` frames have
+    passed since they were seen; all go with the ego lane, since they are searched from
+    it. Their filters hold the line's offset from the ego line on its side (``x_line -
+    x_ego`` as a quadratic), not its place: when the car drifts or the road bends, the ego
+    lines, measured every frame, move the lines beyond with them, and the offset (about a
+    lane width) barely changes between the frames that measure it.
 
     Args:
         view: the bird's-eye view the fits live in.
@@ -128,7 +128,8 @@ class LaneTracker:
         ``ego``: this frame's tracked (left, right), which the lines' offsets are from.
         ``measured`` False: the detector did not look this frame; a track whose last look
         saw it is carried (Origin.CARRIED), one whose last look missed it stays predicted.
-        Either way the frames since it was seen count towards ``max_coast``."""
+        Either way the frames since it was seen count towards ``max_coast``, which drops
+        it once a look has missed it."""
         gate = self.max_jump_px * float(np.sqrt(steps))
         seen = {}
         for ln in lines:
@@ -159,15 +160,21 @@ class LaneTracker:
                     )
                 )
                 continue
-            # one sighting carried over 4 searches of 4 frames each was 20 frames' guess
-            track.coasting += max(1, round(steps))
+            # Counted in frames: one sighting carried over 4 searches of 4 frames each was
+            # 20 frames' guess. Dropped only once a search missed it, though: a line seen
+            # at every search is not dropped between them when the searches are further
+            # apart than max_coast (dropped frames, a longer tracked_every).
+            n = max(1, round(steps))
+            track.coasting += n
             track.missed |= measured
-            if track.coasting > self.max_coast:
+            if track.missed and track.coasting > self.max_coast:
                 del self._neighbours[index]
                 continue
+            track.confidence *= (PREDICTED_DECAY if track.missed else CARRIED_DECAY) ** n
             origin = Origin.PREDICTED if track.missed else Origin.CARRIED
-            conf = track.confidence * (0.6 if track.missed else 0.9) ** track.coasting
-            out.append(LaneLine(index, self._fit(track.filter, base=base), origin, conf))
+            out.append(
+                LaneLine(index, self._fit(track.filter, base=base), origin, track.confidence)
+            )
         return tuple(out)
 
     def update(
@@ -270,10 +277,15 @@ class LaneTracker:
         )
 
 
+#: Confidence kept per frame by a line beyond carried between searches (its offset from
+#: the measured ego line barely changes) and by one a search missed (as the ego lines coast).
+CARRIED_DECAY, PREDICTED_DECAY = 0.9, 0.6
+
+
 @dataclass
 class _Track:
     """A line beyond the ego pair: its filter, frames since it was seen, whether a search
-    since then missed it, and its trust when last seen."""
+    since then missed it, and its trust (decayed each frame since it was seen)."""
 
     filter: LineKalman
     coasting: int = 0

@@ -11,6 +11,7 @@ ORIGIN_COLOURS = {  # BGR
     Origin.SEARCH: (0, 200, 0),
     Origin.PRIOR: (0, 200, 120),
     Origin.PREDICTED: (0, 170, 255),
+    Origin.CARRIED: (0, 200, 120),  # on the track between searches, as PRIOR
     Origin.NONE: (0, 0, 255),
 }
 # a pair that failed its sanity check (width or parallelism off) is drawn, but greyed:
@@ -68,7 +69,8 @@ def annotate(
     image: np.ndarray, lanes: Lanes, *, alpha: float = 0.35, px_scale: float = 1.0
 ) -> np.ndarray:
     """The frame with the lane area filled, its lines drawn, the lines beyond it thinner
-    (cyan when measured, orange while predicted), and a status text. A pair that failed
+    (cyan when measured or carried between searches, orange while predicted), and a
+    status text. A pair that failed
     its sanity check (``lanes.plausible`` False) is filled grey and says why.
 
     Args:

@@ -162,7 +162,8 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
             "lines beyond the lane (listed, measured)",
             ", ".join(
                 f"{'left' if int(i) < 0 else 'right'} {abs(int(i)) - 1}: "
-                f"{100 * n / n_frames:.0f} % ({100 * seen.get(i, 0) / n_frames:.0f} %)"
+                f"{100 * n / n_frames:.0f} %"
+                + (f" ({100 * seen.get(i, 0) / n_frames:.0f} %)" if seen else "")
                 for i, n in (summary.get("lines_frames") or {}).items()
                 if abs(int(i)) > 1
             )

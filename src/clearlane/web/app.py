@@ -476,7 +476,10 @@ def serve(
     unreadable: list[Path] = []
     find_runs(root, unreadable=unreadable)
     for path in unreadable:
-        log(f"warning: {path}: not a run's summary (not JSON, or cut short); that run is left out")
+        log(
+            f"warning: {path}: not a run's summary (unreadable, not JSON, or without its "
+            "outputs); that run is left out"
+        )
     if host not in ("127.0.0.1", "localhost", "::1"):
         log(
             f"warning: serving on {host}: anyone who can reach this machine can see the runs "

@@ -66,7 +66,7 @@ def _read_json(path: Path) -> dict | None:
     return d if isinstance(d, dict) else None
 
 
-def run_at(root: Path, folder: Path, unreadable: list[Path] | None = None) -> RunInfo | None:
+def run_at(root: Path, folder: Path, *, unreadable: list[Path] | None = None) -> RunInfo | None:
     """The run in ``folder`` (inside ``root``), or None if it holds none. ``unreadable``:
     where given, a summary file that is there but not a run's (cut short, edited) is
     added to it."""
@@ -97,7 +97,7 @@ def find_runs(
     found: list[RunInfo] = []
 
     def walk(folder: Path, depth: int) -> None:
-        info = run_at(root, folder, unreadable)
+        info = run_at(root, folder, unreadable=unreadable)
         if info is not None:
             found.append(info)
         if depth >= max_depth:
