@@ -25,6 +25,43 @@ def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     )
 
 
+def run_here(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """:func:`run` in this process: for commands refused before or soon after they start
+    (a subprocess spent 0.9 s importing clearlane, more than most refusals take). The
+    entry point is the same (``clearlane.cli.main``: one-line errors, exit codes); its
+    output is captured, and the signal handlers it installs are put back."""
+    import contextlib
+    import io
+    import signal
+    import traceback
+
+    from clearlane import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    names = [n for n in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, n)]
+    handlers = {n: signal.getsignal(getattr(signal, n)) for n in names}
+    argv, code = sys.argv, 0
+    sys.argv = ["clearlane", *args]
+    try:
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            contextlib.chdir(cwd or os.getcwd()),
+        ):
+            try:
+                cli.main()
+            except SystemExit as e:
+                code = e.code if isinstance(e.code, int) else int(e.code is not None)
+            except Exception:
+                traceback.print_exc()  # what the subprocess would have printed
+                code = 1
+    finally:
+        sys.argv = argv
+        for n, h in handlers.items():
+            signal.signal(getattr(signal, n), h)
+    return subprocess.CompletedProcess(["clearlane", *args], code, out.getvalue(), err.getvalue())
+
+
 def assert_one_line_error(res: subprocess.CompletedProcess, *needles: str) -> None:
     assert res.returncode == 2, res.stderr
     err = res.stderr.strip()
@@ -140,7 +177,7 @@ def test_eval_lanes_writes_tusimple_predictions(tmp_path, shared_data):
 def test_calibrate_cli_refuses_without_boards(tmp_path):
     for i in range(3):
         cv2.imwrite(str(tmp_path / f"{i}.png"), np.full((100, 120), 128, np.uint8))
-    res = run("calibrate", str(tmp_path), "-o", str(tmp_path / "cam.json"))
+    res = run_here("calibrate", str(tmp_path), "-o", str(tmp_path / "cam.json"))
     assert_one_line_error(res, "found in 0 of 3")
     assert not (tmp_path / "cam.json").exists()
 
@@ -193,7 +230,7 @@ def bad_inputs(tmp_path):
 )
 def test_bad_inputs_fail_cleanly(bad_inputs, tmp_path, case, needles):
     out = tmp_path / "out"
-    res = run("detect", str(bad_inputs[case]), "-o", str(out), "--camera", "udacity")
+    res = run_here("detect", str(bad_inputs[case]), "-o", str(out), "--camera", "udacity")
     assert_one_line_error(res, *needles)
     assert not out.exists()  # a refused run leaves nothing behind
 
@@ -221,7 +258,7 @@ def test_odd_but_valid_images_are_handled(samples, tmp_path, kind):
 
 def test_bad_profile_is_named(tmp_path, samples):
     (tmp_path / "cam.json").write_text('{"image_size": [1280, 720], "calibration": {}}')
-    res = run(
+    res = run_here(
         "detect",
         str(samples / "frames" / "test2.jpg"),
         "--camera",
@@ -237,13 +274,15 @@ def test_inputs_are_never_overwritten(tmp_path, samples):
     frames.mkdir()
     src = samples / "frames" / "test2.jpg"
     (frames / "test2.jpg").write_bytes(src.read_bytes())
-    res = run("detect", str(frames), "-o", str(frames))
+    res = run_here("detect", str(frames), "-o", str(frames))
     assert_one_line_error(res, "input folder")
     assert (frames / "test2.jpg").read_bytes() == src.read_bytes()
 
 
 def test_unknown_method_lists_the_known_ones(samples, tmp_path):
-    res = run("detect", str(samples / "frames"), "--method", "magic", "-o", str(tmp_path / "o"))
+    res = run_here(
+        "detect", str(samples / "frames"), "--method", "magic", "-o", str(tmp_path / "o")
+    )
     assert_one_line_error(res, "progressive, basic")
 
 

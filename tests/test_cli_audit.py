@@ -15,7 +15,7 @@ import zlib
 import numpy as np
 import pytest
 
-from test_cli import assert_one_line_error, run
+from test_cli import assert_one_line_error, run, run_here
 
 
 @pytest.fixture
@@ -30,14 +30,14 @@ def test_run_into_the_folder_of_its_input_video_refuses_to_overwrite_it(tmp_path
     target = clip.parent / "annotated.mp4"
     shutil.copy(clip, target)
     before = target.read_bytes()
-    res = run("detect", str(target), "-o", str(clip.parent), "--camera", "udacity")
+    res = run_here("detect", str(target), "-o", str(clip.parent), "--camera", "udacity")
     assert_one_line_error(res, "would overwrite an input")
     assert target.read_bytes() == before
 
 
 def test_jsonl_pointed_at_the_input_is_refused(tmp_path, clip):
     before = clip.read_bytes()
-    res = run(
+    res = run_here(
         "detect", str(clip), "--jsonl", str(clip), "-o", str(tmp_path / "o"), "--camera", "udacity"
     )
     assert_one_line_error(res, "would overwrite an input")
@@ -51,7 +51,7 @@ def test_synth_and_derain_into_the_inputs_folder_refuse(tmp_path, samples, comma
 
     cv2.imwrite(str(src), cv2.imread(str(samples / "frames" / "test2.jpg")))
     before = src.read_bytes()
-    res = run(command, str(src), "-o", str(tmp_path))
+    res = run_here(command, str(src), "-o", str(tmp_path))
     assert_one_line_error(res, "a.png", "would overwrite an input")
     assert src.read_bytes() == before
 
@@ -61,7 +61,7 @@ def test_eval_outputs_pointed_at_their_inputs_are_refused(tmp_path, shared_data)
     shutil.copytree(shared_data / "tusimple" / "sample512", root)
     gt = root / "label_data.json"
     before = gt.read_bytes()
-    res = run("eval", "lanes", "--gt", str(gt), "--root", str(root), "--save-pred", str(gt))
+    res = run_here("eval", "lanes", "--gt", str(gt), "--root", str(root), "--save-pred", str(gt))
     assert_one_line_error(res, "would overwrite an input")
     assert gt.read_bytes() == before
     rain12 = shared_data / "rain" / "rain12"
@@ -71,7 +71,7 @@ def test_eval_outputs_pointed_at_their_inputs_are_refused(tmp_path, shared_data)
     victim = sorted(clean.glob("*.png"))[0]
     before = victim.read_bytes()
     for flag in ("--plot", "--csv"):
-        res = run("eval", "derain", "--pred", str(pred), "--gt", str(clean), flag, str(victim))
+        res = run_here("eval", "derain", "--pred", str(pred), "--gt", str(clean), flag, str(victim))
         assert_one_line_error(res, "would overwrite an input")
         assert victim.read_bytes() == before
 
@@ -81,7 +81,7 @@ def test_calibrate_output_pointed_at_a_board_photo_is_refused(tmp_path, shared_d
     shutil.copytree(shared_data / "udacity" / "camera_cal", photos)
     victim = sorted(photos.glob("*.jpg"))[0]
     before = victim.read_bytes()
-    res = run("calibrate", str(photos), "-o", str(victim))
+    res = run_here("calibrate", str(photos), "-o", str(victim))
     assert_one_line_error(res, "would overwrite an input")
     assert victim.read_bytes() == before
 
@@ -124,7 +124,9 @@ def png_claiming(width, height) -> bytes:
 
 def test_a_small_png_claiming_a_huge_size_is_a_clear_error(tmp_path):
     (tmp_path / "big.png").write_bytes(png_claiming(100000, 100000))
-    res = run("detect", str(tmp_path / "big.png"), "-o", str(tmp_path / "o"), "--camera", "udacity")
+    res = run_here(
+        "detect", str(tmp_path / "big.png"), "-o", str(tmp_path / "o"), "--camera", "udacity"
+    )
     assert_one_line_error(res, "big.png")
 
 
@@ -137,7 +139,7 @@ def test_a_small_png_claiming_a_huge_size_is_a_clear_error(tmp_path):
 )
 def test_bad_profiles_are_named(tmp_path, samples, text, needle):
     (tmp_path / "cam.json").write_text(text)
-    res = run(
+    res = run_here(
         "detect",
         str(samples / "frames" / "test2.jpg"),
         "--camera",
@@ -161,7 +163,7 @@ def test_bad_profiles_are_named(tmp_path, samples, text, needle):
 def test_bad_label_records_are_refused(tmp_path, record, needle):
     (tmp_path / "a.jpg").write_bytes(b"")
     (tmp_path / "labels.json").write_text(json.dumps(record) + "\n")
-    res = run("eval", "lanes", "--gt", str(tmp_path / "labels.json"), "--root", str(tmp_path))
+    res = run_here("eval", "lanes", "--gt", str(tmp_path / "labels.json"), "--root", str(tmp_path))
     assert_one_line_error(res, needle)
 
 
@@ -197,7 +199,7 @@ def test_an_onnx_model_of_another_output_shape_is_refused(tmp_path, samples):
     model.ir_version = 8
     onnx.save(model, tmp_path / "grey.onnx")
     (tmp_path / "grey.json").write_text(json.dumps({"receptive_field_px": 1}))
-    res = run(
+    res = run_here(
         "derain",
         str(samples / "frames" / "test2.jpg"),
         "-o",
@@ -260,7 +262,7 @@ def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(data[: len(data) // 2])  # index first, so the start still plays
     out = tmp_path / "o"
-    res = run("detect", str(cut), "-o", str(out), "--camera", "udacity")
+    res = run_here("detect", str(cut), "-o", str(out), "--camera", "udacity")
     assert_one_line_error(res, "cut.mp4", "a truncated file?")
     records = (out / "lanes.jsonl").read_text().splitlines()
     assert 5 < len(records) < 60
@@ -280,7 +282,7 @@ def test_a_short_truncated_clip_sets_up_its_camera_from_the_frames_before_the_cu
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(data[: len(data) // 2])
     out = tmp_path / "o"
-    res = run("detect", str(cut), "-o", str(out), "--no-video")
+    res = run_here("detect", str(cut), "-o", str(out), "--no-video")
     assert_one_line_error(res, "cut.mp4", "a truncated file?")
     assert "camera auto: confidence" in res.stdout + res.stderr
     records = (out / "lanes.jsonl").read_text().splitlines()
@@ -303,7 +305,7 @@ def test_run_with_the_network_keeps_every_frame_before_a_cut(tmp_path, samples):
     counts = {}
     for cmd, *more in (("detect", "--no-video"), ("run", "--derain", "rrbc_fast_s2")):
         out = tmp_path / cmd
-        res = run(
+        res = run_here(
             cmd, str(cut), "-o", str(out), "--camera", "udacity", "--video-scale", "0.25", *more
         )
         assert_one_line_error(res, "cut.mp4", "a truncated file?")
@@ -311,7 +313,7 @@ def test_run_with_the_network_keeps_every_frame_before_a_cut(tmp_path, samples):
         assert f"the {counts[cmd]} frames" in res.stderr
     assert counts["run"] == counts["detect"] > 3, counts
     # derain's video of the frames before the cut is kept too (it was deleted)
-    res = run("derain", str(cut), "-o", str(tmp_path / "d"))
+    res = run_here("derain", str(cut), "-o", str(tmp_path / "d"))
     assert_one_line_error(res, "cut.mp4", "a truncated file?", "derained.mp4 holds")
     frames = list(iter_frames(tmp_path / "d" / "derained.mp4"))
     assert len(frames) == counts["detect"]
@@ -329,9 +331,11 @@ def test_a_truncated_matroska_clip_says_so_in_detect_and_derain(tmp_path, sample
     data = mkv.read_bytes()
     cut = tmp_path / "cut.mkv"
     cut.write_bytes(data[: len(data) // 2])
-    res = run("detect", str(cut), "-o", str(tmp_path / "o"), "--camera", "udacity", "--no-video")
+    res = run_here(
+        "detect", str(cut), "-o", str(tmp_path / "o"), "--camera", "udacity", "--no-video"
+    )
     assert_one_line_error(res, "cut.mkv", "s into its 2.4 s")
-    res = run("derain", str(cut), "-o", str(tmp_path / "d"))
+    res = run_here("derain", str(cut), "-o", str(tmp_path / "d"))
     assert_one_line_error(res, "cut.mkv", "s into its 2.4 s", "derained.mp4 holds")
     whole = run("detect", str(mkv), "-o", str(tmp_path / "w"), "--camera", "udacity", "--no-video")
     assert whole.returncode == 0, whole.stderr
@@ -417,7 +421,7 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_scraps(mounted, s
         {"CLIP": str(samples / "udacity_clip.mp4"), "FRAMES": str(samples / "frames")}.get(a, a)
         for a in command
     ]
-    res = run(*args, "-o", str(out))
+    res = run_here(*args, "-o", str(out))
     assert_one_line_error(res, str(out), "the disk is full", "-o")
     assert not list(disk.rglob("*.part"))  # scraps would hold the space the user needs
     # what is left is whole: finished files parse, never a cut one
@@ -432,7 +436,7 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_scraps(mounted, s
 def test_a_read_only_output_folder_is_one_line(mounted, samples, command):
     ro = mounted("ro,size=64k")
     src = samples / ("udacity_clip.mp4" if command == "detect" else "frames")
-    res = run(command, str(src), "-o", str(ro / "out"))
+    res = run_here(command, str(src), "-o", str(ro / "out"))
     assert_one_line_error(res, str(ro / "out"), "read-only", "-o")
 
 
@@ -469,7 +473,7 @@ def frame(samples, tmp_path):
 def test_jsonl_at_a_folder_is_refused_before_any_output(tmp_path, frame):
     (tmp_path / "jdir").mkdir()
     out = tmp_path / "out"
-    res = run(
+    res = run_here(
         "detect",
         str(frame),
         "-o",
@@ -486,7 +490,7 @@ def test_jsonl_at_a_folder_is_refused_before_any_output(tmp_path, frame):
 @pytest.mark.parametrize("name", ["summary.json", "f_lanes.jpg", "annotated.mp4"])
 def test_jsonl_at_one_of_the_runs_own_outputs_is_refused(tmp_path, frame, name):
     out = tmp_path / "out"
-    res = run(
+    res = run_here(
         "detect", str(frame), "-o", str(out), "--camera", "udacity", "--jsonl", str(out / name)
     )
     assert_one_line_error(res, name, "own outputs")
@@ -503,7 +507,7 @@ def test_jsonl_at_one_of_the_runs_own_outputs_is_refused(tmp_path, frame, name):
     ],
 )
 def test_run_options_out_of_range_are_refused(tmp_path, frame, args, needles):
-    res = run("run", str(frame), "-o", str(tmp_path / "o"), *args)
+    res = run_here("run", str(frame), "-o", str(tmp_path / "o"), *args)
     assert_one_line_error(res, *needles)
     assert not (tmp_path / "o").exists()
 
@@ -515,9 +519,9 @@ def test_an_output_path_under_a_file_says_so(tmp_path, frame):
         ["synth", str(frame), "-o", str(blocker)],
         ["derain", str(frame), "-o", str(blocker)],
     ):
-        res = run(*args)
+        res = run_here(*args)
         assert_one_line_error(res, "afile.txt", "choose another path")
-    res = run("detect", str(frame), "-o", str(blocker / "out"), "--camera", "udacity")
+    res = run_here("detect", str(frame), "-o", str(blocker / "out"), "--camera", "udacity")
     assert_one_line_error(res, "afile.txt", "not a folder")
     assert blocker.read_text() == "x"
 
@@ -526,7 +530,9 @@ def test_a_1x1_image_is_called_too_small(tmp_path):
     import cv2
 
     cv2.imwrite(str(tmp_path / "p.png"), np.zeros((1, 1, 3), np.uint8))
-    res = run("detect", str(tmp_path / "p.png"), "-o", str(tmp_path / "o"), "--camera", "udacity")
+    res = run_here(
+        "detect", str(tmp_path / "p.png"), "-o", str(tmp_path / "o"), "--camera", "udacity"
+    )
     assert_one_line_error(res, "p.png", "too small")
 
 
@@ -537,16 +543,16 @@ def test_camera_auto_on_a_blank_video_names_it(tmp_path):
     with VideoWriter(clip, fps=25) as w:
         for _ in range(10):
             w.write(np.full((360, 640, 3), 120, np.uint8))
-    res = run("detect", str(clip), "-o", str(tmp_path / "o"))
+    res = run_here("detect", str(clip), "-o", str(tmp_path / "o"))
     assert_one_line_error(res, "grey.mp4", "cannot set up the view")
 
 
 def test_export_refuses_its_own_input_and_names_without_onnx(tmp_path):
     ck = tmp_path / "ck.pt"
     ck.write_bytes(b"not a checkpoint")
-    res = run("export", str(ck), "-o", str(ck))
+    res = run_here("export", str(ck), "-o", str(ck))
     assert_one_line_error(res, "ck.pt", ".onnx")
-    res = run("export", str(ck), "-o", str(tmp_path / "model"))
+    res = run_here("export", str(ck), "-o", str(tmp_path / "model"))
     assert_one_line_error(res, "must end in .onnx")
     assert ck.read_bytes() == b"not a checkpoint"
 
@@ -565,7 +571,7 @@ def test_export_refuses_its_own_input_and_names_without_onnx(tmp_path):
 def test_train_options_are_checked_before_anything_is_written(tmp_path, frame, args, needle):
     pytest.importorskip("torch")
     out = tmp_path / "run"
-    res = run("train", "--data", str(frame), "-o", str(out), *args)
+    res = run_here("train", "--data", str(frame), "-o", str(out), *args)
     assert_one_line_error(res, needle)
     assert not out.exists()
 
@@ -581,20 +587,20 @@ def test_train_options_are_checked_before_anything_is_written(tmp_path, frame, a
     ],
 )
 def test_calibrate_options_are_checked(tmp_path, frame, args, needle):
-    res = run("calibrate", str(frame), "-o", str(tmp_path / "c.json"), *args)
+    res = run_here("calibrate", str(frame), "-o", str(tmp_path / "c.json"), *args)
     assert_one_line_error(res, needle)
 
 
 def test_serve_refuses_a_folder_that_is_not_there_and_makes_none(tmp_path):
     pytest.importorskip("fastapi")
-    res = run("serve", str(tmp_path / "rusn"))
+    res = run_here("serve", str(tmp_path / "rusn"))
     assert_one_line_error(res, "rusn: no such folder", "mkdir -p")
     assert not (tmp_path / "rusn").exists()
 
 
 def test_a_missing_profile_file_is_called_missing(tmp_path, samples):
     frame = str(samples / "frames" / "test2.jpg")
-    res = run("detect", frame, "--camera", str(tmp_path / "camera.json"), "-o", str(tmp_path))
+    res = run_here("detect", frame, "--camera", str(tmp_path / "camera.json"), "-o", str(tmp_path))
     assert_one_line_error(res, "camera.json: no such file", "--camera auto wrote")
 
 
@@ -602,27 +608,27 @@ def test_serve_refuses_a_bad_or_busy_port(tmp_path):
     pytest.importorskip("fastapi")
     import socket
 
-    res = run("serve", str(tmp_path), "--port", "99999")
+    res = run_here("serve", str(tmp_path), "--port", "99999")
     assert_one_line_error(res, "--port 99999")
-    res = run("serve", str(tmp_path), "--max-upload-mb", "-1")
+    res = run_here("serve", str(tmp_path), "--max-upload-mb", "-1")
     assert_one_line_error(res, "--max-upload-mb -1")
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        res = run("serve", str(tmp_path), "--port", str(port))
+        res = run_here("serve", str(tmp_path), "--port", str(port))
     assert_one_line_error(res, f"127.0.0.1:{port}", "cannot listen")
 
 
 def test_synth_refuses_an_absurd_density_and_names_unknown_fields(tmp_path, frame):
-    res = run("synth", str(frame), "-o", str(tmp_path / "s"), "--param", "density=1e12")
+    res = run_here("synth", str(frame), "-o", str(tmp_path / "s"), "--param", "density=1e12")
     assert_one_line_error(res, "density")
-    res = run("synth", str(frame), "-o", str(tmp_path / "s"), "--param", "foo=1")
+    res = run_here("synth", str(frame), "-o", str(tmp_path / "s"), "--param", "foo=1")
     assert_one_line_error(res, "no field 'foo'", "density")
 
 
 def test_derain_refuses_a_tile_smaller_than_its_overlap(tmp_path, frame):
-    res = run("derain", str(frame), "-o", str(tmp_path / "d"), "--tile", "8")
+    res = run_here("derain", str(frame), "-o", str(tmp_path / "d"), "--tile", "8")
     assert_one_line_error(res, "--tile 8")
 
 
@@ -703,26 +709,28 @@ def test_eval_derain_reads_a_16_bit_pair_at_one_scale(tmp_path):
 def test_label_coordinates_must_be_finite_pixels(tmp_path, value):
     labels = tmp_path / "l.json"
     labels.write_text(f'{{"raw_file": "a.jpg", "lanes": [[{value}, 10]], "h_samples": [1, 2]}}\n')
-    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path))
+    res = run_here("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path))
     assert_one_line_error(res, "finite pixel numbers")
 
 
 def test_eval_lanes_names_a_missing_root(tmp_path):
     labels = tmp_path / "l.json"
     labels.write_text('{"raw_file": "a.jpg", "lanes": [[1, 10]], "h_samples": [1, 2]}\n')
-    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path / "nope"))
+    res = run_here("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path / "nope"))
     assert_one_line_error(res, "nope", "--root")
 
 
 def test_a_model_without_its_metadata_names_the_model(tmp_path, frame):
     (tmp_path / "m.onnx").write_bytes(b"")
-    res = run("derain", str(frame), "-o", str(tmp_path / "d"), "--model", str(tmp_path / "m.onnx"))
+    res = run_here(
+        "derain", str(frame), "-o", str(tmp_path / "d"), "--model", str(tmp_path / "m.onnx")
+    )
     assert_one_line_error(res, "m.onnx", "clearlane export")
 
 
 def test_batch_checks_its_options_once_before_starting(tmp_path, samples):
     pytest.importorskip("dask")
-    res = run(
+    res = run_here(
         "batch",
         str(samples / "udacity_clip.mp4"),
         "-o",
@@ -739,7 +747,7 @@ def test_batch_names_the_manifest_of_a_missing_clip(tmp_path):
     pytest.importorskip("dask")
     manifest = tmp_path / "clips.txt"
     manifest.write_text("missing.mp4\n")
-    res = run("batch", str(manifest), "-o", str(tmp_path / "b"), "--no-dashboard")
+    res = run_here("batch", str(manifest), "-o", str(tmp_path / "b"), "--no-dashboard")
     assert_one_line_error(res, "missing.mp4", "clips.txt")
 
 
@@ -825,9 +833,9 @@ def test_text_inputs_saved_as_utf_16_are_read_and_binary_ones_refused(tmp_path, 
     )
     assert res.returncode == 0, res.stderr
     image = samples / "frames" / sorted(p.name for p in (samples / "frames").iterdir())[0]
-    res = run("detect", str(image), "--camera", str(image), "-o", str(tmp_path / "o2"))
+    res = run_here("detect", str(image), "--camera", str(image), "-o", str(tmp_path / "o2"))
     assert_one_line_error(res, "not a text file")
-    res = run("eval", "lanes", "--gt", str(image), "--root", str(tmp_path))
+    res = run_here("eval", "lanes", "--gt", str(image), "--root", str(tmp_path))
     assert_one_line_error(res, "not a text file")
     assert not (tmp_path / "o2").exists()
 
@@ -843,7 +851,7 @@ def test_text_inputs_saved_as_utf_16_are_read_and_binary_ones_refused(tmp_path, 
 def test_an_empty_output_path_is_refused_not_read_as_the_working_folder(tmp_path, samples, args):
     clip, frame = samples / "udacity_clip.mp4", samples / "frames" / "test2.jpg"
     args = [a.format(clip=clip, frame=frame) for a in args]
-    res = run(*args, cwd=tmp_path)
+    res = run_here(*args, cwd=tmp_path)
     assert_one_line_error(res, "an empty path")
     assert not list(tmp_path.iterdir())  # nothing written where it ran
 
@@ -853,7 +861,7 @@ def test_an_empty_output_path_is_refused_not_read_as_the_working_folder(tmp_path
 )
 def test_a_model_that_would_be_ignored_is_refused(tmp_path, samples, derain, needle):
     clip = samples / "udacity_clip.mp4"
-    res = run(
+    res = run_here(
         "run", str(clip), "-o", str(tmp_path / "o"), "--derain", derain, "--model", "rrbc_fast"
     )
     assert_one_line_error(res, "--model rrbc_fast", needle)

@@ -11,7 +11,7 @@ import pytest
 
 from clearlane.errors import ClearlaneError
 from synthetic import render_camera_road
-from test_cli import assert_one_line_error, run
+from test_cli import assert_one_line_error, run, run_here
 
 
 def write_road_clip(path, n=40, **camera):
@@ -86,7 +86,7 @@ def test_a_profile_of_another_aspect_ratio_is_refused_with_the_hint_and_nothing_
     img = cv2.resize(render_camera_road(), (1436, 720))
     cv2.imwrite(str(tmp_path / "wide.png"), img)
     out = tmp_path / "o"
-    res = run("detect", str(tmp_path / "wide.png"), "-o", str(out), "--camera", "udacity")
+    res = run_here("detect", str(tmp_path / "wide.png"), "-o", str(out), "--camera", "udacity")
     assert_one_line_error(res, "another aspect ratio", "--camera auto")
     assert not out.exists()  # no folder, no .part file
 
@@ -134,7 +134,7 @@ def test_the_udacity_profile_on_the_p1_camera_is_called_implausible(shared_data,
 
 
 def test_focal_options_need_camera_auto(road_clip, tmp_path):
-    res = run(
+    res = run_here(
         "detect",
         str(road_clip),
         "-o",
@@ -150,7 +150,9 @@ def test_focal_options_need_camera_auto(road_clip, tmp_path):
 def test_focal_and_field_of_view_together_are_refused(road_clip, tmp_path):
     """Each fixes the focal length; the focal had won silently."""
     out = tmp_path / "o"
-    res = run("detect", str(road_clip), "-o", str(out), "--focal-px", "900", "--hfov-deg", "70")
+    res = run_here(
+        "detect", str(road_clip), "-o", str(out), "--focal-px", "900", "--hfov-deg", "70"
+    )
     assert_one_line_error(res, "--focal-px 900", "--hfov-deg 70", "give one")
     assert not out.exists()
 
@@ -160,7 +162,7 @@ def test_footage_without_road_lines_is_a_clear_error(tmp_path):
 
     cv2.imwrite(str(tmp_path / "wall.png"), np.full((360, 640, 3), 120, np.uint8))
     out = tmp_path / "o"
-    res = run("detect", str(tmp_path / "wall.png"), "-o", str(out))
+    res = run_here("detect", str(tmp_path / "wall.png"), "-o", str(out))
     assert_one_line_error(res, "cannot set up the view", "--camera")
     assert not out.exists()
 
@@ -250,7 +252,9 @@ def test_eval_lanes_with_camera_auto_sets_up_each_camera_of_a_mixed_label_file(t
     assert res.stderr.count("camera auto: vanishing point") == 2
     assert "lanes found 100 %" in res.stdout
     # one profile for both is refused, naming the other shape
-    res = run("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path), "--camera", "udacity")
+    res = run_here(
+        "eval", "lanes", "--gt", str(labels), "--root", str(tmp_path), "--camera", "udacity"
+    )
     assert_one_line_error(res, "does not match camera profile 'udacity'")
 
 
@@ -284,9 +288,9 @@ def test_eval_lanes_scores_what_it_finds_and_says_what_it_did_not(tmp_path):
     assert frame_path(root, "/clips/f2.png") == root / "clips" / "f2.png"
     # a --root one folder too deep, or too high, is named with the one to pass
     labels.write_text("".join(json.dumps(r) + "\n" for r in records))
-    res = run(*args, "--root", str(folder))
+    res = run_here(*args, "--root", str(folder))
     assert_one_line_error(res, "none of its 4 images", f"pass --root {root}")
-    res = run(*args, "--root", str(tmp_path))
+    res = run_here(*args, "--root", str(tmp_path))
     assert_one_line_error(res, "none of its 4 images", f"pass --root {root}")
 
 
@@ -427,7 +431,7 @@ def test_a_size_of_another_shape_whose_view_fails_gets_no_lanes_not_a_refusal(
 def test_focal_px_with_images_of_several_shapes_is_refused(tmp_path):
     folder = _road_folder(tmp_path / "f", [((640, 360), 3.0), ((800, 600), 6.0)])
     out = tmp_path / "o"
-    res = run("detect", str(folder), "-o", str(out), "--focal-px", "500")
+    res = run_here("detect", str(folder), "-o", str(out), "--focal-px", "500")
     assert_one_line_error(res, "--focal-px 500 with images of several shapes", "--hfov-deg")
     assert not out.exists()
 
@@ -480,7 +484,7 @@ def test_options_no_clip_could_run_with_are_refused_before_the_view_is_set_up(
     tmp_path, samples, args, needle
 ):
     out = tmp_path / "o"
-    res = run("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), *args)
+    res = run_here("detect", str(samples / "udacity_clip.mp4"), "-o", str(out), *args)
     assert_one_line_error(res, needle)
     assert "camera auto" not in res.stderr and not out.exists()
 
@@ -497,7 +501,9 @@ def test_new_road_points_keep_the_bonnet_the_set_up_saw(tmp_path):
     assert res.returncode == 0, res.stderr
     assert CameraProfile.load(out).hood_row_px == 668
     # new points with an image name and no frame: the .json is what was meant
-    res = run("view", str(cam), "--road-points", "204,719 583,460 700,460 1120,719", "-o", "n.png")
+    res = run_here(
+        "view", str(cam), "--road-points", "204,719 583,460 700,460 1120,719", "-o", "n.png"
+    )
     assert_one_line_error(res, "needs --frame", "write a .json")
 
 
@@ -586,7 +592,9 @@ def test_eval_lanes_reads_culane_labels_and_scores_the_f_measure(tmp_path):
     again = read_culane(listing, pred)  # the predictions, read as labels (images not needed)
     assert len(again) == 6 and sum(len(r["points"]) for r in again) >= 12
     assert_one_line_error(
-        run("eval", "lanes", "--gt", str(listing), "--root", str(root), "--save-pred", str(root)),
+        run_here(
+            "eval", "lanes", "--gt", str(listing), "--root", str(root), "--save-pred", str(root)
+        ),
         "would overwrite the labels",
     )
 
@@ -597,16 +605,16 @@ def test_eval_lanes_refuses_broken_culane_labels_in_one_line(tmp_path):
     clip = root / "driver_00_30frame" / "0001.MP4"
     args = ["eval", "lanes", "--gt", str(listing), "--root", str(root)]
     (clip / "00001.lines.txt").write_text("10 20 30\n")  # an x without its y
-    assert_one_line_error(run(*args), "00001.lines.txt: line 1 is not 'x y x y ...'")
+    assert_one_line_error(run_here(*args), "00001.lines.txt: line 1 is not 'x y x y ...'")
     (clip / "00001.lines.txt").unlink()
-    assert_one_line_error(run(*args), "00001.lines.txt: no such label file")
+    assert_one_line_error(run_here(*args), "00001.lines.txt: no such label file")
     (tmp_path / "empty").mkdir()
     assert_one_line_error(
-        run("eval", "lanes", "--gt", str(tmp_path / "empty"), "--root", str(tmp_path)),
+        run_here("eval", "lanes", "--gt", str(tmp_path / "empty"), "--root", str(tmp_path)),
         "no image with a .lines.txt beside it",
     )
     listing.write_text("\n")
-    assert_one_line_error(run(*args), "lists no images")
+    assert_one_line_error(run_here(*args), "lists no images")
 
 
 def test_culane_labels_are_found_and_kept_however_the_paths_are_spelled(tmp_path, monkeypatch):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from clearlane.derain.infer import bundled_models
-from test_cli import assert_one_line_error, run
+from test_cli import assert_one_line_error, run, run_here
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -79,13 +79,15 @@ def test_derain_video(samples, tmp_path):
 
 def test_derain_bad_model_and_input(tmp_path, samples):
     assert_one_line_error(
-        run("derain", str(samples / "frames"), "-o", str(tmp_path / "o"), "--model", "rrbc_nope"),
+        run_here(
+            "derain", str(samples / "frames"), "-o", str(tmp_path / "o"), "--model", "rrbc_nope"
+        ),
         "unknown model",
         "rrbc_fast",
     )
     (tmp_path / "x.png").write_bytes(b"nope")
     assert_one_line_error(
-        run("derain", str(tmp_path / "x.png"), "-o", str(tmp_path / "o")), "x.png"
+        run_here("derain", str(tmp_path / "x.png"), "-o", str(tmp_path / "o")), "x.png"
     )
 
 
@@ -246,7 +248,7 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
 def test_train_refuses_bad_options_and_leaves_no_folder(tmp_path, samples, args, needle):
     pytest.importorskip("torch")
     out = tmp_path / "r"
-    res = run("train", "--data", str(samples / "frames"), "-o", str(out), *args)
+    res = run_here("train", "--data", str(samples / "frames"), "-o", str(out), *args)
     assert_one_line_error(res, needle)
     assert not out.exists()
 
@@ -258,7 +260,7 @@ def test_train_refuses_an_empty_or_unreadable_background_folder(tmp_path):
     (tmp_path / "bad" / "a.jpg").write_bytes(b"junk")
     for folder, needle in (("empty", "no images"), ("bad", "a.jpg")):
         out = tmp_path / f"r_{folder}"
-        res = run("train", "--data", str(tmp_path / folder), "-o", str(out))
+        res = run_here("train", "--data", str(tmp_path / folder), "-o", str(out))
         assert_one_line_error(res, needle)
         assert not out.exists()
 
@@ -266,7 +268,8 @@ def test_train_refuses_an_empty_or_unreadable_background_folder(tmp_path):
 def test_train_refuses_missing_data(tmp_path):
     pytest.importorskip("torch")
     assert_one_line_error(
-        run("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "r")), "no such file"
+        run_here("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "r")),
+        "no such file",
     )
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from clearlane.errors import ClearlaneError
-from test_cli import assert_one_line_error, run
+from test_cli import assert_one_line_error, run, run_here
 
 
 def test_synth_folder_is_reproducible_and_records_parameters(samples, tmp_path):
@@ -60,13 +60,15 @@ def test_synth_video(rainy_clip_dir):
     ],
 )
 def test_synth_refuses_bad_parameters(samples, tmp_path, args, needles):
-    res = run("synth", str(samples / "frames"), "-o", str(tmp_path / "o"), *args)
+    res = run_here("synth", str(samples / "frames"), "-o", str(tmp_path / "o"), *args)
     assert_one_line_error(res, *needles)
 
 
 def test_synth_unreadable_input(tmp_path):
     (tmp_path / "x.jpg").write_bytes(b"nope")
-    assert_one_line_error(run("synth", str(tmp_path / "x.jpg"), "-o", str(tmp_path / "o")), "x.jpg")
+    assert_one_line_error(
+        run_here("synth", str(tmp_path / "x.jpg"), "-o", str(tmp_path / "o")), "x.jpg"
+    )
 
 
 @pytest.fixture
@@ -114,7 +116,9 @@ def test_eval_derain_writes_table_csv_json_and_plot(pairs, tmp_path):
 def test_eval_derain_strict_refuses_size_mismatch(pairs):
     pred, gt = pairs
     assert_one_line_error(
-        run("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"), "9.png", "differs"
+        run_here("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"),
+        "9.png",
+        "differs",
     )
 
 
@@ -125,7 +129,7 @@ def test_eval_derain_strict_refuses_an_unpaired_image_and_scores_one_pair_of_fil
     assert res.returncode == 0 and "(3 pairs, 2 skipped)" in res.stdout
     assert "0 px cropped at each border" in res.stdout  # the protocol is stated
     assert_one_line_error(
-        run("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"),
+        run_here("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"),
         "2 images have no partner",
     )
     one = run("eval", "derain", "--pred", str(pred / "0.png"), "--gt", str(gt / "0.png"))
@@ -163,7 +167,7 @@ def test_eval_derain_trims_a_pair_a_few_pixels_apart_to_its_common_region(tmp_pa
     cv2.imwrite(str(tmp_path / "g" / "a.png"), clean)
     cv2.imwrite(str(tmp_path / "p" / "a.png"), clean[:32, :40])
     assert_one_line_error(
-        run("eval", "derain", "--pred", str(tmp_path / "p"), "--gt", str(tmp_path / "g")),
+        run_here("eval", "derain", "--pred", str(tmp_path / "p"), "--gt", str(tmp_path / "g")),
         "--trim 3 scores it",
     )
     res = evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=3)
@@ -176,7 +180,7 @@ def test_eval_derain_trims_a_pair_a_few_pixels_apart_to_its_common_region(tmp_pa
     with pytest.raises(ClearlaneError, match="--trim 3"):  # 3 px apart: not within 2
         evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=2)
     assert_one_line_error(
-        run(
+        run_here(
             "eval",
             "derain",
             "--pred",
@@ -194,7 +198,7 @@ def test_eval_derain_empty_folder(tmp_path):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     assert_one_line_error(
-        run("eval", "derain", "--pred", str(tmp_path / "a"), "--gt", str(tmp_path / "b")),
+        run_here("eval", "derain", "--pred", str(tmp_path / "a"), "--gt", str(tmp_path / "b")),
         "holds no images",
     )
 
@@ -322,7 +326,7 @@ def test_synth_param_overrides_a_looks_field(samples, tmp_path):
     ],
 )
 def test_synth_refuses_bad_looks(samples, tmp_path, args, needles):
-    res = run("synth", str(samples / "frames"), "-o", str(tmp_path / "o"), *args)
+    res = run_here("synth", str(samples / "frames"), "-o", str(tmp_path / "o"), *args)
     assert_one_line_error(res, *needles)
 
 

@@ -14,7 +14,7 @@ import av
 import numpy as np
 import pytest
 
-from test_cli import assert_one_line_error, run
+from test_cli import assert_one_line_error, run, run_here
 
 
 def write_video(path, sizes, *, fmt="mp4", options=None, seed=0):
@@ -174,7 +174,7 @@ def test_video_with_no_frames_is_refused(tmp_path):
     s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
     c.start_encoding()
     c.close()
-    res = run("run", str(path), "-o", str(tmp_path / "o"))
+    res = run_here("run", str(path), "-o", str(tmp_path / "o"))
     assert_one_line_error(res, "empty.mp4")
     assert not (tmp_path / "o" / "lanes.jsonl").exists()
 
@@ -187,7 +187,7 @@ def test_corrupt_tail_keeps_what_was_processed_and_names_the_frame(tmp_path):
     path.write_bytes(bytes(data))
     out = tmp_path / "o"
     # noise frames have no road to set a view up from: a profile, as a user would give
-    res = run("run", str(path), "-o", str(out), "--derain", "none", "--camera", "udacity")
+    res = run_here("run", str(path), "-o", str(out), "--derain", "none", "--camera", "udacity")
     assert_one_line_error(res, "clip.mp4", "failed to decode", "frame")
     records = read_jsonl(out / "lanes.jsonl")
     assert 10 < len(records) < 30
@@ -260,7 +260,7 @@ def test_eval_lanes_with_rain_and_deraining(shared_data, tmp_path):
 
 def test_eval_lanes_unknown_rain_preset(shared_data, tmp_path):
     root = shared_data / "tusimple" / "sample512"
-    res = run(
+    res = run_here(
         "eval",
         "lanes",
         "--gt",
@@ -272,8 +272,8 @@ def test_eval_lanes_unknown_rain_preset(shared_data, tmp_path):
     )
     assert_one_line_error(res, "drizzle")
     common = ["eval", "lanes", "--gt", str(root / "label_data.json"), "--root", str(root)]
-    assert_one_line_error(run(*common, "--look", "texture"), "--rain PRESET")
-    assert_one_line_error(run(*common, "--rain", "heavy", "--look", "hail"), "hail")
+    assert_one_line_error(run_here(*common, "--look", "texture"), "--rain PRESET")
+    assert_one_line_error(run_here(*common, "--rain", "heavy", "--look", "hail"), "hail")
 
 
 def test_a_clip_of_variable_frame_rate_keeps_its_timing(tmp_path):

@@ -10,7 +10,7 @@ import threading
 import av
 import pytest
 
-from test_cli import assert_one_line_error, run
+from test_cli import assert_one_line_error, run, run_here
 
 
 def faststart_copy(src, dst):
@@ -125,14 +125,14 @@ def test_a_file_url_is_the_local_file_it_names(tmp_path, samples):
     res = run("detect", url, "-o", str(tmp_path / "o"), "--no-video", "--camera", "udacity")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "o" / "lanes.jsonl").is_file()
-    res = run("detect", "file://far/x.mp4", "-o", str(tmp_path / "p"))
+    res = run_here("detect", "file://far/x.mp4", "-o", str(tmp_path / "p"))
     assert_one_line_error(res, "a file on another host (far)")
 
 
 def test_a_url_that_is_not_there_is_a_one_line_error(server, tmp_path):
     out = tmp_path / "o"
     url = server.replace("http://", "http://viewer:s3cret@") + "/missing.mp4"
-    res = run("detect", url, "-o", str(out))
+    res = run_here("detect", url, "-o", str(out))
     assert_one_line_error(res, "viewer:***@", "missing.mp4", "cannot open the stream")
     assert "s3cret" not in res.stderr
     assert not out.exists()
