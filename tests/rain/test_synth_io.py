@@ -34,6 +34,12 @@ def test_a_tree_is_copied_with_rain_at_the_same_paths_and_formats(tmp_path):
     for name in names[:3]:
         rainy, clean = read_image(out / name), read_image(src / name)
         assert rainy.shape == clean.shape and np.abs(rainy.astype(int) - clean).mean() > 1
+    # with the layers, an image of each format under one stem keeps its own
+    write_image(src / "0313-2" / "5" / "10.jpg", road(9))
+    layers = tmp_path / "layers"
+    synthesize_path(src, layers, recursive=True, save_layers=True)
+    made = {p.name for p in (layers / "0313-2" / "5").iterdir()}
+    assert {"10_rain.jpg", "10_rain.png", "10_clean.jpg", "10_clean.png"} <= made
 
 
 def test_a_tree_refuses_an_output_inside_it_and_an_empty_tree(tmp_path):

@@ -113,7 +113,8 @@ def synthesize_path(
                 if save_layers:
                     write_image(out / f"{name}_clean{ext}", s.clean)
                     layer = np.clip(np.abs(s.rain) * 255 * 2, 0, 255).astype(np.uint8)
-                    write_image(out / f"{name}_rain.png", layer)
+                    # in a tree, a.jpg's and a.png's layers keep apart by their formats
+                    write_image(out / f"{name}_rain{ext if recursive else '.png'}", layer)
                 entry = {"name": frame.name, "seed": seed + k}
                 if look == "mix":
                     entry["looks"] = [look_to_dict(lk) for lk in s.params]
