@@ -131,16 +131,14 @@ def test_train_then_export_then_derain(tmp_path, samples):
 
 
 def cli(*args: str):
-    """The command line in this process: seven runs of it here each paid 3 s to import
-    PyTorch as subprocesses. ``test_train_then_export_then_derain`` runs it as users do."""
+    """:func:`~test_cli.run_here` with PyTorch's thread count put back (train sets it): seven
+    subprocesses here each paid 3 s to import PyTorch. ``test_train_then_export_then_derain``
+    runs the CLI as users do."""
     import torch
-    from typer.testing import CliRunner
 
-    from clearlane.cli import app
-
-    threads = torch.get_num_threads()  # train sets them; the tests after keep theirs
+    threads = torch.get_num_threads()
     try:
-        return CliRunner().invoke(app, list(args), catch_exceptions=False)
+        return run_here(*args)
     finally:
         torch.set_num_threads(threads)
 
@@ -170,7 +168,7 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         "--exclude-look",
         "texture",
     )
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     assert cfg["exclude_looks"] == ["texture"] and cfg["init"].endswith("rrbc_fast.onnx")
     curve = (tmp_path / "r" / "curve.csv").read_text().splitlines()
@@ -189,11 +187,11 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         "--init",
         str(tmp_path / "r" / "best.pt"),
     )
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     narrow = (tmp_path / "r2" / "curve.csv").read_text().splitlines()
     narrow_val = float(dict(zip(narrow[0].split(","), narrow[1].split(",")))["val_psnr"])
     res = cli("export", str(tmp_path / "r2" / "best.pt"), "-o", str(tmp_path / "m.onnx"))
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     meta = json.loads((tmp_path / "m.json").read_text())
     shipped = json.loads(bundled_models()["rrbc_fast"].with_suffix(".json").read_text())
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
@@ -203,10 +201,10 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
     res = cli(
         "train", "--data", str(samples / "frames"), "-o", str(tmp_path / "r2"), *small, "--resume"
     )
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     assert json.loads((tmp_path / "r2" / "config.json").read_text())["init"].endswith("best.pt")
     res = cli("export", str(tmp_path / "r2" / "last.pt"), "-o", str(tmp_path / "m2.onnx"))
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     meta = json.loads((tmp_path / "m2.json").read_text())
     assert meta["warm_start"]["trained_steps"] == shipped["trained_steps"] + 2
     assert meta["trained_steps"] == shipped["trained_steps"] + 6
@@ -227,12 +225,12 @@ def test_train_warm_starts_from_an_exported_model_and_excludes_looks(tmp_path, s
         "--init",
         str(tmp_path / "r" / "best.pt"),
     )
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     curve = (tmp_path / "w" / "curve.csv").read_text().splitlines()
     row = dict(zip(curve[0].split(","), curve[1].split(",")))
     assert abs(float(row["val_psnr"]) - narrow_val) < 0.25
     res = cli("export", str(tmp_path / "w" / "last.pt"), "-o", str(tmp_path / "w.onnx"))
-    assert res.exit_code == 0, res.output
+    assert res.returncode == 0, res.stderr
     meta = json.loads((tmp_path / "w.json").read_text())
     assert meta["config"]["channels"] == 16
     assert meta["warm_start"]["widened_from_channels"] == 12

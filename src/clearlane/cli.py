@@ -755,8 +755,8 @@ def eval_lanes(
             check_writable(target, folder=option == "--save-pred" and pred_folder, option=option)
     if look != "streaks" and rain is None:
         raise ClearlaneError(f"--look {look}: give --rain PRESET too (e.g. --rain heavy)")
-    if rain is not None:
-        rain_transform(rain, look=look)  # an unknown look or preset fails before the set-up
+    # made before the set-up, so that an unknown look or preset fails before it
+    transform = rain_transform(rain, look=look, seed=seed) if rain is not None else None
     if camera is None:  # CULane's 1640x590 camera is not TuSimple's
         camera = "auto" if is_culane(gt) else "tusimple"
     options = _run_options(locals(), rain_every=1)
@@ -776,7 +776,7 @@ def eval_lanes(
         gt,
         root,
         pipe,
-        transform=rain_transform(rain, look=look, seed=seed) if rain else None,
+        transform=transform,
         progress=lambda it: tqdm(it, desc="frames", unit="frame", disable=None),
     )
     for f in res.per_frame:

@@ -317,6 +317,7 @@ class BirdsEyeMapper:
         self._k_inv = np.linalg.inv(self._k)
         self._dist = profile.calibration.dist_coeffs
         self._h_inv = self.view.inverse
+        self._to_norm = self._k_inv @ self._h_inv  # bird's-eye px -> normalised ideal
         self._fold_r2 = fold_radius2(self._dist)
         w, h = self.view.size_px
         # OpenCV's rectification map reads pixel (u, v) of the output from
@@ -330,7 +331,7 @@ class BirdsEyeMapper:
         if math.isfinite(self._fold_r2):
             # past the lens model's fold the maps read the frame again at a place that
             # shows something else, as bev_to_image would: there they read nothing
-            m = (self._k_inv @ self._h_inv).astype(np.float32)  # bird's-eye px -> normalised
+            m = self._to_norm.astype(np.float32)
             u = np.arange(w, dtype=np.float32)[None, :]
             v = np.arange(h, dtype=np.float32)[:, None]
             x, y, z = (m[i, 0] * u + (m[i, 1] * v + m[i, 2]) for i in range(3))
@@ -401,8 +402,7 @@ class BirdsEyeMapper:
         NaN where the point lies past the lens model's fold (:func:`fold_radius2`): the
         polynomial would put it back inside the frame, at a place that shows something else.
         """
-        und = apply_homography(self._h_inv, points)
-        norm = und @ self._k_inv[:2, :2].T + self._k_inv[:2, 2]
+        norm = apply_homography(self._to_norm, points)
         dist = distort_normalized(norm, self._dist)
         out = dist @ self._k[:2, :2].T + self._k[:2, 2]
         out[(norm**2).sum(axis=-1) >= self._fold_r2] = np.nan

@@ -159,7 +159,9 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
         else:
             short = _jsonl_short(info)
             if short:
-                out["summary"] = {**info.summary, "warnings": [*_warnings(info.summary), short]}
+                said = info.summary.get("warnings")
+                said = said if isinstance(said, list) else []
+                out["summary"] = {**info.summary, "warnings": [*said, short]}
         return out
 
     def _jsonl_short(info) -> str | None:
@@ -489,8 +491,3 @@ def serve(
     log(f"clearlane serve: {Path(root).resolve()} at http://{shown}:{port}/ (Ctrl-C stops)")
     # an open event stream (a page watching a job) must not hold the stop for the job
     uvicorn.run(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=3)
-
-
-def _warnings(summary: dict) -> list:
-    w = summary.get("warnings")
-    return list(w) if isinstance(w, list) else []
