@@ -27,6 +27,12 @@ look (``--models runs/X/model.onnx --auto-model runs/X/model.onnx``) that is the
 leave-one-look-out test of "rain we did not make". ``--quick`` keeps only the rainy, the
 first model at x0.7 and the auto conditions, 3 TuSimple seeds, and skips the real clip.
 
+``--night LIGHT,NOISE`` records every frame, clean and rainy, as a cheap camera does at
+night (``LIGHT`` of its light, ``NOISE`` grey levels of sensor noise, then JPEG at quality
+60), and adds a condition with the first model that hands the dark frame to the network
+as it is (``lift_dark=False``), beside the default that brightens it first
+(:func:`clearlane.derain.infer.exposure_gain`). The reference lanes stay the day's.
+
 ``--sets udacity`` scores our own frames alone: a validation for choosing between models
 that never reads an evaluation set. ``--udacity-scale 0.4`` resizes those frames first, so
 that small footage (the TuSimple sample is 0.4-scale) is judged on frames of ours too.
@@ -56,7 +62,7 @@ from clearlane.io.sources import iter_frames, read_image
 from clearlane.io.writers import write_image
 from clearlane.lanes.export import lanes_to_rows
 from clearlane.pipeline import LanePipeline
-from clearlane.rain.looks import LOOKS
+from clearlane.rain.looks import LOOKS, night_sensor
 from clearlane.rain.model import PRESETS, synthesize
 from common import parse_args
 
@@ -142,7 +148,20 @@ def conditions(models: list[str], quick: bool = False, auto_model=None):
     return out
 
 
-def score_set(labels, root, camera, presets, seeds, models, derainers, conds, look) -> dict:
+def at_night(light: float, noise: float):
+    """(image, index) -> the image as a cheap camera records it at night, seeded by index."""
+
+    def record(img: np.ndarray, i: int) -> np.ndarray:
+        dark = night_sensor(img, np.random.default_rng(7919 + i), light=light, noise=noise)
+        _, buf = cv2.imencode(".jpg", dark, [cv2.IMWRITE_JPEG_QUALITY, 60])
+        return cv2.imdecode(buf, cv2.IMREAD_COLOR)
+
+    return record
+
+
+def score_set(
+    labels, root, camera, presets, seeds, models, derainers, conds, look, record=None
+) -> dict:
     records = [json.loads(line) for line in Path(labels).read_text().splitlines() if line]
     clean_imgs = [read_image(Path(root) / r["raw_file"]) for r in records]
     n = len(records)
@@ -167,9 +186,9 @@ def score_set(labels, root, camera, presets, seeds, models, derainers, conds, lo
         }
 
     # every condition on the clean frames too: what deraining costs when it is dry
-    table["clean"] = {"none": evaluate({}, None)}
+    table["clean"] = {"none": evaluate({}, record)}
     for name, opts in conds[1:]:
-        table["clean"][name] = evaluate(opts, None)
+        table["clean"][name] = evaluate(opts, record)
     for preset in presets:
         row = {}
         for seed in seeds:
@@ -177,6 +196,8 @@ def score_set(labels, root, camera, presets, seeds, models, derainers, conds, lo
                 i: synthesize(img, preset, look=look, seed=seed + i).rainy
                 for i, img in enumerate(clean_imgs)
             }
+            if record is not None:
+                cache = {i: record(img, i) for i, img in cache.items()}
 
             def transform(img, i, cache=cache):
                 return cache[i]
@@ -301,6 +322,12 @@ def main() -> None:
             default=1.0,
             help="resize the Udacity frames by this first (0.4: small footage)",
         )
+        ap.add_argument(
+            "--night",
+            metavar="LIGHT,NOISE",
+            help="record every frame at night: this share of its light, this many grey "
+            "levels of noise, JPEG 60 (e.g. 0.15,4)",
+        )
 
     args = parse_args(__doc__, repeats=1, models=True, extra=extra)
     data = args.data
@@ -312,11 +339,21 @@ def main() -> None:
     seeds = [100 * k for k in range(3 if args.quick else 9)]
     levels = list(PRESETS) if args.look == "streaks" else list(LOOKS[args.look].PRESETS)
     conds = conditions(models, args.quick, args.auto_model)
+    record = None
+    if args.night:
+        light, noise = (float(v) for v in args.night.split(","))
+        record = at_night(light, noise)
+        first = models[0]
+        derainers[f"{first}@unlifted"] = Derainer(first, lift_dark=False)
+        conds.insert(
+            2, (f"{Path(first).stem} x{DEFAULT_SCALE} unlifted", {"derain": f"{first}@unlifted"})
+        )
     result: dict = {
         "models": models,
         "look": args.look,
         "auto_model": args.auto_model,
         "camera": args.camera,
+        "night": args.night,
     }
     result["udacity_scale"] = args.udacity_scale
     tu_root = data / "tusimple" / "sample512"
@@ -332,6 +369,7 @@ def main() -> None:
             derainers,
             conds,
             args.look,
+            record,
         )
 
     def udacity_set(root: Path):
@@ -346,7 +384,7 @@ def main() -> None:
             labels, camera = labelled(Path(tmp))
             print(name, file=sys.stderr)
             result[name] = score_set(
-                labels, tmp, camera, levels, seeds[:1], models, derainers, conds, args.look
+                labels, tmp, camera, levels, seeds[:1], models, derainers, conds, args.look, record
             )
     if not args.quick:
         print("real rain", file=sys.stderr)
@@ -376,6 +414,7 @@ def main() -> None:
         else (f"rain_lanes_{args.look}" + ("_quick" if args.quick else ""))
     ) + ("_camera_auto" if args.camera == "auto" else "")
     stem += "" if args.udacity_scale == 1.0 else f"_udacity_x{args.udacity_scale:g}"
+    stem += f"_night_{args.night.replace(',', '_')}" if args.night else ""
     stem += "" if sets == ["tusimple", "udacity"] else "_" + "_".join(sets) + "_only"
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2))
     plot(args.out / f"{stem}.png", {k: result[k] for k in sets})

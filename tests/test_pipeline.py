@@ -73,7 +73,7 @@ def test_small_native_footage_is_derained_at_the_reference_width(net, frame, mon
 
     widths = []
 
-    def rain_layer(img):
+    def rain_layer(img, gain=None):
         widths.append(img.shape[1])
         return np.zeros(img.shape, np.float32)
 
@@ -224,3 +224,20 @@ def test_a_frame_that_is_not_bgr8_is_a_clear_error():
     with pytest.raises(ClearlaneError, match=r"\(H, W, 3\) uint8 BGR, not uint8 \(720, 1280\)"):
         pipe.process(grey)
     assert pipe.process(cl.to_bgr8(grey)).frame_index == 0  # as the hint says
+
+
+def test_a_dark_frames_road_box_is_lifted_by_the_frames_gain_not_its_own(net, frame, monkeypatch):
+    # by day a road box is darker than its frame (asphalt): it must not be lifted then
+    from clearlane.derain.infer import exposure_gain
+
+    gains = []
+    real = net.rain_layer
+    monkeypatch.setattr(
+        net, "rain_layer", lambda img, gain=None: gains.append(gain) or real(img, gain=gain)
+    )
+    box = (0, 420, frame.shape[1], frame.shape[0])
+    assert exposure_gain(frame[420:]) > exposure_gain(frame) == 1.0
+    derain_box(net, frame, box)
+    night = np.round(frame * 0.1).astype(np.uint8)
+    derain_box(net, night, box, scale=0.5)
+    assert gains == [1.0, exposure_gain(night)] and gains[1] > 3

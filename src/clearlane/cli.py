@@ -1125,6 +1125,13 @@ def train(
         float,
         typer.Option(help="Share of crops shrunk 1.25-2.5x and enlarged back (small footage)."),
     ] = _TRAIN.soften,
+    night: Annotated[
+        float,
+        typer.Option(
+            help="Share of crops recorded at night (5-40 % light, sensor noise) and "
+            "brightened as the derainer brightens dark frames."
+        ),
+    ] = _TRAIN.night,
     init: Annotated[
         Path | None,
         typer.Option(
@@ -1175,6 +1182,7 @@ def train(
         dry=dry,
         camera_jitter=camera_jitter,
         soften=soften,
+        night=night,
         init=str(init) if init else "",
         seed=seed,
         draw_seed=draw_seed,

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from .camera.profile import CameraProfile
-from .derain.infer import DEFAULT_MODEL, HEAVY_RAIN_LEVELS, Derainer
+from .derain.infer import DEFAULT_MODEL, HEAVY_RAIN_LEVELS, Derainer, exposure_gain
 from .device import providers
 from .errors import ClearlaneError
 from .io.sources import Frame
@@ -111,18 +111,21 @@ def derain_box(
     With ``scale`` != 1 the network runs on the box resized by ``scale`` and the rain layer
     it removes (input - output, Eq. 9) is resized back and subtracted at full size. Below 1
     it saves time: the bird's-eye view samples the road coarser than the camera does. Above
-    1 it brings a downscaled frame back to the pixel scale the network was trained at.
+    1 it brings a downscaled frame back to the pixel scale the network was trained at. A
+    dark frame's box is brightened for the network by the whole frame's
+    :func:`~clearlane.derain.infer.exposure_gain`.
     """
     x0, y0, x1, y1 = box if box is not None else (0, 0, image.shape[1], image.shape[0])
     crop = np.ascontiguousarray(image[y0:y1, x0:x1])
     h, w = crop.shape[:2]
+    gain = exposure_gain(image) if derainer.lift_dark else 1.0
     if abs(scale - 1.0) < 1e-3:
-        rain = derainer.rain_layer(crop)
+        rain = derainer.rain_layer(crop, gain=gain)
     else:
         size = (max(8, round(w * scale)), max(8, round(h * scale)))
         down = cv2.INTER_AREA
         resized = cv2.resize(crop, size, interpolation=down if scale < 1 else cv2.INTER_LINEAR)
-        rain = derainer.rain_layer(resized)
+        rain = derainer.rain_layer(resized, gain=gain)
         rain = cv2.resize(rain, (w, h), interpolation=cv2.INTER_LINEAR if scale < 1 else down)
     # saturating, rounding uint8 result in one pass
     clean = cv2.addWeighted(crop, 1.0, rain, -255.0, 0.0, dtype=cv2.CV_8U)

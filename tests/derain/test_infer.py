@@ -313,3 +313,40 @@ def test_metadata_saved_as_utf_16_is_read_and_a_binary_one_refused(tmp_path):
     (tmp_path / "m.json").write_bytes(b"\x89PNG\r\n\x1a\n")
     with pytest.raises(ClearlaneError, match="not a text file"):
         Derainer(tmp_path / "m.onnx")
+
+
+def test_exposure_gain_lifts_dark_frames_only_and_is_capped(samples):
+    from clearlane.derain.infer import DARK_LEVEL, MAX_DARK_GAIN, exposure_gain
+
+    day = cv2.imread(str(samples / "frames" / "test5.jpg"))
+    assert exposure_gain(day) == 1.0
+    p90 = np.percentile(day[::4, ::4].mean(axis=2), 90) / 255
+    gains = [exposure_gain(np.round(day * k).astype(np.uint8)) for k in (0.5, 0.2, 0.1, 0.05)]
+    assert gains == sorted(gains) and gains[-1] <= MAX_DARK_GAIN
+    # below the dark level the lifted frame sits at it (until the cap)
+    assert gains[2] == pytest.approx(DARK_LEVEL / (0.1 * p90), rel=0.05)
+    assert exposure_gain(day.astype(np.float32) / 255) == 1.0  # float frames: 0..1
+    assert exposure_gain(np.zeros((8, 8, 3), np.uint8)) == MAX_DARK_GAIN
+
+
+def test_a_dark_frame_is_derained_brightened_and_a_day_frame_as_before(samples):
+    """Night rain is a tenth of its daylight contrast: shown at a daylight exposure the
+    network takes it out; shown as it is, it leaves most of it."""
+    from clearlane.metrics.image import psnr
+    from clearlane.rain.looks import apply_looks, look_preset
+
+    clean = cv2.resize(cv2.imread(str(samples / "frames" / "test2.jpg")), (480, 270))
+    f = clean.astype(np.float32) / 255
+    wet, _ = apply_looks(f, [look_preset("texture", "moderate")], np.random.default_rng(3))
+    lifted, raw = Derainer("rrbc_fast_s2"), Derainer("rrbc_fast_s2", lift_dark=False)
+    day = np.round(wet * 255).astype(np.uint8)
+    assert np.array_equal(lifted(day), raw(day))
+    assert np.array_equal(lifted.rain_layer(day), raw.rain_layer(day))
+    dark_clean, dark = (np.round(x * 0.12 * 255).astype(np.uint8) for x in (f, wet))
+    before = psnr(dark, dark_clean)
+    gain_lifted = psnr(lifted(dark), dark_clean) - before
+    gain_raw = psnr(raw(dark), dark_clean) - before
+    assert gain_lifted > gain_raw + 1.0, (gain_lifted, gain_raw)
+    # the lane pipeline's path takes out the same rain
+    back = np.clip(np.round(dark - 255 * lifted.rain_layer(dark)), 0, 255)
+    assert np.abs(back - lifted(dark).astype(float)).mean() < 0.6

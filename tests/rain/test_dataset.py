@@ -118,10 +118,38 @@ def test_soften_blurs_rainy_and_clean_alike_and_camera_changes_the_scene():
     assert any(not np.array_equal(cam[i]["clean"], plain[i]["clean"]) for i in range(12))
 
 
+def test_night_pairs_are_lifted_by_the_gain_the_derainer_gives_their_frame(frames):
+    from clearlane.derain.infer import exposure_gain, grey_p90
+    from clearlane.rain.dataset import at_night_lifted
+    from clearlane.rain.looks import LookMix
+
+    frame = frames[0]
+    f = frame.astype(np.float32) / 255
+    crop = f[420:516, 300:396]  # a road crop, darker than its frame
+    for light in (0.05, 0.1, 0.3):
+        dark_frame = np.round(frame * light).astype(np.uint8)
+        lifted, same = at_night_lifted(crop, crop, grey_p90(frame), light=light)
+        np.testing.assert_array_equal(lifted, same)
+        gain = lifted.mean() / (np.round(crop * light * 255) / 255).mean()
+        assert gain == pytest.approx(exposure_gain(dark_frame), rel=0.03)
+        np.testing.assert_array_equal(np.round(lifted * 255), lifted * 255)  # a camera's levels
+
+    day = RainPairs(frames, patch_px=96, length=8, looks=LookMix(), seed=4)
+    night = RainPairs(frames, patch_px=96, length=8, looks=LookMix(), night=1.0, seed=4)
+    for i in range(8):
+        d, n = day[i], night[i]
+        np.testing.assert_allclose(n["clean"] + n["rain"], n["rainy"], atol=1e-6)
+        assert not np.array_equal(n["clean"], d["clean"])
+        # night frames carry their sensor noise
+        smooth = cv2.GaussianBlur(n["clean"], (5, 5), 0)
+        day_smooth = cv2.GaussianBlur(d["clean"], (5, 5), 0)
+        assert np.abs(n["clean"] - smooth).mean() > np.abs(d["clean"] - day_smooth).mean()
+
+
 def test_shares_out_of_range_are_refused(frames):
     from clearlane.derain.config import TrainConfig
 
-    for name in ("dry", "camera_jitter", "soften"):
+    for name in ("dry", "camera_jitter", "soften", "night"):
         with pytest.raises(ClearlaneError, match=name):
             RainPairs(frames, patch_px=32, **{name: 1.5})
         with pytest.raises(ClearlaneError, match=f"--{name.replace('_', '-')}"):

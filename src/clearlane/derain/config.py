@@ -34,8 +34,9 @@ class TrainConfig:
             ``per_item_log``).
         mark_weight: extra loss weight on the clean crop's thin bright structures, lane
             paint among them (:func:`~clearlane.derain.model.marking_weight`); 0: off.
-        dry, camera_jitter, soften: shares of training items with no rain, with another camera's
-            processing, and shrunk and enlarged back (see ``RainPairs``). The validation
+        dry, camera_jitter, soften, night: shares of training items with no rain, with
+            another camera's processing, shrunk and enlarged back, and recorded at night and
+            brightened for the network (see ``RainPairs``). The validation
             keeps none of them, so runs with and without them validate on the same crops.
         init: warm start from these weights (a checkpoint ``.pt`` or an exported ``.onnx``
             of the same variant); empty for a fresh start.
@@ -70,6 +71,7 @@ class TrainConfig:
     dry: float = 0.0
     camera_jitter: float = 0.0
     soften: float = 0.0
+    night: float = 0.0
     init: str = ""
     max_frames: int = 2000
     seed: int = 0
@@ -101,7 +103,7 @@ class TrainConfig:
             raise ClearlaneError(f"--scale-min {self.scale_min}: give a factor in (0, 1]")
         if self.loss not in ("mse", "psnr"):
             raise ClearlaneError(f"--loss {self.loss}: use mse or psnr")
-        for name in ("dry", "camera_jitter", "soften", "downpour"):
+        for name in ("dry", "camera_jitter", "soften", "night", "downpour"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):
                 raise ClearlaneError(f"--{_flag(name)} {v}: give a share in 0..1")

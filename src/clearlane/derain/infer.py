@@ -41,6 +41,49 @@ HEAVY_RAIN_LEVELS = 10.0
 #: on a third of the crops, most of them worse for it), 20 28.01, 25-30 28.09 (it opens
 #: on 3-5 %), 40 28.07. So the pass is kept for the heaviest rain only.
 DERAIN_HEAVY_RAIN_LEVELS = 30.0
+#: A frame whose 90th percentile of grey is under this (0..1 of full scale) is brightened
+#: to it for the network, and the rain layer found there is scaled back
+#: (:func:`exposure_gain`). The networks trained on daylight: of our 959 training
+#: backgrounds, the darkest has its 90th percentile at 0.52 (1 % under 0.52, median 0.93).
+DARK_LEVEL = 0.5
+#: The most a dark frame is brightened: past it, sensor noise is all the network would see.
+MAX_DARK_GAIN = 12.0
+
+
+def exposure_gain(
+    image: np.ndarray,
+    *,
+    dark_level: float = DARK_LEVEL,
+    max_gain: float = MAX_DARK_GAIN,
+    stride: int = 4,
+) -> float:
+    """How much brighter a frame is shown to the derainer: 1 for any frame exposed as
+    our training backgrounds are, ``dark_level / p90`` (at most ``max_gain``) for a frame
+    darker than that, where p90 is the 90th percentile of its grey (the mean of its
+    channels, every 4th pixel) in units of full scale.
+
+    Night footage is why: its rain and paint are a tenth of their daylight contrast, and
+    a network trained on daylight leaves such rain in (or takes paint out).
+
+    Args:
+        image: see :func:`grey_p90`.
+        stride: every ``stride``-th pixel of each row and column is read.
+    """
+    return float(min(max_gain, max(1.0, dark_level / max(grey_p90(image, stride=stride), 1e-6))))
+
+
+def grey_p90(image: np.ndarray, *, stride: int = 4) -> float:
+    """The 90th percentile of an image's grey (the mean of its colour channels, every
+    ``stride``-th pixel), in units of full scale: (H, W) or (H, W, C) uint8 (full scale
+    255) or float in 0..1, colour channels first (an alpha channel after them is not read).
+    """
+    a = np.asarray(image)[::stride, ::stride]
+    full = 255.0 if a.dtype == np.uint8 else 1.0
+    if a.ndim == 3:  # the channels' sum, in integers where it can be (a tenth of the time)
+        a, full = a[..., :3].sum(axis=2, dtype=np.uint16 if full > 1 else np.float32), full * 3
+    flat = a.ravel()
+    k = int(0.9 * (flat.size - 1))
+    return float(np.partition(flat, k)[k]) / full if flat.size else 0.0
 
 
 def bundled_models() -> dict[str, Path]:
@@ -95,6 +138,8 @@ class Derainer:
             ``rrbc_fast_s2``, +0.28 / +0.37 dB on our validation's 96 / 128 px crops, where
             it was chosen; measured after, Rain12 +0.19 dB, Rain100H +0.10
             (docs/benchmarks.md).
+        lift_dark: a dark frame (night) is brightened for the network and its rain layer
+            scaled back (:func:`exposure_gain`); False hands every frame over as it is.
 
     Raises:
         ClearlaneError: missing or corrupt model or metadata.
@@ -110,10 +155,12 @@ class Derainer:
         device: str = "auto",
         heavy_rain_levels: float | None = None,
         flip_average: bool = False,
+        lift_dark: bool = True,
     ) -> None:
         from ..device import providers
 
         self.flip_average = bool(flip_average)
+        self.lift_dark = bool(lift_dark)
 
         if heavy_rain_levels is not None and not 0 <= heavy_rain_levels <= 255:
             raise ClearlaneError(f"heavy_rain_levels {heavy_rain_levels}: use 0..255 or None")
@@ -327,7 +374,7 @@ class Derainer:
         res = self._run(tile.transpose(2, 0, 1)[None].astype(np.float32))[0]
         return res.transpose(1, 2, 0)[m : m + y1 - y, m : m + x1 - x]
 
-    def rain_layer(self, image_bgr: np.ndarray) -> np.ndarray:
+    def rain_layer(self, image_bgr: np.ndarray, *, gain: float | None = None) -> np.ndarray:
         """The rain layer ``R = O - B`` (Eq. 6, 9) the model removes from an image.
 
         The lane pipeline's path: it resizes and subtracts the layer itself, so no
@@ -337,6 +384,10 @@ class Derainer:
 
         Args:
             image_bgr: (H, W, 3) uint8 BGR.
+            gain: how much brighter the network sees it (with ``lift_dark``); None: the
+                image's own :func:`exposure_gain`. A crop of a frame should pass the
+                frame's: a road box is darker than its frame by day (the shadow clip's by
+                up to 1.7x), and it is the frame's exposure that the training set bounds.
 
         Returns:
             (H, W, 3) float32 BGR in units of full scale (``image / 255 - derained / 255``).
@@ -344,6 +395,19 @@ class Derainer:
         a = np.asarray(image_bgr)
         if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
             raise ClearlaneError(f"rain_layer needs (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}")
+        if not self.lift_dark:
+            gain = 1.0
+        elif gain is None:
+            gain = exposure_gain(a)
+        if gain == 1.0:
+            return self._rain_layer(a)
+        # the layer of the brightened frame, in the frame's own units (bright lights that
+        # saturate there lose only what the network would take from them)
+        layer = self._rain_layer(cv2.convertScaleAbs(a, alpha=gain))
+        layer *= np.float32(1.0 / gain)
+        return layer
+
+    def _rain_layer(self, a: np.ndarray) -> np.ndarray:
         h, w = a.shape[:2]
         # each frame is asked on its own (no verdict carried between calls: the pipeline's
         # workers share a network, and a frame's result must not depend on their timing)
@@ -392,8 +456,17 @@ class Derainer:
             q = np.clip(np.round(y * scale), 0, scale).astype(a.dtype)
             return q.mean(axis=2).round().astype(a.dtype) if grey else q
 
+        gain = exposure_gain(to_float(a[::4, ::4]), stride=1) if self.lift_dark else 1.0
+
+        def derained(x: np.ndarray, run, inside=(slice(None), slice(None))) -> np.ndarray:
+            # ``run`` maps x to its derained ``inside`` (a padded tile's, or all of it)
+            if gain == 1.0:
+                return run(x)
+            lifted = np.minimum(x * np.float32(gain), np.float32(1.0))
+            return x[inside] - (lifted[inside] - run(lifted)) * np.float32(1.0 / gain)
+
         if h <= self.tile_px and w <= self.tile_px:
-            y = to_input_type(self.derain_float(to_float(a)))
+            y = to_input_type(derained(to_float(a), self.derain_float))
             if grey:
                 return y.reshape(a.shape)
             return y if a.shape[2] == 3 else np.concatenate([y, a[..., 3:]], axis=2)
@@ -401,7 +474,11 @@ class Derainer:
         # tile by tile from the input itself: a 20000x20000 image never exists in float
         for box, tile in self._tiles(a if a.ndim == 3 else a[..., None]):
             y0, y1, x0, x1 = box
-            res = to_input_type(self._run_tile(to_float(tile), box))
+            m = self.margin_px
+            inside = (slice(m, m + y1 - y0), slice(m, m + x1 - x0))
+            res = to_input_type(
+                derained(to_float(tile), lambda x, box=box: self._run_tile(x, box), inside)
+            )
             if grey:
                 out[y0:y1, x0:x1] = res.reshape(out[y0:y1, x0:x1].shape)
             else:

@@ -101,6 +101,7 @@ def training_pairs(config: TrainConfig, frames_train: list) -> tuple[RainPairs, 
         dry=config.dry,
         camera_jitter=config.camera_jitter,
         soften=config.soften,
+        night=config.night,
         seed=draws,
     )
     return pairs, np.random.default_rng(draws).permutation(len(pairs))

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from ..camera.calibration import IMAGE_SUFFIXES
+from ..derain.infer import grey_p90
 from ..errors import ClearlaneError
 from ..io.sources import VideoReader, is_video, read_image, visible_files
 from ..io.text import read_text
@@ -129,6 +130,12 @@ class RainPairs:
         soften: the share of finished pairs shrunk by 1.25-2.5x and enlarged back (rainy
             and clean alike): small footage that the pipeline enlarges before deraining
             (``DERAIN_REFERENCE_WIDTH_PX``) arrives soft, streaks included.
+        night: the share of finished pairs recorded at night and then brightened as the
+            derainer brightens a dark frame: 5-40 % of their light, 2-10 grey levels of
+            sensor noise (the same noise in both, so that the rain layer stays the rain),
+            rounded as a camera's frame, then multiplied by the gain
+            :func:`~clearlane.derain.infer.exposure_gain` gives the whole frame so darkened
+            (the pipeline lifts a road box by its frame's gain).
         seed: the base seed.
 
     ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
@@ -150,6 +157,7 @@ class RainPairs:
         dry: float = 0.0,
         camera_jitter: float = 0.0,
         soften: float = 0.0,
+        night: float = 0.0,
         seed: int = 0,
     ) -> None:
         if not frames:
@@ -171,10 +179,12 @@ class RainPairs:
             raise ClearlaneError(f"scale_min {scale_min}: use a value in 0.1..1")
         self.scale_min = scale_min
         self.looks = looks
-        for name, v in (("dry", dry), ("camera_jitter", camera_jitter), ("soften", soften)):
+        shares = {"dry": dry, "camera_jitter": camera_jitter, "soften": soften, "night": night}
+        for name, v in shares.items():
             if not 0.0 <= v <= 1.0:
                 raise ClearlaneError(f"{name} {v}: give a share in 0..1")
         self.dry, self.camera_jitter, self.soften = float(dry), float(camera_jitter), float(soften)
+        self.night = float(night)
         self.seed = seed
 
     def __len__(self) -> int:
@@ -238,7 +248,34 @@ class RainPairs:
         # uint8 like a camera's frame, and so that rain == rainy - clean exactly
         rainy = np.round(rainy * 255).astype(np.float32) / 255
         clean = np.round(clean * 255).astype(np.float32) / 255
+        if self.night > 0 and rng.random() < self.night:  # drawn last: earlier pairs stay
+            light = float(rng.uniform(0.05, 0.4))
+            sd = rng.uniform(2.0, 10.0) / 255
+            noise = rng.normal(0.0, sd, rainy.shape).astype(np.float32)
+            rainy, clean = at_night_lifted(rainy, clean, grey_p90(frame), light=light, noise=noise)
         return {"rainy": rainy, "clean": clean, "rain": rainy - clean, "params": params}
+
+
+def at_night_lifted(
+    rainy: np.ndarray,
+    clean: np.ndarray,
+    frame_p90: float,
+    *,
+    light: float,
+    noise: np.ndarray | float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A float pair (0..1, on the 1/255 grid) cropped from a frame whose grey has its 90th
+    percentile at ``frame_p90`` (:func:`~clearlane.derain.infer.grey_p90`), as a camera
+    records it at ``light`` of its light with ``noise`` (0..1 units, the same in both), then
+    brightened by the gain :class:`~clearlane.derain.infer.Derainer` gives that frame so
+    recorded; both stay on the 1/255 grid of the lifted frame's levels."""
+    from ..derain.infer import DARK_LEVEL, MAX_DARK_GAIN
+
+    rainy, clean = (np.clip(np.round((a * light + noise) * 255), 0, 255) for a in (rainy, clean))
+    gain = np.float32(min(MAX_DARK_GAIN, max(1.0, DARK_LEVEL / max(light * frame_p90, 1e-6))))
+    return tuple(
+        np.minimum(np.round(a * gain), 255).astype(np.float32) / 255 for a in (rainy, clean)
+    )
 
 
 def _soften(image: np.ndarray, factor: float) -> np.ndarray:

@@ -433,7 +433,11 @@ class RainFlicker:
                 from ..threads import thread_limit
 
                 threads = self.threads or min(SCORE_THREADS, thread_limit() or SCORE_THREADS)
-                self._derainer = Derainer(self.model, threads=threads, lazy=True, device="cpu")
+                # layers as the cue's lines were set on (session 22): a dark frame's
+                # lifted layer would carry its noise at daylight strength
+                self._derainer = Derainer(
+                    self.model, threads=threads, lazy=True, device="cpu", lift_dark=False
+                )
             if self._flow is None:
                 self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
             ra, ga = self._layer_and_grey(first)
