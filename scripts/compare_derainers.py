@@ -6,7 +6,8 @@ trained on crops of different sizes meet on one set (a model that sees further n
 larger crops to show it). Prints RGB PSNR per model and patch size, as the trainer's
 ``val_psnr`` (the mean of per-crop PSNR), then the same with the crops' clean frames as
 input (a network that leaves a dry frame alone scores high there), and writes them as
-JSON with ``-o``.
+JSON with ``-o``. ``--night`` records every crop at night first and lifts it as the
+derainer lifts a dark frame (``RainPairs(night=1)``; scored in the lifted frame's units).
 
     python scripts/compare_derainers.py --run runs/s2_more --patch 96 128 \\
         --models rrbc_fast rrbc_fast_s2 runs/s4/s4.onnx [--flip-average] [-o FILE.json]
@@ -52,6 +53,9 @@ def main() -> None:
         "that no model compared trained on them (runs of other seeds hold out others)",
     )
     ap.add_argument("--items", type=int, help="crops to draw (default: the run's val_items)")
+    ap.add_argument(
+        "--night", action="store_true", help="the same crops at night, lifted for the network"
+    )
     ap.add_argument("-o", "--output", type=Path)
     args = ap.parse_args()
     config = TrainConfig(**{**json.loads((args.run / "config.json").read_text())})
@@ -78,9 +82,15 @@ def main() -> None:
                 for m in args.models
             }
         )
-    out: dict = {"run": str(args.run), "held_out_frames": len(held_out), "psnr_db": {}}
+    out: dict = {
+        "run": str(args.run),
+        "held_out_frames": len(held_out),
+        "night": args.night,
+        "psnr_db": {},
+    }
     for patch in args.patch:
         pairs = validation_pairs(config, held_out, patch_px=patch)
+        pairs.night = 1.0 if args.night else 0.0  # drawn after the rest: the same crops
         # BGR crops as the trainer draws them; the networks take RGB
         items = [
             {k: pairs[i][k][..., ::-1].copy() for k in ("rainy", "clean")}

@@ -59,8 +59,7 @@ def exposure_gain(
 ) -> float:
     """How much brighter a frame is shown to the derainer: 1 for any frame exposed as
     our training backgrounds are, ``dark_level / p90`` (at most ``max_gain``) for a frame
-    darker than that, where p90 is the 90th percentile of its grey (the mean of its
-    channels, every 4th pixel) in units of full scale.
+    darker than that, where p90 is the 90th percentile of its grey (:func:`grey_p90`).
 
     Night footage is why: its rain and paint are a tenth of their daylight contrast, and
     a network trained on daylight leaves such rain in (or takes paint out).
