@@ -350,3 +350,26 @@ def test_a_dark_frame_is_derained_brightened_and_a_day_frame_as_before(samples):
     # the lane pipeline's path takes out the same rain
     back = np.clip(np.round(dark - 255 * lifted.rain_layer(dark)), 0, 255)
     assert np.abs(back - lifted(dark).astype(float)).mean() < 0.6
+
+
+@pytest.mark.parametrize("kind", ["tiles", "uint16", "grey"])
+def test_a_dark_frame_is_lifted_alike_in_tiles_at_16_bits_and_in_grey(samples, kind):
+    from clearlane.rain.model import synthesize
+
+    clean = cv2.resize(cv2.imread(str(samples / "frames" / "test5.jpg")), (410, 300))
+    dark = np.round(synthesize(clean, "heavy", seed=9).rainy * 0.1).astype(np.uint8)
+    whole = Derainer("rrbc_fast_s2")(dark).astype(float)
+    # what lifting changes (in grey levels of this dark frame): the bar for "alike"
+    unlifted = np.abs(whole - Derainer("rrbc_fast_s2", lift_dark=False)(dark)).mean()
+    assert unlifted > 0.1
+    if kind == "tiles":  # the frame's gain in every tile
+        got = Derainer("rrbc_fast_s2", tile_px=160)(dark).astype(float)
+        assert np.abs(got - whole).mean() < 0.6 * unlifted
+    elif kind == "uint16":
+        got = Derainer("rrbc_fast_s2")(dark.astype(np.uint16) * 257) / 257.0
+        assert np.abs(got - whole).mean() < 0.6 * unlifted
+    else:
+        g = cv2.cvtColor(dark, cv2.COLOR_BGR2GRAY)
+        lifted = Derainer("rrbc_fast_s2")(g).astype(float)
+        raw = Derainer("rrbc_fast_s2", lift_dark=False)(g).astype(float)
+        assert lifted.shape == g.shape and np.abs(lifted - raw).mean() > 0.5 * unlifted
