@@ -353,7 +353,8 @@ def test_a_dark_frame_is_derained_brightened_and_a_day_frame_as_before(samples):
 
 
 @pytest.mark.parametrize("kind", ["tiles", "uint16", "grey"])
-def test_a_dark_frame_is_lifted_alike_in_tiles_at_16_bits_and_in_grey(samples, kind):
+def test_a_dark_frame_is_lifted_alike_in_tiles_at_16_bits_and_in_grey(samples, kind, monkeypatch):
+    import clearlane.derain.infer as infer
     from clearlane.rain.model import synthesize
 
     clean = cv2.resize(cv2.imread(str(samples / "frames" / "test5.jpg")), (410, 300))
@@ -362,14 +363,25 @@ def test_a_dark_frame_is_lifted_alike_in_tiles_at_16_bits_and_in_grey(samples, k
     # what lifting changes (in grey levels of this dark frame): the bar for "alike"
     unlifted = np.abs(whole - Derainer("rrbc_fast_s2", lift_dark=False)(dark)).mean()
     assert unlifted > 0.1
-    if kind == "tiles":  # the frame's gain in every tile
+    if kind == "tiles":  # one gain, the frame's, for every tile
+        asked = []
+        real = infer.exposure_gain
+        monkeypatch.setattr(
+            infer, "exposure_gain", lambda a, **kw: asked.append(a.shape) or real(a, **kw)
+        )
         got = Derainer("rrbc_fast_s2", tile_px=160)(dark).astype(float)
+        assert asked == [dark.shape]
         assert np.abs(got - whole).mean() < 0.6 * unlifted
-    elif kind == "uint16":
-        got = Derainer("rrbc_fast_s2")(dark.astype(np.uint16) * 257) / 257.0
-        assert np.abs(got - whole).mean() < 0.6 * unlifted
-    else:
+    elif kind == "uint16":  # the same levels at 16 bits and in float: the same result
+        dark[0, 0] = 255  # so that the file's values show it uses all 16 bits (sensor_bits)
+        net = Derainer("rrbc_fast_s2")
+        got = net(dark.astype(np.uint16) * 257) / 257.0
+        as_float = net(dark.astype(np.float32) / 255) * 255  # neither rounded to 8 bits
+        assert np.abs(got - as_float).mean() < 0.02
+    else:  # grey is derained as three equal channels, lifted by the same gain
         g = cv2.cvtColor(dark, cv2.COLOR_BGR2GRAY)
-        lifted = Derainer("rrbc_fast_s2")(g).astype(float)
+        net = Derainer("rrbc_fast_s2")
+        as_bgr = net(cv2.cvtColor(g, cv2.COLOR_GRAY2BGR)).mean(axis=2).round()
+        np.testing.assert_array_equal(net(g), as_bgr)
         raw = Derainer("rrbc_fast_s2", lift_dark=False)(g).astype(float)
-        assert lifted.shape == g.shape and np.abs(lifted - raw).mean() > 0.5 * unlifted
+        assert np.abs(net(g) - raw).mean() > 0.5 * unlifted

@@ -119,20 +119,28 @@ def test_soften_blurs_rainy_and_clean_alike_and_camera_changes_the_scene():
 
 
 def test_night_pairs_are_lifted_by_the_gain_the_derainer_gives_their_frame(frames):
-    from clearlane.derain.infer import exposure_gain, grey_p90
-    from clearlane.rain.dataset import at_night_lifted
+    from clearlane.derain.infer import exposure_gain
+    from clearlane.rain.dataset import at_night_lifted, night_gain
     from clearlane.rain.looks import LookMix
 
     frame = frames[0]
-    f = frame.astype(np.float32) / 255
-    crop = f[420:516, 300:396]  # a road crop, darker than its frame
-    for light in (0.05, 0.1, 0.3):
-        dark_frame = np.round(frame * light).astype(np.uint8)
-        lifted, same = at_night_lifted(crop, crop, grey_p90(frame), light=light)
-        np.testing.assert_array_equal(lifted, same)
-        gain = lifted.mean() / (np.round(crop * light * 255) / 255).mean()
-        assert gain == pytest.approx(exposure_gain(dark_frame), rel=0.03)
-        np.testing.assert_array_equal(np.round(lifted * 255), lifted * 255)  # a camera's levels
+    rng = np.random.default_rng(1)
+    for light, levels in ((0.05, 0.0), (0.1, 0.0), (0.3, 0.0), (0.05, 10.0), (0.1, 6.0)):
+        # the frame recorded so, as a camera gives it to the derainer (rounded, clipped)
+        noisy = frame * light + rng.normal(0.0, levels, frame.shape)
+        dark = np.clip(np.round(noisy), 0, 255).astype(np.uint8)
+        got = night_gain(frame, light=light, noise_levels=levels, rng=rng)
+        assert got == pytest.approx(exposure_gain(dark), rel=0.03), (light, levels)
+    # at 5 % light, 10 levels of noise raise the 90th percentile: a lower gain
+    assert night_gain(frame, light=0.05, noise_levels=10.0, rng=rng) < 0.85 * night_gain(
+        frame, light=0.05, noise_levels=0.0, rng=rng
+    )
+    crop = frame[420:516, 300:396].astype(np.float32) / 255  # a road crop
+    lifted, same = at_night_lifted(crop, crop, light=0.1, noise_levels=5.0, gain=6.0, rng=rng)
+    np.testing.assert_array_equal(lifted, same)  # the same noise in both
+    np.testing.assert_array_equal(np.round(lifted * 255), lifted * 255)  # a camera's levels
+    quiet, _ = at_night_lifted(crop, crop, light=0.1, noise_levels=0.0, gain=6.0, rng=rng)
+    np.testing.assert_array_equal(quiet * 255, np.round(np.round(crop * 0.1 * 255) * 6.0))
 
     day = RainPairs(frames, patch_px=96, length=8, looks=LookMix(), seed=4)
     night = RainPairs(frames, patch_px=96, length=8, looks=LookMix(), night=1.0, seed=4)

@@ -44,7 +44,7 @@ DERAIN_HEAVY_RAIN_LEVELS = 30.0
 #: A frame whose 90th percentile of grey is under this (0..1 of full scale) is brightened
 #: to it for the network, and the rain layer found there is scaled back
 #: (:func:`exposure_gain`). The networks trained on daylight: of our 959 training
-#: backgrounds, the darkest has its 90th percentile at 0.52 (1 % under 0.52, median 0.93).
+#: backgrounds, 10 have their 90th percentile under 0.5 (the darkest 0.25, median 0.93).
 DARK_LEVEL = 0.5
 #: The most a dark frame is brightened: past it, sensor noise is all the network would see.
 MAX_DARK_GAIN = 12.0
@@ -56,6 +56,7 @@ def exposure_gain(
     dark_level: float = DARK_LEVEL,
     max_gain: float = MAX_DARK_GAIN,
     stride: int = 4,
+    full_scale: float | None = None,
 ) -> float:
     """How much brighter a frame is shown to the derainer: 1 for any frame exposed as
     our training backgrounds are, ``dark_level / p90`` (at most ``max_gain``) for a frame
@@ -65,24 +66,58 @@ def exposure_gain(
     a network trained on daylight leaves such rain in (or takes paint out).
 
     Args:
-        image: see :func:`grey_p90`.
-        stride: every ``stride``-th pixel of each row and column is read.
+        image, stride, full_scale: see :func:`grey_p90`.
     """
-    return float(min(max_gain, max(1.0, dark_level / max(grey_p90(image, stride=stride), 1e-6))))
+    p90 = grey_p90(image, stride=stride, full_scale=full_scale, at_least=dark_level)
+    return float(min(max_gain, max(1.0, dark_level / max(p90, 1e-6))))
 
 
-def grey_p90(image: np.ndarray, *, stride: int = 4) -> float:
+def grey_p90(
+    image: np.ndarray,
+    *,
+    stride: int = 4,
+    full_scale: float | None = None,
+    at_least: float | None = None,
+) -> float:
     """The 90th percentile of an image's grey (the mean of its colour channels, every
-    ``stride``-th pixel), in units of full scale: (H, W) or (H, W, C) uint8 (full scale
-    255) or float in 0..1, colour channels first (an alpha channel after them is not read).
+    ``stride``-th pixel of each row and column), in units of full scale.
+
+    Args:
+        image: (H, W) grey, (H, W, 1 or 2) grey (and alpha) or (H, W, 3 or 4) BGR (and
+            alpha); uint8, uint16 or float.
+        full_scale: white: by default 255 for uint8 and 1 for float; a uint16 image must
+            say it (a 12-bit sensor's 4095 or 65535; see
+            :func:`clearlane.io.sources.sensor_bits`).
+        at_least: where a tenth of the pixels read reach it, that is all that is asked:
+            it is returned without sorting (a bright frame costs a count, not a sort).
+
+    Raises:
+        ClearlaneError: a uint16 image without ``full_scale``, or another dtype.
     """
     a = np.asarray(image)[::stride, ::stride]
-    full = 255.0 if a.dtype == np.uint8 else 1.0
-    if a.ndim == 3:  # the channels' sum, in integers where it can be (a tenth of the time)
-        a, full = a[..., :3].sum(axis=2, dtype=np.uint16 if full > 1 else np.float32), full * 3
+    if full_scale is None:
+        if a.dtype.kind == "f":
+            full_scale = 1.0
+        elif a.dtype == np.uint8:
+            full_scale = 255.0
+        else:
+            raise ClearlaneError(f"grey_p90: give the full scale of a {a.dtype} image")
+    elif a.dtype.kind not in "uf":
+        raise ClearlaneError(f"grey_p90 reads uint8, uint16 or float images, not {a.dtype}")
+    full = float(full_scale)
+    if a.ndim == 3 and a.shape[2] >= 3:  # the channels' sum, added plane by plane: numpy's
+        # sum over the last axis of this strided view took 14x as long
+        kind = np.float32 if a.dtype.kind == "f" else np.uint32 if a.itemsize > 1 else np.uint16
+        a, full = a[..., 0].astype(kind) + a[..., 1] + a[..., 2], full * 3
+    elif a.ndim == 3:  # grey (and alpha): its first channel
+        a = a[..., 0]
     flat = a.ravel()
+    if not flat.size:
+        return 0.0
     k = int(0.9 * (flat.size - 1))
-    return float(np.partition(flat, k)[k]) / full if flat.size else 0.0
+    if at_least is not None and np.count_nonzero(flat >= at_least * full) >= flat.size - k:
+        return float(at_least)  # the k-th smallest is at least that
+    return float(np.partition(flat, k)[k]) / full
 
 
 def bundled_models() -> dict[str, Path]:
@@ -297,7 +332,8 @@ class Derainer:
         size, where long streaks fit its receptive field; when the rain layer it finds
         there averages more than ``heavy_rain_levels`` grey levels (heavy rain), that
         layer is taken out and the full-size pass runs on the rest, else the full-size
-        pass runs on the image as it is. It costs 1.25 passes."""
+        pass runs on the image as it is. It costs 1.25 passes. A dark image is taken as it
+        is: brightening it is the caller's (``__call__`` and :meth:`rain_layer` do)."""
         return self._derain_after(rgb, self._heavy_layer(rgb))
 
     def _derain_after(self, rgb: np.ndarray, coarse: np.ndarray | None) -> np.ndarray:
@@ -455,7 +491,8 @@ class Derainer:
             q = np.clip(np.round(y * scale), 0, scale).astype(a.dtype)
             return q.mean(axis=2).round().astype(a.dtype) if grey else q
 
-        gain = exposure_gain(to_float(a[::4, ::4]), stride=1) if self.lift_dark else 1.0
+        # from the input itself (a float copy of a huge image, even subsampled, is not)
+        gain = exposure_gain(a, full_scale=scale) if self.lift_dark else 1.0
 
         def derained(x: np.ndarray, run, inside=(slice(None), slice(None))) -> np.ndarray:
             # ``run`` maps x to its derained ``inside`` (a padded tile's, or all of it)

@@ -17,7 +17,6 @@ import cv2
 import numpy as np
 
 from ..camera.calibration import IMAGE_SUFFIXES
-from ..derain.infer import grey_p90
 from ..errors import ClearlaneError
 from ..io.sources import VideoReader, is_video, read_image, visible_files
 from ..io.text import read_text
@@ -134,8 +133,8 @@ class RainPairs:
             derainer brightens a dark frame: 5-40 % of their light, 2-10 grey levels of
             sensor noise (the same noise in both, so that the rain layer stays the rain),
             rounded as a camera's frame, then multiplied by the gain
-            :func:`~clearlane.derain.infer.exposure_gain` gives the whole frame so darkened
-            (the pipeline lifts a road box by its frame's gain).
+            :func:`~clearlane.derain.infer.exposure_gain` gives the whole frame so recorded
+            (the pipeline lifts a road box by its frame's gain; :func:`night_gain`).
         seed: the base seed.
 
     ``dataset[i]`` returns a dict of float32 (patch, patch, 3) arrays in 0..1, BGR:
@@ -249,33 +248,47 @@ class RainPairs:
         rainy = np.round(rainy * 255).astype(np.float32) / 255
         clean = np.round(clean * 255).astype(np.float32) / 255
         if self.night > 0 and rng.random() < self.night:  # drawn last: earlier pairs stay
-            light = float(rng.uniform(0.05, 0.4))
-            sd = rng.uniform(2.0, 10.0) / 255
-            noise = rng.normal(0.0, sd, rainy.shape).astype(np.float32)
-            rainy, clean = at_night_lifted(rainy, clean, grey_p90(frame), light=light, noise=noise)
+            light, levels = float(rng.uniform(0.05, 0.4)), float(rng.uniform(2.0, 10.0))
+            gain = night_gain(frame, light=light, noise_levels=levels, rng=rng)
+            rainy, clean = at_night_lifted(
+                rainy, clean, light=light, noise_levels=levels, gain=gain, rng=rng
+            )
         return {"rainy": rainy, "clean": clean, "rain": rainy - clean, "params": params}
+
+
+def night_gain(
+    frame: np.ndarray, *, light: float, noise_levels: float, rng: np.random.Generator
+) -> float:
+    """The gain :class:`~clearlane.derain.infer.Derainer` gives ``frame`` (uint8) recorded
+    at ``light`` of its light with ``noise_levels`` grey levels of Gaussian noise (noise
+    included: it raises a dark frame's 90th percentile), read as the derainer reads it,
+    every 4th pixel."""
+    from ..derain.infer import exposure_gain
+
+    sub = frame[::4, ::4].astype(np.float32) * np.float32(light)
+    if noise_levels > 0:
+        sub += rng.normal(0.0, noise_levels, sub.shape).astype(np.float32)
+    return exposure_gain(np.clip(np.round(sub), 0, 255).astype(np.uint8), stride=1)
 
 
 def at_night_lifted(
     rainy: np.ndarray,
     clean: np.ndarray,
-    frame_p90: float,
     *,
     light: float,
-    noise: np.ndarray | float = 0.0,
+    noise_levels: float,
+    gain: float,
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A float pair (0..1, on the 1/255 grid) cropped from a frame whose grey has its 90th
-    percentile at ``frame_p90`` (:func:`~clearlane.derain.infer.grey_p90`), as a camera
-    records it at ``light`` of its light with ``noise`` (0..1 units, the same in both), then
-    brightened by the gain :class:`~clearlane.derain.infer.Derainer` gives that frame so
-    recorded; both stay on the 1/255 grid of the lifted frame's levels."""
-    from ..derain.infer import DARK_LEVEL, MAX_DARK_GAIN
-
+    """A float pair (0..1, on the 1/255 grid) as a camera records it at ``light`` of its
+    light with ``noise_levels`` grey levels of Gaussian noise (the same noise in both),
+    then multiplied by ``gain`` (:func:`night_gain` of its frame); both stay on the 1/255
+    grid of the lifted frame's levels."""
+    sd = noise_levels / 255
+    noise = rng.normal(0.0, sd, rainy.shape).astype(np.float32) if sd > 0 else 0.0
     rainy, clean = (np.clip(np.round((a * light + noise) * 255), 0, 255) for a in (rainy, clean))
-    gain = np.float32(min(MAX_DARK_GAIN, max(1.0, DARK_LEVEL / max(light * frame_p90, 1e-6))))
-    return tuple(
-        np.minimum(np.round(a * gain), 255).astype(np.float32) / 255 for a in (rainy, clean)
-    )
+    g = np.float32(gain)
+    return tuple(np.minimum(np.round(a * g), 255).astype(np.float32) / 255 for a in (rainy, clean))
 
 
 def _soften(image: np.ndarray, factor: float) -> np.ndarray:
