@@ -822,11 +822,12 @@ def estimate_camera(
     # a still image's own edges (a street's kerbs and facades) agreed up to 6x better
     # turned a quarter (a reviewer's CamVid and nuScenes photographs): only footage of
     # several distinct frames is judged sideways
-    distinct = distinct_frames(frames)
+    greys = [cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr for fr in frames]
+    distinct = distinct_frames(greys)
     if (
         distinct >= MIN_DISTINCT_FRAMES
         and (turned is None or not looks_upside_down(vp_share, turned))
-        and not light_falls_down(frames)
+        and not light_falls_down(greys)
     ):
         quarters = quarter_shares(frames, vp_share, max_offset_px=ahead)
         for quarter, q in zip((90, 270), quarters or ()):

@@ -60,64 +60,40 @@ def exposure_gain(
 ) -> float:
     """How much brighter a frame is shown to the derainer: 1 for any frame exposed as
     our training backgrounds are, ``dark_level / p90`` (at most ``max_gain``) for a frame
-    darker than that, where p90 is the 90th percentile of its grey (:func:`grey_p90`).
+    darker than that, where p90 is the 90th percentile of its grey (the mean of its colour
+    channels, every ``stride``-th pixel of each row and column) in units of full scale:
+    :func:`clearlane.lanes.binarize.exposure_gain` asked of the whole frame's grey.
 
     Night footage is why: its rain and paint are a tenth of their daylight contrast, and
     a network trained on daylight leaves such rain in (or takes paint out).
-
-    Args:
-        image, stride, full_scale: see :func:`grey_p90`.
-    """
-    p90 = grey_p90(image, stride=stride, full_scale=full_scale, at_least=dark_level)
-    return float(min(max_gain, max(1.0, dark_level / max(p90, 1e-6))))
-
-
-def grey_p90(
-    image: np.ndarray,
-    *,
-    stride: int = 4,
-    full_scale: float | None = None,
-    at_least: float | None = None,
-) -> float:
-    """The 90th percentile of an image's grey (the mean of its colour channels, every
-    ``stride``-th pixel of each row and column), in units of full scale.
 
     Args:
         image: (H, W) grey, (H, W, 1 or 2) grey (and alpha) or (H, W, 3 or 4) BGR (and
             alpha); uint8, uint16 or float.
         full_scale: white: by default 255 for uint8 and 1 for float; a uint16 image must
             say it (a 12-bit sensor's 4095 or 65535; see
-            :func:`clearlane.io.sources.sensor_bits`).
-        at_least: where a tenth of the pixels read reach it, that is all that is asked:
-            it is returned without sorting (a bright frame costs a count, not a sort).
+            :func:`clearlane.io.sources.sensor_bits`). Other than uint8, the pixels read
+            are taken to 8 bits first.
 
     Raises:
         ClearlaneError: a uint16 image without ``full_scale``, or another dtype.
     """
-    a = np.asarray(image)[::stride, ::stride]
-    if full_scale is None:
-        if a.dtype.kind == "f":
-            full_scale = 1.0
-        elif a.dtype == np.uint8:
-            full_scale = 255.0
-        else:
-            raise ClearlaneError(f"grey_p90: give the full scale of a {a.dtype} image")
-    elif a.dtype.kind not in "uf":
-        raise ClearlaneError(f"grey_p90 reads uint8, uint16 or float images, not {a.dtype}")
-    full = float(full_scale)
-    if a.ndim == 3 and a.shape[2] >= 3:  # the channels' sum, added plane by plane: numpy's
-        # sum over the last axis of this strided view took 14x as long
-        kind = np.float32 if a.dtype.kind == "f" else np.uint32 if a.itemsize > 1 else np.uint16
-        a, full = a[..., 0].astype(kind) + a[..., 1] + a[..., 2], full * 3
-    elif a.ndim == 3:  # grey (and alpha): its first channel
-        a = a[..., 0]
-    flat = a.ravel()
-    if not flat.size:
-        return 0.0
-    k = int(0.9 * (flat.size - 1))
-    if at_least is not None and np.count_nonzero(flat >= at_least * full) >= flat.size - k:
-        return float(at_least)  # the k-th smallest is at least that
-    return float(np.partition(flat, k)[k]) / full
+    from ..lanes.binarize import exposure_gain as gain_to_reference
+
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        if a.dtype.kind not in "uf":
+            raise ClearlaneError(
+                f"exposure_gain reads uint8, uint16 or float images, not {a.dtype}"
+            )
+        if full_scale is None and a.dtype.kind != "f":
+            raise ClearlaneError(f"exposure_gain: give the full scale of a {a.dtype} image")
+        scale = 255.0 / (1.0 if full_scale is None else float(full_scale))
+        sub = np.nan_to_num(a[::stride, ::stride].astype(np.float32)) * np.float32(scale)
+        a, stride = np.clip(np.round(sub), 0, 255).astype(np.uint8), 1
+    return gain_to_reference(
+        a, reference=255 * dark_level, max_gain=max_gain, stride=stride, channel=None, percentile=90
+    )
 
 
 def bundled_models() -> dict[str, Path]:

@@ -76,7 +76,14 @@ def percentile_u8(channel: np.ndarray, q: float | tuple[float, ...]) -> int | tu
     """The ``q``-th percentile (0-100) of a uint8 image from its histogram (~20x cheaper
     than ``np.percentile``, which sorts); a tuple of ``q`` gives a tuple, from one
     histogram."""
-    hist = cv2.calcHist([channel], [0], None, [256], [0, 256]).ravel()
+    return _percentile_of_levels(channel, q, 256)
+
+
+def _percentile_of_levels(
+    plane: np.ndarray, q: float | tuple[float, ...], levels: int
+) -> int | tuple[int, ...]:
+    """:func:`percentile_u8` of a uint8 or uint16 plane whose values are under ``levels``."""
+    hist = cv2.calcHist([plane], [0], None, [levels], [0, levels]).ravel()
     cdf = np.cumsum(hist)
     qs = np.atleast_1d(np.asarray(q, float))
     out = tuple(int(v) for v in np.searchsorted(cdf, qs / 100.0 * cdf[-1]))
@@ -130,9 +137,11 @@ def exposure_gain(
     image_bgr: np.ndarray,
     box: tuple[int, int, int, int] | None = None,
     *,
-    reference: int = 128,
+    reference: float = 128,
     max_gain: float = 4.0,
     stride: int = 8,
+    channel: int | None = 2,
+    percentile: float = 99.0,
 ) -> float:
     """The gain that lifts a dim frame's road to daylight contrast, 1.0 for a lit one.
 
@@ -144,21 +153,37 @@ def exposure_gain(
     ``reference`` levels, at most ``max_gain`` times, so that the noise of a near-black
     frame is not stretched into markings.
 
+    The derainer asks the same of a whole frame's grey (``channel=None``, the mean of the
+    colour channels; ``percentile=90``; :func:`clearlane.derain.infer.exposure_gain`).
+
     Args:
-        image_bgr: (H, W, 3) uint8 frame.
+        image_bgr: (H, W, 3) uint8 frame; with ``channel=None`` also (H, W) grey or
+            (H, W, C) with grey (and alpha) or BGR (and alpha).
+        channel: the channel read (2: R), or None for the mean of the colour channels.
+        percentile: the percentile put at ``reference`` levels.
 
     Returns:
         The gain, in [1, ``max_gain``].
     """
     x0, y0, x1, y1 = box if box is not None else (0, 0, image_bgr.shape[1], image_bgr.shape[0])
-    red = np.ascontiguousarray(image_bgr[y0:y1:stride, x0:x1:stride, 2])
-    if red.size == 0 or max_gain <= 1:
+    sub = image_bgr[y0:y1:stride, x0:x1:stride]
+    channels = 1
+    if channel is not None:
+        plane = np.ascontiguousarray(sub[..., channel])
+    elif sub.ndim == 3 and sub.shape[2] >= 3:  # the channels' sum, added plane by plane
+        # (numpy's sum over the last axis of this strided view took 14x as long)
+        plane, channels = sub[..., 0].astype(np.uint16) + sub[..., 1] + sub[..., 2], 3
+    else:  # grey (and alpha): its first channel
+        plane = np.ascontiguousarray(sub[..., 0] if sub.ndim == 3 else sub)
+    if plane.size == 0 or max_gain <= 1:
         return 1.0
-    # by day 1 % of the road reaches the reference already: a count settles it, the
-    # histogram is read only for dim frames (this runs on every frame)
-    if cv2.countNonZero(cv2.compare(red, reference, cv2.CMP_GE)) >= 0.01 * red.size:
+    # by day the top share of the road reaches the reference already: a count settles it,
+    # the histogram is read only for dim frames (this runs on every frame)
+    top = channels * reference
+    if cv2.countNonZero(cv2.compare(plane, top, cv2.CMP_GE)) >= (1 - percentile / 100) * plane.size:
         return 1.0
-    return float(min(max_gain, max(1.0, reference / max(percentile_u8(red, 99.0), 1))))
+    p = _percentile_of_levels(plane, percentile, 255 * channels + 1) / channels
+    return float(min(max_gain, max(1.0, reference / max(p, 1))))
 
 
 def binarize(bev_bgr: np.ndarray, config: ThresholdConfig | None = None, **overrides) -> np.ndarray:
