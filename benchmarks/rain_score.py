@@ -112,24 +112,30 @@ def auto_fps(frames, repeats: int = 3) -> list[float]:
     return best
 
 
-def pair_calls(scorer, flicker: RainFlicker, pairs) -> dict:
+def pair_calls(scorer, flicker: RainFlicker, pairs, *, alone: bool = False) -> dict:
     """Share of frame pairs called rainy by the single-frame score, and by the gate's rule
     with the flicker (``RainGate.pair_score``: the larger of the two where the single
-    score is doubtful)."""
+    score is doubtful); with ``alone``, also by the flicker alone (a rule the gate does
+    not use: what a veto by the flicker would call)."""
     gate = RainGate(scorer, every=240, flicker=flicker)
-    single, both, asked = [], [], 0
+    single, both, by_flicker, asked = [], [], [], 0
     for a, b in pairs:
         p = scorer(a)
         asked += gate.doubtful(p)
         single.append(p >= scorer.threshold)
         both.append(gate.pair_score(a, b, p) >= scorer.threshold)
+        if alone:
+            by_flicker.append(flicker(a, b) >= scorer.threshold)
     n = max(1, len(pairs))
-    return {
+    out = {
         "pairs": len(pairs),
         "single_frame": float(np.mean(single)) if single else 0.0,
         "with_flicker": float(np.mean(both)) if both else 0.0,
         "flicker_asked": asked / n,
     }
+    if alone:
+        out["flicker_alone"] = float(np.mean(by_flicker)) if by_flicker else 0.0
+    return out
 
 
 def measure(data: Path, scorer: RainScorer) -> dict:
