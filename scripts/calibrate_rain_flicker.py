@@ -7,14 +7,17 @@ second frame of a pair is the first moved on as a driving camera moves it (a zoo
 looks (wet road, motion blur, low light) and each its own camera jitter (exposure,
 sharpening, noise, JPEG). A rainy pair adds one draw of the look mix to both frames, the
 same looks rendered with a fresh seed in each (a streak lives for one exposure), at
-5-100 % of its contrast (log-uniform). Prints and writes the percentiles of the rain
-layers' correlation and of the single-frame score's logit on dry pairs, and the share of
-pairs each rule calls rainy by how many grey levels the rain adds.
+5-100 % of its contrast (log-uniform). With ``--clips DIR``, pairs of consecutive frames
+of the dry clips there (every 5th frame and the next; our own footage, e.g. the Udacity
+clips) are dry pairs too, by day and at night (10 % light, 8 levels of fresh noise).
+Prints and writes the percentiles of the rain layers' correlation, of the structure of
+their change and of the single-frame score's logit on dry pairs, and the share of pairs
+each rule calls rainy by how many grey levels the rain adds.
 
-    python scripts/calibrate_rain_flicker.py [--data DIR] [--pairs 160] [-o FILE.json]
+    python scripts/calibrate_rain_flicker.py [--data DIR] [--clips DIR] [--pairs 160] [-o FILE.json]
 
-The shipped numbers: ``max_correlation`` 0.6 (about the 2nd percentile of dry pairs) and
-``min_logit`` -4 (about their median).
+The shipped numbers: ``max_correlation`` 0.6 (about the 2nd percentile of dry pairs when
+it was the only cue), ``min_structure`` 0.22 and ``min_logit`` -4 (about their median).
 """
 
 from __future__ import annotations
@@ -27,8 +30,9 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from clearlane.io.sources import iter_frames
 from clearlane.rain.dataset import load_clean_frames
-from clearlane.rain.looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter
+from clearlane.rain.looks import SCENE_LOOKS, LookMix, apply_looks, camera_jitter, night_sensor
 from clearlane.rain.score import RainFlicker, default_scorer
 
 LEVEL_BINS = ((0, 2), (2, 5), (5, 10), (10, 300))
@@ -55,6 +59,7 @@ def main() -> None:
         "--pairs", type=int, default=160, help="photographs drawn (one dry, one rainy pair each)"
     )
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--clips", type=Path, help="a folder of dry .mp4 clips of our own")
     ap.add_argument("-o", "--output", type=Path, help="write the figures as JSON here")
     args = ap.parse_args()
     frames = load_clean_frames([args.data], max_frames=5000)
@@ -75,7 +80,7 @@ def main() -> None:
         d0 = apply_looks(f0, looks, np.random.default_rng(k))[0] if looks else f0
         d1 = apply_looks(f1, looks, np.random.default_rng(k))[0] if looks else f1
         a, b = camera_jitter(u8(d0), rng), camera_jitter(u8(d1), rng)
-        dry.append({"corr": flicker.correlation(a, b), "logit": scorer.logit(a)})
+        dry.append(cued(flicker, scorer, a, b))
         rain = mix.draw(rng)
         fade = float(np.exp(rng.uniform(np.log(0.05), 0)))
         w0, b0 = apply_looks(f0, rain, np.random.default_rng(1000 + k))
@@ -83,42 +88,71 @@ def main() -> None:
         r0, r1 = u8(b0 + fade * (w0 - b0)), u8(b1 + fade * (w1 - b1))
         levels = float(np.abs(r0.astype(np.float32) - u8(b0)).mean())
         a, b = camera_jitter(r0, rng), camera_jitter(r1, rng)
-        rainy.append(
-            {"corr": flicker.correlation(a, b), "logit": scorer.logit(a), "levels": levels}
-        )
-    corr = np.array([d["corr"] for d in dry])
-    logit = np.array([d["logit"] for d in dry])
-    out = {
-        "pairs": len(dry),
-        "dry_correlation_percentiles": {
-            str(q): float(np.percentile(corr, q)) for q in (1, 2, 5, 10, 25, 50)
-        },
-        "dry_logit_percentiles": {str(q): float(np.percentile(logit, q)) for q in (50, 90, 99)},
-        "rules": {},
+        rainy.append({**cued(flicker, scorer, a, b), "levels": levels})
+    clip_dry = {"day": [], "night": []}
+    for clip in sorted(args.clips.rglob("*.mp4")) if args.clips else ():
+        frames_c = [f.image for f in iter_frames(clip)]
+        for i in tqdm(range(0, len(frames_c) - 1, 5), desc=clip.name, unit="pair"):
+            a, b = frames_c[i], frames_c[i + 1]
+            clip_dry["day"].append(cued(flicker, scorer, a, b))
+            if i % 10 == 0:
+                a, b = (night_sensor(x, rng, light=0.1, noise=8.0) for x in (a, b))
+                clip_dry["night"].append(cued(flicker, scorer, a, b))
+    out = {"pairs": len(dry), "clip_pairs": {k: len(v) for k, v in clip_dry.items()}, "rules": {}}
+    for cue, qs in (("corr", (1, 2, 5, 10, 25, 50)), ("structure", (50, 90, 98, 99, 100))):
+        out[f"dry_{cue}_percentiles"] = {
+            str(q): float(np.percentile([d[cue] for d in dry], q)) for q in qs
+        }
+    out["dry_logit_percentiles"] = {
+        str(q): float(np.percentile([d["logit"] for d in dry], q)) for q in (50, 90, 99)
     }
 
-    def rule(d: dict, max_corr: float | None, min_logit: float) -> bool:
+    def rule(d: dict, max_corr: float | None, min_logit: float, min_structure: float) -> bool:
         if d["logit"] > 0:
             return True
-        return max_corr is not None and d["logit"] >= min_logit and d["corr"] < max_corr
+        if max_corr is None or d["logit"] < min_logit:
+            return False
+        return d["corr"] < max_corr and d["structure"] >= min_structure
 
-    for max_corr, min_logit in ((None, 0.0), (0.55, -4.0), (0.6, -4.0), (0.65, -4.0), (0.6, -5.0)):
-        name = "single frame" if max_corr is None else f"flicker < {max_corr}, logit >= {min_logit}"
+    rules = [(None, 0.0, 0.0)] + [
+        (c, -4.0, m) for c in (0.6, 0.65, 0.7, 0.75) for m in (0.0, 0.22, 0.25)
+    ]
+    for max_corr, min_logit, min_structure in rules:
+        name = (
+            "single frame"
+            if max_corr is None
+            else f"flicker < {max_corr}, structure >= {min_structure}, logit >= {min_logit}"
+        )
         by_level = {}
         for lo, hi in LEVEL_BINS:
-            s = [rule(d, max_corr, min_logit) for d in rainy if lo <= d["levels"] < hi]
+            s = [
+                rule(d, max_corr, min_logit, min_structure) for d in rainy if lo <= d["levels"] < hi
+            ]
             by_level[f"{lo}-{hi} levels"] = {
                 "pairs": len(s),
                 "called_rainy": float(np.mean(s)) if s else None,
             }
+        calls = {
+            "dry_called_rainy": dry,
+            **{f"dry_clips_{k}_called_rainy": v for k, v in clip_dry.items()},
+        }
         out["rules"][name] = {
-            "dry_called_rainy": float(np.mean([rule(d, max_corr, min_logit) for d in dry])),
+            **{
+                k: float(np.mean([rule(d, max_corr, min_logit, min_structure) for d in v]))
+                for k, v in calls.items()
+                if v
+            },
             "rainy_by_added_levels": by_level,
         }
     print(json.dumps(out, indent=2))
     if args.output:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(json.dumps(out, indent=2) + "\n")
+
+
+def cued(flicker: RainFlicker, scorer, a: np.ndarray, b: np.ndarray) -> dict:
+    corr, structure = flicker.cues(a, b)
+    return {"corr": corr, "structure": structure, "logit": scorer.logit(a)}
 
 
 if __name__ == "__main__":

@@ -403,8 +403,7 @@ class RainFlicker:
         one size), the second warped onto the first: near 1 for a dry scene, low in rain.
         A frame under ``MIN_ROWS`` rows at the working width (a strip, not a view) gives
         1.0: no evidence of rain."""
-        pair = self._layers(first, second)
-        return 1.0 if pair is None else _correlation(*pair)
+        return self.cues(first, second)[0]
 
     def structure(self, first: np.ndarray, second: np.ndarray) -> float:
         """Share of the variance of what changed between the two rain layers (the first's
@@ -416,8 +415,22 @@ class RainFlicker:
         half and full contrast, medians 0.25-0.28); dry pairs 0.11-0.24, and those whose
         layers do not correlate (a night camera's noise, raw or through H.264) 0.11-0.21.
         0.0 where :meth:`correlation` gives 1.0."""
+        return self.cues(first, second)[1]
+
+    def cues(self, first: np.ndarray, second: np.ndarray) -> tuple[float, float]:
+        """(:meth:`correlation`, :meth:`structure`) of a pair from one pass of the network
+        over each frame: (1.0, 0.0) where there is no evidence."""
         pair = self._layers(first, second)
-        return 0.0 if pair is None else _low_share(pair[0] - pair[1], self.STRUCTURE_SIGMA_PX)
+        if pair is None:
+            return 1.0, 0.0
+        return _correlation(*pair), _low_share(pair[0] - pair[1], self.STRUCTURE_SIGMA_PX)
+
+    def probability(self, correlation: float, structure: float) -> float:
+        """P(rain) from the two cues: the lesser of a sigmoid falling through 0.5 at
+        ``max_correlation`` and one rising through 0.5 at ``min_structure``."""
+        by_corr = _sigmoid((self.max_correlation - correlation) / self.SCALE)
+        by_structure = _sigmoid((structure - self.min_structure) / self.STRUCTURE_SCALE)
+        return min(by_corr, by_structure)
 
     def _layers(self, first: np.ndarray, second: np.ndarray):
         """The two rain layers inside the margin, the second warped onto the first, as
@@ -462,13 +475,7 @@ class RainFlicker:
         (:meth:`structure`); the lesser of the two. The correlation alone read a night
         camera's fresh sensor noise as fresh rain (an outside review's dark H.264 clips: 59
         of 60 dry frames derained), and the structure tells them apart."""
-        pair = self._layers(first, second)
-        if pair is None:
-            return _sigmoid((self.max_correlation - 1.0) / self.SCALE)
-        by_corr = _sigmoid((self.max_correlation - _correlation(*pair)) / self.SCALE)
-        low = _low_share(pair[0] - pair[1], self.STRUCTURE_SIGMA_PX)
-        by_structure = _sigmoid((low - self.min_structure) / self.STRUCTURE_SCALE)
-        return min(by_corr, by_structure)
+        return self.probability(*self.cues(first, second))
 
 
 def _sigmoid(z: float) -> float:
