@@ -281,6 +281,41 @@ def test_flicker_tells_fresh_rain_from_a_moving_dry_scene(samples, name, look):
     assert flicker.correlation(wet_a, wet_a) > 0.99
 
 
+def test_flicker_probability_falls_with_correlation_and_rises_with_structure():
+    """P(rain) of the two cues: the lesser of two sigmoids, 0.5 where either sits on its
+    bar and the other is far past it, monotone in each (no network is built)."""
+    from clearlane.rain.score import RainFlicker
+
+    f = RainFlicker(max_correlation=0.6, min_structure=0.22)
+    assert f.probability(0.6, 0.9) == pytest.approx(0.5)
+    assert f.probability(-0.5, 0.22) == pytest.approx(0.5)
+    corr = np.linspace(-1, 1, 41)
+    structure = np.linspace(0, 1, 41)
+    by_corr = [f.probability(c, 0.4) for c in corr]
+    by_structure = [f.probability(0.2, s) for s in structure]
+    assert np.all(np.diff(by_corr) <= 0) and by_corr[0] > 0.99 > 0.01 > by_corr[-1]
+    assert np.all(np.diff(by_structure) >= 0) and by_structure[0] < 0.01 < 0.99 < by_structure[-1]
+    grid = [(c, s) for c in corr[::5] for s in structure[::5]]
+    assert all(
+        f.probability(c, s) <= min(f.probability(c, 1), f.probability(-1, s)) for c, s in grid
+    )
+
+
+def test_flicker_cues_are_its_correlation_and_structure(samples):
+    from clearlane.rain.score import RainFlicker
+
+    flicker = RainFlicker(threads=1)
+    img = read_image(samples / "frames" / "test5.jpg")
+    a, b = (
+        synthesize(img, look="texture", seed=3).rainy,
+        synthesize(img, look="texture", seed=4).rainy,
+    )
+    corr, structure = flicker.cues(a, b)
+    assert corr == pytest.approx(flicker.correlation(a, b), abs=1e-6)
+    assert structure == pytest.approx(flicker.structure(a, b), abs=1e-6)
+    assert flicker(a, b) == pytest.approx(flicker.probability(corr, structure), abs=1e-9)
+
+
 @pytest.mark.parametrize("name", ["test2.jpg", "straight_lines1.jpg"])
 def test_a_night_cameras_fresh_noise_is_not_taken_for_fresh_rain(samples, name):
     """A tenth of the light and 8 levels of noise, drawn anew in each frame: the rain
