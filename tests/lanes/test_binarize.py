@@ -128,3 +128,16 @@ def test_exposure_gain_lifts_a_dim_road_to_the_reference_and_leaves_a_lit_one():
         assert 1.0 < g <= 4.0 and abs(g * np.percentile(dim[60::8, ::8, 2], 99) - 128) < 4
     assert exposure_gain((lit * 0.05).astype(np.uint8), box) == 4.0  # capped: noise stays
     assert exposure_gain(lit[:0], None) == 1.0 and exposure_gain(lit, box, max_gain=1) == 1.0
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 3), (2, 2, 3), (1, 4, 3), (3, 3), (5, 1)])
+def test_exposure_gain_reads_a_frame_of_a_few_pixels(shape):
+    """A plane of 4 values or fewer is no scalar to OpenCV's compare (it raised there, so
+    ``clearlane derain`` on a 4x4 image stopped with a traceback)."""
+    from clearlane.lanes.binarize import exposure_gain
+
+    for level, expected in ((200, 1.0), (32, 4.0)):
+        img = np.full(shape, level, np.uint8)
+        assert exposure_gain(img, stride=1, channel=None) == pytest.approx(expected)
+        if len(shape) == 3:
+            assert exposure_gain(img, stride=1) == pytest.approx(expected)

@@ -180,7 +180,13 @@ def exposure_gain(
     # by day the top share of the road reaches the reference already: a count settles it,
     # the histogram is read only for dim frames (this runs on every frame)
     top = channels * reference
-    if cv2.countNonZero(cv2.compare(plane, top, cv2.CMP_GE)) >= (1 - percentile / 100) * plane.size:
+    # OpenCV takes an array of 4 values or fewer for a scalar (and refuses the pair)
+    bright = (
+        cv2.countNonZero(cv2.compare(plane, top, cv2.CMP_GE))
+        if plane.size > 4
+        else int(np.count_nonzero(plane >= top))
+    )
+    if bright >= (1 - percentile / 100) * plane.size:
         return 1.0
     p = _percentile_of_levels(plane, percentile, 255 * channels + 1) / channels
     return float(min(max_gain, max(1.0, reference / max(p, 1))))
