@@ -175,6 +175,11 @@ def test_bad_derain_options_are_refused():
         LanePipeline("udacity", derain="rrbc_fast", derain_scale=3.0)
     with pytest.raises(ClearlaneError, match="unknown model"):
         LanePipeline("udacity", derain="no_such_model")
+    # the words a user tries for the switch point at what it takes
+    with pytest.raises(ClearlaneError, match="for no deraining use 'none'"):
+        LanePipeline("udacity", derain="off")
+    with pytest.raises(ClearlaneError, match="'auto' derains"):
+        LanePipeline("udacity", derain="On")
 
 
 def test_the_network_running_a_frame_ahead_changes_nothing_but_the_time(samples):

@@ -243,7 +243,8 @@ LOOKS_HELP = (
 )
 DERAIN_HELP = (
     "none | auto (derain only frames the rain score calls rainy) | a bundled model "
-    "(rrbc_fast_s2, rrbc_fast, ...) | FILE.onnx"
+    "(rrbc_fast_s2, rrbc_fast, ...) | FILE.onnx (from `clearlane export`, with its "
+    "FILE.json beside it)"
 )
 
 

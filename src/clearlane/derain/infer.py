@@ -102,6 +102,16 @@ def bundled_models() -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.onnx"))} if folder.is_dir() else {}
 
 
+#: words a user may try for the derain switch, and what the option takes instead
+_SWITCH_WORDS = {
+    **dict.fromkeys(("off", "no", "false", "0", "raw"), "for no deraining use 'none'; "),
+    **dict.fromkeys(
+        ("on", "yes", "true", "1", "always", "default"),
+        "'auto' derains the frames the rain score calls rainy, a model's name every frame; ",
+    ),
+}
+
+
 def resolve_model(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".onnx":
@@ -111,7 +121,10 @@ def resolve_model(name_or_path: str | Path) -> Path:
     known = bundled_models()
     if str(name_or_path) not in known:
         names = ", ".join(known) or "none shipped"
-        raise ClearlaneError(f"unknown model '{name_or_path}'; bundled: {names}; or give a .onnx")
+        hint = _SWITCH_WORDS.get(str(name_or_path).lower(), "")
+        raise ClearlaneError(
+            f"unknown model '{name_or_path}'; {hint}bundled: {names}; or give a .onnx"
+        )
     return known[str(name_or_path)]
 
 
