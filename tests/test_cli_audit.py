@@ -252,6 +252,27 @@ def test_sigterm_and_sighup_stop_like_ctrl_c(tmp_path, samples, sig):
     assert 3 <= len(records) < 60
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == len(records) and "interrupted" in summary["warnings"][-1]
+    assert "outputs are valid up to the last frame written" in err
+
+
+def test_ctrl_c_while_setting_up_says_nothing_was_written(tmp_path, samples, monkeypatch, capsys):
+    """Ctrl-C before the outputs open (the view's set-up derains rainy frames first, which
+    takes seconds) said the outputs were valid, with no output folder there."""
+    import clearlane.runner
+    from clearlane import cli
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(clearlane.runner, "camera_for", interrupted)
+    out = tmp_path / "o"
+    clip = str(samples / "udacity_clip.mp4")
+    monkeypatch.setattr(sys, "argv", ["clearlane", "run", clip, "-o", str(out)])
+    with pytest.raises(SystemExit) as e:
+        cli.main()
+    assert e.value.code == 130
+    assert capsys.readouterr().err.strip() == "interrupted before any output was written"
+    assert not out.exists()
 
 
 def test_a_truncated_web_layout_mp4_says_so(tmp_path, samples):

@@ -67,9 +67,16 @@ def _parse_points(text: str) -> np.ndarray:
     return pts
 
 
+#: What Ctrl-C's line says: a command that starts writing says what its outputs hold.
+_NOTHING_WRITTEN = "interrupted before any output was written"
+_ON_INTERRUPT = {"note": _NOTHING_WRITTEN}
+_KEPT_FRAMES = "interrupted; outputs are valid up to the last frame written"
+
+
 def _progress(total: int | None, desc: str):
     from tqdm import tqdm
 
+    _ON_INTERRUPT["note"] = _KEPT_FRAMES  # the bar opens with the outputs
     return tqdm(total=total, desc=desc, unit="frame", disable=None, dynamic_ncols=True)
 
 
@@ -1194,6 +1201,10 @@ def train(
     from .rain.looks import LookMix
 
     LookMix.of(cfg.looks, exclude=cfg.exclude_looks)  # unknown names: an error before loading
+    _ON_INTERRUPT["note"] = (
+        f"interrupted; {out}/last.pt holds the last validated step, if one was reached "
+        f"(every {val_every} steps): --resume goes on from it"
+    )
     summary = run_training(cfg, resume=resume)
     typer.echo(
         f"best validation PSNR {summary['best_val_psnr']:.2f} dB after {steps} steps "
@@ -1415,6 +1426,7 @@ def main() -> None:
         # one the process was told to ignore stays ignored (nohup ignores SIGHUP)
         if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) is signal.SIG_DFL:
             signal.signal(getattr(signal, name), _as_interrupt)
+    _ON_INTERRUPT["note"] = _NOTHING_WRITTEN
     try:
         empty = _empty_output(sys.argv[1:])
         if empty:  # typer reads "" as Path("."): the outputs landed in the working folder
@@ -1425,7 +1437,7 @@ def main() -> None:
         rc = _command().main(standalone_mode=False)
         if isinstance(rc, int) and rc:
             if rc == 130:
-                typer.echo("interrupted; outputs are valid up to the last frame written", err=True)
+                typer.echo(_ON_INTERRUPT["note"], err=True)
             sys.exit(rc)
     except ClearlaneError as e:
         typer.echo(f"error: {e}", err=True)
