@@ -261,6 +261,10 @@ def test_a_clip_filmed_on_its_side_is_told_apart_and_trusted_little(samples, tur
     assert side.sideways_share >= auto.SIDEWAYS_RATIO * side.vp_inlier_share
     said = " ".join(side.doubts)
     assert "SIDE" in said and ("transpose=2" if back == 90 else "transpose=1") in said
+    # the message names the picture's turn, then the one that undoes it
+    way = "clockwise" if turn == cv2.ROTATE_90_CLOCKWISE else "counter-clockwise"
+    undo = "counter-clockwise" if turn == cv2.ROTATE_90_CLOCKWISE else "clockwise"
+    assert f"a quarter {way} (turned back {undo}," in said
     assert "SIDE" in side.describe() and side.to_dict()["sideways_deg"] == back
     # the sky above the road says upright at once (the quarter turns are skipped)...
     assert auto.light_falls_down(frames)

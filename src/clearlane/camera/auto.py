@@ -163,10 +163,12 @@ class CameraEstimate:
         """What the terminal and the run's warnings say against this view, if anything."""
         out = [self.upside_down_note] if self.upside_down else []
         if self.sideways_deg is not None:
-            way = "counter-clockwise" if self.sideways_deg == 90 else "clockwise"
+            # sideways_deg is the turn that puts them upright: the picture is turned the
+            # other way (the message read as the picture's turn named the wrong one)
+            way, back = ("clockwise", "counter-clockwise")[:: 1 if self.sideways_deg == 90 else -1]
             ffmpeg = "transpose=2" if self.sideways_deg == 90 else "transpose=1"
             out.append(
-                f"the frames look turned on their SIDE (turned a quarter {way}, "
+                f"the frames look turned on their SIDE, a quarter {way} (turned back {back}, "
                 f"{100 * (self.sideways_share or 0):.0f} % of their segments agree on one road "
                 f"direction, {100 * self.vp_inlier_share:.0f} % as they are): turn the footage "
                 f"(a video: ffmpeg -vf {ffmpeg}), or give --camera"
