@@ -118,7 +118,9 @@ class Lanes:
         left_image, right_image: (N, 2) float32 polylines of the same lines in the input
             image's pixels (distortion applied back), or None.
         origin: how the fits were obtained.
-        curvature_m: radius of curvature at the vehicle (mean of both sides), metres.
+        curvature_m: radius of curvature at the vehicle (mean of both sides), metres,
+            unsigned; a straight road's is large (1e5-1e6), inf only for fits with no
+            curvature at all (null in JSON), None without both lines.
         offset_m: signed offset of the camera from the lane centre, + when right of centre.
         width_m: lane width at the near end of the bird's-eye view, metres.
         confidence: 0..1; 0 when ``origin`` is NONE.
