@@ -71,6 +71,36 @@ def test_synth_unreadable_input(tmp_path):
     )
 
 
+def test_synth_skips_and_names_a_folders_unreadable_images(samples, tmp_path):
+    """As run and derain do: a broken file in a folder stopped synth with nothing written."""
+    from clearlane.rain.synth_io import synthesize_path
+
+    src = tmp_path / "in"
+    (src / "sub").mkdir(parents=True)
+    frame = cv2.imread(str(samples / "frames" / "test2.jpg"))[::4, ::4]
+    cv2.imwrite(str(src / "a.png"), frame)
+    cv2.imwrite(str(src / "sub" / "b.jpg"), frame)
+    (src / "broken.jpg").write_bytes(b"")
+    (src / "sub" / "junk.png").write_bytes(b"nope")
+    res = run_here("synth", str(src), "-o", str(tmp_path / "flat"))
+    assert res.returncode == 0, res.stderr
+    assert "1 unreadable skipped: broken.jpg" in res.stderr
+    assert [p.name for p in (tmp_path / "flat").glob("*.png")] == ["a.png"]
+    rec = json.loads((tmp_path / "flat" / "rain_params.json").read_text())
+    assert [u.split(":")[0] for u in rec["unreadable"]] == ["broken.jpg"]
+    info = synthesize_path(src, tmp_path / "tree", recursive=True)
+    assert info["frames"] == 2 and sorted(u.split(":")[0] for u in info["unreadable"]) == [
+        "broken.jpg",
+        "junk.png",
+    ]
+    assert (tmp_path / "tree" / "sub" / "b.jpg").is_file()
+    (src / "sub" / "b.jpg").unlink()
+    (src / "a.png").unlink()
+    with pytest.raises(ClearlaneError, match="none of its images is readable"):
+        synthesize_path(src, tmp_path / "none", recursive=True)
+    assert not (tmp_path / "none").exists()
+
+
 @pytest.fixture
 def pairs(tmp_path):
     rng = np.random.default_rng(0)

@@ -931,6 +931,10 @@ def synth(
     what = "a random mix of looks" if look == "mix" else f"'{preset}' {look}"
     n = info["frames"]
     typer.echo(f"{n} frame{'' if n == 1 else 's'} with {what} (seed {seed}) -> {output}")
+    if info["unreadable"]:
+        names = [u.split(": ")[0] for u in info["unreadable"]]
+        more = " ..." if len(names) > 3 else ""
+        _err(f"warning: {len(names)} unreadable skipped: {', '.join(names[:3])}{more}")
     typer.echo(f"parameters: {output / 'rain_params.json'}")
 
 

@@ -17,6 +17,7 @@ from ..io.sources import (
     natural_key,
     open_frames,
     read_image,
+    readable_images,
     video_fps,
     visible_files,
 )
@@ -44,6 +45,8 @@ def synthesize_path(
     wind, fresh streaks each frame). ``recursive``: every image in the folder's tree, written
     to the same relative path and format under ``output`` (JPEG at OpenCV's quality 95),
     so the label file of a TuSimple or CULane tree scores the rainy copy with ``--root``.
+    A folder's unreadable images are skipped, named in the result's ``unreadable`` and in
+    ``rain_params.json``.
 
     Raises:
         ClearlaneError: unreadable input, bad parameters, or an output inside the input.
@@ -56,12 +59,17 @@ def synthesize_path(
         params = look_preset(look, preset, **(overrides or {}))
     src, out = Path(input), Path(output)
     check_writable(out, folder=True)
+    skipped: list[str] | None = [] if src.is_dir() else None
     if recursive:
         files = tree_images(src, out)
-        frames = (Frame(k, read_image(src / f), f.as_posix()) for k, f in enumerate(files))
+        readable = readable_images([src / f for f in files], read_image, skipped)
+        frames = (
+            Frame(k, image, f.relative_to(src).as_posix())
+            for k, (f, _, image) in enumerate(readable)
+        )
         total = len(files)
     else:
-        frames = open_frames(src, out)
+        frames = open_frames(src, out, unreadable=skipped)
         total = count_frames(src)
     out.mkdir(parents=True, exist_ok=True)
     bar = progress(total, src.name) if progress else None
@@ -125,13 +133,20 @@ def synthesize_path(
     except KeyboardInterrupt:
         # the video keeps the frames written; the record says how many
         record["interrupted_after_frames"] = n
-        write_text(out / "rain_params.json", json.dumps(record, indent=2))
+        write_text(
+            out / "rain_params.json", json.dumps({**record, "unreadable": skipped}, indent=2)
+        )
         raise
     finally:
         if bar is not None:
             bar.close()
+    if recursive and n == 0 and skipped:
+        if not any(out.iterdir()):
+            out.rmdir()  # a refused run leaves nothing behind
+        raise ClearlaneError(f"{src}: none of its images is readable ({skipped[0]})")
+    record["unreadable"] = skipped
     write_text(out / "rain_params.json", json.dumps(record, indent=2))
-    return {"frames": n, "params": params}
+    return {"frames": n, "params": params, "unreadable": skipped or []}
 
 
 def tree_images(folder: Path, output: Path) -> list[Path]:
