@@ -71,6 +71,7 @@ def synthesize_path(
     else:
         frames = open_frames(src, out, unreadable=skipped)
         total = count_frames(src)
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     bar = progress(total, src.name) if progress else None
     record = {
@@ -141,7 +142,7 @@ def synthesize_path(
         if bar is not None:
             bar.close()
     if recursive and n == 0 and skipped:
-        if not any(out.iterdir()):
+        if made and not any(out.iterdir()):
             out.rmdir()  # a refused run leaves nothing behind
         raise ClearlaneError(f"{src}: none of its images is readable ({skipped[0]})")
     record["unreadable"] = skipped
