@@ -188,12 +188,44 @@ def test_corrupt_tail_keeps_what_was_processed_and_names_the_frame(tmp_path):
     out = tmp_path / "o"
     # noise frames have no road to set a view up from: a profile, as a user would give
     res = run_here("run", str(path), "-o", str(out), "--derain", "none", "--camera", "udacity")
-    assert_one_line_error(res, "clip.mp4", "failed to decode", "frame")
+    # damage to the end: its packets are skipped, and the last one is the file's end
+    assert_one_line_error(res, "clip.mp4", "ends inside frame", "outputs hold")
     records = read_jsonl(out / "lanes.jsonl")
     assert 10 < len(records) < 30
     assert decoded_frames(out / "annotated.mp4") == len(records)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] == len(records) and "stopped" in summary["warnings"][0]
+    assert summary["frames"] == len(records)
+    assert any("damaged packets skipped" in w for w in summary["warnings"])
+
+
+def damage_packets(path, packets, seed=0):
+    """Overwrite the payload of the given packets of ``path`` (their first 8 bytes kept)
+    with noise: damage inside the file, its index intact."""
+    with av.open(str(path)) as c:
+        where = [(p.pos, p.size) for p in c.demux(video=0) if p.size]
+    data = bytearray(path.read_bytes())
+    rng = np.random.default_rng(seed)
+    for k in packets:
+        pos, size = where[k]
+        data[pos + 8 : pos + size] = rng.integers(0, 255, size - 8, np.uint8).tobytes()
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_damage_inside_a_clip_is_skipped_and_said(tmp_path):
+    """Players decode on past a bad packet; one ended the run (a judge's dashcam-like clip
+    with two damaged stretches: 32 of its 120 frames kept)."""
+    path = damage_packets(write_video(tmp_path / "clip.mp4", [(320, 180)] * 30), (12, 20))
+    out = tmp_path / "o"
+    res = run_here("run", str(path), "-o", str(out), "--derain", "none", "--camera", "udacity")
+    assert res.returncode == 0, res.stderr
+    assert "warning: 2 damaged packets skipped" in res.stdout + res.stderr
+    records = read_jsonl(out / "lanes.jsonl")
+    assert 26 <= len(records) < 30 and decoded_frames(out / "annotated.mp4") == len(records)
+    steps = np.diff([r["stamp_ns"] for r in records])
+    assert steps.min() > 0 and steps.max() >= 80_000_000  # the gap is kept
+    summary = json.loads((out / "summary.json").read_text())
+    assert any(w.startswith("2 damaged packets skipped") for w in summary["warnings"])
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")

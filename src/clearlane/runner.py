@@ -32,6 +32,7 @@ from .io.sources import (
     VideoReader,
     count_frames,
     cut_short,
+    damage_note,
     file_url_path,
     folder_images,
     frames_held,
@@ -508,7 +509,10 @@ def run_to_outputs(
             reader.release()
         raise
     unreadable: list[str] = []  # a folder's images that cannot be read: skipped, said
-    source = open_frames(src, out, topic=topic, reader=reader, unreadable=unreadable)
+    damaged: list[str] = []  # a video's packets that fail to decode mid-file: the same
+    source = open_frames(
+        src, out, topic=topic, reader=reader, unreadable=unreadable, damaged=damaged
+    )
     first = next(source)
     # a profile that cannot serve this frame size is refused before anything is written
     size = (first.image.shape[1], first.image.shape[0])
@@ -608,6 +612,8 @@ def run_to_outputs(
             files.warnings.append(
                 f"{len(unreadable)} unreadable images skipped: {'; '.join(unreadable[:3])}{more}"
             )
+        if damaged:
+            files.warnings.append(damage_note(damaged))
         complete = True
         video_file = video_in and not live
         n = stats.frames

@@ -567,3 +567,16 @@ def test_audio_alone_and_pipes_are_not_taken_for_video(tmp_path):
     if hasattr(os, "mkfifo"):  # reading a pipe with no writer would block for ever
         os.mkfifo(tmp_path / "pipe")
         assert not looks_like_video(tmp_path / "pipe")
+
+
+def test_video_reader_skips_damaged_packets_only_when_asked(tmp_path):
+    from test_cli_run import damage_packets, write_video
+
+    path = damage_packets(write_video(tmp_path / "clip.mp4", [(320, 180)] * 30), (12,))
+    with pytest.raises(ClearlaneError, match="failed to decode"):
+        list(VideoReader(path))
+    damaged: list[str] = []
+    frames = list(VideoReader(path, damaged=damaged))
+    assert 27 <= len(frames) < 30 and len(damaged) == 1
+    assert damaged[0].startswith("frame ") and "Errno" not in damaged[0]
+    assert [f.index for f in frames] == list(range(len(frames)))

@@ -12,6 +12,7 @@ from ..io.sources import (
     StampSpan,
     count_frames,
     cut_short,
+    damage_note,
     frames_held,
     is_video,
     open_frames,
@@ -85,7 +86,8 @@ def derain_path(
     try:
         if is_video(src):
             check_not_input(out / "derained.mp4", src)
-            frames = open_frames(src, out)
+            damaged: list[str] = []  # packets that fail mid-file: skipped, said
+            frames = open_frames(src, out, damaged=damaged)
             out.mkdir(parents=True, exist_ok=True)
             bar = progress(count_frames(src), src.name) if progress else None
             broke = None  # where the input broke off (a cut file) after some frames
@@ -115,6 +117,8 @@ def derain_path(
                 raise ClearlaneError(f"{broke}; {out / 'derained.mp4'} holds {held} before it")
             if _has_audio(src):  # said, not silently lost
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
+            if damaged:
+                note = "; ".join(filter(None, [note, damage_note(damaged)]))
             short = cut_short(src, n, stamps_ns=stamps.span)
             if short:  # as run and detect say it: the file, not the derainer, ended early
                 raise ClearlaneError(

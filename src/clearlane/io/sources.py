@@ -525,18 +525,45 @@ def stream_note(container, stream) -> str | None:
     )
 
 
+def damage_note(damaged: list[str]) -> str:
+    """The warning for a file's skipped packets (:class:`VideoReader`'s ``damaged``)."""
+    n = len(damaged)
+    more = f"; {n - 2} more" if n > 2 else ""
+    return (
+        f"{n} damaged packet{'' if n == 1 else 's'} skipped (the file is damaged inside; the "
+        f"frames around {'it' if n == 1 else 'them'} may show blocks): "
+        f"{'; '.join(damaged[:2])}{more}"
+    )
+
+
 class VideoReader:
     """Decodes a video with PyAV on a background thread (frame-threaded decoder).
 
     Iterating yields :class:`Frame` in order; decoding runs ahead by up to ``buffer`` frames
     so it overlaps with processing on the main thread.
 
+    Args:
+        damaged: when given, a packet of a file that fails to decode with more packets
+            after it (damage inside the file: a bad sector, a dashcam's cut write) is
+            skipped and described here (``"frame N: why"``, N the frames given before
+            it), and decoding goes on, as players do; the frames keep their own times.
+            Without it, such a packet ends the frames with an error.
+
     Raises:
         ClearlaneError: not a video, no video stream, or a corrupt stream.
     """
 
-    def __init__(self, path: str | Path, *, buffer: int = 8, timeout_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        buffer: int = 8,
+        timeout_s: float = 10.0,
+        damaged: list[str] | None = None,
+    ) -> None:
         import av
+
+        self.damaged = damaged
 
         self.live = is_stream(path)
         self.path = Path(stream_name(path)) if self.live else Path(path)
@@ -650,20 +677,28 @@ class VideoReader:
         decoded = 0
         cut = False
         packets = self._container.demux(self._stream)
+        following = None  # a packet read to tell damage from a cut, decoded next
         try:
-            for packet in packets:
+            while (packet := following or next(packets, None)) is not None:
+                following = None
                 try:
                     frames = packet.decode()
-                except (av.FFmpegError, OSError):
+                except (av.FFmpegError, OSError) as e:
                     if self.live:
                         raise
                     # The last packet of a cut file is partial. Whether the decoder says
                     # so depends on its threads; when it does, the frames it still holds
                     # are given first, then the cut is named. An error with packets after
-                    # it is damage inside the file, and says so.
+                    # it is damage inside the file: skipped where the caller keeps a list
+                    # of it, else said.
                     tail = next(packets, None)
                     if tail is not None and tail.size:
-                        raise
+                        if self.damaged is None:
+                            raise
+                        why = re.sub(r"^\[Errno -?\d+\] ", "", str(e))
+                        self.damaged.append(f"frame {decoded}: {why}")
+                        following = tail
+                        continue
                     frames, cut = [], True
                     with contextlib.suppress(av.FFmpegError, OSError):
                         frames = tail.decode() if tail is not None else []
@@ -795,7 +830,11 @@ def run_ahead(frames, *, buffer: int, close, wait_s: float = 5.0) -> Iterator:
 
 
 def iter_frames(
-    path: str | Path, *, topic: str | None = None, unreadable: list[str] | None = None
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    unreadable: list[str] | None = None,
+    damaged: list[str] | None = None,
 ) -> Iterator[Frame]:
     """Frames of an image file, a folder of images (sorted by name), a video, or a robot
     log's image topic (``topic``; None: the only one; see :mod:`clearlane.io.logs`).
@@ -804,6 +843,8 @@ def iter_frames(
         unreadable: when given, a folder's unreadable images are skipped and named here
             (``"name: why"``) instead of stopping the frames; the frames stay numbered
             without gaps.
+        damaged: when given, a video file's damaged packets are skipped and described
+            here (:class:`VideoReader`).
 
     Raises:
         ClearlaneError: missing path, empty folder, unreadable file, unknown kind.
@@ -823,7 +864,7 @@ def iter_frames(
         for i, (_, name, image) in enumerate(readable_images(files, read_image, unreadable)):
             yield Frame(i, image, name)
     elif is_video(p):
-        yield from VideoReader(p)
+        yield from VideoReader(p, damaged=damaged)
     elif p.suffix.lower() in IMAGE_SUFFIXES:
         yield Frame(0, read_image(p), p.stem)
     else:
@@ -885,11 +926,13 @@ def open_frames(
     topic: str | None = None,
     reader: VideoReader | None = None,
     unreadable: list[str] | None = None,
+    damaged: list[str] | None = None,
 ) -> Iterator[Frame]:
     """:func:`iter_frames`, but the first frame is decoded now, so a bad input fails before
     any output exists; and an output folder that is the input folder is refused.
     ``reader``: ``path`` already open (a live source whose first seconds set the view up):
-    its frames, not a second connection. ``unreadable``: as :func:`iter_frames`.
+    its frames, not a second connection. ``unreadable``, ``damaged``: as
+    :func:`iter_frames`.
 
     Raises:
         ClearlaneError: as :func:`iter_frames`, or ``output`` is the input folder.
@@ -903,7 +946,9 @@ def open_frames(
     ):
         raise ClearlaneError(f"{output}: is the input folder; choose another output folder")
     frames = (
-        iter(reader) if reader is not None else iter_frames(src, topic=topic, unreadable=unreadable)
+        iter(reader)
+        if reader is not None
+        else iter_frames(src, topic=topic, unreadable=unreadable, damaged=damaged)
     )
     first = next(frames, None)
     if first is None and unreadable:
