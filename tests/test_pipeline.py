@@ -135,6 +135,23 @@ def test_auto_on_video_checks_doubtful_scores_with_the_flicker_unless_told_not_t
     assert LanePipeline("udacity", derain="auto", rain_every=1).rain_gate.flicker is None
 
 
+def test_a_short_clip_is_rain_scored_several_times():
+    """A 120-frame clip was scored once (frame 0, every 240th), so rain from frame 90 was
+    never seen when the set-up's keyframes all came from before it."""
+    from clearlane.runner import MIN_RAIN_SCORES, RAIN_SEEN_EVERY, RunOptions, pipeline_for
+
+    def every(frames=None, rain_seen=False, **options):
+        opts = RunOptions(camera="udacity", **options)
+        pipe = pipeline_for(opts, "udacity", track=True, frames=frames, rain_seen=rain_seen)
+        return pipe.rain_gate.every
+
+    default = every()
+    assert default == 240 and every(frames=120) == RAIN_SEEN_EVERY
+    assert every(frames=400) == 400 // MIN_RAIN_SCORES and every(frames=10**5) == default
+    assert every(frames=400, rain_seen=True) == RAIN_SEEN_EVERY
+    assert every(frames=120, rain_every=100) == 100  # what the user asks is kept
+
+
 def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
     from clearlane.derain.infer import HEAVY_RAIN_LEVELS
     from clearlane.runner import RunOptions, pipeline_for

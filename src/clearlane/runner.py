@@ -267,6 +267,10 @@ def cameras_for(
 #: ``auto``'s scoring cadence, in frames, on a clip whose set-up saw rain (one score costs
 #: 14-18 ms at 1280x720; every 24th frame is under 1 ms a frame)
 RAIN_SEEN_EVERY = 24
+#: ``auto`` scores a clip of known length at least this many times: a 5 s clip whose rain
+#: sets in after its first second was scored once, at frame 0, with the default cadence
+#: (every 240th frame), when its set-up's frames all came from before the rain
+MIN_RAIN_SCORES = 8
 
 
 def pipeline_for(
@@ -277,6 +281,7 @@ def pipeline_for(
     cameras: dict | None = None,
     no_view: dict | None = None,
     rain_seen: bool = False,
+    frames: int | None = None,
 ) -> LanePipeline:
     """The :class:`LanePipeline` ``options`` ask for, on ``camera`` (and ``cameras``, a
     profile per image size where they mix, and ``no_view``, the sizes none could be set up
@@ -285,8 +290,10 @@ def pipeline_for(
     ``rain_seen``: the view's set-up found rain in some of the frames it sampled through
     the clip. ``auto`` then scores every :data:`RAIN_SEEN_EVERY`-th frame instead of the
     default every 240th, so rain that sets in after the first frame is derained within a
-    second, not ten (or never, in a clip shorter than that). A ``rain_every`` the options
-    give is kept either way."""
+    second, not ten (or never, in a clip shorter than that). ``frames``: the clip's length,
+    where known: a short clip is scored at least :data:`MIN_RAIN_SCORES` times (at most
+    every :data:`RAIN_SEEN_EVERY`-th frame), since a set-up that read keyframes of a long
+    GOP saw only its first seconds. A ``rain_every`` the options give is kept either way."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
     except ValueError:  # the range lives with the config
@@ -297,6 +304,8 @@ def pipeline_for(
     every = options.rain_every
     if every is None:
         every = RAIN_SEEN_EVERY if rain_seen else _PIPE["rain_every"]
+        if frames:
+            every = min(every, max(RAIN_SEEN_EVERY, frames // MIN_RAIN_SCORES))
     if options.lane_width_m != LANE_WIDTH_M:  # the pair check follows the lanes given
         detector["pair_check"] = PairCheckConfig().for_lane_width(options.lane_width_m)
     return LanePipeline(
@@ -382,7 +391,13 @@ def run_clip(
         others = {size: e.profile for size, e in views.items()}
         rain_seen = any(e is not None and e.derained_frames for e in (estimate, *views.values()))
         pipe = pipeline_for(
-            options, camera, track=track, cameras=others, no_view=unviewed, rain_seen=rain_seen
+            options,
+            camera,
+            track=track,
+            cameras=others,
+            no_view=unviewed,
+            rain_seen=rain_seen,
+            frames=count_frames(input) if is_video(input) and not is_stream(input) else None,
         )
         if (
             rain_seen
