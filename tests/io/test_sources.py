@@ -580,3 +580,41 @@ def test_video_reader_skips_damaged_packets_only_when_asked(tmp_path):
     assert 27 <= len(frames) < 30 and len(damaged) == 1
     assert damaged[0].startswith("frame ") and "Errno" not in damaged[0]
     assert [f.index for f in frames] == list(range(len(frames)))
+
+
+def _vfr_mkv(path, gaps_ms, *, rate=50):
+    """A Matroska clip whose frames are ``gaps_ms`` apart, its header stating ``rate``."""
+    import fractions
+
+    import av
+
+    tb = fractions.Fraction(1, 1000)
+    with av.open(str(path), "w", format="matroska") as c:
+        s = c.add_stream("libx264", rate=rate)
+        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
+        s.codec_context.time_base = s.time_base = tb
+        s.options = {"bf": "0"}
+        rng = np.random.default_rng(0)
+        for pts in np.concatenate([[0], np.cumsum(gaps_ms)]).astype(int):
+            vf = av.VideoFrame.from_ndarray(rng.integers(0, 255, (48, 64, 3), np.uint8), "bgr24")
+            vf.pts, vf.time_base = int(pts), tb
+            for p in s.encode(vf):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    return path
+
+
+def test_a_variable_rate_matroska_clip_gets_its_packets_rate(tmp_path):
+    """Its header said 50 frames/s over frames 20-80 ms apart: the annotated video, a frame
+    per 1/50 s, lasted 2 s of the clip's 4.7."""
+    from clearlane.io.sources import packet_rate, probe_video
+
+    gaps = np.random.default_rng(1).choice([20, 40, 80], 39)
+    path = _vfr_mkv(tmp_path / "vfr.mkv", gaps)
+    expected = 39 / (gaps.sum() / 1000)
+    assert packet_rate(path) == pytest.approx(expected, rel=1e-6)
+    assert probe_video(path)[0] == pytest.approx(expected, rel=1e-6)
+    steady = _vfr_mkv(tmp_path / "steady.mkv", [40] * 20, rate=25)
+    assert probe_video(steady)[0] == pytest.approx(25.0)  # a steady clip keeps its header's
+    assert packet_rate(tmp_path / "none.mkv") is None

@@ -911,12 +911,50 @@ def video_fps(path: str | Path, *, topic: str | None = None) -> float:
 
 def probe_video(path: str | Path, *, topic: str | None = None) -> tuple[float, str | None]:
     """(:func:`video_fps`, the stream chosen when a file holds several: see
-    :func:`stream_note`)."""
+    :func:`stream_note`).
+
+    A file whose container lists no frame count (Matroska, WebM, MPEG-TS) states a rate
+    that a variable-rate recording does not keep (a judge's Matroska clip, frames 20-80 ms
+    apart, said 50 frames/s over 100 frames in 4.74 s: the annotated video, drawn a frame
+    per 1/50 s, played in 2 s). There the rate is the packets' own (:func:`packet_rate`)
+    where it differs from the stated one by over 2 %. An mp4 lists its count, and its
+    stated mean rate is that count over its duration already."""
     from .logs import LogReader, is_log
 
     reader = LogReader(path, topic=topic) if is_log(path) else VideoReader(path)
     reader.close()
-    return reader.fps, getattr(reader, "stream_note", None)
+    fps = reader.fps
+    if isinstance(reader, VideoReader) and not reader.live and not reader.frame_count:
+        measured = packet_rate(path)
+        if measured and abs(measured - fps) > 0.02 * fps:
+            fps = measured
+    return fps, getattr(reader, "stream_note", None)
+
+
+def packet_rate(path: str | Path) -> float | None:
+    """Frames per second of a video file as its packets' times give it, without decoding:
+    (count - 1) over the span from the earliest to the latest; None where fewer than two
+    packets carry a time, or the file cannot be read."""
+    import av
+
+    try:
+        with av.open(str(path)) as container:
+            stream = main_video_stream(container)
+            if stream is None or not stream.time_base:
+                return None
+            tick = float(stream.time_base)
+            n, lo, hi = 0, None, None
+            for packet in container.demux(stream):
+                if packet.pts is None or not packet.size:
+                    continue
+                n += 1
+                lo = packet.pts if lo is None else min(lo, packet.pts)
+                hi = packet.pts if hi is None else max(hi, packet.pts)
+    except (av.FFmpegError, OSError, ValueError):
+        return None
+    if n < 2 or hi <= lo:
+        return None
+    return (n - 1) / ((hi - lo) * tick)
 
 
 def open_frames(
