@@ -198,18 +198,22 @@ def test_batch_cli_exit_code_and_interrupt(tmp_path, sample_frames):
     for k in range(3):
         write_clip(inputs / f"long{k}.mp4", sample_frames)
     out = tmp_path / "out"
-    # SIGTERM (docker stop, CI) after the first clip: the fleet outputs hold what finished
+    # Ctrl-C after the first clip, as a terminal sends it: to the whole process group, the
+    # workers too (each printed two tracebacks): the fleet outputs hold what finished
     p = subprocess.Popen(
         [*exe, str(inputs), "-o", str(out), "--workers", "1", "--no-dashboard"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        start_new_session=True,
+        # a suite run in the background hands its children SIGINT ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 120
     while not (out / "long0" / "batch.json").exists() and time.time() < deadline:
         time.sleep(0.1)
-    p.send_signal(signal.SIGTERM)
+    os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
     if p.returncode == 0:
         pytest.skip("the batch finished before the signal arrived")

@@ -15,12 +15,15 @@ complete: running the same command again skips it. The driver then gathers the r
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
@@ -473,6 +476,22 @@ def write_rows(folder: Path, source: str, clip: str, summary: dict) -> Path:
     return target
 
 
+@contextlib.contextmanager
+def _ctrl_c_ignored():
+    """SIGINT ignored while the local workers start, so that they inherit it ignored: a
+    terminal's Ctrl-C goes to the whole process group, and each worker printed two
+    tracebacks of its own before the driver, which cancels the clips and closes the
+    cluster, said what happened. Only on the main thread, where signals are set."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def gather(out: str | Path, results: Sequence[ClipResult], *, command: str = "") -> dict:
     """Write ``fleet.parquet`` (the rows of every finished clip), ``fleet_summary.json``
     and ``fleet.html`` into ``out``; returns their paths."""
@@ -667,14 +686,15 @@ def _run_on_dask(
         from .threads import usable_cores
 
         n = min(workers or usable_cores(), len(todo))
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:8787" if dashboard else None,
-            silence_logs=40,  # errors only: a clip's failure is reported by us, once
-        )
+        with _ctrl_c_ignored():
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:8787" if dashboard else None,
+                silence_logs=40,  # errors only: a clip's failure is reported by us, once
+            )
         client = Client(cluster)
         where = f"local cluster, {n} worker process{'es' if n > 1 else ''}"
     else:
