@@ -372,6 +372,9 @@ def run_clip(
     input = file_url_path(input)
     output_folder(input, output)  # refuse a bad input or output before setting up
     check_options(options)  # and options no clip could run with: set-up takes a second
+    if options.topic and log is not None and not is_log(input):
+        # not an error: a batch's --topic is meant for the logs among its clips
+        log(f"warning: --topic {options.topic} ignored: {redact(input)} is not a robot log")
     track = options.track and (is_video(input) or options.sequence)
     views, fallbacks, unviewed = {}, {}, {}
     # a live source is opened once: its first seconds set the view up, then are run first
