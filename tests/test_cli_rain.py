@@ -209,6 +209,11 @@ def test_eval_derain_trims_a_pair_a_few_pixels_apart_to_its_common_region(tmp_pa
     assert evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=3).rows[0]["mse"] > 0
     with pytest.raises(ClearlaneError, match="--trim 3"):  # 3 px apart: not within 2
         evaluate_derain(tmp_path / "p", tmp_path / "g", trim_px=2)
+    # a half-size prediction is no border's crop: no --trim is offered for it
+    cv2.imwrite(str(tmp_path / "p" / "a.png"), clean[::2, ::2])
+    with pytest.raises(ClearlaneError, match="a resized prediction") as e:
+        evaluate_derain(tmp_path / "p", tmp_path / "g")
+    assert "--trim" not in str(e.value)
     assert_one_line_error(
         run_here(
             "eval",

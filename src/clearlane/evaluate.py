@@ -656,7 +656,15 @@ def evaluate_derain(
                 a, b = a[:h, :w], b[:h, :w]
                 notes.append(msg + f"; scored on the common {w}x{h} at the top left")
             else:
-                hint = f"; --trim {max(dh, dw)} scores it on the common region"
+                # --trim crops a few border pixels (a network's even-size padding); a
+                # half-size prediction was told to trim 240 px of a 480 px image
+                border = max(dh, dw) <= max(8, 0.02 * max(b.shape[:2]))
+                hint = (
+                    f"; --trim {max(dh, dw)} scores it on the common region"
+                    if border
+                    else "; more than a border apart (a resized prediction?): resize it "
+                    "to the ground truth's size to score it"
+                )
                 if strict:
                     raise ClearlaneError(msg + hint + ", or drop --strict to skip such pairs")
                 skipped.append(msg + hint)
