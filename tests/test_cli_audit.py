@@ -252,6 +252,7 @@ def test_sigterm_and_sighup_stop_like_ctrl_c(tmp_path, samples, sig):
     assert 3 <= len(records) < 60
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == len(records) and "interrupted" in summary["warnings"][-1]
+    assert summary["ended"] == "interrupted"
     assert "outputs are valid up to the last frame written" in err
 
 

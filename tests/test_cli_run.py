@@ -194,7 +194,7 @@ def test_corrupt_tail_keeps_what_was_processed_and_names_the_frame(tmp_path):
     assert 10 < len(records) < 30
     assert decoded_frames(out / "annotated.mp4") == len(records)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] == len(records)
+    assert summary["frames"] == len(records) and summary["ended"] == "cut short"
     assert any("damaged packets skipped" in w for w in summary["warnings"])
 
 

@@ -587,7 +587,7 @@ def run_to_outputs(
         if video_in:
             watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
     failure: ClearlaneError | None = None
-    complete = False
+    complete = interrupted = False
     try:
         try:
             for frame, prepared in pipe.ahead(frames, label=shown):
@@ -651,6 +651,7 @@ def run_to_outputs(
             files.warnings.append(f"truncated: {short}")
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
+        interrupted = True
         files.warnings.append(f"interrupted after {stats.frames} frames")
         raise
     finally:
@@ -686,6 +687,10 @@ def run_to_outputs(
                     )
                     summary = stats.summary(
                         shown, pipe, files.warnings, camera_set_up=camera_estimate is not None
+                    )
+                    # how the run ended, for tools that list runs (serve's index)
+                    summary["ended"] = (
+                        "interrupted" if interrupted else "cut short" if failure else "complete"
                     )
                     summary["fps_video"] = fps if video_in else None
                     # what the pictures show, left to right (the viewer crops one panel out)

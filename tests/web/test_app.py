@@ -210,6 +210,13 @@ def test_a_run_cut_short_and_a_broken_summary_are_said(monkeypatch, runs_root, t
             "readable" in w for w in c.get("/api/runs/photos").json()["summary"].get("warnings", [])
         )
         assert {r["id"] for r in c.get("/api/runs").json()["runs"]} == {"drive", "photos"}
+    # a run that ended early (Ctrl-C, a cut file) is listed as partial, not done
+    summary = json.loads((root / "photos" / "summary.json").read_text())
+    assert summary["ended"] == "complete"
+    (root / "photos" / "summary.json").write_text(json.dumps({**summary, "ended": "interrupted"}))
+    with TestClient(create_app(root, warm=False)) as c:
+        listed = {r["id"]: r["status"] for r in c.get("/api/runs").json()["runs"]}
+        assert listed == {"drive": "done", "photos": "partial"}
     monkeypatch.setattr(uvicorn, "run", lambda app, **kw: None)
     said: list[str] = []
     serve(root, log=said.append)

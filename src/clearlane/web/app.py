@@ -207,7 +207,10 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
                 {
                     "id": rid,
                     "kind": info.kind,
-                    "status": "done",
+                    # a run that stopped early (Ctrl-C, a cut file) is listed as partial
+                    "status": "done"
+                    if info.summary.get("ended", "complete") == "complete"
+                    else "partial",
                     "headline": info.headline(),
                     "thumbnail": f"/api/runs/{rid}/thumbnail" if info.kind != "batch" else None,
                 }
