@@ -284,6 +284,13 @@ class LanePipeline:
             self._boxes.clear()
         self._size = None  # the tracker is rebuilt for the new view on the next frame
 
+    def cut(self) -> None:
+        """A scene cut inside one stream (:class:`~clearlane.camera.auto.SceneCuts`):
+        forget the track, whose lanes were another road's. The rain decision stays; the
+        score looks again on its cadence."""
+        if self.tracker is not None:
+            self.tracker.reset()
+
     def reset(self) -> None:
         """Forget the track and the rain decision (call between unrelated clips)."""
         if self.tracker is not None:

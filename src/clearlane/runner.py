@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from .camera.auto import (
+    SceneCuts,
     ViewWatch,
     estimate_in_rain,
     first_seconds,
@@ -586,12 +587,20 @@ def run_to_outputs(
             )
         if video_in:
             watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
+    # a clip spliced from two scenes: the track (and an estimated view) start over
+    cuts = SceneCuts() if pipe.track and video_in else None
+    cut_frames: list[int] = []
     failure: ClearlaneError | None = None
     complete = interrupted = False
     try:
         try:
             for frame, prepared in pipe.ahead(frames, label=shown):
                 t0 = time.perf_counter()
+                if cuts is not None and cuts(frame.image):
+                    cut_frames.append(frame.index)
+                    pipe.cut()
+                    if watch is not None:
+                        watch.cut()
                 lanes, derained = pipe.process_frame(
                     frame.image,
                     frame.index,
@@ -632,6 +641,8 @@ def run_to_outputs(
             )
         if damaged:
             files.warnings.append(damage_note(damaged))
+        if cut_frames:
+            files.warnings.append(cut_note(cut_frames))
         complete = True
         video_file = video_in and not live
         n = stats.frames
@@ -739,6 +750,17 @@ def _check_jsonl_path(path: Path, out: Path) -> None:
         raise ClearlaneError(
             f"{path}: is one of the run's own outputs; choose another --jsonl path"
         )
+
+
+def cut_note(frames: list[int]) -> str:
+    """The warning for the scene cuts found at ``frames``."""
+    shown = ", ".join(map(str, frames[:5])) + (
+        f" and {len(frames) - 5} more" if len(frames) > 5 else ""
+    )
+    return (
+        f"scene cut{'s' if len(frames) > 1 else ''} at frame{'s' if len(frames) > 1 else ''} "
+        f"{shown}: the track started over (a clip spliced from several?)"
+    )
 
 
 def _reestimate(pipe, old, watch, frame, files: RunOutputs):

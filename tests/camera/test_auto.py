@@ -547,3 +547,49 @@ def test_frames_too_small_to_see_far_lines_are_not_trusted_highly():
     mid = [cv2.resize(f, (400, 225), interpolation=cv2.INTER_AREA) for f in frames]
     assert not estimate_camera(mid).narrow
     assert estimate_camera(mid, hfov_deg=120.0).narrow
+
+
+def _zoomed(img, zoom=1.6):
+    """The frame as another camera, of a narrower view, would frame the road."""
+    h, w = img.shape[:2]
+    m = np.float32([[zoom, 0, (1 - zoom) * w / 2], [0, zoom, (1 - zoom) * h * 0.7]])
+    return cv2.warpAffine(img, m, (w, h), borderMode=cv2.BORDER_REFLECT)
+
+
+def test_scene_cuts_are_told_from_driving_and_from_rain(samples):
+    from clearlane.rain.model import RainVideo
+
+    frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:30]
+    cuts = auto.SceneCuts()
+    assert not any(cuts(f) for f in frames)  # a drive, frame after frame
+    rain = RainVideo("storm", seed=3)
+    cuts = auto.SceneCuts()
+    assert not any(cuts(rain(f).rainy) for f in frames)  # fresh streaks in every frame
+    spliced = frames[:10] + [_zoomed(f) for f in frames[10:20]]
+    cuts = auto.SceneCuts()
+    assert [k for k, f in enumerate(spliced) if cuts(f)] == [10]
+    # a black stretch is no evidence: the scene after it is judged against the one before
+    black = np.zeros_like(frames[0])
+    cuts = auto.SceneCuts()
+    said = [cuts(f) for f in [*frames[:5], black, black, *frames[5:8], black, _zoomed(frames[8])]]
+    assert said == [False] * 11 + [True]
+
+
+def test_after_a_cut_the_view_is_judged_on_the_frames_since():
+    from types import SimpleNamespace
+
+    from clearlane.types import Origin
+
+    good = SimpleNamespace(found=True, origin=Origin.SEARCH, width_m=3.66)
+    bad = SimpleNamespace(found=True, origin=Origin.SEARCH, width_m=2.9)  # 21 % narrow
+    img = np.zeros((4, 4, 3), np.uint8)
+    watch = auto.ViewWatch()
+    assert not any(watch.update(img, good) for _ in range(100))
+    watch.cut()
+    said = [watch.update(img, bad) for _ in range(auto.ViewWatch.CUT_FRAMES)]
+    assert said == [False] * (auto.ViewWatch.CUT_FRAMES - 1) + [True]
+    assert len(watch.frames) == auto.ViewWatch.CUT_FRAMES // 2  # every other frame kept
+    # a cut whose frames still fit the view changes nothing
+    watch = auto.ViewWatch()
+    watch.cut()
+    assert not any(watch.update(img, good) for _ in range(3 * auto.ViewWatch.CUT_FRAMES))

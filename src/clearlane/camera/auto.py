@@ -1351,16 +1351,31 @@ class ViewWatch:
         self._count = 0
         self._quiet_until = window
         self._misses = 0
+        self._cut_at: int | None = None
+
+    #: frames after a scene cut the view is judged on (one in 2 kept to set it up from)
+    CUT_FRAMES = 24
 
     @property
     def frames(self) -> list[np.ndarray]:
         return list(self._frames)
 
+    def cut(self) -> None:
+        """A scene cut (:class:`SceneCuts`): what came before says nothing of the view
+        now. The frames kept and judged start over, and after :attr:`CUT_FRAMES` frames
+        the view is set up again if at least half of them were bad, not after most of a
+        window: a judge's clip that changed camera mid-way ran 47 frames of lanes 2.8-3.1 m
+        wide, called plausible, before the view was set up again."""
+        self._bad.clear()
+        self._frames.clear()
+        self._cut_at = self._count
+
     def update(self, image: np.ndarray, lanes) -> bool:
         """Record one frame's result; True when the view should be set up again."""
         from ..types import Origin
 
-        if self._count % self.every == 0:
+        since_cut = None if self._cut_at is None else self._count - self._cut_at
+        if self._count % (self.every if since_cut is None else 2) == 0:
             self._frames.append(image)
         self._count += 1
         unpaired = not lanes.found or lanes.origin in (Origin.PREDICTED, Origin.NONE)
@@ -1369,6 +1384,11 @@ class ViewWatch:
             and abs(lanes.width_m - self.lane_width_m) > self.width_tol * self.lane_width_m
         )
         self._bad.append(unpaired or off)
+        if since_cut is not None and since_cut + 1 >= self.CUT_FRAMES:
+            self._cut_at = None
+            if 2 * sum(self._bad) >= len(self._bad):
+                self._quiet_until = self._count + self.window
+                return True
         due = (
             self._count >= self._quiet_until
             and len(self._bad) == self.window
@@ -1382,3 +1402,54 @@ class ViewWatch:
         """Say whether the re-estimate :meth:`update` asked for was adopted."""
         self._misses = 0 if adopted else self._misses + 1
         self._quiet_until = self._count + self.window * 2 ** min(self._misses, 5)
+
+
+class SceneCuts:
+    """Tells a scene cut (another clip or camera spliced in) from the next frame of a drive.
+
+    Each frame is read every n-th pixel down to about ``WIDTH_PX`` wide, as grey, eroded
+    by ``erode_px`` (rain streaks are thin and bright, and a fresh draw of them in each
+    frame is no change of scene) and shrunk to 32x18; a cut is a correlation of two
+    consecutive such thumbnails (mean removed) under ``min_correlation``. A flat frame (a
+    black one: a tunnel, a lens cap) is no evidence either way and is skipped. About 0.3 ms
+    a 1280x720 frame.
+
+    Chosen on our own clips (docs/benchmarks.md, session 26): consecutive frames of the
+    Udacity and P1 clips correlate at 0.94 or more, and so do they under heavy texture
+    rain from ``synth`` (0.93); the same clip with another camera's view spliced in 0.70
+    at the cut; frames of two of our clips 0.83 at most, and those are one camera on one
+    highway, whose view needs no new set-up. Footage of a few frames a second moves
+    further between frames, and may be cut more often than it should.
+
+    Args:
+        min_correlation: the thumbnails' correlation under which a frame starts a scene.
+        erode_px: the erosion's square side at the working width.
+    """
+
+    WIDTH_PX = 160
+    THUMB = (32, 18)
+
+    def __init__(self, *, min_correlation: float = 0.75, erode_px: int = 5) -> None:
+        self.min_correlation = float(min_correlation)
+        self._kernel = np.ones((erode_px, erode_px), np.uint8)
+        self._last: np.ndarray | None = None
+
+    def thumbnail(self, image: np.ndarray) -> np.ndarray | None:
+        """(32 * 18,) float32 of unit norm and zero mean; None for a flat frame."""
+        step = max(1, image.shape[1] // self.WIDTH_PX)  # a strided read: no full-size pass
+        small = np.ascontiguousarray(image[::step, ::step])
+        if small.ndim == 3:
+            small = cv2.cvtColor(small[..., :3], cv2.COLOR_BGR2GRAY)
+        small = cv2.erode(small, self._kernel)
+        t = cv2.resize(small, self.THUMB, interpolation=cv2.INTER_AREA).astype(np.float32).ravel()
+        t -= t.mean()
+        norm = float(np.linalg.norm(t))
+        return t / norm if norm > 2.0 * np.sqrt(t.size) else None  # under 2 levels: flat
+
+    def __call__(self, image: np.ndarray) -> bool:
+        """Whether ``image`` starts a new scene after the frame given last."""
+        t = self.thumbnail(image)
+        if t is None:
+            return False
+        last, self._last = self._last, t
+        return last is not None and float(np.dot(last, t)) < self.min_correlation
