@@ -427,9 +427,12 @@ def test_rain_is_taken_out_before_the_view_is_set_up():
     assert "rain taken out of 8 of them first" in est.describe()
     assert est.profile.notes["derained_frames"] == len(wet)  # camera.json says so too
     assert camera_for(options, "synthetic", images=dry)[1].derained_frames == 0
-    # one rainy frame of eight is the score's false alarm; two are rain
+    # one rainy frame of eight is the score's false alarm; two are the clip's weather, and
+    # every frame is derained (the score misses some rainy ones: left in, they set the
+    # scale off)
     assert auto.rain_cleared(dry[:7] + wet[7:])[1] == 0
-    assert auto.rain_cleared(dry[:6] + wet[6:])[1] == 2
+    cleared, n = auto.rain_cleared(dry[:6] + wet[6:])
+    assert n == 8 and not any(np.array_equal(a, b) for a, b in zip(cleared, dry[:6]))
 
 
 def test_an_estimate_changed_after_the_fact_keeps_its_notes_in_step():

@@ -1253,10 +1253,17 @@ def _setup_net(model: str, device: str):
 def rain_cleared(
     frames: list[np.ndarray], *, model: str = SETUP_MODEL, device: str = "auto"
 ) -> tuple[list[np.ndarray], int]:
-    """``frames`` with the rain taken out of each one the rain score calls rainy (of all of
-    them when most are: rain is the weather of a clip, and in heavy texture rain the score
-    missed 2-3 of 10; of none when only one of four or more is), and how many were: what
-    ``--camera auto`` sets the view up from.
+    """``frames`` with the rain taken out (of all of them once the rain score calls two or
+    more rainy: rain is the weather of a clip, and the score misses some of its frames;
+    of none when only one of four or more is), and how many were: what ``--camera auto``
+    sets the view up from.
+
+    All, not most: over ``synth``'s heavy texture rain on the P1 clip the score called 5
+    of 12 frames rainy (its intensity varies from frame to frame), and the 7 left in set
+    the scale 11 % off (camera height 1.36 m against 1.23 m dry; all 12 derained: 1.25 m,
+    the pitch as dry). The network changes a dry frame's view little: derained, the
+    Udacity and P1 frames and clips kept their pitch and yaw within 0.2 degrees and their
+    height within 1.2 %.
 
     Rain streaks are line segments too. Parallel, they meet far off, and in our rain they
     outvoted the road: heavy streaks over the P1 clip set the view 21 degrees aside, and
@@ -1276,8 +1283,7 @@ def rain_cleared(
     # footage (the shadow clip darkened to level 7) had 1 of 12 frames at 0.55
     if len(rainy) < (2 if len(frames) >= 4 else 1):
         return list(frames), 0
-    if 2 * len(rainy) >= len(frames):
-        rainy = list(range(len(frames)))
+    rainy = list(range(len(frames)))
     net = _setup_net(model, device)
     out = list(frames)
     for k in rainy:
