@@ -932,9 +932,9 @@ def synth(
     n = info["frames"]
     typer.echo(f"{n} frame{'' if n == 1 else 's'} with {what} (seed {seed}) -> {output}")
     if info["unreadable"]:
-        names = [u.split(": ")[0] for u in info["unreadable"]]
-        more = " ..." if len(names) > 3 else ""
-        _err(f"warning: {len(names)} unreadable skipped: {', '.join(names[:3])}{more}")
+        from .io.sources import unreadable_note
+
+        _err(f"warning: {unreadable_note(info['unreadable'])}")
     typer.echo(f"parameters: {output / 'rain_params.json'}")
 
 

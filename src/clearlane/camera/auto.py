@@ -32,6 +32,7 @@ view from extrinsics) plus what was estimated and how sure it is.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -1278,18 +1279,16 @@ def rain_cleared(
     from ..rain.score import default_scorer
 
     scorer = default_scorer()
-    rainy = [k for k, f in enumerate(frames) if scorer(f) >= scorer.threshold]
     # a lone frame of many is the score's false alarm, not the clip's weather: dry night
     # footage (the shadow clip darkened to level 7) had 1 of 12 frames at 0.55
-    if len(rainy) < (2 if len(frames) >= 4 else 1):
+    needed = 2 if len(frames) >= 4 else 1
+    # scored until that many are rainy: every frame is derained from then on either way
+    rainy = (f for f in frames if scorer(f) >= scorer.threshold)
+    if sum(1 for _ in itertools.islice(rainy, needed)) < needed:
         return list(frames), 0
-    rainy = list(range(len(frames)))
     net = _setup_net(model, device)
-    out = list(frames)
-    for k in rainy:
-        w = frames[k].shape[1]
-        out[k] = derain_box(net, frames[k], scale=min(1.0, WORK_WIDTH_PX / w))
-    return out, len(rainy)
+    out = [derain_box(net, f, scale=min(1.0, WORK_WIDTH_PX / f.shape[1])) for f in frames]
+    return out, len(out)
 
 
 def auto_profile(

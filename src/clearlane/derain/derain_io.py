@@ -18,6 +18,7 @@ from ..io.sources import (
     open_frames,
     read_raw,
     readable_images,
+    unreadable_note,
     video_fps,
 )
 from ..io.writers import VideoWriter, check_not_input, check_writable, write_image
@@ -179,9 +180,7 @@ def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tu
     if ".png" in written and any(f.suffix.lower() != ".png" for f in files):
         notes.append("written as PNG (lossless, the input's depth kept)")
     if unreadable:
-        names = [u.split(": ")[0] for u in unreadable]  # the reasons are read_raw's one
-        more = " ..." if len(names) > 3 else ""
-        notes.append(f"{len(names)} unreadable skipped: {', '.join(names[:3])}{more}")
+        notes.append(unreadable_note(unreadable))
     return n, "; ".join(notes) or None
 
 

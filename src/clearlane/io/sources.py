@@ -525,6 +525,14 @@ def stream_note(container, stream) -> str | None:
     )
 
 
+def unreadable_note(unreadable: list[str]) -> str:
+    """The note for a folder's skipped files (``readable_images``'s ``"name: why"``), by
+    name: the reasons are mostly one."""
+    names = [u.split(": ")[0] for u in unreadable]
+    more = " ..." if len(names) > 3 else ""
+    return f"{len(names)} unreadable skipped: {', '.join(names[:3])}{more}"
+
+
 def damage_note(damaged: list[str]) -> str:
     """The warning for a file's skipped packets (:class:`VideoReader`'s ``damaged``)."""
     n = len(damaged)
