@@ -85,7 +85,8 @@ def test_a_topic_given_for_a_video_is_said_to_be_ignored(samples, tmp_path):
     assert any("--topic /camera ignored" in s and "not a robot log" in s for s in said)
 
 
-def test_a_spliced_clip_starts_its_track_over_at_the_cut(samples, tmp_path):
+@pytest.mark.parametrize("fps", [25, 4])
+def test_a_spliced_clip_starts_its_track_over_at_the_cut(samples, tmp_path, fps):
     import json
 
     import cv2
@@ -99,13 +100,17 @@ def test_a_spliced_clip_starts_its_track_over_at_the_cut(samples, tmp_path):
     h, w = frames[0].shape[:2]
     zoom = np.float32([[1.6, 0, -0.3 * w], [0, 1.6, -0.42 * h]])
     clip = tmp_path / "spliced.mp4"
-    with VideoWriter(clip, fps=25) as vw:
+    with VideoWriter(clip, fps=fps) as vw:
         for k, f in enumerate(frames):
             vw.write(
                 f if k < 12 else cv2.warpAffine(f, zoom, (w, h), borderMode=cv2.BORDER_REFLECT)
             )
     run_clip(clip, tmp_path / "o", RunOptions(camera="udacity", derain="none"))
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert any(x.startswith("scene cut at frame 12:") for x in summary["warnings"])
+    cut = [x for x in summary["warnings"] if x.startswith("scene cut")]
+    if fps < 8:  # a timelapse: every frame is as far from the last as a cut is
+        assert cut == []
+        return
+    assert cut and cut[0].startswith("scene cut at frame 12:")
     records = [json.loads(x) for x in (tmp_path / "o" / "lanes.jsonl").read_text().splitlines()]
     assert records[12]["origin"] != "prior"  # searched afresh, not from the old road's track

@@ -587,8 +587,11 @@ def run_to_outputs(
             )
         if video_in:
             watch = ViewWatch(lane_width_m=camera_estimate.target_lane_width_m)
-    # a clip spliced from two scenes: the track (and an estimated view) start over
-    cuts = SceneCuts() if pipe.track and video_in else None
+    # a clip spliced from two scenes: the track (and an estimated view) start over; a
+    # timelapse's frames differ as much as a cut's, so there nothing tells them apart
+    cuts = (
+        SceneCuts() if pipe.track and video_in and not 0 < (fps or 0) < SceneCuts.MIN_FPS else None
+    )
     cut_frames: list[int] = []
     failure: ClearlaneError | None = None
     complete = interrupted = False

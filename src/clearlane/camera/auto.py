@@ -1423,8 +1423,11 @@ class SceneCuts:
     Udacity and P1 clips correlate at 0.94 or more, and so do they under heavy texture
     rain from ``synth`` (0.93); the same clip with another camera's view spliced in 0.70
     at the cut; frames of two of our clips 0.83 at most, and those are one camera on one
-    highway, whose view needs no new set-up. Footage of a few frames a second moves
-    further between frames, and may be cut more often than it should.
+    highway, whose view needs no new set-up. Frames further apart are not: passing tree
+    shadows on the Udacity shadow clip take its lowest correlation to 0.77 at 8 frames/s
+    (every 3rd frame), 0.71 at 6 and 0.13 at 2, so under ``MIN_FPS`` a caller should not
+    look for cuts at all (``runner`` does not; a wrong view is still caught by
+    :class:`ViewWatch`).
 
     Args:
         min_correlation: the thumbnails' correlation under which a frame starts a scene.
@@ -1433,6 +1436,7 @@ class SceneCuts:
 
     WIDTH_PX = 160
     THUMB = (32, 18)
+    MIN_FPS = 8.0
 
     def __init__(self, *, min_correlation: float = 0.75, erode_px: int = 5) -> None:
         self.min_correlation = float(min_correlation)
