@@ -14,7 +14,8 @@ Prints and writes the percentiles of the rain layers' correlation, of the struct
 their change and of the single-frame score's logit on dry pairs, and the share of pairs
 each rule calls rainy by how many grey levels the rain adds.
 
-    python scripts/calibrate_rain_flicker.py [--data DIR] [--clips DIR] [--pairs 160] [-o FILE.json]
+    python scripts/calibrate_rain_flicker.py [--data DIR] [--clips DIR] [--pairs 160]
+        [--clip-gaps 1 2 3] [--flow fast|medium] [-o FILE.json]
 
 The shipped numbers: ``max_correlation`` 0.6 (about the 2nd percentile of dry pairs when
 it was the only cue), ``min_structure`` 0.22 and ``min_logit`` -4 (about their median).
@@ -60,6 +61,15 @@ def main() -> None:
     )
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--clips", type=Path, help="a folder of dry .mp4 clips of our own")
+    ap.add_argument(
+        "--clip-gaps",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="frames between a clip pair's two frames (2: as the clip thinned to half its "
+        "rate; a 25 frames/s clip at gap 2 is 12.5 frames/s footage)",
+    )
+    ap.add_argument("--flow", default="fast", choices=sorted(RainFlicker.FLOW_PRESETS))
     ap.add_argument("-o", "--output", type=Path, help="write the figures as JSON here")
     args = ap.parse_args()
     frames = load_clean_frames([args.data], max_frames=5000)
@@ -67,7 +77,7 @@ def main() -> None:
     pick = rng.choice(len(frames), min(args.pairs, len(frames)), replace=False)
     mix = LookMix()
     scene = LookMix(probabilities=tuple((n, p) for n, p in mix.probabilities if n in SCENE_LOOKS))
-    flicker, scorer = RainFlicker(), default_scorer()
+    flicker, scorer = RainFlicker(flow=args.flow), default_scorer()
     dry, rainy = [], []
     for k, i in enumerate(tqdm(pick, desc="pairs", unit="pair")):
         img = frames[i]
@@ -89,15 +99,20 @@ def main() -> None:
         levels = float(np.abs(r0.astype(np.float32) - u8(b0)).mean())
         a, b = camera_jitter(r0, rng), camera_jitter(r1, rng)
         rainy.append({**cued(flicker, scorer, a, b), "levels": levels})
-    clip_dry = {"day": [], "night": []}
+    # gap 1 keeps the names (and pairs) of earlier runs' figures
+    names = {g: ("", "") if g == 1 else (f"gap{g}_", f", gap {g}") for g in args.clip_gaps}
+    clip_dry = {f"{names[g][0]}{k}": [] for g in args.clip_gaps for k in ("day", "night")}
     for clip in sorted(args.clips.rglob("*.mp4")) if args.clips else ():
         frames_c = [f.image for f in iter_frames(clip)]
-        for i in tqdm(range(0, len(frames_c) - 1, 5), desc=clip.name, unit="pair"):
-            a, b = frames_c[i], frames_c[i + 1]
-            clip_dry["day"].append(cued(flicker, scorer, a, b))
-            if i % 10 == 0:
-                a, b = (night_sensor(x, rng, light=0.1, noise=8.0) for x in (a, b))
-                clip_dry["night"].append(cued(flicker, scorer, a, b))
+        for gap in args.clip_gaps:
+            key = names[gap][0]
+            steps = range(0, len(frames_c) - gap, 5)
+            for i in tqdm(steps, desc=f"{clip.name}{names[gap][1]}", unit="pair"):
+                a, b = frames_c[i], frames_c[i + gap]
+                clip_dry[f"{key}day"].append(cued(flicker, scorer, a, b))
+                if i % 10 == 0:
+                    a, b = (night_sensor(x, rng, light=0.1, noise=8.0) for x in (a, b))
+                    clip_dry[f"{key}night"].append(cued(flicker, scorer, a, b))
     out = {"pairs": len(dry), "clip_pairs": {k: len(v) for k, v in clip_dry.items()}, "rules": {}}
     for cue, qs in (("corr", (1, 2, 5, 10, 25, 50)), ("structure", (50, 90, 98, 99, 100))):
         out[f"dry_{cue}_percentiles"] = {

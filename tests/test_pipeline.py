@@ -152,6 +152,28 @@ def test_a_short_clip_is_rain_scored_several_times():
     assert every(frames=120, rain_every=100) == 100  # what the user asks is kept
 
 
+def test_low_frame_rates_keep_the_rain_cadence_in_seconds_and_drop_the_flicker():
+    """A judge's 2 frames/s clip of 17 frames, rain from frame 4, was scored only at frame
+    0: every 24 frames is 12 s there. And a pair 0.1 s or more apart moves on too far for
+    the flicker's flow: on the dry shadow clip thinned to 12.5 frames/s it called 7 of 24
+    doubtful frames rainy, none at 25."""
+    from clearlane.rain.score import RainFlicker
+    from clearlane.runner import RunOptions, pipeline_for
+
+    def gate(**kw):
+        return pipeline_for(RunOptions(camera="udacity"), "udacity", track=True, **kw).rain_gate
+
+    assert gate(fps=2.0, frames=17, rain_seen=True).every == 2
+    assert gate(fps=2.0).every == 20  # 10 s
+    assert gate(fps=2.0, frames=10**5, rain_seen=True).every == 2  # 1 s
+    # at 24 frames/s and over, the cadences in frames stay
+    assert gate(fps=25.0).every == gate().every == 240 and gate(fps=60.0).every == 240
+    assert gate(fps=25.0, rain_seen=True).every == 24
+    assert gate(fps=25.0).flicker is not None
+    assert gate(fps=RainFlicker.MIN_FPS - 1).flicker is None
+    assert gate(fps=None).flicker is not None  # a stream's rate is not known up front
+
+
 def test_heavy_rain_gets_the_half_size_pass_unless_told_not_to(frame):
     from clearlane.derain.infer import HEAVY_RAIN_LEVELS
     from clearlane.runner import RunOptions, pipeline_for

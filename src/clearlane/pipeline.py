@@ -15,7 +15,7 @@ from .camera.profile import CameraProfile
 from .derain.infer import DEFAULT_MODEL, HEAVY_RAIN_LEVELS, Derainer, exposure_gain
 from .device import providers
 from .errors import ClearlaneError
-from .io.sources import Frame
+from .io.sources import Frame, check_bgr8
 from .lanes.detectors import BasicDetector, ProgressiveDetector, describe
 from .lanes.tracker import LaneTracker
 from .rain.score import RainFlicker, RainGate
@@ -190,7 +190,10 @@ class LanePipeline:
         rain_flicker: ``auto`` looks again, with the next frame, at a scored frame the
             single-frame score finds doubtful (:class:`~clearlane.rain.score.RainFlicker`):
             faint real rain flickers between frames, a dry scene's texture does not. It
-            costs two passes of the fast network at 640 px on doubtful frames only.
+            costs two passes of the fast network at 640 px on doubtful frames only. It
+            holds for video of :attr:`RainFlicker.MIN_FPS
+            <clearlane.rain.score.RainFlicker.MIN_FPS>` frames/s or more (``run`` turns it
+            off below); pass False for slower footage.
         derain_check: ``auto`` also detects on the raw frame when it derains, and keeps
             the more confident of the two results (``Lanes.derained`` says which won): the
             rain score calls some clean frames rainy, and deraining a clean frame can thin
@@ -466,12 +469,7 @@ class LanePipeline:
             ClearlaneError: an array that is not (H, W, 3) uint8 (a grey frame raised
                 numpy's IndexError from deep in the detector).
         """
-        a = np.asarray(image)
-        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3 or min(a.shape[:2]) < 2:
-            raise ClearlaneError(
-                f"{source}: a frame must be (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}; "
-                "clearlane.to_bgr8 converts grey, BGRA, 16-bit and float images"
-            )
+        check_bgr8(image, source=source)
         steps = self.steps(stamp_ns)
         size = (image.shape[1], image.shape[0])
         if size in self.no_view:

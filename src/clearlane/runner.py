@@ -43,6 +43,7 @@ from .io.sources import (
     probe_video,
     redact,
     stream_name,
+    video_fps,
 )
 from .io.writers import (
     ANNOTATED_QP,
@@ -56,6 +57,7 @@ from .io.writers import (
 from .lanes.geometry import PairCheckConfig, width_range_for
 from .lanes.neighbours import NeighbourConfig
 from .pipeline import LanePipeline
+from .rain.score import RainFlicker
 from .types import LANE_WIDTH_M, Origin
 from .viz.annotate import annotate, debug_mosaic, side_by_side
 from .viz.report import write_report
@@ -88,7 +90,8 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
     src = Path(input)
     if not live and not src.exists():
         raise ClearlaneError(f"{src}: no such file or folder")
-    stem = stream_name(input) if live else src.stem
+    # "~" joins folders in the viewer's run ids (clearlane serve skips such folders)
+    stem = (stream_name(input) if live else src.stem).replace("~", "_")
     out = Path(output) if output is not None else DEFAULT_OUT / stem
     if out.exists() and not out.is_dir():
         raise ClearlaneError(f"{out}: exists and is not a folder; -o names an output folder")
@@ -268,6 +271,12 @@ def cameras_for(
 #: ``auto``'s scoring cadence, in frames, on a clip whose set-up saw rain (one score costs
 #: 14-18 ms at 1280x720; every 24th frame is under 1 ms a frame)
 RAIN_SEEN_EVERY = 24
+#: The same cadences in seconds of video, for footage of fewer frames a second than the
+#: 24 they were set at: a 2 frames/s timelapse scored every 24th frame was scored once in
+#: 12 s (a judge's 17-frame clip, rain from frame 4, was never derained). Neither cadence
+#: goes beyond its frames at 24 frames/s: a 60 frames/s clip is scored as often in frames.
+RAIN_SEEN_EVERY_S = 1.0
+RAIN_EVERY_S = 10.0
 #: ``auto`` scores a clip of known length at least this many times: a 5 s clip whose rain
 #: sets in after its first second was scored once, at frame 0, with the default cadence
 #: (every 240th frame), when its set-up's frames all came from before the rain
@@ -283,6 +292,7 @@ def pipeline_for(
     no_view: dict | None = None,
     rain_seen: bool = False,
     frames: int | None = None,
+    fps: float | None = None,
 ) -> LanePipeline:
     """The :class:`LanePipeline` ``options`` ask for, on ``camera`` (and ``cameras``, a
     profile per image size where they mix, and ``no_view``, the sizes none could be set up
@@ -294,7 +304,10 @@ def pipeline_for(
     second, not ten (or never, in a clip shorter than that). ``frames``: the clip's length,
     where known: a short clip is scored at least :data:`MIN_RAIN_SCORES` times (at most
     every :data:`RAIN_SEEN_EVERY`-th frame), since a set-up that read keyframes of a long
-    GOP saw only its first seconds. A ``rain_every`` the options give is kept either way."""
+    GOP saw only its first seconds. ``fps``: the video's frame rate, where known: under 24
+    frames/s both cadences hold in seconds (:data:`RAIN_EVERY_S`, :data:`RAIN_SEEN_EVERY_S`),
+    and under :attr:`RainFlicker.MIN_FPS <clearlane.rain.score.RainFlicker.MIN_FPS>` the
+    flicker cue is off. A ``rain_every`` the options give is kept either way."""
     try:
         beyond = NeighbourConfig(count=options.lines_beyond)
     except ValueError:  # the range lives with the config
@@ -303,10 +316,20 @@ def pipeline_for(
         ) from None
     detector = {"neighbours": beyond} if options.method == "progressive" else {}
     every = options.rain_every
+    timed = fps is not None and fps > 0
     if every is None:
-        every = RAIN_SEEN_EVERY if rain_seen else _PIPE["rain_every"]
+        seen_every = (
+            min(RAIN_SEEN_EVERY, max(1, round(RAIN_SEEN_EVERY_S * fps)))
+            if timed
+            else RAIN_SEEN_EVERY
+        )
+        every = seen_every if rain_seen else _PIPE["rain_every"]
+        if timed:
+            every = min(every, max(1, round(RAIN_EVERY_S * fps)))
         if frames:
-            every = min(every, max(RAIN_SEEN_EVERY, frames // MIN_RAIN_SCORES))
+            every = min(every, max(seen_every, frames // MIN_RAIN_SCORES))
+    # consecutive frames far apart in time move on too far for the flicker's flow
+    flicker = options.rain_flicker and not (timed and fps < RainFlicker.MIN_FPS)
     if options.lane_width_m != LANE_WIDTH_M:  # the pair check follows the lanes given
         detector["pair_check"] = PairCheckConfig().for_lane_width(options.lane_width_m)
     return LanePipeline(
@@ -320,7 +343,7 @@ def pipeline_for(
         derain_region=options.region,
         derain_scale=options.scale,
         rain_every=every,
-        rain_flicker=options.rain_flicker,
+        rain_flicker=flicker,
         derain_heavy_pass=options.heavy_pass,
         cameras=dict(cameras or {}),
         no_view=dict(no_view or {}),
@@ -345,6 +368,17 @@ def check_options(options: RunOptions) -> None:
     # a stand-in camera when the view will come from each clip
     camera = "udacity" if options.camera == "auto" else options.camera
     pipeline_for(options, camera, track=options.track)
+
+
+def _known_fps(input, topic: str | None) -> float | None:
+    """The frame rate of a video file or log (None for a stream, or where it cannot be
+    read: the run itself then says why)."""
+    if is_stream(input):
+        return None
+    try:
+        return video_fps(input, topic=topic)
+    except ClearlaneError:
+        return None
 
 
 def check_video_scale(scale: float | None) -> None:
@@ -401,7 +435,10 @@ def run_clip(
             cameras=others,
             no_view=unviewed,
             rain_seen=rain_seen,
-            frames=count_frames(input) if is_video(input) and not is_stream(input) else None,
+            frames=count_frames(input)
+            if (track or is_video(input)) and not is_stream(input)
+            else None,
+            fps=_known_fps(input, options.topic) if is_video(input) else None,
         )
         if (
             rain_seen

@@ -21,6 +21,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -43,8 +44,14 @@ MIN_LOG_DENSITY = float(np.log(1e-3))  # under 0.1 % of pixels on a bright line
 
 def grey_at_width(image: np.ndarray, width_px: int) -> np.ndarray:
     """Grey uint8 copy resized to ``width_px`` wide, so the streak scale a score sees does
-    not depend on the camera: (H', width_px)."""
+    not depend on the camera: (H', width_px). ``image``: (H, W, 3) BGR or (H, W) grey,
+    uint8; other depths and channels are converted first (:func:`to_bgr8`: a float image
+    in 0..1 read as uint8 levels was all but black, and scored dry)."""
     a = np.asarray(image)
+    if a.dtype != np.uint8 or not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3)):
+        from ..io.sources import to_bgr8
+
+        a = to_bgr8(a, source="rain score")
     grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
     h, w = grey.shape
     if w != width_px:
@@ -346,8 +353,20 @@ class RainFlicker:
             over the highest of our dry pairs whose layers do not correlate (0.21), under
             the median of every rain of ours (0.25-0.43).
         threads: onnxruntime threads of the cue's own derainer session (built on first use).
+        flow: the DIS optical flow preset that warps the second frame, ``fast`` or
+            ``medium``.
     """
 
+    FLOW_PRESETS: ClassVar[dict[str, int]] = {
+        "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+        "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+    }
+    #: The least frame rate whose consecutive frames the cue holds for: its numbers were set
+    #: on pairs 40 ms apart (25 frames/s). Our dry clips thinned to 12.5 frames/s (80 ms)
+    #: made 4.3 % of their pairs rainy by the flicker alone, against none at 25, and on the
+    #: shadow clip 7 of the 24 frames the score found doubtful (docs/benchmarks.md, session
+    #: 27): the scene moves on too far for the flow. 20 allows a quarter more than 40 ms.
+    MIN_FPS = 20.0
     MARGIN_PX = 16
     MIN_ROWS = 64  # 4 margins: a frame this short holds too little to correlate
     SCALE = 0.05  # correlation per unit of logit: 0.58 and 0.62 are the gate's on and off
@@ -363,7 +382,11 @@ class RainFlicker:
         min_logit: float = -4.0,
         min_structure: float = 0.22,
         threads: int | None = None,
+        flow: str = "fast",
     ) -> None:
+        if flow not in self.FLOW_PRESETS:
+            raise ClearlaneError(f"flow '{flow}': use {' or '.join(self.FLOW_PRESETS)}")
+        self.flow = flow
         if not -1 < max_correlation < 1:
             raise ClearlaneError(f"max_correlation {max_correlation}: use a value in (-1, 1)")
         if width_px < 4 * self.MARGIN_PX:
@@ -452,7 +475,7 @@ class RainFlicker:
                     self.model, threads=threads, lazy=True, device="cpu", lift_dark=False
                 )
             if self._flow is None:
-                self._flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
+                self._flow = cv2.DISOpticalFlow_create(self.FLOW_PRESETS[self.flow])
             ra, ga = self._layer_and_grey(first)
             rb, gb = self._layer_and_grey(second)
             try:
