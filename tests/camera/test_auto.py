@@ -112,6 +112,19 @@ def test_one_sided_or_empty_scenes_are_refused():
         estimate_camera([])
 
 
+def test_frames_it_cannot_read_or_of_two_sizes_are_refused():
+    """Frames of another size were dropped in silence (the view then depended on which came
+    first), and grey or float ones failed deep in OpenCV."""
+    frames = frames_of(3.0, 0.0, 1000.0, 1.5, 0, n=2)
+    small = cv2.resize(frames[1], (640, 360))
+    with pytest.raises(ClearlaneError, match=r"2 sizes \(640x360, 1280x720\)"):
+        estimate_camera([frames[0], small])
+    grey = cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY)
+    for bad in (grey, frames[0].astype(np.float32) / 255):
+        with pytest.raises(ClearlaneError, match=r"set-up frame 0: .*to_bgr8"):
+            estimate_camera([bad, frames[1]])
+
+
 @pytest.mark.parametrize(
     ("kw", "needle"),
     [
@@ -511,6 +524,20 @@ def test_portrait_video_assumes_the_field_of_view_across_its_long_side():
     assert estimate_camera(frames, hfov_deg=60.0).focal_px == pytest.approx(
         180 / math.tan(math.radians(30))
     )
+
+
+def test_a_portrait_clip_is_read_alike_at_any_resolution():
+    """Segments are found with the frame's long side at the working size: a phone clip at
+    1080x1920 was read at 640x1138 while the same view at 360x640 was read as it is, and
+    only the large copy came out LOW with the road's lines 14 degrees aside (a judge's)."""
+    focal = 320 / math.tan(math.radians(30))
+    frames = frames_of(3.0, 0.0, focal, 1.5, 0, size=(360, 640), n=4)
+    big = [cv2.resize(f, (1080, 1920), interpolation=cv2.INTER_CUBIC) for f in frames]
+    small_segs, big_segs = auto.line_segments(frames[0]), auto.line_segments(big[0])
+    assert len(big_segs) == pytest.approx(len(small_segs), rel=0.2)
+    a, b = estimate_camera(frames), estimate_camera(big)
+    assert b.pitch_deg == pytest.approx(a.pitch_deg, abs=0.3)
+    assert b.confidence == pytest.approx(a.confidence, abs=0.1) and b.aside_deg is None
 
 
 def test_a_road_that_runs_to_the_side_of_the_search_makes_the_view_doubtful(samples):

@@ -43,6 +43,19 @@ def test_rain_crosses_the_default_score_on_the_bundled_frames(samples):
             assert rainy > 0.5 > clean, (path.name, preset, clean, rainy)
 
 
+@pytest.mark.parametrize("scorer", [default_scorer(), RainScorer.load()], ids=["net", "logistic"])
+def test_a_frame_scores_the_same_in_any_depth_or_channels(samples, scorer):
+    """A float image in 0..1 was read as uint8 levels, all but black: a Rain12 image scored
+    0.996 as uint8 and 0.002 as float."""
+    rainy = synthesize(read_image(samples / "frames" / "test2.jpg"), "heavy", seed=3).rainy
+    p = scorer(rainy)
+    assert p > 0.5
+    for other in (rainy.astype(np.float32) / 255, rainy.astype(np.uint16) * 257):
+        assert scorer(other) == pytest.approx(p, abs=0.02)
+    bgra = np.dstack([rainy, np.full(rainy.shape[:2], 255, np.uint8)])
+    assert scorer(bgra) == pytest.approx(p, abs=1e-6)
+
+
 def test_the_bundled_frames_filmed_at_night_are_not_taken_for_rain(samples):
     """A cheap camera's night: a tenth of the light, 10 grey levels of sensor noise. The
     score shipped before session 22 called these frames rainy (0.40-0.68; 76 % of the
@@ -344,6 +357,8 @@ def test_flicker_refuses_frames_of_two_sizes_and_bad_options(samples):
         RainFlicker()(img, img[:-2])
     with pytest.raises(ClearlaneError, match="max_correlation"):
         RainFlicker(max_correlation=1.5)
+    with pytest.raises(ClearlaneError, match="fast or medium"):
+        RainFlicker(flow="slow")
     flat = np.full((200, 320, 3), 90, np.uint8)
     assert RainFlicker(threads=1).correlation(flat, flat) == pytest.approx(1.0, abs=1e-6)
     # a strip is no view: no evidence (DIS refuses such shapes, and its object is not

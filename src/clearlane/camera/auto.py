@@ -305,7 +305,7 @@ def line_segments(
     """
     a = np.asarray(image)
     grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
-    s = min(1.0, WORK_WIDTH_PX / grey.shape[1])
+    s = min(1.0, WORK_WIDTH_PX / max(grey.shape))  # the long side: a portrait frame too
     small = cv2.resize(grey, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else grey
     y0 = int(top_frac * small.shape[0])
     small = _stretched(small, y0)
@@ -768,15 +768,24 @@ def estimate_camera(
     Raises:
         ClearlaneError: no frames, mixed sizes, or too few road lines to set up.
     """
+    from ..io.sources import check_bgr8
     from ..lanes.detectors import ProgressiveDetector, describe
     from ..lanes.geometry import PairCheckConfig
     from ..lanes.neighbours import NeighbourConfig
 
-    frames = [f for f in frames if f is not None]
+    frames = [
+        check_bgr8(f, source=f"set-up frame {i}") for i, f in enumerate(frames) if f is not None
+    ]
     if not frames:
         raise ClearlaneError("cannot set up the view: no frames")
     h, w = frames[0].shape[:2]
-    frames = [f for f in frames if f.shape[:2] == (h, w)]
+    sizes = sorted({(f.shape[1], f.shape[0]) for f in frames})
+    if len(sizes) > 1:
+        shown = ", ".join(f"{a}x{b}" for a, b in sizes[:4])
+        raise ClearlaneError(
+            f"cannot set up one view from frames of {len(sizes)} sizes ({shown}): give one "
+            "camera's frames (clearlane.camera.auto.samples_by_size groups them by size)"
+        )
     check_hints(focal_px=focal_px, hfov_deg=hfov_deg, lane_width_m=lane_width_m, width_px=w)
     if focal_px is not None:
         f, source = float(focal_px), "given"
@@ -1140,11 +1149,17 @@ def _first_seconds(source, n: int, frames: int = 72) -> list[np.ndarray]:
 def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.ndarray]:
     """Up to ``n`` frames spread through a video (keyframes near evenly spaced times, so
     only ``n`` frames are decoded), a log's image ``topic``, evenly chosen images of a
-    folder, or one image.
+    folder, or one image; all of one size (a clip that changes size part-way is set up on
+    the size it starts with, which is the view :func:`estimate_camera` can give).
 
     Raises:
         ClearlaneError: unreadable input (as :func:`~clearlane.io.sources.iter_frames`).
     """
+    frames = _sample_frames(source, n=n, topic=topic)
+    return [f for f in frames if f.shape[:2] == frames[0].shape[:2]]
+
+
+def _sample_frames(source, *, n: int, topic: str | None) -> list[np.ndarray]:
     from pathlib import Path
 
     from ..io.logs import LogReader, is_log

@@ -139,6 +139,24 @@ def to_bgr8(image: np.ndarray, *, source: str = "image", bits: int | None = None
     return np.ascontiguousarray(a)
 
 
+def check_bgr8(image: np.ndarray, *, source: str = "frame") -> np.ndarray:
+    """``image`` as an array, if it is the (H, W, 3) uint8 BGR frame of at least 2x2 px
+    that the detectors and the set-up read.
+
+    Raises:
+        ClearlaneError: anything else, with the way to convert it (:func:`to_bgr8`).
+    """
+    a = np.asarray(image)
+    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+        raise ClearlaneError(
+            f"{source}: a frame must be (H, W, 3) uint8 BGR, not {a.dtype} {a.shape}; "
+            "clearlane.to_bgr8 converts grey, BGRA, 16-bit and float images"
+        )
+    if min(a.shape[:2]) < 2:
+        raise ClearlaneError(f"{source}: {a.shape[1]}x{a.shape[0]} px is too small (2x2 at least)")
+    return a
+
+
 def sensor_bits(image: np.ndarray) -> int:
     """The bits a 16-bit image's values are taken to use: 12 when its colour (not its
     alpha) stays under 4096, else 16. Machine-vision and raw dashcam dumps store 12-bit
