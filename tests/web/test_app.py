@@ -303,3 +303,38 @@ def test_stopping_the_queue_ends_a_running_job_and_says_so(tmp_path):
     assert not any(_alive(p.pid) for p in procs)
     state = read_state(folder)
     assert state["status"] == "failed" and "stopped" in state["error"]
+
+
+def test_links_of_a_run_moved_or_run_elsewhere_and_folders_with_a_tilde(
+    monkeypatch, runs_root, tmp_path
+):
+    """A summary names its outputs relative to where the run ran; served from elsewhere
+    (or copied), the report link was lost. A folder named with "~" cannot have an id, and
+    serve now says it is left out instead of skipping it in silence."""
+    import shutil
+
+    import uvicorn
+
+    root = tmp_path / "served"
+    shutil.copytree(runs_root / "drive", root / "trip")
+    summary = json.loads((root / "trip" / "summary.json").read_text())
+    outputs = summary["outputs"]
+    # as a run in another working directory wrote them
+    for key in ("report", "video"):
+        tail = Path(outputs[key]).relative_to(runs_root / "drive")
+        outputs[key] = str(Path("clearlane-out") / "drive" / tail)
+    (root / "trip" / "summary.json").write_text(json.dumps(summary))
+    shutil.copytree(runs_root / "photos", root / "GX01~2")
+    with TestClient(create_app(root, warm=False)) as c:
+        d = c.get("/api/runs/trip").json()
+        assert d["report"] == "/files/trip/report/index.html"
+        assert d["video"] == "/files/trip/annotated.mp4"
+        assert c.get(d["report"]).status_code == 200
+        assert {r["id"] for r in c.get("/api/runs").json()["runs"]} == {"trip"}
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: None)
+    said: list[str] = []
+    serve(root, log=said.append)
+    assert [s for s in said if "warning" in s] == [
+        f"warning: {root / 'GX01~2'}: a folder name with '~' is not served (run ids use it); "
+        "rename it"
+    ]

@@ -118,7 +118,10 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
         if not path:
             return None
         p = Path(path)
-        for cand in (p, info.folder / p.name):
+        # as written (absolute, or relative to where serve runs), then each tail of it
+        # inside the run's folder: a summary's paths are relative to where the run ran
+        tails = [info.folder / Path(*p.parts[k:]) for k in range(len(p.parts))]
+        for cand in (p, *tails):
             try:
                 rel = cand.resolve().relative_to(root)
             except (ValueError, OSError):
@@ -479,12 +482,15 @@ def serve(
         ) from None
     app = create_app(root, max_upload_mb=max_upload_mb, jobs=jobs)
     unreadable: list[Path] = []
-    find_runs(root, unreadable=unreadable)
+    hidden: list[Path] = []
+    find_runs(root, unreadable=unreadable, hidden=hidden)
     for path in unreadable:
         log(
             f"warning: {path}: not a run's summary (unreadable, not JSON, or without its "
             "outputs); that run is left out"
         )
+    for path in hidden:
+        log(f"warning: {path}: a folder name with '~' is not served (run ids use it); rename it")
     if host not in ("127.0.0.1", "localhost", "::1"):
         log(
             f"warning: serving on {host}: anyone who can reach this machine can see the runs "

@@ -88,11 +88,17 @@ def run_at(root: Path, folder: Path, *, unreadable: list[Path] | None = None) ->
 
 
 def find_runs(
-    root: str | Path, *, max_depth: int = 4, unreadable: list[Path] | None = None
+    root: str | Path,
+    *,
+    max_depth: int = 4,
+    unreadable: list[Path] | None = None,
+    hidden: list[Path] | None = None,
 ) -> list[RunInfo]:
     """Every run under ``root`` (``root`` itself included), newest first. Symlinked
     folders are not followed: what is served stays inside ``root``. ``unreadable``: as
-    :func:`run_at`, for every folder looked in."""
+    :func:`run_at`, for every folder looked in. ``hidden``: where given, the folders not
+    looked in because their names hold ``~`` (which joins a run's folders in its URL id,
+    see ``web.app.to_id``) are appended to it."""
     root = Path(root)
     found: list[RunInfo] = []
 
@@ -107,9 +113,13 @@ def find_runs(
         except OSError:
             return
         for sub in subs:
-            # "~" joins a run's folders in its URL id (see web.app.to_id)
-            if sub.name not in _SKIP_DIRS and not sub.name.startswith(".") and "~" not in sub.name:
-                walk(sub, depth + 1)
+            if sub.name in _SKIP_DIRS or sub.name.startswith("."):
+                continue
+            if "~" in sub.name:
+                if hidden is not None:
+                    hidden.append(sub)
+                continue
+            walk(sub, depth + 1)
 
     walk(root, 0)
 
