@@ -207,6 +207,8 @@ def test_calibrate_cli_on_udacity_boards(tmp_path, shared_data):
 def bad_inputs(tmp_path):
     d = {}
     d["missing"] = tmp_path / "nope.mp4"
+    (tmp_path / "seq").mkdir()
+    d["sequence_pattern"] = tmp_path / "seq" / "%05d.png"
     (tmp_path / "corrupt.jpg").write_bytes(b"\xff\xd8garbage")
     d["corrupt_image"] = tmp_path / "corrupt.jpg"
     (tmp_path / "corrupt.mp4").write_bytes(os.urandom(4096))
@@ -222,6 +224,7 @@ def bad_inputs(tmp_path):
     ("case", "needles"),
     [
         ("missing", ["nope.mp4", "no such file"]),
+        ("sequence_pattern", ["%05d.png", "read from its folder", "--sequence"]),
         ("corrupt_image", ["corrupt.jpg", "not a readable image"]),
         ("corrupt_video", ["corrupt.mp4"]),
         ("non_image", ["notes.txt", "unknown input kind"]),

@@ -606,6 +606,8 @@ def test_train_options_are_checked_before_anything_is_written(tmp_path, frame, a
         (["--square-size", "nan"], "--square-size nan"),
         (["--bev-size", "10x"], "e.g. 480x480"),  # a size's example, not a chessboard's
         (["--pattern", "9"], "e.g. 9x6"),
+        # before the boards are looked for (minutes on a big set), not after
+        (["--road-points", "1,2 3,4"], "need 4 points"),
     ],
 )
 def test_calibrate_options_are_checked(tmp_path, frame, args, needle):

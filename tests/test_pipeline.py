@@ -152,6 +152,13 @@ def test_a_short_clip_is_rain_scored_several_times():
     assert every(frames=120, rain_every=100) == 100  # what the user asks is kept
 
 
+def test_run_takes_bare_arrays_as_frames_numbered_in_order(samples):
+    frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:3]
+    got = list(LanePipeline("udacity").run(frames))
+    assert [r.frame.index for r in got] == [0, 1, 2] and got[0].frame.stamp_ns is None
+    assert got[0].frame.image is frames[0] and all(r.lanes.found for r in got)
+
+
 def test_low_frame_rates_keep_the_rain_cadence_in_seconds_and_drop_the_flicker():
     """A judge's 2 frames/s clip of 17 frames, rain from frame 4, was scored only at frame
     0: every 24 frames is 12 s there. And a pair 0.1 s or more apart moves on too far for

@@ -114,3 +114,15 @@ def test_a_spliced_clip_starts_its_track_over_at_the_cut(samples, tmp_path, fps)
     assert cut and cut[0].startswith("scene cut at frame 12:")
     records = [json.loads(x) for x in (tmp_path / "o" / "lanes.jsonl").read_text().splitlines()]
     assert records[12]["origin"] != "prior"  # searched afresh, not from the old road's track
+
+
+def test_the_default_output_folder_has_no_tilde(tmp_path, monkeypatch):
+    """``clearlane serve`` cannot list a folder named with "~" (it joins folders in run
+    ids), so a run on GX01~2.mp4 writes to clearlane-out/GX01_2."""
+    from clearlane.runner import output_folder
+
+    clip = tmp_path / "GX01~2.mp4"
+    clip.write_bytes(b"")
+    monkeypatch.chdir(tmp_path)
+    assert output_folder(clip, None).name == "GX01_2"
+    assert output_folder(clip, tmp_path / "a~b").name == "a~b"  # a name given is kept

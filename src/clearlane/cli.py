@@ -126,15 +126,14 @@ def calibrate(
     if not files:
         raise ClearlaneError("no images found in the given paths")
     check_not_input(output, *files)  # before minutes of corner finding
+    points = _parse_points(road_points) if road_points else None  # and a typo before them too
     report = calibrate_camera(files, pattern=cols_rows, square_size_m=square_size)
     for s in report.skipped:
         typer.echo(f"skipped (board not found): {s}", err=True)
     cal = report.calibration
     nm = name or output.stem
-    if road_points:
-        prof = profile_from_road_points(
-            cal, _parse_points(road_points), name=nm, lane_width_m=lane_width, size_px=size
-        )
+    if points is not None:
+        prof = profile_from_road_points(cal, points, name=nm, lane_width_m=lane_width, size_px=size)
     else:
         view = BirdsEyeView.from_extrinsics(
             cal.camera_matrix,

@@ -529,10 +529,16 @@ class LanePipeline:
         )
         return lanes, derained
 
-    def run(self, frames: Iterable[Frame]) -> Iterator[FrameResult]:
+    def run(self, frames: Iterable[Frame | np.ndarray]) -> Iterator[FrameResult]:
         """Generator of :class:`FrameResult` in frame order (with a derainer, the network
-        runs a frame ahead: :meth:`ahead`)."""
-        for frame, prepared in self.ahead(frames):
+        runs a frame ahead: :meth:`ahead`). ``frames``: :class:`Frame` objects
+        (:func:`~clearlane.io.sources.iter_frames`), or bare (H, W, 3) uint8 BGR arrays,
+        numbered from 0 in the order given and without times."""
+        framed = (
+            f if isinstance(f, Frame) else Frame(i, f, f"frame_{i:06d}")
+            for i, f in enumerate(frames)
+        )
+        for frame, prepared in self.ahead(framed):
             lanes, derained = self.process_frame(
                 frame.image,
                 frame.index,

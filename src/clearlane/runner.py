@@ -39,6 +39,7 @@ from .io.sources import (
     frames_held,
     is_stream,
     is_video,
+    missing_input,
     open_frames,
     probe_video,
     redact,
@@ -89,7 +90,7 @@ def output_folder(input: str | Path, output: str | Path | None) -> Path:
     live = is_stream(input)
     src = Path(input)
     if not live and not src.exists():
-        raise ClearlaneError(f"{src}: no such file or folder")
+        raise missing_input(src)
     # "~" joins folders in the viewer's run ids (clearlane serve skips such folders)
     stem = (stream_name(input) if live else src.stem).replace("~", "_")
     out = Path(output) if output is not None else DEFAULT_OUT / stem
@@ -956,7 +957,10 @@ def folder_lock(out: Path, *, name: str = ".clearlane.lock", what: str = "clearl
     return fh
 
 
-#: Lane widths a driving lane has; a median outside says the view does not fit the camera.
+#: Lane widths a driving lane has; a clip's median outside says the view does not fit the
+#: camera. Narrower than one frame's check (``PairCheckConfig.width_m``, 2.5-5.0 m), which a
+#: single noisy frame must pass: a frame at 4.9 m is plausible, a clip whose median is 4.8 m
+#: is not.
 PLAUSIBLE_WIDTH_M = (2.7, 4.3)
 
 

@@ -21,6 +21,19 @@ def test_annotate_fills_the_lane_and_leaves_the_input_alone():
     assert np.array_equal(out[5, -5], frame[5, -5])
 
 
+def test_annotate_gives_a_colour_frame_whatever_it_is_given():
+    """A grey or float frame came back grey (H, W) or float32, not the (H, W, 3) uint8 its
+    docstring promises; each is drawn as its to_bgr8 conversion."""
+    frame = render_camera_road()
+    lanes = LanePipeline(synthetic_profile(), track=False).process(frame)
+    want = annotate(frame, lanes)
+    grey = frame[..., 1]
+    as_grey = annotate(grey, lanes)
+    assert as_grey.shape == frame.shape and as_grey.dtype == np.uint8
+    np.testing.assert_array_equal(as_grey, annotate(np.dstack([grey] * 3), lanes))
+    np.testing.assert_array_equal(annotate(frame.astype(np.float32) / 255, lanes), want)
+
+
 def test_text_box_darkens_behind_white_text_and_clips_at_the_edge():
     img = np.full((60, 120, 3), 200, np.uint8)
     _text(img, ["a line far wider than this little image", "two"], (10, 20), 0.5)

@@ -139,6 +139,17 @@ def to_bgr8(image: np.ndarray, *, source: str = "image", bits: int | None = None
     return np.ascontiguousarray(a)
 
 
+def missing_input(path: Path) -> ClearlaneError:
+    """The error for an input path that is not there; a printf-style image sequence
+    (``frames/%05d.png``, as ffmpeg names them) is read from its folder instead."""
+    if "%" in path.name and path.parent.is_dir():
+        return ClearlaneError(
+            f"{path}: no such file; an image sequence is read from its folder: "
+            f"{path.parent} (with --sequence to track lanes from frame to frame)"
+        )
+    return ClearlaneError(f"{path}: no such file or folder")
+
+
 def check_bgr8(image: np.ndarray, *, source: str = "frame") -> np.ndarray:
     """``image`` as an array, if it is the (H, W, 3) uint8 BGR frame of at least 2x2 px
     that the detectors and the set-up read.
@@ -882,7 +893,7 @@ def iter_frames(
         return
     p = Path(path)
     if not p.exists():
-        raise ClearlaneError(f"{p}: no such file or folder")
+        raise missing_input(p)
     if is_log(p):
         yield from LogReader(p, topic=topic)
     elif p.is_dir():

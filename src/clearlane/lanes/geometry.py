@@ -16,7 +16,10 @@ class PairCheckConfig:
     """Limits for trusting a left/right pair.
 
     Attributes:
-        width_m: allowed lane width at the near end; real lanes are 2.7-4.6 m.
+        width_m: allowed lane width at the near end of one frame's pair. Wider than the
+            2.7-4.3 m a clip's median width must be in to be plausible
+            (``runner.PLAUSIBLE_WIDTH_M``, issue 13): one frame's width is noisier than a
+            clip's median, and a view off in scale shows in the median.
         max_width_spread_m: near-parallel test: largest minus smallest width along the view.
         max_curvature_diff_per_m: agreeing curvature: |1/R_left - 1/R_right| limit, 1/m
             (0.002 lets a 500 m curve pair with a straight line, not a 200 m one).

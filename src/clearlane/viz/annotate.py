@@ -74,17 +74,25 @@ def annotate(
     its sanity check (``lanes.plausible`` False) is filled grey and says why.
 
     Args:
-        image: (H, W, 3) uint8 BGR frame the lanes were detected on.
+        image: (H, W, 3) uint8 BGR frame the lanes were detected on (grey, BGRA, 16-bit
+            and float images are converted first, as :func:`~clearlane.io.sources.to_bgr8`
+            does).
         lanes: its result, with image polylines (see ``detectors.describe``).
         px_scale: ``image`` is the frame resized by this factor (a smaller picture to
             write is drawn at its own size, not drawn large and shrunk).
 
     Returns:
-        A new (H, W, 3) uint8 image.
+        A new (H, W, 3) uint8 BGR image.
     """
-    out = image.copy()
+    a = np.asarray(image)
+    if a.dtype == np.uint8 and a.ndim == 3 and a.shape[2] == 3:
+        out = a.copy()
+    else:
+        from ..io.sources import to_bgr8
+
+        out = to_bgr8(a, source="annotate")
     colour = ORIGIN_COLOURS[lanes.origin] if lanes.plausible else IMPLAUSIBLE_COLOUR
-    scale = max(0.45, image.shape[1] / 1600)
+    scale = max(0.45, out.shape[1] / 1600)
 
     def px(line: np.ndarray) -> np.ndarray:
         return (line * px_scale if px_scale != 1.0 else line).astype(np.int32)
