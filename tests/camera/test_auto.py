@@ -540,18 +540,39 @@ def test_a_portrait_clip_is_read_alike_at_any_resolution():
     assert b.confidence == pytest.approx(a.confidence, abs=0.1) and b.aside_deg is None
 
 
-def test_a_road_that_runs_to_the_side_of_the_search_makes_the_view_doubtful(samples):
-    """A frame cropped off centre (or a camera turned beyond MAX_YAW_DEG): the lines meet
-    where a forward camera's do not, and the view found within the bound is not trusted."""
-    frames = sample_frames(samples / "udacity_clip.mp4")
-    assert auto.estimate_camera(frames).aside_deg is None
-    cropped = auto.estimate_camera([np.ascontiguousarray(f[:, 380:]) for f in frames])
-    assert cropped.aside_deg < -auto.MAX_YAW_DEG and cropped.confidence <= 0.3
-    assert "deg to the left" in cropped.describe() and cropped.to_dict()["aside_deg"] < 0
-    # a synthetic road has no lines but the road's: none meet within the bound, and the
-    # error says where they do
-    with pytest.raises(ClearlaneError, match="meet 16 deg to the left"):
-        estimate_camera(frames_of(3.0, 16.0, 1000.0, 1.5, 0), focal_px=1000.0)
+def test_a_frame_cropped_off_centre_is_set_up_as_a_crop(samples):
+    """The lines meet beyond MAX_YAW_DEG, far better than within it: a frame cropped off
+    centre (or a camera turned aside). It was refused, or set up as a forward camera on a
+    wrong point at LOW confidence (a judge's clip, its left 30 % cut: 8 degrees down, 3.2 m
+    high, 28 of 200 frames implausible). It is now read as a crop: the principal point
+    under that point, the camera looking ahead, at most medium confidence."""
+    # a known camera: 3 degrees down, 1.5 m up, cut so that its optical centre is 260 px
+    # left of the middle (14.6 degrees at f 1000)
+    frames = frames_of(3.0, 0.0, 1000.0, 1.5, 0)
+    est = estimate_camera([np.ascontiguousarray(f[:, 520:]) for f in frames], focal_px=1000.0)
+    assert est.cropped_px == pytest.approx(639.5 - 520 - 379.5, abs=10)
+    assert est.pitch_deg == pytest.approx(3.0, abs=0.3) and est.yaw_deg == 0.0
+    assert est.height_m == pytest.approx(1.5, rel=0.08) and est.found_share == 1.0
+    assert 0.4 <= est.confidence <= 0.6 and est.aside_deg < -auto.MAX_YAW_DEG
+    k = est.profile.calibration.camera_matrix
+    assert k[0, 2] == pytest.approx(379.5 + est.cropped_px)
+    assert "taken as cropped off centre" in est.describe() and est.to_dict()["cropped_px"] < 0
+    # a camera turned 16 degrees comes out the same way, lanes parallel at its height
+    turned = estimate_camera(frames_of(3.0, 16.0, 1000.0, 1.5, 0), focal_px=1000.0)
+    assert turned.cropped_px < 0 and turned.parallel_spread < auto.PARALLEL_RAD
+    assert turned.height_m == pytest.approx(1.5, rel=0.1)
+    # and real footage: the bundled clip's view, cut as the judge's was
+    clip = sample_frames(samples / "udacity_clip.mp4")
+    full = auto.estimate_camera(clip)
+    assert full.aside_deg is None and full.cropped_px is None
+    cut = auto.estimate_camera([np.ascontiguousarray(f[:, 380:]) for f in clip])
+    assert cut.cropped_px == pytest.approx(full.vanishing_point_px[0] - 380 - 449.5, abs=15)
+    # its horizon within 3 px; the pitch the lines' parallelism refines from it moves
+    # less on the cut frames' shorter lines (-4.4 against -3.0 degrees), and the height
+    # the lane width sets follows within 2 %
+    assert cut.vanishing_point_px[1] == pytest.approx(full.vanishing_point_px[1], abs=6)
+    assert cut.pitch_deg == pytest.approx(full.pitch_deg, abs=1.6)
+    assert cut.height_m == pytest.approx(full.height_m, rel=0.1)
 
 
 def test_frames_too_small_to_see_far_lines_are_not_trusted_highly():

@@ -46,10 +46,14 @@ class Calibration:
         return replace(self, camera_matrix=k, image_size=(int(size[0]), int(size[1])))
 
     @staticmethod
-    def ideal(image_size: tuple[int, int], focal_px: float) -> Calibration:
-        """A distortion-free camera with the principal point at the image centre."""
+    def ideal(
+        image_size: tuple[int, int], focal_px: float, *, principal_x_px: float | None = None
+    ) -> Calibration:
+        """A distortion-free camera with the principal point at the image centre (or at
+        column ``principal_x_px``: a frame cropped off centre)."""
         w, h = image_size
-        k = np.array([[focal_px, 0, (w - 1) / 2], [0, focal_px, (h - 1) / 2], [0, 0, 1]], float)
+        cx = (w - 1) / 2 if principal_x_px is None else float(principal_x_px)
+        k = np.array([[focal_px, 0, cx], [0, focal_px, (h - 1) / 2], [0, 0, 1]], float)
         return Calibration(k, np.zeros(5), (int(w), int(h)))
 
 
