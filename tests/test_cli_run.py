@@ -132,6 +132,25 @@ def test_max_frames_stops_early_without_calling_the_clip_truncated(samples, tmp_
     assert bad.returncode == 2 and "--max-frames" in bad.stderr
 
 
+def test_run_without_the_video_writes_the_rest(samples, tmp_path):
+    out = tmp_path / "o"
+    res = run_here(
+        "run",
+        str(samples / "udacity_clip.mp4"),
+        "-o",
+        str(out),
+        "--max-frames",
+        "8",
+        "--camera",
+        "udacity",
+        "--no-video",
+    )
+    assert res.returncode == 0, res.stderr
+    assert not (out / "annotated.mp4").exists() and len(read_jsonl(out / "lanes.jsonl")) == 8
+    summary = json.loads((out / "summary.json").read_text())
+    assert "video" not in summary["outputs"] and (out / "report" / "index.html").is_file()
+
+
 def test_a_folders_unreadable_image_is_skipped_and_said(samples, tmp_path):
     import shutil
 

@@ -375,7 +375,8 @@ RainEveryOpt = Annotated[
     int | None,
     typer.Option(
         help="--derain auto on video: score the rain every N frames (default 240, or 24 "
-        "when the view's set-up saw rain in the clip).",
+        "when the view's set-up saw rain in the clip; under 24 frames/s, every 10 s or "
+        "every second).",
         show_default=False,
     ),
 ]
@@ -384,7 +385,7 @@ FlickerOpt = Annotated[
     typer.Option(
         "--rain-flicker/--no-rain-flicker",
         help="--derain auto on video: check a doubtful score with the next frame "
-        "(faint rain flickers between frames).",
+        "(faint rain flickers between frames; off under 20 frames/s).",
     ),
 ]
 _HEAVY_HELP = "In heavy rain, take out what a half-size pass finds first (1.25 passes"
@@ -450,6 +451,14 @@ def run(
     sequence: SequenceOpt = False,
     compare: CompareOpt = True,
     report: ReportOpt = True,
+    video: Annotated[
+        bool,
+        typer.Option(
+            "--video/--no-video",
+            help="Video input: write the annotated video (--no-video: JSON lines, summary "
+            "and report only, faster).",
+        ),
+    ] = True,
     video_scale: VideoScaleOpt = _RUN.video_scale,
     jsonl: JsonlOpt = None,
     threads: ThreadsOpt = None,
