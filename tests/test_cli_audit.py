@@ -675,6 +675,10 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     _pngs(tmp_path / "p", [big, np.zeros((4, 4, 3), np.uint8)])
     _pngs(tmp_path / "g", [big, np.zeros((4, 4, 3), np.uint8)])
     assert_one_line_error(_eval_derain(tmp_path, "--crop-border", "-5"), "--crop-border -5")
+    # refused before the scoring, not a matplotlib traceback after it
+    res = _eval_derain(tmp_path, "--plot", str(tmp_path / "p.txt"))
+    assert_one_line_error(res, "--plot", "picture file", ".png")
+    assert "psnr" not in res.stdout.lower()
     out = tmp_path / "scores.json"
     res = _eval_derain(tmp_path, "--json", str(out))
     assert res.returncode == 0, res.stderr

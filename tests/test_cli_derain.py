@@ -114,7 +114,13 @@ def test_train_then_export_then_derain(tmp_path, samples):
     assert res.returncode == 0, res.stderr
     for f in ("last.pt", "best.pt", "curve.csv", "curve.png", "config.json"):
         assert (run_dir / f).exists(), f
-    assert len((run_dir / "curve.csv").read_text().splitlines()) == 3
+    rows = (run_dir / "curve.csv").read_text().splitlines()
+    assert len(rows) == 3
+    # six steps rarely beat the rainy input; when they do not, the terminal says so
+    cols = rows[0].split(",")
+    best = max(float(r.split(",")[cols.index("val_psnr")]) for r in rows[1:])
+    given = float(rows[-1].split(",")[cols.index("val_input_psnr")])
+    assert ("worse than its rainy input" in res.stderr) == (best <= given)
     onnx = tmp_path / "m.onnx"
     res = run("export", str(run_dir / "best.pt"), "-o", str(onnx))
     assert res.returncode == 0, res.stderr

@@ -57,6 +57,8 @@ def test_synth_video(rainy_clip_dir):
         (["--param", "depth_m=[0.6, 1e999]"], ["depth_m must be finite"]),
         (["--fog", "1.5"], ["fog"]),
         (["--preset", "drizzle"], ["light, moderate, heavy, storm"]),
+        # every preset gave the same images: the mix draws its own
+        (["--look", "mix", "--preset", "heavy"], ["--preset heavy", "draws its own"]),
     ],
 )
 def test_synth_refuses_bad_parameters(samples, tmp_path, args, needles):
@@ -293,8 +295,7 @@ def test_synth_draws_other_looks_and_records_them(samples, tmp_path, look):
         str(out),
         "--look",
         look,
-        "--preset",
-        "heavy",
+        *(["--preset", "heavy"] if look != "mix" else []),  # the mix draws its own
         "--seed",
         "3",
     )

@@ -474,6 +474,10 @@ def run(
     _print_summary(run_clip(input, output, options, jsonl=jsonl, progress=_progress, log=_err))
 
 
+#: What ``--plot`` can write (matplotlib's formats a browser or viewer opens).
+PLOT_SUFFIXES = frozenset({".png", ".svg", ".pdf", ".jpg", ".jpeg"})
+
+
 def _finite_json(value):
     """``value`` with non-finite floats as None: strict JSON has no Infinity or NaN."""
     if isinstance(value, float):
@@ -875,11 +879,13 @@ def synth(
         typer.Option(help=LOOKS_HELP),
     ] = "streaks",
     preset: Annotated[
-        str,
+        str | None,
         typer.Option(
-            help="light | moderate | heavy (| storm for streaks, | downpour for texture)."
+            help="light | moderate | heavy (| storm for streaks, | downpour for texture); "
+            "default moderate. The mix draws its own.",
+            show_default=False,
         ),
-    ] = "moderate",
+    ] = None,
     param: Annotated[
         list[str] | None,
         typer.Option(
@@ -906,6 +912,12 @@ def synth(
     parameters go to OUT/rain_params.json."""
     from .rain.synth_io import synthesize_path
 
+    if look == "mix" and preset is not None:
+        raise ClearlaneError(
+            f"--preset {preset}: the mix draws its own strength for each frame; drop --preset "
+            "or choose one look (--look texture --preset heavy)"
+        )
+    preset = preset or "moderate"
     overrides = {
         k: v for k, v in (("density", density), ("angle_deg", angle), ("fog", fog)) if v is not None
     }
@@ -988,6 +1000,10 @@ def eval_derain(
     for target, option in ((csv, "--csv"), (json_out, "--json"), (plot, "--plot")):
         if target is not None:  # before the work, not after it
             check_writable(target, option=option)
+    if plot is not None and plot.suffix.lower() not in PLOT_SUFFIXES:
+        raise ClearlaneError(
+            f"--plot {plot}: name a picture file ({', '.join(sorted(PLOT_SUFFIXES))})"
+        )
     res = evaluate_derain(
         pred,
         gt,
@@ -1223,6 +1239,13 @@ def train(
         f"({summary['seconds'] / 60:.1f} min); checkpoints, curve.csv and curve.png in "
         f"{out}"
     )
+    given = summary.get("val_input_psnr")
+    if given is not None and summary["best_val_psnr"] <= given:
+        _err(
+            f"warning: the model leaves the validation worse than its rainy input "
+            f"({summary['best_val_psnr']:.2f} against {given:.2f} dB): train longer (--steps; "
+            "the shipped models had 10000 and more), or start from one (--init)"
+        )
 
 
 @app.command()

@@ -166,6 +166,14 @@ def test_float_images_are_derained_as_float_and_other_types_refused(net):
     assert np.isfinite(net(as_float)).all()
     with pytest.raises(ClearlaneError, match="8 or 16 bit or float"):
         net(np.zeros((10, 10, 3), np.int32))
+    # 0..255 in a float array came back almost white; an empty one raised numpy's error
+    with pytest.raises(ClearlaneError, match=r"must be in 0..1.*divide by 255"):
+        net(img.astype(np.float32))
+    with pytest.raises(ClearlaneError, match="shape"):
+        net(np.zeros((0, 0, 3), np.uint8))
+    bright = as_float.copy()
+    bright[:5, :5] = 4.0  # an HDR highlight is no 0..255 image
+    assert net(bright).dtype == np.float32
 
 
 @pytest.mark.parametrize("tile_px", [128, 1280])

@@ -29,6 +29,19 @@ def scene(seed=0, h=180, w=320):
     return cv2.resize(base, (w, h), interpolation=cv2.INTER_CUBIC)
 
 
+def test_bad_backgrounds_and_seeds_are_clear_errors():
+    """An empty image raised AttributeError deep inside, a negative seed numpy's
+    ValueError."""
+    img = np.full((72, 128, 3), 100, np.uint8)
+    with pytest.raises(ClearlaneError, match="too small"):
+        synthesize(np.zeros((0, 0, 3), np.uint8))
+    with pytest.raises(ClearlaneError, match="to_bgr8"):
+        synthesize(img[..., 0])
+    with pytest.raises(ClearlaneError, match="seed -1"):
+        synthesize(img, seed=-1)
+    assert synthesize(img, seed=np.int64(2)).rainy.shape == img.shape
+
+
 def test_seeded_runs_are_identical_and_seeds_differ():
     img = scene()
     a, b = synthesize(img, "heavy", seed=5), synthesize(img, "heavy", seed=5)

@@ -454,10 +454,14 @@ class Derainer:
         sensor's 4095 is white) and stay within it.
         """
         a = np.asarray(image)
-        if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)):
+        if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)) or not a.size:
             raise ClearlaneError(f"cannot derain an array of shape {a.shape}")
         if a.dtype not in (np.uint8, np.uint16, np.float16, np.float32, np.float64):
             raise ClearlaneError(f"derain needs 8 or 16 bit or float images, not {a.dtype}")
+        if a.dtype.kind == "f":
+            from ..io.sources import check_unit_float
+
+            check_unit_float(a, source="derain")
         scale = 1.0
         if a.dtype.kind == "u":  # a 16-bit file of a 10 or 12-bit sensor keeps its own white
             from ..io.sources import sensor_bits

@@ -239,6 +239,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
     return {
         "steps": config.steps,
         "best_val_psnr": best,
+        "val_input_psnr": history[-1]["val_input_psnr"] if history else None,
         "seconds": time.perf_counter() - t0,
         "parameters": count_parameters(model),
         "out": str(out),

@@ -297,13 +297,16 @@ def synthesize(
         >>> bool((s.rainy.astype(int) - s.clean).any())
         True
     """
+    from ..io.sources import check_bgr8
     from . import looks as lk
 
-    img = np.asarray(clean)
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        raise ClearlaneError(
-            f"synthesize needs an (H, W, 3) uint8 image, got {img.shape} {img.dtype}"
-        )
+    img = check_bgr8(clean, source="synthesize")
+    if (
+        rng is None
+        and seed is not None
+        and (isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0)
+    ):
+        raise ClearlaneError(f"seed {seed!r}: use a whole number >= 0, or None")
     g = rng if rng is not None else np.random.default_rng(seed)
     if look == "mix" or (look != "streaks") or not isinstance(params, RainParams | str | None):
         if look == "mix":

@@ -48,10 +48,14 @@ def grey_at_width(image: np.ndarray, width_px: int) -> np.ndarray:
     uint8; other depths and channels are converted first (:func:`to_bgr8`: a float image
     in 0..1 read as uint8 levels was all but black, and scored dry)."""
     a = np.asarray(image)
-    if a.dtype != np.uint8 or not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3)):
+    if (
+        a.dtype != np.uint8
+        or not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3))
+        or min(a.shape[:2], default=0) < 2
+    ):
         from ..io.sources import to_bgr8
 
-        a = to_bgr8(a, source="rain score")
+        a = to_bgr8(a, source="rain score")  # or says why it cannot be scored
     grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a
     h, w = grey.shape
     if w != width_px:
