@@ -36,6 +36,26 @@ def test_derain_folder_keeps_names_and_sizes(samples, tmp_path):
     assert np.array_equal(cv2.imread(str(tmp_path / "one" / "a.png")), a)
 
 
+def test_large_images_are_derained_shrunk_unless_told(samples, tmp_path):
+    """Rain drawn to a 2560 px frame's scale is twice as large in pixels as any the models
+    trained on: ``--scale auto`` (the default) runs the network at 1280 px and says so."""
+    img = cv2.imread(str(samples / "frames" / "test2.jpg"))
+    big = cv2.resize(img, (2560, 1440), interpolation=cv2.INTER_CUBIC)
+    cv2.imwrite(str(tmp_path / "big.png"), big)
+    res = run("derain", str(tmp_path / "big.png"), "-o", str(tmp_path / "auto"))
+    assert res.returncode == 0, res.stderr
+    assert "1 image over 1280 px derained at 0.5 of their size" in res.stderr
+    res = run("derain", str(tmp_path / "big.png"), "-o", str(tmp_path / "one"), "--scale", "1")
+    assert res.returncode == 0, res.stderr
+    assert "over 1280" not in res.stderr
+    auto, full = (cv2.imread(str(tmp_path / d / "big.png")) for d in ("auto", "one"))
+    assert auto.shape == full.shape == big.shape and not np.array_equal(auto, full)
+    assert_one_line_error(
+        run_here("derain", str(tmp_path / "big.png"), "-o", str(tmp_path / "x"), "--scale", "2"),
+        "--scale 2",
+    )
+
+
 def test_derain_skips_a_folders_unreadable_image_and_writes_one_image_where_named(
     samples, tmp_path
 ):

@@ -1340,10 +1340,22 @@ def derain(
             "+0.1-0.4 dB measured).",
         ),
     ] = True,
+    scale: Annotated[
+        str,
+        typer.Option(
+            help="Run the network on each image shrunk by this (0.05..1), its rain layer "
+            "enlarged back; auto: images over 1280 px shrunk to it (rain that large in "
+            "pixels is beyond what the models trained on)."
+        ),
+    ] = "auto",
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path
 
+    try:
+        factor: float | str = scale if scale == "auto" else float(scale)
+    except ValueError:
+        raise ClearlaneError(f"--scale {scale}: use auto or a value in 0.05..1") from None
     r = derain_path(
         input,
         output,
@@ -1352,6 +1364,7 @@ def derain(
         device=device,
         heavy_pass=heavy_pass,
         flip_average=flip_average,
+        scale=factor,
         progress=_progress,
     )
     n, what = r["frames"], "image" if r.get("images") else "frame"

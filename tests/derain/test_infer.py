@@ -393,3 +393,36 @@ def test_a_dark_frame_is_lifted_alike_in_tiles_at_16_bits_and_in_grey(samples, k
         np.testing.assert_array_equal(net(g), as_bgr)
         raw = Derainer("rrbc_fast_s2", lift_dark=False)(g).astype(float)
         assert np.abs(net(g) - raw).mean() > 0.5 * unlifted
+
+
+def test_a_shrunk_pass_takes_its_rain_layer_out_at_full_size(samples):
+    """``scale`` < 1 runs the network on a smaller copy and enlarges its rain layer (strip
+    by strip): as the pipeline's derain_box does, for every dtype and channel layout."""
+    from clearlane.io.sources import read_image
+    from clearlane.pipeline import derain_box
+    from clearlane.rain.model import synthesize
+
+    net = Derainer("rrbc_fast_s2", threads=1)
+    rainy = synthesize(read_image(samples / "frames" / "test2.jpg"), "heavy", look="texture").rainy
+    a = net(rainy, scale=0.5)
+    assert np.abs(a.astype(int) - derain_box(net, rainy, scale=0.5)).max() <= 1  # rounding
+    assert not np.array_equal(a, net(rainy))  # another pass than the full-size one
+    grey = cv2.cvtColor(rainy, cv2.COLOR_BGR2GRAY)
+    assert net(grey, scale=0.5).shape == grey.shape
+    assert net(grey[..., None], scale=0.5).shape == grey.shape + (1,)
+    bgra = np.dstack([rainy, np.full(grey.shape, 200, np.uint8)])
+    assert (net(bgra, scale=0.5)[..., 3] == 200).all()
+    as_float = net(rainy.astype(np.float32) / 255, scale=0.5)
+    assert as_float.dtype == np.float32 and np.abs(as_float * 255 - a).max() < 4
+    twelve = net(rainy.astype(np.uint16) * 16, scale=0.5)  # a 12-bit sensor's frame
+    assert twelve.dtype == np.uint16 and twelve.max() <= 4095
+    with pytest.raises(ClearlaneError, match=r"scale 1\.5"):
+        net(rainy, scale=1.5)
+
+
+def test_auto_scale_brings_the_long_side_to_the_training_frames():
+    from clearlane.derain.infer import TRAINED_MAX_SIDE_PX, auto_scale
+
+    assert auto_scale((720, 1280, 3)) == 1.0 and auto_scale((321, 481)) == 1.0
+    assert auto_scale((2160, 3840, 3)) == pytest.approx(TRAINED_MAX_SIDE_PX / 3840)
+    assert auto_scale((4000, 3000)) == pytest.approx(TRAINED_MAX_SIDE_PX / 4000)  # portrait

@@ -6,6 +6,8 @@ import itertools
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from ..camera.calibration import IMAGE_SUFFIXES
 from ..errors import ClearlaneError
 from ..io.sources import (
@@ -22,7 +24,13 @@ from ..io.sources import (
     video_fps,
 )
 from ..io.writers import VideoWriter, check_not_input, check_writable, write_image
-from .infer import DERAIN_HEAVY_RAIN_LEVELS, QUALITY_MODEL, Derainer
+from .infer import (
+    DERAIN_HEAVY_RAIN_LEVELS,
+    QUALITY_MODEL,
+    TRAINED_MAX_SIDE_PX,
+    Derainer,
+    auto_scale,
+)
 
 
 def derain_path(
@@ -34,6 +42,7 @@ def derain_path(
     device: str = "auto",
     heavy_pass: bool = True,
     flip_average: bool = True,
+    scale: float | str = "auto",
     progress: Callable | None = None,
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
@@ -55,6 +64,16 @@ def derain_path(
         flip_average: average each pass with the mirrored image's (see
             :class:`Derainer`; twice the time). Ignored for a loaded
             :class:`Derainer`, as ``heavy_pass``.
+        scale: the network runs on each image shrunk by this, its rain layer enlarged
+            back (:meth:`Derainer.__call__`); ``auto``: images over
+            :data:`~clearlane.derain.infer.TRAINED_MAX_SIDE_PX` on their long side are
+            shrunk to it (:func:`~clearlane.derain.infer.auto_scale`), smaller ones run at
+            their size. Rain is drawn to the frame's scale in training, so a 4K frame's
+            streaks are three times larger in pixels than any the network saw: on our own
+            held-out frames enlarged to 3840 px with our texture rain, 18.9 -> 25.8 dB
+            (moderate) and 10.8 -> 20.4 (heavy), dry frames 40.7 -> 42.1, the chapter's
+            heavy streaks 17.7 -> 16.7, in a seventh of the time
+            (``benchmarks/derain_large.py``, docs/benchmarks.md, session 27).
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
 
     Returns:
@@ -67,7 +86,17 @@ def derain_path(
         write that failed.
     """
     src, out = Path(input), Path(output)
+    if scale != "auto" and not (isinstance(scale, int | float) and 0.05 <= scale <= 1.0):
+        raise ClearlaneError(f"--scale {scale}: use auto or a value in 0.05..1")
     check_writable(out, folder=out.suffix.lower() not in IMAGE_SUFFIXES)  # before loading
+    shrunk: list[float] = []  # the scales under 1 that images ran at, for the note
+
+    def derained(img: np.ndarray) -> np.ndarray:
+        s = auto_scale(img.shape) if scale == "auto" else float(scale)
+        if s < 1.0:
+            shrunk.append(s)
+        return net(img, scale=s)
+
     net = (
         model
         if isinstance(model, Derainer)
@@ -108,7 +137,7 @@ def derain_path(
                         h, w = frame.image.shape[:2]
                         if w % 2 or h % 2:  # H.264 in yuv420p holds whole 2x2 blocks only
                             note = f"video written at {w - w % 2}x{h - h % 2} (input {w}x{h})"
-                    vid.write(net(frame.image), stamp_ns=frame.stamp_ns)
+                    vid.write(derained(frame.image), stamp_ns=frame.stamp_ns)
                     stamps.add(frame.stamp_ns)
                     n += 1
                     if bar is not None:
@@ -139,18 +168,36 @@ def derain_path(
                 check_not_input(out, src)
                 img = read_raw(src)
                 out.parent.mkdir(parents=True, exist_ok=True)
-                write_image(out, net(img))
+                write_image(out, derained(img))
                 n = 1
             else:
-                n, note = _derain_images(net, src, files, out, progress)
+                n, note = _derain_images(derained, src, files, out, progress)
     finally:
         if bar is not None:
             bar.close()
+    if shrunk and scale == "auto":
+        note = "; ".join(
+            filter(
+                None,
+                [
+                    note,
+                    f"{len(shrunk)} {'image' if images else 'frame'}"
+                    f"{'s' * (len(shrunk) != 1)} over {TRAINED_MAX_SIDE_PX} px derained "
+                    f"at {_span(shrunk)} of their size, the rain layer enlarged back "
+                    "(--scale 1: at full size)",
+                ],
+            )
+        )
     result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}
     return result | ({"images": True} if images else {}) | ({"note": note} if note else {})
 
 
-def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tuple:
+def _span(values: list[float]) -> str:
+    lo, hi = min(values), max(values)
+    return f"{lo:.2g}" if f"{lo:.2g}" == f"{hi:.2g}" else f"{lo:.2g}-{hi:.2g}"
+
+
+def _derain_images(derained, src: Path, files: list[Path], out: Path, progress) -> tuple:
     """A folder's images (or one) into ``out`` as PNG, or as TIFF for float images (PNG
     holds no float): (written, a note or None). A folder's unreadable files are skipped
     and named; a single file's is an error."""
@@ -166,7 +213,7 @@ def _derain_images(net, src: Path, files: list[Path], out: Path, progress) -> tu
         for f, name, img in itertools.chain([first], images):
             target = out / f"{name}{'.tif' if img.dtype.kind == 'f' else '.png'}"
             check_not_input(target, f)
-            write_image(target, net(img))
+            write_image(target, derained(img))
             written.add(target.suffix)
             n += 1
             if bar is not None:

@@ -444,7 +444,7 @@ class Derainer:
         rain = x - self._derain_after(x, coarse)
         return np.ascontiguousarray(rain[..., ::-1] if self.rgb else rain)
 
-    def __call__(self, image: np.ndarray) -> np.ndarray:
+    def __call__(self, image: np.ndarray, *, scale: float = 1.0) -> np.ndarray:
         """Derain an image, keeping its size, dtype and channels.
 
         Accepts (H, W) grey, (H, W, 3) BGR or (H, W, 4) BGRA, uint8, uint16 or float in
@@ -452,11 +452,68 @@ class Derainer:
         equal channels, alpha passes through untouched. 16-bit images are taken at the
         depth their values use (:func:`clearlane.io.sources.sensor_bits`: a 12-bit
         sensor's 4095 is white) and stay within it.
+
+        ``scale`` under 1: the network runs on the image shrunk by it, and the rain layer
+        it finds there (Eq. 9) is enlarged back and taken out of the full image, strip by
+        strip (memory stays bounded by the small copy). For images whose rain is larger in
+        pixels than the training frames' (at most 1280 px wide): see
+        :func:`auto_scale`.
         """
+        if not 0.05 <= scale <= 1.0:
+            raise ClearlaneError(f"derain scale {scale}: use 0.05..1")
+        a = np.asarray(image)
+        if scale < 1.0 and a.size and a.ndim in (2, 3) and a.dtype in _DTYPES:
+            return self._shrunk(a, scale)
+        return self._at_size(a)  # which also refuses what it cannot derain
+
+    def _shrunk(self, a: np.ndarray, scale: float) -> np.ndarray:
+        """:meth:`__call__` through a copy shrunk by ``scale``, its rain layer enlarged."""
+        h, w = a.shape[:2]
+        size = (max(2, round(w * scale)), max(2, round(h * scale)))
+        src = a.astype(np.float32) if a.dtype in (np.float16, np.float64) else a
+        small = cv2.resize(src, size, interpolation=cv2.INTER_AREA)
+        if small.ndim < a.ndim:  # OpenCV drops a single channel
+            small = small[..., None]
+        layer = small.astype(np.float32) - self._at_size(small.astype(a.dtype)).astype(np.float32)
+        if a.ndim == 3 and a.shape[2] == 4:
+            layer[..., 3] = 0.0  # alpha passes through
+        if a.dtype.kind == "f":
+            top = 1.0
+        else:  # a 12-bit sensor's frame stays within its 4095, as at full size
+            from ..io.sources import sensor_bits
+
+            top = 255.0 if a.dtype == np.uint8 else float((1 << sensor_bits(a)) - 1)
+        out = np.empty_like(a)
+        sx, sy = size[0] / w, size[1] / h
+        step = 512
+        for y0 in range(0, h, step):
+            y1 = min(h, y0 + step)
+            # the small rows these full rows read (cv2.resize's half-pixel centres), +-1
+            lo = max(0, int(np.floor((y0 + 0.5) * sy - 0.5)) - 1)
+            hi = min(size[1], int(np.ceil((y1 - 0.5) * sy - 0.5)) + 2)
+            m = np.float32([[sx, 0, 0.5 * sx - 0.5], [0, sy, (y0 + 0.5) * sy - 0.5 - lo]])
+            up = cv2.warpAffine(
+                layer[lo:hi],
+                m,
+                (w, y1 - y0),
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            up = up.reshape(y1 - y0, w, *a.shape[2:])
+            band = a[y0:y1].astype(np.float32)
+            if a.dtype.kind == "f":
+                band = np.nan_to_num(band)  # a bad pixel reads black, as at full size
+            band -= up
+            if a.dtype.kind != "f":
+                band = np.round(band)
+            out[y0:y1] = np.clip(band, 0.0, top).astype(a.dtype)
+        return out
+
+    def _at_size(self, image: np.ndarray) -> np.ndarray:
         a = np.asarray(image)
         if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)) or not a.size:
             raise ClearlaneError(f"cannot derain an array of shape {a.shape}")
-        if a.dtype not in (np.uint8, np.uint16, np.float16, np.float32, np.float64):
+        if a.dtype not in _DTYPES:
             raise ClearlaneError(f"derain needs 8 or 16 bit or float images, not {a.dtype}")
         if a.dtype.kind == "f":
             from ..io.sources import check_unit_float
@@ -513,6 +570,19 @@ class Derainer:
             else:
                 out[y0:y1, x0:x1, :3] = res
         return out
+
+
+_DTYPES = (np.uint8, np.uint16, np.float16, np.float32, np.float64)
+#: The widest frame the shipped models trained on (``load_clean_frames``' ``max_width``),
+#: px. Rain is drawn to the frame's scale, so a larger image's streaks are larger in pixels
+#: than any the network saw.
+TRAINED_MAX_SIDE_PX = 1280
+
+
+def auto_scale(shape: tuple[int, ...], *, max_side_px: int = TRAINED_MAX_SIDE_PX) -> float:
+    """The ``scale`` that brings an image of ``shape`` (H, W, ...) to at most
+    ``max_side_px`` on its long side (1 for smaller images)."""
+    return min(1.0, max_side_px / max(shape[0], shape[1]))
 
 
 def derain_image(image: np.ndarray, model: str | Path = DEFAULT_MODEL) -> np.ndarray:
