@@ -465,7 +465,9 @@ def vanishing_point(
             best = cand[i]
     if best is None:
         raise ClearlaneError(
-            "cannot set up the view: no vanishing point found; pass a camera profile (--camera)"
+            "cannot set up the view: no vanishing point found (the road's lines do not "
+            "meet in the footage); pass a camera profile: --camera FILE.json (clearlane "
+            "calibrate or view writes one), or a bundled udacity / tusimple"
         )
     for _ in range(3):  # least squares on the inliers: minimise sum w (l . p)^2
         ok = agree(best)
