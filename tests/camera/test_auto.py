@@ -309,6 +309,34 @@ def test_a_camera_is_recovered_at_night():
     assert est.height_m == pytest.approx(height, rel=0.05)
 
 
+def test_oncoming_headlights_do_not_keep_a_night_road_unstretched():
+    """Two headlights and their horizontal flare, a few percent of a night frame: with the
+    span's top at the 99th percentile they set it, the dark road was not stretched, and a
+    judge's view went to the headlights (pitch 2.4 m too high). The 95th is the road's."""
+    from clearlane.rain.looks import LowLight
+
+    rng = np.random.default_rng(0)
+    night = LowLight(gain=0.1, gamma=1.8, noise=0.02)
+    pitch, yaw, focal, height, hood = CAMERAS[0]
+    frames = []
+    for k, f in enumerate(frames_of(pitch, yaw, focal, height, hood)):
+        g = night.apply(f.astype(np.float32) / 255, rng)[0]
+        h, w = g.shape[:2]
+        lights = np.zeros((h, w), np.float32)
+        cy, cx = int(0.6 * h), int(0.4 * w) - 4 * k
+        for dx in (-70, 70):
+            cv2.circle(lights, (cx + dx, cy), 40, 1.0, -1)
+        lights = cv2.GaussianBlur(lights, (0, 0), 20) * 3
+        cv2.line(lights, (0, cy), (w, cy), 0.4, 3)
+        frames.append(np.clip(np.round((g + lights[..., None]) * 255), 0, 255).astype(np.uint8))
+    road = frames[0][int(0.3 * h) :]
+    lo, top, lights_top = np.percentile(road, (1, 95, 99))
+    assert top - lo < auto.MIN_SPAN_LEVELS <= lights_top - lo  # the lights' span, not the road's
+    est = estimate_camera(frames, focal_px=focal)
+    assert est.pitch_deg == pytest.approx(pitch, abs=0.5)
+    assert est.height_m == pytest.approx(height, rel=0.1)
+
+
 def test_the_night_stretch_keeps_the_order_of_grey_levels():
     from clearlane.camera.auto import MIN_SPAN_LEVELS, _stretched
 
