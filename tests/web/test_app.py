@@ -25,6 +25,16 @@ def client(runs_root):
         yield c
 
 
+def serve_warnings(root, monkeypatch) -> list[str]:
+    """What ``serve`` warns of on starting over ``root`` (the server itself not started)."""
+    import uvicorn
+
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: None)
+    said: list[str] = []
+    serve(root, log=said.append)
+    return [s for s in said if "warning" in s]
+
+
 def test_lists_runs_with_thumbnails(client):
     runs = {r["id"]: r for r in client.get("/api/runs").json()["runs"]}
     assert runs["drive"]["kind"] == "video" and runs["photos"]["kind"] == "images"
@@ -193,7 +203,6 @@ def test_serve_binds_loopback_and_warns_otherwise(monkeypatch, runs_root):
 def test_a_run_cut_short_and_a_broken_summary_are_said(monkeypatch, runs_root, tmp_path):
     import shutil
 
-    import uvicorn
 
     root = tmp_path / "runs"
     shutil.copytree(runs_root / "photos", root / "photos")
@@ -217,10 +226,7 @@ def test_a_run_cut_short_and_a_broken_summary_are_said(monkeypatch, runs_root, t
     with TestClient(create_app(root, warm=False)) as c:
         listed = {r["id"]: r["status"] for r in c.get("/api/runs").json()["runs"]}
         assert listed == {"drive": "done", "photos": "partial"}
-    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: None)
-    said: list[str] = []
-    serve(root, log=said.append)
-    assert [s for s in said if "warning" in s] == [
+    assert serve_warnings(root, monkeypatch) == [
         f"warning: {root / 'broken' / 'summary.json'}: not a run's summary (unreadable, not "
         "JSON, or without its outputs); that run is left out"
     ]
@@ -313,7 +319,6 @@ def test_links_of_a_run_moved_or_run_elsewhere_and_folders_with_a_tilde(
     serve now says it is left out instead of skipping it in silence."""
     import shutil
 
-    import uvicorn
 
     root = tmp_path / "served"
     shutil.copytree(runs_root / "drive", root / "trip")
@@ -331,10 +336,7 @@ def test_links_of_a_run_moved_or_run_elsewhere_and_folders_with_a_tilde(
         assert d["video"] == "/files/trip/annotated.mp4"
         assert c.get(d["report"]).status_code == 200
         assert {r["id"] for r in c.get("/api/runs").json()["runs"]} == {"trip"}
-    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: None)
-    said: list[str] = []
-    serve(root, log=said.append)
-    assert [s for s in said if "warning" in s] == [
+    assert serve_warnings(root, monkeypatch) == [
         f"warning: {root / 'GX01~2'}: a folder name with '~' is not served (run ids use it); "
         "rename it"
     ]

@@ -908,8 +908,8 @@ def estimate_camera(
     def fitted(pitch: float, yaw: float, principal_x: float | None) -> _Fit:
         k = Calibration.ideal((w, h), focal_px=f, principal_x_px=principal_x).camera_matrix
 
-        def detect(p, y, height):
-            prof = _profile(
+        def profile(p, y, height):
+            return _profile(
                 (w, h),
                 f,
                 p,
@@ -920,6 +920,9 @@ def estimate_camera(
                 name=name,
                 principal_x_px=principal_x,
             )
+
+        def detect(p, y, height):
+            prof = profile(p, y, height)
             det = ProgressiveDetector(prof, pair_check=lenient, neighbours=NeighbourConfig(count=0))
             # the detector keeps no state between frames without a prior
             every = thread_map(lambda fr: describe(det(fr), det.mapper), frames)
@@ -961,17 +964,7 @@ def estimate_camera(
             measured = lane_width_m
             if not rain_seen:
                 height, found = _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m)
-            prof = _profile(
-                (w, h),
-                f,
-                pitch,
-                yaw,
-                height,
-                hood,
-                lane_width_m=lane_width_m,
-                name=name,
-                principal_x_px=principal_x,
-            )
+            prof = profile(pitch, yaw, height)
         return _Fit(prof, found, pitch, yaw, height, spread, measured)
 
     try:

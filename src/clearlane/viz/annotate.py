@@ -84,13 +84,11 @@ def annotate(
     Returns:
         A new (H, W, 3) uint8 BGR image.
     """
-    a = np.asarray(image)
-    if a.dtype == np.uint8 and a.ndim == 3 and a.shape[2] == 3:
-        out = a.copy()
-    else:
-        from ..io.sources import to_bgr8
+    from ..io.sources import to_bgr8
 
-        out = to_bgr8(a, source="annotate")
+    out = to_bgr8(image, source="annotate")
+    if np.may_share_memory(out, image):  # a BGR frame comes back as itself: never drawn on
+        out = out.copy()
     colour = ORIGIN_COLOURS[lanes.origin] if lanes.plausible else IMPLAUSIBLE_COLOUR
     scale = max(0.45, out.shape[1] / 1600)
 
