@@ -286,6 +286,29 @@ def test_a_clip_filmed_on_its_side_is_told_apart_and_trusted_little(samples, tur
     assert not auto.light_falls_down([np.full((90, 160, 3), 90, np.uint8)] * 3)
     # one still image is not judged: a street's facades and kerbs agree turned too
     assert auto.estimate_camera([cv2.rotate(frames[0], turn)]).sideways_deg is None
+    # by day the sky's side names the turn; upright, or in flat light, it names none
+    assert auto.light_side([cv2.rotate(f, turn) for f in frames]) == back
+    assert auto.light_side(frames) is None
+    assert auto.light_side([np.full((90, 160, 3), 90, np.uint8)] * 3) is None
+
+
+def test_the_sky_names_the_turn_and_backs_a_weak_agreement(shared_data):
+    # the rainy highway turned counter-clockwise: its segments agree 1.70 and 1.69 times
+    # better than as given, turned either way, and by them alone the turn named was the
+    # one that puts the clip upside down; turned clockwise they agree 1.43 times better,
+    # under the bar, and the clip went unnoticed
+    clip = shared_data / "real-rain" / "rainy_highway.mp4"
+    if not clip.is_file():
+        pytest.skip("no rainy_highway.mp4")
+    frames = sample_frames(clip)
+    for turn, back, ffmpeg in [
+        (cv2.ROTATE_90_COUNTERCLOCKWISE, 270, "transpose=1"),
+        (cv2.ROTATE_90_CLOCKWISE, 90, "transpose=2"),
+    ]:
+        side = auto.estimate_camera([cv2.rotate(f, turn) for f in frames])
+        assert side.sideways_deg == back and ffmpeg in " ".join(side.doubts)
+        assert side.confidence <= 0.3
+    assert auto.estimate_camera(frames).sideways_deg is None
 
 
 def test_a_camera_is_recovered_at_night():

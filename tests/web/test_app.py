@@ -203,7 +203,6 @@ def test_serve_binds_loopback_and_warns_otherwise(monkeypatch, runs_root):
 def test_a_run_cut_short_and_a_broken_summary_are_said(monkeypatch, runs_root, tmp_path):
     import shutil
 
-
     root = tmp_path / "runs"
     shutil.copytree(runs_root / "photos", root / "photos")
     # a copy of the drive whose lanes.jsonl stopped after 20 frames, mid-line
@@ -318,7 +317,6 @@ def test_links_of_a_run_moved_or_run_elsewhere_and_folders_with_a_tilde(
     (or copied), the report link was lost. A folder named with "~" cannot have an id, and
     serve now says it is left out instead of skipping it in silence."""
     import shutil
-
 
     root = tmp_path / "served"
     shutil.copytree(runs_root / "drive", root / "trip")

@@ -554,6 +554,13 @@ MIN_TURNED_SHARE = 0.25
 #: test images, a judge's crops and mirror image) turned a quarter agreed at most 0.81 times
 #: as well as given (the rainy highway's streaks), 0.36 at most.
 SIDEWAYS_RATIO = 1.5
+#: Where the light says which side is up (:func:`light_side`), a quarter turn needs only
+#: (share, times as given) to call the frames sideways: the light is a second witness. Two
+#: of our clips turned a quarter went unnoticed by the segments alone: the shadow clip
+#: (0.24 turned, 3.2 times as given, under the 0.25 share) and the rainy highway turned
+#: clockwise (1.43 times). No upright clip of ours (41: day, night, cropped, glare, rain)
+#: has its light falling across: 20 grey levels at most, against 62 for those turned.
+SKY_SIDEWAYS = (0.2, 1.0)
 
 
 def looks_upside_down(share: float, turned: float) -> bool:
@@ -596,18 +603,40 @@ def _agreement(pooled: np.ndarray, hw: tuple[int, int], max_offset_px: float) ->
 UPRIGHT_LIGHT_RATIO, UPRIGHT_LIGHT_LEVELS = 2.0, 10.0
 
 
-def light_falls_down(frames: Sequence[np.ndarray]) -> bool:
-    """Whether the frames' brightness differs far more between their top and bottom
-    thirds than between their left and right ones (see :data:`UPRIGHT_LIGHT_RATIO`):
-    the sky above, as an upright camera sees it."""
+def _light_fall(frames: Sequence[np.ndarray]) -> tuple[float, float]:
+    """Mean grey level of the frames' top third less their bottom third's, and of their
+    left third less their right third's."""
     down = across = 0.0
     for f in frames:
         g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
         g = cv2.resize(g, (48, 48), interpolation=cv2.INTER_AREA).astype(np.float32)
         down += float(g[:16].mean() - g[-16:].mean())
         across += float(g[:, :16].mean() - g[:, -16:].mean())
-    down, across = abs(down) / len(frames), abs(across) / len(frames)
+    return down / len(frames), across / len(frames)
+
+
+def light_falls_down(frames: Sequence[np.ndarray]) -> bool:
+    """Whether the frames' brightness differs far more between their top and bottom
+    thirds than between their left and right ones (see :data:`UPRIGHT_LIGHT_RATIO`):
+    the sky above, as an upright camera sees it."""
+    down, across = map(abs, _light_fall(frames))
     return down >= UPRIGHT_LIGHT_LEVELS and down >= UPRIGHT_LIGHT_RATIO * across
+
+
+def light_side(frames: Sequence[np.ndarray]) -> int | None:
+    """The quarter turn counter-clockwise (90 or 270 degrees) that brings the brighter
+    side of the frames on top, where their light falls across them far more than down
+    (:func:`light_falls_down` turned a quarter), else None.
+
+    By day the sky says which way a clip filmed on its side was turned: our clips turned
+    a quarter were 62-106 grey levels brighter on the sky's side than on the other, and
+    4-20 between top and bottom. The segments' agreement alone named the wrong turn for
+    the rainy highway turned counter-clockwise (1.70 and 1.69 times as given).
+    """
+    down, across = _light_fall(frames)
+    if abs(across) < UPRIGHT_LIGHT_LEVELS or abs(across) < UPRIGHT_LIGHT_RATIO * abs(down):
+        return None
+    return 270 if across > 0 else 90  # the sky on the left is brought up by turning clockwise
 
 
 def quarter_shares(
@@ -897,8 +926,12 @@ def estimate_camera(
         and not light_falls_down(greys)
     ):
         quarters = quarter_shares(frames, vp_share, max_offset_px=ahead)
+        sky = light_side(greys)
+        least, ratio = (MIN_TURNED_SHARE, SIDEWAYS_RATIO) if sky is None else SKY_SIDEWAYS
         for quarter, q in zip((90, 270), quarters or ()):
-            if q >= MIN_TURNED_SHARE and q >= SIDEWAYS_RATIO * vp_share:
+            if sky not in (None, quarter):
+                continue  # the light says the other way up
+            if q >= least and q >= ratio * vp_share:
                 if sideways_share is None or q > sideways_share:
                     sideways, sideways_share = quarter, q
 
