@@ -49,9 +49,11 @@ def write_log(
     stamps: list[int] | None = None,
     extra_topics: tuple[str, ...] = (),
     encoding: str = "bgr8",
+    damaged: tuple[int, ...] = (),
 ) -> Path:
     """Write ``frames`` as a log: ``fmt`` mcap / sqlite3 (ROS 2 bag folders), ros1 (.bag).
-    Header stamps every ``period_ns`` from 1 s (or ``stamps``); log times follow them."""
+    Header stamps every ``period_ns`` from 1 s (or ``stamps``); log times follow them.
+    The compressed messages numbered in ``damaged`` hold bytes that do not decode."""
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -68,6 +70,9 @@ def write_log(
         cons = [w.add_connection(t, msgtype, typestore=ts) for t in (topic, *extra_topics)]
         for i, (image, ns) in enumerate(zip(frames, stamps)):
             msg = _message(types, image, kind=kind, stamp_ns=ns, ros1=ros1, encoding=encoding)
+            if i in damaged:
+                garbage = np.frombuffer(b"not a jpeg" * 8, np.uint8)
+                msg = types[msgtype](header=msg.header, format="jpeg", data=garbage)
             raw = ts.serialize_ros1(msg, msgtype) if ros1 else ts.serialize_cdr(msg, msgtype)
             for con in cons:
                 w.write(con, 10**9 + i * period_ns, raw)

@@ -681,7 +681,7 @@ def run_to_outputs(
                 f"{len(unreadable)} unreadable images skipped: {'; '.join(unreadable[:3])}{more}"
             )
         if damaged:
-            files.warnings.append(damage_note(damaged))
+            files.warnings.append(damage_note(damaged, log=is_log(src)))
         if cut_frames:
             files.warnings.append(cut_note(cut_frames))
         complete = True
@@ -1051,7 +1051,7 @@ class RunStats:
             self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
         record = {**lanes.to_record(), "name": frame.name, "stamp_ns": frame.stamp_ns}
-        last = self._stamps.last
+        last = self._stamps.previous
         if frame.stamp_ns is not None and last is not None:
             if frame.stamp_ns == last:
                 self.stamps_same += 1

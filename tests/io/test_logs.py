@@ -236,6 +236,24 @@ def test_stamps_drive_tracking_and_disorder_is_reported(tmp_path, frames):
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["frames"] == N
 
 
+def test_a_damaged_message_is_skipped_and_said(tmp_path, frames):
+    # one JPEG message that does not decode ended a judge's run at its 20th frame of 60,
+    # where a video damaged inside is decoded past its bad packet
+    log = write_log(tmp_path / "d", frames[:12], damaged=(4,))
+    with pytest.raises(ClearlaneError, match="#4: CompressedImage"):
+        list(LogReader(log))  # without a list to keep them in, damage ends the reading
+    damaged: list[str] = []
+    got = list(LogReader(log, damaged=damaged))
+    assert [f.index for f in got] == list(range(11)) and len(damaged) == 1
+    assert got[4].stamp_ns == 10**9 + 5 * 40_000_000  # message 5's frame
+    r = cli("detect", log, "-o", tmp_path / "o", "--camera", "udacity", "--no-video")
+    assert r.returncode == 0 and "1 damaged image message skipped" in r.stdout
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["frames"] == 11
+    everything = write_log(tmp_path / "e", frames[:3], damaged=(0, 1, 2))
+    r = cli("detect", everything, "-o", tmp_path / "o2", "--camera", "udacity")
+    assert r.returncode == 2 and "none of its frames decodes (message #0" in r.stderr
+
+
 def test_a_gap_widens_the_prediction():
     from clearlane.lanes.kalman import LineKalman
     from clearlane.types import LaneFit

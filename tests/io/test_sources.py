@@ -618,3 +618,32 @@ def test_a_variable_rate_matroska_clip_gets_its_packets_rate(tmp_path):
     steady = _vfr_mkv(tmp_path / "steady.mkv", [40] * 20, rate=25)
     assert probe_video(steady)[0] == pytest.approx(25.0)  # a steady clip keeps its header's
     assert packet_rate(tmp_path / "none.mkv") is None
+
+
+def test_a_matroska_clip_is_counted_by_its_packets(tmp_path):
+    # Matroska lists no frame count: run's rain cadence (at least 8 scores a clip) fell
+    # back to every 240th frame, and a judge's clip whose rain began at frame 30 was
+    # scored on frame 0 alone
+    from clearlane.io.sources import count_frames, packet_count
+
+    path = _vfr_mkv(tmp_path / "count.mkv", [40] * 29, rate=25)
+    reader = VideoReader(path)
+    reader.close()
+    assert reader.frame_count == 0  # what the container says
+    assert count_frames(path) == packet_count(path) == 30 == sum(1 for _ in iter_frames(path))
+    assert packet_count(tmp_path / "none.mkv") is None
+
+
+def test_stamps_going_back_are_counted_as_steps_back():
+    # a judge's log: its clock stepped back twice, yet "24 times" was said (the frames
+    # that sat under the latest stamp seen)
+    from clearlane.io.sources import StampSpan
+
+    span = StampSpan()
+    for ns in [0, 1, 2, 1, 2, 3, 100, 4, 5, 6]:
+        span.add(ns)
+    assert span.back == 2 and span.span is None and (span.first, span.last) == (0, 100)
+    steady = StampSpan()
+    for ns in [0, 1, 1, 2, None, 3]:
+        steady.add(ns)
+    assert steady.back == 0 and steady.span == (0, 3)

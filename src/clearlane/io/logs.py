@@ -224,17 +224,22 @@ def pick_topic(topics: list[LogTopic], topic: str | None, *, source: str) -> Log
     raise ClearlaneError(f"{source}: no image topic '{topic}'; its image topics: {listed}")
 
 
+class DamagedMessage(ClearlaneError):
+    """An image message whose data does not decode or fit its stated size: damage in
+    that message, where an encoding clearlane lacks fails every message alike."""
+
+
 def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
     """A ``sensor_msgs`` Image or CompressedImage as (H, W, 3) uint8 BGR.
 
     Raises:
-        ClearlaneError: an encoding clearlane does not convert, or data that does not
-            decode or fit the stated size.
+        ClearlaneError: an encoding clearlane does not convert; :class:`DamagedMessage`
+            for data that does not decode or fit the stated size.
     """
     if msgtype.endswith("CompressedImage"):
         img = cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_COLOR)
         if img is None:
-            raise ClearlaneError(f"{source}: CompressedImage ('{msg.format}') does not decode")
+            raise DamagedMessage(f"{source}: CompressedImage ('{msg.format}') does not decode")
         return img
     enc, h, w, step = str(msg.encoding), int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, np.uint8)
@@ -246,7 +251,7 @@ def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
     bpp = 2 if enc in ("mono16", "16UC1", "yuv422", "uyvy", "yuv422_yuy2", "yuyv") else 1
     ch = _CHANNELS.get(enc, 1)
     if h <= 0 or w <= 0 or step < w * ch * bpp or data.size < h * step:
-        raise ClearlaneError(f"{source}: {w}x{h} {enc} image with {data.size} bytes (step {step})")
+        raise DamagedMessage(f"{source}: {w}x{h} {enc} image with {data.size} bytes (step {step})")
     rows = data[: h * step].reshape(h, step)
     if enc in ("mono16", "16UC1"):
         px = rows[:, : w * 2].copy().view(">u2" if msg.is_bigendian else "<u2")
@@ -288,6 +293,10 @@ class LogReader:
     Args:
         path: a ROS 2 bag folder, a ``.mcap`` file or a ROS 1 ``.bag``.
         topic: the image topic; None takes the only one.
+        damaged: when given, a message whose image does not decode
+            (:class:`DamagedMessage`) is skipped and described here, as a video's damaged
+            packets are (:class:`~clearlane.io.sources.VideoReader`); frames stay numbered
+            in the order they are yielded. Else it ends the reading.
 
     Attributes:
         topic: the :class:`LogTopic` read.
@@ -298,8 +307,16 @@ class LogReader:
         ClearlaneError: unreadable log, no or ambiguous image topic.
     """
 
-    def __init__(self, path: str | Path, *, topic: str | None = None, buffer: int = 8) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        topic: str | None = None,
+        buffer: int = 8,
+        damaged: list[str] | None = None,
+    ) -> None:
         self.path = Path(path)
+        self.damaged = damaged
         self._reader = _open(self.path)
         try:
             self.topic = pick_topic(_topics(self._reader), topic, source=str(self.path))
@@ -347,23 +364,42 @@ class LogReader:
         from .sources import Frame
 
         def decode(i, msg):
-            return to_bgr(msg, self.topic.msgtype, source=f"{self.path} {self.topic.name} #{i}")
+            try:
+                return to_bgr(msg, self.topic.msgtype, source=f"{self.path} {self.topic.name} #{i}")
+            except DamagedMessage as e:
+                if self.damaged is None:
+                    raise
+                return e
+
+        def frames(decoded) -> Iterator:
+            k = 0
+            for i, ns, image in decoded:
+                if isinstance(image, DamagedMessage):
+                    self.damaged.append(f"message #{i}: {str(image).rsplit(': ', 1)[-1]}")
+                    continue
+                yield Frame(k, image, f"{self._stem}_{k:06d}", stamp_ns=ns)
+                k += 1
 
         threads = thread_limit() or 2
         if threads == 1:
-            for i, (t, msg) in enumerate(self.messages()):
-                yield Frame(i, decode(i, msg), f"{self._stem}_{i:06d}", stamp_ns=stamp_ns(msg, t))
+            yield from frames(
+                (i, stamp_ns(msg, t), decode(i, msg)) for i, (t, msg) in enumerate(self.messages())
+            )
             return
-        pending: deque = deque()
-        with ThreadPoolExecutor(threads, thread_name_prefix="log-decode") as pool:
+
+        def ahead(pool) -> Iterator:
+            pending: deque = deque()
             for i, (t, msg) in enumerate(self.messages()):
                 pending.append((i, stamp_ns(msg, t), pool.submit(decode, i, msg)))
                 if len(pending) > 2 * threads:
                     j, ns, fut = pending.popleft()
-                    yield Frame(j, fut.result(), f"{self._stem}_{j:06d}", stamp_ns=ns)
+                    yield j, ns, fut.result()
             while pending:
                 j, ns, fut = pending.popleft()
-                yield Frame(j, fut.result(), f"{self._stem}_{j:06d}", stamp_ns=ns)
+                yield j, ns, fut.result()
+
+        with ThreadPoolExecutor(threads, thread_name_prefix="log-decode") as pool:
+            yield from frames(ahead(pool))
 
     def sample(self, n: int) -> list[np.ndarray]:
         """Up to ``n`` frames spread through the topic, decoding only those."""
