@@ -145,6 +145,31 @@ def test_one_clip_from_a_url_and_a_broken_one_in_process(tmp_path, clips):
     assert not is_complete(bad, out)
 
 
+def test_a_truncated_clip_is_cut_short_with_its_rows_kept(tmp_path, sample_frames):
+    # it was "failed", with no rows in the fleet table, while its folder held the outputs
+    # of the frames read, and every resume ran it again
+    import cv2
+    from synthetic import encode_video
+
+    from clearlane.batch import CUT_SHORT, gather
+
+    small = [cv2.resize(f, (320, 180)) for f in sample_frames]
+    data = encode_video(tmp_path / "full.mkv", small).read_bytes()
+    cut = tmp_path / "in" / "cut.mkv"
+    touch(cut, data[: len(data) // 2])
+    out = tmp_path / "out"
+    job = plan([str(cut)], out, FAST)[0]
+    r = process_clip(job, str(out), FAST)
+    assert r.status == CUT_SHORT and "a truncated file?" in r.error, r.error
+    n = r.summary["frames"]
+    assert 5 < n < len(sample_frames) and r.summary["ended"] == "cut short"
+    assert pq.read_table(out / "cut" / "frames.parquet").num_rows == n
+    assert is_complete(job, out)  # the same file runs the same again
+    summary = json.loads(Path(gather(out, [r])["summary"]).read_text())
+    assert summary["cut_short"] == 1 and summary["failed"] == 0 and summary["frames"] == n
+    assert pq.read_table(out / "fleet.parquet").num_rows == n
+
+
 def test_batch_on_local_clusters_isolates_failures_and_resumes(tmp_path, clips, sample_frames):
     from distributed import LocalCluster
 

@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import ClearlaneError
+from .errors import ClearlaneError, CutShort
 from .io.logs import LOG_SUFFIXES, is_log
 from .io.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES, is_video, visible
 from .io.text import decode_text
@@ -58,6 +58,8 @@ MANIFEST_SUFFIXES = (".txt", ".csv", ".lst")
 CLIP_SUFFIXES = VIDEO_SUFFIXES + LOG_SUFFIXES
 PROGRESS_TOPIC = "clearlane-progress"
 _DONE_FILE = "batch.json"
+#: a clip whose input ended early: finished, its rows kept (see :class:`ClipResult`)
+CUT_SHORT = "cut short"
 _ROWS_FILE = "frames.parquet"
 
 
@@ -82,8 +84,9 @@ class ClipJob:
 
 @dataclass(frozen=True)
 class ClipResult:
-    """How one clip went: ``status`` is ``done``, ``skipped`` (complete from an earlier run)
-    or ``failed`` (with ``error``, one line)."""
+    """How one clip went: ``status`` is ``done``, ``skipped`` (complete from an earlier run),
+    ``cut short`` (the input ended early: its outputs and rows hold what was read, and
+    ``error`` says where) or ``failed`` (with ``error``, one line)."""
 
     source: str
     name: str
@@ -321,7 +324,9 @@ def is_complete(job: ClipJob, out: str | Path) -> bool:
         summary = json.loads((folder / "summary.json").read_text())
     except (OSError, ValueError, RecursionError):
         return False
-    if not isinstance(done, dict) or done.get("key") != job.key or done.get("status") != "done":
+    if not isinstance(done, dict) or done.get("key") != job.key:
+        return False
+    if done.get("status") not in ("done", CUT_SHORT):
         return False
     outputs = summary.get("outputs", {}) if isinstance(summary, dict) else {}
     if not isinstance(outputs, dict):
@@ -420,6 +425,13 @@ def process_clip(job: ClipJob, out: str, options: RunOptions, *, threads: int = 
         return ClipResult(job.source, job.name, "done", time.perf_counter() - t0, summary)
     except KeyboardInterrupt:
         raise
+    except CutShort as e:
+        err = " ".join(str(e).split())
+        if e.summary is not None:  # a truncated file runs the same again: kept as finished
+            write_rows(folder, job.source, job.name, e.summary)
+            _write_done(folder, job, CUT_SHORT, error=err)
+            seconds = time.perf_counter() - t0
+            return ClipResult(job.source, job.name, CUT_SHORT, seconds, e.summary, error=err)
     except ClearlaneError as e:
         err = str(e)
     except OSError as e:
@@ -521,6 +533,7 @@ def gather(out: str | Path, results: Sequence[ClipResult], *, command: str = "")
         "clips": len(clips),
         "done": sum(c["status"] == "done" for c in clips),
         "skipped": sum(c["status"] == "skipped" for c in clips),
+        "cut_short": sum(c["status"] == CUT_SHORT for c in clips),
         "failed": sum(c["status"] == "failed" for c in clips),
         "frames": frames,
         "found_rate": (sum(c["found"] or 0 for c in done) / frames) if frames else 0.0,
@@ -757,11 +770,11 @@ def _run_on_dask(
                     error=" ".join(f"worker lost: {type(e).__name__}: {e}".split()),
                 )
             results[job.name] = r
-            if r.status == "failed":
+            if r.status in ("failed", CUT_SHORT):
                 # most errors name their file themselves: once is enough
                 named = str(r.error).startswith(str(job.source))
                 said = r.error if named else f"{job.source}: {r.error}"
-                clips_bar.write(f"failed: {said}", file=sys.stderr)
+                clips_bar.write(f"{r.status}: {said}", file=sys.stderr)
             clips_bar.update(1)
     except KeyboardInterrupt:
         clips_bar.write("interrupted: cancelling the clips in flight")

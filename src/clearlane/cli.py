@@ -589,7 +589,7 @@ def batch(
     """`run` over many clips in parallel on Dask: OUT/<clip>/ per clip, OUT/fleet.parquet (a
     row per frame), fleet_summary.json and fleet.html. Run it again to resume: complete
     clips with the same settings are skipped. Exit 1 when any clip failed."""
-    from .batch import run_batch
+    from .batch import CUT_SHORT, run_batch
 
     # a folder given to batch is one drive's frames
     options = _run_options(locals(), sequence=True)
@@ -618,7 +618,8 @@ def batch(
         f"\n{len(res.clips)} clips in {res.seconds:.1f} s: "
         f"{sum(c.status == 'done' for c in res.clips)} processed, "
         f"{sum(c.status == 'skipped' for c in res.clips)} complete from before, "
-        f"{len(res.failed)} failed; {frames} frames"
+        f"{sum(c.status == CUT_SHORT for c in res.clips)} cut short (their outputs hold what "
+        f"was read), {len(res.failed)} failed; {frames} frames"
     )
     if res.failed:
         typer.echo(

@@ -12,6 +12,16 @@ class WriteError(ClearlaneError):
     that fails to decode, the outputs so far cannot be kept, since the file is cut."""
 
 
+class CutShort(ClearlaneError):
+    """An input that ended early (a truncated file, a cut log, a frame that stopped the
+    reading): its outputs hold what was read, and ``summary`` is the run's summary of
+    them (None where none was written)."""
+
+    def __init__(self, message: str, summary: dict | None = None) -> None:
+        super().__init__(message)
+        self.summary = summary
+
+
 #: errnos only a write (or a folder being made) raises: the CLI names them as write errors
 WRITE_ERRNOS = frozenset(
     getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EROFS", "ENOTDIR", "EEXIST", "EISDIR")

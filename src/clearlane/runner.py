@@ -25,7 +25,7 @@ from .camera.auto import (
 )
 from .camera.profile import AUTO_NAME, CameraProfile
 from .derain.infer import DEFAULT_MODEL
-from .errors import ClearlaneError, WriteError, write_error
+from .errors import ClearlaneError, CutShort, WriteError, write_error
 from .io.logs import is_log, log_damage
 from .io.mcap_out import LanesMcapWriter
 from .io.sources import (
@@ -755,7 +755,7 @@ def run_to_outputs(
                         }
                 files.close(summary, stats.timeline if report else None)
     if failure is not None:
-        raise failure
+        raise CutShort(str(failure), summary) from None
     return summary
 
 

@@ -37,7 +37,7 @@ def write_fleet_report(path: str | Path, summary: dict) -> Path:
         status = c["status"]
         warn = "; ".join(c.get("warnings") or [])
         rows.append(
-            f'<tr class="{html.escape(status)}"><td>{html.escape(c["clip"])}</td>'
+            f'<tr class="{html.escape(status.replace(" ", "-"))}"><td>{html.escape(c["clip"])}</td>'
             f"<td>{html.escape(status)}</td><td>{_num(c['frames'], 'd')}</td>"
             f"<td>{_pct(c['found_rate'])}</td><td>{_pct(c['rain_share'])}</td>"
             f"<td>{_num(c['fps'])}</td><td>{_num(c['seconds'])}</td>"
@@ -55,7 +55,8 @@ def write_fleet_report(path: str | Path, summary: dict) -> Path:
         fail_html = f"<h2>Failures ({len(failures)})</h2><ul>{items}</ul>"
     totals = (
         f"{summary['clips']} clips: {summary['done']} processed, {summary['skipped']} "
-        f"complete from an earlier run, {summary['failed']} failed; {summary['frames']} "
+        f"complete from an earlier run, {summary.get('cut_short', 0)} cut short, "
+        f"{summary['failed']} failed; {summary['frames']} "
         f"frames, both lanes found in {_pct(summary['found_rate'])}"
     )
     command = summary.get("command") or ""
