@@ -149,9 +149,9 @@ def test_a_truncated_clip_is_cut_short_with_its_rows_kept(tmp_path, sample_frame
     # it was "failed", with no rows in the fleet table, while its folder held the outputs
     # of the frames read, and every resume ran it again
     import cv2
-    from synthetic import encode_video
 
     from clearlane.batch import CUT_SHORT, gather
+    from synthetic import encode_video
 
     small = [cv2.resize(f, (320, 180)) for f in sample_frames]
     data = encode_video(tmp_path / "full.mkv", small).read_bytes()

@@ -142,6 +142,16 @@ def test_uploads_refused_with_json_errors(client, runs_root, tmp_path):
     assert r.status_code == 415 and "not a video or image" in r.json()["detail"]
     r = client.post("/api/runs", files={"file": ("empty.mp4", b"")})
     assert r.status_code == 422
+    # an animated GIF was run on its first frame alone, unsaid (run takes no GIF)
+    import io
+
+    from PIL import Image
+
+    gif = io.BytesIO()
+    frames = [Image.new("RGB", (32, 24), (40 * k, 0, 0)) for k in range(3)]
+    frames[0].save(gif, "GIF", save_all=True, append_images=frames[1:])
+    r = client.post("/api/runs", files={"file": ("clip.gif", gif.getvalue())})
+    assert r.status_code == 415 and "a GIF" in r.json()["detail"]
     r = client.post("/api/runs", files={"file": ("a.mp4", b"x")}, data={"derain": "/etc/passwd"})
     assert r.status_code == 422 and "derain" in r.json()["detail"]
     r = client.post("/api/runs", files={"file": ("a.mp4", b"x")}, data={"camera": "../x.json"})
@@ -186,6 +196,26 @@ def test_a_failed_upload_says_why(runs_root, tmp_path):
     with TestClient(create_app(runs_root)) as c:  # at the server's start, before any upload
         d = c.get("/api/runs/uploads~deadbeef00000000").json()
     assert d["status"] == "failed" and "stopped" in d["error"]
+
+
+def test_a_truncated_upload_is_done_with_what_was_read(tmp_path, samples):
+    # it was "failed" while its run folder held the frames read, as `run` keeps them
+    import cv2
+
+    from clearlane.io.sources import iter_frames
+    from clearlane.runner import RunOptions
+    from clearlane.web.jobs import _run_job, read_state
+    from synthetic import encode_video
+
+    small = [cv2.resize(f.image, (320, 180)) for f in iter_frames(samples / "udacity_clip.mp4")]
+    data = encode_video(tmp_path / "full.mkv", small).read_bytes()
+    job = tmp_path / "job"
+    job.mkdir()
+    (job / "input.mkv").write_bytes(data[: len(data) // 2])
+    _run_job(str(job), "input.mkv", RunOptions(camera="udacity", report=False, video=False))
+    state = read_state(job)
+    assert state["status"] == "done" and "a truncated file?" in state["warning"]
+    assert 5 < state["frames"] < len(small)
 
 
 def test_serve_binds_loopback_and_warns_otherwise(monkeypatch, runs_root):

@@ -15,7 +15,7 @@ import uuid
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from ..errors import ClearlaneError
+from ..errors import ClearlaneError, CutShort
 from ..runner import RunOptions
 
 JOB_FILE = "job.json"
@@ -70,6 +70,10 @@ def probe_upload(path: Path) -> str:
     for magic, suffix in LOG_MAGIC:
         if head.startswith(magic):
             return _probe_log(path, suffix)
+    if head.startswith((b"GIF87a", b"GIF89a")):
+        # OpenCV reads a GIF's first frame only, so an animation lost the rest unsaid;
+        # `clearlane run` takes no GIF either
+        raise ClearlaneError("a GIF (animated or not): give a video (mp4, mkv) or an image")
 
     if cv2.haveImageReader(str(path)):
         read_image(path)  # decodes it: a truncated or oversized image says so here
@@ -139,6 +143,13 @@ def _run_job(folder: str, input_name: str, options: RunOptions) -> None:
 
     try:
         summary = run_clip(out / input_name, out / "run", options, progress=Bar)
+    except CutShort as e:
+        if e.summary is None:
+            write_state(out, status="failed", error=str(e))
+            return
+        # a truncated upload: its run holds the frames read, as `run` keeps them
+        summary = e.summary
+        write_state(out, warning=str(e))
     except ClearlaneError as e:
         write_state(out, status="failed", error=str(e))
         return
