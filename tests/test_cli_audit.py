@@ -672,8 +672,10 @@ def _pngs(folder, arrays):
 def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     rng = np.random.default_rng(0)
     big = rng.integers(0, 255, (64, 64, 3), dtype=np.uint8)
-    _pngs(tmp_path / "p", [big, np.zeros((4, 4, 3), np.uint8)])
-    _pngs(tmp_path / "g", [big, np.zeros((4, 4, 3), np.uint8)])
+    # a 300x1 image reads, and stopped the set (to_bgr8 refuses under 2x2): now skipped
+    small = [np.zeros((4, 4, 3), np.uint8), np.zeros((1, 300, 3), np.uint8)]
+    _pngs(tmp_path / "p", [big, *small])
+    _pngs(tmp_path / "g", [big, *small])
     assert_one_line_error(_eval_derain(tmp_path, "--crop-border", "-5"), "--crop-border -5")
     # refused before the scoring, not a matplotlib traceback after it
     res = _eval_derain(tmp_path, "--plot", str(tmp_path / "p.txt"))
@@ -684,6 +686,7 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "under the 11x11" in res.stderr  # the 4x4 pair is skipped, said so
     scores = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert len(scores["rows"]) == 1 and "300x1 px after cropping" in res.stderr
     assert scores["rows"][0]["psnr"] is None and "identical" in scores["note"]
     # one identical pair among others: the mean PSNR is theirs, not infinite
     noisy = np.clip(big.astype(int) + rng.integers(-3, 4, big.shape), 0, 255).astype(np.uint8)

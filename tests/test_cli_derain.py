@@ -68,7 +68,7 @@ def test_derain_skips_a_folders_unreadable_image_and_writes_one_image_where_name
     res = run("derain", str(src), "-o", str(tmp_path / "out"), "--one-pass", "--no-flip-average")
     assert res.returncode == 0, res.stderr
     assert "2 images derained" in res.stdout
-    assert "1 unreadable skipped: b.jpg" in res.stderr and "written as PNG" in res.stderr
+    assert "1 image skipped: b.jpg (unreadable)" in res.stderr and "written as PNG" in res.stderr
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "c.png"]
     named = tmp_path / "named.jpg"
     res = run("derain", str(src / "a.jpg"), "-o", str(named), "--one-pass", "--no-flip-average")

@@ -86,7 +86,7 @@ def test_synth_skips_and_names_a_folders_unreadable_images(samples, tmp_path):
     (src / "sub" / "junk.png").write_bytes(b"nope")
     res = run_here("synth", str(src), "-o", str(tmp_path / "flat"))
     assert res.returncode == 0, res.stderr
-    assert "1 unreadable skipped: broken.jpg" in res.stderr
+    assert "1 image skipped: broken.jpg (unreadable)" in res.stderr
     assert [p.name for p in (tmp_path / "flat").glob("*.png")] == ["a.png"]
     rec = json.loads((tmp_path / "flat" / "rain_params.json").read_text())
     assert [u.split(":")[0] for u in rec["unreadable"]] == ["broken.jpg"]

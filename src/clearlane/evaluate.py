@@ -641,6 +641,16 @@ def evaluate_derain(
     it = progress(pairs) if progress else pairs
     for p, g in it:
         a, b = read_raw(p), read_raw(g)
+        h, w = (min(m, n) - 2 * crop_border for m, n in zip(a.shape[:2], b.shape[:2]))
+        if min(h, w) < 11:  # SSIM's 11x11 window; a 300x1 image stopped the whole set
+            msg = (
+                f"{p.name}: {max(w, 0)}x{max(h, 0)} px after cropping {crop_border} px, under "
+                "the 11x11 SSIM needs"
+            )
+            if strict:
+                raise ClearlaneError(msg + "; lower --crop-border or drop --strict")
+            skipped.append(msg)
+            continue
         # one scale for the pair: a prediction whose streaks (its brightest pixels) are
         # gone may fall under the depth its ground truth's values reach
         bits = max(sensor_bits(a), sensor_bits(b)) if a.dtype == b.dtype == np.uint16 else None
@@ -669,16 +679,6 @@ def evaluate_derain(
                     raise ClearlaneError(msg + hint + ", or drop --strict to skip such pairs")
                 skipped.append(msg + hint)
                 continue
-        h, w = (n - 2 * crop_border for n in a.shape[:2])
-        if min(h, w) < 11:  # SSIM's 11x11 window
-            msg = (
-                f"{p.name}: {max(w, 0)}x{max(h, 0)} after cropping {crop_border} px, under "
-                "the 11x11 SSIM needs"
-            )
-            if strict:
-                raise ClearlaneError(msg + "; lower --crop-border or drop --strict")
-            skipped.append(msg)
-            continue
         if grey(a) != grey(b):
             notes.append(
                 f"{p.name}: a {'grey' if grey(a) else 'colour'} image scored against a "

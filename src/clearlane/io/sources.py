@@ -580,10 +580,16 @@ def stream_note(container, stream) -> str | None:
 
 def unreadable_note(unreadable: list[str]) -> str:
     """The note for a folder's skipped files (``readable_images``'s ``"name: why"``), by
-    name: the reasons are mostly one."""
-    names = [u.split(": ")[0] for u in unreadable]
-    more = " ..." if len(names) > 3 else ""
-    return f"{len(names)} unreadable skipped: {', '.join(names[:3])}{more}"
+    name, with the reason where it is not that the file does not decode (an image of
+    300x1 px reads, and was called unreadable)."""
+    named = []
+    for u in unreadable[:3]:
+        name, _, why = u.partition(": ")
+        small = re.match(r"(\d+x\d+ px) is too small", why)
+        named.append(f"{name} ({small.group(1) + ', too small' if small else 'unreadable'})")
+    more = " ..." if len(unreadable) > 3 else ""
+    n = len(unreadable)
+    return f"{n} image{'' if n == 1 else 's'} skipped: {', '.join(named)}{more}"
 
 
 def damage_note(damaged: list[str], *, log: bool = False) -> str:
