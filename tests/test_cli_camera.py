@@ -367,11 +367,17 @@ def test_a_folder_that_mixes_cameras_gets_a_view_per_image_size(tmp_path):
     assert list(by_size) == ["800x600"] and abs(by_size["800x600"]["pitch_deg"] - 6.0) < 1.0
     assert abs(summary["camera_auto"]["pitch_deg"] - 3.0) < 1.0  # the 640x360 camera
     # a later run on one camera's images leaves no stale view of the other behind
+    import shutil
+
+    copy = shutil.copytree(out, tmp_path / "copy")  # its summary names out's files
+    assert (copy / "f0_lanes.jpg").is_file()
     for k in (0, 3):
         (folder / f"f{k}.png").unlink()
-    res = run("detect", str(folder), "-o", str(out))
-    assert res.returncode == 0, res.stderr
-    assert not (out / "camera_800x600.json").exists() and (out / "camera.json").exists()
+    for target in (out, copy):
+        res = run("detect", str(folder), "-o", str(target))
+        assert res.returncode == 0, res.stderr
+        assert not (target / "camera_800x600.json").exists() and (target / "camera.json").exists()
+        assert not (target / "f0_lanes.jpg").exists() and (target / "f1_lanes.jpg").exists()
 
 
 def _road_folder(folder, sizes_pitches):

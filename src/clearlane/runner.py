@@ -887,14 +887,45 @@ def _held(signals):
         block(signal.SIG_SETMASK, old)
 
 
+def locate_output(folder: Path, path: str | Path, *, within: Path | None = None) -> Path | None:
+    """Where an output that a run's summary names is now: as written, else the shortest
+    tail of it found in the run's ``folder`` (a summary's paths are relative to where the
+    run ran, and a copied or moved folder keeps the old ones); only a file inside
+    ``within`` (the folder itself by default) counts. None where there is none."""
+    p = Path(path)
+    root = (within or folder).resolve()
+    for cand in (p, *(folder / Path(*p.parts[k:]) for k in range(len(p.parts)))):
+        try:
+            inside = cand.resolve().is_relative_to(root)
+        except OSError:
+            continue
+        if inside and cand.exists():
+            return cand
+    return None
+
+
 def _previous_outputs(out: Path) -> dict:
-    """What the last run into ``out`` wrote, from its summary (empty if none or unreadable)."""
+    """What the last run into ``out`` wrote, from its summary (empty if none or unreadable),
+    each where it is now (:func:`locate_output`: a copied folder's summary names the
+    original's files, and a run into the copy left the copy's own beside its outputs)."""
     try:
         d = json.loads((out / "summary.json").read_text())
         o = d.get("outputs", {}) if isinstance(d, dict) else {}
-        return {k: v for k, v in o.items() if isinstance(v, str)} if isinstance(o, dict) else {}
     except (OSError, ValueError, RecursionError):
         return {}
+    if not isinstance(o, dict):
+        return {}
+    # the folder the summary was written in: its outputs (and the folder itself, for a
+    # folder run's pictures) are at the same place under this one
+    origin = Path(o["summary"]).parent if isinstance(o.get("summary"), str) else None
+
+    def here(v: str) -> Path | None:
+        if origin is not None and Path(v).is_relative_to(origin):
+            return out / Path(v).relative_to(origin)
+        return locate_output(out, v)
+
+    found = {k: here(v) for k, v in o.items() if isinstance(v, str)}
+    return {k: str(v) for k, v in found.items() if v is not None}
 
 
 def _previous_images(out: Path, previous: dict) -> set[str]:

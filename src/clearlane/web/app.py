@@ -24,7 +24,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response, StreamingRes
 from fastapi.staticfiles import StaticFiles
 
 from ..errors import ClearlaneError
-from ..runner import RunOptions
+from ..runner import RunOptions, locate_output
 from .jobs import (
     JOB_FILE,
     UPLOADS,
@@ -117,18 +117,8 @@ def create_app(root: str | Path, *, max_upload_mb: float = 500, jobs: int = 1, w
         """``/files/...`` for an output path a summary names (moved folders included)."""
         if not path:
             return None
-        p = Path(path)
-        # as written (absolute, or relative to where serve runs), then each tail of it
-        # inside the run's folder: a summary's paths are relative to where the run ran
-        tails = [info.folder / Path(*p.parts[k:]) for k in range(len(p.parts))]
-        for cand in (p, *tails):
-            try:
-                rel = cand.resolve().relative_to(root)
-            except (ValueError, OSError):
-                continue
-            if cand.exists():
-                return "/files/" + rel.as_posix()
-        return None
+        found = locate_output(info.folder, path, within=root)
+        return None if found is None else "/files/" + found.resolve().relative_to(root).as_posix()
 
     def describe(rid: str) -> dict:
         _folder, info, state = lookup(rid)
