@@ -64,6 +64,12 @@ def test_eval_outputs_pointed_at_their_inputs_are_refused(tmp_path, shared_data)
     res = run_here("eval", "lanes", "--gt", str(gt), "--root", str(root), "--save-pred", str(gt))
     assert_one_line_error(res, "would overwrite an input")
     assert gt.read_bytes() == before
+    # "preds/" (a folder meant) was written as a file named preds
+    res = run_here(
+        "eval", "lanes", "--gt", str(gt), "--root", str(root), "--save-pred", f"{tmp_path}/preds/"
+    )
+    assert_one_line_error(res, "--save-pred", "name it .json")
+    assert not (tmp_path / "preds").exists()
     rain12 = shared_data / "rain" / "rain12"
     pred, clean = tmp_path / "pred", tmp_path / "clean"
     shutil.copytree(rain12 / "rainy", pred)
@@ -653,7 +659,7 @@ def test_synth_refuses_an_absurd_density_and_names_unknown_fields(tmp_path, fram
 
 def test_derain_refuses_a_tile_smaller_than_its_overlap(tmp_path, frame):
     res = run_here("derain", str(frame), "-o", str(tmp_path / "d"), "--tile", "8")
-    assert_one_line_error(res, "--tile 8")
+    assert_one_line_error(res, "tile_px 8 (--tile)")
 
 
 def _eval_derain(tmp_path, *args):
@@ -863,6 +869,8 @@ def test_text_inputs_saved_as_utf_16_are_read_and_binary_ones_refused(tmp_path, 
         "3",
     )
     assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["frames"] == summary["max_frames"] == 3 and summary["ended"] == "complete"
     image = samples / "frames" / sorted(p.name for p in (samples / "frames").iterdir())[0]
     res = run_here("detect", str(image), "--camera", str(image), "-o", str(tmp_path / "o2"))
     assert_one_line_error(res, "not a text file")

@@ -41,9 +41,9 @@ def test_auto_prefers_cuda_when_listed_and_cpu_otherwise(monkeypatch):
 
 def test_cuda_without_a_cuda_provider_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(ort, "get_available_providers", lambda: [CPU])
-    with pytest.raises(ClearlaneError, match=r"--device cuda.*onnxruntime-gpu"):
+    with pytest.raises(ClearlaneError, match=r"device 'cuda' \(--device\).*onnxruntime-gpu"):
         Derainer("rrbc_fast", device="cuda")
-    with pytest.raises(ClearlaneError, match="--device gpu"):
+    with pytest.raises(ClearlaneError, match=r"device 'gpu' \(--device\)"):
         providers("gpu")
 
 

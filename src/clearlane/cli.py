@@ -771,6 +771,12 @@ def eval_lanes(
     # CULane's predictions go to a folder of .lines.txt, unless a JSON file is named
     json_named = save_pred is not None and save_pred.suffix.lower() in (".json", ".jsonl")
     pred_folder = save_pred is not None and is_culane(gt) and not json_named
+    if save_pred is not None and not pred_folder and not save_pred.suffix:
+        # a name meant as a folder ("preds/") was written as a file of that name
+        raise ClearlaneError(
+            f"--save-pred {save_pred}: TuSimple's predictions are one file: name it .json "
+            "(a folder of .lines.txt is for CULane labels)"
+        )
     for target, option in ((json_out, "--json"), (save_pred, "--save-pred")):
         if target is not None:  # before the work, not after it
             check_writable(target, folder=option == "--save-pred" and pred_folder, option=option)

@@ -21,13 +21,13 @@ def providers(device: str = "auto") -> list[str]:
     import onnxruntime as ort
 
     if device not in DEVICES:
-        raise ClearlaneError(f"--device {device}: use {', '.join(DEVICES)}")
+        raise ClearlaneError(f"device {device!r} (--device): use {', '.join(DEVICES)}")
     if device == "cpu":
         return [_CPU]
     available = ort.get_available_providers()
     if device == "cuda" and _CUDA not in available:
         raise ClearlaneError(
-            "--device cuda: this onnxruntime has no CUDA provider (it has "
+            "device 'cuda' (--device): this onnxruntime has no CUDA provider (it has "
             f"{', '.join(available)}); install onnxruntime-gpu with a CUDA runtime, or use "
             "--device auto"
         )

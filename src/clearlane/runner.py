@@ -744,6 +744,8 @@ def run_to_outputs(
                     summary["ended"] = (
                         "interrupted" if interrupted else "cut short" if failure else "complete"
                     )
+                    # "complete" is of what was asked: a run held to --max-frames says so
+                    summary["max_frames"] = max_frames
                     summary["fps_video"] = fps if video_in else None
                     # what the pictures show, left to right (the viewer crops one panel out)
                     summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]

@@ -1,7 +1,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from clearlane.errors import ClearlaneError
 from clearlane.pipeline import LanePipeline
 from clearlane.viz.annotate import _text, annotate
 from synthetic import render_camera_road, synthetic_profile
@@ -32,6 +34,9 @@ def test_annotate_gives_a_colour_frame_whatever_it_is_given():
     assert as_grey.shape == frame.shape and as_grey.dtype == np.uint8
     np.testing.assert_array_equal(as_grey, annotate(np.dstack([grey] * 3), lanes))
     np.testing.assert_array_equal(annotate(frame.astype(np.float32) / 255, lanes), want)
+    # no result (a detector's None) is said in one line, not an AttributeError
+    with pytest.raises(ClearlaneError, match="needs the frame's Lanes"):
+        annotate(frame, None)
 
 
 def test_text_box_darkens_behind_white_text_and_clips_at_the_edge():

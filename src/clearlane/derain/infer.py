@@ -218,7 +218,7 @@ class Derainer:
         self.margin_px = rf // 2 + 4
         if tile_px < 4 * self.margin_px:
             raise ClearlaneError(
-                f"--tile {tile_px}: tiles need at least {4 * self.margin_px} px for "
+                f"tile_px {tile_px} (--tile): tiles need at least {4 * self.margin_px} px for "
                 f"{self.path.name} (4x its {self.margin_px} px overlap)"
             )
         self.tile_px = tile_px

@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..errors import ClearlaneError
 from ..types import Lanes, Origin
 
 ORIGIN_COLOURS = {  # BGR
@@ -86,6 +87,11 @@ def annotate(
     """
     from ..io.sources import to_bgr8
 
+    if not isinstance(lanes, Lanes):
+        raise ClearlaneError(
+            f"annotate needs the frame's Lanes (a detector's or a pipeline's result), not "
+            f"{type(lanes).__name__}"
+        )
     out = to_bgr8(image, source="annotate")
     if np.may_share_memory(out, image):  # a BGR frame comes back as itself: never drawn on
         out = out.copy()
