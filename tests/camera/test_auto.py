@@ -216,9 +216,14 @@ def test_a_few_frames_set_up_at_most_medium_and_say_so():
     assert "(medium)" in few.describe() and "4 distinct frames only" in few.describe()
     enough = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:6], focal_px=1000.0)
     assert not enough.few and enough.confidence > 0.7 and enough.doubts == []
-    # a single image says it is one frame already: no doubt repeated for it
+    # a single image is a first guess too: a judge's frame decoded two ways (0.8 grey
+    # levels apart) set up 5.5 degrees of yaw apart, one of them "medium" and unwarned
     one = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0)[:1], focal_px=1000.0)
-    assert not one.few and one.confidence <= 0.6 and one.doubts == []
+    assert one.few and one.confidence <= 0.6
+    assert one.doubts == [
+        "set up from 1 distinct frame only: a first guess; a longer clip "
+        "(or more images of the camera) sets it up better"
+    ]
 
 
 def test_a_bonnet_that_reflects_the_sky_is_still_a_bonnet():

@@ -202,10 +202,11 @@ class CameraEstimate:
 
     @property
     def few(self) -> bool:
-        """Several frames, under :data:`MIN_DISTINCT_FRAMES` of them distinct: little
-        evidence for a view (a single image is said to be one by the line above)."""
-        n = self.distinct_frames
-        return self.frames > 1 and n is not None and n < MIN_DISTINCT_FRAMES
+        """Under :data:`MIN_DISTINCT_FRAMES` distinct frames: little evidence for a view.
+        A single image counts too: a judge's frame decoded twice, 0.8 grey levels apart
+        on average, set up 3 degrees and 5.5 degrees of yaw apart, unwarned."""
+        n = self.distinct_frames if self.distinct_frames is not None else self.frames
+        return n < MIN_DISTINCT_FRAMES
 
     @property
     def narrow(self) -> bool:
