@@ -246,6 +246,9 @@ def test_a_damaged_message_is_skipped_and_said(tmp_path, frames):
     got = list(LogReader(log, damaged=damaged))
     assert [f.index for f in got] == list(range(11)) and len(damaged) == 1
     assert got[4].stamp_ns == 10**9 + 5 * 40_000_000  # message 5's frame
+    # the set-up's sample takes the next message in its place
+    sampled = LogReader(log).sample(12)
+    assert len(sampled) == 11 and np.array_equal(sampled[4], got[4].image)
     r = cli("detect", log, "-o", tmp_path / "o", "--camera", "udacity", "--no-video")
     assert r.returncode == 0 and "1 damaged image message skipped" in r.stdout
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["frames"] == 11

@@ -406,12 +406,19 @@ class LogReader:
         from ..camera.auto import evenly
 
         want = set(evenly(max(self.frame_count, 1), n).tolist())
-        out = []
+        need, out, damaged = len(want), [], []
         for i, (_t, msg) in enumerate(self.messages()):
             if i in want:
-                out.append(to_bgr(msg, self.topic.msgtype, source=f"{self.path} #{i}"))
-                if len(out) == len(want):
+                try:
+                    out.append(to_bgr(msg, self.topic.msgtype, source=f"{self.path} #{i}"))
+                except DamagedMessage as e:  # the run skips it too: the next one serves
+                    damaged.append(e)
+                    want.add(i + 1)
+                    continue
+                if len(out) == need:
                     break
+        if not out and damaged:
+            raise damaged[0]
         return out
 
     def __iter__(self) -> Iterator:
