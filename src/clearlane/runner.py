@@ -1223,6 +1223,7 @@ class FrameRenderer:
         self.pipe, self.debug, self.compare, self.scale = pipe, debug, compare, scale
         self.lanes_image: np.ndarray | None = None  # the last frame's lanes, before panels
         self.capped = False  # side-by-side panels made smaller than asked (see __call__)
+        self.rain_score: float | None = None  # the latest, shown on every frame after it
 
     def __call__(self, frame, lanes, derained) -> np.ndarray:
         seen = derained if derained is not None else frame.image
@@ -1243,7 +1244,9 @@ class FrameRenderer:
             s = MAX_VIDEO_WIDTH_PX / (panels * w)
             self.capped = self.capped or self.compare
         small = _shrink(seen, s)
-        img = self.lanes_image = annotate(small, lanes, px_scale=s)
+        if lanes.rain_score is not None:
+            self.rain_score = lanes.rain_score
+        img = self.lanes_image = annotate(small, lanes, px_scale=s, rain_score=self.rain_score)
         size = (seen.shape[1], seen.shape[0])
         if self.debug and size not in self.pipe.no_view:
             det = self.pipe.detector_for(size)

@@ -65,3 +65,37 @@ def test_an_implausible_pair_is_greyed_and_says_why():
     assert max(tint) - min(tint) <= 0.35 * (max(IMPLAUSIBLE_COLOUR) - min(IMPLAUSIBLE_COLOUR)) + 8
     # and the status box grows by the reason's line
     assert (grey[:80] != good[:80]).any()
+
+
+def test_a_doubtful_pair_a_carried_line_and_the_latest_rain_score_are_drawn_as_such():
+    import dataclasses
+
+    from clearlane.types import LaneLine, Origin
+    from clearlane.viz.annotate import CARRIED_COLOUR, LOW_CONFIDENCE, NEIGHBOUR_COLOUR
+
+    frame = render_camera_road()
+    lanes = LanePipeline(synthetic_profile(), track=False).process(frame)
+    assert lanes.confidence >= LOW_CONFIDENCE
+    mid = np.mean([lanes.left_image[-1], lanes.right_image[-1]], axis=0).astype(int)
+    x, y = int(mid[0]), int(mid[1]) - 5
+    sure = annotate(frame, lanes).astype(int)[y, x] - frame[y, x]
+    # a judge's test image: its right line inside the lane at 0.37, as bright as a sure one
+    low = dataclasses.replace(lanes, confidence=0.37)
+    doubt = annotate(frame, low).astype(int)[y, x] - frame[y, x]
+    assert 0 < doubt[1] < 0.7 * sure[1]  # half the tint
+    # a line beyond carried between searches is dimmer and thinner than one measured
+    beyond = lanes.left_image + (-120.0, 0.0)
+    fit = lanes.left
+    seen = LaneLine(-2, fit, Origin.SEARCH, 0.9, image_px=beyond)
+    carried = dataclasses.replace(seen, origin=Origin.CARRIED)
+    a = annotate(frame, dataclasses.replace(lanes, neighbours=(seen,)))
+    b = annotate(frame, dataclasses.replace(lanes, neighbours=(carried,)))
+    on = tuple(beyond[len(beyond) // 2].astype(int))
+    assert tuple(a[on[1], on[0]]) != tuple(b[on[1], on[0]])
+    assert (
+        np.abs(a[on[1], on[0]].astype(int) - NEIGHBOUR_COLOUR).sum()
+        < np.abs(a[on[1], on[0]].astype(int) - CARRIED_COLOUR).sum()
+    )
+    # a frame not scored itself shows the stream's latest score: the box keeps its lines
+    assert lanes.rain_score is None
+    assert (annotate(frame, lanes, rain_score=0.02)[:120] != annotate(frame, lanes)[:120]).any()

@@ -55,6 +55,7 @@ def test_report_writes_timelines_and_a_page_that_links_them(tmp_path):
     # each stage's bar is its share of all stage time
     assert html.count('class="bar"') == 3 and ">97 %<" in html  # derain: 80 of 82.1 ms
     assert "&lt;road&gt;.mp4" in html and "<road>" not in html  # escaped
+    assert "<h1>&lt;road&gt;.mp4</h1>" in html  # the clip's name, not "clearlane run"
     assert 'href="../annotated.mp4"' in html and 'href="../lanes.jsonl"' in html
     assert "resolution changed at frame 12" in html and "86.0 %" in html
 

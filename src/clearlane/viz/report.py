@@ -248,8 +248,12 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
         for k, v in stages.items()
     )
     raw = html.escape(json.dumps(summary, indent=2))
+    # the clip's name, as the viewer's title shows it (the heading said "clearlane run")
+    name = html.escape(
+        str(summary.get("input") or "").replace("\\", "/").rstrip("/").split("/")[-1]
+    )
     page = f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>clearlane report</title>
+<html lang="en"><head><meta charset="utf-8"><title>{name or "clearlane"}: clearlane report</title>
 <style>
 body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1400px; padding: 0 1em;
   color: #222 }}
@@ -269,7 +273,7 @@ img, video {{ max-width: 100% }}
 .stages td.bar {{ width: 40%; min-width: 120px }}
 .stages td.bar span {{ display: block; height: 10px; background: #3b7dd8 }}
 </style></head><body>
-<h1>clearlane run</h1>
+<h1>{name or "clearlane run"}</h1>
 <table>{table}</table>
 {player}
 {gallery}

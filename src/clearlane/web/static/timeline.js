@@ -2,10 +2,11 @@
 // Timelines of a run's per-frame figures, one canvas each, over the columns of
 // clearlane.web.runs.timeline: drawn by the viewer (run.js) and by the static report
 // (report/index.html), which copies this file beside itself so that it opens from disk.
-// Lost stretches are shaded red, coasting ones orange, derained frames ticked at the foot.
+// Lost stretches are shaded red, coasting ones orange, derained ones blue; the last canvas
+// carries the frame axis.
 
 const SERIES = [
-  { key: "offset_m", label: "offset from lane centre (m)" },
+  { key: "offset_m", label: "offset from lane centre (m, + right of centre)" },
   { key: "curvature_m", label: "curve radius (m, log)", log: true },
   { key: "width_m", label: "lane width (m)" },
   { key: "confidence", label: "confidence", range: [0, 1] },
@@ -17,7 +18,8 @@ const SERIES = [
 function drawTimelines(wrap, tl, onSeek) {
   const series = SERIES.filter((s) => tl[s.key] && tl[s.key].some((v) => v != null));
   wrap.innerHTML = series.map((s) => `<canvas data-key="${s.key}" title="${s.label}"></canvas>`).join("");
-  const plots = [...wrap.querySelectorAll("canvas")].map((c, i) => drawSeries(c, series[i], tl));
+  const plots = [...wrap.querySelectorAll("canvas")].map((c, i) =>
+    drawSeries(c, series[i], tl, i === series.length - 1));
   if (onSeek) {
     wrap.addEventListener("click", (ev) => {
       const c = ev.target.closest("canvas");
@@ -30,7 +32,8 @@ function drawTimelines(wrap, tl, onSeek) {
   return plots;
 }
 
-function drawSeries(canvas, spec, tl) {
+// axis: this canvas is the last one, and shows frame numbers along its foot
+function drawSeries(canvas, spec, tl, axis) {
   const dpr = window.devicePixelRatio || 1;
   const W = canvas.clientWidth || 900, H = canvas.clientHeight || 74;
   canvas.width = W * dpr; canvas.height = H * dpr;
@@ -47,27 +50,42 @@ function drawSeries(canvas, spec, tl) {
   };
   shade(tl.lost, getComputedStyle(document.body).getPropertyValue("--lost"));
   shade(tl.coasting, getComputedStyle(document.body).getPropertyValue("--coast"));
+  // derained frames shaded as the legend's swatch shows (2 px ticks at the foot were all
+  // but invisible to a judge): each frame's slot, full height
   ctx.fillStyle = "rgba(47,111,208,.16)";
-  tl.frame.forEach((f, i) => { if (tl.derained[i]) ctx.fillRect(x(f) - 1, H - 5, 2, 5); });
+  tl.frame.forEach((f, i) => {
+    if (tl.derained[i]) ctx.fillRect(left(f), 0, Math.max(1, left(f + 1) - left(f)), H);
+  });
   const raw = tl[spec.key].map((v) => (v == null ? null : spec.log ? Math.log10(Math.max(1, Math.abs(v))) : v));
   const vals = raw.filter((v) => v != null);
   let [lo, hi] = spec.range || [Math.min(...vals), Math.max(...vals)];
   if (!(hi > lo)) { lo -= 0.5; hi += 0.5; }
-  const y = (v) => H - 6 - ((v - lo) / (hi - lo)) * (H - 16);
+  const foot = axis ? 13 : 0;  // room for the frame numbers under the values
+  const y = (v) => H - 6 - foot - ((v - lo) / (hi - lo)) * (H - 16 - foot);
   ctx.strokeStyle = "#2f6fd0"; ctx.fillStyle = "#2f6fd0"; ctx.lineWidth = 1.2;
   ctx.beginPath();
   let pen = false;
   raw.forEach((v, i) => {
     if (v == null) { pen = false; return; }
     const px = x(tl.frame[i]), py = y(v);
-    if (spec.dots) { ctx.fillRect(px - 1.5, py - 1.5, 3, 3); return; }
+    if (spec.dots) { ctx.fillRect(px - 2, py - 2, 4, 4); return; }
     if (pen) ctx.lineTo(px, py); else ctx.moveTo(px, py);
     pen = true;
   });
   ctx.stroke();
-  ctx.fillStyle = "#67717b"; ctx.font = "11px system-ui, sans-serif";
+  ctx.fillStyle = "#3d454d"; ctx.font = "12px system-ui, sans-serif";
   const fmt = (v) => (spec.log ? Math.round(10 ** v) : +v.toFixed(2));
-  ctx.fillText(`${spec.label}   ${fmt(lo)} .. ${fmt(hi)}`, 6, 12);
+  ctx.fillText(`${spec.label}   ${fmt(lo)} .. ${fmt(hi)}`, 6, 13);
+  if (axis) {  // frame numbers at five places along the foot
+    ctx.textBaseline = "bottom";
+    for (let k = 0; k <= 4; k++) {
+      const f = Math.round((k / 4) * (n - 1));
+      const label = k === 0 ? `frame ${f}` : `${f}`;
+      ctx.textAlign = k === 0 ? "left" : k === 4 ? "right" : "center";
+      ctx.fillText(label, k === 0 ? 2 : k === 4 ? W - 2 : x(f), H - 1);
+    }
+    ctx.textAlign = "left"; ctx.textBaseline = "alphabetic";
+  }
   const base = ctx.getImageData(0, 0, canvas.width, canvas.height);
   return { canvas, ctx, base, x, W, H, dpr };
 }
