@@ -61,6 +61,7 @@ function show(d) {
     figure("frames/s end to end", (s.fps_wall || 0).toFixed(1)),
     figure("deraining", s.derain || "none"),
     figure("derain ran on", `${s.derain_ran_frames || 0} frames`),
+    figure("derained lanes kept on", `${s.derained_frames || 0} frames`),  // as the report
     figure("camera", s.camera),
     figure("median lane width", s.median_width_m ? s.median_width_m.toFixed(2) + " m" : "-"),
   ].join("") + (s.warnings || []).map((w) => `<div class="error">warning: ${esc(w)}</div>`).join("");
