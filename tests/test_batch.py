@@ -170,6 +170,26 @@ def test_a_truncated_clip_is_cut_short_with_its_rows_kept(tmp_path, sample_frame
     assert pq.read_table(out / "fleet.parquet").num_rows == n
 
 
+def test_a_pipeline_error_mid_clip_fails_the_clip_not_cuts_it_short(tmp_path, clips, monkeypatch):
+    # a model that will not load surfaces on the first rainy frame: that is no input that
+    # ended early, and a resume must run the clip again
+    from clearlane.pipeline import LanePipeline
+
+    real = LanePipeline.process_frame
+
+    def broken(self, image, index, **kw):
+        if index == 3:
+            raise ClearlaneError("model.onnx: not a loadable ONNX model (RuntimeException)")
+        return real(self, image, index, **kw)
+
+    monkeypatch.setattr(LanePipeline, "process_frame", broken)
+    out = tmp_path / "out"
+    job = plan([str(clips / "clip0.mp4")], out, FAST)[0]
+    r = process_clip(job, str(out), FAST)
+    assert r.status == "failed" and "not a loadable ONNX model" in r.error
+    assert "outputs hold the 3 frames before it" in r.error and not is_complete(job, out)
+
+
 def test_batch_on_local_clusters_isolates_failures_and_resumes(tmp_path, clips, sample_frames):
     from distributed import LocalCluster
 

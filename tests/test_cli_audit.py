@@ -408,6 +408,14 @@ def test_a_run_of_other_images_removes_the_pictures_an_earlier_run_left(tmp_path
     assert res.returncode == 0, res.stderr
     left = sorted(p.name for p in out.glob("*_lanes.jpg"))
     assert left == sorted([f"{frames[2].stem}_lanes.jpg", "mine_lanes.jpg"])
+    # the same when the first run's JSON lines went elsewhere (--jsonl): they name its
+    # pictures, and are read where they are
+    out2 = tmp_path / "o2"
+    args = ["--camera", "udacity"]
+    jsonl = ["--jsonl", str(tmp_path / "elsewhere" / "a.jsonl")]
+    assert run("detect", str(a), "-o", str(out2), *args, *jsonl).returncode == 0
+    assert run("detect", str(b), "-o", str(out2), *args).returncode == 0
+    assert sorted(p.name for p in out2.glob("*_lanes.jpg")) == [f"{frames[2].stem}_lanes.jpg"]
 
 
 @pytest.fixture

@@ -428,10 +428,13 @@ def process_clip(job: ClipJob, out: str, options: RunOptions, *, threads: int = 
     except CutShort as e:
         err = " ".join(str(e).split())
         if e.summary is not None:  # a truncated file runs the same again: kept as finished
-            write_rows(folder, job.source, job.name, e.summary)
-            _write_done(folder, job, CUT_SHORT, error=err)
-            seconds = time.perf_counter() - t0
-            return ClipResult(job.source, job.name, CUT_SHORT, seconds, e.summary, error=err)
+            try:
+                write_rows(folder, job.source, job.name, e.summary)
+                _write_done(folder, job, CUT_SHORT, error=err)
+                seconds = time.perf_counter() - t0
+                return ClipResult(job.source, job.name, CUT_SHORT, seconds, e.summary, error=err)
+            except Exception as rows:
+                err = f"{err}; its rows: {type(rows).__name__}: {rows}"
     except ClearlaneError as e:
         err = str(e)
     except OSError as e:

@@ -436,7 +436,7 @@ def run_clip(
             cameras=others,
             no_view=unviewed,
             rain_seen=rain_seen,
-            frames=count_frames(input)
+            frames=count_frames(input, packets=True)
             if (track or is_video(input)) and not is_stream(input)
             else None,
             fps=_known_fps(input, options.topic) if is_video(input) else None,
@@ -586,7 +586,7 @@ def run_to_outputs(
         files.warnings.append(stream_note)
     label = stream_name(src) if live else src.name
     # once: a log's count means opening it again (and a cut .mcap, reading it through)
-    listed = count_frames(src, topic=topic)
+    listed = count_frames(src, topic=topic, packets=True)  # read once already, by probe_video
     if max_frames is not None and listed is not None:
         listed = min(listed, max_frames)
     bar = progress(listed if listed is not None else max_frames, label) if progress else None
@@ -632,10 +632,20 @@ def run_to_outputs(
     )
     cut_frames: list[int] = []
     failure: ClearlaneError | None = None
+    ended_early = False  # the input itself ended (a cut file, a frame that fails to decode)
+    read_errors: list[ClearlaneError] = []
+
+    def read(frames):  # tells the input's errors from the pipeline's (a model that fails)
+        try:
+            yield from frames
+        except ClearlaneError as e:
+            read_errors.append(e)
+            raise
+
     complete = interrupted = False
     try:
         try:
-            for frame, prepared in pipe.ahead(frames, label=shown):
+            for frame, prepared in pipe.ahead(read(frames), label=shown):
                 t0 = time.perf_counter()
                 if cuts is not None and cuts(frame.image):
                     cut_frames.append(frame.index)
@@ -675,6 +685,7 @@ def run_to_outputs(
             n = stats.frames
             failure = ClearlaneError(f"{e}; outputs hold {frames_held(n)} before it")
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
+            ended_early = bool(read_errors)
         if unreadable:
             more = " ..." if len(unreadable) > 3 else ""
             files.warnings.append(
@@ -691,6 +702,7 @@ def run_to_outputs(
         if damage is not None:  # an .mcap cut short: its messages up to the cut were read
             failure = ClearlaneError(f"{src}: the log is cut short: {damage}; outputs hold them")
             files.warnings.append(f"truncated log: {damage}")
+            ended_early = True
         short = (
             cut_short(src, n, limit=max_frames, stamps_ns=stats.stamp_span)
             if failure is None and video_file
@@ -701,6 +713,7 @@ def run_to_outputs(
                 f"{shown}: {short} (a truncated file?); outputs hold {frames_held(n)} read"
             )
             files.warnings.append(f"truncated: {short}")
+            ended_early = True
     except KeyboardInterrupt:
         complete = True  # keep what was done: valid up to the last frame written
         interrupted = True
@@ -756,8 +769,10 @@ def run_to_outputs(
                             f"{w}x{h}": e.to_dict() for (w, h), e in other_estimates.items()
                         }
                 files.close(summary, stats.timeline if report else None)
-    if failure is not None:
+    if failure is not None and ended_early:
         raise CutShort(str(failure), summary) from None
+    if failure is not None:  # the pipeline's own (a model that will not load): a failure
+        raise failure
     return summary
 
 
@@ -890,7 +905,7 @@ def _held(signals):
 
 
 def locate_output(folder: Path, path: str | Path, *, within: Path | None = None) -> Path | None:
-    """Where an output that a run's summary names is now: as written, else the shortest
+    """Where an output that a run's summary names is now: as written, else the longest
     tail of it found in the run's ``folder`` (a summary's paths are relative to where the
     run ran, and a copied or moved folder keeps the old ones); only a file inside
     ``within`` (the folder itself by default) counts. None where there is none."""
@@ -924,6 +939,8 @@ def _previous_outputs(out: Path) -> dict:
     def here(v: str) -> Path | None:
         if origin is not None and Path(v).is_relative_to(origin):
             return out / Path(v).relative_to(origin)
+        if Path(v).exists():  # as written: a --jsonl elsewhere (read only, never removed)
+            return Path(v)
         return locate_output(out, v)
 
     found = {k: here(v) for k, v in o.items() if isinstance(v, str)}

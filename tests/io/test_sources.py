@@ -630,7 +630,9 @@ def test_a_matroska_clip_is_counted_by_its_packets(tmp_path):
     reader = VideoReader(path)
     reader.close()
     assert reader.frame_count == 0  # what the container says
-    assert count_frames(path) == packet_count(path) == 30 == sum(1 for _ in iter_frames(path))
+    assert count_frames(path) is None  # for a progress bar: no pass over the file
+    assert count_frames(path, packets=True) == packet_count(path) == 30
+    assert sum(1 for _ in iter_frames(path)) == 30
     assert packet_count(tmp_path / "none.mkv") is None
 
 

@@ -193,7 +193,7 @@ class CameraEstimate:
         if self.narrow:
             out.append(self.narrow_note)
         if self.few:
-            n = self.distinct_frames
+            n = self.distinct_frames if self.distinct_frames is not None else self.frames
             out.append(
                 f"set up from {n} distinct frame{'' if n == 1 else 's'} only: a first guess; "
                 "a longer clip (or more images of the camera) sets it up better"

@@ -948,8 +948,13 @@ def iter_frames(
         )
 
 
-def count_frames(path: str | Path, *, topic: str | None = None) -> int | None:
-    """Number of frames, when cheap to know (for progress bars); None for a stream."""
+def count_frames(
+    path: str | Path, *, topic: str | None = None, packets: bool = False
+) -> int | None:
+    """Number of frames, when cheap to know (for progress bars); None for a stream.
+    ``packets``: a video whose container lists no count (Matroska, WebM, MPEG-TS) is
+    counted by its packets, one pass over the file without decoding (``run`` needs the
+    count for its rain cadence); else None there."""
     from .logs import LogReader, is_log
 
     if is_stream(path):
@@ -976,7 +981,7 @@ def count_frames(path: str | Path, *, topic: str | None = None) -> int | None:
         # Matroska, WebM and MPEG-TS list no count: without one, run's rain cadence (a
         # clip scored at least 8 times) fell back to every 240th frame, so a judge's mkv
         # whose rain began at frame 30 was scored on frame 0 alone and never derained
-        return reader.frame_count or packet_count(p)
+        return reader.frame_count or (packet_count(p) if packets else None)
     return 1
 
 
