@@ -226,7 +226,12 @@ def pick_topic(topics: list[LogTopic], topic: str | None, *, source: str) -> Log
 
 class DamagedMessage(ClearlaneError):
     """An image message whose data does not decode or fit its stated size: damage in
-    that message, where an encoding clearlane lacks fails every message alike."""
+    that message, where an encoding clearlane lacks fails every message alike. ``why``
+    is the message's fault without its source."""
+
+    def __init__(self, source: str, why: str) -> None:
+        super().__init__(f"{source}: {why}")
+        self.why = why
 
 
 def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
@@ -239,7 +244,7 @@ def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
     if msgtype.endswith("CompressedImage"):
         img = cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_COLOR)
         if img is None:
-            raise DamagedMessage(f"{source}: CompressedImage ('{msg.format}') does not decode")
+            raise DamagedMessage(source, f"CompressedImage ('{msg.format}') does not decode")
         return img
     enc, h, w, step = str(msg.encoding), int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, np.uint8)
@@ -251,7 +256,7 @@ def to_bgr(msg, msgtype: str, *, source: str = "message") -> np.ndarray:
     bpp = 2 if enc in ("mono16", "16UC1", "yuv422", "uyvy", "yuv422_yuy2", "yuyv") else 1
     ch = _CHANNELS.get(enc, 1)
     if h <= 0 or w <= 0 or step < w * ch * bpp or data.size < h * step:
-        raise DamagedMessage(f"{source}: {w}x{h} {enc} image with {data.size} bytes (step {step})")
+        raise DamagedMessage(source, f"{w}x{h} {enc} image with {data.size} bytes (step {step})")
     rows = data[: h * step].reshape(h, step)
     if enc in ("mono16", "16UC1"):
         px = rows[:, : w * 2].copy().view(">u2" if msg.is_bigendian else "<u2")
@@ -375,7 +380,7 @@ class LogReader:
             k = 0
             for i, ns, image in decoded:
                 if isinstance(image, DamagedMessage):
-                    self.damaged.append(f"message #{i}: {str(image).rsplit(': ', 1)[-1]}")
+                    self.damaged.append(f"message #{i}: {image.why}")
                     continue
                 yield Frame(k, image, f"{self._stem}_{k:06d}", stamp_ns=ns)
                 k += 1

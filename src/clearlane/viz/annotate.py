@@ -141,7 +141,9 @@ def annotate(
                 [px(line)],
                 False,
                 # a line carried on the track, unseen, in the predicted lines' orange
-                (0, 170, 255) if index in lanes.predicted_lines else (255, 80, 0),
+                ORIGIN_COLOURS[Origin.PREDICTED]
+                if index in lanes.predicted_lines
+                else (255, 80, 0),
                 max(2, int(3 * scale)),
                 cv2.LINE_AA,
             )
@@ -149,18 +151,11 @@ def annotate(
     for ln in lanes.neighbours:
         if ln.image_px is not None:
             carried = ln.origin is Origin.CARRIED
-            cv2.polylines(
-                out,
-                [px(ln.image_px)],
-                False,
-                (0, 170, 255)
-                if ln.origin is Origin.PREDICTED
-                else CARRIED_COLOUR
-                if carried
-                else NEIGHBOUR_COLOUR,
-                max(1, int((1 if carried else 2) * scale)),
-                cv2.LINE_AA,
-            )
+            tint = CARRIED_COLOUR if carried else NEIGHBOUR_COLOUR
+            if ln.origin is Origin.PREDICTED:
+                tint = ORIGIN_COLOURS[Origin.PREDICTED]
+            width = max(1, int((1 if carried else 2) * scale))
+            cv2.polylines(out, [px(ln.image_px)], False, tint, width, cv2.LINE_AA)
     if lanes.found and lanes.curvature_m is not None:
         curv = "straight" if lanes.curvature_m > 5000 else f"{lanes.curvature_m:,.0f} m"
         side = "right" if (lanes.offset_m or 0) >= 0 else "left"

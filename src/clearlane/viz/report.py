@@ -7,7 +7,7 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 
 from ..io.writers import write_text
 
@@ -249,9 +249,7 @@ def write_report(folder: str | Path, summary: dict, records: Sequence[dict]) -> 
     )
     raw = html.escape(json.dumps(summary, indent=2))
     # the clip's name, as the viewer's title shows it (the heading said "clearlane run")
-    name = html.escape(
-        str(summary.get("input") or "").replace("\\", "/").rstrip("/").split("/")[-1]
-    )
+    name = html.escape(PureWindowsPath(str(summary.get("input") or "")).name)  # / or \ apart
     page = f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>{name or "clearlane"}: clearlane report</title>
 <style>

@@ -52,10 +52,7 @@ function drawSeries(canvas, spec, tl, axis) {
   shade(tl.coasting, getComputedStyle(document.body).getPropertyValue("--coast"));
   // derained frames shaded as the legend's swatch shows (2 px ticks at the foot were all
   // but invisible to a judge): each frame's slot, full height
-  ctx.fillStyle = "rgba(47,111,208,.16)";
-  tl.frame.forEach((f, i) => {
-    if (tl.derained[i]) ctx.fillRect(left(f), 0, Math.max(1, left(f + 1) - left(f)), H);
-  });
+  shade(tl.frame.filter((f, i) => tl.derained[i]).map((f) => [f, f]), "rgba(47,111,208,.16)");
   const raw = tl[spec.key].map((v) => (v == null ? null : spec.log ? Math.log10(Math.max(1, Math.abs(v))) : v));
   const vals = raw.filter((v) => v != null);
   let [lo, hi] = spec.range || [Math.min(...vals), Math.max(...vals)];
