@@ -20,6 +20,7 @@ pq = pytest.importorskip("pyarrow.parquet")
 import clearlane as cl  # noqa: E402
 from clearlane.batch import (  # noqa: E402
     FLEET_COLUMNS,
+    earlier_result,
     expand_inputs,
     is_complete,
     plan,
@@ -165,6 +166,9 @@ def test_a_truncated_clip_is_cut_short_with_its_rows_kept(tmp_path, sample_frame
     assert 5 < n < len(sample_frames) and r.summary["ended"] == "cut short"
     assert pq.read_table(out / "cut" / "frames.parquet").num_rows == n
     assert is_complete(job, out)  # the same file runs the same again
+    # and a resume says so again: it was listed as complete, the cut unsaid
+    again = earlier_result(job, out)
+    assert again.status == CUT_SHORT and again.error == r.error
     summary = json.loads(Path(gather(out, [r])["summary"]).read_text())
     assert summary["cut_short"] == 1 and summary["failed"] == 0 and summary["frames"] == n
     assert pq.read_table(out / "fleet.parquet").num_rows == n

@@ -160,7 +160,7 @@ def test_a_folders_unreadable_image_is_skipped_and_said(samples, tmp_path):
     out = tmp_path / "o"
     res = run("detect", str(src), "-o", str(out), "--camera", "udacity")
     assert res.returncode == 0, res.stderr
-    assert "1 unreadable images skipped: broken.jpg" in res.stdout + res.stderr
+    assert "1 image skipped: broken.jpg (unreadable)" in res.stdout + res.stderr
     assert len(read_jsonl(out / "lanes.jsonl")) == 3
     summary = json.loads((out / "summary.json").read_text())
     assert any("broken.jpg" in w for w in summary["warnings"])

@@ -318,21 +318,33 @@ def _stem(source: str) -> str:
 
 def is_complete(job: ClipJob, out: str | Path) -> bool:
     """Whether ``OUT/<clip>/`` holds a finished run of this clip with these settings."""
+    return earlier_result(job, out) is not None
+
+
+def earlier_result(job: ClipJob, out: str | Path, *, status: str = "skipped") -> ClipResult | None:
+    """The finished run of this clip with these settings that ``OUT/<clip>/`` holds, as
+    ``status`` (a clip cut short stays ``cut short``, with where it ended: a resume listed
+    it as complete and the cut went unsaid); None when there is none."""
     folder = Path(out) / job.name
     try:
         done = json.loads((folder / _DONE_FILE).read_text())
         summary = json.loads((folder / "summary.json").read_text())
     except (OSError, ValueError, RecursionError):
-        return False
+        return None
     if not isinstance(done, dict) or done.get("key") != job.key:
-        return False
+        return None
     if done.get("status") not in ("done", CUT_SHORT):
-        return False
+        return None
     outputs = summary.get("outputs", {}) if isinstance(summary, dict) else {}
     if not isinstance(outputs, dict):
-        return False
+        return None
     paths = [v for v in outputs.values() if isinstance(v, str)]
-    return (folder / _ROWS_FILE).is_file() and all(Path(p).exists() for p in paths)
+    if not (folder / _ROWS_FILE).is_file() or not all(Path(p).exists() for p in paths):
+        return None
+    if done["status"] == CUT_SHORT:
+        error = done.get("error") if isinstance(done.get("error"), str) else "cut short"
+        return ClipResult(job.source, job.name, CUT_SHORT, summary=summary, error=error)
+    return ClipResult(job.source, job.name, status, summary=summary)
 
 
 class _EventBar:
@@ -571,13 +583,6 @@ def clip_row(r: ClipResult) -> dict:
     }
 
 
-def _load_summary(out: Path, job: ClipJob) -> dict | None:
-    try:
-        return json.loads((out / job.name / "summary.json").read_text())
-    except (OSError, ValueError, RecursionError):
-        return None
-
-
 def run_batch(
     inputs: Sequence[str],
     out: str | Path,
@@ -629,10 +634,9 @@ def run_batch(
     try:
         todo = []
         for job in jobs:
-            if is_complete(job, out):
-                results[job.name] = ClipResult(
-                    job.source, job.name, "skipped", summary=_load_summary(out, job)
-                )
+            earlier = earlier_result(job, out)
+            if earlier is not None:
+                results[job.name] = earlier
             else:
                 todo.append(job)
         # the longest clips first: the last clips to finish are then short ones, and the
@@ -659,10 +663,11 @@ def run_batch(
                 # a clip that finished on its worker while its result was still on the way
                 # is complete on disk: keep it in the fleet outputs
                 for job in todo:
-                    if job.name not in results and is_complete(job, out):
-                        results[job.name] = ClipResult(
-                            job.source, job.name, "done", summary=_load_summary(out, job)
-                        )
+                    earlier = (
+                        None if job.name in results else earlier_result(job, out, status="done")
+                    )
+                    if earlier is not None:
+                        results[job.name] = earlier
                 _gather_ordered(out, jobs, results, command)
                 raise
         outputs = _gather_ordered(out, jobs, results, command)

@@ -44,6 +44,7 @@ from .io.sources import (
     probe_video,
     redact,
     stream_name,
+    unreadable_note,
     video_fps,
 )
 from .io.writers import (
@@ -687,10 +688,7 @@ def run_to_outputs(
             files.warnings.append(f"stopped after frame {n - 1}: {e}")
             ended_early = bool(read_errors)
         if unreadable:
-            more = " ..." if len(unreadable) > 3 else ""
-            files.warnings.append(
-                f"{len(unreadable)} unreadable images skipped: {'; '.join(unreadable[:3])}{more}"
-            )
+            files.warnings.append(unreadable_note(unreadable))
         if damaged:
             files.warnings.append(damage_note(damaged, log=is_log(src)))
         if cut_frames:

@@ -297,6 +297,20 @@ def test_a_clip_filmed_on_its_side_is_told_apart_and_trusted_little(samples, tur
     assert auto.light_side([np.full((90, 160, 3), 90, np.uint8)] * 3) is None
 
 
+@pytest.mark.parametrize(
+    "turn, ffmpeg",
+    [(cv2.ROTATE_90_CLOCKWISE, "transpose=2"), (cv2.ROTATE_90_COUNTERCLOCKWISE, "transpose=1")],
+)
+def test_a_sideways_clip_whose_view_cannot_be_set_up_is_told_to_turn(turn, ffmpeg):
+    # a judge's night clips turned a quarter failed with "the estimated horizon is below
+    # the road" (or no vanishing point at all), which says nothing of the turn; the
+    # synthetic road's lines meet nowhere as given and everywhere turned back
+    road = [cv2.rotate(render_camera_road(frame=k), turn) for k in range(8)]
+    with pytest.raises(ClearlaneError, match="turned on their SIDE") as err:
+        auto.estimate_camera(road)
+    assert ffmpeg in str(err.value) and str(err.value).count("--camera") == 1
+
+
 def test_the_sky_names_the_turn_and_backs_a_weak_agreement(shared_data):
     # the rainy highway turned counter-clockwise: its segments agree 1.70 and 1.69 times
     # better than as given, turned either way, and by them alone the turn named was the
@@ -314,6 +328,26 @@ def test_the_sky_names_the_turn_and_backs_a_weak_agreement(shared_data):
         assert side.sideways_deg == back and ffmpeg in " ".join(side.doubts)
         assert side.confidence <= 0.3
     assert auto.estimate_camera(frames).sideways_deg is None
+
+
+def test_a_clip_on_its_side_at_night_is_told_apart_without_the_sky(shared_data):
+    # darkened, the P1 clip's sky names no side; turned clockwise its segments agreed 0.41
+    # as given, over the old bar that skipped the quarter turns (2.5 x 0.41 > 1), and
+    # turned counter-clockwise it agreed better turned over (0.47) than as given, and was
+    # called upside down, though a quarter turn agreed 0.68
+    clip = shared_data / "udacity" / "p1" / "test_videos" / "solidWhiteRight.mp4"
+    if not clip.is_file():
+        pytest.skip("no P1 clip")
+    rng = np.random.default_rng(7)
+    dark = [
+        np.clip((f / 255.0) ** 1.8 * 38 + rng.normal(0, 2, f.shape), 0, 255).astype(np.uint8)
+        for f in sample_frames(clip)
+    ]
+    for turn, back in [(cv2.ROTATE_90_CLOCKWISE, 90), (cv2.ROTATE_90_COUNTERCLOCKWISE, 270)]:
+        side = auto.estimate_camera([cv2.rotate(f, turn) for f in dark])
+        assert side.sideways_deg == back and not side.upside_down
+    upright = auto.estimate_camera(dark)
+    assert upright.sideways_deg is None and not upright.upside_down
 
 
 def test_a_camera_is_recovered_at_night():

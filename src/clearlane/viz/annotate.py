@@ -184,17 +184,29 @@ def annotate(
 def side_by_side(
     panels: list[np.ndarray], labels: list[str], *, height_px: int = 360
 ) -> np.ndarray:
-    """Frames next to each other at one height, each labelled (rainy | derained | lanes)."""
-    out = []
-    for img, label in zip(panels, labels):
-        h, w = img.shape[:2]
-        if h == height_px:
-            p = img.copy()  # drawn at its size already
+    """Frames next to each other at one height, each labelled (rainy | derained | lanes).
+
+    Returns:
+        (height_px, sum of the panels' widths at that height, 3) uint8.
+    """
+    widths = [
+        img.shape[1]
+        if img.shape[0] == height_px
+        else round(img.shape[1] * height_px / img.shape[0])
+        for img in panels
+    ]
+    # each panel written once, into its place: copies and a stack cost 0.5 ms a frame
+    out = np.empty((height_px, sum(widths), 3), np.uint8)
+    x = 0
+    for img, label, w in zip(panels, labels, widths):
+        p = out[:, x : x + w]
+        if img.shape[0] == height_px:
+            p[...] = img  # drawn at its size already
         else:
-            p = cv2.resize(img, (round(w * height_px / h), height_px), interpolation=cv2.INTER_AREA)
+            cv2.resize(img, (w, height_px), dst=p, interpolation=cv2.INTER_AREA)
         _text(p, label, (10, height_px - 12), max(0.5, height_px / 600))
-        out.append(p)
-    return np.hstack(out)
+        x += w
+    return out
 
 
 def debug_mosaic(
