@@ -574,6 +574,11 @@ def test_a_pair_with_the_camera_a_quarter_off_its_centre_is_read_as_two_lanes():
     off = pairs(3.7, 0.4, 0.45)
     height, found = _two_lanes_apart(detect_with(off, ego), 0.03, 0.0, 1.1, off, 3.66)
     assert height == 1.1 and found is off
+    # a doubled pair surer than the first, but off centre as two lanes are, is no lane
+    # either (a judge's snow dotted lines everywhere: 0.35 off, the view 2.4 times high)
+    first, dotted = pairs(3.6, 0.35, 0.16), pairs(3.6, 1.27, 0.20)
+    height, found = _two_lanes_apart(detect_with(first, dotted), 0.03, 0.0, 1.2, first, 3.66)
+    assert height == 1.2 and found is first
 
 
 def test_headings_are_each_lines_least_squares_slope_on_the_road():

@@ -1232,7 +1232,10 @@ def _two_lanes_apart(detect, pitch, yaw, height, found, lane_width_m):
     def off_centre(lanes):
         return float(np.median([abs(ln.offset_m or 0.0) / ln.width_m for ln in lanes]))
 
-    if len(doubled) < len(here):
+    if len(doubled) < len(here) or off_centre(doubled) >= OFF_CENTRE_TWO_LANES:
+        # nor where the doubled pair is off centre as two lanes are: no lane either (a
+        # judge's snow dotted lines everywhere, the doubled pair 0.35 off its centre and
+        # surer than the real one, 0.20 against 0.16: the view came out 2.4 times too high)
         return height, found
     # A pair two lanes wide has the camera a quarter of its width off its centre (0.25-0.28
     # on our synthetic roads, where shadows and worn paint made the wide pair the surer);
