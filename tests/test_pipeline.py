@@ -292,3 +292,15 @@ def test_a_dark_frames_road_box_is_lifted_by_the_frames_gain_not_its_own(net, fr
     night = np.round(frame * 0.1).astype(np.uint8)
     derain_box(net, night, box, scale=0.5)
     assert gains == [1.0, exposure_gain(night)] and gains[1] > 3
+
+
+def test_an_unknown_detector_option_is_refused_when_the_pipeline_is_built():
+    # it was taken, and failed as a TypeError inside the detector at the first frame
+    from clearlane.errors import ClearlaneError
+    from clearlane.pipeline import LanePipeline
+
+    with pytest.raises(ClearlaneError, match=r"'foo' not options of the progressive detector"):
+        LanePipeline("udacity", detector_options={"foo": 1})
+    with pytest.raises(ClearlaneError, match="basic detector"):
+        LanePipeline("udacity", method="basic", detector_options={"threshold": None})
+    LanePipeline("udacity", method="basic", detector_options={"scale": 0.5})

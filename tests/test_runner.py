@@ -126,3 +126,28 @@ def test_the_default_output_folder_has_no_tilde(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert output_folder(clip, None).name == "GX01_2"
     assert output_folder(clip, tmp_path / "a~b").name == "a~b"  # a name given is kept
+
+
+def test_a_pipeline_given_for_a_second_input_starts_afresh(tmp_path, samples):
+    # its track and rain decision were the first clip's: a judge's rainy clip after a dry
+    # one was derained on none of its frames, and its frame 0 tracked from the other road
+    import json
+
+    from clearlane.io.sources import iter_frames
+    from clearlane.pipeline import LanePipeline
+    from clearlane.runner import run_to_outputs
+
+    clip = samples / "udacity_clip.mp4"
+    pipe = LanePipeline("udacity", derain="auto")
+    origins = []
+    for k in range(2):
+        run_to_outputs(clip, tmp_path / str(k), pipeline=pipe, max_frames=4, video=False)
+        rows = (tmp_path / str(k) / "lanes.jsonl").read_text().splitlines()
+        first = json.loads(rows[0])
+        origins.append(first["origin"])
+        assert first["rain_score"] is not None  # scored again on the first frame
+    assert origins[1] == origins[0] == "search"
+    # and a frame given to process() without its index is numbered after the last
+    pipe.reset()
+    image = next(iter_frames(clip)).image
+    assert [pipe.process(image).frame_index for _ in range(3)] == [0, 1, 2]

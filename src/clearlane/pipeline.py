@@ -6,7 +6,7 @@ import queue
 import threading
 from collections.abc import Iterable, Iterator
 from concurrent.futures import Future
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import cv2
 import numpy as np
@@ -241,6 +241,14 @@ class LanePipeline:
             raise ClearlaneError(f"--rain-every {self.rain_every}: score every N >= 1 frames")
         if not isinstance(self.camera, CameraProfile):
             self.camera = CameraProfile.load(self.camera)
+        cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
+        known = {f.name for f in fields(cls) if f.init} - {"profile"}
+        unknown = sorted(set(self.detector_options) - known)
+        if unknown:  # said now, not as a TypeError at the first frame
+            raise ClearlaneError(
+                f"detector_options: {', '.join(map(repr, unknown))} not options of the "
+                f"{self.method} detector (it takes {', '.join(sorted(known))})"
+            )
         self.rain_gate: RainGate | None = None
         self.derainer: Derainer | None = None
         heavy_pass = (
@@ -266,6 +274,7 @@ class LanePipeline:
         self._beyond_phase = 0
         self._last_stamp: int | None = None
         self._gaps: list[int] = []
+        self._next_index = 0  # what process() numbers a frame given without its index
 
     def detector_for(self, size: tuple[int, int], *, source: str = "frame"):
         """The detector for frames of ``size`` (built once per size; maps are cached)."""
@@ -295,7 +304,9 @@ class LanePipeline:
             self.tracker.reset()
 
     def reset(self) -> None:
-        """Forget the track and the rain decision (call between unrelated clips)."""
+        """Forget the track and the rain decision (call between unrelated clips;
+        :func:`~clearlane.runner.run_to_outputs` does, for each input)."""
+        self._next_index = 0
         if self.tracker is not None:
             self.tracker.reset()
         if self.rain_gate is not None:
@@ -316,9 +327,16 @@ class LanePipeline:
                     self._boxes[size] = mapper.source_box(margin_px=margin)
             return self._boxes[size]
 
-    def process(self, image: np.ndarray, frame_index: int = 0, *, source: str = "frame") -> Lanes:
-        """Lanes of one (H, W, 3) uint8 BGR frame, tracked against the previous ones."""
-        return self.process_frame(image, frame_index, source=source)[0]
+    def process(
+        self, image: np.ndarray, frame_index: int | None = None, *, source: str = "frame"
+    ) -> Lanes:
+        """Lanes of one (H, W, 3) uint8 BGR frame, tracked against the previous ones.
+        ``frame_index`` None: the one after the frame given last (0 after :meth:`reset`)."""
+        if frame_index is None:
+            frame_index = self._next_index
+        lanes = self.process_frame(image, frame_index, source=source)[0]
+        self._next_index = frame_index + 1  # a frame refused is not counted
+        return lanes
 
     def steps(self, stamp_ns: int | None) -> float:
         """Frame intervals since the previous frame, from the stamps: 1 without stamps,
@@ -533,7 +551,10 @@ class LanePipeline:
         """Generator of :class:`FrameResult` in frame order (with a derainer, the network
         runs a frame ahead: :meth:`ahead`). ``frames``: :class:`Frame` objects
         (:func:`~clearlane.io.sources.iter_frames`), or bare (H, W, 3) uint8 BGR arrays,
-        numbered from 0 in the order given and without times."""
+        numbered from 0 in the order given and without times.
+
+        The track and the rain decision go on from the frames given before (one stream
+        given in parts): call :meth:`reset` first for another clip."""
         framed = (
             f if isinstance(f, Frame) else Frame(i, f, f"frame_{i:06d}")
             for i, f in enumerate(frames)

@@ -506,8 +506,9 @@ def run_to_outputs(
     ``summary.json`` and, with ``report``, ``report/index.html`` with its timelines.
 
     Args:
-        pipeline: a configured :class:`LanePipeline`; otherwise one is built from
-            ``camera``, ``method``, ``track`` and ``derain``.
+        pipeline: a configured :class:`LanePipeline` (reset first: its track and rain
+            decision are of no earlier input); otherwise one is built from ``camera``,
+            ``method``, ``track`` and ``derain``.
         compare: write rainy | derained | lanes side by side instead of the lanes alone.
         debug: add the bird's-eye and binary panels.
         video_scale: the annotated video's (or images') size as a fraction of the input's;
@@ -545,6 +546,10 @@ def run_to_outputs(
         shown = redact(src) if live else str(src)  # no stream password in messages or files
         out = output_folder(src, output)
         pipe = pipeline or LanePipeline(camera, method=method, track=track, derain=derain)
+        if pipeline is not None:
+            # one given for an earlier input: its track and rain decision were that clip's
+            # (a judge's rainy clip after a dry one was derained on none of its frames)
+            pipeline.reset()
         video_in = is_video(src)
         if pipe.rain_gate is not None and not video_in and not pipe.track:
             pipe.rain_gate.every = 1  # unrelated images: each one gets its own rain decision

@@ -205,3 +205,15 @@ def test_plausible_speaks_of_the_pair_reported(tracker):
         tracker.update(lanes(i, fit(160), fit(320)))
     out = tracker.update(replace(lanes(4, fit(160), fit(320)), plausible=False))
     assert out.found and out.plausible  # the filtered pair passes, whatever came in
+
+
+def test_a_tracked_line_keeps_the_rows_it_was_measured_on(tracker):
+    # a measured line was reported over the whole view, so a tracked run's exports drew
+    # its quadratic far past the paint (the TuSimple sample scored 0.948 tracked, against
+    # 0.956 untracked); a line predicted over a coasted frame has no rows of its own
+    short = replace(fit(160), y_span_px=(300.0, 479.0), support=120)
+    out = tracker.update(lanes(0, short, fit(320)))
+    assert out.left.y_span_px == (300.0, 479.0) and out.left.support == 120
+    assert out.right.y_span_px == (0.0, 479.0)
+    coasted = tracker.update(lanes(1, None, None, Origin.NONE))
+    assert coasted.left.y_span_px == (0.0, 479.0) and coasted.left.support == 0

@@ -72,9 +72,12 @@ class LaneTracker:
         self.trusted = False
         self._confidence = 0.0  # of the last measured frame: what coasting decays from
 
-    def _current(self, i: int, support: int = 0, rmse: float = 0.0) -> LaneFit | None:
+    def _current(self, i: int, like: LaneFit | None = None) -> LaneFit | None:
+        """Side ``i``'s tracked line; over the rows, support and residual of this frame's
+        measurement ``like`` where there is one (a measured line reported the whole view,
+        and exports drew its quadratic far past the paint it was fitted on)."""
         f = self._filters[i]
-        return self._fit(f, support=support, rmse=rmse) if f.initialised else None
+        return self._fit(f, like) if f.initialised else None
 
     #: Beyond this many frame intervals since the last frame, the next one is searched
     #: afresh: the band around a prediction that old may miss the lines.
@@ -106,15 +109,13 @@ class LaneTracker:
         like: LaneFit | None = None,
         *,
         base: LaneFit | None = None,
-        support: int = 0,
-        rmse: float = 0.0,
     ) -> LaneFit:
         """The filter's line (plus the line ``base`` it is an offset from) over the whole
         view, or over the rows, support and residual of the measurement ``like``."""
         coeffs = f.coeffs() if base is None else f.coeffs() + base.coeffs
         if like is not None:
             return LaneFit(coeffs, like.y_span_px, like.support, like.rmse_px)
-        return LaneFit(coeffs, (0.0, float(self.view.size_px[1] - 1)), support, rmse)
+        return LaneFit(coeffs, (0.0, float(self.view.size_px[1] - 1)), 0, 0.0)
 
     def _track_neighbours(
         self,
@@ -235,8 +236,7 @@ class LaneTracker:
                 status=(lanes.status + " lane lost").strip(),
                 plausible=True,  # no pair to judge
             )
-        left = self._current(0, *(_stats(measured[0])))
-        right = self._current(1, *(_stats(measured[1])))
+        left, right = self._current(0, measured[0]), self._current(1, measured[1])
         both = left is not None and right is not None
         verdict = check_pair(left, right, self.view, self.pair_check) if both else None
         sane = verdict is not None and verdict.ok
@@ -291,7 +291,3 @@ class _Track:
     coasting: int = 0
     confidence: float = 0.0
     missed: bool = False
-
-
-def _stats(fit: LaneFit | None) -> tuple[int, float]:
-    return (0, 0.0) if fit is None else (fit.support, fit.rmse_px)
