@@ -95,6 +95,12 @@ def test_derain_video(samples, tmp_path):
     assert res.returncode == 0, res.stderr
     with av.open(str(tmp_path / "v" / "derained.mp4")) as c:
         assert sum(1 for _ in c.decode(video=0)) == 5
+    # a quick look at a long clip, as run and detect allow, and not called truncated
+    res = run("derain", str(clip), "-o", str(tmp_path / "q"), "--max-frames", "2")
+    assert res.returncode == 0 and "2 frames derained" in res.stdout, res.stderr
+    assert "truncated" not in res.stderr
+    with av.open(str(tmp_path / "q" / "derained.mp4")) as c:
+        assert sum(1 for _ in c.decode(video=0)) == 2
 
 
 def test_derain_bad_model_and_input(tmp_path, samples):

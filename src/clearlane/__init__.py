@@ -8,8 +8,9 @@ Lanes (chapter Sect. 3), synthetic rain (Sect. 2.1) and image metrics (Sect. 4).
 >>> lanes.offset_m, lanes.curvature_m                        # doctest: +SKIP
 """
 
-from importlib import resources
-from pathlib import Path
+# private names: dir(clearlane) listed pathlib's Path and importlib's resources
+from importlib import resources as _resources
+from pathlib import Path as _Path
 
 from .batch import BatchResult, run_batch
 from .camera.auto import CameraEstimate, auto_profile, estimate_camera, sample_frames
@@ -50,14 +51,14 @@ from .viz.annotate import annotate
 __version__ = "0.1.0"
 
 
-def sample(name: str = "") -> Path:
+def sample(name: str = "") -> _Path:
     """A bundled sample (``udacity_clip.mp4``, ``frames/test2.jpg``, ...) or, without a
     name, their folder: MIT-licensed Udacity material for trying things out.
 
     Raises:
         ClearlaneError: no such sample (the known ones are listed).
     """
-    folder = Path(str(resources.files("clearlane") / "data" / "samples"))
+    folder = _Path(str(_resources.files("clearlane") / "data" / "samples"))
     p = folder / name
     if not p.exists():
         known = sorted(str(f.relative_to(folder)) for f in folder.rglob("*") if f.is_file())

@@ -1355,6 +1355,7 @@ def derain(
             "pixels is beyond what the models trained on)."
         ),
     ] = "auto",
+    max_frames: MaxFramesOpt = None,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path
@@ -1373,6 +1374,7 @@ def derain(
         flip_average=flip_average,
         scale=factor,
         progress=_progress,
+        max_frames=max_frames,
     )
     n, what = r["frames"], "image" if r.get("images") else "frame"
     typer.echo(

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .camera.profile import CameraProfile
 from .errors import ClearlaneError
 from .io.sources import read_image, read_raw, sensor_bits, to_bgr8
 from .io.text import read_text
@@ -378,7 +379,7 @@ def label_outside(rec: dict, size: tuple[int, int]) -> str | None:
 def evaluate_lanes(
     labels: str | Path,
     root: str | Path,
-    pipeline: LanePipeline,
+    pipeline: LanePipeline | str | Path | CameraProfile,
     *,
     transform: Callable[[np.ndarray, int], np.ndarray] | None = None,
     progress: Callable | None = None,
@@ -390,7 +391,8 @@ def evaluate_lanes(
             :func:`frame_path`); an image not found is scored as a frame with no lanes.
             Or CULane labels (:func:`read_culane`): then ``culane`` holds the F-measure's
             counts as well, the TuSimple figures being taken at the labels' own rows.
-        pipeline: the lane pipeline (its tracker is reset per frame).
+        pipeline: the lane pipeline (its tracker is reset per frame), or a camera
+            profile's name or file for an untracked one.
         transform: optional ``f(image, index) -> image`` applied before detection (for
             example :func:`rain_transform`), so one scorer measures the whole pipeline.
             With it, ``psnr_y_db`` is the mean Y-PSNR against the clean frame of what the
@@ -401,6 +403,13 @@ def evaluate_lanes(
     if not root.is_dir():
         raise ClearlaneError(
             f"{root}: no such folder (--root: the folder the labels' raw_file paths are under)"
+        )
+    if isinstance(pipeline, (str, Path, CameraProfile)):
+        pipeline = LanePipeline(pipeline, track=False)
+    elif not isinstance(pipeline, LanePipeline):
+        raise ClearlaneError(
+            "evaluate_lanes needs a LanePipeline (or a camera profile), not "
+            f"{type(pipeline).__name__}"
         )
     records = read_labels(labels, root)
     paths = label_paths(labels, root, records)

@@ -363,6 +363,11 @@ def check_options(options: RunOptions) -> None:
     """
     from .camera.auto import check_hints
 
+    if not isinstance(options, RunOptions):
+        raise ClearlaneError(
+            f"options: a RunOptions, not {type(options).__name__} (RunOptions(**that) makes one)"
+        )
+    check_max_frames(options.max_frames)
     check_hints(
         focal_px=options.focal_px, hfov_deg=options.hfov_deg, lane_width_m=options.lane_width_m
     )
@@ -381,6 +386,11 @@ def _known_fps(input, topic: str | None) -> float | None:
         return video_fps(input, topic=topic)
     except ClearlaneError:
         return None
+
+
+def check_max_frames(n: int | None) -> None:
+    if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
+        raise ClearlaneError(f"--max-frames {n}: give a whole number, 1 or more")
 
 
 def check_video_scale(scale: float | None) -> None:
@@ -540,6 +550,7 @@ def run_to_outputs(
         The summary: frames, lanes found, frames/s, mean ms per stage, output paths.
     """
     try:
+        check_max_frames(max_frames)
         input = file_url_path(input)
         live = is_stream(input)
         src = input if live else Path(input)

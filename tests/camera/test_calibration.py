@@ -73,6 +73,12 @@ def test_too_few_boards_is_a_refusal(boards):
         calibrate_camera([folder / "blank.png"], pattern=(9, 6))
     with pytest.raises(ClearlaneError, match="check --pattern"):
         calibrate_camera(list_images(folder), pattern=(7, 5))
+    # the folder itself, and the CLI's spelling of the pattern (a str folder was read one
+    # character at a time, "9x6" failed to unpack)
+    with pytest.raises(ClearlaneError, match="check --pattern"):
+        calibrate_camera(str(folder), pattern="7x5")
+    with pytest.raises(ClearlaneError, match=r"pattern '9 by 6'"):
+        calibrate_camera(str(folder), pattern="9 by 6")
 
 
 def test_udacity_chessboards_calibrate_below_1_5_px(shared_data):

@@ -426,3 +426,13 @@ def test_auto_scale_brings_the_long_side_to_the_training_frames():
     assert auto_scale((720, 1280, 3)) == 1.0 and auto_scale((321, 481)) == 1.0
     assert auto_scale((2160, 3840, 3)) == pytest.approx(TRAINED_MAX_SIDE_PX / 3840)
     assert auto_scale((4000, 3000)) == pytest.approx(TRAINED_MAX_SIDE_PX / 4000)  # portrait
+
+
+def test_derain_float_refuses_a_uint8_or_0_to_255_image():
+    net = Derainer("rrbc_fast_s2")
+    img = np.full((32, 48, 3), 120, np.uint8)
+    with pytest.raises(ClearlaneError, match="goes to the Derainer itself"):
+        net.derain_float(img)
+    with pytest.raises(ClearlaneError, match="median of 120"):
+        net.derain_float(img.astype(np.float32))
+    assert net.derain_float(img / 255.0).shape == (32, 48, 3)

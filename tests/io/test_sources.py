@@ -649,3 +649,14 @@ def test_stamps_going_back_are_counted_as_steps_back():
     for ns in [0, 1, 1, 2, None, 3]:
         steady.add(ns)
     assert steady.back == 0 and steady.span == (0, 3)
+
+
+def test_a_video_reader_read_twice_says_so(samples):
+    # the second pass gave 0 frames, without a word
+    from clearlane.errors import ClearlaneError
+    from clearlane.io.sources import VideoReader
+
+    r = VideoReader(samples / "udacity_clip.mp4")
+    assert sum(1 for _ in r) > 0
+    with pytest.raises(ClearlaneError, match="reads its source once"):
+        iter(r)

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from clearlane.errors import ClearlaneError
@@ -64,3 +65,26 @@ def test_a_constant_quantiser_replaces_crf_where_asked(tmp_path):
     crf, qp = (tmp_path / "crf.mp4").read_bytes(), (tmp_path / "qp.mp4").read_bytes()
     assert b"rc=crf" in crf and b"crf=23.0" in crf and b"rc=cqp" not in crf
     assert b"rc=cqp" in qp and f"qp={ANNOTATED_QP}".encode() in qp
+
+
+def test_a_video_writer_refuses_what_it_cannot_encode_when_it_is_given(tmp_path):
+    # a grey frame failed at close() as an OpenCV error from the encoder's thread, a frame
+    # of another size was stored at the first one's, fps 0 divided by zero at close(), and
+    # a frame written after close() started a new encoder
+    from clearlane.errors import ClearlaneError
+    from clearlane.io.writers import VideoWriter
+
+    with pytest.raises(ClearlaneError, match="frame rate 0"):
+        VideoWriter(tmp_path / "a.mp4", fps=0)
+    frame = np.zeros((72, 128, 3), np.uint8)
+    w = VideoWriter(tmp_path / "b.mp4", fps=25)
+    with pytest.raises(ClearlaneError, match=r"\(H, W, 3\) uint8 BGR.*float32 \(72, 128\)"):
+        w.write(np.zeros((72, 128), np.float32))
+    w.write(frame)
+    with pytest.raises(ClearlaneError, match="frame 1 is 64x36, the video 128x72"):
+        w.write(frame[:36, :64])
+    w.write(frame)
+    w.close()
+    with pytest.raises(ClearlaneError, match="after close"):
+        w.write(frame)
+    assert w.count == 2 and (tmp_path / "b.mp4").is_file()

@@ -100,3 +100,19 @@ def test_every_image_type_scores_as_the_same_picture_in_8_bits():
         assert ssim(conv(a), conv(b), y_channel=True) == pytest.approx(want_s, abs=1e-4)
     with pytest.raises(ValueError, match="two types"):
         psnr(a, b.astype(np.float32) / 255.0)  # scored 13.1 dB, silently
+
+
+def test_a_crop_that_leaves_nothing_and_two_float_scales_are_refused():
+    # both came out nan (with numpy's "mean of empty slice") or 5 dB for one image
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    for c in (20, 400, -3):
+        with pytest.raises(ValueError, match=f"crop_border {c}: leaves no pixels"):
+            psnr(a, a // 2, crop_border=c)
+    assert np.isfinite(psnr(a, a // 2, crop_border=19))
+    with pytest.raises(ValueError, match="two scales"):
+        psnr(a / 255.0, a.astype(np.float64))
+    # BGRA with y_channel: the Y of its colour, its alpha aside
+    bgra = np.dstack([a, np.full(a.shape[:2], 255, np.uint8)])
+    other = np.dstack([a // 2, np.zeros(a.shape[:2], np.uint8)])
+    assert psnr(bgra, other, y_channel=True) == pytest.approx(psnr(a, a // 2, y_channel=True))

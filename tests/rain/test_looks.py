@@ -246,3 +246,23 @@ def test_wiper_streaks_of_a_crop_lie_where_the_whole_frame_has_them():
     b = np.abs(crop[:, 20:] - img[:, 180:]).max(axis=2) > 0.02
     assert a.mean() > 0.01
     assert (a & b).sum() / (a | b).sum() > 0.9
+
+
+def test_apply_looks_refuses_a_0_to_255_image_and_takes_what_a_user_passes():
+    # a uint8 frame (or its float copy) came back all but white, without a word
+    img = np.full((40, 60, 3), 120, np.uint8)
+    heavy = cl.look_preset("texture", "heavy")
+    rng = np.random.default_rng(0)
+    with pytest.raises(ClearlaneError, match="divide it by 255"):
+        cl.apply_looks(img, [heavy], rng)
+    with pytest.raises(ClearlaneError, match="median of 120"):
+        cl.apply_looks(img.astype(np.float32), [heavy], rng)
+    with pytest.raises(ClearlaneError, match="'texture' is not a look; make one with look_preset"):
+        cl.apply_looks(img / 255.0, ["texture"], rng)
+    # one look alone, and an int seed, as the same list and generator
+    one, _ = cl.apply_looks(img / 255.0, heavy, 3)
+    listed, _ = cl.apply_looks(img / 255.0, [heavy], np.random.default_rng(3))
+    np.testing.assert_array_equal(one, listed)
+    # and the mix's chances as the dict its docstring reads as
+    mix = cl.LookMix(probabilities={"texture": 1.0}, exclude="veil")
+    assert mix.probabilities == (("texture", 1.0),) and mix.exclude == ("veil",)

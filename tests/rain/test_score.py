@@ -366,3 +366,10 @@ def test_flicker_refuses_frames_of_two_sizes_and_bad_options(samples):
     strip = np.random.default_rng(0).integers(0, 255, (60, 1920, 3)).astype(np.uint8)
     f = RainFlicker(threads=1)
     assert f.correlation(strip, strip) == 1.0 and f.correlation(strip, strip) == 1.0
+
+
+def test_the_rain_score_names_features_of_the_wrong_shape():
+    from clearlane.rain.score import RainScorer
+
+    with pytest.raises(ClearlaneError, match=r"features of shape \(5,\), not \(6,\)"):
+        RainScorer.load().probability(np.zeros(5))

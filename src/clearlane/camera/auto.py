@@ -1357,6 +1357,8 @@ def sample_frames(source, *, n: int = 12, topic: str | None = None) -> list[np.n
     Raises:
         ClearlaneError: unreadable input (as :func:`~clearlane.io.sources.iter_frames`).
     """
+    if not isinstance(n, int) or n < 1:
+        raise ClearlaneError(f"sample_frames n {n!r}: give a whole number of frames, 1 or more")
     frames = _sample_frames(source, n=n, topic=topic)
     return [f for f in frames if f.shape[:2] == frames[0].shape[:2]]
 
@@ -1519,9 +1521,16 @@ def auto_profile(
     device: str = "auto",
 ) -> CameraEstimate:
     """:func:`estimate_in_rain` on :func:`sample_frames` of a video, log, folder or image:
-    what ``--camera auto`` does."""
+    what ``--camera auto`` does. ``source`` may also be frames already read: one (H, W, 3)
+    uint8 BGR array or a list of them (all from one camera)."""
+    if isinstance(source, np.ndarray):
+        source = [source]
+    if isinstance(source, (list, tuple)) and source and isinstance(source[0], np.ndarray):
+        images = list(source)  # estimate_camera checks each
+    else:
+        images = sample_frames(source, n=frames, topic=topic)
     return estimate_in_rain(
-        sample_frames(source, n=frames, topic=topic),
+        images,
         focal_px=focal_px,
         hfov_deg=hfov_deg,
         lane_width_m=lane_width_m,

@@ -105,8 +105,8 @@ def calibrate_camera(
     """Calibrate from chessboard photos (Zhang's method via ``cv2.calibrateCamera``).
 
     Args:
-        images: image files, all from one camera at one resolution.
-        pattern: inner corners as (columns, rows), e.g. (9, 6).
+        images: image files, all from one camera at one resolution, or a folder of them.
+        pattern: inner corners as (columns, rows), e.g. (9, 6) (or ``"9x6"``).
         square_size_m: side of one square; only scales the board poses, not the intrinsics.
         min_boards: fewer usable views than this is refused: a calibration from two or three
             boards fits the noise and undistorts worse than none.
@@ -115,6 +115,18 @@ def calibrate_camera(
         ClearlaneError: unreadable image, mixed sizes, too few boards found, a pattern
             under 3x3 inner corners or a square size that is not a positive number.
     """
+    if isinstance(images, (str, Path)):  # a folder as a str was read character by character
+        images = list_images(images)
+    given = pattern
+    if isinstance(pattern, str):  # the CLI's spelling, 9x6
+        try:
+            pattern = tuple(int(v) for v in pattern.lower().split("x"))
+        except ValueError:
+            pattern = ()
+    if len(pattern) != 2:
+        raise ClearlaneError(
+            f"pattern {given!r}: give the inner corners as (columns, rows), e.g. (9, 6)"
+        )
     cols, rows = pattern
     if min(cols, rows) < 3:
         raise ClearlaneError(

@@ -254,7 +254,13 @@ def profile_from_road_points(
     The across-road scale comes from the lane width; the along-road scale from the
     intrinsics via :func:`~clearlane.camera.view.metric_aspect`.
     """
-    pts = np.asarray(road_points_px, np.float64).reshape(4, 2)
+    pts = np.asarray(road_points_px, np.float64)
+    if pts.size != 8:
+        raise ClearlaneError(
+            f"road points: need 4 (x, y) points (near-left, far-left, far-right, near-right), "
+            f"got {pts.size / 2:g}"
+        )
+    pts = pts.reshape(4, 2)
     _check_road_points(pts, calibration.image_size)
     if not (16 <= size_px[0] <= 4096 and 16 <= size_px[1] <= 4096):
         raise ClearlaneError(f"bird's-eye size {size_px[0]}x{size_px[1]}: use 16..4096 px a side")

@@ -44,6 +44,7 @@ def derain_path(
     flip_average: bool = True,
     scale: float | str = "auto",
     progress: Callable | None = None,
+    max_frames: int | None = None,
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
 
@@ -75,6 +76,8 @@ def derain_path(
             heavy streaks 17.7 -> 16.7, in a seventh of the time
             (``benchmarks/derain_large.py``, docs/benchmarks.md, session 27).
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
+        max_frames: a video's first this many frames, a folder's first this many images
+            (None: all); a longer input is not "truncated" for it.
 
     Returns:
         ``{"frames": n, "model": model file name, "device": "cpu" or "cuda", "output":
@@ -85,6 +88,9 @@ def derain_path(
         ClearlaneError: unreadable input, an output that would overwrite an input, or a
         write that failed.
     """
+    from ..runner import check_max_frames
+
+    check_max_frames(max_frames)
     src, out = Path(input), Path(output)
     if scale != "auto" and not (isinstance(scale, int | float) and 0.05 <= scale <= 1.0):
         raise ClearlaneError(f"--scale {scale}: use auto or a value in 0.05..1")
@@ -119,11 +125,14 @@ def derain_path(
             damaged: list[str] = []  # packets that fail mid-file: skipped, said
             frames = open_frames(src, out, damaged=damaged)
             out.mkdir(parents=True, exist_ok=True)
-            bar = progress(count_frames(src), src.name) if progress else None
+            listed = count_frames(src)
+            if max_frames is not None and listed is not None:
+                listed = min(listed, max_frames)
+            bar = progress(listed, src.name) if progress else None
             broke = None  # where the input broke off (a cut file) after some frames
             it = iter(frames)
             with VideoWriter(out / "derained.mp4", fps=video_fps(src)) as vid:
-                while True:
+                while max_frames is None or n < max_frames:
                     try:
                         frame = next(it)
                     except StopIteration:
@@ -149,7 +158,9 @@ def derain_path(
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
             if damaged:
                 note = "; ".join(filter(None, [note, damage_note(damaged)]))
-            short = cut_short(src, n, stamps_ns=stamps.span)
+            # stopped at max_frames: the file did not end early
+            stopped = max_frames is not None and n == max_frames
+            short = None if stopped else cut_short(src, n, stamps_ns=stamps.span)
             if short:  # as run and detect say it: the file, not the derainer, ended early
                 raise ClearlaneError(
                     f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds {held} read"
@@ -162,6 +173,7 @@ def derain_path(
             files = list_images(src)
             if not files:
                 raise ClearlaneError(f"{src}: folder holds no images")
+            files = files[:max_frames]
             images = True
             if src.is_file() and out.suffix.lower() in IMAGE_SUFFIXES:
                 # one image to the file named; its format follows the name

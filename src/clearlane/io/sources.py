@@ -320,6 +320,8 @@ def readable_images(files: list[Path], read, unreadable: list[str] | None):
 def read_raw(path: str | Path) -> np.ndarray:
     """Read an image keeping its depth and channels (grey, BGR, BGRA; 8 or 16 bit)."""
     p = Path(path)
+    if p.is_dir():
+        raise ClearlaneError(f"{p}: a folder, not an image (iter_frames reads a folder's images)")
     if not p.is_file():
         raise ClearlaneError(f"{p}: no such file")
     if p.suffix.lower() in VIDEO_SUFFIXES:
@@ -801,6 +803,11 @@ class VideoReader:
             yield Frame(i, planes_to_bgr(planes), f"{self._stem}_{i:06d}", stamp_ns=stamp)
 
     def __iter__(self) -> Iterator[Frame]:
+        if self.iterated:  # a second pass gave no frames, and no word
+            raise ClearlaneError(
+                f"{self.label}: a VideoReader reads its source once; open another (or "
+                "use iter_frames) to read it again"
+            )
         self.iterated = True  # see release()
         return run_ahead(self._frames, buffer=self._buffer, close=self._container.close)
 

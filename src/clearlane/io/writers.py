@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import queue
 import threading
 from pathlib import Path
@@ -153,6 +154,9 @@ class VideoWriter:
         qp: a constant quantiser instead of ``crf`` (cheaper: no rate control), for
             videos of drawings over frames (:data:`ANNOTATED_QP`).
         preset: x264's speed preset (default :data:`X264_PRESET`).
+
+    Every frame has the first one's size; an odd side loses its last row or column
+    (H.264 in yuv420p holds whole 2x2 blocks).
     """
 
     def __init__(
@@ -167,6 +171,8 @@ class VideoWriter:
     ) -> None:
         from ..threads import thread_limit
 
+        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+            raise ClearlaneError(f"{path}: frame rate {fps!r}: give frames per second, > 0")
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -185,6 +191,8 @@ class VideoWriter:
         self._first_ns: int | None = None  # the stamp at the video's 0 (moved by breaks)
         self._last_pts = -1
         self.breaks = 0  # stamps that jumped back or far ahead (see _pts)
+        self._shape: tuple[int, ...] | None = None  # the first frame's: every frame's
+        self._closed = False
 
     def _open(self, first: np.ndarray) -> None:
         from fractions import Fraction
@@ -294,6 +302,22 @@ class VideoWriter:
         first frame's stamp is the video's 0) or one period after the last frame."""
         if self._error is not None:
             raise self._failure()
+        if self._closed:
+            raise ClearlaneError(f"{self.path}: written to after close()")
+        a = np.asarray(image)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3 or min(a.shape[:2]) < 2:
+            # said here, not as an OpenCV error from the encoder's thread at close()
+            raise ClearlaneError(
+                f"{self.path}: a frame must be (H, W, 3) uint8 BGR of 2x2 px or more, not "
+                f"{a.dtype} {a.shape} (clearlane.to_bgr8 converts grey, float and 16-bit)"
+            )
+        if self._shape is None:
+            self._shape = a.shape
+        elif a.shape != self._shape:
+            raise ClearlaneError(
+                f"{self.path}: frame {self.count} is {a.shape[1]}x{a.shape[0]}, the video "
+                f"{self._shape[1]}x{self._shape[0]}: one video holds one frame size"
+            )
         if self._inline:
             try:
                 if self._container is None:
@@ -311,6 +335,7 @@ class VideoWriter:
         self.count += 1
 
     def close(self, *, complete: bool = True) -> None:
+        self._closed = True
         if self._inline:
             if self._container is None:
                 return

@@ -41,8 +41,16 @@ def _to_255(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]
         raise ValueError(f"images of two types ({a.dtype}, {b.dtype}): convert one to the other")
     if a.dtype == np.uint16:
         return a / 257.0, b / 257.0, True
-    if a.dtype.kind == "f" and a.size and max(float(a.max()), float(b.max())) <= 1.0:
-        return a * 255.0, b * 255.0, True
+    if a.dtype.kind == "f" and a.size:
+        top_a, top_b = float(a.max()), float(b.max())
+        if max(top_a, top_b) <= 1.0:
+            return a * 255.0, b * 255.0, True
+        if min(top_a, top_b) <= 1.0 and max(top_a, top_b) > 2.0:
+            # one in 0..1, the other in 0..255: scored as given, 5 dB for the same image
+            raise ValueError(
+                f"float images on two scales (peaks {top_a:.3g} and {top_b:.3g}): put both "
+                "in 0..1 or both in 0..255"
+            )
     return a, b, a.dtype == np.uint8
 
 
@@ -54,20 +62,26 @@ def _prepare(
     a, b = np.asarray(img), np.asarray(ref)
     if a.shape != b.shape:
         raise ValueError(f"image shapes differ: {a.shape} vs {b.shape}")
+    c = int(crop_border)
+    if c < 0 or (c and 2 * c >= min(a.shape[:2])):
+        raise ValueError(
+            f"crop_border {crop_border}: leaves no pixels of a {a.shape[1]}x{a.shape[0]} image "
+            f"(use 0..{max(0, (min(a.shape[:2]) - 1) // 2)})"
+        )
     a, b, scaled = _to_255(a, b)
-    if y_channel and a.ndim == 3 and a.shape[2] == 3:
-        a, b = rgb2y(a), rgb2y(b)
+    if y_channel and a.ndim == 3 and a.shape[2] in (3, 4):
+        a, b = rgb2y(a[..., :3]), rgb2y(b[..., :3])  # BGRA: Y of its colour, alpha aside
     else:
         a, b = a.astype(np.float64), b.astype(np.float64)
-    if crop_border:
-        c = int(crop_border)
+    if c:
         a, b = a[c:-c, c:-c], b[c:-c, c:-c]
     return a, b, scaled
 
 
 def mse(img: np.ndarray, ref: np.ndarray, *, crop_border: int = 0) -> float:
     """Mean squared error over all pixels and channels (Eq. 33: sum / (M x N x 3)), less
-    ``crop_border`` pixels at each edge."""
+    ``crop_border`` pixels at each edge, in squared 8-bit levels (float images in 0..1
+    and 16-bit ones are taken to 0..255 first, as for :func:`psnr`)."""
     a, b, _ = _prepare(img, ref, crop_border, False)
     return float(np.mean((a - b) ** 2))
 

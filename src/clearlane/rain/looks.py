@@ -774,6 +774,10 @@ class LookMix:
 
     def __post_init__(self) -> None:
         known = set(ALL_LOOKS)
+        if isinstance(self.probabilities, dict):  # name -> chance, as the docstring reads
+            object.__setattr__(self, "probabilities", tuple(self.probabilities.items()))
+        if isinstance(self.exclude, str):
+            object.__setattr__(self, "exclude", (self.exclude,))
         for name, p in self.probabilities:
             if name not in known:
                 raise ClearlaneError(f"unknown rain look '{name}'; known: {', '.join(ALL_LOOKS)}")
@@ -862,11 +866,36 @@ def apply_looks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Apply looks in order to a float32 (H, W, 3) BGR image in 0..1.
 
+    Args:
+        clean: (H, W, 3) float image in 0..1 (a uint8 frame divided by 255).
+        looks: look objects (:func:`look_preset`, :class:`LookMix`'s draws) or
+            :class:`~clearlane.rain.model.RainParams`, applied in order; one alone is
+            taken as a list of one.
+        rng: a ``numpy.random.Generator``, or an int seed for one.
+
     Returns:
         (rainy, clean) float32 in 0..1; ``clean`` carries the scene looks.
     """
+    from ..io.sources import check_unit_float
     from .model import RainParams, compose, render_rain_layers
 
+    clean = np.asarray(clean)
+    if clean.dtype.kind != "f" or clean.ndim != 3 or clean.shape[2] != 3:
+        raise ClearlaneError(
+            f"apply_looks takes a float (H, W, 3) BGR image in 0..1, not {clean.dtype} "
+            f"{clean.shape} (a uint8 frame: divide it by 255)"
+        )
+    check_unit_float(clean, source="apply_looks")
+    if isinstance(looks, RainParams) or hasattr(type(looks), "NAME"):
+        looks = [looks]
+    for look in looks:
+        if not (isinstance(look, RainParams) or hasattr(type(look), "NAME")):
+            raise ClearlaneError(
+                f"apply_looks: {look!r} is not a look; make one with look_preset(name) "
+                f"(names: {', '.join(LOOKS)})"
+            )
+    if not isinstance(rng, np.random.Generator):
+        rng = np.random.default_rng(rng)
     rainy, target = clean.astype(np.float32, copy=True), clean.astype(np.float32, copy=True)
     noise = None
     for look in looks:

@@ -147,7 +147,8 @@ class RainSample:
         rainy: (H, W, 3) uint8 BGR, O of Eq. 7.
         clean: (H, W, 3) uint8 BGR, the background B.
         rain: (H, W, 3) float32, ``rainy/255 - clean/255``: the layer R of O = B + R (Eq. 6)
-            that the deraining network learns (Eq. 8), exact so ``clean + rain == rainy``.
+            that the deraining network learns (Eq. 8), in units of full scale: ``clean / 255 +
+            rain`` is ``rainy / 255`` to float32's rounding (not ``clean + rain``).
         alphas: (n_layers, H, W) float32 per-pixel opacities alpha_i of Eq. 7.
         params: what was used, angle included (a look object, or a list of them for the
             mix, for looks other than the chapter's streaks).

@@ -198,8 +198,14 @@ class RainScorer:
             raise ClearlaneError(f"{p}: not a rain-score coefficient file") from None
 
     def probability(self, features: np.ndarray) -> np.ndarray:
-        """P(rain) for (6,) or (N, 6) features."""
+        """P(rain) for (6,) or (N, 6) features (:func:`rain_features`)."""
         f = np.asarray(features, np.float64)
+        n = len(self.weights)
+        if f.ndim not in (1, 2) or f.shape[-1] != n:
+            raise ClearlaneError(
+                f"rain score: features of shape {f.shape}, not ({n},) or (N, {n}); "
+                "rain_features(image) makes them, or call the scorer on the image"
+            )
         # far outside the training range a linear model extrapolates wildly: clip
         z = np.clip((f - np.asarray(self.mean)) / np.asarray(self.std), -4.0, 4.0)
         p = 1.0 / (1.0 + np.exp(-(z @ np.asarray(self.weights) + self.bias)))
