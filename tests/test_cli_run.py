@@ -184,6 +184,14 @@ def test_resolution_change_is_handled(tmp_path):
         res.returncode == 0
         and "resolution changed at frame 6 (320x180, from 640x360)" in res.stdout
     )
+    # derain and synth write such a clip as well, scaled to its first size (a check on
+    # frame sizes in the video writer once refused them)
+    res = run("derain", str(both), "-o", str(tmp_path / "d"), "--model", "rrbc_fast")
+    assert res.returncode == 0 and "resolution changed at frame 6" in res.stderr, res.stderr
+    assert decoded_frames(tmp_path / "d" / "derained.mp4") == 12
+    res = run("synth", str(both), "-o", str(tmp_path / "s"), "--look", "texture")
+    assert res.returncode == 0, res.stderr
+    assert decoded_frames(tmp_path / "s" / "rainy.mp4") == 12
 
 
 def test_video_with_no_frames_is_refused(tmp_path):

@@ -114,6 +114,12 @@ def test_a_spliced_clip_starts_its_track_over_at_the_cut(samples, tmp_path, fps)
     assert cut and cut[0].startswith("scene cut at frame 12:")
     records = [json.loads(x) for x in (tmp_path / "o" / "lanes.jsonl").read_text().splitlines()]
     assert records[12]["origin"] != "prior"  # searched afresh, not from the old road's track
+    # and the timelines mark it (they showed nothing where the track started over)
+    from clearlane.web.runs import timeline
+
+    assert [r["frame"] for r in records if r.get("scene_cut")] == [12]
+    assert timeline(records)["cuts"] == [12]
+    assert "scene cut" in (tmp_path / "o" / "report" / "index.html").read_text()
 
 
 def test_the_default_output_folder_has_no_tilde(tmp_path, monkeypatch):

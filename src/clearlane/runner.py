@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import json
+import numbers
 import signal
 import threading
 import time
@@ -74,6 +75,7 @@ _TIMELINE_KEYS = (
     "confidence",
     "rain_score",
     "derained",
+    "scene_cut",
 )
 
 
@@ -389,7 +391,7 @@ def _known_fps(input, topic: str | None) -> float | None:
 
 
 def check_max_frames(n: int | None) -> None:
-    if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
+    if n is not None and (not isinstance(n, numbers.Integral) or isinstance(n, bool) or n < 1):
         raise ClearlaneError(f"--max-frames {n}: give a whole number, 1 or more")
 
 
@@ -664,7 +666,8 @@ def run_to_outputs(
         try:
             for frame, prepared in pipe.ahead(read(frames), label=shown):
                 t0 = time.perf_counter()
-                if cuts is not None and cuts(frame.image):
+                cut = cuts is not None and cuts(frame.image)
+                if cut:
                     cut_frames.append(frame.index)
                     pipe.cut()
                     if watch is not None:
@@ -679,7 +682,8 @@ def run_to_outputs(
                 # the network ran on a worker, ahead: its time counts as this frame's work
                 ahead_s = sum(prepared.timings_ms.values()) / 1e3 if prepared else 0.0
                 with _Stopping():  # counted, drawn and written whole, or not at all
-                    record = stats.add(frame, lanes, time.perf_counter() - t0 + ahead_s)
+                    seconds = time.perf_counter() - t0 + ahead_s
+                    record = stats.add(frame, lanes, seconds, scene_cut=cut)
                     image = None if video_in and not video else render(frame, lanes, derained)
                     files.write(
                         frame,
@@ -1092,8 +1096,9 @@ class RunStats:
         self._stamps = StampSpan()
         self._t0 = time.perf_counter()
 
-    def add(self, frame, lanes, seconds: float) -> dict:
-        """Count one frame; returns its JSON-lines record."""
+    def add(self, frame, lanes, seconds: float, *, scene_cut: bool = False) -> dict:
+        """Count one frame; returns its JSON-lines record (with ``"scene_cut": true`` on
+        the first frame of a new scene, where the track started over)."""
         self.frames += 1
         self.processing_s += seconds
         self.sizes.add((frame.image.shape[1], frame.image.shape[0]))
@@ -1115,6 +1120,8 @@ class RunStats:
             self.stage_ms[k] = self.stage_ms.get(k, 0.0) + v
             self.stage_frames[k] = self.stage_frames.get(k, 0) + 1
         record = {**lanes.to_record(), "name": frame.name, "stamp_ns": frame.stamp_ns}
+        if scene_cut:  # only there: a cut is rare, and the other lines stay as they were
+            record["scene_cut"] = True
         last = self._stamps.previous
         if frame.stamp_ns is not None and last is not None:
             if frame.stamp_ns == last:
@@ -1122,7 +1129,7 @@ class RunStats:
             if frame.stamp_ns < last and not self._stamps.back:
                 self.first_back = (frame.index, (last - frame.stamp_ns) / 1e6)
         self._stamps.add(frame.stamp_ns)
-        self.timeline.append({k: record[k] for k in _TIMELINE_KEYS})
+        self.timeline.append({k: record.get(k) for k in _TIMELINE_KEYS})
         return record
 
     @property

@@ -68,9 +68,10 @@ def test_a_constant_quantiser_replaces_crf_where_asked(tmp_path):
 
 
 def test_a_video_writer_refuses_what_it_cannot_encode_when_it_is_given(tmp_path):
-    # a grey frame failed at close() as an OpenCV error from the encoder's thread, a frame
-    # of another size was stored at the first one's, fps 0 divided by zero at close(), and
-    # a frame written after close() started a new encoder
+    # a grey frame failed at close() as an OpenCV error from the encoder's thread, fps 0
+    # divided by zero at close(), and a frame written after close() started a new encoder;
+    # a frame of another size is scaled to the first one's (a clip whose resolution
+    # changes, derained), and the writer says where
     from clearlane.errors import ClearlaneError
     from clearlane.io.writers import VideoWriter
 
@@ -81,10 +82,18 @@ def test_a_video_writer_refuses_what_it_cannot_encode_when_it_is_given(tmp_path)
     with pytest.raises(ClearlaneError, match=r"\(H, W, 3\) uint8 BGR.*float32 \(72, 128\)"):
         w.write(np.zeros((72, 128), np.float32))
     w.write(frame)
-    with pytest.raises(ClearlaneError, match="frame 1 is 64x36, the video 128x72"):
-        w.write(frame[:36, :64])
+    w.write(np.ascontiguousarray(frame[:36, :64]))
     w.write(frame)
     w.close()
     with pytest.raises(ClearlaneError, match="after close"):
         w.write(frame)
-    assert w.count == 2 and (tmp_path / "b.mp4").is_file()
+    assert w.count == 3 and w.resized_at == 1
+    import av
+
+    with av.open(str(tmp_path / "b.mp4")) as c:
+        assert [(f.width, f.height) for f in c.decode(video=0)] == [(128, 72)] * 3
+    # the rates PyAV and numpy give
+    from fractions import Fraction
+
+    VideoWriter(tmp_path / "c.mp4", fps=Fraction(30000, 1001)).close()
+    VideoWriter(tmp_path / "d.mp4", fps=np.int64(25)).close()

@@ -217,3 +217,7 @@ def test_a_tracked_line_keeps_the_rows_it_was_measured_on(tracker):
     assert out.right.y_span_px == (0.0, 479.0)
     coasted = tracker.update(lanes(1, None, None, Origin.NONE))
     assert coasted.left.y_span_px == (0.0, 479.0) and coasted.left.support == 0
+    # nor does a coasted frame's fit that the track did not take in lend the line its rows
+    far = replace(fit(400), y_span_px=(430.0, 479.0), support=30)
+    again = tracker.update(lanes(2, far, None))
+    assert again.origin is Origin.PREDICTED and again.left.y_span_px == (0.0, 479.0)

@@ -263,6 +263,9 @@ def test_apply_looks_refuses_a_0_to_255_image_and_takes_what_a_user_passes():
     one, _ = cl.apply_looks(img / 255.0, heavy, 3)
     listed, _ = cl.apply_looks(img / 255.0, [heavy], np.random.default_rng(3))
     np.testing.assert_array_equal(one, listed)
+    # a generator of looks is applied, not used up by the check
+    gen, _ = cl.apply_looks(img / 255.0, (lk for lk in [heavy]), np.random.default_rng(3))
+    np.testing.assert_array_equal(gen, listed)
     # and the mix's chances as the dict its docstring reads as
     mix = cl.LookMix(probabilities={"texture": 1.0}, exclude="veil")
     assert mix.probabilities == (("texture", 1.0),) and mix.exclude == ("veil",)

@@ -7,6 +7,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from clearlane.viz.annotate import side_by_side
 from clearlane.viz.report import write_report
@@ -133,3 +134,16 @@ def test_gallery_captions_say_why_a_pair_is_implausible_or_missing(tmp_path):
     # a thumbnail opens the full-size picture, and the pictures' folder link is the folder
     assert '<a href="../shots/a_lanes.jpg"><img src="images/a.jpg"' in html
     assert 'href="../shots"' in html
+
+
+def test_side_by_side_refuses_panels_it_would_leave_blank():
+    # written into one canvas, a grey or float panel (resized into a fresh array by
+    # OpenCV) left its place uninitialised, and a missing label a blank panel
+    from clearlane.errors import ClearlaneError
+
+    a = np.full((90, 160, 3), 200, np.uint8)
+    with pytest.raises(ClearlaneError, match=r"panel 1: a frame must be \(H, W, 3\) uint8"):
+        side_by_side([a, np.zeros((45, 80), np.uint8)], ["a", "b"], height_px=90)
+    with pytest.raises(ClearlaneError, match="2 panels, 1 labels"):
+        side_by_side([a, a], ["a"], height_px=90)
+    assert side_by_side([a, a[:45, :80]], ["a", "b"], height_px=90).min() > 0

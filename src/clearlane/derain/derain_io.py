@@ -152,6 +152,17 @@ def derain_path(
                     if bar is not None:
                         bar.update(1)
             held = frames_held(n)
+            if vid.resized_at is not None:  # as run says it
+                note = "; ".join(
+                    filter(
+                        None,
+                        [
+                            note,
+                            f"resolution changed at frame {vid.resized_at}; the video shows "
+                            "it scaled to the first frame's size",
+                        ],
+                    )
+                )
             if broke is not None:
                 raise ClearlaneError(f"{broke}; {out / 'derained.mp4'} holds {held} before it")
             if _has_audio(src):  # said, not silently lost

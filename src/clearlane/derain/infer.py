@@ -332,7 +332,11 @@ class Derainer:
         from ..io.sources import check_unit_float
 
         check_unit_float(rgb, source="derain_float")
-        rgb = rgb.astype(np.float32, copy=False)
+        return self._derain_float(rgb.astype(np.float32, copy=False))
+
+    def _derain_float(self, rgb: np.ndarray) -> np.ndarray:
+        """:meth:`derain_float` on an image known to be float32 in 0..1 (no check: it cost
+        1-3 ms a frame on the pipeline's own, already clipped, arrays)."""
         return self._derain_after(rgb, self._heavy_layer(rgb))
 
     def _derain_after(self, rgb: np.ndarray, coarse: np.ndarray | None) -> np.ndarray:
@@ -562,7 +566,7 @@ class Derainer:
             return x[inside] - (lifted[inside] - run(lifted)) * np.float32(1.0 / gain)
 
         if h <= self.tile_px and w <= self.tile_px:
-            y = to_input_type(derained(to_float(a), self.derain_float))
+            y = to_input_type(derained(to_float(a), self._derain_float))
             if grey:
                 return y.reshape(a.shape)
             return y if a.shape[2] == 3 else np.concatenate([y, a[..., 3:]], axis=2)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import numbers
 import queue
 import threading
 from pathlib import Path
@@ -155,8 +156,9 @@ class VideoWriter:
             videos of drawings over frames (:data:`ANNOTATED_QP`).
         preset: x264's speed preset (default :data:`X264_PRESET`).
 
-    Every frame has the first one's size; an odd side loses its last row or column
-    (H.264 in yuv420p holds whole 2x2 blocks).
+    Frames of another size than the first are scaled to it (``resized_at`` says where
+    the first was); an odd side loses its last row or column (H.264 in yuv420p holds
+    whole 2x2 blocks).
     """
 
     def __init__(
@@ -171,7 +173,9 @@ class VideoWriter:
     ) -> None:
         from ..threads import thread_limit
 
-        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        if isinstance(fps, bool) or not (
+            isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0
+        ):
             raise ClearlaneError(f"{path}: frame rate {fps!r}: give frames per second, > 0")
         self.path = Path(path)
         try:
@@ -193,6 +197,7 @@ class VideoWriter:
         self.breaks = 0  # stamps that jumped back or far ahead (see _pts)
         self._shape: tuple[int, ...] | None = None  # the first frame's: every frame's
         self._closed = False
+        self.resized_at: int | None = None  # the first frame of another size, scaled
 
     def _open(self, first: np.ndarray) -> None:
         from fractions import Fraction
@@ -314,10 +319,11 @@ class VideoWriter:
         if self._shape is None:
             self._shape = a.shape
         elif a.shape != self._shape:
-            raise ClearlaneError(
-                f"{self.path}: frame {self.count} is {a.shape[1]}x{a.shape[0]}, the video "
-                f"{self._shape[1]}x{self._shape[0]}: one video holds one frame size"
-            )
+            # one H.264 stream holds one size: later frames are scaled to the first's
+            # (a clip whose resolution changes part-way, derained or given rain)
+            if self.resized_at is None:
+                self.resized_at = self.count
+            image = cv2.resize(a, self._shape[1::-1], interpolation=cv2.INTER_AREA)
         if self._inline:
             try:
                 if self._container is None:

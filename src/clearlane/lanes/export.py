@@ -30,9 +30,10 @@ def sample_rows(
     frame's bottom (``--camera auto`` keeps clear of a bonnet) would otherwise leave the
     lines' nearest image rows empty; rows on the bonnet (the profile's ``hood_row_px`` and
     below) stay empty. (The polylines drawn on frames,
-    :func:`~clearlane.lanes.detectors.describe`, keep the quadratic over the view; a
-    tracked line's filtered fit spans the whole view, so there the tangent starts at the
-    view's far end, as before.)
+    :func:`~clearlane.lanes.detectors.describe`, keep the quadratic over the view. A
+    tracked line keeps the rows it was measured on; one predicted over a coasted frame,
+    or carried between searches, spans the whole view, so there the tangent starts at the
+    view's far end.)
 
     Args:
         fit: the line in bird's-eye pixels.

@@ -236,7 +236,9 @@ class LaneTracker:
                 status=(lanes.status + " lane lost").strip(),
                 plausible=True,  # no pair to judge
             )
-        left, right = self._current(0, measured[0]), self._current(1, measured[1])
+        # a coasted frame's fits were not taken in: the predicted line has no rows of its own
+        taken = (None, None) if self.coasting else measured
+        left, right = self._current(0, taken[0]), self._current(1, taken[1])
         both = left is not None and right is not None
         verdict = check_pair(left, right, self.view, self.pair_check) if both else None
         sane = verdict is not None and verdict.ok

@@ -886,8 +886,11 @@ def apply_looks(
             f"{clean.shape} (a uint8 frame: divide it by 255)"
         )
     check_unit_float(clean, source="apply_looks")
-    if isinstance(looks, RainParams) or hasattr(type(looks), "NAME"):
-        looks = [looks]
+    # one look alone is a list of one; a generator is read once, here, not used up by the
+    # check below (it then applied nothing)
+    looks = (
+        [looks] if isinstance(looks, RainParams) or hasattr(type(looks), "NAME") else list(looks)
+    )
     for look in looks:
         if not (isinstance(look, RainParams) or hasattr(type(look), "NAME")):
             raise ClearlaneError(

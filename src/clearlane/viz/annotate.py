@@ -186,9 +186,18 @@ def side_by_side(
 ) -> np.ndarray:
     """Frames next to each other at one height, each labelled (rainy | derained | lanes).
 
+    Args:
+        panels: (H, W, 3) uint8 BGR images (:func:`~clearlane.io.sources.to_bgr8`
+            converts others), one label each.
+
     Returns:
         (height_px, sum of the panels' widths at that height, 3) uint8.
     """
+    from ..io.sources import check_bgr8
+
+    if len(labels) != len(panels):
+        raise ClearlaneError(f"side_by_side: {len(panels)} panels, {len(labels)} labels")
+    panels = [check_bgr8(p, source=f"panel {i}") for i, p in enumerate(panels)]
     widths = [
         img.shape[1]
         if img.shape[0] == height_px

@@ -90,7 +90,8 @@ def _timelines(out: Path, records: Sequence[dict], *, fps: float | None) -> str:
 <div class="legend">{legend}
 <span style="background: var(--lost)"></span>lanes lost
 <span style="background: var(--coast)"></span>coasting (predicted)
-<span style="background: rgba(47,111,208,.16)"></span>derained</div>
+<span style="background: rgba(47,111,208,.16)"></span>derained
+<span class="cut" style="background: rgba(30,34,38,.75)"></span>scene cut</div>
 <div class="timelines" id="timelines"></div>
 <script src="timeline.js"></script>
 <script>
@@ -268,6 +269,7 @@ img, video {{ max-width: 100% }}
 .timelines canvas:first-child {{ border-top: 1px solid #ddd }}
 .legend {{ color: #67717b; font-size: 0.85em }}
 .legend span {{ display: inline-block; width: 12px; height: 10px; margin: 0 4px 0 12px }}
+.legend span.cut {{ width: 3px }}
 .stages td.bar {{ width: 40%; min-width: 120px }}
 .stages td.bar span {{ display: block; height: 10px; background: #3b7dd8 }}
 </style></head><body>

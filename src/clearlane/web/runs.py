@@ -242,7 +242,8 @@ def timeline(records: list[dict], *, points: int = 1500) -> dict:
 
     Returns:
         ``{"frames": n, "frame": [...], "<key>": [...], "derained": [...],
-        "lost": [[first, last], ...], "coasting": [[first, last], ...]}``.
+        "lost": [[first, last], ...], "coasting": [[first, last], ...], "cuts": [frame,
+        ...]}`` (``cuts``: the frames that start a new scene, every one).
     """
     n = len(records)
     idx = np.unique(np.linspace(0, n - 1, min(points, n)).round().astype(int)) if n else []
@@ -253,6 +254,7 @@ def timeline(records: list[dict], *, points: int = 1500) -> dict:
     cols["derain_ran"] = [bool(records[i].get("derain_ran")) for i in idx]
     cols["lost"] = stretches(records, lambda r: not r.get("found"))
     cols["coasting"] = stretches(records, lambda r: r.get("origin") == "predicted")
+    cols["cuts"] = [r.get("frame", i) for i, r in enumerate(records) if r.get("scene_cut")]
     return cols
 
 

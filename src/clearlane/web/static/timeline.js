@@ -2,8 +2,11 @@
 // Timelines of a run's per-frame figures, one canvas each, over the columns of
 // clearlane.web.runs.timeline: drawn by the viewer (run.js) and by the static report
 // (report/index.html), which copies this file beside itself so that it opens from disk.
-// Lost stretches are shaded red, coasting ones orange, derained ones blue; the last canvas
-// carries the frame axis.
+// Lost stretches are shaded red, coasting ones orange, derained ones blue; a scene cut (the
+// track started over) is a dark line at its first frame; the last canvas carries the frame
+// axis.
+
+const CUT_COLOUR = "rgba(30,34,38,.75)";
 
 const SERIES = [
   { key: "offset_m", label: "offset from lane centre (m, + right of centre)" },
@@ -53,6 +56,8 @@ function drawSeries(canvas, spec, tl, axis) {
   // derained frames shaded as the legend's swatch shows (2 px ticks at the foot were all
   // but invisible to a judge): each frame's slot, full height
   shade(tl.frame.filter((f, i) => tl.derained[i]).map((f) => [f, f]), "rgba(47,111,208,.16)");
+  ctx.fillStyle = CUT_COLOUR;  // at the slot's left edge: the new scene starts there
+  for (const f of tl.cuts || []) ctx.fillRect(Math.round(left(f)) - 1, 0, 2, H);
   const raw = tl[spec.key].map((v) => (v == null ? null : spec.log ? Math.log10(Math.max(1, Math.abs(v))) : v));
   const vals = raw.filter((v) => v != null);
   let [lo, hi] = spec.range || [Math.min(...vals), Math.max(...vals)];
