@@ -131,3 +131,22 @@ def encode_video(
         for p in s.encode():
             c.mux(p)
     return path
+
+
+def veiled_scene(seed: int = 0, size=(180, 320)) -> np.ndarray:
+    """Blocks of random colour under a grey sky, with near-black pixels everywhere (the
+    dark channel prior's outdoor scene), float32 BGR in 0..1."""
+    rng = np.random.default_rng(seed)
+    blocks = rng.uniform(0.05, 0.9, (size[0] // 20, size[1] // 20, 3)).astype(np.float32)
+    # in each block one channel near black (colour, shadow): the prior's observation
+    dark = rng.integers(0, 3, blocks.shape[:2])
+    np.put_along_axis(blocks, dark[..., None], rng.uniform(0, 0.05, dark.shape + (1,)), axis=2)
+    img = np.kron(blocks, np.ones((20, 20, 1), np.float32))
+    img[::40, :, :] = 0.02  # dark lines everywhere: shadows, gaps
+    img[:, ::40, :] = 0.02
+    img[:30] = 0.85  # an overcast sky: the atmospheric light's colour
+    return img
+
+
+def veiled(img: np.ndarray, a: float, light: float = 0.85) -> np.ndarray:
+    return img * (1 - a) + a * light  # Eq. 7's light term, a constant veil

@@ -81,6 +81,7 @@ EXPECTED = {
     "psnr",
     "rain_features",
     "read_image",
+    "remove_veil",
     "rgb2y",
     "road_to_image_homography",
     "run_batch",

@@ -351,3 +351,17 @@ def test_a_clips_audio_is_said_to_be_dropped(tmp_path):
     assert "note: the input's audio is not kept" in res.stderr
     res = run("derain", str(tmp_path / "v" / "derained.mp4"), "-o", str(tmp_path / "w"))
     assert res.returncode == 0 and "audio" not in res.stderr  # no audio: nothing to say
+
+
+def test_derain_takes_a_veil_out_and_says_so(tmp_path):
+    # the network leaves Eq. 7's veil; derain then takes out what no dry scene shows
+    from synthetic import veiled, veiled_scene
+
+    img = tmp_path / "fog.png"
+    cv2.imwrite(str(img), np.round(veiled(veiled_scene(), 0.45) * 255).astype(np.uint8))
+    res = run("derain", str(img), "-o", str(tmp_path / "v"))
+    assert res.returncode == 0 and "a veil of rain taken out of 1 image" in res.stderr, res.stderr
+    res = run("derain", str(img), "-o", str(tmp_path / "n"), "--no-veil")
+    assert res.returncode == 0 and "veil" not in res.stderr, res.stderr
+    kept, taken = (cv2.imread(str(tmp_path / d / "fog.png")) for d in ("n", "v"))
+    assert taken.min() < kept.min()  # the lift is gone

@@ -18,6 +18,7 @@ from .camera.calibration import Calibration, CalibrationReport, calibrate_camera
 from .camera.profile import BirdsEyeMapper, CameraProfile, profile_from_road_points
 from .camera.view import BirdsEyeView, image_to_road_eq20, road_to_image_homography
 from .derain.infer import Derainer
+from .derain.veil import remove_veil
 from .errors import ClearlaneError
 from .evaluate import DerainEvalResult, LaneEvalResult, evaluate_derain, evaluate_lanes
 from .io.sources import Frame, VideoReader, iter_frames, read_image, to_bgr8
@@ -139,6 +140,7 @@ __all__ = [
     "psnr",
     "rain_features",
     "read_image",
+    "remove_veil",
     "rgb2y",
     "road_to_image_homography",
     "run_batch",

@@ -1356,6 +1356,14 @@ def derain(
         ),
     ] = "auto",
     max_frames: MaxFramesOpt = None,
+    veil: Annotated[
+        bool,
+        typer.Option(
+            "--veil/--no-veil",
+            help="Then take out the veil of dense rain the network leaves (Eq. 7's light "
+            "term), where a frame shows more of one than dry scenes do.",
+        ),
+    ] = True,
 ) -> None:
     """Remove rain streaks (RRBC on onnxruntime; no PyTorch needed)."""
     from .derain.derain_io import derain_path
@@ -1375,6 +1383,7 @@ def derain(
         scale=factor,
         progress=_progress,
         max_frames=max_frames,
+        veil=veil,
     )
     n, what = r["frames"], "image" if r.get("images") else "frame"
     typer.echo(

@@ -31,6 +31,7 @@ from .infer import (
     Derainer,
     auto_scale,
 )
+from .veil import remove_veil
 
 
 def derain_path(
@@ -45,6 +46,7 @@ def derain_path(
     scale: float | str = "auto",
     progress: Callable | None = None,
     max_frames: int | None = None,
+    veil: bool = True,
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
 
@@ -78,6 +80,11 @@ def derain_path(
         progress: ``progress(total, label)`` returning a bar with ``update`` and ``close``.
         max_frames: a video's first this many frames, a folder's first this many images
             (None: all); a longer input is not "truncated" for it.
+        veil: then take out the veil of dense rain the network leaves (Eq. 7's light
+            term, :func:`~clearlane.derain.veil.remove_veil`), where a frame shows more
+            of one than any dry photograph of ours did. On our own frames: the veil look
+            19.3 -> 22.9 dB, the chapter's heavy streaks 25.1 -> 25.7, spray 25.25 ->
+            25.34, dry frames, texture rain and drops unchanged (``benchmarks/veil.py``).
 
     Returns:
         ``{"frames": n, "model": model file name, "device": "cpu" or "cuda", "output":
@@ -96,12 +103,18 @@ def derain_path(
         raise ClearlaneError(f"--scale {scale}: use auto or a value in 0.05..1")
     check_writable(out, folder=out.suffix.lower() not in IMAGE_SUFFIXES)  # before loading
     shrunk: list[float] = []  # the scales under 1 that images ran at, for the note
+    veiled: list[float] = []  # the veils taken out, for the note
 
     def derained(img: np.ndarray) -> np.ndarray:
         s = auto_scale(img.shape) if scale == "auto" else float(scale)
         if s < 1.0:
             shrunk.append(s)
-        return net(img, scale=s)
+        out = net(img, scale=s)
+        if veil:
+            out, share = remove_veil(out)
+            if share > 0:
+                veiled.append(share)
+        return out
 
     net = (
         model
@@ -208,6 +221,18 @@ def derain_path(
                     f"{'s' * (len(shrunk) != 1)} over {TRAINED_MAX_SIDE_PX} px derained "
                     f"at {_span(shrunk)} of their size, the rain layer enlarged back "
                     "(--scale 1: at full size)",
+                ],
+            )
+        )
+    if veiled:
+        what = "image" if images else "frame"
+        note = "; ".join(
+            filter(
+                None,
+                [
+                    note,
+                    f"a veil of rain taken out of {len(veiled)} {what}{'s' * (len(veiled) != 1)}"
+                    f" ({_span(veiled)} of the light; --no-veil keeps it)",
                 ],
             )
         )

@@ -1,0 +1,91 @@
+"""The veil of dense rain (Eq. 7's light term), taken out after the streaks.
+
+Eq. 7 blends the scene with the atmospheric light: O = B (1 - a) + a A, a veil that lifts
+every pixel towards A. The networks remove the streaks and leave it: on 78 dry photographs
+of ours the veil look went in at 19.2 dB and came out of the network at 19.3; taken out
+after, 22.9 (``benchmarks/veil.py``, docs/benchmarks.md, session 29). Where
+the scene has dark pixels (the dark channel prior, He, Sun and Tang, CVPR 2009: in most
+outdoor patches some channel is near black), their lift is the veil's a A. Bright dry
+scenes lift the dark channel too (overcast, grey, low contrast), so only the lift above
+the highest any dry photograph of ours showed is taken for veil (:data:`VEIL_CEILING`).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..errors import ClearlaneError
+
+#: The dark channel's 10th percentile (patches of a 32nd of the width, 0..1) above which
+#: a frame holds a veil, and what is left of it after: 78 dry photographs of ours (CamVid,
+#: KITTI, Kodak, SUN, Urban100, nuScenes, Udacity) reached 0.129 at most (an overcast
+#: nuScenes street); our veil look over them 0.08-0.45.
+VEIL_CEILING = 0.15
+#: The atmospheric light must be at least this bright (mean of its channels, 0..1): a veil
+#: of rain is bright, and a dark frame's "light" gave a veil of a third of the frame.
+MIN_LIGHT = 0.5
+#: The most of a pixel's value taken as veil.
+MAX_VEIL = 0.85
+
+
+def _dark_channel(f: np.ndarray) -> np.ndarray:
+    """(H, W) minimum over the channels and a square patch of a 32nd of the width."""
+    patch = max(3, round(f.shape[1] / 32)) | 1
+    return cv2.erode(f.min(axis=2), np.ones((patch, patch), np.uint8))
+
+
+def veil_share(image: np.ndarray) -> tuple[float, np.ndarray]:
+    """The veil a (0..:data:`MAX_VEIL`, one value for the frame) and the atmospheric light
+    A ((3,) in 0..1) of an (H, W, 3) float image in 0..1, by the dark channel prior: the
+    part of the veil that, taken out, leaves the dark channel's lift at
+    :data:`VEIL_CEILING`; 0 where the frame shows none above it."""
+    f = np.asarray(image, np.float32)
+    d = _dark_channel(f)
+    lift = float(np.percentile(d, 10))
+    k = max(1, d.size // 1000)  # the light: the colour where the dark channel is highest
+    light = f.reshape(-1, 3)[np.argpartition(d.ravel(), -k)[-k:]].mean(axis=0)
+    if lift <= VEIL_CEILING or float(light.mean()) < MIN_LIGHT:
+        return 0.0, light
+    # the share whose removal leaves the dark channel's lift at the ceiling:
+    # (lift - a A) / (1 - a) = ceiling
+    return min(MAX_VEIL, (lift - VEIL_CEILING) / (float(light.mean()) - VEIL_CEILING)), light
+
+
+def remove_veil(image: np.ndarray) -> tuple[np.ndarray, float]:
+    """Eq. 7's veil taken out: B = (O - a A) / (1 - a), a constant a per frame (the part
+    of the veil a frame cannot hide, never more).
+
+    Args:
+        image: (H, W, 3) BGR or (H, W, 4) BGRA (alpha untouched), uint8, uint16 or float
+            in 0..1; grey (H, W) is returned as it is (no colour, no dark channel).
+
+    Returns:
+        (the image without its veil, same shape and dtype; a, 0 where none was taken).
+    """
+    a = np.asarray(image)
+    if a.ndim == 2:
+        return a, 0.0
+    if a.ndim != 3 or a.shape[2] not in (3, 4) or min(a.shape[:2]) < 2:
+        raise ClearlaneError(f"remove_veil: an (H, W, 3) or (H, W, 4) image, not {a.shape}")
+    if a.dtype.kind == "f":
+        top = 1.0
+    elif a.dtype == np.uint8:
+        top = 255.0
+    elif a.dtype == np.uint16:
+        from ..io.sources import sensor_bits
+
+        top = float((1 << sensor_bits(a)) - 1)
+    else:
+        raise ClearlaneError(f"remove_veil: uint8, uint16 or float pixels, not {a.dtype}")
+    f = a[..., :3].astype(np.float32) * np.float32(1.0 / top)
+    share, light = veil_share(f)
+    if share == 0.0:
+        return a, 0.0
+    out = (f - light * np.float32(share)) * np.float32(1.0 / (1.0 - share))
+    out = np.clip(out, 0.0, 1.0) * np.float32(top)
+    if a.dtype.kind != "f":
+        out = np.round(out)
+    res = a.copy()
+    res[..., :3] = out.astype(a.dtype)
+    return res, share
