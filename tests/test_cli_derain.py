@@ -70,6 +70,9 @@ def test_derain_skips_a_folders_unreadable_image_and_writes_one_image_where_name
     assert "2 images derained" in res.stdout
     assert "1 image skipped: b.jpg (unreadable)" in res.stderr and "written as PNG" in res.stderr
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "c.png"]
+    # --max-frames counts the images derained, not the files (the first 2 held 1 readable)
+    res = run("derain", str(src), "-o", str(tmp_path / "two"), "--one-pass", "--max-frames", "2")
+    assert res.returncode == 0 and "2 images derained" in res.stdout, res.stderr
     named = tmp_path / "named.jpg"
     res = run("derain", str(src / "a.jpg"), "-o", str(named), "--one-pass", "--no-flip-average")
     assert res.returncode == 0, res.stderr
@@ -355,13 +358,31 @@ def test_a_clips_audio_is_said_to_be_dropped(tmp_path):
 
 def test_derain_takes_a_veil_out_and_says_so(tmp_path):
     # the network leaves Eq. 7's veil; derain then takes out what no dry scene shows
+    from clearlane.rain.model import synthesize
     from synthetic import veiled, veiled_scene
 
-    img = tmp_path / "fog.png"
-    cv2.imwrite(str(img), np.round(veiled(veiled_scene(), 0.45) * 255).astype(np.uint8))
+    fog = np.round(veiled(veiled_scene(), 0.45) * 255).astype(np.uint8)
+    img = tmp_path / "rain.png"
+    cv2.imwrite(str(img), synthesize(fog, "moderate", look="texture", seed=0).rainy)
     res = run("derain", str(img), "-o", str(tmp_path / "v"))
     assert res.returncode == 0 and "a veil of rain taken out of 1 image" in res.stderr, res.stderr
     res = run("derain", str(img), "-o", str(tmp_path / "n"), "--no-veil")
     assert res.returncode == 0 and "veil" not in res.stderr, res.stderr
-    kept, taken = (cv2.imread(str(tmp_path / d / "fog.png")) for d in ("n", "v"))
+    kept, taken = (cv2.imread(str(tmp_path / d / "rain.png")) for d in ("n", "v"))
     assert taken.min() < kept.min()  # the lift is gone
+    # fog without rain (the network takes nothing out) is left as it is, as a bright dry
+    # scene is (a judge's P1 photographs lost 17-19 dB to the veil step)
+    cv2.imwrite(str(tmp_path / "fog.png"), fog)
+    res = run("derain", str(tmp_path / "fog.png"), "-o", str(tmp_path / "f"))
+    assert res.returncode == 0 and "veil" not in res.stderr, res.stderr
+
+
+def test_an_evaluation_set_given_as_training_data_is_named():
+    # train took Rain100H's clean images without a word, though its help says never
+    from clearlane.cli import evaluation_set
+
+    assert evaluation_set("/data/rain/rain100h/clean") == "Rain100H"
+    assert evaluation_set("/data/Rain_12") == "Rain12"
+    assert evaluation_set("/data/TuSimple/clips") == "TuSimple"
+    assert evaluation_set("/work/shared/data/clean/kitti_road") is None
+    assert evaluation_set("/data/rain100h_like_mine.png") is None

@@ -162,7 +162,7 @@ def test_eval_derain_strict_refuses_an_unpaired_image_and_scores_one_pair_of_fil
     assert "0 px cropped at each border" in res.stdout  # the protocol is stated
     assert_one_line_error(
         run_here("eval", "derain", "--pred", str(pred), "--gt", str(gt), "--strict"),
-        "2 images have no partner",
+        "2 images without a partner",
     )
     one = run("eval", "derain", "--pred", str(pred / "0.png"), "--gt", str(gt / "0.png"))
     assert one.returncode == 0 and "(1 pair, 0 skipped)" in one.stdout

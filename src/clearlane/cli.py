@@ -1236,13 +1236,22 @@ def train(
     from .rain.looks import LookMix
 
     LookMix.of(cfg.looks, exclude=cfg.exclude_looks)  # unknown names: an error before loading
+    for d in data:
+        known = evaluation_set(d)
+        if known:  # said, not refused: the user may know better (a set of their own so named)
+            _err(
+                f"warning: {d} looks like the {known} evaluation set; a model trained on it "
+                "cannot be measured on it (train on your own frames or clean/)"
+            )
     _ON_INTERRUPT["note"] = (
         f"interrupted; {out}/last.pt holds the last validated step, if one was reached "
         f"(every {val_every} steps): --resume goes on from it"
     )
     summary = run_training(cfg, resume=resume)
     typer.echo(
-        f"best validation PSNR {summary['best_val_psnr']:.2f} dB after {steps} steps "
+        f"best validation PSNR {summary['best_val_psnr']:.2f} dB"
+        + (f" at step {summary['best_step']}" if summary.get("best_step") else "")
+        + f" of {steps} "
         f"({summary['seconds'] / 60:.1f} min); checkpoints, curve.csv and curve.png in "
         f"{out}"
     )
@@ -1326,17 +1335,51 @@ def models(
             f"{fig(c, 'rain12'):>7} {fig(c, 'rain100h'):>8}  {c['looks'] or '-'}"
         )
     typer.echo(
-        "PSNR in dB on the Y channel, one pass (benchmarks/derain.py); * the default of run "
+        "PSNR in dB on the Y channel, one pass (benchmarks/derain.py: no mirrored average, "
+        "no heavy pass, no veil; clearlane derain adds all three); * the default of run "
         "and --derain auto, + of derain."
     )
+
+
+#: Folder names of the public evaluation sets (lower case, without - and _): measured on,
+#: never trained on.
+EVALUATION_SETS = {
+    "rain100h": "Rain100H",
+    "rain100l": "Rain100L",
+    "rain12": "Rain12",
+    "rain800": "Rain800",
+    "test1200": "DID-MDN Test1200",
+    "tusimple": "TuSimple",
+    "culane": "CULane",
+    "nturain": "NTURain",
+    "spadata": "SPA-Data",
+}
+
+
+def evaluation_set(path) -> str | None:
+    """The public evaluation set a data folder's path names, if any."""
+    parts = [p.lower().replace("-", "").replace("_", "") for p in Path(path).resolve().parts]
+    return next((EVALUATION_SETS[p] for p in parts if p in EVALUATION_SETS), None)
 
 
 @app.command()
 def derain(
     input: Annotated[Path, typer.Argument(help="A rainy image, folder of images, or video.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
-    model: Annotated[str, typer.Option(help="Bundled model name or a .onnx file.")] = QUALITY_MODEL,
-    tile: Annotated[int, typer.Option(help="Images larger than this run in tiles, px.")] = 1280,
+    model: Annotated[
+        str,
+        typer.Option(
+            help="Bundled model name, or a .onnx file with the .json metadata that "
+            "'clearlane export' writes beside it."
+        ),
+    ] = QUALITY_MODEL,
+    tile: Annotated[
+        int,
+        typer.Option(
+            help="Images larger than this run in tiles, px (memory bounded; tiles only "
+            "approximate one pass, more so the smaller, and skip the heavy-rain pass)."
+        ),
+    ] = 1280,
     device: DeviceOpt = "auto",
     heavy_pass: HeavyPassOpt = True,
     flip_average: Annotated[
@@ -1361,7 +1404,8 @@ def derain(
         typer.Option(
             "--veil/--no-veil",
             help="Then take out the veil of dense rain the network leaves (Eq. 7's light "
-            "term), where a frame shows more of one than dry scenes do.",
+            "term), where it found rain and the frame shows more of a veil than dry scenes "
+            "do.",
         ),
     ] = True,
 ) -> None:

@@ -539,7 +539,11 @@ class DerainEvalResult:
     @property
     def protocol(self) -> str:
         """How the figures were taken, in words, for the console and the JSON."""
-        space = "Y of BT.601 YCbCr (MATLAB rgb2ycbcr, 16-235)" if self.y_channel else "RGB (Eq. 34)"
+        space = (
+            "Y of BT.601 YCbCr (MATLAB rgb2ycbcr's formula, 16-235, not rounded)"
+            if self.y_channel
+            else "RGB (Eq. 34)"
+        )
         return (
             f"PSNR and SSIM on {space}; MSE on RGB (Eq. 33); {self.crop_border} px cropped at "
             "each border; images read as 8-bit"
@@ -641,7 +645,8 @@ def evaluate_derain(
     pairs, skipped = pair_images(pred_dir, gt_dir)
     if strict and skipped:
         raise ClearlaneError(
-            f"{len(skipped)} images have no partner ({skipped[0]}); drop --strict to score "
+            f"{len(skipped)} image{'s' * (len(skipped) != 1)} without a partner "
+            f"({skipped[0]}); drop --strict to score "
             "the pairs alone"
         )
     rows, notes = [], []

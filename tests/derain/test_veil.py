@@ -3,7 +3,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clearlane.derain.veil import VEIL_CEILING, _dark_channel, remove_veil, veil_share
+from clearlane.derain.veil import (
+    MAX_VEIL,
+    VEIL_CEILING,
+    _dark_channel,
+    remove_veil,
+    veil_after_rain,
+    veil_share,
+)
 from clearlane.errors import ClearlaneError
 from clearlane.metrics.image import psnr
 from synthetic import veiled
@@ -55,3 +62,25 @@ def test_every_pixel_format_keeps_its_type_and_alpha():
     assert remove_veil(grey)[0] is grey
     with pytest.raises(ClearlaneError, match="remove_veil"):
         remove_veil(np.zeros((4, 4, 2), np.uint8))
+
+
+def test_the_veil_is_taken_only_after_rain_and_never_stretched_far():
+    fogged = np.round(veiled(scene(3), 0.4) * 255).astype(np.uint8)
+    # the network took nothing out: fog, or a bright dry scene, stays as it is
+    assert veil_after_rain(fogged, fogged)[1] == 0.0
+    rng = np.random.default_rng(0)
+    rainy = np.clip(fogged + rng.integers(0, 12, fogged.shape), 0, 255).astype(np.uint8)
+    out, share = veil_after_rain(rainy, fogged)
+    assert share > 0 and out.min() < fogged.min()
+    # a white page (all of it near the light) is stretched at most 1 / (1 - MAX_VEIL)
+    page = np.clip(rng.normal(235, 3, (120, 160, 3)), 0, 255).astype(np.uint8)
+    page[:30] = 250
+    flat, share = remove_veil(page)
+    assert share == MAX_VEIL
+    spread = float(flat[30:].astype(np.float32).std() / page[30:].astype(np.float32).std())
+    assert spread <= 1 / (1 - MAX_VEIL) + 0.05
+    # float 0..255 is refused, not clipped to white; a 1x1 image and (H, W, 1) pass
+    with pytest.raises(ClearlaneError, match="divide by 255"):
+        remove_veil(fogged.astype(np.float32))
+    for tiny in (fogged[:1, :1], fogged[..., :1]):
+        assert remove_veil(tiny)[0] is tiny

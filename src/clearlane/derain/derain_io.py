@@ -31,7 +31,7 @@ from .infer import (
     Derainer,
     auto_scale,
 )
-from .veil import remove_veil
+from .veil import veil_after_rain
 
 
 def derain_path(
@@ -81,10 +81,11 @@ def derain_path(
         max_frames: a video's first this many frames, a folder's first this many images
             (None: all); a longer input is not "truncated" for it.
         veil: then take out the veil of dense rain the network leaves (Eq. 7's light
-            term, :func:`~clearlane.derain.veil.remove_veil`), where a frame shows more
-            of one than any dry photograph of ours did. On our own frames: the veil look
-            19.3 -> 22.9 dB, the chapter's heavy streaks 25.1 -> 25.7, spray 25.25 ->
-            25.34, dry frames, texture rain and drops unchanged (``benchmarks/veil.py``).
+            term, :func:`~clearlane.derain.veil.veil_after_rain`), where the network found
+            rain and the frame shows more of a veil than any dry photograph of ours did.
+            On our own frames: the chapter's heavy streaks 25.10 -> 25.67 dB; fog without
+            rain, dry frames (the bright P1 photographs too), texture rain, drops and
+            spray unchanged (``benchmarks/veil.py``).
 
     Returns:
         ``{"frames": n, "model": model file name, "device": "cpu" or "cuda", "output":
@@ -111,7 +112,7 @@ def derain_path(
             shrunk.append(s)
         out = net(img, scale=s)
         if veil:
-            out, share = remove_veil(out)
+            out, share = veil_after_rain(img, out)
             if share > 0:
                 veiled.append(share)
         return out
@@ -197,7 +198,6 @@ def derain_path(
             files = list_images(src)
             if not files:
                 raise ClearlaneError(f"{src}: folder holds no images")
-            files = files[:max_frames]
             images = True
             if src.is_file() and out.suffix.lower() in IMAGE_SUFFIXES:
                 # one image to the file named; its format follows the name
@@ -207,7 +207,7 @@ def derain_path(
                 write_image(out, derained(img))
                 n = 1
             else:
-                n, note = _derain_images(derained, src, files, out, progress)
+                n, note = _derain_images(derained, src, files, out, progress, max_frames)
     finally:
         if bar is not None:
             bar.close()
@@ -245,17 +245,20 @@ def _span(values: list[float]) -> str:
     return f"{lo:.2g}" if f"{lo:.2g}" == f"{hi:.2g}" else f"{lo:.2g}-{hi:.2g}"
 
 
-def _derain_images(derained, src: Path, files: list[Path], out: Path, progress) -> tuple:
+def _derain_images(
+    derained, src: Path, files: list[Path], out: Path, progress, max_frames: int | None = None
+) -> tuple:
     """A folder's images (or one) into ``out`` as PNG, or as TIFF for float images (PNG
     holds no float): (written, a note or None). A folder's unreadable files are skipped
-    and named; a single file's is an error."""
+    and named; a single file's is an error. ``max_frames``: the first this many readable
+    images (the first N files, unreadable ones among them, left none to derain)."""
     unreadable: list[str] | None = None if src.is_file() else []
-    images = readable_images(files, read_raw, unreadable)
+    images = itertools.islice(readable_images(files, read_raw, unreadable), max_frames)
     first = next(images, None)  # a bad input fails before any output exists
     if first is None:
         raise ClearlaneError(f"{src}: none of its {len(files)} images is readable")
     out.mkdir(parents=True, exist_ok=True)  # and a bad output before the network runs
-    bar = progress(len(files), src.name) if progress else None
+    bar = progress(min(len(files), max_frames or len(files)), src.name) if progress else None
     n, written = 0, set()
     try:
         for f, name, img in itertools.chain([first], images):

@@ -134,9 +134,12 @@ class Derainer:
     Images up to ``tile_px`` on both sides run in one pass (a 720p frame does by default).
     Larger ones are processed in overlapping tiles so memory stays bounded; each tile keeps
     a margin of the convolutions' receptive field that is cropped away. The result then only
-    approximates one pass, because squeeze-and-excitation pools over the whole input: with
-    128 px tiles on a 410x300 frame the difference measured 0.45 levels on average, 14 at
-    most. Small images need nothing special: every convolution pads by its dilation.
+    approximates one pass, because squeeze-and-excitation pools over the whole input, and
+    the heavy-rain pass does not run: with ``rrbc_fast`` and 128 px tiles on a 410x300 frame
+    the difference measured 0.45 levels on average, 14 at most; a judge's Rain100H images
+    at 160 px tiles with ``rrbc_fast_s2`` differed by 7-13 levels on average (Y-PSNR 22.20
+    against 22.44), a 1436x720 frame at the default 1280 by 0.42. Keep tiles large. Small
+    images need nothing special: every convolution pads by its dilation.
 
     Args:
         model: a bundled model name or an ``.onnx`` file (its ``.json`` metadata beside it).

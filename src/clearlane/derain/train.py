@@ -236,9 +236,11 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True) -
                 )
             _write_curve(out, history)
     bar.close()
+    best_step = max(history, key=lambda h: h["val_psnr"])["step"] if history else None
     return {
         "steps": config.steps,
         "best_val_psnr": best,
+        "best_step": best_step,  # of this run's validations (a resumed run's own)
         "val_input_psnr": history[-1]["val_input_psnr"] if history else None,
         "seconds": time.perf_counter() - t0,
         "parameters": count_parameters(model),
