@@ -4,12 +4,12 @@ Eq. 7 blends the scene with the atmospheric light: O = B (1 - a) + a A, a veil t
 every pixel towards A. The networks remove the streaks and leave it: on 78 dry photographs
 of ours with the chapter's heavy streaks (whose Eq. 7 term is such a veil) the network
 gave 25.10 dB, and 25.67 with the veil taken out after (``benchmarks/veil.py``,
-docs/benchmarks.md, session 29). Where
-the scene has dark pixels (the dark channel prior, He, Sun and Tang, CVPR 2009: in most
-outdoor patches some channel is near black), their lift is the veil's a A. Bright dry
-scenes lift the dark channel too (overcast, grey, low contrast), so only the lift above
-the highest any dry photograph of ours showed is taken for veil (:data:`VEIL_CEILING`),
-and ``derain`` takes it only where the network found rain (:func:`veil_after_rain`).
+docs/benchmarks.md, session 29). Where the scene has dark pixels (the dark channel
+prior, He, Sun and Tang, CVPR 2009: in most outdoor patches some channel is near black),
+their lift is the veil's a A. Bright dry scenes lift the dark channel too (overcast, grey,
+low contrast), so only the lift above the highest any dry photograph of ours showed is
+taken for veil (:data:`VEIL_CEILING`), and ``derain`` takes it only where the network
+found rain (:func:`veil_after_rain`).
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from ..errors import ClearlaneError
 #: The dark channel's 10th percentile (patches of a 32nd of the width, 0..1) above which
 #: a frame holds a veil, and what is left of it after: 78 dry photographs of ours (CamVid,
 #: KITTI, Kodak, SUN, Urban100, nuScenes, Udacity) reached 0.129 at most (an overcast
-#: nuScenes street); our veil look over them 0.08-0.45.
+#: nuScenes street).
 VEIL_CEILING = 0.15
 #: The atmospheric light must be at least this bright (mean of its channels, 0..1): a veil
-#: of rain is bright, and a dark frame's "light" gave a veil of a third of the frame.
+#: of rain is bright, and a dark frame's brightest patch is no such light.
 MIN_LIGHT = 0.5
 #: The most of a pixel's value taken as veil: what is left is stretched by at most 1 / (1 -
 #: this), 1.67 times (at 0.85 a snow field's grain and a white page's came out 6.7 times
@@ -34,8 +34,8 @@ MAX_VEIL = 0.4
 #: The veil is taken only after rain: where the network took out at least this many grey
 #: levels on average (of 255). 95 % of 78 dry photographs of ours lost 1.65 or less to it
 #: (the P1 test images 0.6-0.7, whose bright sky and road lift the dark channel over the
-#: ceiling), the chapter's heavy streaks 1.6-5.4 (5th to 95th percentile), texture rain 15 and
-#: more. Fog without rain is left as it is.
+#: ceiling), the chapter's heavy streaks 1.6-5.4 (5th to 95th percentile), texture rain 14
+#: and more. Fog without rain is left as it is.
 RAIN_LEVELS = 2.0
 
 
