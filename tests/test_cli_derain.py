@@ -104,6 +104,11 @@ def test_derain_video(samples, tmp_path):
     assert "truncated" not in res.stderr
     with av.open(str(tmp_path / "q" / "derained.mp4")) as c:
         assert sum(1 for _ in c.decode(video=0)) == 2
+    # a .mp4 named is the video itself (it was a folder of that name)
+    res = run("derain", str(clip), "-o", str(tmp_path / "named.mp4"), "--max-frames", "2")
+    assert res.returncode == 0 and (tmp_path / "named.mp4").is_file(), res.stderr
+    with av.open(str(tmp_path / "named.mp4")) as c:
+        assert sum(1 for _ in c.decode(video=0)) == 2
 
 
 def test_derain_bad_model_and_input(tmp_path, samples):
@@ -386,3 +391,14 @@ def test_an_evaluation_set_given_as_training_data_is_named():
     assert evaluation_set("/data/TuSimple/clips") == "TuSimple"
     assert evaluation_set("/work/shared/data/clean/kitti_road") is None
     assert evaluation_set("/data/rain100h_like_mine.png") is None
+
+
+def test_one_image_written_as_jpeg_says_what_jpeg_cannot_hold(tmp_path):
+    # its alpha and 16 bits were dropped without a word (and OpenCV warned on its own)
+    bgra = np.dstack([np.full((40, 60, 3), 100, np.uint8), np.full((40, 60), 50, np.uint8)])
+    cv2.imwrite(str(tmp_path / "a.png"), bgra)
+    res = run("derain", str(tmp_path / "a.png"), "-o", str(tmp_path / "a.jpg"), "--one-pass")
+    assert res.returncode == 0 and "8-bit JPEG (uint8, 4 channels in)" in res.stderr
+    assert cv2.imread(str(tmp_path / "a.jpg")).shape == (40, 60, 3)
+    res = run("derain", str(tmp_path / "a.png"), "-o", str(tmp_path / "b.png"), "--one-pass")
+    assert res.returncode == 0 and "JPEG" not in res.stderr

@@ -1365,7 +1365,14 @@ def evaluation_set(path) -> str | None:
 @app.command()
 def derain(
     input: Annotated[Path, typer.Argument(help="A rainy image, folder of images, or video.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Output folder; or the image file for one image, the .mp4 for a video.",
+        ),
+    ],
     model: Annotated[
         str,
         typer.Option(

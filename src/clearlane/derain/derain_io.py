@@ -50,7 +50,8 @@ def derain_path(
 ) -> dict:
     """Derain every frame of ``input`` into ``output``.
 
-    A video becomes ``derained.mp4`` (H.264); images keep their stems as PNG (lossless,
+    A video becomes ``derained.mp4`` (H.264), or the ``.mp4`` file ``output`` names;
+    images keep their stems as PNG (lossless,
     16-bit capable; ``<stem>_<ext>`` where two share a stem), read raw so that grey, alpha
     and 16-bit inputs keep their format. One image with an ``output`` that names an image
     file is written there, in that file's format. A folder's unreadable images are
@@ -102,7 +103,14 @@ def derain_path(
     src, out = Path(input), Path(output)
     if scale != "auto" and not (isinstance(scale, int | float) and 0.05 <= scale <= 1.0):
         raise ClearlaneError(f"--scale {scale}: use auto or a value in 0.05..1")
-    check_writable(out, folder=out.suffix.lower() not in IMAGE_SUFFIXES)  # before loading
+    # a video into a .mp4 named: that file (it made a folder of the name)
+    named_video = is_video(src) and out.suffix.lower() == ".mp4"
+    video_out = out if named_video else out / "derained.mp4"
+    if named_video:
+        out = out.parent
+        check_writable(out, folder=True)
+    else:
+        check_writable(out, folder=out.suffix.lower() not in IMAGE_SUFFIXES)  # before loading
     shrunk: list[float] = []  # the scales under 1 that images ran at, for the note
     veiled: list[float] = []  # the veils taken out, for the note
 
@@ -135,7 +143,7 @@ def derain_path(
     images = False
     try:
         if is_video(src):
-            check_not_input(out / "derained.mp4", src)
+            check_not_input(video_out, src)
             damaged: list[str] = []  # packets that fail mid-file: skipped, said
             frames = open_frames(src, out, damaged=damaged)
             out.mkdir(parents=True, exist_ok=True)
@@ -145,7 +153,7 @@ def derain_path(
             bar = progress(listed, src.name) if progress else None
             broke = None  # where the input broke off (a cut file) after some frames
             it = iter(frames)
-            with VideoWriter(out / "derained.mp4", fps=video_fps(src)) as vid:
+            with VideoWriter(video_out, fps=video_fps(src)) as vid:
                 while max_frames is None or n < max_frames:
                     try:
                         frame = next(it)
@@ -178,7 +186,7 @@ def derain_path(
                     )
                 )
             if broke is not None:
-                raise ClearlaneError(f"{broke}; {out / 'derained.mp4'} holds {held} before it")
+                raise ClearlaneError(f"{broke}; {video_out} holds {held} before it")
             if _has_audio(src):  # said, not silently lost
                 note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
             if damaged:
@@ -188,7 +196,7 @@ def derain_path(
             short = None if stopped else cut_short(src, n, stamps_ns=stamps.span)
             if short:  # as run and detect say it: the file, not the derainer, ended early
                 raise ClearlaneError(
-                    f"{src}: {short} (a truncated file?); {out / 'derained.mp4'} holds {held} read"
+                    f"{src}: {short} (a truncated file?); {video_out} holds {held} read"
                 )
         else:
             from ..camera.calibration import list_images
@@ -204,7 +212,20 @@ def derain_path(
                 check_not_input(out, src)
                 img = read_raw(src)
                 out.parent.mkdir(parents=True, exist_ok=True)
-                write_image(out, derained(img))
+                result = derained(img)
+                deep = img.dtype != np.uint8 or (img.ndim == 3 and img.shape[2] == 4)
+                if out.suffix.lower() in (".jpg", ".jpeg") and deep:
+                    # JPEG holds 8-bit colour only: said, and converted here (OpenCV's own
+                    # fallback printed a warning of its own)
+                    from ..io.sources import to_bgr8
+
+                    result = to_bgr8(result, source=str(src))
+                    channels = img.shape[2] if img.ndim == 3 else 1
+                    note = (
+                        f"written as 8-bit JPEG ({img.dtype}, {channels} channels in): a .png "
+                        "output keeps depth and alpha"
+                    )
+                write_image(out, result)
                 n = 1
             else:
                 n, note = _derain_images(derained, src, files, out, progress, max_frames)
@@ -236,7 +257,8 @@ def derain_path(
                 ],
             )
         )
-    result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": str(out)}
+    written = str(video_out if named_video else out)
+    result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": written}
     return result | ({"images": True} if images else {}) | ({"note": note} if note else {})
 
 
