@@ -189,8 +189,8 @@ def test_resolution_change_is_handled(tmp_path):
     res = run("derain", str(both), "-o", str(tmp_path / "d"), "--model", "rrbc_fast")
     assert res.returncode == 0 and "resolution changed at frame 6" in res.stderr, res.stderr
     assert decoded_frames(tmp_path / "d" / "derained.mp4") == 12
-    res = run("synth", str(both), "-o", str(tmp_path / "s"), "--look", "texture")
-    assert res.returncode == 0, res.stderr
+    res = run("synth", str(both), "-o", str(tmp_path / "s"), "--look", "texture", "--save-layers")
+    assert res.returncode == 0 and "layers for images only" in res.stderr, res.stderr
     assert decoded_frames(tmp_path / "s" / "rainy.mp4") == 12
 
 

@@ -905,7 +905,11 @@ def synth(
     angle: Annotated[float | None, typer.Option(help="Override: degrees from vertical.")] = None,
     fog: Annotated[float | None, typer.Option(help="Override: alpha_0 of Eq. 7, 0..1.")] = None,
     save_layers: Annotated[
-        bool, typer.Option(help="Also write clean and rain-layer images.")
+        bool,
+        typer.Option(
+            help="Also write, for images, the clean image and a picture of the rain layer "
+            "(|R| x 510, for the eye; not for a video)."
+        ),
     ] = False,
     recursive: Annotated[
         bool,
@@ -944,6 +948,10 @@ def synth(
                 f"--param {item!r}: VALUE must be JSON (a number or [a, b])"
             ) from None
         overrides[key] = tuple(v) if isinstance(v, list) else v
+    from .io.sources import is_video
+
+    if save_layers and is_video(input):  # it was ignored without a word
+        _err("note: --save-layers writes layers for images only; a video gets rainy.mp4 alone")
     info = synthesize_path(
         input,
         output,
