@@ -645,7 +645,11 @@ def light_falls_down(frames: Sequence[np.ndarray]) -> bool:
     """Whether the frames' brightness differs far more between their top and bottom
     thirds than between their left and right ones (see :data:`UPRIGHT_LIGHT_RATIO`):
     the sky above, as an upright camera sees it."""
-    down, across, bar = _light_fall(frames)
+    return _falls_down(_light_fall(frames))
+
+
+def _falls_down(fall: tuple[float, float, float]) -> bool:
+    down, across, bar = fall
     return abs(down) >= bar and abs(down) >= UPRIGHT_LIGHT_RATIO * abs(across)
 
 
@@ -659,7 +663,11 @@ def light_side(frames: Sequence[np.ndarray]) -> int | None:
     4-20 between top and bottom. The segments' agreement alone named the wrong turn for
     the rainy highway turned counter-clockwise (1.70 and 1.69 times as given).
     """
-    down, across, bar = _light_fall(frames)
+    return _side(_light_fall(frames))
+
+
+def _side(fall: tuple[float, float, float]) -> int | None:
+    down, across, bar = fall
     if abs(across) < bar or abs(across) < UPRIGHT_LIGHT_RATIO * abs(down):
         return None
     return 270 if across > 0 else 90  # the sky on the left is brought up by turning clockwise
@@ -680,9 +688,12 @@ def _sideways(
     a quarter (a reviewer's CamVid and nuScenes photographs): only footage of several
     distinct frames is judged sideways.
     """
-    if distinct < MIN_DISTINCT_FRAMES or light_falls_down(greys):
+    if distinct < MIN_DISTINCT_FRAMES:
         return None, None
-    sky = light_side(greys)
+    fall = _light_fall(greys)  # read once for both questions
+    if _falls_down(fall):
+        return None, None
+    sky = _side(fall)
     least, ratio = (MIN_TURNED_SHARE, SIDEWAYS_RATIO) if sky is None else SKY_SIDEWAYS
     quarters = quarter_shares(frames, vp_share, max_offset_px=max_offset_px, ratio=ratio)
     best, best_share = None, None
@@ -945,14 +956,15 @@ def estimate_camera(
     pooled = pooled_segments(thread_map(line_segments, frames))
     ahead = f * math.tan(math.radians(MAX_YAW_DEG))
     found_aside = None  # the point beyond the bound the segments agree on far better
+    greys = [cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr for fr in frames]
+    distinct = distinct_frames(greys)
     try:
         vp, vp_share = vanishing_point(pooled, (w, h), max_offset_px=ahead)
     except ClearlaneError as e:
         turned = turned_share(frames, 0.0, max_offset_px=ahead) or 0.0
         # a clip filmed on its side: its road's lines meet only turned back (and agree
         # turned over too, less well: the better turn names it, as below)
-        greys = [cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr for fr in frames]
-        back, share = _sideways(frames, greys, distinct_frames(greys), 0.0, ahead)
+        back, share = _sideways(frames, greys, distinct, 0.0, ahead)
         if back is not None and (share or 0) > turned:
             note = sideways_note(back, share, 0.0)
             raise ClearlaneError(f"cannot set up the view: {note}") from e
@@ -980,8 +992,6 @@ def estimate_camera(
     if found_aside is None:
         found_aside = _aside(pooled, (w, h), ahead, f, vp_share)
     aside = None if found_aside is None else found_aside[0]
-    greys = [cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr for fr in frames]
-    distinct = distinct_frames(greys)
     sideways, sideways_share = _sideways(frames, greys, distinct, vp_share, ahead)
     if sideways is not None and turned is not None and looks_upside_down(vp_share, turned):
         # a clip on its side agrees turned over too, less well (the P1 clip darkened: 0.47

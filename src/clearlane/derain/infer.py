@@ -326,15 +326,10 @@ class Derainer:
         layer is taken out and the full-size pass runs on the rest, else the full-size
         pass runs on the image as it is. It costs 1.25 passes. A dark image is taken as it
         is: brightening it is the caller's (``__call__`` and :meth:`rain_layer` do)."""
-        rgb = np.asarray(rgb)
-        if rgb.dtype.kind != "f" or rgb.ndim != 3 or rgb.shape[2] != 3:
-            raise ClearlaneError(
-                f"derain_float takes a float (H, W, 3) image in 0..1, not {rgb.dtype} "
-                f"{rgb.shape}; a uint8 BGR image goes to the Derainer itself"
-            )
-        from ..io.sources import check_unit_float
+        from ..io.sources import check_unit_rgb
 
-        check_unit_float(rgb, source="derain_float")
+        hint = "; a uint8 BGR image goes to the Derainer itself"
+        rgb = check_unit_rgb(rgb, source="derain_float", what="image", hint=hint)
         return self._derain_float(rgb.astype(np.float32, copy=False))
 
     def _derain_float(self, rgb: np.ndarray) -> np.ndarray:

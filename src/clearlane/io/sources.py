@@ -170,6 +170,19 @@ def check_unit_float(image: np.ndarray, *, source: str = "image") -> None:
         )
 
 
+def check_unit_rgb(image: np.ndarray, *, source: str, what: str, hint: str) -> np.ndarray:
+    """``image`` as an array, if it is an (H, W, 3) float image in 0..1 (see
+    :func:`check_unit_float`); else a :class:`ClearlaneError` saying ``source`` takes a
+    float (H, W, 3) ``what`` in 0..1, and then ``hint``."""
+    a = np.asarray(image)
+    if a.dtype.kind != "f" or a.ndim != 3 or a.shape[2] != 3:
+        raise ClearlaneError(
+            f"{source} takes a float (H, W, 3) {what} in 0..1, not {a.dtype} {a.shape}{hint}"
+        )
+    check_unit_float(a, source=source)
+    return a
+
+
 def check_bgr8(image: np.ndarray, *, source: str = "frame") -> np.ndarray:
     """``image`` as an array, if it is the (H, W, 3) uint8 BGR frame of at least 2x2 px
     that the detectors and the set-up read.

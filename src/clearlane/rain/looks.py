@@ -876,16 +876,12 @@ def apply_looks(
     Returns:
         (rainy, clean) float32 in 0..1; ``clean`` carries the scene looks.
     """
-    from ..io.sources import check_unit_float
+    from ..io.sources import check_unit_rgb
     from .model import RainParams, compose, render_rain_layers
 
-    clean = np.asarray(clean)
-    if clean.dtype.kind != "f" or clean.ndim != 3 or clean.shape[2] != 3:
-        raise ClearlaneError(
-            f"apply_looks takes a float (H, W, 3) BGR image in 0..1, not {clean.dtype} "
-            f"{clean.shape} (a uint8 frame: divide it by 255)"
-        )
-    check_unit_float(clean, source="apply_looks")
+    clean = check_unit_rgb(
+        clean, source="apply_looks", what="BGR image", hint=" (a uint8 frame: divide it by 255)"
+    )
     # one look alone is a list of one; a generator is read once, here, not used up by the
     # check below (it then applied nothing)
     looks = (

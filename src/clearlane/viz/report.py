@@ -91,7 +91,7 @@ def _timelines(out: Path, records: Sequence[dict], *, fps: float | None) -> str:
 <span style="background: var(--lost)"></span>lanes lost
 <span style="background: var(--coast)"></span>coasting (predicted)
 <span style="background: rgba(47,111,208,.16)"></span>derained
-<span class="cut" style="background: rgba(30,34,38,.75)"></span>scene cut</div>
+<span style="background: var(--cut)" class="cut"></span>scene cut</div>
 <div class="timelines" id="timelines"></div>
 <script src="timeline.js"></script>
 <script>
@@ -263,7 +263,8 @@ img, video {{ max-width: 100% }}
   grid-template-columns: repeat(auto-fill, minmax(240px, 1fr)) }}
 .gallery figure {{ margin: 0; border: 1px solid #ddd }}
 .gallery figcaption {{ padding: 4px 8px; font-size: 0.85em }}
-:root {{ --lost: rgba(214, 69, 65, 0.28); --coast: rgba(232, 160, 40, 0.30) }}
+:root {{ --lost: rgba(214, 69, 65, 0.28); --coast: rgba(232, 160, 40, 0.30);
+  --cut: rgba(30, 34, 38, 0.75) }}
 .timelines canvas {{ width: 100%; height: 74px; display: block; border: 1px solid #ddd;
   border-top: none }}
 .timelines canvas:first-child {{ border-top: 1px solid #ddd }}

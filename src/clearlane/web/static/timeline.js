@@ -6,8 +6,6 @@
 // track started over) is a dark line at its first frame; the last canvas carries the frame
 // axis.
 
-const CUT_COLOUR = "rgba(30,34,38,.75)";
-
 const SERIES = [
   { key: "offset_m", label: "offset from lane centre (m, + right of centre)" },
   { key: "curvature_m", label: "curve radius (m, log)", log: true },
@@ -56,7 +54,8 @@ function drawSeries(canvas, spec, tl, axis) {
   // derained frames shaded as the legend's swatch shows (2 px ticks at the foot were all
   // but invisible to a judge): each frame's slot, full height
   shade(tl.frame.filter((f, i) => tl.derained[i]).map((f) => [f, f]), "rgba(47,111,208,.16)");
-  ctx.fillStyle = CUT_COLOUR;  // at the slot's left edge: the new scene starts there
+  // at the slot's left edge: the new scene starts there
+  ctx.fillStyle = getComputedStyle(document.body).getPropertyValue("--cut");
   for (const f of tl.cuts || []) ctx.fillRect(Math.round(left(f)) - 1, 0, 2, H);
   const raw = tl[spec.key].map((v) => (v == null ? null : spec.log ? Math.log10(Math.max(1, Math.abs(v))) : v));
   const vals = raw.filter((v) => v != null);
