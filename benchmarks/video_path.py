@@ -42,6 +42,7 @@ import av
 import cv2
 import numpy as np
 
+import clearlane.io.sources as sources
 import clearlane.io.writers as writers
 from clearlane.io.sources import VideoReader, iter_frames
 from clearlane.metrics.image import psnr
@@ -254,6 +255,8 @@ def main() -> None:
         e2e["naive pipeline, no output"] = []
         for rep in range(args.repeats):
             for k, opts in rows.items():
+                # as a fresh `clearlane` process reads it: the clip's header once per run
+                sources._video_header_of.cache_clear()
                 t0 = time.perf_counter()
                 run_clip(clip, tmp / f"e{rep}{len(e2e[k])}{hash(k) % 1000}", opts)
                 e2e[k].append(n / (time.perf_counter() - t0))

@@ -157,3 +157,48 @@ def test_a_pipeline_given_for_a_second_input_starts_afresh(tmp_path, samples):
     pipe.reset()
     image = next(iter_frames(clip)).image
     assert [pipe.process(image).frame_index for _ in range(3)] == [0, 1, 2]
+
+
+def test_a_folder_lock_refuses_a_second_holder_and_leaves_no_file(tmp_path):
+    from clearlane.errors import ClearlaneError
+    from clearlane.runner import folder_lock
+
+    lock = folder_lock(tmp_path)
+    with pytest.raises(ClearlaneError, match="another clearlane run is writing there"):
+        folder_lock(tmp_path)
+    lock.close()
+    lock.close()  # twice: nothing
+    assert list(tmp_path.iterdir()) == []
+    folder_lock(tmp_path).close()  # free again
+
+
+def test_a_lock_taken_on_a_file_already_removed_is_taken_again(tmp_path, monkeypatch):
+    # a second process that opened the lock file just before the first removed it would
+    # hold a lock on a file no longer in the folder, beside a third on the new one
+    import fcntl
+
+    import clearlane.runner as runner
+
+    real_flock, calls = fcntl.flock, []
+
+    def flock_after_removal(fh, op):
+        calls.append(fh.name)
+        if len(calls) == 1:  # the holder finishes between our open and our lock
+            os.unlink(fh.name)
+        return real_flock(fh, op)
+
+    monkeypatch.setattr(fcntl, "flock", flock_after_removal)
+    lock = runner.folder_lock(tmp_path)
+    assert len(calls) == 2  # the removed file's lock was let go, the new file locked
+    assert (tmp_path / ".clearlane.lock").exists()
+    lock.close()
+    assert not (tmp_path / ".clearlane.lock").exists()
+
+
+def test_a_finished_run_leaves_no_lock(samples, tmp_path):
+    from clearlane.runner import RunOptions, run_clip
+
+    out = tmp_path / "o"
+    run_clip(samples / "udacity_clip.mp4", out, RunOptions(camera="udacity", max_frames=3))
+    names = {p.name for p in out.iterdir()}
+    assert "summary.json" in names and not any(n.endswith(".lock") for n in names)

@@ -6,6 +6,7 @@ import contextlib
 import itertools
 import json
 import numbers
+import os
 import signal
 import threading
 import time
@@ -1005,24 +1006,54 @@ def _remove_stale(out: Path, previous: dict, now: dict) -> None:
             p.unlink()
 
 
-def folder_lock(out: Path, *, name: str = ".clearlane.lock", what: str = "clearlane run"):
-    """Hold ``out/<name>`` while writing there (an open file; close it to release): two
-    runs into one folder would mix their outputs (and their temporary names).
+class FolderLock:
+    """``out/<name>`` held while a run writes there (two runs into one folder would mix
+    their outputs and their temporary names); :meth:`close` releases it and removes the
+    file, so a finished run leaves no lock behind.
+
+    The file is removed while still held. A second process that opened it just before
+    then holds a lock on a file no longer in the folder; so a lock is only taken once the
+    name still leads to the file that was locked.
 
     Raises:
         ClearlaneError: another process holds it.
     """
-    import fcntl
 
-    fh = open(out / name, "w")
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        fh.close()
-        raise ClearlaneError(
-            f"{out}: another {what} is writing there; wait for it or choose another -o"
-        ) from None
-    return fh
+    def __init__(self, out: Path, *, name: str, what: str) -> None:
+        import fcntl
+
+        self.path = out / name
+        while True:
+            fh = open(self.path, "w")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                raise ClearlaneError(
+                    f"{out}: another {what} is writing there; wait for it or choose another -o"
+                ) from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fh.fileno()).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fh = fh
+                return
+            fh.close()  # removed by the run that held it: lock the new one
+
+    def close(self) -> None:
+        if self._fh.closed:
+            return
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        self._fh.close()
+
+
+def folder_lock(
+    out: Path, *, name: str = ".clearlane.lock", what: str = "clearlane run"
+) -> FolderLock:
+    """Hold ``out/<name>`` while writing there (:class:`FolderLock`; close it to release)."""
+    return FolderLock(out, name=name, what=what)
 
 
 #: Lane widths a driving lane has; a clip's median outside says the view does not fit the
@@ -1339,8 +1370,7 @@ class RunOutputs:
     ) -> None:
         self.out = out
         self.in_time = in_time  # a video or log: a change of frame size is news
-        self.lock_name = ".clearlane.lock"
-        self.lock = folder_lock(out, name=self.lock_name)
+        self.lock = folder_lock(out)
         self.previous = _previous_outputs(out)
         self.previous_images = _previous_images(out, self.previous)
         self.images: set[str] = set()  # this run's per-frame pictures, by file name
@@ -1453,8 +1483,7 @@ class RunOutputs:
                 self._tidy()
 
     def _tidy(self) -> None:
-        """After a failed run: a folder left holding only the lock goes too."""
+        """After a failed run: a folder left empty goes too (the lock is gone with it)."""
         with contextlib.suppress(OSError):
-            if [p.name for p in self.out.iterdir()] == [self.lock_name]:
-                (self.out / self.lock_name).unlink()
+            if not any(self.out.iterdir()):
                 self.out.rmdir()

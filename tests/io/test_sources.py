@@ -582,7 +582,7 @@ def test_video_reader_skips_damaged_packets_only_when_asked(tmp_path):
     assert [f.index for f in frames] == list(range(len(frames)))
 
 
-def _vfr_mkv(path, gaps_ms, *, rate=50):
+def _vfr_mkv(path, gaps_ms, *, rate=50, size=(64, 48)):
     """A Matroska clip whose frames are ``gaps_ms`` apart, its header stating ``rate``."""
     import fractions
 
@@ -591,12 +591,13 @@ def _vfr_mkv(path, gaps_ms, *, rate=50):
     tb = fractions.Fraction(1, 1000)
     with av.open(str(path), "w", format="matroska") as c:
         s = c.add_stream("libx264", rate=rate)
-        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
+        (s.width, s.height), s.pix_fmt = size, "yuv420p"
         s.codec_context.time_base = s.time_base = tb
         s.options = {"bf": "0"}
         rng = np.random.default_rng(0)
         for pts in np.concatenate([[0], np.cumsum(gaps_ms)]).astype(int):
-            vf = av.VideoFrame.from_ndarray(rng.integers(0, 255, (48, 64, 3), np.uint8), "bgr24")
+            noise = rng.integers(0, 255, (size[1], size[0], 3), np.uint8)
+            vf = av.VideoFrame.from_ndarray(noise, "bgr24")
             vf.pts, vf.time_base = int(pts), tb
             for p in s.encode(vf):
                 c.mux(p)
@@ -660,3 +661,32 @@ def test_a_video_reader_read_twice_says_so(samples):
     assert sum(1 for _ in r) > 0
     with pytest.raises(ClearlaneError, match="reads its source once"):
         iter(r)
+
+
+def test_a_video_header_is_read_once_while_the_file_is_unchanged(tmp_path, monkeypatch):
+    # a run asks for the rate, the count and, at its end, whether the clip was cut short:
+    # each open is FFmpeg's probe of the stream (4 of them were 4 % of a 200-frame run)
+    import clearlane.io.sources as sources
+
+    path = _vfr_mkv(tmp_path / "a.mkv", [40] * 9, rate=25)
+    opened = []
+    real = sources.VideoReader.__init__
+
+    def counting(self, *a, **k):
+        opened.append(a[0])
+        real(self, *a, **k)
+
+    monkeypatch.setattr(sources.VideoReader, "__init__", counting)
+    first = sources.video_header(path)
+    assert (first.fps, first.frame_count, first.size) == (25.0, 0, (64, 48))
+    assert sources.probe_video(path)[0] == pytest.approx(25.0)
+    assert sources.count_frames(path, packets=True) == 10
+    assert sources.cut_short(path, 10) is None
+    assert len(opened) == 1
+    # rewritten (another size, another count): read again
+    _vfr_mkv(path, [40] * 19, rate=25, size=(96, 64))
+    assert sources.video_header(path).size == (96, 64)
+    assert sources.count_frames(path, packets=True) == 20
+    assert len(opened) == 2
+    with pytest.raises(ClearlaneError, match="no such file"):
+        sources.video_header(tmp_path / "gone.mp4")

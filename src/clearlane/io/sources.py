@@ -539,10 +539,9 @@ def cut_short(
     if is_log(path):
         return None
     try:
-        reader = VideoReader(path)
+        reader = video_header(path)
     except ClearlaneError:
         return None
-    reader.close()
     cap = limit if limit is not None else float("inf")
     if reader.frame_count:
         listed = min(reader.frame_count, cap)
@@ -564,6 +563,48 @@ def cut_short(
                 f"({reader.duration_s:.1f} s at {reader.fps:g} frames/s)"
             )
     return None
+
+
+@dataclass(frozen=True)
+class VideoHeader:
+    """What a video file's container says of its main stream, read without decoding
+    (:func:`video_header`)."""
+
+    fps: float
+    frame_count: int  # 0 where the container lists none (Matroska, WebM, MPEG-TS)
+    duration_s: float | None
+    size: tuple[int, int]
+    stream_note: str | None
+
+
+def video_header(path: str | Path) -> VideoHeader:
+    """The header of a video file, read once while the file is unchanged: a run asks for
+    its rate, its count and, at the end, whether it was cut short, and each open costs
+    FFmpeg's probe of the stream (16 ms for the Udacity clip: 4 of them were 4 % of a
+    200-frame ``run``).
+
+    Raises:
+        ClearlaneError: as :class:`VideoReader` (no such file, not a video).
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return _header_of(p)  # VideoReader says why
+    return _video_header_of(str(p), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=32)
+def _video_header_of(path: str, _mtime_ns: int, _size: int) -> VideoHeader:
+    return _header_of(Path(path))
+
+
+def _header_of(path: Path) -> VideoHeader:
+    reader = VideoReader(path)
+    reader.close()
+    return VideoHeader(
+        reader.fps, reader.frame_count, reader.duration_s, reader.size, reader.stream_note
+    )
 
 
 def _moving_streams(container) -> list:
@@ -994,10 +1035,9 @@ def count_frames(
             return None
     if p.is_file() and is_video(p):
         try:
-            reader = VideoReader(p)
+            reader = video_header(p)
         except ClearlaneError:
             return None
-        reader.close()
         # Matroska, WebM and MPEG-TS list no count: without one, run's rain cadence (a
         # clip scored at least 8 times) fell back to every 240th frame, so a judge's mkv
         # whose rain began at frame 30 was scored on frame 0 alone and never derained
@@ -1023,14 +1063,17 @@ def probe_video(path: str | Path, *, topic: str | None = None) -> tuple[float, s
     stated mean rate is that count over its duration already."""
     from .logs import LogReader, is_log
 
-    reader = LogReader(path, topic=topic) if is_log(path) else VideoReader(path)
-    reader.close()
+    if is_log(path) or is_stream(path):
+        reader = LogReader(path, topic=topic) if is_log(path) else VideoReader(path)
+        reader.close()
+        return reader.fps, getattr(reader, "stream_note", None)
+    reader = video_header(path)
     fps = reader.fps
-    if isinstance(reader, VideoReader) and not reader.live and not reader.frame_count:
+    if not reader.frame_count:
         measured = packet_rate(path)
         if measured and abs(measured - fps) > 0.02 * fps:
             fps = measured
-    return fps, getattr(reader, "stream_note", None)
+    return fps, reader.stream_note
 
 
 def packet_rate(path: str | Path) -> float | None:

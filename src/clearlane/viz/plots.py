@@ -33,6 +33,31 @@ def bar_plot(
         m = sum(finite) / len(finite)
         ax.axhline(m, color="#d84b3b", lw=1.5, label=f"mean {m:.2f}")
         ax.legend(loc="lower right")
+    # an item with no bar is marked, so that a missing bar does not read as a zero; with
+    # no finite value at all the axes would be empty, so the plot says why
+    top = max(finite) if finite else 1.0
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            ax.text(
+                i,
+                0.02 * top,
+                "inf" if v > 0 else "n/a",
+                ha="center",
+                va="bottom",
+                rotation=90,
+                fontsize=7,
+                color="#555555",
+            )
+    if not finite:
+        ax.set_ylim(0, 1)
+        why = (
+            "no images"
+            if not values
+            else "every image identical to its reference (PSNR infinite)"
+            if all(v == math.inf for v in values)
+            else "no finite value"
+        )
+        ax.text(0.5, 0.5, why, transform=ax.transAxes, ha="center", va="center", fontsize=10)
     step = max(1, len(names) // 25)
     ax.set_xticks(
         range(0, len(names), step),
