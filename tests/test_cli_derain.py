@@ -370,7 +370,8 @@ def test_derain_takes_a_veil_out_and_says_so(tmp_path):
     img = tmp_path / "rain.png"
     cv2.imwrite(str(img), synthesize(fog, "moderate", look="texture", seed=0).rainy)
     res = run("derain", str(img), "-o", str(tmp_path / "v"))
-    assert res.returncode == 0 and "a veil of rain taken out of 1 image" in res.stderr, res.stderr
+    # named, so that a user can look at what changed
+    assert res.returncode == 0 and "veil of rain taken out of 1 image: rain.png (" in res.stderr
     res = run("derain", str(img), "-o", str(tmp_path / "n"), "--no-veil")
     assert res.returncode == 0 and "veil" not in res.stderr, res.stderr
     kept, taken = (cv2.imread(str(tmp_path / d / "rain.png")) for d in ("n", "v"))

@@ -470,6 +470,7 @@ def run_clip(
             input,
             output,
             pipeline=pipe,
+            camera=options.camera,  # named in the summary where it is a file
             camera_estimate=estimate,
             other_estimates=views,
             view_fallbacks=fallbacks,
@@ -522,6 +523,9 @@ def run_to_outputs(
         pipeline: a configured :class:`LanePipeline` (reset first: its track and rain
             decision are of no earlier input); otherwise one is built from ``camera``,
             ``method``, ``track`` and ``derain``.
+        camera: the profile (a bundled name or a file) to build the pipeline from; with
+            ``pipeline`` given, a file named here is only named in the summary
+            (``camera_file``).
         compare: write rainy | derained | lanes side by side instead of the lanes alone.
         debug: add the bird's-eye and binary panels.
         video_scale: the annotated video's (or images') size as a fraction of the input's;
@@ -781,6 +785,13 @@ def run_to_outputs(
                     summary["fps_video"] = fps if video_in else None
                     # what the pictures show, left to right (the viewer crops one panel out)
                     summary["panels"] = ["input", "derained", "lanes"] if compare else ["lanes"]
+                    # the profile file a run was given (its "camera" is the name inside:
+                    # "auto" for a camera.json an earlier run set up)
+                    summary["camera_file"] = (
+                        str(camera)
+                        if isinstance(camera, str | Path) and Path(camera).is_file()
+                        else None
+                    )
                     if camera_estimate is not None:
                         summary["camera_auto"] = camera_estimate.to_dict()
                     if other_estimates:

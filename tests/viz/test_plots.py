@@ -25,4 +25,3 @@ def test_a_plot_with_no_finite_value_says_why_rather_than_showing_empty_axes(tmp
     names = [f"im{i}" for i in range(len(values))]
     path = bar_plot(tmp_path / "p.png", names, values, ylabel="PSNR (dB)", title="t")
     assert _ink_near_centre(path) > 50  # the sentence across the axes
-

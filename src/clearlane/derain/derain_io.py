@@ -113,8 +113,9 @@ def derain_path(
         check_writable(out, folder=out.suffix.lower() not in IMAGE_SUFFIXES)  # before loading
     shrunk: list[float] = []  # the scales under 1 that images ran at, for the note
     veiled: list[float] = []  # the veils taken out, for the note
+    veiled_names: list[str] = []  # and the images they were taken from
 
-    def derained(img: np.ndarray) -> np.ndarray:
+    def derained(img: np.ndarray, name: str | None = None) -> np.ndarray:
         s = auto_scale(img.shape) if scale == "auto" else float(scale)
         if s < 1.0:
             shrunk.append(s)
@@ -123,6 +124,8 @@ def derain_path(
             out, share = veil_after_rain(img, out)
             if share > 0:
                 veiled.append(share)
+                if name is not None:
+                    veiled_names.append(name)
         return out
 
     net = (
@@ -247,13 +250,17 @@ def derain_path(
         )
     if veiled:
         what = "image" if images else "frame"
+        which = ""
+        if veiled_names:  # which images, so that a user can look at what changed
+            more = len(veiled_names) - 3
+            which = ": " + ", ".join(veiled_names[:3]) + (f" and {more} more" if more > 0 else "")
         note = "; ".join(
             filter(
                 None,
                 [
                     note,
                     f"a veil of rain taken out of {len(veiled)} {what}{'s' * (len(veiled) != 1)}"
-                    f" ({_span(veiled)} of the light; --no-veil keeps it)",
+                    f"{which} ({_span(veiled)} of the light; --no-veil keeps it)",
                 ],
             )
         )
@@ -286,7 +293,7 @@ def _derain_images(
         for f, name, img in itertools.chain([first], images):
             target = out / f"{name}{'.tif' if img.dtype.kind == 'f' else '.png'}"
             check_not_input(target, f)
-            write_image(target, derained(img))
+            write_image(target, derained(img, target.name))
             written.add(target.suffix)
             n += 1
             if bar is not None:
