@@ -282,7 +282,9 @@ HfovOpt = Annotated[
     float | None,
     typer.Option(
         help="--camera auto: the horizontal field of view, degrees (default: 60 across the "
-        "frame's long side, so across the height of portrait video)."
+        "picture's long side: across the height of portrait video, inside any black bars). "
+        "A wide-angle dashcam's rated field of view (110-150, barrel-distorted) is no "
+        "pinhole's: give --focal-px (or calibrate) for such a lens."
     ),
 ]
 LaneWidthOpt = Annotated[
