@@ -690,3 +690,46 @@ def test_a_video_header_is_read_once_while_the_file_is_unchanged(tmp_path, monke
     assert len(opened) == 2
     with pytest.raises(ClearlaneError, match="no such file"):
         sources.video_header(tmp_path / "gone.mp4")
+
+
+def test_an_mp4_cut_off_before_its_index_is_named_so(tmp_path):
+    # a dashcam's recording cut by a power loss: its index (moov), written last, is
+    # missing, and FFmpeg says only "Invalid data found when processing input"
+    import av
+
+    from clearlane.io.sources import mp4_without_index
+
+    path = tmp_path / "whole.mp4"
+    with av.open(str(path), "w", format="mp4") as c:  # index last, as cameras write
+        s = c.add_stream("libx264", rate=25)
+        s.width, s.height, s.pix_fmt = 96, 64, "yuv420p"
+        for k in range(20):
+            frame = av.VideoFrame.from_ndarray(np.full((64, 96, 3), 10 * k, np.uint8), "bgr24")
+            for p in s.encode(frame):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    assert not mp4_without_index(path)
+    data = path.read_bytes()
+    assert data.find(b"moov") > data.find(b"mdat") > 0
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: int(0.6 * data.find(b"moov"))])
+    assert mp4_without_index(cut)
+    with pytest.raises(ClearlaneError, match=r"without its index .*untrunc") as err:
+        VideoReader(cut)
+    assert "Errno" not in str(err.value)
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"hello")
+    assert not mp4_without_index(junk)
+    with pytest.raises(ClearlaneError, match="not a readable video") as err:
+        VideoReader(junk)
+    assert "Errno" not in str(err.value)
+
+
+def test_videos_written_put_their_index_first_for_browsers(tmp_path):
+    path = tmp_path / "v.mp4"
+    with VideoWriter(path, fps=25) as vid:
+        for k in range(10):
+            vid.write(np.full((64, 96, 3), 10 * k, np.uint8))
+    data = path.read_bytes()
+    assert 0 < data.find(b"moov") < data.find(b"mdat")

@@ -65,6 +65,13 @@ def test_an_implausible_pair_is_greyed_and_says_why():
     assert max(tint) - min(tint) <= 0.35 * (max(IMPLAUSIBLE_COLOUR) - min(IMPLAUSIBLE_COLOUR)) + 8
     # and the status box grows by the reason's line
     assert (grey[:80] != good[:80]).any()
+    # its lines are grey too, not the blue of a pair to trust
+    lx, ly = (int(v) for v in lanes.left_image[-1])
+    near = (slice(ly - 4, ly + 4), slice(lx - 4, lx + 4))
+    blue = good[near][..., 0].astype(int) > good[near][..., 2].astype(int) + 150
+    assert blue.any()  # the trusted pair's line, around its last point
+    drawn = grey[near][blue].astype(int)
+    assert np.mean(drawn.max(axis=1) - drawn.min(axis=1) <= 12) >= 0.8  # edges blend
 
 
 def test_a_doubtful_pair_a_carried_line_and_the_latest_rain_score_are_drawn_as_such():

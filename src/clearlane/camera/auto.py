@@ -1493,7 +1493,9 @@ def _sample_frames(source, *, n: int, topic: str | None) -> list[np.ndarray]:
     try:
         container = av.open(str(p))
     except (av.FFmpegError, ValueError) as e:
-        raise ClearlaneError(f"{p}: not a readable video ({e})") from None
+        from ..io.sources import unreadable_video
+
+        raise unreadable_video(p, e) from None
     keys: list = []
     try:
         stream = main_video_stream(container)

@@ -607,6 +607,48 @@ def _header_of(path: Path) -> VideoHeader:
     )
 
 
+def unreadable_video(path: Path, error: Exception) -> ClearlaneError:
+    """The error for a video file FFmpeg cannot open; for an MP4 or MOV whose index
+    (``moov``) was never written, which is what a recording cut off by a power loss
+    leaves, it says so and how such files are mended."""
+    why = re.sub(r"^\[Errno -?\d+\] ", "", str(error)).replace(f": '{path}'", "")
+    if mp4_without_index(path):
+        return ClearlaneError(
+            f"{path}: an MP4 without its index ('moov' box), as a recording cut off (a "
+            "power loss, a full card) leaves: the frames are there, but no player can find "
+            "them; tools such as untrunc rebuild the index from a good file of the same "
+            "camera"
+        )
+    return ClearlaneError(f"{path}: not a readable video ({why})")
+
+
+def mp4_without_index(path: str | Path) -> bool:
+    """Whether an ISO media file (MP4, MOV: its first box ``ftyp``) has no ``moov`` box
+    among its top-level boxes, read by their sizes alone."""
+    try:
+        with open(path, "rb") as fh:
+            end = fh.seek(0, 2)
+            pos, first = 0, True
+            while pos + 8 <= end:
+                fh.seek(pos)
+                size, kind = int.from_bytes(fh.read(4), "big"), fh.read(4)
+                if first and kind != b"ftyp":
+                    return False
+                first = False
+                if kind == b"moov":
+                    return False
+                if size == 1:  # a 64-bit size follows
+                    size = int.from_bytes(fh.read(8), "big")
+                elif size == 0:  # to the end of the file
+                    break
+                if size < 8:
+                    return False  # not boxes after all
+                pos += size
+            return not first
+    except OSError:
+        return False
+
+
 def _moving_streams(container) -> list:
     """A file's video streams that are not a cover picture (``attached_pic``)."""
     return [v for v in container.streams.video if not v.disposition & v.disposition.attached_pic]
@@ -720,7 +762,7 @@ class VideoReader:
             try:
                 self._container = av.open(str(self.path))
             except (av.FFmpegError, ValueError) as e:
-                raise ClearlaneError(f"{self.path}: not a readable video ({e})") from None
+                raise unreadable_video(self.path, e) from None
         stream = main_video_stream(self._container)
         if stream is None:
             self._container.close()

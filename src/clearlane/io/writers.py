@@ -207,7 +207,10 @@ class VideoWriter:
         from ..threads import codec_threads
 
         h, w = first.shape[:2]
-        self._container = av.open(str(_part(self.path)), mode="w", format="mp4")
+        # the index first (faststart), so that a browser plays the video as it loads
+        self._container = av.open(
+            str(_part(self.path)), mode="w", format="mp4", options={"movflags": "+faststart"}
+        )
         stream = self._container.add_stream(
             "libx264", rate=Fraction(self.fps).limit_denominator(1001)
         )

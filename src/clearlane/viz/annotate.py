@@ -28,6 +28,7 @@ NEIGHBOUR_COLOUR, CARRIED_COLOUR = (255, 220, 0), (150, 120, 0)
 # a pair that failed its sanity check (width or parallelism off) is drawn, but greyed:
 # green on a pair two lanes wide told users the view was right when it was not
 IMPLAUSIBLE_COLOUR = (150, 150, 150)
+IMPLAUSIBLE_LINE_COLOUR = (200, 200, 200)
 
 
 def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: float) -> None:
@@ -140,8 +141,12 @@ def annotate(
                 out,
                 [px(line)],
                 False,
-                # a line carried on the track, unseen, in the predicted lines' orange
-                ORIGIN_COLOURS[Origin.PREDICTED]
+                # a line carried on the track, unseen, in the predicted lines' orange;
+                # an implausible pair's lines grey like its fill (a judge read blue lines
+                # over a grey fill as lines to trust)
+                IMPLAUSIBLE_LINE_COLOUR
+                if not lanes.plausible
+                else ORIGIN_COLOURS[Origin.PREDICTED]
                 if index in lanes.predicted_lines
                 else (255, 80, 0),
                 max(2, int(3 * scale)),
