@@ -1190,8 +1190,9 @@ class RunStats:
             return []
         return [
             f"{self.implausible} of {self.found} frames with both lines have an implausible "
-            "pair (width or parallelism off; each record's status says which): check the "
-            "view, or give --camera"
+            "pair (width or parallelism off; each record's status says which): the view "
+            "(check it, or give --camera), or bright marks that are no paint (burned-in "
+            "text, a reflection on the windscreen, a dark tunnel's lamps)"
         ]
 
     def scaled_profile_warnings(self, pipe) -> list[str]:
