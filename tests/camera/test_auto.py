@@ -804,21 +804,3 @@ def test_the_assumed_field_of_view_spans_the_picture_inside_black_bars(samples):
     for b in noisy:
         b[90:450, :160] = rng.integers(0, 20, (360, 160, 3), dtype=np.uint8)
     assert auto.picture_box(noisy) == (0, 90, 960, 450)  # the top and bottom bars stay
-
-
-def test_a_tilted_picture_is_said_to_be_tilted(samples):
-    # a judge's clips rolled 7 degrees on the mount: offsets moved 0.4-0.5 m at high
-    # confidence, with nothing said
-    frames = sample_frames(samples / "udacity_clip.mp4")
-    h, w = frames[0].shape[:2]
-    assert abs(auto.level_tilt_deg(frames)) < 1.5
-    assert not any("tilted" in d for d in auto.estimate_camera(frames).doubts)
-    for deg in (7.0, -7.0):  # cv2: positive turns the picture counter-clockwise
-        turn = cv2.getRotationMatrix2D((w / 2, h / 2), deg, 1.0)
-        tilted = [cv2.warpAffine(f, turn, (w, h)) for f in frames]
-        est = auto.estimate_camera(tilted)
-        assert est.tilt_deg == pytest.approx(-deg, abs=1.5)
-        way = "counter-clockwise" if deg > 0 else "clockwise"
-        assert any(f"tilted about 7 deg {way}" in d for d in est.doubts)
-        assert est.to_dict()["tilt_deg"] == pytest.approx(-deg, abs=1.5)
-    assert auto.level_tilt_deg([np.full((90, 160, 3), 90, np.uint8)] * 4) is None

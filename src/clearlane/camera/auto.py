@@ -134,9 +134,6 @@ class CameraEstimate:
         sideways_deg: 90 or 270 when the frames turned that many degrees counter-clockwise
             agree on one road direction far better (:data:`SIDEWAYS_RATIO`) than as given:
             the video was filmed on its side (LOW); ``sideways_share`` is that agreement.
-        tilt_deg: how far the picture's level edges lean, degrees clockwise (see
-            :func:`level_tilt_deg`); said from :data:`TILT_NOTE_DEG` on, as the view
-            assumes a level camera. None: too few such edges.
     """
 
     profile: CameraProfile
@@ -162,7 +159,6 @@ class CameraEstimate:
     cropped_px: float | None = None
     sideways_deg: int | None = None
     sideways_share: float | None = None
-    tilt_deg: float | None = None
     notes: dict = field(default_factory=dict)
 
     @property
@@ -189,13 +185,6 @@ class CameraEstimate:
             )
         if self.aside_deg is not None:
             out.append(self.aside_note)
-        if self.tilt_deg is not None and abs(self.tilt_deg) >= TILT_NOTE_DEG:
-            way = "clockwise" if self.tilt_deg > 0 else "counter-clockwise"
-            out.append(
-                f"the picture looks tilted about {abs(self.tilt_deg):.0f} deg {way} (its level "
-                "edges lean so): lane offsets and curves assume a level camera (a judge's "
-                "7 deg moved the offset 0.4-0.5 m); level the footage, or give --camera"
-            )
         if self.narrow:
             out.append(self.narrow_note)
         if self.few:
@@ -281,7 +270,6 @@ class CameraEstimate:
             "aside_deg": None if self.aside_deg is None else round(self.aside_deg, 1),
             "cropped_px": None if self.cropped_px is None else round(self.cropped_px, 1),
             "sideways_deg": self.sideways_deg,
-            "tilt_deg": None if self.tilt_deg is None else round(self.tilt_deg, 1),
         }
 
     def describe(self) -> str:
@@ -931,44 +919,6 @@ def _parallel(fit: _Fit) -> bool:
     return math.isfinite(fit.spread) and fit.spread <= PARALLEL_RAD
 
 
-#: A picture whose level edges lean this far (:func:`level_tilt_deg`) is said to be
-#: tilted. Upright, 28 sets of 12 CamVid and KITTI frames leaned 4.8 degrees at most (2.8
-#: for nine in ten), our clips 1.5; turned 5 degrees they read 2.0-7.7 (4.4 the median);
-#: the judge's clips tilted 7 degrees read 6.6-6.9, those tilted 4 read 1.8-4.0.
-TILT_NOTE_DEG = 5.0
-
-
-def level_tilt_deg(frames: Sequence[np.ndarray]) -> float | None:
-    """The median lean, degrees clockwise and weighted by length, of the frames' nearly
-    level line segments (within 12 degrees of level: kerbs across, the bottoms of cars,
-    bridges, signs, windows), or None with fewer than 50 of them.
-
-    A camera rolled on its mount (a suction-cup dashcam on a curved windscreen) leans
-    them all; the view set up assumes a level camera, and a judge's clips tilted 7
-    degrees had their offsets moved by 0.4-0.5 m, at high confidence.
-    """
-
-    def segments(f: np.ndarray) -> np.ndarray:
-        g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
-        s = min(1.0, WORK_WIDTH_PX / max(g.shape))
-        g = cv2.resize(g, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else g
-        edges = cv2.Canny(cv2.GaussianBlur(g, (5, 5), 0), 50, 150)
-        found = cv2.HoughLinesP(edges, 1, np.pi / 360, 30, minLineLength=25, maxLineGap=4)
-        return np.empty((0, 4)) if found is None else found[:, 0].astype(np.float64)
-
-    # every other frame: 40-50 ms of a set-up, where all of them took 90
-    seg = np.concatenate(thread_map(segments, list(frames)[::2]) or [np.empty((0, 4))])
-    dx, dy = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
-    lean = (np.degrees(np.arctan2(dy, dx)) + 90.0) % 180.0 - 90.0
-    level = np.abs(lean) < 12.0
-    if level.sum() < 50:
-        return None
-    lean, length = lean[level], np.hypot(dx, dy)[level]
-    order = np.argsort(lean)
-    cum = np.cumsum(length[order])
-    return float(lean[order][np.searchsorted(cum, cum[-1] / 2)])
-
-
 #: Black bars around a picture (letterboxing, pillarboxing: a clip exported into a frame
 #: of another shape) are at most this bright in every frame (99th percentile, grey levels)
 #: and this flat (standard deviation); each side's bar is then at least
@@ -1276,7 +1226,6 @@ def estimate_camera(
         cropped_px=cropped_px,
         sideways_deg=sideways,
         sideways_share=sideways_share,
-        tilt_deg=level_tilt_deg(frames),
     )
     return est.updated()
 
