@@ -64,7 +64,7 @@ def test_detect_sets_up_the_view_by_default_and_writes_a_reusable_camera(road_cl
     assert summary["camera_set_up"] and not given["camera_set_up"]
     # its name inside is "auto": the summary names the file it came from too
     assert summary["camera_file"] is None and given["camera"] == "auto"
-    assert given["camera_file"] == str(out / "camera.json")
+    assert given["camera_file"] == str((out / "camera.json").resolve())
     assert not given["warnings"]  # the profile's own size: nothing scaled
     a = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
     b = [json.loads(x) for x in (again / "lanes.jsonl").read_text().splitlines()]

@@ -202,3 +202,32 @@ def test_a_finished_run_leaves_no_lock(samples, tmp_path):
     run_clip(samples / "udacity_clip.mp4", out, RunOptions(camera="udacity", max_frames=3))
     names = {p.name for p in out.iterdir()}
     assert "summary.json" in names and not any(n.endswith(".lock") for n in names)
+
+
+def test_a_folder_that_cannot_be_locked_is_written_unlocked(tmp_path, monkeypatch):
+    # an NFS mount without a lock daemon answers ENOLCK: no other run holds it
+    import errno
+    import fcntl
+
+    import clearlane.runner as runner
+
+    def no_locks(fh, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    lock = runner.folder_lock(tmp_path)
+    lock.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_release_leaves_another_runs_lock_in_place(tmp_path):
+    # ours removed from outside, and a new run's lock there: ours must not remove it
+    from clearlane.runner import folder_lock
+
+    first = folder_lock(tmp_path)
+    (tmp_path / ".clearlane.lock").unlink()
+    second = folder_lock(tmp_path)
+    first.close()
+    assert (tmp_path / ".clearlane.lock").exists()
+    second.close()
+    assert not (tmp_path / ".clearlane.lock").exists()

@@ -788,7 +788,7 @@ def run_to_outputs(
                     # the profile file a run was given (its "camera" is the name inside:
                     # "auto" for a camera.json an earlier run set up)
                     summary["camera_file"] = (
-                        str(camera)
+                        str(Path(camera).resolve())
                         if isinstance(camera, str | Path) and Path(camera).is_file()
                         else None
                     )
@@ -1024,39 +1024,51 @@ class FolderLock:
 
     The file is removed while still held. A second process that opened it just before
     then holds a lock on a file no longer in the folder; so a lock is only taken once the
-    name still leads to the file that was locked.
+    name still leads to the file that was locked, and a release removes the file only
+    while the name still leads to its own. A folder that cannot be locked at all (an NFS
+    mount without a lock daemon: ENOLCK) is written unlocked, as before locks existed.
 
     Raises:
         ClearlaneError: another process holds it.
     """
 
     def __init__(self, out: Path, *, name: str, what: str) -> None:
+        import errno
         import fcntl
 
         self.path = out / name
-        while True:
+        self._fh = None
+        for _ in range(10):  # each retry follows a release by another run: a few at most
             fh = open(self.path, "w")
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
+            except OSError as e:
                 fh.close()
-                raise ClearlaneError(
-                    f"{out}: another {what} is writing there; wait for it or choose another -o"
-                ) from None
-            try:
-                same = os.stat(self.path).st_ino == os.fstat(fh.fileno()).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
+                if e.errno in (errno.EAGAIN, errno.EACCES):
+                    raise ClearlaneError(
+                        f"{out}: another {what} is writing there; wait for it or choose another -o"
+                    ) from None
+                with contextlib.suppress(OSError):
+                    self.path.unlink()
+                return  # this filesystem has no locks: unlocked
+            if self._ours(fh):
                 self._fh = fh
                 return
             fh.close()  # removed by the run that held it: lock the new one
+        raise ClearlaneError(f"{self.path}: the lock file keeps changing; is another run there?")
+
+    def _ours(self, fh) -> bool:
+        try:
+            return os.stat(self.path).st_ino == os.fstat(fh.fileno()).st_ino
+        except FileNotFoundError:
+            return False
 
     def close(self) -> None:
-        if self._fh.closed:
+        if self._fh is None or self._fh.closed:
             return
-        with contextlib.suppress(OSError):
-            self.path.unlink()
+        if self._ours(self._fh):  # another run's lock, where ours was removed, stays
+            with contextlib.suppress(OSError):
+                self.path.unlink()
         self._fh.close()
 
 

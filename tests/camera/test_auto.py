@@ -262,7 +262,7 @@ def test_a_camera_mounted_upside_down_is_told_apart_and_trusted_little(samples):
     assert not auto.looks_upside_down(0.3, 0.6)  # twice as good is not enough
     # a synthetic road's plain sky gives no vanishing point at all: the error says why
     road = [np.ascontiguousarray(render_camera_road(frame=k)[::-1, ::-1]) for k in range(6)]
-    with pytest.raises(ClearlaneError, match="look upside down"):
+    with pytest.raises(ClearlaneError, match="may be upside down"):
         auto.estimate_camera(road)
 
 
@@ -756,11 +756,16 @@ def test_the_sky_on_top_by_day_overrules_a_turn_the_segments_alone_suggest(sampl
     est = auto.estimate_camera(lit)
     assert not est.upside_down and est.turned_share is None
     # by day only: at night headlights light the road below, on top when turned over
-    assert auto._sky_up((58.8, 0.5, 10.0)) and not auto._sky_up((-59.6, 2.5, 10.0))
-    assert not auto._sky_up((4.9, 0.0, 3.2))
+    assert auto._sky_up((58.8, 0.5, 10.0, 113.0)) and not auto._sky_up((-59.6, 2.5, 10.0, 113.0))
+    assert not auto._sky_up((4.9, 0.0, 3.2, 8.0)) and not auto._sky_up((30.0, 0.0, 10.0, 45.0))
+    h = frames[0].shape[0]
+    headlit = np.linspace(0.08, 0.7, h, dtype=np.float32)[:, None, None]  # dark sky above
+    night = [np.clip(f * headlit * 1.5, 0, 255).astype(np.uint8) for f in frames]
+    assert auto.estimate_camera([np.ascontiguousarray(f[::-1, ::-1]) for f in night]).upside_down
     # the light from the top rules a quarter turn out; across, as a sideways clip's, not
-    assert auto._top_lit((13.3, -11.7, 10.0)) and auto._top_lit((47.7, 53.1, 10.0))
-    assert not auto._top_lit((14.2, 31.7, 10.0)) and not auto._top_lit((2.5, 59.6, 10.0))
+    assert auto._top_lit((13.3, -11.7, 10.0, 123.0)) and auto._top_lit((47.7, 53.1, 10.0, 129.0))
+    assert not auto._top_lit((14.2, 31.7, 10.0, 110.0))
+    assert not auto._top_lit((2.5, 59.6, 10.0, 110.0))
 
 
 def test_a_clip_standing_still_at_first_is_set_up_from_the_driving_after(samples, tmp_path):
@@ -804,3 +809,16 @@ def test_the_assumed_field_of_view_spans_the_picture_inside_black_bars(samples):
     for b in noisy:
         b[90:450, :160] = rng.integers(0, 20, (360, 160, 3), dtype=np.uint8)
     assert auto.picture_box(noisy) == (0, 90, 960, 450)  # the top and bottom bars stay
+    # a reviewer's night clips: a dark, flat sky and verge are no bars (they fade in)
+    for gain in (0.05, 0.12):
+        night = [np.clip(f * np.float32(gain), 0, 255).astype(np.uint8) for f in frames]
+        assert auto.picture_box(night) is None
+    # black shown as 16, and a portrait picture pillarboxed in 16:9 (35 % each side)
+    grey16 = [
+        cv2.copyMakeBorder(f, 90, 90, 160, 160, cv2.BORDER_CONSTANT, value=(16,) * 3)
+        for f in frames
+    ]
+    assert auto.picture_box(grey16) == (160, 90, 800, 450)
+    tall = [cv2.resize(f, (202, 360)) for f in frames]
+    pillar = [cv2.copyMakeBorder(f, 0, 0, 219, 219, cv2.BORDER_CONSTANT, value=0) for f in tall]
+    assert auto.picture_box(pillar) == (219, 0, 421, 360)

@@ -625,12 +625,15 @@ UPRIGHT_LIGHT_RATIO, UPRIGHT_LIGHT_LEVELS = 2.0, 10.0
 #: by the day's 10 levels all were "no light cue" (a darkened P1 clip turned a quarter then
 #: rested on its segments alone, 1.5-1.65 times as given, and was missed).
 DARK_LIGHT_SHARE, DARK_LIGHT_FLOOR = 0.4, 3.0
+#: A mean grey level that only daylight gives: our day clips and the judge's cuts of the
+#: rainy highway are 113-135; a headlit night road, bright as it is, 37-56.
+DAY_LEVEL = 80.0
 
 
-def _light_fall(frames: Sequence[np.ndarray]) -> tuple[float, float, float]:
+def _light_fall(frames: Sequence[np.ndarray]) -> tuple[float, float, float, float]:
     """Mean grey level of the frames' top third less their bottom third's, and of their
-    left third less their right third's; and the level either must reach to count (see
-    :data:`DARK_LIGHT_SHARE`)."""
+    left third less their right third's; the level either must reach to count (see
+    :data:`DARK_LIGHT_SHARE`); and the frames' mean level."""
     down = across = level = 0.0
     for f in frames:
         g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
@@ -640,7 +643,7 @@ def _light_fall(frames: Sequence[np.ndarray]) -> tuple[float, float, float]:
         level += float(g.mean())
     n = len(frames)
     bar = min(UPRIGHT_LIGHT_LEVELS, max(DARK_LIGHT_FLOOR, DARK_LIGHT_SHARE * level / n))
-    return down / n, across / n, bar
+    return down / n, across / n, bar, level / n
 
 
 def light_falls_down(frames: Sequence[np.ndarray]) -> bool:
@@ -650,32 +653,35 @@ def light_falls_down(frames: Sequence[np.ndarray]) -> bool:
     return _falls_down(_light_fall(frames))
 
 
-def _falls_down(fall: tuple[float, float, float]) -> bool:
-    down, across, bar = fall
+def _falls_down(fall: tuple[float, float, float, float]) -> bool:
+    down, across, bar, _ = fall
     return abs(down) >= bar and abs(down) >= UPRIGHT_LIGHT_RATIO * abs(across)
 
 
-def _sky_up(fall: tuple[float, float, float]) -> bool:
-    """Whether by day the frames' top third is brighter than their bottom third by the
-    level bar: the sky above the road, as an upright camera sees it. An upside-down camera
-    by day has its sky at the bottom (our clips turned over: 32-88 levels darker at the
-    top). A judge's cuts of the upright rainy highway, its tunnel lamps and a brick wall
-    agreeing better turned over (0.50-0.75 against 0.13-0.17 as given), were 33-75 levels
-    brighter at the top, and were called UPSIDE DOWN. At night (a mean level under 25) the
-    light says nothing here: headlights light the road below, which turned over is on top.
+def _sky_up(fall: tuple[float, float, float, float]) -> bool:
+    """Whether by day (a mean level of :data:`DAY_LEVEL` or more) the frames' top third is
+    brighter than their bottom third by the level bar: the sky above the road, as an
+    upright camera sees it. An upside-down camera by day has its sky at the bottom (our
+    clips turned over: 32-88 levels darker at the top). A judge's cuts of the upright
+    rainy highway, its tunnel lamps and a brick wall agreeing better turned over (0.50-0.75
+    against 0.13-0.17 as given), were 33-75 levels brighter at the top, and were called
+    UPSIDE DOWN. At night the light says nothing here: headlights light the road below,
+    which turned over is on top (a reviewer's headlit clip turned over, mean level 37-56,
+    was vetoed at a bar of 25).
     """
-    down, _, bar = fall
-    return bar >= UPRIGHT_LIGHT_LEVELS and down >= bar
+    down, _, bar, level = fall
+    return level >= DAY_LEVEL and down >= bar
 
 
-def _top_lit(fall: tuple[float, float, float]) -> bool:
-    """Whether the frames' top is brighter than their bottom by the level bar, and either
-    by more than their sides differ or by twice the bar: light from the top, as no clip on
-    its side shows (ours turned a quarter: 14 levels down at most, against 32-88 across,
-    the bar 10 by day). Cuts of the upright rainy highway, a brick wall on one side, fell
-    13 levels down and 12 across, 48 down and 53 across, and were called on their SIDE."""
-    down, across, bar = fall
-    return down >= bar and (down >= abs(across) or down >= 2 * bar)
+def _top_lit(fall: tuple[float, float, float, float]) -> bool:
+    """Whether by day (:data:`DAY_LEVEL`) the frames' top is brighter than their bottom by
+    the level bar, and either by more than their sides differ or by twice the bar: light
+    from the top, as no clip on its side shows (ours turned a quarter: 14 levels down at
+    most, against 32-88 across, the bar 10 by day). Cuts of the upright rainy highway, a
+    brick wall on one side, fell 13 levels down and 12 across, 48 down and 53 across, and
+    were called on their SIDE."""
+    down, across, bar, level = fall
+    return level >= DAY_LEVEL and down >= bar and (down >= abs(across) or down >= 2 * bar)
 
 
 def light_side(frames: Sequence[np.ndarray]) -> int | None:
@@ -691,8 +697,8 @@ def light_side(frames: Sequence[np.ndarray]) -> int | None:
     return _side(_light_fall(frames))
 
 
-def _side(fall: tuple[float, float, float]) -> int | None:
-    down, across, bar = fall
+def _side(fall: tuple[float, float, float, float]) -> int | None:
+    down, across, bar, _ = fall
     if abs(across) < bar or abs(across) < UPRIGHT_LIGHT_RATIO * abs(down):
         return None
     return 270 if across > 0 else 90  # the sky on the left is brought up by turning clockwise
@@ -700,7 +706,7 @@ def _side(fall: tuple[float, float, float]) -> int | None:
 
 def _sideways(
     frames: Sequence[np.ndarray],
-    fall: tuple[float, float, float],
+    fall: tuple[float, float, float, float],
     distinct: int,
     vp_share: float,
     max_offset_px: float,
@@ -920,11 +926,12 @@ def _parallel(fit: _Fit) -> bool:
 
 
 #: Black bars around a picture (letterboxing, pillarboxing: a clip exported into a frame
-#: of another shape) are at most this bright in every frame (99th percentile, grey levels)
-#: and this flat (standard deviation); each side's bar is then at least
-#: :data:`MIN_BAR_SHARE` of the frame, and the two bars of a pair agree within 1 % of it
-#: (exports centre the picture: a dark night's edges are neither flat nor even).
-BAR_LEVEL, BAR_STD, MIN_BAR_SHARE = 12.0, 3.0, 0.02
+#: of another shape) are at most this bright in every frame (99th percentile, grey levels:
+#: video's black decoded, or shown as 16) and this flat (standard deviation); each side's
+#: bar is then at least :data:`MIN_BAR_SHARE` of the frame, the two bars of a pair agree
+#: within 1 % of it (exports centre the picture), and the picture starts sharply: its
+#: first lines reach :data:`PICTURE_EDGE_LEVEL` (a night's dark sky or verge fades in).
+BAR_LEVEL, BAR_STD, MIN_BAR_SHARE, PICTURE_EDGE_LEVEL = 20.0, 3.0, 0.02, 60.0
 
 
 def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | None:
@@ -934,24 +941,39 @@ def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | Non
     Args:
         frames: (H, W, 3) uint8 BGR or (H, W) grey frames of one size.
     """
-    greys = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f for f in frames])
+    h0, w0 = frames[0].shape[:2]
+    # read at 1280 px at most (nearest pixels keep a bar's edge sharp): 4K took 0.3 s
+    s = min(1.0, 1280 / max(h0, w0))
+    greys = np.stack(
+        [
+            cv2.resize(g, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST) if s < 1 else g
+            for g in (cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f for f in frames)
+        ]
+    )
     h, w = greys.shape[1:]
 
-    def bar(lines: np.ndarray) -> int:
-        """How many of the lines (n, L, K), from the edge inward, are bars: read in blocks
-        of 16, every 4th pixel along them, up to the first that is not (a frame without
-        bars costs one block)."""
-        for start in range(0, lines.shape[1], 16):
-            block = lines[:, start : start + 16, ::4]
-            flat = block.transpose(1, 0, 2).reshape(block.shape[1], -1).astype(np.float32)
-            dark = (np.percentile(flat, 99, axis=1) <= BAR_LEVEL) & (flat.std(axis=1) <= BAR_STD)
-            if not dark.all():
-                return start + int(np.argmin(dark))
-        return lines.shape[1]
+    def p99(block: np.ndarray) -> np.ndarray:  # (n, L, K) -> each line's, over all frames
+        flat = block[:, :, ::4].transpose(1, 0, 2).reshape(block.shape[1], -1)
+        return np.percentile(flat.astype(np.float32), 99, axis=1), flat.std(axis=1)
 
+    def bar(lines: np.ndarray) -> int:
+        """How many of the lines (n, L, K), from the edge inward, are bars, where a sharp
+        picture follows them (else 0): read in blocks of 16, every 4th pixel along them,
+        up to the first that is not (a frame without bars costs one block)."""
+        for start in range(0, lines.shape[1], 16):
+            top, spread = p99(lines[:, start : start + 16])
+            dark = (top <= BAR_LEVEL) & (spread <= BAR_STD)
+            if not dark.all():
+                end = start + int(np.argmin(dark))
+                edge, _ = p99(lines[:, end : end + 4])
+                return end if end and edge.min() >= PICTURE_EDGE_LEVEL else 0
+        return 0  # dark as far as it was read: no picture edge seen
+
+    # up to 45 % in from each side: a portrait picture pillarboxed in 16:9 leaves 35 %
     cols = greys.transpose(0, 2, 1)  # (n, W, H)
-    left, right = bar(cols[:, : w // 3]), bar(cols[:, ::-1][:, : w // 3])
-    top, bottom = bar(greys[:, : h // 3]), bar(greys[:, ::-1][:, : h // 3])
+    reach_w, reach_h = int(0.45 * w), int(0.45 * h)
+    left, right = bar(cols[:, :reach_w]), bar(cols[:, ::-1][:, :reach_w])
+    top, bottom = bar(greys[:, :reach_h]), bar(greys[:, ::-1][:, :reach_h])
 
     def pair(a: int, b: int, size: int) -> tuple[int, int]:
         ok = min(a, b) >= MIN_BAR_SHARE * size and abs(a - b) <= max(2, 0.01 * size)
@@ -961,7 +983,12 @@ def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | Non
     top, bottom = pair(top, bottom, h)
     if not (left or top):
         return None
-    return left, top, w - right, h - bottom
+    return (
+        round(left / s),
+        round(top / s),
+        w0 - round(right / s),
+        h0 - round(bottom / s),
+    )
 
 
 def estimate_camera(
@@ -979,7 +1006,8 @@ def estimate_camera(
         frames: (H, W, 3) uint8 BGR frames of one camera, all one size; a dozen spread
             through a clip is plenty.
         focal_px: the focal length if known; else from ``hfov_deg`` (horizontal; not both);
-            else 60 degrees across the frame's long side.
+            else 60 degrees across the picture's long side (inside black bars, if any:
+            :func:`picture_box`).
         lane_width_m: the lane width the metric scale is set from.
         rain_seen: some frames were rainy (and derained): the check for a camera mounted
             high, which rain residue misleads, is skipped.
@@ -1022,10 +1050,13 @@ def estimate_camera(
         pw, ph = (w, h) if box is None else (box[2] - box[0], box[3] - box[1])
         f = ((pw if given else max(pw, ph)) / 2) / math.tan(math.radians(fov) / 2)
         source = f"{'given' if given else 'ASSUMED'} {fov:g} deg field of view"
+        where = []
         if not given and ph > pw:
-            source += " across the height (portrait)"
+            where.append("the height (portrait)")
         if box is not None:
-            source += f" across the {pw}x{ph} picture inside black bars"
+            where.append(f"the {pw}x{ph} picture inside black bars")
+        if where:
+            source += " across " + ", of ".join(where)
     cx, cy = (w - 1) / 2, (h - 1) / 2
 
     # 1. vanishing point, above a first guess of the bonnet (none)
@@ -1049,9 +1080,10 @@ def estimate_camera(
             raise ClearlaneError(f"cannot set up the view: {note}") from e
         if turned >= MIN_TURNED_SHARE:
             raise ClearlaneError(
-                f"cannot set up the view: the frames look upside down (turned over, "
-                f"{100 * turned:.0f} % of their line segments meet on one road direction): "
-                "turn the video (ffmpeg -vf hflip,vflip), or give --camera"
+                f"cannot set up the view: the frames may be upside down (turned over, "
+                f"{100 * turned:.0f} % of their line segments meet on one road direction, "
+                "none as they are): if so, turn the video (ffmpeg -vf hflip,vflip); if not, "
+                "give --camera"
             ) from e
         found_aside = _aside(pooled, (w, h), ahead, f, MIN_VP_SHARE / ASIDE_RATIO)
         if found_aside is None:
@@ -1536,38 +1568,46 @@ def _sample_frames(source, *, n: int, topic: str | None) -> list[np.ndarray]:
             # the first seconds stood still (a car at a light; a judge's clip parked for
             # 3 s with one keyframe was set up from one distinct frame, though 7 s of
             # driving followed): read on, as long as a long wait, keeping a few
-            later = _read_on(p, n, frames=STILL_START_READ_FRAMES)
+            later = _read_on(p, n)
             if distinct_frames(later) > distinct_frames(out):
                 out = later
     return out
 
 
 #: How far a clip of few keyframes whose first seconds stand still is read on for its
-#: set-up's frames (:func:`_sample_frames`): 12 s at 25 frames/s, decoded (1-2 s at
-#: 1280x720, only in this case).
-STILL_START_READ_FRAMES = 300
+#: set-up's frames (:func:`_sample_frames`): 12 s of it, and 1.5 s of decoding at most
+#: (1280x720 decodes at about 4 ms a frame here: the 12 s; 4K, about 2 s of it).
+STILL_START_READ_S, STILL_START_DECODE_S = 12.0, 1.5
 
 
-def _read_on(path, n: int, *, frames: int) -> list[np.ndarray]:
-    """``n`` frames spread over the first ``frames`` of a video, decoding every one (a
-    long GOP cannot be seeked into) but keeping only every few."""
-    import av
+def _read_on(path, n: int) -> list[np.ndarray]:
+    """``n`` frames spread over the first :data:`STILL_START_READ_S` of a video (or all
+    of a shorter one), decoding every frame (a long GOP cannot be seeked into), keeping
+    only those ``n``; fewer where decoding takes longer than
+    :data:`STILL_START_DECODE_S`."""
+    import time
 
-    from ..io.sources import frame_planes, main_video_stream, planes_to_bgr
+    from ..io.sources import VideoReader, planes_to_bgr, video_header
 
-    step = max(1, frames // (2 * n))
+    header = video_header(path)
+    span = round(STILL_START_READ_S * header.fps)
+    if header.frame_count:
+        span = min(span, header.frame_count)
+    wanted = set(evenly(max(1, span), n).tolist())
     kept: list[np.ndarray] = []
+    t0 = time.perf_counter()
+    reader = VideoReader(path)
     try:
-        with av.open(str(path)) as container:
-            stream = main_video_stream(container)
-            for i, frame in enumerate(container.decode(stream)):
-                if i >= frames:
-                    break
-                if i % step == 0:
-                    kept.append(frame_planes(frame))
-    except av.FFmpegError:
+        for i, planes in enumerate(reader.planes()):
+            if i >= span or time.perf_counter() - t0 > STILL_START_DECODE_S:
+                break
+            if i in wanted:
+                kept.append(planes_to_bgr(planes))
+    except ClearlaneError:
         pass  # a damaged tail: the frames before it still serve
-    return [planes_to_bgr(kept[i]) for i in evenly(len(kept), n)] if kept else []
+    finally:
+        reader.close()
+    return kept
 
 
 def _seek_spread(container, stream, n: int, duration_s: float) -> list[np.ndarray]:

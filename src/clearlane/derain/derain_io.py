@@ -293,7 +293,7 @@ def _derain_images(
         for f, name, img in itertools.chain([first], images):
             target = out / f"{name}{'.tif' if img.dtype.kind == 'f' else '.png'}"
             check_not_input(target, f)
-            write_image(target, derained(img, target.name))
+            write_image(target, derained(img, f.name))
             written.add(target.suffix)
             n += 1
             if bar is not None:

@@ -573,7 +573,7 @@ class VideoHeader:
     fps: float
     frame_count: int  # 0 where the container lists none (Matroska, WebM, MPEG-TS)
     duration_s: float | None
-    size: tuple[int, int]
+    size: tuple[int, int]  # (width, height), px
     stream_note: str | None
 
 
@@ -586,20 +586,31 @@ def video_header(path: str | Path) -> VideoHeader:
     Raises:
         ClearlaneError: as :class:`VideoReader` (no such file, not a video).
     """
-    p = Path(path)
+    if is_stream(path):  # a live source has no file to know unchanged
+        return _header_of(path)
+    key = file_key(path)
+    return _header_of(Path(path)) if key is None else _video_header_of(*key)
+
+
+def file_key(path: str | Path) -> tuple | None:
+    """(absolute path, device, inode, size, mtime and ctime in ns): what a cache of a
+    file's contents is keyed by, so that a file rewritten in place (even at its old size,
+    within one tick of a coarse clock: a FAT card, ``cp -p``) is read again; None where
+    the file cannot be stat'ed."""
     try:
-        st = p.stat()
+        st = Path(path).stat()
     except OSError:
-        return _header_of(p)  # VideoReader says why
-    return _video_header_of(str(p), st.st_mtime_ns, st.st_size)
+        return None
+    where = str(Path(path).resolve())
+    return where, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns
 
 
 @functools.lru_cache(maxsize=32)
-def _video_header_of(path: str, _mtime_ns: int, _size: int) -> VideoHeader:
+def _video_header_of(path: str, *_stat) -> VideoHeader:
     return _header_of(Path(path))
 
 
-def _header_of(path: Path) -> VideoHeader:
+def _header_of(path: str | Path) -> VideoHeader:
     reader = VideoReader(path)
     reader.close()
     return VideoHeader(
@@ -623,16 +634,19 @@ def unreadable_video(path: Path, error: Exception) -> ClearlaneError:
 
 
 def mp4_without_index(path: str | Path) -> bool:
-    """Whether an ISO media file (MP4, MOV: its first box ``ftyp``) has no ``moov`` box
-    among its top-level boxes, read by their sizes alone."""
+    """Whether an ISO media file (MP4, MOV: its first box ``ftyp``, or an old QuickTime
+    file's ``wide``, ``free``, ``skip`` or ``mdat``) has no ``moov`` box among its first
+    1000 top-level boxes, read by their sizes alone."""
     try:
         with open(path, "rb") as fh:
             end = fh.seek(0, 2)
             pos, first = 0, True
-            while pos + 8 <= end:
+            for _ in range(1000):
+                if pos + 8 > end:
+                    break
                 fh.seek(pos)
                 size, kind = int.from_bytes(fh.read(4), "big"), fh.read(4)
-                if first and kind != b"ftyp":
+                if first and kind not in (b"ftyp", b"wide", b"free", b"skip", b"mdat"):
                     return False
                 first = False
                 if kind == b"moov":
@@ -644,6 +658,8 @@ def mp4_without_index(path: str | Path) -> bool:
                 if size < 8:
                     return False  # not boxes after all
                 pos += size
+            else:
+                return False  # that many boxes: some other layout, not a cut recording
             return not first
     except OSError:
         return False
@@ -1141,15 +1157,12 @@ def packet_count(path: str | Path) -> int | None:
 def _packet_stats(path: str | Path) -> tuple[int, int, int, float] | None:
     """(packets, earliest and latest time in ticks, seconds per tick) of a video file's
     main stream; one pass over the file serves its rate and its count."""
-    try:
-        st = Path(path).stat()
-    except OSError:
-        return None
-    return _packet_stats_of(str(path), st.st_mtime_ns, st.st_size)
+    key = file_key(path)
+    return None if key is None else _packet_stats_of(*key)
 
 
 @functools.lru_cache(maxsize=32)
-def _packet_stats_of(path: str, _mtime_ns: int, _size: int):
+def _packet_stats_of(path: str, *_stat):
     import av
 
     try:

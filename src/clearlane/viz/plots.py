@@ -35,13 +35,12 @@ def bar_plot(
         ax.legend(loc="lower right")
     # an item with no bar is marked, so that a missing bar does not read as a zero; with
     # no finite value at all the axes would be empty, so the plot says why
-    top = max(finite) if finite else 1.0
     for i, v in enumerate(values):
         if not math.isfinite(v):
             ax.text(
                 i,
-                0.02 * top,
-                "inf" if v > 0 else "n/a",
+                0.0,  # at the zero line, whatever the values' sign
+                "inf" if v == math.inf else "-inf" if v == -math.inf else "n/a",
                 ha="center",
                 va="bottom",
                 rotation=90,
@@ -53,7 +52,7 @@ def bar_plot(
         why = (
             "no images"
             if not values
-            else "every image identical to its reference (PSNR infinite)"
+            else "every value infinite (for PSNR: each image identical to its reference)"
             if all(v == math.inf for v in values)
             else "no finite value"
         )
