@@ -952,7 +952,8 @@ def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | Non
     )
     h, w = greys.shape[1:]
 
-    def p99(block: np.ndarray) -> np.ndarray:  # (n, L, K) -> each line's, over all frames
+    def p99(block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n, L, K) lines -> each line's 99th percentile and spread, over all frames."""
         flat = block[:, :, ::4].transpose(1, 0, 2).reshape(block.shape[1], -1)
         return np.percentile(flat.astype(np.float32), 99, axis=1), flat.std(axis=1)
 
@@ -1050,13 +1051,12 @@ def estimate_camera(
         pw, ph = (w, h) if box is None else (box[2] - box[0], box[3] - box[1])
         f = ((pw if given else max(pw, ph)) / 2) / math.tan(math.radians(fov) / 2)
         source = f"{'given' if given else 'ASSUMED'} {fov:g} deg field of view"
-        where = []
-        if not given and ph > pw:
-            where.append("the height (portrait)")
+        portrait = not given and ph > pw
         if box is not None:
-            where.append(f"the {pw}x{ph} picture inside black bars")
-        if where:
-            source += " across " + ", of ".join(where)
+            side = "the height of " if portrait else ""
+            source += f" across {side}the {pw}x{ph} picture inside black bars"
+        elif portrait:
+            source += " across the height (portrait)"
     cx, cy = (w - 1) / 2, (h - 1) / 2
 
     # 1. vanishing point, above a first guess of the bonnet (none)

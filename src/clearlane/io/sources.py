@@ -589,7 +589,12 @@ def video_header(path: str | Path) -> VideoHeader:
     if is_stream(path):  # a live source has no file to know unchanged
         return _header_of(path)
     key = file_key(path)
-    return _header_of(Path(path)) if key is None else _video_header_of(*key)
+    if key is not None:
+        try:
+            return _video_header_of(*key)
+        except ClearlaneError:
+            pass  # said again below, naming the file as it was given (not resolved)
+    return _header_of(Path(path))
 
 
 def file_key(path: str | Path) -> tuple | None:
