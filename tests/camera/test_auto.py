@@ -822,3 +822,7 @@ def test_the_assumed_field_of_view_spans_the_picture_inside_black_bars(samples):
     tall = [cv2.resize(f, (202, 360)) for f in frames]
     pillar = [cv2.copyMakeBorder(f, 0, 0, 219, 219, cv2.BORDER_CONSTANT, value=0) for f in tall]
     assert auto.picture_box(pillar) == (219, 0, 421, 360)
+    # over 1280 px the bars are found at a reduced size, then their edges at full size
+    big = [cv2.resize(f, (1280, 720)) for f in frames[:4]]
+    big = [cv2.copyMakeBorder(f, 180, 180, 320, 320, cv2.BORDER_CONSTANT, value=0) for f in big]
+    assert auto.picture_box(big) == (320, 180, 1600, 900)

@@ -984,11 +984,27 @@ def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | Non
     top, bottom = pair(top, bottom, h)
     if not (left or top):
         return None
+    if s == 1.0:
+        return left, top, w - right, h - bottom
+    # found at the reduced size: each bar's edge read again at full size, a few lines
+    # either side (a 1280 px picture in 1920 px read 1279 px wide)
+    full = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f for f in frames]
+
+    def exact(b: int, lines) -> int:  # lines(i): line i from that edge inward, every frame
+        if not b:
+            return 0
+        approx = round(b / s)
+        for i in range(max(0, approx - 3), approx + 4):
+            block = np.stack([lines(g, i)[::4] for g in full]).astype(np.float32)
+            if np.percentile(block, 99) > BAR_LEVEL or block.std() > BAR_STD:
+                return i
+        return approx
+
     return (
-        round(left / s),
-        round(top / s),
-        w0 - round(right / s),
-        h0 - round(bottom / s),
+        exact(left, lambda g, i: g[:, i]),
+        exact(top, lambda g, i: g[i]),
+        w0 - exact(right, lambda g, i: g[:, w0 - 1 - i]),
+        h0 - exact(bottom, lambda g, i: g[h0 - 1 - i]),
     )
 
 
