@@ -1051,6 +1051,8 @@ def estimate_camera(
             "camera's frames (clearlane.camera.auto.samples_by_size groups them by size)"
         )
     check_hints(focal_px=focal_px, hfov_deg=hfov_deg, lane_width_m=lane_width_m, width_px=w)
+    # grey once: for the picture's bars, the turns' light and the distinct frames
+    greys = [cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr for fr in frames]
     if focal_px is not None:
         f, source = float(focal_px), "given"
     else:
@@ -1063,7 +1065,7 @@ def estimate_camera(
         # the field of view spans the picture, not black bars around it (a judge's clip
         # padded into a 1920x1080 frame was given 1.5 times its focal length, and curves
         # twice their radius)
-        box = picture_box(frames)
+        box = picture_box(greys)
         pw, ph = (w, h) if box is None else (box[2] - box[0], box[3] - box[1])
         f = ((pw if given else max(pw, ph)) / 2) / math.tan(math.radians(fov) / 2)
         source = f"{'given' if given else 'ASSUMED'} {fov:g} deg field of view"
@@ -1080,7 +1082,6 @@ def estimate_camera(
     pooled = pooled_segments(thread_map(line_segments, frames))
     ahead = f * math.tan(math.radians(MAX_YAW_DEG))
     found_aside = None  # the point beyond the bound the segments agree on far better
-    greys = [cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr for fr in frames]
     distinct = distinct_frames(greys)
     fall = _light_fall(greys)  # which way the light falls: a witness for the turns
     sky_up = _sky_up(fall)

@@ -178,22 +178,17 @@ def derain_path(
                         bar.update(1)
             held = frames_held(n)
             if vid.resized_at is not None:  # as run says it
-                note = "; ".join(
-                    filter(
-                        None,
-                        [
-                            note,
-                            f"resolution changed at frame {vid.resized_at}; the video shows "
-                            "it scaled to the first frame's size",
-                        ],
-                    )
+                note = _also(
+                    note,
+                    f"resolution changed at frame {vid.resized_at}; the video shows it scaled "
+                    "to the first frame's size",
                 )
             if broke is not None:
                 raise ClearlaneError(f"{broke}; {video_out} holds {held} before it")
             if _has_audio(src):  # said, not silently lost
-                note = "; ".join(filter(None, [note, "the input's audio is not kept"]))
+                note = _also(note, "the input's audio is not kept")
             if damaged:
-                note = "; ".join(filter(None, [note, damage_note(damaged)]))
+                note = _also(note, damage_note(damaged))
             # stopped at max_frames: the file did not end early
             stopped = max_frames is not None and n == max_frames
             short = None if stopped else cut_short(src, n, stamps_ns=stamps.span)
@@ -236,17 +231,11 @@ def derain_path(
         if bar is not None:
             bar.close()
     if shrunk and scale == "auto":
-        note = "; ".join(
-            filter(
-                None,
-                [
-                    note,
-                    f"{len(shrunk)} {'image' if images else 'frame'}"
-                    f"{'s' * (len(shrunk) != 1)} over {TRAINED_MAX_SIDE_PX} px derained "
-                    f"at {_span(shrunk)} of their size, the rain layer enlarged back "
-                    "(--scale 1: at full size)",
-                ],
-            )
+        note = _also(
+            note,
+            f"{len(shrunk)} {'image' if images else 'frame'}{'s' * (len(shrunk) != 1)} over "
+            f"{TRAINED_MAX_SIDE_PX} px derained at {_span(shrunk)} of their size, the rain "
+            "layer enlarged back (--scale 1: at full size)",
         )
     if veiled:
         what = "image" if images else "frame"
@@ -254,19 +243,19 @@ def derain_path(
         if veiled_names:  # which images, so that a user can look at what changed
             more = len(veiled_names) - 3
             which = ": " + ", ".join(veiled_names[:3]) + (f" and {more} more" if more > 0 else "")
-        note = "; ".join(
-            filter(
-                None,
-                [
-                    note,
-                    f"a veil of rain taken out of {len(veiled)} {what}{'s' * (len(veiled) != 1)}"
-                    f"{which} ({_span(veiled)} of the light; --no-veil keeps it)",
-                ],
-            )
+        note = _also(
+            note,
+            f"a veil of rain taken out of {len(veiled)} {what}{'s' * (len(veiled) != 1)}"
+            f"{which} ({_span(veiled)} of the light; --no-veil keeps it)",
         )
     written = str(video_out if named_video else out)
     result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": written}
     return result | ({"images": True} if images else {}) | ({"note": note} if note else {})
+
+
+def _also(note: str | None, more: str | None) -> str | None:
+    """A result's note with ``more`` after it (either may be missing)."""
+    return "; ".join(filter(None, [note, more])) or None
 
 
 def _span(values: list[float]) -> str:

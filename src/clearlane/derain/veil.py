@@ -69,11 +69,8 @@ def veil_after_rain(rainy: np.ndarray, derained: np.ndarray) -> tuple[np.ndarray
     a, b = np.asarray(rainy), np.asarray(derained)
     if a.shape != b.shape or a.ndim != 3 or a.shape[2] not in (3, 4) or min(a.shape[:2]) < 2:
         return b, 0.0
-    scale = 255.0 if a.dtype.kind == "f" else 255.0 / float(np.iinfo(a.dtype).max)
-    if a.dtype == np.uint16:
-        from ..io.sources import sensor_bits
-
-        scale = 255.0 / float((1 << sensor_bits(a)) - 1)
+    top = _full_scale(a)
+    scale = 255.0 / (top if top is not None else float(np.iinfo(a.dtype).max))
     step = max(1, max(a.shape[:2]) // 512)  # a subsample: the mean of a 4K frame is slow
     diff = np.abs(
         a[::step, ::step, :3].astype(np.float32) - b[::step, ::step, :3].astype(np.float32)
@@ -81,6 +78,20 @@ def veil_after_rain(rainy: np.ndarray, derained: np.ndarray) -> tuple[np.ndarray
     if float(diff.mean()) * scale < RAIN_LEVELS:
         return b, 0.0
     return remove_veil(b)
+
+
+def _full_scale(a: np.ndarray) -> float | None:
+    """The value of full scale: 1 for float, 255 for uint8, a uint16 image's sensor's
+    (10, 12 or 16 bits); None for other pixels."""
+    if a.dtype.kind == "f":
+        return 1.0
+    if a.dtype == np.uint8:
+        return 255.0
+    if a.dtype == np.uint16:
+        from ..io.sources import sensor_bits
+
+        return float((1 << sensor_bits(a)) - 1)
+    return None
 
 
 def remove_veil(image: np.ndarray) -> tuple[np.ndarray, float]:
@@ -99,19 +110,13 @@ def remove_veil(image: np.ndarray) -> tuple[np.ndarray, float]:
         return a, 0.0  # grey has no dark channel; a frame under 2x2 px no patches
     if a.ndim != 3 or a.shape[2] not in (3, 4):
         raise ClearlaneError(f"remove_veil: an (H, W, 3) or (H, W, 4) image, not {a.shape}")
+    top = _full_scale(a)
+    if top is None:
+        raise ClearlaneError(f"remove_veil: uint8, uint16 or float pixels, not {a.dtype}")
     if a.dtype.kind == "f":
         from ..io.sources import check_unit_float
 
         check_unit_float(a[..., :3], source="remove_veil")
-        top = 1.0
-    elif a.dtype == np.uint8:
-        top = 255.0
-    elif a.dtype == np.uint16:
-        from ..io.sources import sensor_bits
-
-        top = float((1 << sensor_bits(a)) - 1)
-    else:
-        raise ClearlaneError(f"remove_veil: uint8, uint16 or float pixels, not {a.dtype}")
     f = a[..., :3].astype(np.float32) * np.float32(1.0 / top)
     share, light = veil_share(f)
     if share == 0.0:
