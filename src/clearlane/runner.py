@@ -666,13 +666,25 @@ def run_to_outputs(
             read_errors.append(e)
             raise
 
+    cut_at: set[int] = set()
+
+    # a frame is judged once the two after it are read (a live stream's lanes come two
+    # frames later): a wiper's sweep or a tunnel's lights are no splice (SceneCuts)
+    def judged(frames):
+        for frame, cut in cuts.scan(frames, image=lambda f: f.image):
+            if cut:
+                cut_at.add(frame.index)
+            yield frame
+
     complete = interrupted = False
     try:
         try:
-            for frame, prepared in pipe.ahead(read(frames), label=shown):
+            read_in = read(frames) if cuts is None else judged(read(frames))
+            for frame, prepared in pipe.ahead(read_in, label=shown):
                 t0 = time.perf_counter()
-                cut = cuts is not None and cuts(frame.image)
+                cut = frame.index in cut_at
                 if cut:
+                    cut_at.discard(frame.index)
                     cut_frames.append(frame.index)
                     pipe.cut()
                     if watch is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import cv2
@@ -702,23 +703,60 @@ def _zoomed(img, zoom=1.6):
     return cv2.warpAffine(img, m, (w, h), borderMode=cv2.BORDER_REFLECT)
 
 
+def _cuts(frames, **kw) -> list[int]:
+    return [k for k, (_, cut) in enumerate(auto.SceneCuts(**kw).scan(frames)) if cut]
+
+
 def test_scene_cuts_are_told_from_driving_and_from_rain(samples):
     from clearlane.rain.model import RainVideo
 
     frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:30]
-    cuts = auto.SceneCuts()
-    assert not any(cuts(f) for f in frames)  # a drive, frame after frame
+    assert _cuts(frames) == []  # a drive, frame after frame
     rain = RainVideo("storm", seed=3)
-    cuts = auto.SceneCuts()
-    assert not any(cuts(rain(f).rainy) for f in frames)  # fresh streaks in every frame
-    spliced = frames[:10] + [_zoomed(f) for f in frames[10:20]]
-    cuts = auto.SceneCuts()
-    assert [k for k, f in enumerate(spliced) if cuts(f)] == [10]
+    assert _cuts([rain(f).rainy for f in frames]) == []  # fresh streaks in every frame
+    assert _cuts(frames[:10] + [_zoomed(f) for f in frames[10:20]]) == [10]
     # a black stretch is no evidence: the scene after it is judged against the one before
     black = np.zeros_like(frames[0])
-    cuts = auto.SceneCuts()
-    said = [cuts(f) for f in [*frames[:5], black, black, *frames[5:8], black, _zoomed(frames[8])]]
-    assert said == [False] * 11 + [True]
+    said = _cuts([*frames[:5], black, black, *frames[5:8], black, _zoomed(frames[8])])
+    assert said == [11]
+
+
+def _wiped(frames, *, start: int, sweep: int):
+    """Two dark wiper blades pivoting below the frame's bottom, across and back over
+    ``sweep`` frames from ``start``."""
+    h, w = frames[0].shape[:2]
+    out = []
+    for k, f in enumerate(frames):
+        g = f.copy()
+        if start <= k < start + sweep:
+            a = np.radians(170 - 150 * (1 - abs(2 * (k - start) / (sweep - 1) - 1)))
+            for x in (0.1 * w, 0.55 * w):
+                tip = (int(x + 0.6 * w * np.cos(a)), int(1.05 * h - 0.6 * w * np.sin(a)))
+                cv2.line(g, (int(x), int(1.05 * h)), tip, (15, 15, 15), h // 25, cv2.LINE_AA)
+        out.append(g)
+    return out
+
+
+def test_a_passing_wiper_is_no_scene_cut_but_a_splice_beside_it_is(samples):
+    frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:40]
+    wiped = _wiped(frames, start=5, sweep=12)
+    thumbs = [auto.SceneCuts().thumbnail(f) for f in wiped]
+    pairs = [float(np.dot(a, b)) for a, b in itertools.pairwise(thumbs)]
+    assert min(pairs) < 0.75  # the blade alone drops a pair under the bar: a cut before
+    assert _cuts(wiped) == []
+    spliced = wiped[:25] + [_zoomed(f) for f in wiped[25:]]
+    assert _cuts(spliced) == [25]
+
+    # the items come out in order, each once, and a broken-off input keeps the ones read
+    def broken():
+        yield from frames[:6]
+        raise ValueError("cut file")
+
+    seen = []
+    with pytest.raises(ValueError):
+        for item, _ in auto.SceneCuts().scan(enumerate(broken()), image=lambda kf: kf[1]):
+            seen.append(item[0])
+    assert seen == list(range(6))
 
 
 def test_after_a_cut_the_view_is_judged_on_the_frames_since():
