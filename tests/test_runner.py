@@ -79,9 +79,8 @@ def test_off_the_main_thread_the_block_changes_nothing(handlers):
 def test_a_topic_given_for_a_video_is_said_to_be_ignored(samples, tmp_path):
     from clearlane.runner import RunOptions, run_clip
 
-    said: list[str] = []
     options = RunOptions(camera="udacity", derain="none", topic="/camera", max_frames=2)
-    run_clip(samples / "udacity_clip.mp4", tmp_path / "o", options, log=said.append)
+    said = run_clip(samples / "udacity_clip.mp4", tmp_path / "o", options)["warnings"]
     assert any("--topic /camera ignored" in s and "not a robot log" in s for s in said)
 
 

@@ -422,9 +422,6 @@ def run_clip(
     input = file_url_path(input)
     output_folder(input, output)  # refuse a bad input or output before setting up
     check_options(options)  # and options no clip could run with: set-up takes a second
-    if options.topic and log is not None and not is_log(input):
-        # not an error: a batch's --topic is meant for the logs among its clips
-        log(f"warning: --topic {options.topic} ignored: {redact(input)} is not a robot log")
     track = options.track and (is_video(input) or options.sequence)
     views, fallbacks, unviewed = {}, {}, {}
     # a live source is opened once: its first seconds set the view up, then are run first
@@ -608,6 +605,8 @@ def run_to_outputs(
     stats = RunStats()
     if stream_note:
         files.warnings.append(stream_note)
+    if topic and not is_log(src):  # not an error: a batch's --topic is meant for its logs
+        files.warnings.append(f"--topic {topic} ignored: {shown} is not a robot log")
     label = stream_name(src) if live else src.name
     # once: a log's count means opening it again (and a cut .mcap, reading it through)
     listed = count_frames(src, topic=topic, packets=True)  # read once already, by probe_video
