@@ -876,6 +876,8 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
         return old
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
+    if watch.fitted(new.profile) <= watch.fitted(old.profile):
+        return old
     # the focal was kept, not given (camera.json's notes say so too)
     new = new.updated(focal_source=old.focal_source)
     pipe.set_camera(new.profile)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import types
 
 import cv2
 import numpy as np
@@ -757,6 +758,28 @@ def test_a_passing_wiper_is_no_scene_cut_but_a_splice_beside_it_is(samples):
         for item, _ in auto.SceneCuts().scan(enumerate(broken()), image=lambda kf: kf[1]):
             seen.append(item[0])
     assert seen == list(range(6))
+
+
+def test_a_view_set_up_again_must_fit_the_recent_frames_better(samples):
+    from clearlane.camera.profile import CameraProfile
+
+    frames = [f.image for f in iter_frames(samples / "udacity_clip.mp4")][:36]
+    watch = auto.ViewWatch()
+    for f in frames:
+        watch.update(f, types.SimpleNamespace(found=False, origin=None, width_m=None))
+    right = CameraProfile.load("udacity")
+    h, w = frames[0].shape[:2]
+
+    # this camera's view as set up (pitch -3.1 deg, 1.19 m), then 3 degrees further down:
+    # its lines splay apart, and no pair keeps the lane's width
+    def view(pitch_deg):
+        p = math.radians(pitch_deg)
+        return auto._profile((w, h), 1108.0, p, 0.0, 1.19, None, lane_width_m=3.66, name="x")
+
+    kept = len(watch.frames)
+    assert kept == 6
+    assert watch.fitted(right) == watch.fitted(view(-3.1)) == kept
+    assert watch.fitted(view(-6.1)) == 0
 
 
 def test_after_a_cut_the_view_is_judged_on_the_frames_since():

@@ -1824,6 +1824,23 @@ class ViewWatch:
             self._quiet_until = self._count + self.window
         return due
 
+    def fitted(self, profile: CameraProfile) -> int:
+        """How many of the frames kept get, with ``profile``'s view, a pair of lines the
+        width the scale was set from (within ``width_tol``): what a re-estimate must beat
+        the view in force on. Its own confidence is no measure: it was read off these
+        recent frames, the old one's off the frames it was set up from."""
+        from ..lanes.detectors import ProgressiveDetector, describe
+        from ..lanes.neighbours import NeighbourConfig
+
+        det = ProgressiveDetector(profile, neighbours=NeighbourConfig(count=0))
+        tol = self.width_tol * self.lane_width_m
+        lanes = (describe(det(fr), det.mapper) for fr in self._frames)
+        return sum(
+            1
+            for ln in lanes
+            if ln.found and ln.width_m is not None and abs(ln.width_m - self.lane_width_m) <= tol
+        )
+
     def outcome(self, adopted: bool) -> None:
         """Say whether the re-estimate :meth:`update` asked for was adopted."""
         self._misses = 0 if adopted else self._misses + 1
