@@ -230,3 +230,28 @@ def test_a_release_leaves_another_runs_lock_in_place(tmp_path):
     assert (tmp_path / ".clearlane.lock").exists()
     second.close()
     assert not (tmp_path / ".clearlane.lock").exists()
+
+
+def test_a_view_set_up_again_that_fits_no_better_is_not_adopted():
+    """The recent frames are of the same road and camera: a view set up from them is
+    about as sure, but fits them no better than the one in force, so it is not taken."""
+    from types import SimpleNamespace
+
+    from clearlane.camera.auto import ViewWatch, estimate_camera
+    from clearlane.pipeline import LanePipeline
+    from clearlane.runner import _reestimate
+    from synthetic import render_camera_road
+
+    frames = [
+        render_camera_road(pitch_deg=3.0, focal_px=500.0, size=(640, 360), frame=i, seed=3)
+        for i in range(0, 72, 2)
+    ]
+    old = estimate_camera(frames[::3], focal_px=500.0)
+    watch = ViewWatch(every=3)
+    for f in frames:
+        watch.update(f, SimpleNamespace(found=False, origin=None, width_m=None))
+    pipe = LanePipeline(old.profile)
+    files = SimpleNamespace(warnings=[], save_camera=lambda p: None)
+    frame = SimpleNamespace(image=frames[-1], index=len(frames) - 1)
+    assert _reestimate(pipe, old, watch, frame, files) is old
+    assert files.warnings == [] and pipe.camera is old.profile

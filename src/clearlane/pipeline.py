@@ -283,9 +283,15 @@ class LanePipeline:
                 profile = self.cameras.get(size)
                 if profile is None:
                     profile = self.camera.for_image_size(size, source=source)
-                cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
-                self._detectors[size] = cls(profile, **self.detector_options)
+                self._detectors[size] = self.new_detector(profile)
             return self._detectors[size]
+
+    def new_detector(self, profile: CameraProfile, **options):
+        """A detector as this pipeline's (its method and options, ``options`` over them)
+        for ``profile``, not kept: :func:`~clearlane.runner` weighs a view set up again
+        against the one in force with it."""
+        cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
+        return cls(profile, **{**self.detector_options, **options})
 
     def set_camera(self, camera: CameraProfile | str) -> None:
         """Detect with another profile from the next frame on (``--camera auto`` re-estimates

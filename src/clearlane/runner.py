@@ -863,8 +863,9 @@ def cut_note(frames: list[int]) -> str:
 
 
 def _reestimate(pipe, old, watch, frame, files: RunOutputs):
-    """Set the view up again from recent frames; keep the old one if that fails or is less
-    sure. Returns the estimate in force."""
+    """Set the view up again from recent frames; keep the old one if that fails, is less
+    sure, or fits those frames no better (:meth:`ViewWatch.fitted`). Returns the estimate
+    in force."""
     try:
         new = estimate_in_rain(
             watch.frames,
@@ -876,7 +877,12 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
         return old
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
-    if watch.fitted(new.profile) <= watch.fitted(old.profile):
+    # weighed as the pipeline detects: its method and options, at these frames' size
+    size = (frame.image.shape[1], frame.image.shape[0])
+    weigh = [
+        watch.fitted(pipe.new_detector(p.for_image_size(size))) for p in (new.profile, pipe.camera)
+    ]
+    if weigh[0] <= weigh[1]:
         return old
     # the focal was kept, not given (camera.json's notes say so too)
     new = new.updated(focal_source=old.focal_source)

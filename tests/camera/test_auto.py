@@ -718,8 +718,11 @@ def test_scene_cuts_are_told_from_driving_and_from_rain(samples):
     assert _cuts(frames[:10] + [_zoomed(f) for f in frames[10:20]]) == [10]
     # a black stretch is no evidence: the scene after it is judged against the one before
     black = np.zeros_like(frames[0])
-    said = _cuts([*frames[:5], black, black, *frames[5:8], black, _zoomed(frames[8])])
+    said = _cuts([*frames[:5], black, black, *frames[5:8], black, *map(_zoomed, frames[8:11])])
     assert said == [11]
+    # one odd frame with nothing steady after it (flat frames, the input's end) is no cut
+    assert _cuts([*frames[:6], _zoomed(frames[6]), black, black, *frames[7:9]]) == []
+    assert _cuts([*frames[:6], _zoomed(frames[6])]) == []
 
 
 def _wiped(frames, *, start: int, sweep: int):
@@ -767,6 +770,8 @@ def test_a_view_set_up_again_must_fit_the_recent_frames_better(samples):
     watch = auto.ViewWatch()
     for f in frames:
         watch.update(f, types.SimpleNamespace(found=False, origin=None, width_m=None))
+    from clearlane.lanes.detectors import ProgressiveDetector
+
     right = CameraProfile.load("udacity")
     h, w = frames[0].shape[:2]
 
@@ -778,8 +783,15 @@ def test_a_view_set_up_again_must_fit_the_recent_frames_better(samples):
 
     kept = len(watch.frames)
     assert kept == 6
-    assert watch.fitted(right) == watch.fitted(view(-3.1)) == kept
-    assert watch.fitted(view(-6.1)) == 0
+
+    def fitted(profile):
+        return watch.fitted(ProgressiveDetector(profile))
+
+    assert fitted(right) == fitted(view(-3.1)) == kept
+    assert fitted(view(-6.1)) == 0
+    # one degree further down: pairs still found near the lane's width, but refused by the
+    # sanity check (their lines splay), count for nothing
+    assert fitted(view(-4.1)) < kept
 
 
 def test_after_a_cut_the_view_is_judged_on_the_frames_since():
