@@ -864,8 +864,8 @@ def cut_note(frames: list[int]) -> str:
 
 def _reestimate(pipe, old, watch, frame, files: RunOutputs):
     """Set the view up again from recent frames; keep the old one if that fails, is less
-    sure, or fits those frames no better (:meth:`ViewWatch.fitted`), or where the old one
-    still fits most of them. Returns the estimate in force."""
+    sure, or fits those frames not clearly better (:meth:`ViewWatch.fitted`). Returns the
+    estimate in force."""
     try:
         new = estimate_in_rain(
             watch.frames,
@@ -877,15 +877,15 @@ def _reestimate(pipe, old, watch, frame, files: RunOutputs):
         return old
     if new.confidence <= old.confidence * 0.8 or new.found_share < 0.5:
         return old
-    # weighed as the pipeline detects: its method and options, at these frames' size. A
-    # view that still pairs most of them stays: the frames the watch found bad had no
-    # lines to pair (the real rainy highway's tunnel, after a stretch 4.3 m wide, was set
-    # up again 8 frames of 12 to 7, and its lanes after came out 3.45 m for 3.79)
+    # weighed as the pipeline detects (its method and options, at these frames' size); the
+    # new view must pair a quarter of them more: the real rainy highway's tunnel, after a
+    # stretch 4.3 m wide, was set up again on 8 frames of 12 to 7, and its lanes after came
+    # out 3.45 m for 3.79, while a splice of another camera's clip fits 12 to 8
     size = (frame.image.shape[1], frame.image.shape[0])
     fits_new, fits_old = (
         watch.fitted(pipe.new_detector(p.for_image_size(size))) for p in (new.profile, pipe.camera)
     )
-    if fits_new <= fits_old or 2 * fits_old > len(watch.frames):
+    if fits_new - fits_old < max(1, len(watch.frames) // 4):
         return old
     # the focal was kept, not given (camera.json's notes say so too)
     new = new.updated(focal_source=old.focal_source)
