@@ -713,6 +713,15 @@ def test_eval_derain_small_images_bad_crop_and_identical_pairs(tmp_path):
     scores = json.loads(out.read_text())
     assert scores["mean"]["psnr"] == pytest.approx(scores["rows"][1]["psnr"])
     assert (tmp_path / "psnr.png").stat().st_size > 0
+    # what a paper needs beside the means: n, spread, where from, by which version
+    assert scores["n"] == 2 and scores["std"]["psnr"] is None  # one finite PSNR only
+    assert scores["std"]["ssim"] > 0 and scores["clearlane_version"]
+    assert scores["gt"].endswith("g2") and "not rounded" in scores["protocol"]
+    res = run(*args, "--json", str(out), "--round-y")
+    assert res.returncode == 0, res.stderr
+    rounded = json.loads(out.read_text())
+    assert "rounded to 8 bits" in rounded["protocol"] and rounded["round_y"] is True
+    assert rounded["rows"][1]["psnr"] != pytest.approx(scores["rows"][1]["psnr"], abs=1e-6)
 
 
 def test_eval_derain_keeps_its_columns_with_long_names(tmp_path):

@@ -988,6 +988,15 @@ def eval_derain(
             help="PSNR/SSIM on BT.601 Y (as papers report) or on RGB (Eq. 33-34).",
         ),
     ] = True,
+    round_y: Annotated[
+        bool,
+        typer.Option(
+            "--round-y/--unrounded-y",
+            help="Y rounded to 8 bits as MATLAB's rgb2ycbcr gives it for uint8 images (papers "
+            "scored in MATLAB), or unrounded as BasicSR (the default; both are stated in the "
+            "output).",
+        ),
+    ] = False,
     crop_border: Annotated[int, typer.Option(help="Pixels to ignore at each border.")] = 0,
     strict: Annotated[
         bool,
@@ -1021,10 +1030,13 @@ def eval_derain(
         raise ClearlaneError(
             f"--plot {plot}: name a picture file ({', '.join(sorted(PLOT_SUFFIXES))})"
         )
+    if round_y and not y_channel:
+        raise ClearlaneError("--round-y rounds the Y channel: drop --rgb")
     res = evaluate_derain(
         pred,
         gt,
         y_channel=y_channel,
+        round_y=round_y,
         crop_border=crop_border,
         strict=strict,
         trim_px=trim,
@@ -1062,11 +1074,17 @@ def eval_derain(
                 _finite_json(
                     {
                         "channel": space,
+                        "round_y": round_y,
                         "crop_border": crop_border,
                         "trim_px": trim,
                         "protocol": res.protocol,
                         "notes": res.notes,
+                        "pred": str(pred.resolve()),
+                        "gt": str(gt.resolve()),
+                        "clearlane_version": __version__,
+                        "n": len(res.rows),
                         "mean": m,
+                        "std": res.std,
                         "rows": res.rows,
                         "skipped": res.skipped,
                         **(

@@ -18,6 +18,7 @@ from .lanes.export import lanes_to_rows
 from .metrics.culane import LaneCounts, rows_to_points
 from .metrics.culane import score_frame as culane_frame
 from .metrics.image import psnr
+from .metrics.tusimple import PROTOCOL as TUSIMPLE_PROTOCOL
 from .metrics.tusimple import LaneScore, ego_lane_indices, mean_score, score_frame
 from .pipeline import LanePipeline
 
@@ -67,6 +68,9 @@ class LaneEvalResult:
             "ego_lanes": {
                 k: round(getattr(self.ego_lanes, k), 4) for k in ("accuracy", "fp", "fn")
             },
+            # ego lanes: the two labelled nearest the centre at the bottom row, against
+            # the ego pair predicted, by the same rules
+            "protocol": TUSIMPLE_PROTOCOL,
             **extra,
         }
 
@@ -535,12 +539,14 @@ class DerainEvalResult:
     y_channel: bool
     crop_border: int
     notes: list[str] = field(default_factory=list)
+    round_y: bool = False
 
     @property
     def protocol(self) -> str:
         """How the figures were taken, in words, for the console and the JSON."""
+        rounded = "rounded to 8 bits as MATLAB's for uint8" if self.round_y else "not rounded"
         space = (
-            "Y of BT.601 YCbCr (MATLAB rgb2ycbcr's formula, 16-235, not rounded)"
+            f"Y of BT.601 YCbCr (MATLAB rgb2ycbcr's formula, 16-235, {rounded})"
             if self.y_channel
             else "RGB (Eq. 34)"
         )
@@ -559,6 +565,17 @@ class DerainEvalResult:
         out = {k: float(np.mean([r[k] for r in self.rows])) for k in ("ssim", "mse")}
         finite = [r["psnr"] for r in self.rows if np.isfinite(r["psnr"])]
         return {"psnr": float(np.mean(finite)) if finite else float("inf"), **out}
+
+    @property
+    def std(self) -> dict:
+        """Sample standard deviations (n - 1) over the rows, PSNR over its finite values;
+        None where fewer than two values."""
+
+        def sd(values):
+            return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+        finite = [r["psnr"] for r in self.rows if np.isfinite(r["psnr"])]
+        return {"psnr": sd(finite), **{k: sd([r[k] for r in self.rows]) for k in ("ssim", "mse")}}
 
 
 def pair_images(
@@ -616,6 +633,7 @@ def evaluate_derain(
     gt_dir: str | Path,
     *,
     y_channel: bool = True,
+    round_y: bool = False,
     crop_border: int = 0,
     strict: bool = False,
     trim_px: int = 0,
@@ -625,6 +643,8 @@ def evaluate_derain(
 
     Args:
         y_channel: score PSNR/SSIM on BT.601 Y as papers do; False scores RGB (Eq. 33-34).
+        round_y: Y rounded to 8 bits, as MATLAB's ``rgb2ycbcr`` gives it for uint8 images
+            (:mod:`clearlane.metrics.image`).
         strict: refuse (raise) on a pair of different sizes, or an image in one folder
             only, instead of skipping it: a mean over part of a benchmark is not its score.
         trim_px: a pair whose widths and heights differ by at most this many pixels is
@@ -701,8 +721,8 @@ def evaluate_derain(
         rows.append(
             {
                 "name": p.stem,
-                "psnr": psnr(a, b, crop_border=crop_border, y_channel=y_channel),
-                "ssim": ssim(a, b, crop_border=crop_border, y_channel=y_channel),
+                "psnr": psnr(a, b, crop_border=crop_border, y_channel=y_channel, round_y=round_y),
+                "ssim": ssim(a, b, crop_border=crop_border, y_channel=y_channel, round_y=round_y),
                 "mse": mse(a, b, crop_border=crop_border),
             }
         )
@@ -714,7 +734,7 @@ def evaluate_derain(
             f"{len(same)} of {len(rows)} pairs are identical ({same[0]}: PSNR infinite), "
             "left out of the mean PSNR; SSIM and MSE average every pair"
         )
-    return DerainEvalResult(rows, skipped, y_channel, crop_border, notes)
+    return DerainEvalResult(rows, skipped, y_channel, crop_border, notes, round_y and y_channel)
 
 
 def grey(image: np.ndarray) -> bool:

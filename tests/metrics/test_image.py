@@ -116,3 +116,14 @@ def test_a_crop_that_leaves_nothing_and_two_float_scales_are_refused():
     bgra = np.dstack([a, np.full(a.shape[:2], 255, np.uint8)])
     other = np.dstack([a // 2, np.zeros(a.shape[:2], np.uint8)])
     assert psnr(bgra, other, y_channel=True) == pytest.approx(psnr(a, a // 2, y_channel=True))
+
+
+def test_y_rounded_as_matlab_scores_the_rounded_channel():
+    rng = np.random.default_rng(4)
+    a = rng.integers(0, 256, (40, 48, 3), dtype=np.uint8)
+    b = np.clip(a.astype(int) + rng.integers(-3, 4, a.shape), 0, 255).astype(np.uint8)
+    ya, yb = np.round(rgb2y(a)), np.round(rgb2y(b))
+    want = 10 * np.log10(255.0**2 / np.mean((ya - yb) ** 2))
+    assert psnr(a, b, y_channel=True, round_y=True) == pytest.approx(want)
+    assert psnr(a, b, y_channel=True, round_y=True) != pytest.approx(psnr(a, b, y_channel=True))
+    assert ssim(a, a, y_channel=True, round_y=True) == pytest.approx(1.0)

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clearlane.metrics.tusimple import ego_lane_indices, lane_angle, score_frame
+from clearlane.metrics.tusimple import LaneScore, ego_lane_indices, lane_angle, score_frame
 
 ROWS = list(range(160, 720, 10))
 
@@ -54,8 +54,19 @@ def test_missing_lane_and_extra_lane():
     assert s.fp == pytest.approx(1 / 4) and s.accuracy == 1.0
 
 
-def test_empty_gt_lanes_are_ignored():
-    assert score_frame(GT[:2], GT[:2] + [[-2] * len(ROWS)], ROWS).accuracy == 1.0
+def test_a_labelled_lane_without_points_counts_as_lane_py_counts_it():
+    """Worked by hand from the official ``LaneEval.bench``: the empty lane's best match is
+    the prediction absent on the most rows; it is missed, and counts in the means."""
+    empty = [-2] * len(ROWS)
+    s = score_frame(GT[:2], GT[:2] + [empty], ROWS)
+    assert s.accuracy == pytest.approx(2 / 3) and s.fn == pytest.approx(1 / 3) and s.fp == 0.0
+    # a prediction absent on every row matches it
+    s = score_frame(GT[:2] + [empty], GT[:2] + [empty], ROWS)
+    assert s.accuracy == 1.0 and s.fn == 0.0
+    # no labelled lane: accuracy 0, with or without predictions (lane.py divides by 1)
+    assert score_frame([], [], ROWS) == LaneScore(0.0, 0.0, 0.0)
+    assert score_frame(GT[:2], [], ROWS) == LaneScore(0.0, 1.0, 0.0)
+    assert score_frame(GT[:3], [], ROWS) == LaneScore(0.0, 0.0, 1.0)  # more than 2 extra
 
 
 def test_wrong_length_lanes_are_an_error():

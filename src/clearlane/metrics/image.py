@@ -6,9 +6,12 @@ type: uint8, uint16 (scored at its own full scale, as the same picture in 8 bits
 float in the 0..255 range (floats that all stay within [0, 1], as a derainer returns for
 float input, are taken as that range). ``y_channel=True`` converts with ITU-R BT.601 in
 MATLAB's ``rgb2ycbcr`` convention (Y in [16, 235]), which is how PReNet, RESCAN and
-Restormer report. Y is kept unrounded, as BasicSR computes it: that reproduces the
-published input figures of Rain100H (13.55 dB / 0.379) and Rain12 (30.14 dB / 0.855);
-rounding Y to 8 bits as MATLAB does for uint8 input moves them by up to 0.01 dB.
+Restormer report. Y is kept unrounded by default, as BasicSR computes it: that reproduces
+the published input figures of Rain100H (13.55 dB / 0.379) and Rain12 (30.14 dB / 0.855).
+``round_y=True`` rounds it to 8 bits as MATLAB's ``rgb2ycbcr`` does for uint8 images (the
+protocol of papers scored in MATLAB): that moves the inputs by up to 0.01 dB, and a
+derainer's smooth outputs more (Rain12 with ``rrbc_fast_s2``: -0.02 dB on the mean, up to
+0.05 on one image; an outside researcher's check, session 31).
 """
 
 from __future__ import annotations
@@ -55,10 +58,10 @@ def _to_255(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]
 
 
 def _prepare(
-    img: np.ndarray, ref: np.ndarray, crop_border: int, y_channel: bool
+    img: np.ndarray, ref: np.ndarray, crop_border: int, y_channel: bool, round_y: bool = False
 ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Both as float64 on the 0..255 scale (Y of them with ``y_channel``), cropped, and
-    whether :func:`_to_255` fixed their scale."""
+    """Both as float64 on the 0..255 scale (Y of them with ``y_channel``, rounded with
+    ``round_y``), cropped, and whether :func:`_to_255` fixed their scale."""
     a, b = np.asarray(img), np.asarray(ref)
     if a.shape != b.shape:
         raise ValueError(f"image shapes differ: {a.shape} vs {b.shape}")
@@ -70,7 +73,8 @@ def _prepare(
         )
     a, b, scaled = _to_255(a, b)
     if y_channel and a.ndim == 3 and a.shape[2] in (3, 4):
-        a, b = rgb2y(a[..., :3]), rgb2y(b[..., :3])  # BGRA: Y of its colour, alpha aside
+        # BGRA: Y of its colour, alpha aside
+        a, b = (rgb2y(x[..., :3], round_to_uint8=round_y) for x in (a, b))
     else:
         a, b = a.astype(np.float64), b.astype(np.float64)
     if c:
@@ -92,12 +96,13 @@ def psnr(
     *,
     crop_border: int = 0,
     y_channel: bool = False,
+    round_y: bool = False,
     bit_depth: int = 8,
 ) -> float:
     """Peak signal-to-noise ratio in dB (Eq. 34: ``10 lg((2^n - 1)^2 / MSE)``); inf if equal.
     ``bit_depth`` is that of float images in 0..2^n - 1; integer images and floats in
-    [0, 1] carry their own."""
-    a, b, scaled = _prepare(img, ref, crop_border, y_channel)
+    [0, 1] carry their own. ``round_y``: Y rounded as MATLAB does (module docstring)."""
+    a, b, scaled = _prepare(img, ref, crop_border, y_channel, round_y)
     err = float(np.mean((a - b) ** 2))
     if err == 0:
         return float("inf")
@@ -124,12 +129,17 @@ def _ssim_2d(a: np.ndarray, b: np.ndarray, data_range: float) -> float:
 
 
 def ssim(
-    img: np.ndarray, ref: np.ndarray, *, crop_border: int = 0, y_channel: bool = False
+    img: np.ndarray,
+    ref: np.ndarray,
+    *,
+    crop_border: int = 0,
+    y_channel: bool = False,
+    round_y: bool = False,
 ) -> float:
     """Structural similarity (Wang et al. 2004): 11x11 Gaussian window, sigma 1.5,
     K1 = 0.01, K2 = 0.03, L = 255, mean over the valid region; colour images average the
-    per-channel SSIM."""
-    a, b, _ = _prepare(img, ref, crop_border, y_channel)
+    per-channel SSIM. ``round_y``: as for :func:`psnr`."""
+    a, b, _ = _prepare(img, ref, crop_border, y_channel, round_y)
     if min(a.shape[:2]) < 11:
         raise ValueError(f"SSIM needs images of at least 11x11, got {a.shape[1]}x{a.shape[0]}")
     if a.ndim == 2:

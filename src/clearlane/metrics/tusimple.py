@@ -5,8 +5,14 @@ matched by the prediction with the highest point accuracy, a point being correct
 ``|x_pred - x_gt| < thresh / cos(angle)`` with ``angle`` the gt lane's inclination and both
 absent points counting as equal; the lane counts as found at ``pt_thresh`` = 85 % of points.
 The threshold is 20 px at 1280 width, scaled here with the image width. With more than four
-gt lanes the worst one is dropped from accuracy and one false negative forgiven.
-Ground-truth lanes with no point at all are ignored.
+gt lanes the worst one is dropped from accuracy and one false negative forgiven. Every
+labelled lane counts as the official ``lane.py`` counts it, one with no point at all too
+(it is missed unless a prediction is absent on 85 % of the rows), and a frame with no
+labelled lane scores accuracy 0; the first version left such lanes out and gave such a
+frame 1.0 without predictions, which a researcher's check against ``lane.py`` caught
+(session 31: 0.889 against its 0.869 on the sample's ten frames, two of which have an
+empty fourth lane). The scorer's 200 ms run-time rule is for submitted run times and is
+not applied here (:data:`PROTOCOL`).
 """
 
 from __future__ import annotations
@@ -18,6 +24,14 @@ import numpy as np
 
 ABSENT = -2
 
+#: how :func:`score_frame` scores, as an output states it
+PROTOCOL = (
+    "TuSimple lane.py rules: a point is right within 20 px at 1280 px wide (scaled with the "
+    "width) / cos(the labelled lane's angle), a lane found at 85 % of its points; every "
+    "labelled lane counts, an all -2 one too; accuracy and FN over min(4, labelled lanes), "
+    "the worst dropped past 4; the 200 ms run-time rule not applied"
+)
+
 
 @dataclass(frozen=True)
 class LaneScore:
@@ -26,10 +40,6 @@ class LaneScore:
     accuracy: float
     fp: float
     fn: float
-
-
-def _valid(lanes: Sequence[Sequence[float]]) -> list[np.ndarray]:
-    return [np.asarray(x, float) for x in lanes if np.any(np.asarray(x, float) >= 0)]
 
 
 def lane_angle(xs: np.ndarray, ys: np.ndarray) -> float:
@@ -59,12 +69,10 @@ def score_frame(
 ) -> LaneScore:
     """One frame by the TuSimple rules (see the module docstring)."""
     ys = np.asarray(h_samples, float)
-    gts = _valid(gt)
+    gts = [np.asarray(g, float) for g in gt]
     preds = [np.asarray(p, float) for p in pred]
     if any(len(p) != len(ys) for p in preds) or any(len(g) != len(ys) for g in gts):
         raise ValueError("every lane needs one x per h_sample")
-    if not gts:
-        return LaneScore(1.0 if not preds else 0.0, 1.0 if preds else 0.0, 0.0)
     if len(preds) > len(gts) + 2:
         return LaneScore(0.0, 0.0, 1.0)
     scale = image_width / 1280.0
