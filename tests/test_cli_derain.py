@@ -30,6 +30,13 @@ def test_derain_folder_keeps_names_and_sizes(samples, tmp_path):
     a = cv2.imread(str(tmp_path / "out" / "a.png"), cv2.IMREAD_UNCHANGED)
     g = cv2.imread(str(tmp_path / "out" / "g.png"), cv2.IMREAD_UNCHANGED)
     assert a.shape == img.shape and g.shape == img.shape[:2]
+    # the record a paper needs beside the images: model, weights hash, settings, time
+    from clearlane.derain.infer import file_sha256
+
+    rec = json.loads((tmp_path / "out" / "derain_params.json").read_text())
+    assert rec["model"] == "rrbc_fast_s2.onnx" and rec["frames"] == 2
+    assert rec["model_sha256"] == file_sha256(bundled_models()["rrbc_fast_s2"])
+    assert rec["settings"]["flip_average"] is True and rec["seconds_per_frame"] > 0
     # a dry frame stays under the heavy-rain gate: --one-pass gives the same pixels
     res = run("derain", str(src / "a.png"), "-o", str(tmp_path / "one"), "--one-pass")
     assert res.returncode == 0, res.stderr
@@ -69,7 +76,11 @@ def test_derain_skips_a_folders_unreadable_image_and_writes_one_image_where_name
     assert res.returncode == 0, res.stderr
     assert "2 images derained" in res.stdout
     assert "1 image skipped: b.jpg (unreadable)" in res.stderr and "written as PNG" in res.stderr
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "c.png"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "a.png",
+        "c.png",
+        "derain_params.json",
+    ]
     # --max-frames counts the images derained, not the files (the first 2 held 1 readable)
     res = run("derain", str(src), "-o", str(tmp_path / "two"), "--one-pass", "--max-frames", "2")
     assert res.returncode == 0 and "2 images derained" in res.stdout, res.stderr

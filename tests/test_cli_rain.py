@@ -251,8 +251,16 @@ def test_eval_derain_says_how_pairs_failed_to_form(tmp_path):
         cv2.imwrite(str(tmp_path / rel), img)
     with pytest.raises(ClearlaneError, match=r"no images; its subfolders clean/, rainy/ do"):
         pair_images(tmp_path / "set", tmp_path / "set" / "clean")
-    with pytest.raises(ClearlaneError, match=r"first: 'rain-001' and 'norain-001'"):
-        pair_images(tmp_path / "set" / "rainy", tmp_path / "set" / "clean")
+    # names that never match pair by the number in them, and say so
+    notes: list[str] = []
+    pairs, _ = pair_images(tmp_path / "set" / "rainy", tmp_path / "set" / "clean", notes=notes)
+    assert [(a.name, b.name) for a, b in pairs] == [("rain-001.png", "norain-001.png")]
+    assert "paired by the number in them ('rain-001' with 'norain-001', 1 pair)" in notes[0]
+    for rel in ("q/rain-1.png", "q/rain-01.png", "c/1.png"):  # one number twice: no guess
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(tmp_path / rel), img)
+    with pytest.raises(ClearlaneError, match=r"first: 'rain-01' and '1'"):
+        pair_images(tmp_path / "q", tmp_path / "c")
     with pytest.raises(ClearlaneError, match=r"two images named '001' \(001.jpg, 001.png\)"):
         pair_images(tmp_path / "p", tmp_path / "set" / "clean")
     res = run(
@@ -263,8 +271,9 @@ def test_eval_derain_says_how_pairs_failed_to_form(tmp_path):
         "--gt",
         str(tmp_path / "set" / "clean"),
     )
-    assert res.returncode == 0 and "are the same" in res.stdout + res.stderr
-    assert "(1 pair, 0 skipped)" in res.stdout
+    # one folder twice: every image against itself (a set of rain-N and norain-N in one
+    # folder given as both) is refused, not scored infinite
+    assert res.returncode == 2 and "same folder" in res.stderr
 
 
 def test_eval_derain_on_rain12_reproduces_the_input_figure(shared_data, tmp_path):

@@ -579,29 +579,71 @@ class DerainEvalResult:
 
 
 def pair_images(
-    pred_dir: str | Path, gt_dir: str | Path
+    pred_dir: str | Path, gt_dir: str | Path, *, notes: list[str] | None = None
 ) -> tuple[list[tuple[Path, Path]], list[str]]:
     """Files of two folders paired by name stem (``1.png`` with ``1.jpg``), or two image
-    files as one pair."""
+    files as one pair. Where no stem is on both sides, names pair by the first number in
+    them, when each side has each number once (Rain100H's ``rain-001`` with ``norain-001``,
+    ``1`` with ``001``); ``notes`` then says so.
+
+    Raises:
+        ClearlaneError: a folder missing or without images, the same folder twice, two
+            images of one name, or nothing to pair.
+    """
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
     if pred_dir.is_file() and gt_dir.is_file():
         return [(pred_dir, gt_dir)], []
     for d in (pred_dir, gt_dir):
         if not d.is_dir():
             raise ClearlaneError(f"{d}: not a folder (give two folders, or two image files)")
+    if pred_dir.resolve() == gt_dir.resolve():
+        raise ClearlaneError(
+            f"--pred and --gt are the same folder ({pred_dir}): each image would be scored "
+            "against itself; give the derained images' folder and the clean one's (a set with "
+            "rain-N and norain-N in one folder: move one kind into a folder of its own)"
+        )
     preds, gts = _by_stem(pred_dir), _by_stem(gt_dir)
 
     from .io.sources import natural_key as key
 
     common = sorted(set(preds) & set(gts), key=key)
     if not common:
+        numbered = _by_number(preds), _by_number(gts)
+        if None not in numbered and set(numbered[0]) & set(numbered[1]):
+            by_p, by_g = numbered
+            both = sorted(set(by_p) & set(by_g))
+            if notes is not None:
+                k = both[0]
+                notes.append(
+                    f"no file names in common: paired by the number in them ('{by_p[k]}' with "
+                    f"'{by_g[k]}', {len(both)} pair{'s' * (len(both) != 1)})"
+                )
+            only = sorted({*by_p, *by_g} - set(both))
+            return (
+                [(preds[by_p[k]], gts[by_g[k]]) for k in both],
+                [f"{(by_p | by_g)[k]}: only in one folder" for k in only],
+            )
         a, b = min(preds, key=key), min(gts, key=key)
         raise ClearlaneError(
             f"no file names in common between {pred_dir} and {gt_dir} (first: '{a}' and "
-            f"'{b}'): images pair by name without the extension; rename one side to match"
+            f"'{b}'): images pair by name without the extension, or by the one number in "
+            "their names; rename one side to match"
         )
     missing = sorted(set(preds) ^ set(gts), key=key)
     return [(preds[k], gts[k]) for k in common], [f"{k}: only in one folder" for k in missing]
+
+
+def _by_number(stems) -> dict[int, str] | None:
+    """Stems by the first number in them; None where a stem has none, or two share one."""
+    import re
+
+    out: dict[int, str] = {}
+    for stem in stems:
+        m = re.search(r"\d+", stem)
+        if m is None or int(m.group()) in out:
+            return None
+        out[int(m.group())] = stem
+    return out
 
 
 def _by_stem(folder: Path) -> dict[str, Path]:
@@ -662,15 +704,15 @@ def evaluate_derain(
         raise ClearlaneError(f"--crop-border {crop_border}: give 0 or more pixels")
     if trim_px < 0:
         raise ClearlaneError(f"--trim {trim_px}: give 0 or more pixels")
-    pairs, skipped = pair_images(pred_dir, gt_dir)
+    rows, notes = [], []
+    pairs, skipped = pair_images(pred_dir, gt_dir, notes=notes)
     if strict and skipped:
         raise ClearlaneError(
             f"{len(skipped)} image{'s' * (len(skipped) != 1)} without a partner "
             f"({skipped[0]}); drop --strict to score "
             "the pairs alone"
         )
-    rows, notes = [], []
-    if Path(pred_dir).resolve() == Path(gt_dir).resolve():
+    if Path(pred_dir).resolve() == Path(gt_dir).resolve():  # one file twice (a folder: refused)
         notes.append("--pred and --gt are the same: every image is scored against itself")
     it = progress(pairs) if progress else pairs
     for p, g in it:

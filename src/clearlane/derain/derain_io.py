@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -23,7 +25,7 @@ from ..io.sources import (
     unreadable_note,
     video_fps,
 )
-from ..io.writers import VideoWriter, check_not_input, check_writable, write_image
+from ..io.writers import VideoWriter, check_not_input, check_writable, write_image, write_text
 from .infer import (
     DERAIN_HEAVY_RAIN_LEVELS,
     QUALITY_MODEL,
@@ -88,6 +90,9 @@ def derain_path(
             rain, dry frames (the bright P1 photographs too), texture rain, drops and
             spray unchanged (``benchmarks/veil.py``).
 
+    An output folder also gets ``derain_params.json``: the clearlane version, the model,
+    its weights' SHA-256, the settings, the frames and the seconds they took, the note.
+
     Returns:
         ``{"frames": n, "model": model file name, "device": "cpu" or "cuda", "output":
         folder or file}``, with ``"images": True`` for images and a ``"note"`` when there
@@ -143,6 +148,7 @@ def derain_path(
     stamps = StampSpan()  # for cut_short
     bar = None
     note = None
+    t0 = time.perf_counter()
     images = False
     try:
         if is_video(src):
@@ -250,7 +256,32 @@ def derain_path(
         )
     written = str(video_out if named_video else out)
     result = {"frames": n, "model": net.path.name, "device": net.device_used, "output": written}
-    return result | ({"images": True} if images else {}) | ({"note": note} if note else {})
+    result |= ({"images": True} if images else {}) | ({"note": note} if note else {})
+    if out.is_dir() and not named_video:  # what a paper's record needs, beside the images
+        from .. import __version__
+        from .infer import file_sha256
+
+        seconds = time.perf_counter() - t0
+        record = {
+            "clearlane_version": __version__,
+            "input": str(src.resolve()),
+            **result,
+            "model_file": str(net.path),
+            "model_sha256": file_sha256(net.path),
+            "settings": {
+                "heavy_pass": net.heavy_rain_levels is not None,
+                "flip_average": net.flip_average,
+                "scale": scale,
+                "veil": veil,
+                "tile_px": net.tile_px,
+            },
+            "seconds": round(seconds, 3),
+            "seconds_per_frame": round(seconds / n, 4) if n else None,
+        }
+        target = out / "derain_params.json"
+        check_not_input(target, src)
+        write_text(target, json.dumps(record, indent=2))
+    return result
 
 
 def _also(note: str | None, more: str | None) -> str | None:

@@ -602,6 +602,17 @@ def derain_image(image: np.ndarray, model: str | Path = DEFAULT_MODEL) -> np.nda
     return Derainer(model)(image)
 
 
+def file_sha256(path: str | Path) -> str | None:
+    """The hex SHA-256 of a file (a model's weights, for a paper's record); None if
+    unreadable."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
 def model_card(path: str | Path) -> dict:
     """What a model's metadata JSON (beside its ``.onnx``) says, as plain fields.
 
@@ -609,8 +620,9 @@ def model_card(path: str | Path) -> dict:
         ``name``, ``variant``, ``parameters``, ``ms_640x360`` (measured on 2 CPU cores),
         ``receptive_field_px``, ``trained_steps``, ``training_data`` (paths),
         ``training_sources`` (with licences, where recorded), ``looks`` (the training rain),
-        ``measured`` (PSNR/SSIM per benchmark set), ``default``. Fields the metadata lacks or
-        holds with the wrong type are None, so a damaged file still lists.
+        ``measured`` (PSNR/SSIM per benchmark set), ``default``, ``sha256`` of the
+        ``.onnx`` file. Fields the metadata lacks or holds with the wrong type are None, so
+        a damaged file still lists.
     """
     p = Path(path)
     meta: dict = {}
@@ -658,6 +670,7 @@ def model_card(path: str | Path) -> dict:
         "input_psnr": {k: v for k, v in inputs.items() if number(v)} if inputs else None,
         "default": p.stem == DEFAULT_MODEL,
         "derain_default": p.stem == QUALITY_MODEL,
+        "sha256": file_sha256(p),
     }
 
 
