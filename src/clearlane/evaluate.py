@@ -626,8 +626,8 @@ def pair_images(
         a, b = min(preds, key=key), min(gts, key=key)
         raise ClearlaneError(
             f"no file names in common between {pred_dir} and {gt_dir} (first: '{a}' and "
-            f"'{b}'): images pair by name without the extension, or by the one number in "
-            "their names; rename one side to match"
+            f"'{b}'): images pair by name without the extension, or by the number in their "
+            "names; rename one side to match"
         )
     missing = sorted(set(preds) ^ set(gts), key=key)
     return [(preds[k], gts[k]) for k in common], [f"{k}: only in one folder" for k in missing]

@@ -286,12 +286,12 @@ class LanePipeline:
                 self._detectors[size] = self.new_detector(profile)
             return self._detectors[size]
 
-    def new_detector(self, profile: CameraProfile, **options):
-        """A detector as this pipeline's (its method and options, ``options`` over them)
-        for ``profile``, not kept: :func:`~clearlane.runner` weighs a view set up again
-        against the one in force with it."""
+    def new_detector(self, profile: CameraProfile):
+        """A detector as this pipeline's (its method and options) for ``profile``, not
+        kept: :mod:`clearlane.runner` weighs a view set up again against the one in force
+        with it."""
         cls = ProgressiveDetector if self.method == "progressive" else BasicDetector
-        return cls(profile, **{**self.detector_options, **options})
+        return cls(profile, **self.detector_options)
 
     def set_camera(self, camera: CameraProfile | str) -> None:
         """Detect with another profile from the next frame on (``--camera auto`` re-estimates

@@ -1833,7 +1833,9 @@ class ViewWatch:
         from ..lanes.detectors import describe
 
         tol = self.width_tol * self.lane_width_m
-        every = thread_map(lambda fr: describe(detector(fr), detector.mapper), self.frames)
+        # in turn: a pipeline's detector may keep state between frames (the lines beyond
+        # the ego pair are searched on a cadence), and this is rare work
+        every = [describe(detector(fr), detector.mapper) for fr in self.frames]
         return sum(
             1
             for ln in every
