@@ -186,3 +186,32 @@ def test_evaluate_lanes_scores_the_same_whatever_the_pipeline_tracks(shared_data
         for p in (cl.LanePipeline("tusimple"), cl.LanePipeline("tusimple", track=False), "tusimple")
     ]
     assert ego[0] == ego[1] == ego[2]
+
+
+def test_evaluate_lanes_means_agree_with_its_rows_on_unlabelled_and_missing_frames(
+    samples, tmp_path
+):
+    """A frame without labelled lanes scores 0 as TuSimple's lane.py scores it, so the
+    headline is the mean of the per-frame rows (it read 0.9457 over rows of 0.6457)."""
+    import json
+
+    import pytest
+
+    import clearlane as cl
+
+    rows = list(range(400, 720, 20))
+    frame = {"raw_file": "frames/test2.jpg", "h_samples": rows}
+    records = [
+        {**frame, "lanes": [[300 + (r - 400) // 2 for r in rows]]},
+        {**frame, "lanes": [[-2] * len(rows)]},  # an empty lane only: nothing labelled
+        {"raw_file": "gone.jpg", "h_samples": rows, "lanes": []},  # missing, no lanes
+    ]
+    labels = tmp_path / "labels.json"
+    labels.write_text("\n".join(json.dumps(r) for r in records))
+    res = cl.evaluate_lanes(labels, samples, "udacity")
+    assert res.unlabelled == ["frames/test2.jpg", "gone.jpg"]
+    assert res.summary()["frames_without_labelled_lanes"] == 2
+    mean = sum(f["accuracy"] for f in res.per_frame) / len(res.per_frame)
+    assert res.all_lanes.accuracy == pytest.approx(mean, abs=1e-4)
+    # the empty lane is matched as lane.py matches it: by the rows a prediction leaves out
+    assert 0.0 < res.per_frame[1]["accuracy"] < 0.85 and res.per_frame[2]["accuracy"] == 0.0

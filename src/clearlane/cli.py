@@ -825,6 +825,11 @@ def eval_lanes(
             f"their images ({res.outside[0]}): labels made at another image size? Scale them "
             "or give the frames they were made on"
         )
+    if res.unlabelled:
+        _err(
+            f"warning: {len(res.unlabelled)} of {s['frames']} frames have no labelled lane "
+            f"point, scored accuracy 0 as TuSimple's lane.py scores them: {res.unlabelled[0]}"
+        )
     named = Counter(r["raw_file"] for r in res.per_frame)
     twice = [k for k, n in named.items() if n > 1]
     if twice:

@@ -48,6 +48,8 @@ class LaneEvalResult:
     culane: dict[str, LaneCounts] | None = None
     #: labelled frames with label points beyond their image (see :func:`label_outside`)
     outside: list[str] = field(default_factory=list)
+    #: frames whose labels hold no lane point (``lane.py`` scores them accuracy 0)
+    unlabelled: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
         extra = {}
@@ -58,6 +60,7 @@ class LaneEvalResult:
             "frames": self.frames,
             "missing_images": len(self.missing),
             "labels_outside_image": len(self.outside),
+            "frames_without_labelled_lanes": len(self.unlabelled),
             "implausible_frames": self.implausible,
             "found_rate": round(self.found_rate, 4),
             "derained_rate": round(self.derained_rate, 4),
@@ -422,8 +425,11 @@ def evaluate_lanes(
     found = derained_n = implausible = 0
     culane = {"all_lanes": LaneCounts(), "ego_lanes": LaneCounts()} if is_culane(labels) else None
     it = progress(records) if progress else records
+    unlabelled = []
     for i, (rec, path) in enumerate(zip(it, paths)):
         rows = np.asarray(rec["h_samples"], float)
+        if not any(np.any(np.asarray(x, float) >= 0) for x in rec["lanes"]):
+            unlabelled.append(str(rec["raw_file"]))
         if not path.is_file():
             missing.append(str(path))
             # no predictions: every labelled lane missed (the ego pair's too)
@@ -527,6 +533,7 @@ def evaluate_lanes(
         widths_m=widths,
         culane=culane,
         outside=outside,
+        unlabelled=unlabelled,
     )
 
 
