@@ -603,13 +603,13 @@ def pair_images(
     for d in (pred_dir, gt_dir):
         if not d.is_dir():
             raise ClearlaneError(f"{d}: not a folder (give two folders, or two image files)")
+    preds, gts = _by_stem(pred_dir), _by_stem(gt_dir)  # a set's root: named subfolders
     if pred_dir.resolve() == gt_dir.resolve():
         raise ClearlaneError(
             f"--pred and --gt are the same folder ({pred_dir}): each image would be scored "
             "against itself; give the derained images' folder and the clean one's (a set with "
             "rain-N and norain-N in one folder: move one kind into a folder of its own)"
         )
-    preds, gts = _by_stem(pred_dir), _by_stem(gt_dir)
 
     from .io.sources import natural_key as key
 

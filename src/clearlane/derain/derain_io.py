@@ -266,6 +266,7 @@ def derain_path(
             "clearlane_version": __version__,
             "input": str(src.resolve()),
             **result,
+            "output": str(Path(written).resolve()),
             "model_file": str(net.path),
             "model_sha256": file_sha256(net.path),
             "settings": {

@@ -32,7 +32,8 @@ def rgb2y(image_bgr: np.ndarray, *, round_to_uint8: bool = False) -> np.ndarray:
     """
     img = np.asarray(image_bgr, np.float64) / 255.0
     y = img[..., ::-1] @ _Y_FROM_RGB + 16.0
-    return np.round(y) if round_to_uint8 else y
+    # halves away from zero as MATLAB rounds (numpy's round goes to even)
+    return np.floor(y + 0.5) if round_to_uint8 else y
 
 
 def _to_255(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
