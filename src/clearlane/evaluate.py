@@ -445,7 +445,9 @@ def evaluate_lanes(
                 {
                     "raw_file": rec["raw_file"],
                     "found": False,
-                    "accuracy": 0.0,
+                    "accuracy": round(nothing.accuracy, 4),
+                    "fp": round(nothing.fp, 4),
+                    "fn": round(nothing.fn, 4),
                     "ego_accuracy": 0.0,
                     "status": "image missing",
                 }
@@ -491,6 +493,8 @@ def evaluate_lanes(
             "raw_file": rec["raw_file"],
             "found": lanes.found,
             "accuracy": round(s_all.accuracy, 4),
+            "fp": round(s_all.fp, 4),
+            "fn": round(s_all.fn, 4),
             "ego_accuracy": round(s_ego.accuracy, 4),
             "status": lanes.status,
         }
