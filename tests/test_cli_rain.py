@@ -274,6 +274,9 @@ def test_eval_derain_says_how_pairs_failed_to_form(tmp_path):
     # one folder twice: every image against itself (a set of rain-N and norain-N in one
     # folder given as both) is refused, not scored infinite
     assert res.returncode == 2 and "same folder" in res.stderr
+    one = str(tmp_path / "set" / "clean" / "norain-001.png")
+    res = run("eval", "derain", "--pred", one, "--gt", one)
+    assert res.returncode == 2 and "same file" in res.stderr
 
 
 def test_eval_derain_on_rain12_reproduces_the_input_figure(shared_data, tmp_path):

@@ -598,11 +598,16 @@ def pair_images(
     ``1`` with ``001``); ``notes`` then says so.
 
     Raises:
-        ClearlaneError: a folder missing or without images, the same folder twice, two
-            images of one name, or nothing to pair.
+        ClearlaneError: a folder missing or without images, the same folder or file
+            twice, two images of one name, or nothing to pair.
     """
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
     if pred_dir.is_file() and gt_dir.is_file():
+        if pred_dir.resolve() == gt_dir.resolve():
+            raise ClearlaneError(
+                f"--pred and --gt are the same file ({pred_dir}): it would be scored against "
+                "itself; give the derained image and the clean one"
+            )
         return [(pred_dir, gt_dir)], []
     for d in (pred_dir, gt_dir):
         if not d.is_dir():
@@ -723,8 +728,6 @@ def evaluate_derain(
             f"({skipped[0]}); drop --strict to score "
             "the pairs alone"
         )
-    if Path(pred_dir).resolve() == Path(gt_dir).resolve():  # one file twice (a folder: refused)
-        notes.append("--pred and --gt are the same: every image is scored against itself")
     it = progress(pairs) if progress else pairs
     for p, g in it:
         a, b = read_raw(p), read_raw(g)
