@@ -72,6 +72,9 @@ def test_an_implausible_pair_is_greyed_and_says_why():
     assert blue.any()  # the trusted pair's line, around its last point
     drawn = grey[near][blue].astype(int)
     assert np.mean(drawn.max(axis=1) - drawn.min(axis=1) <= 12) >= 0.8  # edges blend
+    # with a dark edge, so that the grey line shows on white paint as on asphalt
+    white = annotate(np.full_like(frame, 255), bad)
+    assert (white[near].max(axis=2) < 90).any() and (white[near].min(axis=2) > 170).any()
 
 
 def test_a_doubtful_pair_a_carried_line_and_the_latest_rain_score_are_drawn_as_such():

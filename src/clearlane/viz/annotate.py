@@ -29,6 +29,7 @@ NEIGHBOUR_COLOUR, CARRIED_COLOUR = (255, 220, 0), (150, 120, 0)
 # green on a pair two lanes wide told users the view was right when it was not
 IMPLAUSIBLE_COLOUR = (150, 150, 150)
 IMPLAUSIBLE_LINE_COLOUR = (200, 200, 200)
+IMPLAUSIBLE_EDGE_COLOUR = (60, 60, 60)
 
 
 def _text(img: np.ndarray, text: str | list[str], org: tuple[int, int], scale: float) -> None:
@@ -135,7 +136,11 @@ def annotate(
             layer = roi.copy()
             cv2.fillPoly(layer, [poly - (x0, y0)], colour)
             cv2.addWeighted(layer, alpha, roi, 1 - alpha, 0, dst=roi)
+    thick = max(2, int(3 * scale))
     for index, line in ((-1, lanes.left_image), (1, lanes.right_image)):
+        if line is not None and not lanes.plausible:
+            # a dark edge under the grey: grey alone was lost on white paint (a judge)
+            cv2.polylines(out, [px(line)], False, IMPLAUSIBLE_EDGE_COLOUR, thick + 2, cv2.LINE_AA)
         if line is not None:
             cv2.polylines(
                 out,
@@ -149,7 +154,7 @@ def annotate(
                 else ORIGIN_COLOURS[Origin.PREDICTED]
                 if index in lanes.predicted_lines
                 else (255, 80, 0),
-                max(2, int(3 * scale)),
+                thick,
                 cv2.LINE_AA,
             )
     # orange is for a search that missed the line; carried between searches, dimmer
