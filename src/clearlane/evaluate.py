@@ -65,12 +65,8 @@ class LaneEvalResult:
             "found_rate": round(self.found_rate, 4),
             "derained_rate": round(self.derained_rate, 4),
             "psnr_y_db": None if self.psnr_y_db is None else round(self.psnr_y_db, 3),
-            "all_lanes": {
-                k: round(getattr(self.all_lanes, k), 4) for k in ("accuracy", "fp", "fn")
-            },
-            "ego_lanes": {
-                k: round(getattr(self.ego_lanes, k), 4) for k in ("accuracy", "fp", "fn")
-            },
+            "all_lanes": _rounded(self.all_lanes),
+            "ego_lanes": _rounded(self.ego_lanes),
             # ego lanes: the two labelled nearest the centre at the bottom row, against
             # the ego pair predicted, by the same rules
             "protocol": TUSIMPLE_PROTOCOL,
@@ -79,6 +75,11 @@ class LaneEvalResult:
 
 
 #: how the CULane figures were taken, for the console and the JSON
+def _rounded(score: LaneScore) -> dict:
+    """A score's accuracy, FP and FN rates to 4 places, as outputs give them."""
+    return {k: round(getattr(score, k), 4) for k in ("accuracy", "fp", "fn")}
+
+
 CULANE_PROTOCOL = (
     "CULane F-measure: lanes drawn 30 px wide at 1640 px (scaled with the width) as "
     "polylines through their points (the official tool draws splines), matched one to one "
@@ -425,7 +426,7 @@ def evaluate_lanes(
     found = derained_n = implausible = 0
     culane = {"all_lanes": LaneCounts(), "ego_lanes": LaneCounts()} if is_culane(labels) else None
     it = progress(records) if progress else records
-    unlabelled = []
+    unlabelled = []  # frames whose labels hold no lane point
     for i, (rec, path) in enumerate(zip(it, paths)):
         rows = np.asarray(rec["h_samples"], float)
         if not any(np.any(np.asarray(x, float) >= 0) for x in rec["lanes"]):
@@ -445,9 +446,7 @@ def evaluate_lanes(
                 {
                     "raw_file": rec["raw_file"],
                     "found": False,
-                    "accuracy": round(nothing.accuracy, 4),
-                    "fp": round(nothing.fp, 4),
-                    "fn": round(nothing.fn, 4),
+                    **_rounded(nothing),
                     "ego_accuracy": 0.0,
                     "status": "image missing",
                 }
@@ -492,9 +491,7 @@ def evaluate_lanes(
         row = {
             "raw_file": rec["raw_file"],
             "found": lanes.found,
-            "accuracy": round(s_all.accuracy, 4),
-            "fp": round(s_all.fp, 4),
-            "fn": round(s_all.fn, 4),
+            **_rounded(s_all),
             "ego_accuracy": round(s_ego.accuracy, 4),
             "status": lanes.status,
         }
@@ -574,8 +571,11 @@ class DerainEvalResult:
         if not self.rows:
             return {}
         out = {k: float(np.mean([r[k] for r in self.rows])) for k in ("ssim", "mse")}
-        finite = [r["psnr"] for r in self.rows if np.isfinite(r["psnr"])]
+        finite = self._finite_psnr()
         return {"psnr": float(np.mean(finite)) if finite else float("inf"), **out}
+
+    def _finite_psnr(self) -> list[float]:
+        return [r["psnr"] for r in self.rows if np.isfinite(r["psnr"])]
 
     @property
     def std(self) -> dict:
@@ -585,8 +585,8 @@ class DerainEvalResult:
         def sd(values):
             return float(np.std(values, ddof=1)) if len(values) > 1 else None
 
-        finite = [r["psnr"] for r in self.rows if np.isfinite(r["psnr"])]
-        return {"psnr": sd(finite), **{k: sd([r[k] for r in self.rows]) for k in ("ssim", "mse")}}
+        rest = {k: sd([r[k] for r in self.rows]) for k in ("ssim", "mse")}
+        return {"psnr": sd(self._finite_psnr()), **rest}
 
 
 def pair_images(

@@ -946,13 +946,13 @@ def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | Non
         frames: (H, W, 3) uint8 BGR or (H, W) grey frames of one size.
     """
     h0, w0 = frames[0].shape[:2]
+    full = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f for f in frames]
     # read at 1280 px at most (nearest pixels keep a bar's edge sharp): 4K took 0.3 s
     s = min(1.0, 1280 / max(h0, w0))
     greys = np.stack(
-        [
-            cv2.resize(g, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST) if s < 1 else g
-            for g in (cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f for f in frames)
-        ]
+        [cv2.resize(g, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST) for g in full]
+        if s < 1
+        else full
     )
     h, w = greys.shape[1:]
 
@@ -992,7 +992,6 @@ def picture_box(frames: Sequence[np.ndarray]) -> tuple[int, int, int, int] | Non
         return left, top, w - right, h - bottom
     # found at the reduced size: each bar's edge read again at full size, a few lines
     # either side (a 1280 px picture in 1920 px read 1279 px wide)
-    full = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f for f in frames]
 
     def exact(b: int, lines) -> int:  # lines(i): line i from that edge inward, every frame
         if not b:
@@ -1876,10 +1875,10 @@ class SceneCuts:
     rate 11 were found against 12 without it (a review's probe).
 
     The cut bar was chosen on our own clips (docs/benchmarks.md, session 26): consecutive
-    frames of the Udacity and P1 clips correlate at 0.94 or more, and so do they under heavy texture
-    rain from ``synth`` (0.93); the same clip with another camera's view spliced in 0.70
-    at the cut; frames of two of our clips 0.83 at most, and those are one camera on one
-    highway, whose view needs no new set-up. Frames further apart are not: passing tree
+    frames of the Udacity and P1 clips correlate at 0.94 or more, and so do they under heavy
+    texture rain from ``synth`` (0.93); the same clip with another camera's view spliced in
+    0.70 at the cut; frames of two of our clips 0.83 at most, and those are one camera on
+    one highway, whose view needs no new set-up. Frames further apart are not: passing tree
     shadows on the Udacity shadow clip take its lowest correlation to 0.77 at 8 frames/s
     (every 3rd frame), 0.71 at 6 and 0.13 at 2, so under ``MIN_FPS`` a caller should not
     look for cuts at all (``runner`` does not; a wrong view is still caught by

@@ -138,25 +138,19 @@ def annotate(
             cv2.addWeighted(layer, alpha, roi, 1 - alpha, 0, dst=roi)
     thick = max(2, int(3 * scale))
     for index, line in ((-1, lanes.left_image), (1, lanes.right_image)):
-        if line is not None and not lanes.plausible:
-            # a dark edge under the grey: grey alone was lost on white paint (a judge)
-            cv2.polylines(out, [px(line)], False, IMPLAUSIBLE_EDGE_COLOUR, thick + 2, cv2.LINE_AA)
-        if line is not None:
-            cv2.polylines(
-                out,
-                [px(line)],
-                False,
-                # a line carried on the track, unseen, in the predicted lines' orange;
-                # an implausible pair's lines grey like its fill (a judge read blue lines
-                # over a grey fill as lines to trust)
-                IMPLAUSIBLE_LINE_COLOUR
-                if not lanes.plausible
-                else ORIGIN_COLOURS[Origin.PREDICTED]
-                if index in lanes.predicted_lines
-                else (255, 80, 0),
-                thick,
-                cv2.LINE_AA,
-            )
+        if line is None:
+            continue
+        pts = [px(line)]
+        if not lanes.plausible:
+            # grey like its fill (a judge read blue lines over a grey fill as lines to
+            # trust), on a dark edge (grey alone was lost on white paint)
+            cv2.polylines(out, pts, False, IMPLAUSIBLE_EDGE_COLOUR, thick + 2, cv2.LINE_AA)
+            tint = IMPLAUSIBLE_LINE_COLOUR
+        elif index in lanes.predicted_lines:
+            tint = ORIGIN_COLOURS[Origin.PREDICTED]  # carried on the track, unseen
+        else:
+            tint = (255, 80, 0)
+        cv2.polylines(out, pts, False, tint, thick, cv2.LINE_AA)
     # orange is for a search that missed the line; carried between searches, dimmer
     for ln in lanes.neighbours:
         if ln.image_px is not None:
