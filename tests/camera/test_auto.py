@@ -18,6 +18,7 @@ from clearlane.camera.auto import (
     sample_frames,
     vanishing_point,
 )
+from clearlane.camera.view import apply_homography, road_to_image_homography
 from clearlane.errors import ClearlaneError
 from clearlane.io.sources import iter_frames
 from clearlane.lanes.detectors import ProgressiveDetector, describe
@@ -67,6 +68,97 @@ def test_a_known_camera_is_recovered(pitch, yaw, focal, height, hood):
     assert est.vanishing_point_px[1] == pytest.approx(vy, abs=4)
     assert est.confidence > 0.8 and est.found_share == 1.0
     assert est.aside_deg is None
+
+
+@pytest.mark.parametrize("radius_m", [-400.0, 400.0, 1200.0])
+def test_a_bend_does_not_turn_the_view_into_it(radius_m):
+    """The segments' vanishing point lies towards a bend (0.5-1.3 degrees off here before
+    the correction); the yaw comes back within 0.25 degrees, and the offset within 0.05 m
+    of the truth at the view's near end: the car drives at the lane's centre, which has
+    moved Y^2 / 2R into the bend there."""
+    yaw, focal = 1.0, 1000.0
+    frames = frames_of(3.0, yaw, focal, 1.5, 0, n=10, curvature_per_m=1 / radius_m)
+    est = estimate_camera(frames, focal_px=focal)
+    assert est.yaw_deg == pytest.approx(yaw, abs=0.25)
+    # the point's yaw reads away from the bend: the correction turns towards it
+    assert est.bend_yaw_deg * radius_m > 0
+    det = ProgressiveDetector(est.profile)
+    offsets = [describe(det(f), det.mapper).offset_m for f in frames]
+    near_m = _near_end_m(est)
+    truth = -(near_m**2) / (2 * radius_m)  # the lane's centre moves right: the car is left
+    assert np.median(offsets) == pytest.approx(truth, abs=0.05)
+
+
+def test_a_high_camera_on_a_bend_is_corrected_at_its_own_scale():
+    # at the guessed 1.5 m a 2.6 m high camera's pairs are two lanes wide and its 220 m
+    # bend reads as 125 m: thrown out as a misfit
+    frames = frames_of(4.0, 1.0, 1000.0, 2.6, 0, n=10, curvature_per_m=1 / 220)
+    est = estimate_camera(frames, focal_px=1000.0)
+    assert est.height_m == pytest.approx(2.6, rel=0.05)
+    assert est.yaw_deg == pytest.approx(1.0, abs=0.3)
+
+
+K_BEND = np.array([[1000.0, 0, 639.5], [0, 1000.0, 359.5], [0, 0, 1]])
+
+
+def _pairs(a, b, n=6, pitch=0.05, yaw=0.01, height=1.5):
+    """``n`` frames of exact lines X = a Y^2 + b Y -+ 1.83 m, Y 6-30 m, as image points."""
+    h = road_to_image_homography(K_BEND, pitch_rad=pitch, yaw_rad=yaw, height_m=height)
+    y = np.linspace(6.0, 30.0, 20)
+    side = [np.column_stack([a * y * y + b * y + c, y]) for c in (-1.83, 1.83)]
+    return [tuple(apply_homography(h, s) for s in side) for _ in range(n)]
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "want_rad"),
+    [
+        (1 / 1000, -2 / 1000 * 8, math.atan(2 / 1000 * 8)),  # a bend's pull, 8 m ahead
+        (-1 / 1000, 2 / 1000 * 8, -math.atan(2 / 1000 * 8)),  # to the left
+        (0.0, 0.03, 0.0),  # a heading on a straight road: a lane change, not the view
+        (1 / 1000, 0.01, 0.0),  # leaning with the bend: no pull of one
+        (1 / 4000, -0.03, 2 / 4000 * 20),  # more than the curvature explains: clipped
+        (1 / 200, -0.02, 0.0),  # tighter than 150 m radius: a misfit
+        (1 / 1000, -0.1, 0.0),  # heading over 5 degrees: a misfit
+    ],
+)
+def test_the_bend_correction_undoes_only_what_the_curvature_explains(a, b, want_rad):
+    got = auto._bend_yaw(_pairs(a, b), K_BEND, 0.05, 0.01, 1.5)
+    assert got == pytest.approx(want_rad, abs=1e-6)
+
+
+def test_the_bend_correction_needs_three_frames_and_half_of_them():
+    good, bad = _pairs(1 / 1000, -0.016, n=2), _pairs(1 / 200, -0.02, n=3)
+    assert auto._bend_yaw(good, K_BEND, 0.05, 0.01, 1.5) == 0.0
+    assert auto._bend_yaw(good + _pairs(1 / 1000, -0.016, n=1), K_BEND, 0.05, 0.01, 1.5) > 0
+    assert auto._bend_yaw(_pairs(1 / 1000, -0.016, n=3) + bad + bad, K_BEND, 0.05, 0.01, 1.5) == 0
+
+
+def _near_end_m(est) -> float:
+    """How far ahead of the camera the view's bottom row lies on the road, m."""
+    view = est.profile.view
+    k = est.profile.calibration.camera_matrix
+    row = np.array([[view.vehicle_x_px, view.size_px[1] - 0.5]])
+    img = apply_homography(view.inverse, row)
+    h = road_to_image_homography(
+        k,
+        pitch_rad=math.radians(est.pitch_deg),
+        yaw_rad=math.radians(est.yaw_deg),
+        height_m=est.height_m,
+    )
+    return float(apply_homography(np.linalg.inv(h), img)[0, 1])
+
+
+def test_a_straight_road_keeps_the_vanishing_points_yaw():
+    # a yawed camera over a straight road: the point's yaw stands (a heading in the lane
+    # on a straight road is left too: test_the_bend_correction_undoes_only_...)
+    frames = frames_of(3.0, 2.0, 1000.0, 1.5, 0)
+    est = estimate_camera(frames, focal_px=1000.0)
+    assert est.bend_yaw_deg == 0.0
+    assert est.to_dict()["bend_yaw_deg"] == 0.0
+    # what the assumptions fix is said: the width always, the focal only when assumed
+    assert "near 3.66 m by construction" in est.describe()
+    assert "assumed focal" not in est.describe()
+    assert "square of the assumed focal" in estimate_camera(frames).describe()
 
 
 def test_without_the_focal_length_lanes_still_come_out_right():
