@@ -51,6 +51,22 @@ def test_extrinsic_view_is_metric():
     assert metric_aspect(K, view.homography) == pytest.approx(2.0, rel=1e-9)
 
 
+@pytest.mark.parametrize("yaw_deg", [-2.0, 0.0, 2.0])
+def test_a_view_from_road_points_puts_the_camera_at_its_foot_point(yaw_deg):
+    # exact images of a lane's line centres at 8 and 30 m, the camera 0.4 m right of the
+    # lane centre: the view from the quad puts the camera where the extrinsic view does
+    pitch, yaw, height = np.radians(2.0), np.radians(yaw_deg), 1.4
+    h = road_to_image_homography(K, pitch_rad=pitch, yaw_rad=yaw, height_m=height)
+    road = np.array([[-2.23, 8.0], [-2.23, 30.0], [1.43, 30.0], [1.43, 8.0]])
+    src = apply_homography(h, road)
+    dst = np.array([[100.0, 440.0], [100.0, 0.0], [200.0, 0.0], [200.0, 440.0]])
+    view = BirdsEyeView.from_quad(
+        src, dst, size_px=(300, 480), m_per_px=(0.0366, 0.05), camera_matrix=K
+    )
+    offset_m = (view.vehicle_x_px - 150.0) * 0.0366
+    assert offset_m == pytest.approx(0.4, abs=1e-6)
+
+
 def test_distortion_matches_opencv():
     import cv2
 
