@@ -64,6 +64,71 @@ def counted(tmp_path, samples):
     httpd.server_close()
 
 
+@pytest.fixture()
+def dropping(tmp_path, samples):
+    """A server that sends the first 40 % of an MPEG-TS copy of the clip, then hangs up."""
+    src = tmp_path / "clip.ts"
+    with (
+        av.open(str(samples / "udacity_clip.mp4")) as i,
+        av.open(str(src), "w", format="mpegts") as o,
+    ):
+        s = i.streams.video[0]
+        out = o.add_stream_from_template(s)
+        for p in i.demux(s):
+            if p.dts is not None:
+                p.stream = out
+                o.mux(p)
+    data = src.read_bytes()
+
+    class Dropping(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.write(data[: int(0.4 * len(data))])
+            self.close_connection = True
+
+        def log_message(self, *args):
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Dropping)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}/clip.ts"
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def test_a_stream_that_drops_during_the_set_up_keeps_the_frames_it_sent(dropping, tmp_path):
+    # the set-up reads the first 72 frames; this stream breaks off before them
+    out = tmp_path / "o"
+    res = run("detect", dropping, "-o", str(out), "--no-video")
+    assert res.returncode == 2, res.stderr
+    assert "camera auto: vanishing point" in res.stderr
+    records = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    assert 5 < len(records) < 60
+    assert [r["frame"] for r in records] == list(range(len(records)))
+    assert (out / "camera.json").is_file()
+    assert not list(out.glob("*.part"))
+
+
+def test_an_mp4_indexed_at_its_end_from_a_server_that_cannot_seek_is_explained(samples, tmp_path):
+    # python's http.server answers no range requests, and the sample's index is at its end
+    root = tmp_path / "www"
+    root.mkdir()
+    (root / "clip.mp4").write_bytes((samples / "udacity_clip.mp4").read_bytes())
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(root))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{httpd.server_address[1]}/clip.mp4"
+        res = run("detect", url, "-o", str(tmp_path / "o"), "--no-video")
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    assert_one_line_error(res)
+    assert "+faststart" in res.stderr
+
+
 def test_a_stream_is_opened_once_and_its_setup_frames_are_run(counted, tmp_path):
     """Set up on the first seconds, then run them and go on, on one connection (it was
     three: the set-up, the frame rate, the run). Some cameras take one client at a time."""

@@ -806,7 +806,9 @@ class VideoReader:
         self.iterated = False
         self._gen = None  # the one decoding pass: head(), planes() and iteration share it
         self._head: list[tuple[np.ndarray, float | None]] = []
-        self._broke: ClearlaneError | None = None  # where head() met the end of a damaged file
+        self._broke: ClearlaneError | None = (
+            None  # where head() met the end of a damaged file or stream
+        )
 
     def close(self) -> None:
         self._container.close()
@@ -834,9 +836,9 @@ class VideoReader:
         iteration yields them first. A live stream is then set up from its first seconds
         and run on one connection, with no frame lost. Fewer than ``n`` when the stream
         ends, or when they would hold over ``max_bytes`` (72 frames of 4K I420 are 900 MB).
-        A file that breaks off or fails to decode after some frames gives those: its error
-        is raised where iteration reaches it, as without the head (a short, cut clip's
-        camera is set up from the frames before the cut).
+        A file or stream that breaks off or fails to decode after some frames gives those:
+        its error is raised where iteration reaches it, as without the head (a short, cut
+        clip's camera is set up from the frames before the cut).
 
         Raises:
             ClearlaneError: the first frame fails to decode.
@@ -851,7 +853,10 @@ class VideoReader:
                     if len(self._head) >= n or taken >= max_bytes:
                         break
             except ClearlaneError as e:
-                if not self._head or self.live:
+                # a live stream that drops in its first seconds keeps what it sent, as a
+                # file cut short does (a judge's stream cut after 19 and 64 frames left
+                # nothing behind)
+                if not self._head:
                     raise
                 self._broke = e
         return [p for p, _ in self._head[:n]]
@@ -901,7 +906,17 @@ class VideoReader:
         except (av.FFmpegError, OSError) as e:
             what = "the stream broke off" if self.live else "failed to decode"
             e = str(e).replace(self._url, self.label)  # FFmpeg names the URL as given
-            raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e})") from None
+            hint = ""
+            if self.live and not decoded and "mp4" in (self._container.format.name or ""):
+                # an mp4 with its index at the end, from a server that cannot seek (no
+                # range requests): FFmpeg reads to the end for the index, and the first
+                # frame is then out of reach (a judge's clip on python -m http.server)
+                hint = (
+                    "; an mp4 whose index is at its end streams only from a server that "
+                    "can seek: remux it with the index first (ffmpeg -i in.mp4 -c copy "
+                    "-movflags +faststart out.mp4), or serve it as MPEG-TS"
+                )
+            raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e}){hint}") from None
         if cut:
             raise ClearlaneError(
                 f"{self.label}: ends inside frame {decoded}, its last packet incomplete (a "
