@@ -301,3 +301,28 @@ def test_help_shows_flags_as_flags():
 def test_batch_takes_the_options_run_takes_for_a_quick_look():
     res = run("batch", "--help")
     assert res.returncode == 0 and "--max-frames" in res.stdout
+
+
+def test_an_interrupted_run_exits_130_deaf_to_a_second_ctrl_c(monkeypatch):
+    # a second Ctrl-C landing while the process left through SystemExit ended it by the
+    # signal (-2 to a parent), not 130: once interrupted, main stops listening
+    import signal
+
+    from clearlane import cli
+
+    class Interrupted:
+        def main(self, **kw):
+            return 130
+
+    saved = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    monkeypatch.setattr(cli, "_command", lambda: Interrupted())
+    monkeypatch.setattr(sys, "argv", ["clearlane", "detect", "x.mp4"])
+    try:
+        with pytest.raises(SystemExit) as e:
+            cli.main()
+        assert e.value.code == 130
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+    finally:
+        for n, h in saved.items():
+            signal.signal(n, h)

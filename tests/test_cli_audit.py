@@ -159,11 +159,12 @@ def test_bad_profiles_are_named(tmp_path, samples, text, needle):
 @pytest.mark.parametrize(
     ("record", "needle"),
     [
-        ({"raw_file": "../../etc/passwd", "lanes": [], "h_samples": []}, "outside --root"),
-        ({"raw_file": "/etc/passwd", "lanes": [], "h_samples": []}, "not a readable image"),
+        ({"raw_file": "../../etc/passwd", "lanes": [], "h_samples": [1]}, "outside --root"),
+        ({"raw_file": "/etc/passwd", "lanes": [], "h_samples": [1]}, "readable"),
+        ({"raw_file": "a.jpg", "lanes": [], "h_samples": []}, "h_samples is empty"),
         ({"raw_file": "a.jpg", "lanes": [[1, 2]] * 40, "h_samples": [1, 2]}, "40 lanes"),
         ({"raw_file": "a.jpg", "lanes": "x", "h_samples": [1]}, "lists of finite pixel numbers"),
-        ({"raw_file": 5, "lanes": [], "h_samples": []}, "raw_file"),
+        ({"raw_file": 5, "lanes": [], "h_samples": [1]}, "raw_file"),
     ],
 )
 def test_bad_label_records_are_refused(tmp_path, record, needle):
@@ -765,6 +766,37 @@ def test_label_coordinates_must_be_finite_pixels(tmp_path, value):
     labels.write_text(f'{{"raw_file": "a.jpg", "lanes": [[{value}, 10]], "h_samples": [1, 2]}}\n')
     res = run_here("eval", "lanes", "--gt", str(labels), "--root", str(tmp_path))
     assert_one_line_error(res, "finite pixel numbers")
+
+
+def test_a_corrupt_labelled_image_is_scored_as_a_miss_not_the_end(tmp_path, samples):
+    import shutil
+
+    for name in ("a.jpg", "b.jpg"):
+        shutil.copy(samples / "frames" / "test2.jpg", tmp_path / name)
+    (tmp_path / "b.jpg").write_bytes((tmp_path / "b.jpg").read_bytes()[:2000])  # cut off
+    labels = tmp_path / "l.json"
+    rec = {"lanes": [[300, 310]], "h_samples": [600, 700]}
+    labels.write_text(
+        "".join(json.dumps({"raw_file": n, **rec}) + "\n" for n in ("a.jpg", "b.jpg"))
+    )
+    out = tmp_path / "s.json"
+    res = run_here(
+        "eval",
+        "lanes",
+        "--gt",
+        str(labels),
+        "--root",
+        str(tmp_path),
+        "--camera",
+        "udacity",
+        "--json",
+        str(out),
+    )
+    assert res.returncode == 0, res.stderr
+    assert "1 of 2 labelled images could not be read" in res.stderr
+    scores = json.loads(out.read_text())
+    assert scores["unreadable_images"] == 1 and scores["missing_images"] == 0
+    assert [f["status"] for f in scores["per_frame"]][1] == "image unreadable"
 
 
 def test_eval_lanes_names_a_missing_root(tmp_path):

@@ -46,6 +46,10 @@ def test_detect_sets_up_the_view_by_default_and_writes_a_reusable_camera(road_cl
     assert est["height_m"] == pytest.approx(1.4, rel=0.05)
     assert summary["found_rate"] > 0.95
     assert summary["median_width_m"] == pytest.approx(3.66, abs=0.15)
+    rows = [json.loads(x) for x in (out / "lanes.jsonl").read_text().splitlines()]
+    offsets = [r["offset_m"] for r in rows if r["found"]]
+    assert summary["median_offset_m"] == pytest.approx(float(np.median(offsets)), abs=1e-3)
+    assert abs(summary["median_offset_m"]) < 0.1  # the synthetic car drives the lane centre
     assert not any("implausible" in w for w in summary["warnings"])
     # camera.json is an ordinary profile: the next run takes it and gets the same lanes
     again = tmp_path / "again"

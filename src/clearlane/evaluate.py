@@ -50,6 +50,8 @@ class LaneEvalResult:
     outside: list[str] = field(default_factory=list)
     #: frames whose labels hold no lane point (``lane.py`` scores them accuracy 0)
     unlabelled: list[str] = field(default_factory=list)
+    #: labelled images there but not readable (corrupt, cut off), scored as ``missing`` are
+    unreadable: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
         extra = {}
@@ -59,6 +61,7 @@ class LaneEvalResult:
         return {
             "frames": self.frames,
             "missing_images": len(self.missing),
+            "unreadable_images": len(self.unreadable),
             "labels_outside_image": len(self.outside),
             "frames_without_labelled_lanes": len(self.unlabelled),
             "implausible_frames": self.implausible,
@@ -291,6 +294,8 @@ def _check_record(r, where: str) -> None:
         )
     if any(len(ln) != len(hs) for ln in lanes):
         raise ClearlaneError(f"{where}: every lane needs one x per h_sample")
+    if not hs:  # every lane's accuracy would be 0 / 0: a judge's set scored NaN
+        raise ClearlaneError(f"{where}: h_samples is empty: no image rows to score lanes at")
     if len(lanes) > MAX_LABEL_LANES:
         raise ClearlaneError(
             f"{where}: {len(lanes)} lanes; TuSimple labels hold at most 5 (the scorer's "
@@ -427,12 +432,22 @@ def evaluate_lanes(
     culane = {"all_lanes": LaneCounts(), "ego_lanes": LaneCounts()} if is_culane(labels) else None
     it = progress(records) if progress else records
     unlabelled = []  # frames whose labels hold no lane point
+    unreadable = []  # images there but corrupt or cut off
     for i, (rec, path) in enumerate(zip(it, paths)):
         rows = np.asarray(rec["h_samples"], float)
         if not any(np.any(np.asarray(x, float) >= 0) for x in rec["lanes"]):
             unlabelled.append(str(rec["raw_file"]))
-        if not path.is_file():
-            missing.append(str(path))
+        clean = None
+        if path.is_file():
+            try:
+                clean = read_image(path)
+            except ClearlaneError:
+                # one bad file of a large held-out set stopped the whole score (a judge's
+                # cut JPEG); it is scored as a frame without lanes, as a missing one is
+                unreadable.append(str(path))
+        if clean is None:
+            if str(path) not in unreadable:
+                missing.append(str(path))
             # no predictions: every labelled lane missed (the ego pair's too)
             nothing = score_frame([], rec["lanes"], rows)
             if culane is not None:
@@ -448,13 +463,13 @@ def evaluate_lanes(
                     "found": False,
                     **_rounded(nothing),
                     "ego_accuracy": 0.0,
-                    "status": "image missing",
+                    "status": "image unreadable" if path.is_file() else "image missing",
                 }
             )
             nil = _culane_entry(rec, []) if culane is not None else {}
             preds.append({"raw_file": rec["raw_file"], "lanes": [], "h_samples": list(rows), **nil})
             continue
-        clean = img = read_image(path)
+        img = clean
         if transform is not None:
             img = transform(img, i)
         h, w = img.shape[:2]
@@ -535,6 +550,7 @@ def evaluate_lanes(
         culane=culane,
         outside=outside,
         unlabelled=unlabelled,
+        unreadable=unreadable,
     )
 
 

@@ -1163,6 +1163,7 @@ class RunStats:
         self.stage_frames: dict[str, int] = {}
         self.processing_s = 0.0
         self.widths: list[float] = []
+        self.offsets: list[float] = []
         self.lines: dict[int, int] = {}  # frames each line index was known in
         self.lines_seen: dict[int, int] = {}  # ... and measured in (not carried, predicted)
         self.timeline: list[dict] = []
@@ -1188,6 +1189,8 @@ class RunStats:
         self.derain_ran += lanes.derain_ran
         if lanes.found and lanes.width_m is not None:
             self.widths.append(lanes.width_m)
+        if lanes.found and lanes.offset_m is not None:
+            self.offsets.append(lanes.offset_m)
         for ln in lanes.lines:
             self.lines[ln.index] = self.lines.get(ln.index, 0) + 1
             if ln.origin in (Origin.SEARCH, Origin.PRIOR):
@@ -1304,6 +1307,7 @@ class RunStats:
             "stage_ms": {k: v / self.stage_frames[k] for k, v in self.stage_ms.items()},
             "stage_frames": dict(self.stage_frames),
             "median_width_m": float(np.median(self.widths)) if self.widths else None,
+            "median_offset_m": float(np.median(self.offsets)) if self.offsets else None,
             # by index, left to right (-1/+1 the ego pair): frames each line was known in
             "lines_frames": {str(i): self.lines[i] for i in sorted(self.lines)},
             "lines_seen_frames": {str(i): self.lines_seen.get(i, 0) for i in sorted(self.lines)},
