@@ -122,15 +122,36 @@ def _pairs(a, b, n=6, pitch=0.05, yaw=0.01, height=1.5):
     ],
 )
 def test_the_bend_correction_undoes_only_what_the_curvature_explains(a, b, want_rad):
-    got = auto._bend_yaw(_pairs(a, b), K_BEND, 0.05, 0.01, 1.5)
+    got, _ = auto._bend_yaw(_pairs(a, b), K_BEND, 0.05, 0.01, 1.5)
     assert got == pytest.approx(want_rad, abs=1e-6)
 
 
 def test_the_bend_correction_needs_three_frames_and_half_of_them():
     good, bad = _pairs(1 / 1000, -0.016, n=2), _pairs(1 / 200, -0.02, n=3)
-    assert auto._bend_yaw(good, K_BEND, 0.05, 0.01, 1.5) == 0.0
-    assert auto._bend_yaw(good + _pairs(1 / 1000, -0.016, n=1), K_BEND, 0.05, 0.01, 1.5) > 0
-    assert auto._bend_yaw(_pairs(1 / 1000, -0.016, n=3) + bad + bad, K_BEND, 0.05, 0.01, 1.5) == 0
+    assert auto._bend_yaw(good, K_BEND, 0.05, 0.01, 1.5) == (0.0, None)
+    assert auto._bend_yaw(good + _pairs(1 / 1000, -0.016, n=1), K_BEND, 0.05, 0.01, 1.5)[0] > 0
+    mixed = _pairs(1 / 1000, -0.016, n=3) + bad + bad
+    assert auto._bend_yaw(mixed, K_BEND, 0.05, 0.01, 1.5)[0] == 0
+
+
+def test_a_lane_change_in_a_bend_is_not_taken_for_its_pull():
+    # the same bend, the car's heading in the lane turning through a lane change across
+    # the frames: the headings disagree, so nothing is undone, and their spread is said
+    a = 1 / 1000
+    frames = [p for b in (-0.016, -0.016, -0.03, -0.045, -0.04, -0.02) for p in _pairs(a, b, n=1)]
+    corr, spread = auto._bend_yaw(frames, K_BEND, 0.05, 0.01, 1.5)
+    assert corr == 0.0 and spread > auto.HEADING_SPREAD_RAD
+    steady, still = auto._bend_yaw(_pairs(a, -0.016), K_BEND, 0.05, 0.01, 1.5)
+    assert steady > 0 and still < 1e-6
+
+
+def test_a_sample_with_headings_that_differ_is_doubted():
+    est = estimate_camera(frames_of(3.0, 0.0, 1000.0, 1.5, 0), focal_px=1000.0)
+    assert est.heading_spread_deg is not None and est.heading_spread_deg < 0.1
+    assert not est.doubts
+    turned = est.updated(heading_spread_deg=1.4)
+    assert "a lane change or a drift" in turned.describe()
+    assert turned.to_dict()["heading_spread_deg"] == 1.4
 
 
 def _near_end_m(est) -> float:
