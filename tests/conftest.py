@@ -51,6 +51,21 @@ def rainy_clip_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(autouse=True)
+def _signal_handlers():
+    """A test that runs ``cli.main()`` in process leaves the stopping signals' handlers as
+    it found them: an interrupted command exits deaf to a second signal, and a handler
+    left behind would outlive the test."""
+    import signal
+
+    names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    before = {n: signal.getsignal(getattr(signal, n)) for n in names}
+    yield
+    for n, h in before.items():
+        if h is not None:
+            signal.signal(getattr(signal, n), h)
+
+
+@pytest.fixture(autouse=True)
 def _thread_budget():
     """A test that sets the library's thread budget (``process_clip`` in process sets 1,
     as a batch worker's) leaves it as it found it: under 1, ``run_ahead`` reads in line, and

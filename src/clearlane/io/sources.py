@@ -912,8 +912,8 @@ class VideoReader:
                 # range requests): FFmpeg reads to the end for the index, and the first
                 # frame is then out of reach (a judge's clip on python -m http.server)
                 hint = (
-                    "; an mp4 whose index is at its end streams only from a server that "
-                    "can seek: remux it with the index first (ffmpeg -i in.mp4 -c copy "
+                    "; if the mp4's index is at its end, it streams only from a server "
+                    "that can seek: remux it with the index first (ffmpeg -i in.mp4 -c copy "
                     "-movflags +faststart out.mp4), or serve it as MPEG-TS"
                 )
             raise ClearlaneError(f"{self.label}: frame {decoded} {what} ({e}){hint}") from None
