@@ -780,18 +780,8 @@ def test_a_corrupt_labelled_image_is_scored_as_a_miss_not_the_end(tmp_path, samp
         "".join(json.dumps({"raw_file": n, **rec}) + "\n" for n in ("a.jpg", "b.jpg"))
     )
     out = tmp_path / "s.json"
-    res = run_here(
-        "eval",
-        "lanes",
-        "--gt",
-        str(labels),
-        "--root",
-        str(tmp_path),
-        "--camera",
-        "udacity",
-        "--json",
-        str(out),
-    )
+    args = ["--gt", str(labels), "--root", str(tmp_path), "--json", str(out)]
+    res = run_here("eval", "lanes", *args, "--camera", "udacity")
     assert res.returncode == 0, res.stderr
     assert "1 of 2 labelled images could not be read" in res.stderr
     scores = json.loads(out.read_text())

@@ -815,17 +815,15 @@ def eval_lanes(
             f"  {f['status']}"
         )
     s = res.summary()
-    if res.missing:
-        _err(
-            f"warning: {len(res.missing)} of {s['frames']} labelled images not found, scored "
-            f"as frames with no lanes; first: {res.missing[0]}"
-        )
-    if res.unreadable:
-        _err(
-            f"warning: {len(res.unreadable)} of {s['frames']} labelled images could not be "
-            f"read (corrupt or cut off), scored as frames with no lanes; first: "
-            f"{res.unreadable[0]}"
-        )
+    for lost, why in (
+        (res.missing, "not found"),
+        (res.unreadable, "could not be read (corrupt or cut off)"),
+    ):
+        if lost:
+            _err(
+                f"warning: {len(lost)} of {s['frames']} labelled images {why}, scored as "
+                f"frames with no lanes; first: {lost[0]}"
+            )
     if res.outside:
         _err(
             f"warning: the labels of {len(res.outside)} of {s['frames']} frames lie outside "

@@ -48,7 +48,8 @@ class LaneEvalResult:
     culane: dict[str, LaneCounts] | None = None
     #: labelled frames with label points beyond their image (see :func:`label_outside`)
     outside: list[str] = field(default_factory=list)
-    #: frames whose labels hold no lane point (``lane.py`` scores them accuracy 0)
+    #: frames whose labels hold no lane point (scored by ``lane.py``'s rules: no lanes
+    #: listed, accuracy 0; lanes all -2 agree with a prediction absent on their rows)
     unlabelled: list[str] = field(default_factory=list)
     #: labelled images there but not readable (corrupt, cut off), scored as ``missing`` are
     unreadable: list[str] = field(default_factory=list)
@@ -77,12 +78,12 @@ class LaneEvalResult:
         }
 
 
-#: how the CULane figures were taken, for the console and the JSON
 def _rounded(score: LaneScore) -> dict:
     """A score's accuracy, FP and FN rates to 4 places, as outputs give them."""
     return {k: round(getattr(score, k), 4) for k in ("accuracy", "fp", "fn")}
 
 
+#: how the CULane figures were taken, for the console and the JSON
 CULANE_PROTOCOL = (
     "CULane F-measure: lanes drawn 30 px wide at 1640 px (scaled with the width) as "
     "polylines through their points (the official tool draws splines), matched one to one "
@@ -437,17 +438,16 @@ def evaluate_lanes(
         rows = np.asarray(rec["h_samples"], float)
         if not any(np.any(np.asarray(x, float) >= 0) for x in rec["lanes"]):
             unlabelled.append(str(rec["raw_file"]))
-        clean = None
+        clean, lost = None, missing
         if path.is_file():
             try:
                 clean = read_image(path)
             except ClearlaneError:
                 # one bad file of a large held-out set stopped the whole score (a judge's
                 # cut JPEG); it is scored as a frame without lanes, as a missing one is
-                unreadable.append(str(path))
+                lost = unreadable
         if clean is None:
-            if str(path) not in unreadable:
-                missing.append(str(path))
+            lost.append(str(path))
             # no predictions: every labelled lane missed (the ego pair's too)
             nothing = score_frame([], rec["lanes"], rows)
             if culane is not None:
@@ -463,7 +463,7 @@ def evaluate_lanes(
                     "found": False,
                     **_rounded(nothing),
                     "ego_accuracy": 0.0,
-                    "status": "image unreadable" if path.is_file() else "image missing",
+                    "status": "image unreadable" if lost is unreadable else "image missing",
                 }
             )
             nil = _culane_entry(rec, []) if culane is not None else {}

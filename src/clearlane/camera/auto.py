@@ -920,6 +920,14 @@ def _profile(
     return CameraProfile(name, cal, view, {}, hood_row_px)
 
 
+def _on_road(pts: np.ndarray, img_to_road: np.ndarray):
+    """Road (X, Y) of (N, 2) image points in front of the camera, and which those were:
+    ((M,), (M,), (N,) bool)."""
+    q = pts @ img_to_road[:, :2].T + img_to_road[:, 2]
+    ok = q[:, 2] > 1e-9
+    return q[ok, 0] / q[ok, 2], q[ok, 1] / q[ok, 2], ok
+
+
 def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.ndarray]:
     """Road headings dX/dY (left, right) of each frame's detected lines under a view: the
     least-squares slope of X on Y of each line's points on the road, NaN for a line with
@@ -935,11 +943,8 @@ def _headings(estimate_lanes, k, pitch, yaw, height) -> tuple[np.ndarray, np.nda
     if not n_lines:
         return np.empty(0), np.empty(0)
     ids = np.repeat(np.arange(n_lines), [len(p) for p in lines])
-    pts = np.concatenate(lines)
-    q = pts @ img_to_road[:, :2].T + img_to_road[:, 2]
-    ok = q[:, 2] > 1e-9
+    x, y, ok = _on_road(np.concatenate(lines), img_to_road)
     ids = ids[ok]
-    x, y = q[ok, 0] / q[ok, 2], q[ok, 1] / q[ok, 2]
     count = np.bincount(ids, minlength=n_lines)
     with np.errstate(invalid="ignore", divide="ignore"):
         dy = y - (np.bincount(ids, y, n_lines) / count)[ids]
@@ -1023,12 +1028,10 @@ def _bend_yaw(estimate_lanes, k, pitch, yaw, height) -> tuple[float, float | Non
     for pair in estimate_lanes:
         rows = []
         for side, pts in enumerate(pair):
-            q = np.asarray(pts, float).reshape(-1, 2) @ img_to_road[:, :2].T + img_to_road[:, 2]
-            q = q[q[:, 2] > 1e-9]
-            x, y = q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]
-            rows.append(np.column_stack([y * y, y, np.full_like(y, side == 0), x]))
+            x, y, _ = _on_road(np.asarray(pts, float).reshape(-1, 2), img_to_road)
+            left = np.full_like(y, side == 0)
+            rows.append(np.column_stack([y * y, y, left, 1 - left, x]))  # a, b, c_l, c_r | X
         m = np.vstack(rows)
-        m = np.column_stack([m[:, :3], 1 - m[:, 2], m[:, 3]])  # a, b, left, right | X
         if len(m) < 6 or np.ptp(m[:, 1]) < 1.0:
             continue
         coef = np.linalg.lstsq(m[:, :4], m[:, 4], rcond=None)[0]

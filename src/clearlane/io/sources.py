@@ -806,9 +806,8 @@ class VideoReader:
         self.iterated = False
         self._gen = None  # the one decoding pass: head(), planes() and iteration share it
         self._head: list[tuple[np.ndarray, float | None]] = []
-        self._broke: ClearlaneError | None = (
-            None  # where head() met the end of a damaged file or stream
-        )
+        # where head() met the end of a damaged file or stream
+        self._broke: ClearlaneError | None = None
 
     def close(self) -> None:
         self._container.close()
